@@ -1,14 +1,14 @@
-pub fn add(left: u64, right: u64) -> u64 {
-    left + right
-}
+//! The lattice discrete element method (LDEM) of Riera, Rocha and Iturrioz: a body as a cubic
+//! lattice of truss bars with a bilinear softening law, integrated explicitly in time.
+//!
+//! This crate holds the model and the solver and does no I/O. It works on a list of nodes and
+//! bars ([`lattice::Lattice`], [`model::Model`]); [`lattice::BoxSpec`] is one generator of such
+//! lists. Formulas cite sections of the model reference (`shared/reference/ldem-model.md`).
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn it_works() {
-        let result = add(2, 2);
-        assert_eq!(result, 4);
-    }
-}
+pub mod lattice;
+pub mod law;
+pub mod material;
+pub mod model;
+pub mod solver;
+pub mod tension;
+pub mod timestep;

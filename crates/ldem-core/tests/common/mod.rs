@@ -1,0 +1,79 @@
+//! Shared builders for the physics tests.
+#![allow(dead_code)]
+
+use ldem_core::lattice::{BoxSpec, Lattice};
+use ldem_core::material::{FractureArea, Material, PeakStrain};
+use ldem_core::model::{BarFields, Model};
+use ldem_core::solver::Solver;
+use ldem_core::tension::{self, Lateral, Responses, Sample, StopReason, StopRule, TensionSetup};
+use ldem_core::timestep;
+
+/// The paper's material 1 (its Table 4, first row) with nu = 0.25.
+pub fn material_1() -> Material {
+    Material {
+        young_modulus: 2e11,
+        density: 1e3,
+        poisson_ratio: 0.25,
+        fracture_energy: 1e2,
+        failure_factor: 5.0,
+        damping: 10.0,
+        peak_strain: PeakStrain::Classic,
+        fracture_area: FractureArea::Balanced,
+    }
+}
+
+pub struct Run {
+    pub solver: Solver,
+    pub setup: TensionSetup,
+    pub lattice: Lattice,
+}
+
+pub fn build(
+    modules: [usize; 3],
+    module_size: f64,
+    material: &Material,
+    fields: &BarFields,
+    strain_rate: f64,
+    lateral: Lateral,
+    safety: f64,
+) -> Run {
+    let lattice = BoxSpec {
+        modules,
+        module_size,
+    }
+    .generate();
+    let model = Model::new(&lattice, material, fields);
+    let dt = safety * 2.0 / timestep::gershgorin(&model);
+    let setup = TensionSetup::new(&lattice, strain_rate, 0.0, lateral);
+    let solver = Solver::new(model, setup.loading.clone(), dt).unwrap();
+    Run {
+        solver,
+        setup,
+        lattice,
+    }
+}
+
+pub fn run_to(run: &mut Run, stop: StopRule, every: u64) -> (Responses, StopReason, Vec<Sample>) {
+    let mut rows = Vec::new();
+    let (r, reason) = tension::run(
+        &mut run.solver,
+        &run.setup,
+        &stop,
+        every,
+        |_| true,
+        |e| match e {
+            tension::Event::Sample(s) => rows.push(*s),
+        },
+    )
+    .unwrap();
+    (r, reason, rows)
+}
+
+pub fn to_failure() -> StopRule {
+    StopRule {
+        end_time: None,
+        end_strain: None,
+        at_failure: true,
+        failure_fraction: 0.01,
+    }
+}
