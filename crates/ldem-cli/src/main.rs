@@ -1,3 +1,70 @@
-fn main() {
-    println!("Hello, world!");
+//! `ldem`: lattice discrete element simulations of fracture in quasi-brittle solids.
+
+mod case;
+mod commands;
+mod error;
+mod output;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+/// Lattice discrete element method (LDEM) simulations of fracture in quasi-brittle solids.
+#[derive(Parser, Debug)]
+#[command(name = "ldem", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
 }
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run a case: a tension test to failure, with history, summary and final state.
+    Run(commands::RunArgs),
+    /// Validate a case and print what follows from it (lattice, bars, time step, memory).
+    Check(commands::CheckArgs),
+    /// Write the default case, commented, to FILE (or to standard output).
+    Init {
+        /// Where to write it; standard output if not given.
+        file: Option<PathBuf>,
+        /// Overwrite FILE if it exists.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Measure bar-steps per second and bytes per bar on a 20 x 20 x 40 box.
+    Bench(commands::BenchArgs),
+}
+
+/// Estimated peak bytes of a run with this many nodes and bars (solver state, model, the
+/// transient lattice and the final VTK output).
+pub fn memory_estimate(nodes: usize, bars: usize) -> u64 {
+    nodes as u64 * 200 + bars as u64 * 250
+}
+
+/// Available memory from /proc/meminfo, if known.
+pub fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+fn main() {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            std::process::exit(if e.use_stderr() { 2 } else { 0 });
+        }
+    };
+    let result = match cli.command {
+        Command::Run(a) => commands::run(a),
+        Command::Check(a) => commands::check(a),
+        Command::Init { file, force } => commands::init(file, force),
+        Command::Bench(a) => commands::bench(a),
+    };
+    if let Err(e) = result {
+        eprintln!("ldem: {e}");
+        std::process::exit(e.exit_code());
+    }
+}
+

@@ -203,6 +203,19 @@ pub struct Responses {
 pub enum Event<'a> {
     /// A history row.
     Sample(&'a Sample),
+    /// The history reached its row budget: the sampling interval doubles to this many steps,
+    /// and rows whose step is not a multiple of it are to be dropped.
+    Decimate(u64),
+}
+
+/// How often the history is sampled.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Sampling {
+    /// Steps between rows at the start.
+    pub every: u64,
+    /// When the history holds this many rows, the interval doubles and every other row is
+    /// dropped (so a run of unknown length keeps between half and all of this many rows).
+    pub max_rows: u64,
 }
 
 /// A numerical failure of a run.
@@ -232,18 +245,20 @@ pub enum NumericalError {
     },
 }
 
-/// Runs a tension test: `sample_every` steps between history rows (the first row is at
-/// `t = 0`, and the last step is always sampled); `keep_going` is polled every step and may
-/// stop the run (interrupted).
+/// Runs a tension test, sampled as `sampling` says (the first row is at `t = 0`, and the last
+/// step is always sampled); `keep_going` is polled every step and may stop the run
+/// (interrupted).
 pub fn run(
     solver: &mut Solver,
     setup: &TensionSetup,
     stop: &StopRule,
-    sample_every: u64,
+    sampling: Sampling,
     mut keep_going: impl FnMut(&Solver) -> bool,
     mut observe: impl FnMut(Event<'_>),
 ) -> Result<(Responses, StopReason), (NumericalError, Responses)> {
-    let sample_every = sample_every.max(1);
+    let mut sample_every = sampling.every.max(1);
+    let max_rows = sampling.max_rows.max(2);
+    let mut rows: u64 = 0;
     let mut r = Responses::default();
     let mut largest = 0.0f64;
     let mut residual_max = 0.0f64;
@@ -294,6 +309,12 @@ pub fn run(
             r.eps_max = strain;
             let s = Sample { step: n, time: t, strain, stress, energies: e, bars };
             observe(Event::Sample(&s));
+            rows += 1;
+            if rows >= max_rows && reason.is_none() {
+                sample_every *= 2;
+                rows = rows.div_ceil(2);
+                observe(Event::Decimate(sample_every));
+            }
             // A residual above half the largest energy term, once energies are meaningful,
             // means the integration has blown up.
             if n > 10 * sample_every && r.energy_residual_max > 0.5 {

@@ -161,7 +161,10 @@ mod tests {
                     let want = f.pole_value([i, j, k]).unwrap();
                     // Tolerance 1e-12 relative: at a pole one weight is 1 up to the rounding
                     // of (x - min)/lc, a few ulps.
-                    assert!((v - want).abs() < 1e-12 * want, "pole {i},{j},{k}: {v} vs {want}");
+                    assert!(
+                        (v - want).abs() < 1e-12 * want,
+                        "pole {i},{j},{k}: {v} vs {want}"
+                    );
                 }
             }
         }
@@ -201,6 +204,12 @@ mod tests {
         let mut rng = Streams::new(5).stream(Purpose::FractureEnergy);
         let b = ([0.0; 3], [1.0; 3]);
         let e = PolesField::generate(&spec(0.2, [1e-4; 3]), &b, &mut rng).unwrap_err();
-        assert!(matches!(e, FieldError::GridTooLarge { generator: "poles", .. }));
+        assert!(matches!(
+            e,
+            FieldError::GridTooLarge {
+                generator: "poles",
+                ..
+            }
+        ));
     }
 }

@@ -212,13 +212,7 @@ mod tests {
     use super::*;
 
     fn good() -> FieldSpec {
-        FieldSpec::isotropic(
-            100.0,
-            0.2,
-            0.05,
-            Generator::Poles,
-            Correlation::Exponential,
-        )
+        FieldSpec::isotropic(100.0, 0.2, 0.05, Generator::Poles, Correlation::Exponential)
     }
 
     #[test]
@@ -231,10 +225,22 @@ mod tests {
     fn validate_names_the_wrong_parameter() {
         let cases: Vec<(FieldSpec, &str)> = vec![
             (FieldSpec { cv: -0.1, ..good() }, "`cv` = -0.1"),
-            (FieldSpec { cv: f64::NAN, ..good() }, "`cv` = NaN"),
+            (
+                FieldSpec {
+                    cv: f64::NAN,
+                    ..good()
+                },
+                "`cv` = NaN",
+            ),
             (FieldSpec { cv: 4.0, ..good() }, "`cv` = 4"),
             (FieldSpec { cv: 1e-8, ..good() }, "`cv`"),
-            (FieldSpec { mean: 0.0, ..good() }, "`mean` = 0"),
+            (
+                FieldSpec {
+                    mean: 0.0,
+                    ..good()
+                },
+                "`mean` = 0",
+            ),
             (
                 FieldSpec {
                     mean: f64::INFINITY,
@@ -260,7 +266,10 @@ mod tests {
         for (spec, expected) in cases {
             let msg = spec.validate().unwrap_err().to_string();
             assert!(msg.contains(expected), "{msg:?} lacks {expected:?}");
-            assert!(msg.contains("expected"), "{msg:?} gives no admissible range");
+            assert!(
+                msg.contains("expected"),
+                "{msg:?} gives no admissible range"
+            );
         }
         let msg = FieldSpec { cv: 4.0, ..good() }
             .validate()

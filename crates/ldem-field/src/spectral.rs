@@ -7,14 +7,15 @@
 //! Along each axis the nodes are `min[a] + i h_a` with `h_a = lc_a / 4`
 //! ([`POINTS_PER_CORRELATION_LENGTH`]; the grid is uniform in the scaled coordinates
 //! `x_a / lc_a` in which `rho` is isotropic). The periodic grid has `N_a` nodes, the
-//! smallest 7-smooth number (fast FFT sizes) with
-//! `N_a h_a >= extent_a + pad_a`, `pad_a = clamp(extent_a, 2 lc_a, R lc_a)`,
-//! `R = 6` for the exponential and `R = 4` for the Gaussian correlation. Hence two nodes of
-//! the box at lag `d` carry the exact `rho(d)` when `d <= N h / 2` (always the case when
-//! `extent <= R lc`, the padding being then at least the extent) and otherwise the
-//! wrapped `rho(N h - d) <= rho(R lc)`, i.e. `<= exp(-6) = 0.0025` (exponential) or
-//! `<= exp(-16)` (Gaussian). The grid is refused above [`crate::MAX_GRID_CELLS`] cells
-//! (about 24 bytes each at the peak).
+//! smallest 7-smooth number (fast FFT sizes) with `N_a h_a >= extent_a + R lc_a`, the
+//! padding `R = 8` for the exponential and `R = 5` for the Gaussian correlation (more than
+//! the `2 lc` that keeps the wrap-around away: a padding of only 2 lc leaves 4 % (exponential)
+//! to 14 % (Gaussian) of the spectrum negative on small boxes, this one less than 1e-3 on the
+//! cubes of 0 to 16 lc tried). Two nodes of the box at lag `d` carry the exact `rho(d)` when `d <= N h / 2`
+//! (always the case when `extent <= R lc`) and otherwise the wrapped
+//! `rho(N h - d) <= rho(R lc)`, i.e. `<= exp(-8) = 3.4e-4` (exponential) or `<= exp(-25)`
+//! (Gaussian). The grid is refused above [`crate::MAX_GRID_CELLS`] cells (about 24 bytes
+//! each at the peak).
 //!
 //! # Sampling
 //!
@@ -22,7 +23,8 @@
 //! 2. Its 3D DFT (successive 1D FFTs along x, y, z) gives the eigenvalues `lambda_k` of the
 //!    circulant covariance. Negative eigenvalues (the embedding of a non-periodic correlation
 //!    need not be positive definite) are set to 0; [`SpectralField::clipped_fraction`]
-//!    reports `sum |lambda_-| / sum |lambda|` (typically < 1e-3 with the padding above).
+//!    reports `sum |lambda_-| / sum |lambda|` (below 1e-3 with the padding above; 0 to
+//!    rounding for boxes of a few lengths or more).
 //! 3. `Z = DFT(sqrt(lambda_k / N) xi_k)` with `xi_k = a_k + i b_k`, `(a_k, b_k)` standard
 //!    normal pairs drawn in flat-index order (`i` fastest) from the caller's stream. `Re Z`
 //!    is a Gaussian field whose covariance `c_eff` is exactly the (clipped) circulant one;
@@ -33,7 +35,7 @@
 //!    exactly standard normal, on and between nodes (plain interpolation would lower the
 //!    variance between nodes, e.g. to `(1 + e^-0.25) / 2 = 0.89` mid-way along an axis
 //!    for the exponential correlation).
-//! 5. The Weibull value is `quantile(Phi(z))` ([`Weibull::from_standard_normal`]).
+//! 5. The Weibull value is `quantile(Phi(z))` ([`Weibull::quantile_of_normal`]).
 //!
 //! FFTs use rustfft's scalar planner (no run-time choice of SIMD kernels), so the same seed
 //! gives the same bits on any machine whose `f64` arithmetic and `sin`/`cos` (FFT twiddles)
@@ -63,6 +65,7 @@ const BYTES_PER_CELL: u64 = 24;
 pub struct SpectralField {
     bounds: Bounds,
     mean: f64,
+    correlation_length: [f64; 3],
     spacing: [f64; 3],
     dims: [usize; 3],
     /// `Re Z` on the periodic grid, flat index `i + N_x (j + N_y k)`.
@@ -89,6 +92,7 @@ impl SpectralField {
         let mut field = Self {
             bounds: *bounds,
             mean: spec.mean,
+            correlation_length: lc,
             spacing,
             dims: [0; 3],
             values: Vec::new(),
@@ -101,14 +105,14 @@ impl SpectralField {
         }
         let marginal = Weibull::from_mean_cv(spec.mean, spec.cv)?;
         let reach = match spec.correlation {
-            Correlation::Exponential => 6.0,
-            Correlation::Gaussian => 4.0,
+            Correlation::Exponential => 8.0,
+            Correlation::Gaussian => 5.0,
         };
         let (min, max) = bounds;
         // Node counts in grid units (h = lc / ppl).
         let raw: [f64; 3] = core::array::from_fn(|a| {
             let m = (max[a] - min[a]) / spacing[a];
-            let pad = m.clamp(2.0 * ppl, reach * ppl);
+            let pad = reach * ppl;
             libm::ceil(m + pad)
         });
         checked_dims("spectral", raw, BYTES_PER_CELL)?;
@@ -254,7 +258,8 @@ impl SpectralField {
         }
         // Variance of the interpolant: sum over lag patterns delta of c_eff(delta) times
         // prod_a s_a(delta_a), s(0) = f^2 + (1-f)^2, s(1) = 2 f (1-f).
-        let s: [[f64; 2]; 3] = loc.map(|(_, f)| [f * f + (1.0 - f) * (1.0 - f), 2.0 * f * (1.0 - f)]);
+        let s: [[f64; 2]; 3] =
+            loc.map(|(_, f)| [f * f + (1.0 - f) * (1.0 - f), 2.0 * f * (1.0 - f)]);
         let mut var = 0.0;
         for (d, c) in self.cov8.iter().enumerate() {
             var += c * s[0][d & 1] * s[1][(d >> 1) & 1] * s[2][(d >> 2) & 1];
@@ -269,14 +274,14 @@ impl SpectralField {
     /// The field value at `p`: `quantile(Phi(gaussian(p)))`, or the mean if deterministic.
     pub fn evaluate(&self, p: [f64; 3]) -> f64 {
         match &self.marginal {
-            Some(w) => w.from_standard_normal(self.gaussian(p)),
+            Some(w) => w.quantile_of_normal(self.gaussian(p)),
             None => self.mean,
         }
     }
 
     /// Values at `points`, after checking they are finite and inside the box.
     pub fn sample(&self, points: &[[f64; 3]]) -> Result<Vec<f64>, FieldError> {
-        validate_points(points, &self.bounds, &self.spacing)?;
+        validate_points(points, &self.bounds, &self.correlation_length)?;
         Ok(points.iter().map(|&p| self.evaluate(p)).collect())
     }
 }
@@ -287,7 +292,7 @@ fn next_7_smooth(n: usize) -> usize {
     loop {
         let mut r = m;
         for p in [2, 3, 5, 7] {
-            while r % p == 0 {
+            while r.is_multiple_of(p) {
                 r /= p;
             }
         }
@@ -393,87 +398,106 @@ mod tests {
         }
     }
 
-    /// Mean over `reals` realizations of the node-lag correlation estimates
-    /// `mean(z(p) z(p + lag e_a))` over box nodes and the three axes, for node lags `lags`.
-    fn lag_correlations(corr: Correlation, lags: &[usize], reals: u32) -> (Vec<f64>, f64) {
-        let lc = 1.0;
+    /// Per realization `r` in `0..reals` (seed 2024, realization streams): the node
+    /// covariance estimate `C(0) = mean z^2` and the sample correlations
+    /// `C(L) / C(0)`, `C(L) = mean z(p) z(p + L e_a)` over box nodes and the three axes, for
+    /// the node lags `lags[1..]` (`lags[0]` must be 0). Also the largest clipped fraction.
+    fn lag_estimates(corr: Correlation, lags: &[usize], reals: u32) -> (Vec<Vec<f64>>, f64) {
         let m = 16 * POINTS_PER_CORRELATION_LENGTH; // box of 16 lc: m + 1 nodes per axis
-        let bounds = ([0.0; 3], [16.0 * lc; 3]);
-        let s = spec(0.2, lc, corr);
-        let mut sums = vec![0.0; lags.len()];
-        let mut clipped: f64 = 0.0;
+        let bounds = ([0.0; 3], [16.0; 3]);
+        let s = spec(0.2, 1.0, corr);
         let streams = Streams::new(2024);
+        let mut clipped: f64 = 0.0;
+        let mut out = Vec::new();
         for r in 0..reals {
             let mut rng = streams.realization(r).stream(Purpose::FractureEnergy);
             let f = SpectralField::generate(&s, &bounds, &mut rng).unwrap();
             clipped = clipped.max(f.clipped_fraction());
-            let node = |i: usize, j: usize, k: usize| {
-                f.gaussian(f.node_position([i, j, k]).unwrap())
-            };
-            let mut z = vec![0.0; (m + 1) * (m + 1) * (m + 1)];
-            for k in 0..=m {
-                for j in 0..=m {
-                    for i in 0..=m {
-                        z[i + (m + 1) * (j + (m + 1) * k)] = node(i, j, k);
+            let w = m + 1;
+            let mut z = vec![0.0; w * w * w];
+            for k in 0..w {
+                for j in 0..w {
+                    for i in 0..w {
+                        z[i + w * (j + w * k)] = f.gaussian(f.node_position([i, j, k]).unwrap());
                     }
                 }
             }
-            let at = |i: usize, j: usize, k: usize| z[i + (m + 1) * (j + (m + 1) * k)];
-            for (l, &lag) in lags.iter().enumerate() {
+            let at = |i: usize, j: usize, k: usize| z[i + w * (j + w * k)];
+            let mut c = Vec::new();
+            for &lag in lags {
                 let (mut acc, mut cnt) = (0.0, 0usize);
-                for k in 0..=m {
-                    for j in 0..=m {
-                        for i in 0..=m {
+                for k in 0..w {
+                    for j in 0..w {
+                        for i in 0..w {
                             let v = at(i, j, k);
-                            if i + lag <= m {
+                            if i + lag < w {
                                 acc += v * at(i + lag, j, k);
                                 cnt += 1;
                             }
-                            if j + lag <= m {
+                            if j + lag < w {
                                 acc += v * at(i, j + lag, k);
                                 cnt += 1;
                             }
-                            if k + lag <= m {
+                            if k + lag < w {
                                 acc += v * at(i, j, k + lag);
                                 cnt += 1;
                             }
                         }
                     }
                 }
-                sums[l] += acc / cnt as f64;
+                c.push(acc / cnt as f64);
             }
+            let c0 = c[0];
+            out.push(
+                c.iter()
+                    .enumerate()
+                    .map(|(l, &x)| if l == 0 { x } else { x / c0 })
+                    .collect(),
+            );
         }
-        (sums.iter().map(|s| s / f64::from(reals)).collect(), clipped)
+        (out, clipped)
+    }
+
+    /// Checks the mean over realizations of each estimate against `target(lag)` within
+    /// 4 standard errors, the SE being estimated from the spread between the (independent)
+    /// realizations; also checks that this SE is small enough for the test to discriminate
+    /// (below `max_se`).
+    fn check_lags(corr: Correlation, target: impl Fn(f64) -> f64, max_se: f64) {
+        let lags = [0, 2, 4, 8]; // 0, lc/2, lc, 2 lc
+        let reals = 12;
+        let (est, clipped) = lag_estimates(corr, &lags, reals);
+        // The embedding is nearly exact with the padding used (the grid covariance is rho
+        // up to the clipped spectrum).
+        assert!(clipped < 1e-3, "clipped fraction {clipped}");
+        let r = f64::from(reals);
+        for (l, &lag) in lags.iter().enumerate() {
+            let v: Vec<f64> = est.iter().map(|e| e[l]).collect();
+            let mean = v.iter().sum::<f64>() / r;
+            let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (r - 1.0);
+            let se = (var / r).sqrt();
+            let want = target(lag as f64 / 4.0);
+            assert!(se < max_se, "{corr:?} lag {lag}: SE {se} too large to test");
+            assert!(
+                (mean - want).abs() < 4.0 * se,
+                "{corr:?} lag {lag}: {mean} vs {want} (SE {se})"
+            );
+        }
     }
 
     #[test]
     fn exponential_correlation_at_lags() {
-        // Lags 0, lc/2, lc, 2 lc = 0, 2, 4, 8 nodes. Sampling error (Isserlis): the variance
-        // of one estimate is about (1/M) sum_d [rho(d)^2 + rho(d+L) rho(d-L)] <= 2 * 64 pi / M
-        // with M = 65^3 node pairs per axis and 64 nodes per lc^3, i.e. SE ~ 0.038 per
-        // realization and axis; 4 realizations x 3 axes -> SE ~ 0.011. Tolerance 0.045 =
-        // 4 SE. (The tolerance on lag 0 is the same for simplicity; its target 1 is exact.)
-        let lags = [0, 2, 4, 8];
-        let (est, clipped) = lag_correlations(Correlation::Exponential, &lags, 4);
-        assert!(clipped < 1e-2, "clipped fraction {clipped}");
-        for (&lag, &e) in lags.iter().zip(&est) {
-            let target = libm::exp(-(lag as f64) / 4.0);
-            assert!((e - target).abs() < 0.045, "lag {lag}: {e} vs {target}");
-        }
+        // Target rho = exp(-r / lc) at r = 0, lc/2, lc, 2 lc (C(0) against 1, the others as
+        // sample correlations). SE cap 0.015: by Isserlis the variance of C(0) over one box is
+        // about 2 * 64 pi / 65^3 (SE 0.036 per realization, 0.010 over 12); the ratios are
+        // more precise.
+        check_lags(Correlation::Exponential, |s| libm::exp(-s), 0.015);
     }
 
     #[test]
     fn gaussian_correlation_at_lags() {
-        // Same estimator; sum_d rho(d)^2 = 64 (pi/2)^(3/2) = 126 per lc^3, SE ~ 0.03 per
-        // realization and axis, ~ 0.009 over 4 x 3. Tolerance 0.036 = 4 SE.
-        let lags = [0, 2, 4, 8];
-        let (est, clipped) = lag_correlations(Correlation::Gaussian, &lags, 4);
-        assert!(clipped < 1e-2, "clipped fraction {clipped}");
-        for (&lag, &e) in lags.iter().zip(&est) {
-            let s = lag as f64 / 4.0;
-            let target = libm::exp(-s * s);
-            assert!((e - target).abs() < 0.036, "lag {lag}: {e} vs {target}");
-        }
+        // Target rho = exp(-(r / lc)^2). SE cap 0.015 as above (sum rho^2 per lc^3 is
+        // 64 (pi/2)^(3/2) = 126 < 64 pi).
+        check_lags(Correlation::Gaussian, |s| libm::exp(-s * s), 0.015);
     }
 
     #[test]
@@ -488,13 +512,19 @@ mod tests {
         let pts: Vec<[f64; 3]> = (0..n * n * n)
             .map(|q| {
                 let (i, j, k) = (q % n, (q / n) % n, q / (n * n));
-                [(i as f64 + 0.5) * h, (j as f64 + 0.5) * h, (k as f64 + 0.5) * h]
+                [
+                    (i as f64 + 0.5) * h,
+                    (j as f64 + 0.5) * h,
+                    (k as f64 + 0.5) * h,
+                ]
             })
             .collect();
         let reals = 8;
         let (mut z2, mut all) = (0.0, Vec::new());
         for r in 0..reals {
-            let mut rng = Streams::new(77).realization(r).stream(Purpose::YoungModulus);
+            let mut rng = Streams::new(77)
+                .realization(r)
+                .stream(Purpose::YoungModulus);
             let f = SpectralField::generate(&s, &bounds, &mut rng).unwrap();
             z2 += pts.iter().map(|&p| f.gaussian(p).powi(2)).sum::<f64>() / pts.len() as f64;
             all.extend(f.sample(&pts).unwrap());
@@ -519,11 +549,34 @@ mod tests {
         let mut rng = Streams::new(1).stream(Purpose::Density);
         let s = spec(0.2, 0.5, Correlation::Exponential);
         let f = SpectralField::generate(&s, &([0.0; 3], [4.0, 4.0, 0.0]), &mut rng).unwrap();
-        assert_eq!(f.dims()[2], 8);
+        // Flat axis: 0 + 8 lc of padding = 32 nodes (2^5); x, y: 8 lc + 8 lc = 64 nodes.
+        assert_eq!(f.dims(), [64, 64, 32]);
+        assert!(f.clipped_fraction() < 1e-3, "{}", f.clipped_fraction());
+        // A box smaller than lc: still a nearly exact embedding.
+        for corr in [Correlation::Exponential, Correlation::Gaussian] {
+            let g = SpectralField::generate(&spec(0.2, 2.0, corr), &([0.0; 3], [1.0; 3]), &mut rng)
+                .unwrap();
+            assert!(
+                g.clipped_fraction() < 1e-3,
+                "{corr:?}: {}",
+                g.clipped_fraction()
+            );
+            // c_eff(0) is 1 up to the clipped spectrum; tolerance 2e-3 = twice the clip bound.
+            assert!((g.node_covariance([false; 3]) - 1.0).abs() < 2e-3);
+        }
         let v = f.sample(&[[1.0, 2.0, 0.0], [4.0, 4.0, 0.0]]).unwrap();
         assert!(v.iter().all(|x| x.is_finite() && *x > 0.0));
         let e = SpectralField::generate(&s, &([0.0; 3], [1000.0; 3]), &mut rng).unwrap_err();
-        assert!(matches!(e, FieldError::GridTooLarge { generator: "spectral", .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                FieldError::GridTooLarge {
+                    generator: "spectral",
+                    ..
+                }
+            ),
+            "{e}"
+        );
         assert!(e.to_string().contains("bytes"));
     }
 }

@@ -132,7 +132,7 @@ pub fn fill_standard_normal<R: Rng + ?Sized>(rng: &mut R, out: &mut [f64]) {
     }
 }
 
-fn normal_pair<R: Rng + ?Sized>(rng: &mut R) -> (f64, f64) {
+pub(crate) fn normal_pair<R: Rng + ?Sized>(rng: &mut R) -> (f64, f64) {
     loop {
         let u = 2.0 * uniform01(rng) - 1.0;
         let v = 2.0 * uniform01(rng) - 1.0;
@@ -174,7 +174,10 @@ mod tests {
                 assert_ne!(words[i], words[j], "{:?} vs {:?}", purposes[i], purposes[j]);
             }
         }
-        assert_ne!(a1, first_words(Streams::new(43).stream(Purpose::FractureEnergy)));
+        assert_ne!(
+            a1,
+            first_words(Streams::new(43).stream(Purpose::FractureEnergy))
+        );
     }
 
     #[test]

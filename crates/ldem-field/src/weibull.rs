@@ -125,13 +125,25 @@ impl Weibull {
         -libm::expm1(-libm::pow(x / self.scale, self.shape))
     }
 
+    /// Survival function `1 - F(x) = exp(-(x/b)^g)`, accurate in the upper tail; 1 for
+    /// `x <= 0`, NaN for NaN.
+    pub fn sf(&self, x: f64) -> f64 {
+        if x.is_nan() {
+            return f64::NAN;
+        }
+        if x <= 0.0 {
+            return 1.0;
+        }
+        libm::exp(-libm::pow(x / self.scale, self.shape))
+    }
+
     /// Inverse CDF `b (-ln(1-p))^(1/g)` for `p` in `[0, 1]` (`p = 1` gives infinity);
     /// NaN outside `[0, 1]`.
     pub fn quantile(&self, p: f64) -> f64 {
         if !(0.0..=1.0).contains(&p) {
             return f64::NAN;
         }
-        self.from_cumulative_hazard(-libm::log1p(-p))
+        self.at_cumulative_hazard(-libm::log1p(-p))
     }
 
     /// Value whose upper-tail probability `1 - F(x)` is `q`, i.e. `b (-ln q)^(1/g)`, for
@@ -140,14 +152,14 @@ impl Weibull {
         if !(0.0..=1.0).contains(&q) {
             return f64::NAN;
         }
-        self.from_cumulative_hazard(-libm::log(q))
+        self.at_cumulative_hazard(-libm::log(q))
     }
 
     /// The Weibull value with the same probability as the standard normal value `z`:
     /// `quantile(Phi(z))`, with `Phi(z) = erfc(-z/sqrt 2)/2`. The tail on the side of `z` is
     /// evaluated directly (`erfc` then `log` or `log1p`), so neither tail loses accuracy.
     /// The result is finite for every finite `z` with `|z| < 38`.
-    pub fn from_standard_normal(&self, z: f64) -> f64 {
+    pub fn quantile_of_normal(&self, z: f64) -> f64 {
         if z.is_nan() {
             return f64::NAN;
         }
@@ -160,11 +172,11 @@ impl Weibull {
             let q = 0.5 * libm::erfc(z * core::f64::consts::FRAC_1_SQRT_2);
             -libm::log(q)
         };
-        self.from_cumulative_hazard(hazard)
+        self.at_cumulative_hazard(hazard)
     }
 
     /// `b H^(1/g)` for the cumulative hazard `H = (x/b)^g >= 0`.
-    fn from_cumulative_hazard(&self, hazard: f64) -> f64 {
+    fn at_cumulative_hazard(&self, hazard: f64) -> f64 {
         self.scale * libm::pow(hazard, 1.0 / self.shape)
     }
 
@@ -208,8 +220,7 @@ mod tests {
         let g = shape_from_cv(0.2).unwrap();
         assert!((g - 5.797_400_065_7).abs() < 1e-8, "g = {g}");
         // Tolerance 1e-14: both sides of the Gamma formula, direct evaluation with tgamma.
-        let direct =
-            libm::tgamma(1.0 + 2.0 / g) / libm::tgamma(1.0 + 1.0 / g).powi(2) - 1.0;
+        let direct = libm::tgamma(1.0 + 2.0 / g) / libm::tgamma(1.0 + 1.0 / g).powi(2) - 1.0;
         assert!((direct - 0.04).abs() < 1e-14, "CV^2 = {direct}");
         // CV = 1 is the exponential law, g = 1 exactly (Gamma(3)/Gamma(2)^2 - 1 = 1).
         // Tolerance 1e-12: bisection to machine precision.
@@ -225,13 +236,13 @@ mod tests {
         assert!((w.cv() - 0.3).abs() < 1e-12);
         for &p in &[1e-12, 0.001, 0.1, 0.5, 0.9, 0.999] {
             let x = w.quantile(p);
-            // Tolerance 1e-12 relative on p: exp/log round trip of a few ulps.
-            assert!((w.cdf(x) - p).abs() < 1e-12 * p.max(1e-3), "p {p}");
+            // Tolerance 1e-12 relative on p: log1p/pow/expm1 round trip of a few ulps.
+            assert!((w.cdf(x) - p).abs() < 1e-12 * p, "p {p}");
         }
         // Upper-tail quantile of tiny q stays accurate where 1 - q would round to 1.
         let q = 1e-300;
         let x = w.quantile_upper(q);
-        let back = libm::exp(-libm::pow(x / w.scale, w.shape));
+        let back = w.sf(x);
         // Tolerance 1e-10 relative: pow/exp of a hazard of ~690.
         assert!((back / q - 1.0).abs() < 1e-10);
         assert!(w.quantile(-0.1).is_nan() && w.quantile(1.5).is_nan());
@@ -242,17 +253,19 @@ mod tests {
     fn normal_mapping_matches_quantile() {
         let w = Weibull::from_mean_cv(1.0, 0.5).unwrap();
         for &z in &[-8.0, -2.0, -0.3, 0.0, 0.7, 3.0, 8.0] {
-            let x = w.from_standard_normal(z);
-            // Tolerance 1e-12 relative: F(x) must equal Phi(z) (each tail evaluated directly).
+            let x = w.quantile_of_normal(z);
+            // Tolerance 1e-9 relative: the tail probability on the side of z (down to 6e-16
+            // at |z| = 8) must be reproduced; erfc, log and pow each add a few ulps, amplified
+            // by the hazard exponent g (= 2.1 here) and by ln of the tail (~35).
             let (fx, phi) = if z < 0.0 {
                 (w.cdf(x), standard_normal_cdf(z))
             } else {
-                (1.0 - w.cdf(x), standard_normal_cdf(-z))
+                (w.sf(x), standard_normal_cdf(-z))
             };
             assert!((fx / phi - 1.0).abs() < 1e-9, "z {z}: {fx} vs {phi}");
         }
-        assert!(w.from_standard_normal(37.0).is_finite());
-        assert!(w.from_standard_normal(-37.0) > 0.0);
+        assert!(w.quantile_of_normal(37.0).is_finite());
+        assert!(w.quantile_of_normal(-37.0) > 0.0);
     }
 
     #[test]
@@ -266,7 +279,11 @@ mod tests {
         let v: Vec<f64> = (0..n).map(|_| w.draw(&mut rng)).collect();
         let s = crate::FieldStats::new(&v).unwrap();
         let se_mean = 0.25 / (n as f64).sqrt();
-        assert!((s.mean / 2.0 - 1.0).abs() < 4.0 * se_mean, "mean {}", s.mean);
+        assert!(
+            (s.mean / 2.0 - 1.0).abs() < 4.0 * se_mean,
+            "mean {}",
+            s.mean
+        );
         assert!((s.cv - 0.25).abs() < 0.0017, "cv {}", s.cv);
     }
 

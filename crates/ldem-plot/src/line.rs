@@ -434,21 +434,25 @@ fn draw_chart(
     let left_area = text_width(ya.max_label_chars(), tick_px) + 40;
     builder
         .margin(14)
-        .margin_right(if has_right { 8 } else { 28 })
+        .margin_right(if has_right { 16 } else { 28 })
         .x_label_area_size(52)
         .y_label_area_size(left_area);
     if has_right {
         builder.right_y_label_area_size(text_width(y2a.max_label_chars(), tick_px) + 40);
     }
-    let spec = |a: &Axis| {
-        (a.lo..a.hi)
-            .with_key_points(a.ticks.clone())
-            .with_light_points(a.minor.clone())
-    };
+    let spec = |a: &Axis| a.coord();
     let chart = builder
         .build_cartesian_2d(spec(xa), spec(ya))
         .map_err(draw_err)?;
-    let mut chart = chart.set_secondary_coord(spec(xa), spec(y2a));
+    // plotters maps the primary axes onto pixels x0..=x1-1 and y1-1..=y0 but the secondary
+    // ones onto x0..=x1 and y1..=y0; stretch the secondary ranges by one pixel so that both
+    // put a value on the same pixel
+    let (px, py) = chart.plotting_area().get_pixel_range();
+    let lx = f64::from((px.end - px.start).max(2));
+    let ly = f64::from((py.end - py.start).max(2));
+    let x2 = xa.coord_over(xa.lo, xa.lo + (xa.hi - xa.lo) * lx / (lx - 1.0));
+    let y2 = y2a.coord_over(y2a.hi - (y2a.hi - y2a.lo) * ly / (ly - 1.0), y2a.hi);
+    let mut chart = chart.set_secondary_coord(x2, y2);
 
     let xf = |v: &f64| xa.label(*v);
     let yf = |v: &f64| ya.label(*v);
@@ -478,7 +482,6 @@ fn draw_chart(
             .map_err(draw_err)?;
     }
 
-    let (px, py) = chart.plotting_area().get_pixel_range();
     let frame = Frame {
         left: f64::from(px.start),
         right: f64::from(px.end - 1),
@@ -507,7 +510,7 @@ fn draw_chart(
     for g in bars {
         let c = colour(g.colour);
         let line = c.stroke_width(2);
-        for &(x, y, lo, hi) in &g.bars {
+        for &(x, _, lo, hi) in &g.bars {
             let lo = lo.unwrap_or(ya.lo);
             if let Some(hi) = hi {
                 note(to_px((x, hi), YAxis::Left));

@@ -82,8 +82,8 @@ mod tests {
     #[test]
     fn text_is_drawn_with_the_embedded_font() {
         // a text element alone: if the font were missing, the picture would stay white
-        let svg = r#"<svg xmlns="http://www.w3.org/2000/svg" width="200" height="60">
-            <text x="10" y="40" font-family="Nonexistent Family" font-size="30" fill="#000">Ag 1e-4</text></svg>"#;
+        let svg = r##"<svg xmlns="http://www.w3.org/2000/svg" width="200" height="60">
+            <text x="10" y="40" font-family="Nonexistent Family" font-size="30" fill="#000">Ag 1e-4</text></svg>"##;
         let png = svg_to_png(svg).unwrap();
         let pm = tiny_skia::Pixmap::decode_png(&png).unwrap();
         let dark = pm.pixels().iter().filter(|p| p.red() < 100).count();

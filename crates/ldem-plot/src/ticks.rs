@@ -4,6 +4,9 @@
 //! logarithmic one. [`Axis`] holds the range and ticks in plot space and formats labels back
 //! in data units (`0.5`, `250`, `1e-4`, `2.5e7`; never a 15-digit float).
 
+use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
+use plotters::coord::types::RangedCoordf64;
+
 /// One axis: range and ticks in plot space, plus how to label them.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Axis {
@@ -134,21 +137,38 @@ impl Axis {
                 .collect();
             let minor = if every == 1 { mults(&all) } else { Vec::new() };
             (ticks, minor)
-        } else if !decades.is_empty() {
-            (mults(&[1.0, 2.0, 5.0]), mults(&[3.0, 4.0, 6.0, 7.0, 8.0, 9.0]))
         } else {
-            let t = mults(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
-            if t.len() >= 2 {
-                (t, Vec::new())
+            let t125 = mults(&[1.0, 2.0, 5.0]);
+            let t1to9 = mults(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
+            if t125.len() >= 3 {
+                (t125, mults(&[3.0, 4.0, 6.0, 7.0, 8.0, 9.0]))
+            } else if t1to9.len() >= 3 && t1to9.len() <= target + 3 {
+                // drop ticks crowding a neighbour (0.9 next to 1), keeping decades
+                let gap = (hi - lo) / (2.5 * target as f64);
+                let mut kept: Vec<f64> = Vec::new();
+                for &t in &t1to9 {
+                    let is_decade = (t - t.round()).abs() < 1e-9;
+                    match kept.last().copied() {
+                        Some(prev) if t - prev < gap => {
+                            if is_decade {
+                                kept.pop();
+                                kept.push(t);
+                            }
+                        }
+                        _ => kept.push(t),
+                    }
+                }
+                (kept, Vec::new())
             } else {
-                // less than a factor of ~2: fall back to linear ticks in data units
+                // less than a factor of ~3: linear ticks in data units
                 let lin = Self::linear_axis(10f64.powf(lo), 10f64.powf(hi), target);
                 let ticks = lin.ticks.iter().filter_map(|&v| to_plot(v, true)).collect();
+                let minor = lin.minor.iter().filter_map(|&v| to_plot(v, true)).collect();
                 return Axis {
                     lo,
                     hi,
                     ticks,
-                    minor: Vec::new(),
+                    minor,
                     log: true,
                     step: lin.step,
                     sci: lin.sci,
@@ -180,6 +200,22 @@ impl Axis {
         }
     }
 
+    /// The plotters coordinate of this axis: linear in plot space, with our own ticks.
+    pub fn coord(&self) -> TickedRange {
+        self.coord_over(self.lo, self.hi)
+    }
+
+    /// The same ticks over another plot-space range (used to line up the secondary axes).
+    pub fn coord_over(&self, lo: f64, hi: f64) -> TickedRange {
+        TickedRange {
+            inner: RangedCoordf64::from(lo..hi),
+            lo,
+            hi,
+            ticks: self.ticks.clone(),
+            minor: self.minor.clone(),
+        }
+    }
+
     /// The widest tick label, in characters.
     pub fn max_label_chars(&self) -> usize {
         self.ticks
@@ -187,6 +223,37 @@ impl Axis {
             .map(|&t| self.label(t).chars().count())
             .max()
             .unwrap_or(1)
+    }
+}
+
+/// A plotters 1-D coordinate over `lo..hi` (plot space) whose major ticks and minor grid lines
+/// are given, not computed by plotters.
+pub(crate) struct TickedRange {
+    inner: RangedCoordf64,
+    lo: f64,
+    hi: f64,
+    ticks: Vec<f64>,
+    minor: Vec<f64>,
+}
+
+impl Ranged for TickedRange {
+    type FormatOption = DefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        self.inner.map(value, limit)
+    }
+
+    fn key_points<Hint: KeyPointHint>(&self, hint: Hint) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            self.minor.clone()
+        } else {
+            self.ticks.clone()
+        }
+    }
+
+    fn range(&self) -> std::ops::Range<f64> {
+        self.lo..self.hi
     }
 }
 
@@ -239,20 +306,17 @@ pub(crate) fn format_significant(v: f64, sig: usize) -> String {
     if v == 0.0 || !v.is_finite() {
         return if v == 0.0 { "0".into() } else { format!("{v}") };
     }
-    let e = v.abs().log10().floor() as i32;
+    // round to `sig` digits first: 99999.99 becomes 1e5, not 100000
+    let e0 = v.abs().log10().floor() as i32;
+    let unit = 10f64.powi(e0 - sig as i32 + 1);
+    let r = (v / unit).round() * unit;
+    let e = r.abs().log10().floor() as i32;
     if (-3..5).contains(&e) {
         let decimals = (sig as i32 - 1 - e).max(0) as usize;
-        trim_zeros(format!("{v:.decimals$}"))
+        trim_zeros(format!("{r:.decimals$}"))
     } else {
-        let mut m = v / 10f64.powi(e);
-        let mut e = e;
         let decimals = sig.saturating_sub(1);
-        let mut s = trim_zeros(format!("{m:.decimals$}"));
-        if s == "10" || s == "-10" {
-            m /= 10.0;
-            e += 1;
-            s = trim_zeros(format!("{m:.decimals$}"));
-        }
+        let s = trim_zeros(format!("{:.decimals$}", r / 10f64.powi(e)));
         format!("{s}e{e}")
     }
 }
@@ -326,5 +390,11 @@ mod tests {
         assert!(n.ticks.len() >= 2);
         let narrow = Axis::new(3f64.log10(), 3.2f64.log10(), true, 6);
         assert!(narrow.ticks.len() >= 2, "{:?}", narrow.ticks);
+        // 0.9 .. 2.8: a single decade tick is not enough
+        let one = Axis::new(0.9f64.log10(), 2.8f64.log10(), true, 6);
+        assert!(one.ticks.len() >= 3, "{:?}", one.ticks);
+        for &t in &one.ticks {
+            assert!(one.label(t).len() <= 4, "{}", one.label(t));
+        }
     }
 }

@@ -65,6 +65,26 @@
 //! and [`compare`] names `E = 8e15` as the one input that restores them all. The printed
 //! value is a transcription error (as is the unit `m^1/2` printed for `Rf`, which is
 //! `m^-1/2`).
+//!
+//! ```
+//! use ldem_scale::{LdemInputs, compare};
+//!
+//! let m1 = LdemInputs {
+//!     young_modulus: 2e11, density: 1e3, fracture_energy: 1e2, failure_factor: 5.0,
+//!     damping: 10.0, poisson_ratio: 0.25, size: 2.0, strain_rate: 1.0,
+//!     module_size: 0.01, extra: vec![],
+//! };
+//! let printed = LdemInputs {
+//!     young_modulus: 17500.0, density: 6.4e4, fracture_energy: 1e6, failure_factor: 10.0,
+//!     damping: 1000.0, size: 0.5, strain_rate: 100.0, module_size: 2.5e-3, ..m1.clone()
+//! };
+//! let c = compare(&m1, &printed)?;
+//! assert!(!c.is_similar());
+//! assert_eq!(c.single_input_fixes[0].variable, "E");
+//! assert!((c.single_input_fixes[0].restoring / 8e15 - 1.0).abs() < 1e-12);
+//! assert!(compare(&m1, &m1.scaled(0.25, 0.01, 1.0)?)?.is_similar());
+//! # Ok::<(), ldem_scale::ScaleError>(())
+//! ```
 
 mod dim;
 mod error;

@@ -90,18 +90,19 @@ pub(crate) fn rref(m: &Matrix) -> Result<(Matrix, Vec<usize>), ScaleError> {
         a.swap(r, p);
         let pivot = a[r][c];
         if !pivot.is_one() {
-            for j in 0..cols {
-                a[r][j] = div(&a[r][j], &pivot, CTX)?;
+            for x in a[r].iter_mut() {
+                *x = div(x, &pivot, CTX)?;
             }
         }
-        for i in 0..rows {
-            if i == r || a[i][c].is_zero() {
+        let pivot_row = a[r].clone();
+        for (i, row) in a.iter_mut().enumerate() {
+            if i == r || row[c].is_zero() {
                 continue;
             }
-            let factor = a[i][c];
-            for j in 0..cols {
-                let t = mul(&factor, &a[r][j], CTX)?;
-                a[i][j] = sub(&a[i][j], &t, CTX)?;
+            let factor = row[c];
+            for (x, p) in row.iter_mut().zip(&pivot_row) {
+                let t = mul(&factor, p, CTX)?;
+                *x = sub(x, &t, CTX)?;
             }
         }
         pivots.push(c);
@@ -249,10 +250,7 @@ mod tests {
             vec![r(1, q), r(1, p), r(1, 5)],
             vec![r(1, 7), r(1, 11), r(1, p)],
         ];
-        // Either it succeeds exactly or reports overflow; it must not panic.
-        match rank(&m) {
-            Ok(k) => assert!(k <= 3),
-            Err(e) => assert!(matches!(e, ScaleError::Overflow { .. })),
-        }
+        // The exact elimination needs denominators beyond i64: an error, not a panic.
+        assert!(matches!(rank(&m), Err(ScaleError::Overflow { .. })));
     }
 }

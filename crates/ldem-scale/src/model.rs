@@ -7,27 +7,27 @@ use crate::{Rational, ScaleError};
 
 /// The variable names this crate uses for the model's inputs.
 pub mod names {
-    /// Young's modulus `E` [M L^-1 T^-2].
+    /// Young's modulus `E` \[M L^-1 T^-2\].
     pub const YOUNG_MODULUS: &str = "E";
-    /// Density `rho` [M L^-3].
+    /// Density `rho` \[M L^-3\].
     pub const DENSITY: &str = "rho";
-    /// Specific fracture energy `Gf` [M T^-2].
+    /// Specific fracture energy `Gf` \[M T^-2\].
     pub const FRACTURE_ENERGY: &str = "Gf";
-    /// Failure factor `Rf` [L^-1/2].
+    /// Failure factor `Rf` \[L^-1/2\].
     pub const FAILURE_FACTOR: &str = "Rf";
-    /// Mass-proportional damping `Df` [T^-1].
+    /// Mass-proportional damping `Df` \[T^-1\].
     pub const DAMPING: &str = "Df";
-    /// Poisson's ratio `nu` [1].
+    /// Poisson's ratio `nu` \[1\].
     pub const POISSON_RATIO: &str = "nu";
-    /// Specimen size (length) `d` [L].
+    /// Specimen size (length) `d` \[L\].
     pub const SIZE: &str = "d";
-    /// Applied strain rate `epsdot` [T^-1].
+    /// Applied strain rate `epsdot` \[T^-1\].
     pub const STRAIN_RATE: &str = "epsdot";
-    /// Cubic module side `L` [L].
+    /// Cubic module side `L` \[L\].
     pub const MODULE_SIZE: &str = "L";
-    /// The reference size of the paper's eq. 10, `d_a` [L].
+    /// The reference size of the paper's eq. 10, `d_a` \[L\].
     pub const REFERENCE_SIZE: &str = "d_a";
-    /// The reference strain rate of the paper's eq. 10, `epsdot_a` [T^-1].
+    /// The reference strain rate of the paper's eq. 10, `epsdot_a` \[T^-1\].
     pub const REFERENCE_STRAIN_RATE: &str = "epsdot_a";
 }
 use names::*;
@@ -51,25 +51,25 @@ pub const DIM_RATE: Dim = Dim::ints(0, 0, -1);
 /// size, in SI units.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LdemInputs {
-    /// `E` [Pa].
+    /// `E` \[Pa\].
     pub young_modulus: f64,
-    /// `rho` [kg/m^3].
+    /// `rho` \[kg/m^3\].
     pub density: f64,
-    /// `Gf` [N/m].
+    /// `Gf` \[N/m\].
     pub fracture_energy: f64,
-    /// `Rf` [m^-1/2].
+    /// `Rf` \[m^-1/2\].
     pub failure_factor: f64,
-    /// `Df` [1/s], damping `C = Df M`.
+    /// `Df` \[1/s\], damping `C = Df M`.
     pub damping: f64,
-    /// `nu` [-].
+    /// `nu` \[-\].
     pub poisson_ratio: f64,
-    /// Specimen length `d` [m].
+    /// Specimen length `d` \[m\].
     pub size: f64,
-    /// Applied strain rate `epsdot` [1/s].
+    /// Applied strain rate `epsdot` \[1/s\].
     pub strain_rate: f64,
-    /// Cubic module side `L` [m].
+    /// Cubic module side `L` \[m\].
     pub module_size: f64,
-    /// Further inputs: a random field's `CV` (dimensionless), its correlation length [L],
+    /// Further inputs: a random field's `CV` (dimensionless), its correlation length \[L\],
     /// aspect ratios, ... Names must differ from the built-in ones.
     pub extra: Vec<Variable>,
 }
@@ -252,7 +252,10 @@ pub fn paper_variables(a: &LdemInputs, b: &LdemInputs) -> Result<Vec<Variable>, 
 /// See the crate documentation for how they map to the named groups of Table 2.
 pub fn paper_groups(a: &LdemInputs, b: &LdemInputs) -> Result<Vec<Group>, ScaleError> {
     let vars = paper_variables(a, b)?;
-    pi_groups(&vars, &[YOUNG_MODULUS, REFERENCE_SIZE, REFERENCE_STRAIN_RATE])
+    pi_groups(
+        &vars,
+        &[YOUNG_MODULUS, REFERENCE_SIZE, REFERENCE_STRAIN_RATE],
+    )
 }
 
 /// One of the paper's named groups of Table 2, written as a [`Group`] over
@@ -287,9 +290,16 @@ pub fn paper_named_group_definitions(
         ("mu", vec![(FAILURE_FACTOR, q(-2, 1)), (REFERENCE_SIZE, m1)]),
         (
             "eta",
-            vec![(FRACTURE_ENERGY, one), (YOUNG_MODULUS, m1), (REFERENCE_SIZE, m1)],
+            vec![
+                (FRACTURE_ENERGY, one),
+                (YOUNG_MODULUS, m1),
+                (REFERENCE_SIZE, m1),
+            ],
         ),
-        ("theta", vec![(STRAIN_RATE, one), (REFERENCE_STRAIN_RATE, m1)]),
+        (
+            "theta",
+            vec![(STRAIN_RATE, one), (REFERENCE_STRAIN_RATE, m1)],
+        ),
         (
             "gamma",
             vec![
@@ -352,14 +362,14 @@ pub fn paper_named_groups(a: &LdemInputs, b: &LdemInputs) -> Result<PaperGroups,
 /// The material's characteristic lengths and strain rates (the paper's Table 3).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Characteristic {
-    /// `d_c1 = 1 / Rf^2` [m]: half the side of the cube whose elastic energy at the critical
+    /// `d_c1 = 1 / Rf^2` \[m\]: half the side of the cube whose elastic energy at the critical
     /// strain breaks one face (the paper's eq. 23).
     pub d_c1: f64,
-    /// `d_c2 = Gf / E` [m].
+    /// `d_c2 = Gf / E` \[m\].
     pub d_c2: f64,
-    /// `epsdot_c1 = Rf^2 sqrt(E/rho)` [1/s]: the wave speed over `d_c1` (eq. 25).
+    /// `epsdot_c1 = Rf^2 sqrt(E/rho)` \[1/s\]: the wave speed over `d_c1` (eq. 25).
     pub epsdot_c1: f64,
-    /// `epsdot_c2 = Df` [1/s].
+    /// `epsdot_c2 = Df` \[1/s\].
     pub epsdot_c2: f64,
 }
 

@@ -267,16 +267,29 @@ pub fn pi_groups(vars: &[Variable], eliminate: &[&str]) -> Result<Vec<Group>, Sc
         let relation = linalg::nullspace(&sub)?
             .into_iter()
             .next()
-            .map(|k| {
-                let evars: Vec<Variable> = elim.iter().map(|&i| vars[i].clone()).collect();
-                Group {
-                    names: elim_names.iter().map(|s| s.to_string()).collect(),
-                    dims: evars.iter().map(|v| v.dim).collect(),
-                    exponents: k,
-                    subject: None,
+            .map(|mut k| {
+                // Write the relation with its first nonzero exponent positive.
+                if k.iter()
+                    .find(|e| !e.is_zero())
+                    .is_some_and(|e| *e.numer() < 0)
+                {
+                    k = k
+                        .iter()
+                        .map(|e| neg(e, "a relation"))
+                        .collect::<Result<_, _>>()?;
                 }
-                .to_string()
+                let evars: Vec<Variable> = elim.iter().map(|&i| vars[i].clone()).collect();
+                Ok::<_, ScaleError>(
+                    Group {
+                        names: elim_names.iter().map(|s| s.to_string()).collect(),
+                        dims: evars.iter().map(|v| v.dim).collect(),
+                        exponents: k,
+                        subject: None,
+                    }
+                    .to_string(),
+                )
             })
+            .transpose()?
             .unwrap_or_default();
         return Err(ScaleError::DependentEliminated {
             names: join_and(&elim_names),
@@ -361,7 +374,13 @@ fn not_spanning(
     if !missing.is_empty()
         && let ScaleError::NotSpanning { missing: m, .. } = &mut err
     {
-        *m = join_and(&missing);
+        // More unreachable base dimensions than missing rank: a combination is reachable.
+        let deficit = needed - linalg::rank(sub)?;
+        *m = if missing.len() > deficit {
+            format!("{} separately", join_and(&missing))
+        } else {
+            join_and(&missing)
+        };
     }
     Ok(err)
 }
@@ -551,7 +570,7 @@ mod tests {
             ),
             "{msg}"
         );
-        assert!(msg.contains("Gf E^-1 d_a^-1 is dimensionless"), "{msg}");
+        assert!(msg.contains("(E Gf^-1 d_a is dimensionless)"), "{msg}");
         let err = pi_groups(&paper_vars(), &["d", "d_a", "E"]).unwrap_err();
         assert!(
             matches!(&err, ScaleError::DependentEliminated { names, .. } if names == "d, d_a and E"),

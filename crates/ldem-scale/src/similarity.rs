@@ -377,7 +377,11 @@ mod tests {
         let s = scale_value(&Dim::ints(1, -1, -2), 0.25, 0.01, 1.0);
         assert!((s - 4e4).abs() <= 4e4 * 1e-15);
         // L^-1/2 with Lf = 0.25: 2
-        let rf = Dim::new(Rational::new(0, 1), Rational::new(-1, 2), Rational::new(0, 1));
+        let rf = Dim::new(
+            Rational::new(0, 1),
+            Rational::new(-1, 2),
+            Rational::new(0, 1),
+        );
         assert!((scale_value(&rf, 0.25, 1.0, 1.0) - 2.0).abs() <= 1e-15);
         assert_eq!(scale_value(&Dim::NONE, 0.25, 0.01, 7.0), 1.0);
     }

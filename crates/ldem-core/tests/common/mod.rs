@@ -5,7 +5,7 @@ use ldem_core::lattice::{BoxSpec, Lattice};
 use ldem_core::material::{FractureArea, Material, PeakStrain};
 use ldem_core::model::{BarFields, Model};
 use ldem_core::solver::Solver;
-use ldem_core::tension::{self, Lateral, Responses, Sample, StopReason, StopRule, TensionSetup};
+use ldem_core::tension::{self, Lateral, Responses, Sample, Sampling, StopReason, StopRule, TensionSetup};
 use ldem_core::timestep;
 
 /// The paper's material 1 (its Table 4, first row) with nu = 0.25.
@@ -59,10 +59,14 @@ pub fn run_to(run: &mut Run, stop: StopRule, every: u64) -> (Responses, StopReas
         &mut run.solver,
         &run.setup,
         &stop,
-        every,
+        Sampling {
+            every,
+            max_rows: u64::MAX,
+        },
         |_| true,
         |e| match e {
             tension::Event::Sample(s) => rows.push(*s),
+            tension::Event::Decimate(k) => rows.retain(|s| s.step % k == 0),
         },
     )
     .unwrap();

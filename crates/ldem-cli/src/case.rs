@@ -1,0 +1,466 @@
+//! Case files: TOML, SI units. Every key, its unit and default is documented in the README
+//! (section "Case file reference") and in the commented template of `ldem init`.
+
+use crate::error::CliError;
+use ldem_core::lattice::BoxSpec;
+use ldem_core::material::{FractureArea, Material, PeakStrain};
+use ldem_core::tension::{Lateral, StopRule};
+use serde::{Deserialize, Serialize};
+
+/// The embedded default case: the paper's material 1 (its Table 4, first row) on a 2 m bar
+/// with aspect ratio 5, at a module size of 0.02 m (the paper's is 0.01 m).
+pub const DEFAULT_CASE: &str = include_str!("default-case.toml");
+
+/// A whole case.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Case {
+    /// A name for the case, used in titles and as the default output folder.
+    pub name: String,
+    pub geometry: Geometry,
+    pub material: MaterialSpec,
+    pub loading: LoadingSpec,
+    pub run: RunSpec,
+    pub output: OutputSpec,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Geometry {
+    /// Modules along x (the bar axis), y and z.
+    pub modules: [u64; 3],
+    /// Module side L [m].
+    pub module_size: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PeakStrainChoice {
+    Classic,
+    PlaneStrain,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FractureAreaChoice {
+    Balanced,
+    Proportional,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LateralChoice {
+    Free,
+    Fixed,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TimeStepBound {
+    Gershgorin,
+    Power,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MaterialSpec {
+    /// E [Pa].
+    pub young_modulus: f64,
+    /// rho [kg/m^3].
+    pub density: f64,
+    /// nu [-].
+    pub poisson_ratio: f64,
+    /// Gf [N/m].
+    pub fracture_energy: f64,
+    /// Rf [m^-1/2].
+    pub failure_factor: f64,
+    /// Df [1/s].
+    pub damping: f64,
+    pub peak_strain: PeakStrainChoice,
+    pub fracture_area: FractureAreaChoice,
+    /// c_A of the proportional rule [-].
+    pub fracture_area_coefficient: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoadingSpec {
+    /// Overall strain rate [1/s].
+    pub strain_rate: f64,
+    /// Linear velocity ramp [s].
+    pub ramp_time: f64,
+    pub lateral: LateralChoice,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunSpec {
+    /// End time [s].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub end_time: Option<f64>,
+    /// End strain [-].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub end_strain: Option<f64>,
+    /// Stop once the specimen has failed.
+    pub stop_at_failure: bool,
+    /// Fraction of the peak stress below which the specimen has failed.
+    pub failure_fraction: f64,
+    /// Strain, as a multiple of the peak strain eps_p, at which a run that has neither failed
+    /// nor reached an end stops anyway.
+    pub strain_limit: f64,
+    /// Safety factor on the stable time step.
+    pub time_step_safety: f64,
+    pub time_step_bound: TimeStepBound,
+    /// A fixed time step [s] instead of the computed one (at your own risk).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_step: Option<f64>,
+    /// Worker threads (0: one per core).
+    pub threads: u64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSpec {
+    /// History rows over the planned duration.
+    pub samples: u64,
+    /// Write the final state as VTK.
+    pub vtk: bool,
+}
+
+impl Default for Case {
+    fn default() -> Self {
+        Case {
+            name: "material-1".into(),
+            geometry: Geometry::default(),
+            material: MaterialSpec::default(),
+            loading: LoadingSpec::default(),
+            run: RunSpec::default(),
+            output: OutputSpec::default(),
+        }
+    }
+}
+
+impl Default for Geometry {
+    fn default() -> Self {
+        Geometry {
+            modules: [100, 20, 20],
+            module_size: 0.02,
+        }
+    }
+}
+
+impl Default for MaterialSpec {
+    fn default() -> Self {
+        MaterialSpec {
+            young_modulus: 2e11,
+            density: 1e3,
+            poisson_ratio: 0.25,
+            fracture_energy: 1e2,
+            failure_factor: 5.0,
+            damping: 10.0,
+            peak_strain: PeakStrainChoice::Classic,
+            fracture_area: FractureAreaChoice::Balanced,
+            fracture_area_coefficient: 3.0 / 22.0,
+        }
+    }
+}
+
+impl Default for LoadingSpec {
+    fn default() -> Self {
+        LoadingSpec {
+            strain_rate: 1.0,
+            ramp_time: 0.0,
+            lateral: LateralChoice::Free,
+        }
+    }
+}
+
+impl Default for RunSpec {
+    fn default() -> Self {
+        RunSpec {
+            end_time: None,
+            end_strain: None,
+            stop_at_failure: true,
+            failure_fraction: 0.01,
+            strain_limit: 100.0,
+            time_step_safety: 0.9,
+            time_step_bound: TimeStepBound::Gershgorin,
+            time_step: None,
+            threads: 0,
+        }
+    }
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec {
+            samples: 500,
+            vtk: true,
+        }
+    }
+}
+
+/// Sets `key` (dotted) in a TOML table to `value` (TOML syntax; a bare word is a string).
+fn set_key(table: &mut toml::Table, key: &str, value: &str) -> Result<(), CliError> {
+    let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(value.into())),
+        Err(_) => toml::Value::String(value.to_string()),
+    };
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(CliError::Usage(format!(
+            "--set {key}={value}: the key must be dotted names like material.young_modulus"
+        )));
+    }
+    let mut t = table;
+    for p in &parts[..parts.len() - 1] {
+        let entry = t
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        t = match entry {
+            toml::Value::Table(t) => t,
+            _ => {
+                return Err(CliError::Usage(format!(
+                    "--set {key}={value}: `{p}` is not a table"
+                )));
+            }
+        };
+    }
+    t.insert(parts[parts.len() - 1].to_string(), parsed);
+    Ok(())
+}
+
+/// Largest case file accepted [bytes].
+pub const MAX_CASE_BYTES: usize = 1 << 20;
+
+impl Case {
+    /// Parses a case from TOML text with `--set` overrides; `origin` names the source in
+    /// messages.
+    pub fn parse(text: &str, origin: &str, overrides: &[String]) -> Result<Case, CliError> {
+        if text.len() > MAX_CASE_BYTES {
+            return Err(CliError::Case(format!(
+                "{origin}: the case file is {} bytes; a case file is at most {MAX_CASE_BYTES} bytes",
+                text.len()
+            )));
+        }
+        let invalid = |e: toml::de::Error| CliError::Case(format!("{origin}: {e}"));
+        // Parsing the text itself first gives messages with the line and column.
+        let mut table: toml::Table = toml::from_str(text).map_err(invalid)?;
+        let _: Case = toml::from_str(text).map_err(invalid)?;
+        for o in overrides {
+            let Some((k, v)) = o.split_once('=') else {
+                return Err(CliError::Usage(format!(
+                    "--set {o}: expected KEY=VALUE, e.g. --set geometry.modules=[40,8,8]"
+                )));
+            };
+            set_key(&mut table, k.trim(), v.trim())?;
+        }
+        let case = Case::deserialize(toml::Value::Table(table))
+            .map_err(|e| CliError::Case(format!("{origin} with --set: {e}")))?;
+        case.validate()?;
+        Ok(case)
+    }
+
+    /// The case as TOML with every default filled in.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Checks every value: the key, the value, what is wrong and what would be right.
+    pub fn validate(&self) -> Result<(), CliError> {
+        let mut errs = Vec::new();
+        let mut positive = |key: &str, v: f64, unit: &str| {
+            if !(v.is_finite() && v > 0.0) {
+                errs.push(format!("{key} = {v}: must be a positive finite number [{unit}]"));
+            }
+        };
+        let g = &self.geometry;
+        let m = &self.material;
+        positive("geometry.module_size", g.module_size, "m");
+        positive("material.young_modulus", m.young_modulus, "Pa");
+        positive("material.density", m.density, "kg/m^3");
+        positive("material.fracture_energy", m.fracture_energy, "N/m");
+        positive("material.failure_factor", m.failure_factor, "m^-1/2");
+        positive("loading.strain_rate", self.loading.strain_rate, "1/s");
+        positive("run.time_step_safety", self.run.time_step_safety, "-");
+        positive("run.failure_fraction", self.run.failure_fraction, "-");
+        positive("run.strain_limit", self.run.strain_limit, "multiples of eps_p");
+        if m.fracture_area == FractureAreaChoice::Proportional {
+            positive(
+                "material.fracture_area_coefficient",
+                m.fracture_area_coefficient,
+                "-",
+            );
+        }
+        if let Some(t) = self.run.end_time {
+            positive("run.end_time", t, "s");
+        }
+        if let Some(e) = self.run.end_strain {
+            positive("run.end_strain", e, "-");
+        }
+        if let Some(dt) = self.run.time_step {
+            positive("run.time_step", dt, "s");
+        }
+        if !(m.damping.is_finite() && m.damping >= 0.0) {
+            errs.push(format!(
+                "material.damping = {}: must be a finite number >= 0 [1/s]",
+                m.damping
+            ));
+        }
+        if !(self.loading.ramp_time.is_finite() && self.loading.ramp_time >= 0.0) {
+            errs.push(format!(
+                "loading.ramp_time = {}: must be a finite number >= 0 [s]",
+                self.loading.ramp_time
+            ));
+        }
+        if !(m.poisson_ratio > 0.0 && m.poisson_ratio < 0.5) {
+            errs.push(format!(
+                "material.poisson_ratio = {}: must lie in (0, 0.5); at 0 the lattice's diagonals vanish and it is a mechanism",
+                m.poisson_ratio
+            ));
+        }
+        if self.run.time_step_safety > 1.0 {
+            errs.push(format!(
+                "run.time_step_safety = {}: must be at most 1 (it multiplies the stability limit)",
+                self.run.time_step_safety
+            ));
+        }
+        if self.run.failure_fraction >= 1.0 {
+            errs.push(format!(
+                "run.failure_fraction = {}: must be below 1 (a fraction of the peak stress)",
+                self.run.failure_fraction
+            ));
+        }
+        if g.modules.contains(&0) {
+            errs.push(format!(
+                "geometry.modules = {:?}: every count must be at least 1",
+                g.modules
+            ));
+        }
+        if self.output.samples == 0 {
+            errs.push("output.samples = 0: must be at least 1".into());
+        }
+        if self.run.threads > 1024 {
+            errs.push(format!("run.threads = {}: at most 1024", self.run.threads));
+        }
+        if !errs.is_empty() {
+            return Err(CliError::Case(errs.join("\n")));
+        }
+        // The lattice must fit in memory, and in 32-bit indices.
+        let spec = self.box_spec();
+        let counts = spec.counts().filter(|c| c.bars() < (1 << 31) && c.nodes() < (1 << 31));
+        let Some(counts) = counts else {
+            return Err(CliError::Case(format!(
+                "geometry.modules = {:?}: the lattice has too many nodes or bars (at most 2^31 of each)",
+                g.modules
+            )));
+        };
+        let bytes = crate::memory_estimate(counts.nodes(), counts.bars());
+        let available = crate::available_memory();
+        if let Some(avail) = available
+            && bytes > avail
+        {
+            return Err(CliError::Case(format!(
+                "geometry.modules = {:?}: the run needs about {:.1} GiB ({} nodes, {} bars) but this machine has {:.1} GiB available; use fewer or larger modules",
+                g.modules,
+                bytes as f64 / (1u64 << 30) as f64,
+                counts.nodes(),
+                counts.bars(),
+                avail as f64 / (1u64 << 30) as f64
+            )));
+        }
+        // kr >= 1 for every bar family (model reference §4).
+        let mat = self.material();
+        let largest = mat.largest_stable_module();
+        if g.module_size > largest {
+            let (kn, kd) = (
+                mat.kr(false, g.module_size),
+                mat.kr(true, g.module_size),
+            );
+            return Err(CliError::Case(format!(
+                "geometry.module_size = {} m: the bars would have kr < 1 (normal bars kr = {kn:.4}, diagonals kr = {kd:.4}) and snap back on softening; the largest module size that works for this material is {largest:.6e} m (kr = 2 Gf A_f / (EA eps_p^2 l0) is inversely proportional to it)",
+                g.module_size
+            )));
+        }
+        Ok(())
+    }
+
+    /// Warnings that do not stop a run.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        let nu = self.material.poisson_ratio;
+        if (nu - 0.25).abs() > 0.05 {
+            w.push(format!(
+                "material.poisson_ratio = {nu}: the cubic lattice is isotropic only at 0.25; it obeys the Cauchy relation C12 = C44, so its shear modulus is {:.0} % of the isotropic one",
+                100.0 * shear_ratio(nu)
+            ));
+        }
+        w
+    }
+
+    /// The box of modules.
+    pub fn box_spec(&self) -> BoxSpec {
+        BoxSpec {
+            modules: self.geometry.modules.map(|n| n as usize),
+            module_size: self.geometry.module_size,
+        }
+    }
+
+    /// The core's material.
+    pub fn material(&self) -> Material {
+        let m = &self.material;
+        Material {
+            young_modulus: m.young_modulus,
+            density: m.density,
+            poisson_ratio: m.poisson_ratio,
+            fracture_energy: m.fracture_energy,
+            failure_factor: m.failure_factor,
+            damping: m.damping,
+            peak_strain: match m.peak_strain {
+                PeakStrainChoice::Classic => PeakStrain::Classic,
+                PeakStrainChoice::PlaneStrain => PeakStrain::PlaneStrain,
+            },
+            fracture_area: match m.fracture_area {
+                FractureAreaChoice::Balanced => FractureArea::Balanced,
+                FractureAreaChoice::Proportional => FractureArea::Proportional {
+                    coefficient: m.fracture_area_coefficient,
+                },
+            },
+        }
+    }
+
+    /// Lateral choice for the core.
+    pub fn lateral(&self) -> Lateral {
+        match self.loading.lateral {
+            LateralChoice::Free => Lateral::Free,
+            LateralChoice::Fixed => Lateral::Fixed,
+        }
+    }
+
+    /// The stop rule; the strain limit applies when neither end is set.
+    pub fn stop_rule(&self) -> StopRule {
+        let r = &self.run;
+        let limit = self.run.strain_limit * self.material().eps_p();
+        StopRule {
+            end_time: r.end_time,
+            end_strain: r.end_strain.or(r.end_time.is_none().then_some(limit)),
+            at_failure: r.stop_at_failure,
+            failure_fraction: r.failure_fraction,
+        }
+    }
+
+    /// The planned duration [s]: the end time, the time to the end strain, or the time to the
+    /// strain limit, whichever comes first.
+    pub fn planned_duration(&self) -> f64 {
+        let rate = self.loading.strain_rate;
+        let stop = self.stop_rule();
+        let by_strain = stop.end_strain.map_or(f64::INFINITY, |e| e / rate) + 0.5 * self.loading.ramp_time;
+        let by_time = stop.end_time.unwrap_or(f64::INFINITY);
+        by_strain.min(by_time)
+    }
+}
+
+/// Shear modulus of the lattice (C44 = lambda) over the isotropic one (mu).
+pub fn shear_ratio(nu: f64) -> f64 {
+    2.0 * nu / (1.0 - 2.0 * nu)
+}
