@@ -271,7 +271,9 @@ impl Case {
         let mut errs = Vec::new();
         let mut positive = |key: &str, v: f64, unit: &str| {
             if !(v.is_finite() && v > 0.0) {
-                errs.push(format!("{key} = {v}: must be a positive finite number [{unit}]"));
+                errs.push(format!(
+                    "{key} = {v}: must be a positive finite number [{unit}]"
+                ));
             }
         };
         let g = &self.geometry;
@@ -284,7 +286,11 @@ impl Case {
         positive("loading.strain_rate", self.loading.strain_rate, "1/s");
         positive("run.time_step_safety", self.run.time_step_safety, "-");
         positive("run.failure_fraction", self.run.failure_fraction, "-");
-        positive("run.strain_limit", self.run.strain_limit, "multiples of eps_p");
+        positive(
+            "run.strain_limit",
+            self.run.strain_limit,
+            "multiples of eps_p",
+        );
         if m.fracture_area == FractureAreaChoice::Proportional {
             positive(
                 "material.fracture_area_coefficient",
@@ -348,7 +354,9 @@ impl Case {
         }
         // The lattice must fit in memory, and in 32-bit indices.
         let spec = self.box_spec();
-        let counts = spec.counts().filter(|c| c.bars() < (1 << 31) && c.nodes() < (1 << 31));
+        let counts = spec
+            .counts()
+            .filter(|c| c.bars() < (1 << 31) && c.nodes() < (1 << 31));
         let Some(counts) = counts else {
             return Err(CliError::Case(format!(
                 "geometry.modules = {:?}: the lattice has too many nodes or bars (at most 2^31 of each)",
@@ -373,10 +381,7 @@ impl Case {
         let mat = self.material();
         let largest = mat.largest_stable_module();
         if g.module_size > largest {
-            let (kn, kd) = (
-                mat.kr(false, g.module_size),
-                mat.kr(true, g.module_size),
-            );
+            let (kn, kd) = (mat.kr(false, g.module_size), mat.kr(true, g.module_size));
             return Err(CliError::Case(format!(
                 "geometry.module_size = {} m: the bars would have kr < 1 (normal bars kr = {kn:.4}, diagonals kr = {kd:.4}) and snap back on softening; the largest module size that works for this material is {largest:.6e} m (kr = 2 Gf A_f / (EA eps_p^2 l0) is inversely proportional to it)",
                 g.module_size
@@ -454,7 +459,8 @@ impl Case {
     pub fn planned_duration(&self) -> f64 {
         let rate = self.loading.strain_rate;
         let stop = self.stop_rule();
-        let by_strain = stop.end_strain.map_or(f64::INFINITY, |e| e / rate) + 0.5 * self.loading.ramp_time;
+        let by_strain =
+            stop.end_strain.map_or(f64::INFINITY, |e| e / rate) + 0.5 * self.loading.ramp_time;
         let by_time = stop.end_time.unwrap_or(f64::INFINITY);
         by_strain.min(by_time)
     }

@@ -120,10 +120,7 @@ pub fn prepare(case: &Case) -> Result<Prepared, CliError> {
         Some(dt) => (dt, "fixed by run.time_step".to_string()),
         None => (
             case.run.time_step_safety * 2.0 / omega_bound,
-            format!(
-                "{} x 2 / omega_max ({label})",
-                case.run.time_step_safety
-            ),
+            format!("{} x 2 / omega_max ({label})", case.run.time_step_safety),
         ),
     };
     let setup = TensionSetup::new(
@@ -154,7 +151,11 @@ pub fn sampling(case: &Case, dt: f64) -> Sampling {
     };
     let every = (horizon / case.output.samples as f64 / dt).round().max(1.0);
     Sampling {
-        every: if every.is_finite() && every < 1e15 { every as u64 } else { 1 },
+        every: if every.is_finite() && every < 1e15 {
+            every as u64
+        } else {
+            1
+        },
         max_rows: 2 * case.output.samples,
     }
 }
@@ -220,8 +221,8 @@ fn run_in(case: &Case, out: &Path, threads: usize, quiet: bool) -> Result<(), Cl
     let sampling = sampling(case, dt);
     let stop = case.stop_rule();
     let eps_p = case.material().eps_p();
-    let mut solver = Solver::new(model, setup.loading.clone(), dt)
-        .map_err(|e| CliError::Case(e.to_string()))?;
+    let mut solver =
+        Solver::new(model, setup.loading.clone(), dt).map_err(|e| CliError::Case(e.to_string()))?;
     let mut rows: Vec<Sample> = Vec::new();
     let start = Instant::now();
     let mut progress = Progress::new(quiet, case, dt);
@@ -245,7 +246,10 @@ fn run_in(case: &Case, out: &Path, threads: usize, quiet: bool) -> Result<(), Cl
         Ok((r, reason)) => (r, reason.name().to_string(), None),
         Err((e, r)) => (r, "numerical-failure".to_string(), Some(e)),
     };
-    output::write_atomic(&out.join("history.csv"), output::history_csv(&rows).as_bytes())?;
+    output::write_atomic(
+        &out.join("history.csv"),
+        output::history_csv(&rows).as_bytes(),
+    )?;
     let r = &responses;
     let summary = serde_json::json!({
         "name": case.name,
@@ -360,7 +364,12 @@ impl Progress {
             let rate = s.steps() as f64 / el.max(1e-9);
             let left = self
                 .planned_steps
-                .map(|n| format!(", about {:.0} s left", (n.saturating_sub(s.steps())) as f64 / rate))
+                .map(|n| {
+                    format!(
+                        ", about {:.0} s left",
+                        (n.saturating_sub(s.steps())) as f64 / rate
+                    )
+                })
                 .unwrap_or_default();
             let strain_over = s.time() * 0.0 + eps_p * 0.0;
             let _ = strain_over;

@@ -67,4 +67,3 @@ fn main() {
         std::process::exit(e.exit_code());
     }
 }
-

@@ -124,7 +124,11 @@ pub fn vtu(solver: &Solver) -> String {
         .flat_map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]])
         .collect();
     let vel: Vec<f64> = solver.velocities().iter().flatten().copied().collect();
-    let conn: Vec<i64> = m.ends.iter().flat_map(|e| [e[0] as i64, e[1] as i64]).collect();
+    let conn: Vec<i64> = m
+        .ends
+        .iter()
+        .flat_map(|e| [e[0] as i64, e[1] as i64])
+        .collect();
     let offsets: Vec<i64> = (1..=nb as i64).map(|k| 2 * k).collect();
     let types: Vec<u8> = vec![3u8; nb];
     let damage = solver.damage();

@@ -161,12 +161,9 @@ impl BoxSpec {
         let corner_plane = (ny + 1) * (nz + 1);
         let centre_plane = ny * nz;
         let slab = corner_plane + centre_plane;
-        let corner = |i: usize, j: usize, k: usize| -> u32 {
-            (i * slab + j * (nz + 1) + k) as u32
-        };
-        let centre = |i: usize, j: usize, k: usize| -> u32 {
-            (i * slab + corner_plane + j * nz + k) as u32
-        };
+        let corner = |i: usize, j: usize, k: usize| -> u32 { (i * slab + j * (nz + 1) + k) as u32 };
+        let centre =
+            |i: usize, j: usize, k: usize| -> u32 { (i * slab + corner_plane + j * nz + k) as u32 };
         let counts = self.counts().expect("box counts checked by the caller");
         let mut lat = Lattice {
             positions: Vec::with_capacity(counts.nodes()),

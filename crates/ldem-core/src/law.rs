@@ -101,7 +101,8 @@ pub fn soften(p: &BarParams, s: &mut BarState, eps: f64) -> f64 {
 pub fn dissipated(p: &BarParams, s: &BarState, l0: f64) -> f64 {
     let em = s.eps_max;
     let sec = s.secant;
-    0.5 * l0 * (p.ea * p.eps_p * p.eps_p - sec * em * em + (p.ea * p.eps_p + sec * em) * (em - p.eps_p))
+    0.5 * l0
+        * (p.ea * p.eps_p * p.eps_p - sec * em * em + (p.ea * p.eps_p + sec * em) * (em - p.eps_p))
 }
 
 /// Recoverable (elastic) energy of a bar at strain `eps` carrying force `f` [J]: `f eps l0 / 2`

@@ -5,6 +5,7 @@
 //! bars ([`lattice::Lattice`], [`model::Model`]); [`lattice::BoxSpec`] is one generator of such
 //! lists. Formulas cite sections of the model reference (`shared/reference/ldem-model.md`).
 
+mod kernel;
 pub mod lattice;
 pub mod law;
 pub mod material;

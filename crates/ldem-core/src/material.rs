@@ -180,7 +180,10 @@ mod tests {
         // Model reference §2: phi = 1 / (2 (1 + nu)) for every nu.
         for nu in [0.05, 0.1, 0.2, 0.25, 0.3, 0.4, 0.45] {
             let c = LatticeConstants::new(nu);
-            assert!((c.phi - 1.0 / (2.0 * (1.0 + nu))).abs() < 1e-14, "nu = {nu}");
+            assert!(
+                (c.phi - 1.0 / (2.0 * (1.0 + nu))).abs() < 1e-14,
+                "nu = {nu}"
+            );
         }
     }
 

@@ -105,6 +105,29 @@ impl Model {
         m
     }
 
+    /// Puts every bar's ends in increasing order and sorts the bars by (first, second) end,
+    /// the order the solver needs; returns the permutation applied (new index -> old index).
+    pub fn sort_bars(&mut self) -> Vec<usize> {
+        for e in self.ends.iter_mut() {
+            if e[0] > e[1] {
+                e.swap(0, 1);
+            }
+        }
+        let mut order: Vec<usize> = (0..self.bar_count()).collect();
+        order.sort_by_key(|&b| self.ends[b]);
+        fn permute<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
+            *v = order.iter().map(|&b| v[b]).collect();
+        }
+        permute(&mut self.ends, &order);
+        permute(&mut self.family, &order);
+        permute(&mut self.l0, &order);
+        permute(&mut self.ea, &order);
+        permute(&mut self.eps_p, &order);
+        permute(&mut self.eps_r, &order);
+        permute(&mut self.fracture_area, &order);
+        order
+    }
+
     /// Number of nodes.
     pub fn node_count(&self) -> usize {
         self.positions.len()

@@ -17,20 +17,20 @@
 //! forces of its bars in increasing bar order; energies are summed per fixed-size chunk and the
 //! chunk sums added in chunk order. The result does not depend on the number of threads.
 //!
-//! Bytes of solver state: per node 24 (x) + 24 (v) + 8 (dt/m) + 8 (mass) + 4 (constraint index)
-//! + 4 (adjacency offset); per bar 24 (force buffer) + 8 + 8 (secant, eps_max) + 8 (adjacency,
-//! two 4-byte entries) on top of the model's 8 (ends) + 32 (l0, ea, eps_p, eps_r).
+//! Bytes (see [`Solver::bytes`]): per node 144 (x_n, x_{n+1}, v, the force sum, the reference
+//! position, dt/m, mass, constraint index, first-bar index); per bar 65 (ends, l0, EA, eps_p,
+//! eps_r, fracture area, family, secant stiffness, largest strain). A step streams, per bar,
+//! only the ends, l0, EA, the secant and the largest strain (40 bytes): eps_p and eps_r are read
+//! on the softening branch alone, and no per-bar force is stored.
 
-use crate::law::{self, BarParams, BarState};
+use crate::law::{self, BarState};
 use crate::model::Model;
 use rayon::prelude::*;
 
-/// Bars per parallel work item (fixed, so sums do not depend on the thread count).
+/// Bars per chunk of the energy sums (fixed, so sums do not depend on the thread count).
 pub const BAR_CHUNK: usize = 4096;
-/// Nodes per parallel work item.
-pub const NODE_CHUNK: usize = 1024;
-const NONE: u32 = u32::MAX;
-const SIGN_BIT: u32 = 1 << 31;
+pub(crate) const NONE: u32 = u32::MAX;
+const MAX_BARS: usize = 1 << 31;
 
 /// The scalar history `s(t)` of prescribed displacements: unit final velocity, reached by a
 /// linear velocity ramp over `ramp_time` (`s = t^2 / (2 t_r)` for `t < t_r`,
@@ -91,12 +91,6 @@ pub struct BarSums {
     pub broken: usize,
 }
 
-#[derive(Clone, Copy, Debug, Default)]
-struct BarPartial {
-    sums: BarSums,
-    newly_damaged: usize,
-}
-
 /// What one step reports.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct StepReport {
@@ -138,10 +132,16 @@ impl Energies {
     }
     /// The largest of the terms.
     pub fn largest(&self) -> f64 {
-        [self.kinetic, self.elastic, self.fracture, self.damping, self.work]
-            .into_iter()
-            .map(f64::abs)
-            .fold(0.0, f64::max)
+        [
+            self.kinetic,
+            self.elastic,
+            self.fracture,
+            self.damping,
+            self.work,
+        ]
+        .into_iter()
+        .map(f64::abs)
+        .fold(0.0, f64::max)
     }
 }
 
@@ -165,29 +165,62 @@ pub struct Solver {
     loading: Loading,
     dt: f64,
     step: u64,
+    /// Positions `x_n`.
     x: Vec<[f64; 3]>,
+    /// Positions `x_{n+1}` being written during a step.
+    x_next: Vec<[f64; 3]>,
+    /// Velocities `v_{n-1/2}`.
     v: Vec<[f64; 3]>,
+    /// Bar forces summed on each node during a step.
+    f: Vec<[f64; 3]>,
     dt_over_m: Vec<f64>,
     node_constraint: Vec<u32>,
-    adj_start: Vec<u32>,
-    adj: Vec<u32>,
+    /// `bar_start[i]..bar_start[i+1]`: the bars whose first end is node `i`.
+    bar_start: Vec<u32>,
     secant: Vec<f64>,
     eps_max: Vec<f64>,
-    force: Vec<[f64; 3]>,
     work: f64,
     damping: f64,
+    partition: Vec<(usize, usize)>,
+    /// Per range, the bars whose second end lies in a later range.
+    crossing_bars: Vec<Vec<u32>>,
+}
+
+/// Nodes per block: the unit of the kinetic-energy sums and of the split between threads.
+pub const NODE_BLOCK: usize = 1024;
+
+/// Per-range output of the fused pass.
+#[derive(Default)]
+pub(crate) struct RangeOut {
+    /// `sum m |v_n|^2` per node block of the range, in block order.
+    pub(crate) kinetic: Vec<f64>,
+    pub(crate) newly_damaged: usize,
 }
 
 impl Solver {
-    /// A solver at rest in the reference configuration.
+    /// A solver at rest in the reference configuration. The bars must be sorted by their
+    /// (first, second) end with first < second, as [`Model::sort_bars`] leaves them.
     pub fn new(model: Model, loading: Loading, dt: f64) -> Result<Solver, SolverError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(SolverError::BadTimeStep(dt));
         }
         let nn = model.node_count();
         let nb = model.bar_count();
-        if nb >= SIGN_BIT as usize || nn >= NONE as usize {
+        if nb >= MAX_BARS || nn >= NONE as usize {
             return Err(SolverError::TooLarge(nb));
+        }
+        for (b, e) in model.ends.iter().enumerate() {
+            if e[0] >= e[1] || e[1] as usize >= nn {
+                return Err(SolverError::BadLoading(format!(
+                    "bar {b} has ends {e:?}: ends must be distinct existing nodes, first < second (Model::sort_bars)"
+                )));
+            }
+            if b > 0 && model.ends[b - 1] >= *e {
+                return Err(SolverError::BadLoading(format!(
+                    "bars {} and {b} are not in increasing order of their ends (Model::sort_bars)",
+                    b - 1
+                )));
+            }
         }
         let mut node_constraint = vec![NONE; nn];
         for (k, c) in loading.constraints.iter().enumerate() {
@@ -211,25 +244,12 @@ impl Solver {
                 }
             }
         }
-        // Adjacency: for every node, its bars in increasing bar order, the sign bit set where
-        // the node is the bar's second end.
-        let mut degree = vec![0u32; nn + 1];
+        let mut bar_start = vec![0u32; nn + 1];
         for e in &model.ends {
-            degree[e[0] as usize + 1] += 1;
-            degree[e[1] as usize + 1] += 1;
+            bar_start[e[0] as usize + 1] += 1;
         }
         for i in 0..nn {
-            degree[i + 1] += degree[i];
-        }
-        let adj_start = degree;
-        let mut fill = adj_start.clone();
-        let mut adj = vec![0u32; 2 * nb];
-        for (b, e) in model.ends.iter().enumerate() {
-            for (end, &n) in e.iter().enumerate() {
-                let slot = &mut fill[n as usize];
-                adj[*slot as usize] = b as u32 | if end == 1 { SIGN_BIT } else { 0 };
-                *slot += 1;
-            }
+            bar_start[i + 1] += bar_start[i];
         }
         let dt_over_m = model
             .mass
@@ -238,21 +258,33 @@ impl Solver {
             .collect();
         Ok(Solver {
             x: model.positions.clone(),
+            x_next: model.positions.clone(),
             v: vec![[0.0; 3]; nn],
+            f: vec![[0.0; 3]; nn],
             dt_over_m,
             node_constraint,
-            adj_start,
-            adj,
+            bar_start,
             secant: model.ea.clone(),
             eps_max: model.eps_p.clone(),
-            force: vec![[0.0; 3]; nb],
             work: 0.0,
             damping: 0.0,
             step: 0,
             dt,
             model,
             loading,
+            partition: Vec::new(),
+            crossing_bars: Vec::new(),
         })
+    }
+
+    /// Bytes held by the solver's state and its model, per node and per bar (excluding the
+    /// loading): the figures of the byte budget in the module docs.
+    pub fn bytes(&self) -> (usize, usize) {
+        // Node: x, x_next, v, f (4 x 24), dt/m and mass (2 x 8), constraint index and bar
+        // start (2 x 4), reference position (24).
+        // Bar: ends (8), l0, ea, eps_p, eps_r, fracture area (5 x 8), family (1), secant and
+        // eps_max (2 x 8).
+        (4 * 24 + 2 * 8 + 2 * 4 + 24, 8 + 5 * 8 + 1 + 2 * 8)
     }
 
     /// The model.
@@ -302,26 +334,66 @@ impl Solver {
         law::force(&self.model.params(b), &mut s, self.bar_strain(b))
     }
 
-    /// Takes one step; with `sample` the report carries the bar sums at `t_n`.
-    pub fn step(&mut self, sample: bool) -> StepReport {
-        let partials = if sample {
-            self.bar_pass::<true>()
-        } else {
-            self.bar_pass::<false>()
-        };
-        let mut bars = BarSums::default();
-        let mut newly_damaged = 0;
-        for p in &partials {
-            bars.elastic += p.sums.elastic;
-            bars.fracture += p.sums.fracture;
-            bars.damaged += p.sums.damaged;
-            bars.broken += p.sums.broken;
-            newly_damaged += p.newly_damaged;
+    /// Splits the nodes into one contiguous range of whole blocks per thread, balanced by bar
+    /// count. Only the work split depends on the thread count, never the arithmetic.
+    fn partition_for(&mut self, threads: usize) {
+        let nn = self.model.node_count();
+        let blocks = nn.div_ceil(NODE_BLOCK).max(1);
+        let parts = threads.clamp(1, blocks);
+        if self.partition.len() == parts {
+            return;
         }
-        let (reactions, dwork) = self.reactions();
+        let nb = self.model.bar_count();
+        let mut out = Vec::with_capacity(parts);
+        let mut lo = 0usize;
+        for k in 1..=parts {
+            let target = nb * k / parts;
+            let mut hi = lo;
+            while hi < nn && (self.bar_start[hi] as usize) < target {
+                hi = (hi + NODE_BLOCK).min(nn);
+            }
+            if k == parts {
+                hi = nn;
+            }
+            out.push((lo, hi));
+            lo = hi;
+        }
+        self.crossing_bars = out
+            .iter()
+            .map(|&(lo, hi)| {
+                (self.bar_start[lo]..self.bar_start[hi])
+                    .filter(|&b| self.model.ends[b as usize][1] as usize >= hi)
+                    .collect()
+            })
+            .collect();
+        self.partition = out;
+    }
+
+    /// Takes one step; with `sample` the report carries the bar sums at `t_n`.
+    ///
+    /// One fused pass per thread over its node range: for each node `i` in order, the bars
+    /// whose first end is `i` are evaluated and their forces added to both ends; node `i` then
+    /// has all its forces (its other bars have smaller first ends) and is advanced at once.
+    /// Bars that reach into a later thread's range are evaluated beforehand, in a first pass,
+    /// and their forces handed over in bar order; so every node sums its bar forces in
+    /// increasing bar order whatever the split, exactly as [`Solver::step_plain`] does.
+    pub fn step(&mut self, sample: bool) -> StepReport {
+        self.partition_for(rayon::current_num_threads());
         let t = self.time();
         let (s0, s1) = (self.loading.ramp.s(t), self.loading.ramp.s(t + self.dt));
-        let kinetic2: f64 = self.node_pass(s0, s1).iter().sum();
+        let crossing = self.crossing_pass();
+        let outs = self.fused_pass(&crossing, s0, s1);
+        let mut newly_damaged = crossing.iter().map(|c| c.1).sum::<usize>();
+        let mut kinetic2 = 0.0;
+        for o in &outs {
+            newly_damaged += o.newly_damaged;
+            for k in &o.kinetic {
+                kinetic2 += k;
+            }
+        }
+        let bars = sample.then(|| self.bar_sums());
+        let (reactions, dwork) = self.reactions();
+        std::mem::swap(&mut self.x, &mut self.x_next);
         let report = StepReport {
             time: t,
             reactions,
@@ -331,7 +403,7 @@ impl Solver {
             work: self.work + 0.5 * dwork,
             damping: self.damping + 0.5 * self.model.damping * self.dt * kinetic2,
             newly_damaged,
-            bars: sample.then_some(bars),
+            bars,
         };
         self.work += dwork;
         self.damping += self.model.damping * self.dt * kinetic2;
@@ -339,91 +411,201 @@ impl Solver {
         report
     }
 
-    fn bar_pass<const SAMPLE: bool>(&mut self) -> Vec<BarPartial> {
-        let x = &self.x;
+    /// Evaluates one bar at positions `x`: the force vector on its first end, with the state
+    /// updated in place; `first_damage` counts a bar that reaches its peak for the first time.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn eval_bar(
+        xi: [f64; 3],
+        xj: [f64; 3],
+        l0: f64,
+        ea: f64,
+        se: &mut f64,
+        em: &mut f64,
+        eps_p: &f64,
+        eps_r: &f64,
+        first_damage: &mut usize,
+    ) -> [f64; 3] {
+        let d = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
+        let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let eps = (l - l0) / l0;
+        let f = if eps < *em {
+            let k = if eps < 0.0 { ea } else { *se };
+            k * eps
+        } else {
+            crate::kernel::eval_slow(ea, se, em, *eps_p, *eps_r, eps, first_damage)
+        };
+        let t = f / l;
+        [t * d[0], t * d[1], t * d[2]]
+    }
+
+    /// First pass: the bars of each range whose second end lies in a later range, evaluated
+    /// (state updated) with their force vectors kept in bar order.
+    fn crossing_pass(&mut self) -> Vec<(Vec<(u32, [f64; 3])>, usize)> {
+        let parts = self.partition.clone();
+        if parts.len() <= 1 {
+            return vec![(Vec::new(), 0); parts.len()];
+        }
         let m = &self.model;
-        self.force
-            .par_chunks_mut(BAR_CHUNK)
-            .zip(self.secant.par_chunks_mut(BAR_CHUNK))
-            .zip(self.eps_max.par_chunks_mut(BAR_CHUNK))
-            .enumerate()
-            .map(|(c, ((fo, se), em))| {
-                let base = c * BAR_CHUNK;
-                let n = fo.len();
-                let ends = &m.ends[base..base + n];
-                let l0 = &m.l0[base..base + n];
-                let ea = &m.ea[base..base + n];
-                let eps_p = &m.eps_p[base..base + n];
-                let eps_r = &m.eps_r[base..base + n];
-                let mut part = BarPartial::default();
-                for k in 0..n {
-                    let [i, j] = ends[k];
-                    let xi = x[i as usize];
-                    let xj = x[j as usize];
-                    let d = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
-                    let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                    let eps = (l - l0[k]) / l0[k];
-                    let f = if eps < em[k] {
-                        let kk = if eps < 0.0 { ea[k] } else { se[k] };
-                        kk * eps
-                    } else {
-                        let p = BarParams {
-                            ea: ea[k],
-                            eps_p: eps_p[k],
-                            eps_r: eps_r[k],
-                        };
-                        let mut s = BarState {
-                            secant: se[k],
-                            eps_max: em[k],
-                        };
-                        let first = s.eps_max == p.eps_p;
-                        let f = law::soften(&p, &mut s, eps);
-                        se[k] = s.secant;
-                        em[k] = s.eps_max;
-                        part.newly_damaged += usize::from(first && s.eps_max > p.eps_p);
-                        f
-                    };
-                    let t = f / l;
-                    fo[k] = [t * d[0], t * d[1], t * d[2]];
-                    if SAMPLE {
-                        let p = BarParams {
-                            ea: ea[k],
-                            eps_p: eps_p[k],
-                            eps_r: eps_r[k],
-                        };
-                        let s = BarState {
-                            secant: se[k],
-                            eps_max: em[k],
-                        };
-                        part.sums.elastic += law::elastic(f, eps, l0[k]);
-                        part.sums.fracture += law::dissipated(&p, &s, l0[k]);
-                        part.sums.damaged += usize::from(s.is_damaged(&p));
-                        part.sums.broken += usize::from(s.is_broken(&p));
-                    }
+        let x = &self.x;
+        let bar_start = &self.bar_start;
+        let crossing_bars = &self.crossing_bars;
+        let mut se_parts = Vec::with_capacity(parts.len());
+        let mut em_parts = Vec::with_capacity(parts.len());
+        let (mut se_rest, mut em_rest) = (&mut self.secant[..], &mut self.eps_max[..]);
+        for &(lo, hi) in &parts {
+            let n = (bar_start[hi] - bar_start[lo]) as usize;
+            let (a, b) = std::mem::take(&mut se_rest).split_at_mut(n);
+            let (c, d) = std::mem::take(&mut em_rest).split_at_mut(n);
+            se_parts.push(a);
+            em_parts.push(c);
+            se_rest = b;
+            em_rest = d;
+        }
+        parts
+            .par_iter()
+            .zip(crossing_bars.par_iter())
+            .zip(se_parts.into_par_iter().zip(em_parts.into_par_iter()))
+            .map(|((&(lo, _), list), (se, em))| {
+                let base = bar_start[lo] as usize;
+                let mut out = Vec::with_capacity(list.len());
+                let mut damaged = 0;
+                for &b in list {
+                    let b = b as usize;
+                    let [i, j] = m.ends[b];
+                    let k = b - base;
+                    let fb = Self::eval_bar(
+                        x[i as usize],
+                        x[j as usize],
+                        m.l0[b],
+                        m.ea[b],
+                        &mut se[k],
+                        &mut em[k],
+                        &m.eps_p[b],
+                        &m.eps_r[b],
+                        &mut damaged,
+                    );
+                    out.push((b as u32, fb));
                 }
-                part
+                (out, damaged)
             })
             .collect()
     }
 
-    /// Force of all bars on node `i`, gathered in increasing bar order.
-    #[inline]
-    fn gather(adj: &[u32], force: &[[f64; 3]]) -> [f64; 3] {
-        let mut f = [0.0; 3];
-        for &e in adj {
-            let b = (e & !SIGN_BIT) as usize;
-            let fb = force[b];
-            if e & SIGN_BIT == 0 {
-                f[0] += fb[0];
-                f[1] += fb[1];
-                f[2] += fb[2];
-            } else {
-                f[0] -= fb[0];
-                f[1] -= fb[1];
-                f[2] -= fb[2];
+    /// Second pass: every range evaluates its own bars and advances its nodes.
+    fn fused_pass(
+        &mut self,
+        crossing: &[(Vec<(u32, [f64; 3])>, usize)],
+        s0: f64,
+        s1: f64,
+    ) -> Vec<RangeOut> {
+        let parts = self.partition.clone();
+        let c = 0.5 * self.model.damping * self.dt;
+        let ctx = crate::kernel::Ctx {
+            ca: 1.0 - c,
+            cb: 1.0 / (1.0 + c),
+            dt: self.dt,
+            s0,
+            s1,
+            m: &self.model,
+            x: &self.x,
+            bar_start: &self.bar_start,
+            dt_over_m: &self.dt_over_m,
+            node_constraint: &self.node_constraint,
+            constraints: &self.loading.constraints,
+        };
+        let bar_start = &self.bar_start;
+        // Disjoint mutable pieces per range.
+        let mut pieces = Vec::with_capacity(parts.len());
+        {
+            let mut xn = &mut self.x_next[..];
+            let mut v = &mut self.v[..];
+            let mut f = &mut self.f[..];
+            let mut se = &mut self.secant[..];
+            let mut em = &mut self.eps_max[..];
+            for &(lo, hi) in &parts {
+                let nn = hi - lo;
+                let nb = (bar_start[hi] - bar_start[lo]) as usize;
+                let (a, r) = std::mem::take(&mut xn).split_at_mut(nn);
+                xn = r;
+                let (b, r) = std::mem::take(&mut v).split_at_mut(nn);
+                v = r;
+                let (cc, r) = std::mem::take(&mut f).split_at_mut(nn);
+                f = r;
+                let (d, r) = std::mem::take(&mut se).split_at_mut(nb);
+                se = r;
+                let (e, r) = std::mem::take(&mut em).split_at_mut(nb);
+                em = r;
+                pieces.push(crate::kernel::Piece {
+                    lo,
+                    hi,
+                    xn: a,
+                    v: b,
+                    f: cc,
+                    se: d,
+                    em: e,
+                });
             }
         }
-        f
+        let ctx = &ctx;
+        parts
+            .par_iter()
+            .enumerate()
+            .zip(pieces.into_par_iter())
+            .map(|((k, _), mut piece)| {
+                piece.f.iter_mut().for_each(|v| *v = [0.0; 3]);
+                // Forces handed over from earlier ranges' bars, in bar order.
+                for (list, _) in &crossing[..k] {
+                    for &(b, fb) in list {
+                        let j = ctx.m.ends[b as usize][1] as usize;
+                        if (piece.lo..piece.hi).contains(&j) {
+                            let fj = &mut piece.f[j - piece.lo];
+                            fj[0] -= fb[0];
+                            fj[1] -= fb[1];
+                            fj[2] -= fb[2];
+                        }
+                    }
+                }
+                crate::kernel::range_kernel_dispatch(ctx, &mut piece)
+            })
+            .collect()
+    }
+
+    /// Elastic and fracture energy and bar counts at `x_n` with the states after this step's
+    /// evaluation (the law gives the same force again), summed per fixed chunk of bars.
+    fn bar_sums(&self) -> BarSums {
+        let m = &self.model;
+        let x = &self.x;
+        let parts: Vec<BarSums> = (0..m.bar_count().div_ceil(BAR_CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let mut s = BarSums::default();
+                for b in c * BAR_CHUNK..((c + 1) * BAR_CHUNK).min(m.bar_count()) {
+                    let [i, j] = m.ends[b];
+                    let l = crate::lattice::distance(x[i as usize], x[j as usize]);
+                    let eps = (l - m.l0[b]) / m.l0[b];
+                    let p = m.params(b);
+                    let mut st = BarState {
+                        secant: self.secant[b],
+                        eps_max: self.eps_max[b],
+                    };
+                    let f = law::force(&p, &mut st, eps);
+                    s.elastic += law::elastic(f, eps, m.l0[b]);
+                    s.fracture += law::dissipated(&p, &st, m.l0[b]);
+                    s.damaged += usize::from(st.is_damaged(&p));
+                    s.broken += usize::from(st.is_broken(&p));
+                }
+                s
+            })
+            .collect();
+        let mut total = BarSums::default();
+        for p in parts {
+            total.elastic += p.elastic;
+            total.fracture += p.fracture;
+            total.damaged += p.damaged;
+            total.broken += p.broken;
+        }
+        total
     }
 
     /// Reactions of the groups at `t_n` and the external work increment over
@@ -434,11 +616,7 @@ impl Solver {
         let ds = 0.5 * (r.s(t + self.dt) - r.s(t - self.dt));
         let mut work = 0.0;
         for c in &self.loading.constraints {
-            let i = c.node as usize;
-            let f = Self::gather(
-                &self.adj[self.adj_start[i] as usize..self.adj_start[i + 1] as usize],
-                &self.force,
-            );
+            let f = self.f[c.node as usize];
             for a in 0..3 {
                 if c.mask & (1 << a) != 0 {
                     work -= f[a] * c.amplitude[a] * ds;
@@ -452,11 +630,7 @@ impl Solver {
             .map(|g| {
                 let mut sum = [0.0; 3];
                 for &i in g {
-                    let i = i as usize;
-                    let f = Self::gather(
-                        &self.adj[self.adj_start[i] as usize..self.adj_start[i + 1] as usize],
-                        &self.force,
-                    );
+                    let f = self.f[i as usize];
                     for a in 0..3 {
                         sum[a] += f[a];
                     }
@@ -465,63 +639,6 @@ impl Solver {
             })
             .collect();
         (reactions, work)
-    }
-
-    /// Updates velocities and positions; returns per-chunk sums of `m |v_n|^2` over free
-    /// degrees of freedom, with `v_n = (v_{n-1/2} + v_{n+1/2}) / 2`.
-    fn node_pass(&mut self, s0: f64, s1: f64) -> Vec<f64> {
-        let c = 0.5 * self.model.damping * self.dt;
-        let (a, b) = (1.0 - c, 1.0 / (1.0 + c));
-        let dt = self.dt;
-        let force = &self.force;
-        let adj = &self.adj;
-        let adj_start = &self.adj_start;
-        let dt_over_m = &self.dt_over_m;
-        let mass = &self.model.mass;
-        let x0 = &self.model.positions;
-        let node_constraint = &self.node_constraint;
-        let constraints = &self.loading.constraints;
-        self.x
-            .par_chunks_mut(NODE_CHUNK)
-            .zip(self.v.par_chunks_mut(NODE_CHUNK))
-            .enumerate()
-            .map(|(ch, (xc, vc))| {
-                let base = ch * NODE_CHUNK;
-                let mut sum = 0.0;
-                for k in 0..xc.len() {
-                    let i = base + k;
-                    let f = Self::gather(
-                        &adj[adj_start[i] as usize..adj_start[i + 1] as usize],
-                        force,
-                    );
-                    let h = dt_over_m[i];
-                    let ci = node_constraint[i];
-                    let (mask, amp) = if ci == NONE {
-                        (0u8, [0.0; 3])
-                    } else {
-                        let c = &constraints[ci as usize];
-                        (c.mask, c.amplitude)
-                    };
-                    let mut e = 0.0;
-                    for ax in 0..3 {
-                        if mask & (1 << ax) == 0 {
-                            let vo = vc[k][ax];
-                            let vn = (a * vo + h * f[ax]) * b;
-                            let vm = 0.5 * (vo + vn);
-                            e += vm * vm;
-                            vc[k][ax] = vn;
-                            xc[k][ax] += dt * vn;
-                        } else {
-                            let u1 = amp[ax] * s1;
-                            xc[k][ax] = x0[i][ax] + u1;
-                            vc[k][ax] = (u1 - amp[ax] * s0) / dt;
-                        }
-                    }
-                    sum += mass[i] * e;
-                }
-                sum
-            })
-            .collect()
     }
 
     /// One step by the plain method: bars scatter their forces into the nodes in bar order and

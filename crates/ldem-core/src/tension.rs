@@ -3,8 +3,8 @@
 //! measures of its Table 5 (model reference §8).
 
 use crate::lattice::Lattice;
-use NumericalError::{NonFinite, Runaway};
 use crate::solver::{BarSums, Constraint, Energies, Loading, Ramp, Solver, StepReport};
+use NumericalError::{NonFinite, Runaway};
 
 /// Transverse motion of the end-face nodes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -284,8 +284,19 @@ pub fn run(
         let stress = setup.stress(&report);
         r.steps = solver.steps();
         if !stress.is_finite() || !report.kinetic.is_finite() {
-            let what = if stress.is_finite() { "kinetic energy" } else { "stress" };
-            return Err((NonFinite { what, step: n, time: t }, r));
+            let what = if stress.is_finite() {
+                "kinetic energy"
+            } else {
+                "stress"
+            };
+            return Err((
+                NonFinite {
+                    what,
+                    step: n,
+                    time: t,
+                },
+                r,
+            ));
         }
         if !first_damage && report.newly_damaged > 0 {
             first_damage = true;
@@ -300,14 +311,25 @@ pub fn run(
             let e = Solver::energies(&report, &bars);
             largest = largest.max(e.largest());
             residual_max = residual_max.max(e.residual().abs());
-            r.energy_residual_max = if largest > 0.0 { residual_max / largest } else { 0.0 };
+            r.energy_residual_max = if largest > 0.0 {
+                residual_max / largest
+            } else {
+                0.0
+            };
             r.energy_elastic_max = r.energy_elastic_max.max(e.elastic);
             r.energy_fracture_max = r.energy_fracture_max.max(e.fracture);
             r.energy_fracture_final = e.fracture;
             r.damaged_bars = bars.damaged;
             r.broken_bars = bars.broken;
             r.eps_max = strain;
-            let s = Sample { step: n, time: t, strain, stress, energies: e, bars };
+            let s = Sample {
+                step: n,
+                time: t,
+                strain,
+                stress,
+                energies: e,
+                bars,
+            };
             observe(Event::Sample(&s));
             rows += 1;
             if rows >= max_rows && reason.is_none() {
@@ -319,7 +341,14 @@ pub fn run(
             // means the integration has blown up.
             if n > 10 * sample_every && r.energy_residual_max > 0.5 {
                 let ratio = r.energy_residual_max;
-                return Err((Runaway { ratio, step: n, time: t }, r));
+                return Err((
+                    Runaway {
+                        ratio,
+                        step: n,
+                        time: t,
+                    },
+                    r,
+                ));
             }
         }
         if let Some(reason) = reason {

@@ -109,7 +109,12 @@ pub fn power_iteration(model: &Model, iterations: usize) -> f64 {
         }
         x.iter_mut().flatten().for_each(|v| *v /= norm);
         apply(model, &axes, &x, &mut y);
-        rq = x.iter().flatten().zip(y.iter().flatten()).map(|(a, b)| a * b).sum();
+        rq = x
+            .iter()
+            .flatten()
+            .zip(y.iter().flatten())
+            .map(|(a, b)| a * b)
+            .sum();
         std::mem::swap(&mut x, &mut y);
     }
     rq.max(0.0).sqrt()

@@ -13,8 +13,24 @@ fn optimised_kernel_equals_plain_kernel_bit_for_bit() {
     // Run past the peak so every branch of the law is exercised, then compare every state
     // array: both kernels do the same operations in the same order per bar and per node.
     let m = material_1();
-    let mut a = build([8, 3, 3], 0.02, &m, &BarFields::default(), 50.0, Lateral::Free, 0.9);
-    let mut b = build([8, 3, 3], 0.02, &m, &BarFields::default(), 50.0, Lateral::Free, 0.9);
+    let mut a = build(
+        [8, 3, 3],
+        0.02,
+        &m,
+        &BarFields::default(),
+        50.0,
+        Lateral::Free,
+        0.9,
+    );
+    let mut b = build(
+        [8, 3, 3],
+        0.02,
+        &m,
+        &BarFields::default(),
+        50.0,
+        Lateral::Free,
+        0.9,
+    );
     let mut damaged = 0;
     for n in 0..1500 {
         let rep = a.solver.step(n % 100 == 0);
@@ -25,9 +41,16 @@ fn optimised_kernel_equals_plain_kernel_bit_for_bit() {
     assert_eq!(a.solver.positions(), b.solver.positions());
     assert_eq!(a.solver.velocities(), b.solver.velocities());
     for bar in 0..a.solver.model().bar_count() {
-        assert_eq!(a.solver.bar_state(bar), b.solver.bar_state(bar), "bar {bar}");
+        assert_eq!(
+            a.solver.bar_state(bar),
+            b.solver.bar_state(bar),
+            "bar {bar}"
+        );
     }
-    assert!(a.solver.broken().iter().any(|&x| x), "some bar must have broken");
+    assert!(
+        a.solver.broken().iter().any(|&x| x),
+        "some bar must have broken"
+    );
 }
 
 #[test]
@@ -40,7 +63,15 @@ fn one_and_two_threads_give_identical_histories() {
             .unwrap();
         pool.install(|| {
             // Enough bars for several chunks per pass.
-            let mut r = build([24, 8, 8], 0.02, &m, &BarFields::default(), 1.0, Lateral::Free, 0.9);
+            let mut r = build(
+                [24, 8, 8],
+                0.02,
+                &m,
+                &BarFields::default(),
+                1.0,
+                Lateral::Free,
+                0.9,
+            );
             let (resp, _, rows) = run_to(&mut r, to_failure(), 20);
             (resp, rows, r.solver.positions().to_vec())
         })
@@ -109,8 +140,14 @@ fn chosen_step_is_stable_where_the_fixed_rule_is_not() {
     // fixed 0.6 L/c rule of the codes of the field is unstable on the body's corners.
     let fixed = free_cube_energy_growth(Some(0.6), 3000);
     let chosen = free_cube_energy_growth(None, 3000);
-    assert!(fixed > 1e6, "0.6 L/c should blow up, energy ratio {fixed:e}");
-    assert!(chosen < 2.0, "the chosen step must stay bounded, energy ratio {chosen}");
+    assert!(
+        fixed > 1e6,
+        "0.6 L/c should blow up, energy ratio {fixed:e}"
+    );
+    assert!(
+        chosen < 2.0,
+        "the chosen step must stay bounded, energy ratio {chosen}"
+    );
 }
 
 #[test]
@@ -131,19 +168,41 @@ fn gershgorin_bounds_the_power_iteration_and_the_known_limits() {
     // The power estimate is a lower bound of omega_max; after 400 iterations it is within a
     // few per cent of it.
     let exact = 2.0 / 0.557 * c / l;
-    assert!(estimate <= exact * 1.01, "{} vs {}", estimate * l / c, exact * l / c);
-    assert!(estimate >= exact * 0.90, "{} vs {}", estimate * l / c, exact * l / c);
+    assert!(
+        estimate <= exact * 1.01,
+        "{} vs {}",
+        estimate * l / c,
+        exact * l / c
+    );
+    assert!(
+        estimate >= exact * 0.90,
+        "{} vs {}",
+        estimate * l / c,
+        exact * l / c
+    );
     // The bound must give a stable step: 2/bound below the exact limit.
     assert!(2.0 / bound <= 0.557 * l / c);
     // Infinite-lattice Gershgorin value 0.4226 L/c is the interior row; boundary rows with
     // halved masses are no worse than it in this lattice.
-    assert!(((2.0 / bound) * c / l - 0.4226).abs() < 0.02, "{}", 2.0 / bound * c / l);
+    assert!(
+        ((2.0 / bound) * c / l - 0.4226).abs() < 0.02,
+        "{}",
+        2.0 / bound * c / l
+    );
 }
 
 #[test]
 fn end_time_and_end_strain_stop_rules() {
     let m = material_1();
-    let mut r = build([6, 2, 2], 0.02, &m, &BarFields::default(), 1.0, Lateral::Fixed, 0.9);
+    let mut r = build(
+        [6, 2, 2],
+        0.02,
+        &m,
+        &BarFields::default(),
+        1.0,
+        Lateral::Fixed,
+        0.9,
+    );
     let stop = StopRule {
         end_time: None,
         end_strain: Some(2e-5),

@@ -1,14 +1,14 @@
 //! Writes one example of each picture into a folder (default `/tmp/ldem-plot-demo`):
 //! `cargo run -p ldem-plot --example demo -- OUT_DIR`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use ldem_plot::{
     ErrorBar, LatticeView, LinePlot, LineStyle, Series, error_bar_plot_svg, lattice_picture,
     line_plot_svg, svg_to_png,
 };
 
-fn save(dir: &PathBuf, name: &str, svg: &str) -> Result<(), Box<dyn std::error::Error>> {
+fn save(dir: &Path, name: &str, svg: &str) -> Result<(), Box<dyn std::error::Error>> {
     std::fs::write(dir.join(format!("{name}.svg")), svg)?;
     std::fs::write(dir.join(format!("{name}.png")), svg_to_png(svg)?)?;
     println!("{name}: {} bytes of SVG", svg.len());
@@ -43,7 +43,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .map(|&e| softening(e, 1e-4 * f, 3.0e10, 4e-5 * f) / 1e6)
                 .collect();
             let s = Series::new(name, strain.clone(), y);
-            if k % 2 == 1 { s.with_style(LineStyle::Dashed) } else { s }
+            if k % 2 == 1 {
+                s.with_style(LineStyle::Dashed)
+            } else {
+                s
+            }
         })
         .collect();
     let plot = LinePlot::new(
@@ -67,7 +71,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .iter()
         .map(|&t| 0.8 * (-((t - 1.3e-3) / 1.5e-4).powi(2)).exp())
         .collect();
-    let residual: Vec<f64> = t.iter().map(|&t| 2e-3 * (t * 4e3).sin() * t / 2e-3).collect();
+    let residual: Vec<f64> = t
+        .iter()
+        .map(|&t| 2e-3 * (t * 4e3).sin() * t / 2e-3)
+        .collect();
     let mut eplot = LinePlot::new("Energies", "time t [s]", "energy [J]");
     eplot.y2_label = Some("balance residual [J]".into());
     let energies = [
@@ -86,11 +93,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .iter()
         .map(|&d: &f64| {
             let y = 3.2 / (1.0 + d / 0.15).sqrt();
-            ErrorBar { x: d, y, y_low: 0.9 * y, y_high: 1.1 * y }
+            ErrorBar {
+                x: d,
+                y,
+                y_low: 0.9 * y,
+                y_high: 1.1 * y,
+            }
         })
         .collect();
     let fit_x: Vec<f64> = (0..60).map(|i| 0.03 * 1.07f64.powi(i)).collect();
-    let fit_y = fit_x.iter().map(|d| 3.2 / (1.0 + d / 0.15).sqrt()).collect();
+    let fit_y = fit_x
+        .iter()
+        .map(|d| 3.2 / (1.0 + d / 0.15).sqrt())
+        .collect();
     let mut splot = LinePlot::new("Size effect", "size D [m]", "nominal strength σN [MPa]");
     splot.log_x = true;
     splot.log_y = true;
@@ -117,10 +132,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for j in 0..=ny {
             for k in 0..=nz {
                 let a = id(i, j, k) as u32;
-                if i < nx { bars.push([a, id(i + 1, j, k) as u32]); }
-                if j < ny { bars.push([a, id(i, j + 1, k) as u32]); }
-                if k < nz { bars.push([a, id(i, j, k + 1) as u32]); }
-                if i < nx && k < nz { bars.push([a, id(i + 1, j, k + 1) as u32]); }
+                if i < nx {
+                    bars.push([a, id(i + 1, j, k) as u32]);
+                }
+                if j < ny {
+                    bars.push([a, id(i, j + 1, k) as u32]);
+                }
+                if k < nz {
+                    bars.push([a, id(i, j, k + 1) as u32]);
+                }
+                if i < nx && k < nz {
+                    bars.push([a, id(i + 1, j, k + 1) as u32]);
+                }
             }
         }
     }
@@ -133,12 +156,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let dist = (mid[0] - crack_x(mid[1])).abs();
         let crosses = (p[0] - crack_x(p[2])) * (q[0] - crack_x(q[2])) < 0.0;
         broken.push(crosses);
-        damage.push(if crosses { 1.0 } else { (1.0 - dist / 0.04).max(0.0) });
+        damage.push(if crosses {
+            1.0
+        } else {
+            (1.0 - dist / 0.04).max(0.0)
+        });
     }
     // open the crack: move nodes right of it
     let current: Vec<[f64; 3]> = nodes
         .iter()
-        .map(|p| if p[0] > crack_x(p[2]) { [p[0] + 0.004, p[1], p[2]] } else { *p })
+        .map(|p| {
+            if p[0] > crack_x(p[2]) {
+                [p[0] + 0.004, p[1], p[2]]
+            } else {
+                *p
+            }
+        })
         .collect();
     let mut view = LatticeView::new(&current, &bars, &damage, &broken);
     view.reference = Some(&nodes);

@@ -246,7 +246,11 @@ pub fn lattice_picture(view: &LatticeView) -> Result<LatticePicture, PlotError> 
             OUTLINE.hex()
         );
         for cls in &order {
-            let members: Vec<usize> = shown.iter().copied().filter(|&i| class[i] == *cls).collect();
+            let members: Vec<usize> = shown
+                .iter()
+                .copied()
+                .filter(|&i| class[i] == *cls)
+                .collect();
             if members.is_empty() {
                 continue;
             }
@@ -265,11 +269,21 @@ pub fn lattice_picture(view: &LatticeView) -> Result<LatticePicture, PlotError> 
                 colour.hex()
             );
         }
-        axes_triad(&mut svg, *v, body_l, (body_b + 38.0).min(panel.y + panel.h - 6.0));
+        axes_triad(
+            &mut svg,
+            *v,
+            body_l,
+            (body_b + 38.0).min(panel.y + panel.h - 6.0),
+        );
         svg.push_str("</g>\n");
     }
 
-    colour_bar(&mut svg, w - bar_w + 4.0, title_h + 20.0, (h - title_h - caption_h - 40.0).min(260.0));
+    colour_bar(
+        &mut svg,
+        w - bar_w + 4.0,
+        title_h + 20.0,
+        (h - title_h - caption_h - 40.0).min(260.0),
+    );
 
     let caption = if all_bars_drawn {
         format!("{nb} bars: {damaged_bars} damaged, {broken_bars} broken (all bars drawn)")
@@ -396,14 +410,21 @@ impl Extent {
                 hi[k] = hi[k].max(p[k]);
             }
         }
-        let (mut u, mut v) = ((f64::INFINITY, f64::NEG_INFINITY), (f64::INFINITY, f64::NEG_INFINITY));
+        let (mut u, mut v) = (
+            (f64::INFINITY, f64::NEG_INFINITY),
+            (f64::INFINITY, f64::NEG_INFINITY),
+        );
         for (a, b) in box_edges((lo, hi)) {
             for q in [project(a, view), project(b, view)] {
                 u = (u.0.min(q.0), u.1.max(q.0));
                 v = (v.0.min(q.1), v.1.max(q.1));
             }
         }
-        Extent { bbox: (lo, hi), u, v }
+        Extent {
+            bbox: (lo, hi),
+            u,
+            v,
+        }
     }
 
     fn size(&self) -> (f64, f64) {
@@ -457,13 +478,33 @@ fn layout(area: (f64, f64, f64, f64), ext: &[Extent]) -> [Panel; 2] {
     let stack = (aw, (ah - gap) / 2.0);
     if scale(side.0, side.1) >= scale(stack.0, stack.1) {
         [
-            Panel { x: x0, y: y0, w: side.0, h: side.1 },
-            Panel { x: x0 + side.0 + gap, y: y0, w: side.0, h: side.1 },
+            Panel {
+                x: x0,
+                y: y0,
+                w: side.0,
+                h: side.1,
+            },
+            Panel {
+                x: x0 + side.0 + gap,
+                y: y0,
+                w: side.0,
+                h: side.1,
+            },
         ]
     } else {
         [
-            Panel { x: x0, y: y0, w: stack.0, h: stack.1 },
-            Panel { x: x0, y: y0 + stack.1 + gap, w: stack.0, h: stack.1 },
+            Panel {
+                x: x0,
+                y: y0,
+                w: stack.0,
+                h: stack.1,
+            },
+            Panel {
+                x: x0,
+                y: y0 + stack.1 + gap,
+                w: stack.0,
+                h: stack.1,
+            },
         ]
     }
 }
@@ -534,13 +575,12 @@ fn axes_triad(svg: &mut String, v: View, bx: f64, by: f64) {
 fn colour_bar(svg: &mut String, x: f64, y: f64, h: f64) {
     let h = h.max(60.0);
     let ink = INK.hex();
-    let _ = writeln!(svg, r#"<defs><linearGradient id="ldem-damage" x1="0" y1="1" x2="0" y2="0">"#);
+    let _ = writeln!(
+        svg,
+        r#"<defs><linearGradient id="ldem-damage" x1="0" y1="1" x2="0" y2="0">"#
+    );
     for (d, c) in DAMAGE_STOPS {
-        let _ = writeln!(
-            svg,
-            r#"<stop offset="{d}" stop-color="{}"/>"#,
-            c.hex()
-        );
+        let _ = writeln!(svg, r#"<stop offset="{d}" stop-color="{}"/>"#, c.hex());
     }
     let _ = writeln!(svg, "</linearGradient></defs>");
     let _ = writeln!(

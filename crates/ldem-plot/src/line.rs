@@ -230,11 +230,20 @@ struct Prepared<'a> {
     runs: Vec<Vec<(f64, f64)>>,
 }
 
-/// An error-bar group in plot space: (x, y, low, high), `None` where not drawable.
+/// One error bar in plot space; `None` where a value cannot be drawn.
+#[derive(Clone, Copy)]
+struct BarPt {
+    x: f64,
+    y: Option<f64>,
+    lo: Option<f64>,
+    hi: Option<f64>,
+}
+
+/// An error-bar group in plot space.
 struct PreparedBars<'a> {
     label: &'a str,
     colour: Rgb,
-    bars: Vec<(f64, Option<f64>, Option<f64>, Option<f64>)>,
+    bars: Vec<BarPt>,
 }
 
 fn prepare_series<'a>(plot: &LinePlot, s: &'a Series, colour: Rgb) -> Prepared<'a> {
@@ -267,7 +276,12 @@ fn prepare_series<'a>(plot: &LinePlot, s: &'a Series, colour: Rgb) -> Prepared<'
     }
 }
 
-fn prepare_bars<'a>(plot: &LinePlot, label: &'a str, bars: &[ErrorBar], colour: Rgb) -> PreparedBars<'a> {
+fn prepare_bars<'a>(
+    plot: &LinePlot,
+    label: &'a str,
+    bars: &[ErrorBar],
+    colour: Rgb,
+) -> PreparedBars<'a> {
     let bars = bars
         .iter()
         .filter_map(|b| {
@@ -280,10 +294,14 @@ fn prepare_bars<'a>(plot: &LinePlot, label: &'a str, bars: &[ErrorBar], colour: 
             let y = to_plot(b.y, plot.log_y);
             let lo = to_plot(lo, plot.log_y);
             let hi = to_plot(hi, plot.log_y);
-            (y.is_some() || hi.is_some()).then_some((x, y, lo, hi))
+            (y.is_some() || hi.is_some()).then_some(BarPt { x, y, lo, hi })
         })
         .collect();
-    PreparedBars { label, colour, bars }
+    PreparedBars {
+        label,
+        colour,
+        bars,
+    }
 }
 
 fn draw_err<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> PlotError {
@@ -348,10 +366,10 @@ fn render(
             .filter(move |p| p.axis == axis)
             .flat_map(|p| p.runs.iter().flatten().copied())
     };
-    let bar_x = bars.iter().flat_map(|g| g.bars.iter().map(|b| b.0));
+    let bar_x = bars.iter().flat_map(|g| g.bars.iter().map(|b| b.x));
     let bar_y = bars
         .iter()
-        .flat_map(|g| g.bars.iter().flat_map(|b| [b.1, b.2, b.3]).flatten());
+        .flat_map(|g| g.bars.iter().flat_map(|b| [b.y, b.lo, b.hi]).flatten());
     let xr = min_max(
         pts(YAxis::Left)
             .chain(pts(YAxis::Right))
@@ -510,7 +528,7 @@ fn draw_chart(
     for g in bars {
         let c = colour(g.colour);
         let line = c.stroke_width(2);
-        for &(x, _, lo, hi) in &g.bars {
+        for &BarPt { x, lo, hi, .. } in &g.bars {
             let lo = lo.unwrap_or(ya.lo);
             if let Some(hi) = hi {
                 note(to_px((x, hi), YAxis::Left));
@@ -527,7 +545,7 @@ fn draw_chart(
         let marks = g
             .bars
             .iter()
-            .filter_map(|&(x, y, _, _)| y.map(|y| Circle::new((x, y), 4, c.filled())));
+            .filter_map(|&BarPt { x, y, .. }| y.map(|y| Circle::new((x, y), 4, c.filled())));
         let anno = chart.draw_series(marks).map_err(draw_err)?;
         if !g.label.is_empty() {
             labelled += 1;
@@ -537,7 +555,7 @@ fn draw_chart(
                     + Circle::new((0, 0), 4, c.filled())
             });
         }
-        for &(x, y, _, _) in &g.bars {
+        for &BarPt { x, y, .. } in &g.bars {
             if let Some(y) = y {
                 note(to_px((x, y), YAxis::Left));
             }

@@ -54,8 +54,14 @@ pub fn svg_to_png(svg: &str) -> Result<Vec<u8>, PlotError> {
         max: MAX_SIDE,
     })?;
     pixmap.fill(tiny_skia::Color::WHITE);
-    resvg::render(&tree, tiny_skia::Transform::identity(), &mut pixmap.as_mut());
-    pixmap.encode_png().map_err(|e| PlotError::Png(e.to_string()))
+    resvg::render(
+        &tree,
+        tiny_skia::Transform::identity(),
+        &mut pixmap.as_mut(),
+    );
+    pixmap
+        .encode_png()
+        .map_err(|e| PlotError::Png(e.to_string()))
 }
 
 #[cfg(test)]
@@ -76,7 +82,9 @@ mod tests {
     #[test]
     fn bad_svg_is_an_error() {
         assert!(matches!(svg_to_png("not svg"), Err(PlotError::Svg(_))));
-        assert!(svg_to_png("<svg xmlns='http://www.w3.org/2000/svg' width='0' height='10'/>").is_err());
+        assert!(
+            svg_to_png("<svg xmlns='http://www.w3.org/2000/svg' width='0' height='10'/>").is_err()
+        );
     }
 
     #[test]

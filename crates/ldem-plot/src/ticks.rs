@@ -50,7 +50,7 @@ impl Axis {
     pub fn new(min: f64, max: f64, log: bool, target: usize) -> Self {
         let (mut lo, mut hi) = (min.min(max), min.max(max));
         let span = hi - lo;
-        if !(span > 1e-12 * lo.abs().max(hi.abs())) || span < f64::MIN_POSITIVE {
+        if span <= 1e-12 * lo.abs().max(hi.abs()) || span < f64::MIN_POSITIVE {
             // zero range: widen around the value
             let c = 0.5 * (lo + hi);
             let half = if log {
@@ -68,8 +68,16 @@ impl Axis {
         } else {
             let pad = 0.05 * span;
             let (l, h) = (lo - pad, hi + pad);
-            lo = if !log && min >= 0.0 && l < 0.0 { 0.0 } else { l };
-            hi = if !log && max <= 0.0 && h > 0.0 { 0.0 } else { h };
+            lo = if !log && min >= 0.0 && l < 0.0 {
+                0.0
+            } else {
+                l
+            };
+            hi = if !log && max <= 0.0 && h > 0.0 {
+                0.0
+            } else {
+                h
+            };
         }
         let target = target.clamp(2, 12);
         if log {
@@ -259,7 +267,7 @@ impl Ranged for TickedRange {
 
 /// The "nice" step (1, 2 or 5 times a power of ten) nearest above `raw`.
 pub(crate) fn nice_step(raw: f64) -> f64 {
-    if !(raw > 0.0) || !raw.is_finite() {
+    if !raw.is_finite() || raw <= 0.0 {
         return 1.0;
     }
     let mag = 10f64.powf(raw.log10().floor());

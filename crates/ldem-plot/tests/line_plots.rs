@@ -14,7 +14,13 @@ fn stress_strain() -> (Vec<f64>, Vec<f64>) {
     let x: Vec<f64> = (0..25).map(|i| i as f64 * 2e-5).collect();
     let y = x
         .iter()
-        .map(|&e| if e < 2e-4 { 3e10 * e } else { 6e6 * (-(e - 2e-4) / 1e-4).exp() })
+        .map(|&e| {
+            if e < 2e-4 {
+                3e10 * e
+            } else {
+                6e6 * (-(e - 2e-4) / 1e-4).exp()
+            }
+        })
         .collect();
     (x, y)
 }
@@ -37,13 +43,18 @@ fn texts(svg: &str) -> Vec<String> {
     elements(svg, "text").into_iter().map(|e| e.text).collect()
 }
 
+/// (value, pixel position) of tick labels along one axis.
+type Ticks = Vec<(f64, f64)>;
+
 /// The tick labels that read as numbers, split into (x axis, left axis, right axis) with the
 /// pixel position each label stands at.
-fn tick_labels(fig: &Figure) -> (Vec<(f64, f64)>, Vec<(f64, f64)>, Vec<(f64, f64)>) {
+fn tick_labels(fig: &Figure) -> (Ticks, Ticks, Ticks) {
     let f = &fig.frame;
     let (mut xs, mut ys, mut y2s) = (vec![], vec![], vec![]);
     for e in elements(&fig.svg, "text") {
-        let Ok(v) = e.text.parse::<f64>() else { continue };
+        let Ok(v) = e.text.parse::<f64>() else {
+            continue;
+        };
         let (x, y) = (e.num("x"), e.num("y"));
         if y > f.bottom && e.attr("text-anchor") == "middle" {
             xs.push((v, x));
@@ -115,7 +126,9 @@ fn points_dashed_and_right_axis_series_are_where_their_data_are() {
     for (&xd, &yd) in x.iter().zip(&y) {
         let (ex, ey) = f.to_pixel(xd, yd, YAxis::Left).unwrap();
         assert!(
-            circles.iter().any(|c| (c.0 - ex).abs() <= 1.0 && (c.1 - ey).abs() <= 1.0),
+            circles
+                .iter()
+                .any(|c| (c.0 - ex).abs() <= 1.0 && (c.1 - ey).abs() <= 1.0),
             "no marker at ({ex},{ey})"
         );
     }
@@ -138,7 +151,10 @@ fn points_dashed_and_right_axis_series_are_where_their_data_are() {
     assert!(y2s.len() >= 3, "right axis labels {y2s:?}");
     for (v, py) in y2s {
         let (_, ey) = f.to_pixel(x[0], v, YAxis::Right).unwrap();
-        assert!((py - ey).abs() <= 1.5, "right label {v} at {py}, maps to {ey}");
+        assert!(
+            (py - ey).abs() <= 1.5,
+            "right label {v} at {py}, maps to {ey}"
+        );
     }
     assert!(texts(&fig.svg).iter().any(|t| t == "residual [J]"));
 }
@@ -150,7 +166,13 @@ fn legend_names_every_series_and_only_when_there_are_several() {
     let series: Vec<Series> = labels
         .iter()
         .enumerate()
-        .map(|(k, l)| Series::new(*l, x.clone(), y.iter().map(|v| v * (1.0 - 0.1 * k as f64)).collect()))
+        .map(|(k, l)| {
+            Series::new(
+                *l,
+                x.clone(),
+                y.iter().map(|v| v * (1.0 - 0.1 * k as f64)).collect(),
+            )
+        })
         .collect();
     let svg = line_plot_svg(&plot(), &series).unwrap();
     let t = texts(&svg);
@@ -158,18 +180,28 @@ fn legend_names_every_series_and_only_when_there_are_several() {
         assert!(t.iter().any(|s| s == l), "legend lacks {l}: {t:?}");
     }
     // three distinct colours
-    for k in 0..3 {
-        assert_eq!(lines_of(&svg, &PALETTE[k].hex(), 2).len(), 1, "series {k}");
+    for (k, c) in PALETTE.iter().take(3).enumerate() {
+        assert_eq!(lines_of(&svg, &c.hex(), 2).len(), 1, "series {k}");
     }
     let single = line_plot_svg(&plot(), &series[..1]).unwrap();
-    assert!(!texts(&single).iter().any(|s| s == "Y1"), "no legend for one series");
+    assert!(
+        !texts(&single).iter().any(|s| s == "Y1"),
+        "no legend for one series"
+    );
     // title, axis labels (units included) and a rotated y label
     let e = elements(&svg, "text");
     assert!(e.iter().any(|e| e.text == "Uniaxial tension"));
     assert!(e.iter().any(|e| e.text == "strain ε [-]"));
     let yl = e.iter().find(|e| e.text == "stress σ [Pa]").unwrap();
-    assert!(yl.attr("transform").starts_with("rotate(270"), "{:?}", yl.attrs);
-    assert!(e.iter().all(|e| e.attr("font-family").starts_with("DejaVu Sans")));
+    assert!(
+        yl.attr("transform").starts_with("rotate(270"),
+        "{:?}",
+        yl.attrs
+    );
+    assert!(
+        e.iter()
+            .all(|e| e.attr("font-family").starts_with("DejaVu Sans"))
+    );
 }
 
 #[test]
@@ -205,13 +237,29 @@ fn png_is_valid_sized_and_shows_lines_and_glyphs() {
     let c = series_colour(0);
     for i in [0, 5, 10, 15, 24] {
         let (px, py) = fig.frame.to_pixel(x[i], y[i], YAxis::Left).unwrap();
-        assert!(colour_near(&pm, px, py, 2, (c.0, c.1, c.2), 40), "no line at point {i}");
+        assert!(
+            colour_near(&pm, px, py, 2, (c.0, c.1, c.2), 40),
+            "no line at point {i}"
+        );
     }
     // glyphs: the title band holds dark text pixels, and so does the x-label band
-    assert!(dark_pixels(&pm, 0, 0, 640, 35, 120) > 80, "title not rendered");
-    assert!(dark_pixels(&pm, 0, 395, 640, 420, 120) > 40, "x label not rendered");
+    assert!(
+        dark_pixels(&pm, 0, 0, 640, 35, 120) > 80,
+        "title not rendered"
+    );
+    assert!(
+        dark_pixels(&pm, 0, 395, 640, 420, 120) > 40,
+        "x label not rendered"
+    );
     // an empty spot of the plot area (upper right, above the decayed tail) is white
-    assert!(colour_near(&pm, fig.frame.right - 5.0, fig.frame.top + 40.0, 0, (255, 255, 255), 20));
+    assert!(colour_near(
+        &pm,
+        fig.frame.right - 5.0,
+        fig.frame.top + 40.0,
+        0,
+        (255, 255, 255),
+        20
+    ));
 }
 
 #[test]
@@ -221,7 +269,12 @@ fn size_effect_log_log_markers_and_bars() {
         .iter()
         .map(|&d: &f64| {
             let y = 3.0 / (1.0 + d / 0.2).sqrt();
-            ErrorBar { x: d, y, y_low: 0.9 * y, y_high: 1.12 * y }
+            ErrorBar {
+                x: d,
+                y,
+                y_low: 0.9 * y,
+                y_high: 1.12 * y,
+            }
         })
         .collect();
     let fx: Vec<f64> = (0..40).map(|i| 0.04 * 1.08f64.powi(i)).collect();
@@ -244,7 +297,11 @@ fn size_effect_log_log_markers_and_bars() {
         .collect();
     for b in &bars {
         let (ex, ey) = f.to_pixel(b.x, b.y, YAxis::Left).unwrap();
-        assert!(marks.iter().any(|m| (m.0 - ex).abs() <= 1.0 && (m.1 - ey).abs() <= 1.0));
+        assert!(
+            marks
+                .iter()
+                .any(|m| (m.0 - ex).abs() <= 1.0 && (m.1 - ey).abs() <= 1.0)
+        );
         // a vertical bar from low to high
         let (_, lo) = f.to_pixel(b.x, b.y_low, YAxis::Left).unwrap();
         let (_, hi) = f.to_pixel(b.x, b.y_high, YAxis::Left).unwrap();
@@ -299,7 +356,11 @@ fn degenerate_data_do_not_panic() {
         vec![Series::new("one point", vec![1.0], vec![2.0])],
         vec![Series::new("flat", vec![0.0, 1.0, 2.0], vec![5.0; 3])],
         vec![Series::new("zeros", vec![0.0; 3], vec![0.0; 3])],
-        vec![Series::new("tiny", vec![1.0, 1.0 + 1e-12], vec![1e-300, 2e-300])],
+        vec![Series::new(
+            "tiny",
+            vec![1.0, 1.0 + 1e-12],
+            vec![1e-300, 2e-300],
+        )],
         vec![Series::new("huge", vec![-1e300, 1e300], vec![0.0, 1.0])],
         vec![
             Series::new("empty", vec![], vec![]),
@@ -334,18 +395,28 @@ fn degenerate_data_do_not_panic() {
 #[test]
 fn bad_input_is_an_error_not_a_panic() {
     let p = plot();
-    assert!(matches!(line_plot_svg(&p, &[]), Err(PlotError::NothingToPlot(_))));
+    assert!(matches!(
+        line_plot_svg(&p, &[]),
+        Err(PlotError::NothingToPlot(_))
+    ));
     assert!(matches!(
         line_plot_svg(&p, &[Series::new("e", vec![], vec![])]),
         Err(PlotError::NothingToPlot(_))
     ));
     assert!(matches!(
-        line_plot_svg(&p, &[Series::new("n", vec![f64::NAN; 3], vec![f64::NAN; 3])]),
+        line_plot_svg(
+            &p,
+            &[Series::new("n", vec![f64::NAN; 3], vec![f64::NAN; 3])]
+        ),
         Err(PlotError::NothingToPlot(_))
     ));
     assert!(matches!(
         line_plot_svg(&p, &[Series::new("m", vec![1.0, 2.0], vec![1.0])]),
-        Err(PlotError::LengthMismatch { x_len: 2, y_len: 1, .. })
+        Err(PlotError::LengthMismatch {
+            x_len: 2,
+            y_len: 1,
+            ..
+        })
     ));
     let mut lg = plot();
     lg.log_y = true;
@@ -359,8 +430,16 @@ fn bad_input_is_an_error_not_a_panic() {
         line_plot_svg(&tiny, &[Series::new("a", vec![1.0], vec![1.0])]),
         Err(PlotError::InvalidSize { .. })
     ));
-    assert!(matches!(error_bar_plot_svg(&p, &[], &[]), Err(PlotError::NothingToPlot(_))));
-    let nan_bar = ErrorBar { x: f64::NAN, y: 1.0, y_low: 0.0, y_high: 2.0 };
+    assert!(matches!(
+        error_bar_plot_svg(&p, &[], &[]),
+        Err(PlotError::NothingToPlot(_))
+    ));
+    let nan_bar = ErrorBar {
+        x: f64::NAN,
+        y: 1.0,
+        y_low: 0.0,
+        y_high: 2.0,
+    };
     assert!(error_bar_plot_svg(&p, &[("g".into(), vec![nan_bar])], &[]).is_err());
     assert!(matches!(svg_to_png("<svg"), Err(PlotError::Svg(_))));
 }

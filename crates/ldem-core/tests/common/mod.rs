@@ -5,7 +5,9 @@ use ldem_core::lattice::{BoxSpec, Lattice};
 use ldem_core::material::{FractureArea, Material, PeakStrain};
 use ldem_core::model::{BarFields, Model};
 use ldem_core::solver::Solver;
-use ldem_core::tension::{self, Lateral, Responses, Sample, Sampling, StopReason, StopRule, TensionSetup};
+use ldem_core::tension::{
+    self, Lateral, Responses, Sample, Sampling, StopReason, StopRule, TensionSetup,
+};
 use ldem_core::timestep;
 
 /// The paper's material 1 (its Table 4, first row) with nu = 0.25.

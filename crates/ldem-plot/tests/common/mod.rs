@@ -93,7 +93,11 @@ pub fn path_segments(d: &str) -> Vec<((f64, f64), (f64, f64))> {
 /// Checks the PNG signature and IHDR chunk; returns (width, height) read from IHDR.
 pub fn png_header_size(png: &[u8]) -> (u32, u32) {
     assert!(png.len() > 33, "PNG too short: {} bytes", png.len());
-    assert_eq!(&png[..8], &[137, 80, 78, 71, 13, 10, 26, 10], "PNG signature");
+    assert_eq!(
+        &png[..8],
+        &[137, 80, 78, 71, 13, 10, 26, 10],
+        "PNG signature"
+    );
     assert_eq!(&png[8..12], &[0, 0, 0, 13], "IHDR length");
     assert_eq!(&png[12..16], b"IHDR", "first chunk is IHDR");
     let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
