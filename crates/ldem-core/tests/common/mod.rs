@@ -30,6 +30,34 @@ pub struct Run {
     pub lattice: Lattice,
 }
 
+/// Like [`build`], with a velocity ramp.
+#[allow(clippy::too_many_arguments)]
+pub fn build_ramped(
+    modules: [usize; 3],
+    module_size: f64,
+    material: &Material,
+    fields: &BarFields,
+    strain_rate: f64,
+    ramp_time: f64,
+    lateral: Lateral,
+    safety: f64,
+) -> Run {
+    let lattice = BoxSpec {
+        modules,
+        module_size,
+    }
+    .generate();
+    let model = Model::new(&lattice, material, fields);
+    let dt = safety * 2.0 / timestep::gershgorin(&model);
+    let setup = TensionSetup::new(&lattice, strain_rate, ramp_time, lateral);
+    let solver = Solver::new(model, setup.loading.clone(), dt).unwrap();
+    Run {
+        solver,
+        setup,
+        lattice,
+    }
+}
+
 pub fn build(
     modules: [usize; 3],
     module_size: f64,

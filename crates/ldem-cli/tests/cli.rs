@@ -1,0 +1,225 @@
+//! The `ldem` command as a user runs it: outputs, error paths and exit codes.
+
+use assert_cmd::Command;
+use std::path::Path;
+
+fn ldem() -> Command {
+    Command::cargo_bin("ldem").unwrap()
+}
+
+/// A small, fast version of the default case.
+const SMALL: [&str; 4] = [
+    "--set",
+    "geometry.modules=[20,4,4]",
+    "--set",
+    "output.samples=50",
+];
+
+fn stderr_of(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stderr).to_string()
+}
+
+#[test]
+fn run_writes_every_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = ldem()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .args(SMALL)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    for f in ["case.toml", "history.csv", "summary.json", "final.vtu"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let history = std::fs::read_to_string(out.join("history.csv")).unwrap();
+    let header: Vec<&str> = history.lines().next().unwrap().split(',').collect();
+    for col in [
+        "time",
+        "strain",
+        "stress",
+        "energy_kinetic",
+        "energy_elastic",
+        "energy_fracture",
+        "energy_damping",
+        "work_external",
+        "energy_residual",
+        "damaged_bars",
+        "broken_bars",
+    ] {
+        assert!(header.contains(&col), "column {col} missing");
+    }
+    let rows = history.lines().count() - 1;
+    // Between samples/2 and 2 * samples rows (the interval doubles as the run goes on) for a
+    // run much longer than 50 steps.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["history_rows"].as_u64().unwrap() as usize, rows);
+    assert!(rows >= 25 && rows <= 100, "{rows} rows");
+    for key in [
+        "sigma_f",
+        "sigma_r",
+        "eps_r",
+        "eps_max",
+        "energy_elastic_max",
+        "energy_kinetic_max",
+        "energy_fracture_max",
+        "energy_fracture_final",
+        "energy_residual_max",
+        "nodes",
+        "bars",
+        "steps",
+        "dt",
+        "damaged_bars",
+        "broken_bars",
+        "threads",
+        "wall_seconds",
+        "bar_steps_per_second",
+        "version",
+    ] {
+        assert!(summary.get(key).is_some(), "summary key {key} missing");
+    }
+    assert_eq!(summary["status"], "failed");
+    // Closed-form counts of a 20 x 4 x 4 box (model reference §1).
+    assert_eq!(summary["nodes"], 21 * 5 * 5 + 20 * 4 * 4);
+    assert_eq!(
+        summary["bars"],
+        20 * 5 * 5 + 2 * 21 * 4 * 5 + (19 * 16 + 2 * 20 * 3 * 4) + 8 * 320
+    );
+    // The case as run has every default filled in and parses back to the same case.
+    let case = std::fs::read_to_string(out.join("case.toml")).unwrap();
+    assert!(case.contains("modules = [20, 4, 4]"), "{case}");
+    assert!(case.contains("time_step_safety"));
+    let again = dir.path().join("again");
+    let o = ldem()
+        .args(["run", "--quiet", "--out"])
+        .arg(&again)
+        .arg(out.join("case.toml"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    assert_eq!(
+        std::fs::read(out.join("history.csv")).unwrap(),
+        std::fs::read(again.join("history.csv")).unwrap(),
+        "rerunning case.toml must reproduce the history byte for byte"
+    );
+}
+
+#[test]
+fn threads_do_not_change_the_history() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut outs = Vec::new();
+    for t in ["1", "2"] {
+        let out = dir.path().join(format!("t{t}"));
+        let o = ldem()
+            .args(["run", "--quiet", "--threads", t, "--out"])
+            .arg(&out)
+            .args(["--set", "geometry.modules=[30,8,8]", "--set", "output.vtk=false"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr_of(&o));
+        outs.push(std::fs::read(out.join("history.csv")).unwrap());
+    }
+    assert_eq!(outs[0], outs[1]);
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn expect_error(args: &[&str], code: i32, needles: &[&str]) {
+    let o = ldem().args(args).output().unwrap();
+    assert_eq!(o.status.code(), Some(code), "{args:?}: {}", stderr_of(&o));
+    let e = stderr_of(&o);
+    for n in needles {
+        assert!(e.contains(n), "{args:?}: message lacks {n:?}: {e}");
+    }
+}
+
+#[test]
+fn invalid_cases_exit_65_with_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let unknown = write(dir.path(), "u.toml", "[material]\nyoung_modulus = 1e9\nyoungs = 3\n");
+    expect_error(&["check", unknown.to_str().unwrap()], 65, &["youngs", "line 3"]);
+    let wrong = write(dir.path(), "w.toml", "[geometry]\nmodules = \"many\"\n");
+    expect_error(&["check", wrong.to_str().unwrap()], 65, &["modules", "line 2"]);
+    let neg = write(dir.path(), "n.toml", "[material]\ndensity = -1.0\n");
+    expect_error(&["check", neg.to_str().unwrap()], 65, &["material.density", "-1"]);
+    expect_error(
+        &["check", "--set", "material.poisson_ratio=0.5"],
+        65,
+        &["material.poisson_ratio", "(0, 0.5)"],
+    );
+    expect_error(&["check", "--set", "geometry.modules=[0,4,4]"], 65, &["geometry.modules"]);
+    // kr < 1: the message names the largest module size that works (0.68 / Rf^2 = 0.02727 m
+    // for the default material, model reference §4).
+    expect_error(
+        &["check", "--set", "geometry.module_size=0.05"],
+        65,
+        &["kr", "2.727273e-2"],
+    );
+    let bad_utf8 = dir.path().join("b.toml");
+    std::fs::write(&bad_utf8, [0x66u8, 0xff, 0xfe]).unwrap();
+    expect_error(&["check", bad_utf8.to_str().unwrap()], 65, &["UTF-8"]);
+    expect_error(
+        &["check", "--set", "geometry.modules=[100000,100000,100000]"],
+        65,
+        &["geometry.modules"],
+    );
+}
+
+#[test]
+fn io_and_usage_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    expect_error(&["check", "/nonexistent/case.toml"], 74, &["/nonexistent/case.toml"]);
+    expect_error(&["run", "--bogus"], 2, &["--bogus"]);
+    expect_error(&["check", "--set", "nokeyvalue"], 2, &["KEY=VALUE"]);
+    // A non-empty output directory is refused without --force.
+    let out = dir.path().join("full");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("keep.txt"), "mine").unwrap();
+    let args = ["run", "--quiet", "--out", out.to_str().unwrap()];
+    expect_error(&args, 74, &["not empty", "--force"]);
+    assert_eq!(std::fs::read_to_string(out.join("keep.txt")).unwrap(), "mine");
+    let file = write(dir.path(), "file", "x");
+    expect_error(&["run", "--quiet", "--out", file.to_str().unwrap()], 74, &["not a directory"]);
+}
+
+#[test]
+fn a_time_step_past_the_limit_is_a_numerical_failure_with_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("blow");
+    // 3 L/c is five times the stability limit: the run must stop with exit code 4.
+    let o = ldem()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .args(SMALL)
+        .args(["--set", "run.time_step=4.2e-6"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(4), "{}", stderr_of(&o));
+    assert!(stderr_of(&o).contains("time_step"));
+    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    assert!(summary.contains("numerical-failure"));
+    assert!(out.join("history.csv").is_file());
+}
+
+#[test]
+fn init_writes_the_default_case_which_checks() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("case.toml");
+    ldem().arg("init").arg(&p).assert().success();
+    let o = ldem().arg("check").arg(&p).output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    // 100 x 20 x 20 modules: closed-form counts and the default material's derived values.
+    assert!(text.contains("nodes: 84541"), "{text}");
+    assert!(text.contains("bars: 564540"), "{text}");
+    assert!(text.contains("eps_p: 1.118034e-4"), "{text}");
+    assert!(text.contains("1/Rf^2 = 4.000000e-2 m"), "{text}");
+    // A second init refuses to overwrite.
+    expect_error(&["init", p.to_str().unwrap()], 74, &["--force"]);
+}
