@@ -115,7 +115,12 @@ fn threads_do_not_change_the_history() {
         let o = ldem()
             .args(["run", "--quiet", "--threads", t, "--out"])
             .arg(&out)
-            .args(["--set", "geometry.modules=[30,8,8]", "--set", "output.vtk=false"])
+            .args([
+                "--set",
+                "geometry.modules=[30,8,8]",
+                "--set",
+                "output.vtk=false",
+            ])
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", stderr_of(&o));
@@ -142,18 +147,38 @@ fn expect_error(args: &[&str], code: i32, needles: &[&str]) {
 #[test]
 fn invalid_cases_exit_65_with_the_key() {
     let dir = tempfile::tempdir().unwrap();
-    let unknown = write(dir.path(), "u.toml", "[material]\nyoung_modulus = 1e9\nyoungs = 3\n");
-    expect_error(&["check", unknown.to_str().unwrap()], 65, &["youngs", "line 3"]);
+    let unknown = write(
+        dir.path(),
+        "u.toml",
+        "[material]\nyoung_modulus = 1e9\nyoungs = 3\n",
+    );
+    expect_error(
+        &["check", unknown.to_str().unwrap()],
+        65,
+        &["youngs", "line 3"],
+    );
     let wrong = write(dir.path(), "w.toml", "[geometry]\nmodules = \"many\"\n");
-    expect_error(&["check", wrong.to_str().unwrap()], 65, &["modules", "line 2"]);
+    expect_error(
+        &["check", wrong.to_str().unwrap()],
+        65,
+        &["modules", "line 2"],
+    );
     let neg = write(dir.path(), "n.toml", "[material]\ndensity = -1.0\n");
-    expect_error(&["check", neg.to_str().unwrap()], 65, &["material.density", "-1"]);
+    expect_error(
+        &["check", neg.to_str().unwrap()],
+        65,
+        &["material.density", "-1"],
+    );
     expect_error(
         &["check", "--set", "material.poisson_ratio=0.5"],
         65,
         &["material.poisson_ratio", "(0, 0.5)"],
     );
-    expect_error(&["check", "--set", "geometry.modules=[0,4,4]"], 65, &["geometry.modules"]);
+    expect_error(
+        &["check", "--set", "geometry.modules=[0,4,4]"],
+        65,
+        &["geometry.modules"],
+    );
     // kr < 1: the message names the largest module size that works (0.68 / Rf^2 = 0.02727 m
     // for the default material, model reference §4).
     expect_error(
@@ -174,7 +199,11 @@ fn invalid_cases_exit_65_with_the_key() {
 #[test]
 fn io_and_usage_errors() {
     let dir = tempfile::tempdir().unwrap();
-    expect_error(&["check", "/nonexistent/case.toml"], 74, &["/nonexistent/case.toml"]);
+    expect_error(
+        &["check", "/nonexistent/case.toml"],
+        74,
+        &["/nonexistent/case.toml"],
+    );
     expect_error(&["run", "--bogus"], 2, &["--bogus"]);
     expect_error(&["check", "--set", "nokeyvalue"], 2, &["KEY=VALUE"]);
     // A non-empty output directory is refused without --force.
@@ -183,9 +212,16 @@ fn io_and_usage_errors() {
     std::fs::write(out.join("keep.txt"), "mine").unwrap();
     let args = ["run", "--quiet", "--out", out.to_str().unwrap()];
     expect_error(&args, 74, &["not empty", "--force"]);
-    assert_eq!(std::fs::read_to_string(out.join("keep.txt")).unwrap(), "mine");
+    assert_eq!(
+        std::fs::read_to_string(out.join("keep.txt")).unwrap(),
+        "mine"
+    );
     let file = write(dir.path(), "file", "x");
-    expect_error(&["run", "--quiet", "--out", file.to_str().unwrap()], 74, &["not a directory"]);
+    expect_error(
+        &["run", "--quiet", "--out", file.to_str().unwrap()],
+        74,
+        &["not a directory"],
+    );
 }
 
 #[test]

@@ -339,7 +339,7 @@ pub fn run(
             }
             // A residual above half the largest energy term, once energies are meaningful,
             // means the integration has blown up.
-            if n > 10 * sample_every && r.energy_residual_max > 0.5 {
+            if n >= 2 && r.energy_residual_max > 0.5 {
                 let ratio = r.energy_residual_max;
                 return Err((
                     Runaway {
