@@ -125,6 +125,10 @@ pub struct OutputSpec {
     pub samples: u64,
     /// Write the final state as VTK.
     pub vtk: bool,
+    /// Write the pictures (stress-strain, energies, final lattice) as SVG and PNG.
+    pub plots: bool,
+    /// Frames of the ParaView time series `lattice.pvd` (0: none).
+    pub frames: u64,
 }
 
 impl Default for Case {
@@ -196,6 +200,8 @@ impl Default for OutputSpec {
         OutputSpec {
             samples: 500,
             vtk: true,
+            plots: true,
+            frames: 0,
         }
     }
 }
@@ -341,6 +347,12 @@ impl Case {
             errs.push(format!(
                 "geometry.modules = {:?}: every count must be at least 1",
                 g.modules
+            ));
+        }
+        if self.output.frames > 10_000 {
+            errs.push(format!(
+                "output.frames = {}: at most 10000 frames",
+                self.output.frames
             ));
         }
         if self.output.samples == 0 {

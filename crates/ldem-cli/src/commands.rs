@@ -6,7 +6,7 @@ use crate::output;
 use ldem_core::lattice::{Family, Lattice};
 use ldem_core::model::{BarFields, Model};
 use ldem_core::solver::Solver;
-use ldem_core::tension::{self, Event, Sample, Sampling, StopReason, TensionSetup};
+use ldem_core::tension::{self, Event, Sample, Sampling, TensionSetup};
 use ldem_core::timestep;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -194,19 +194,44 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(&case.name));
     let threads = a.threads.unwrap_or(case.run.threads as usize);
-    let pool = thread_pool(threads)?;
-    let threads = pool.current_num_threads();
     if !a.quiet {
         for w in case.warnings() {
             eprintln!("ldem: warning: {w}");
         }
     }
-    prepare_out(&out, a.force)?;
-    output::write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
-    pool.install(|| run_in(&case, &out, threads, a.quiet))
+    run_case(&case, &out, threads, a.quiet, a.force).map(|_| ())
 }
 
-fn run_in(case: &Case, out: &Path, threads: usize, quiet: bool) -> Result<(), CliError> {
+/// What a run gives back to the commands that run cases (studies, the scale law).
+pub struct RunOutcome {
+    /// The paper's response measures.
+    pub responses: tension::Responses,
+    /// How it stopped (`failed`, `end_time`, `end_strain`).
+    pub status: String,
+    /// The history rows.
+    pub rows: Vec<Sample>,
+    /// The summary as written to `summary.json`.
+    pub summary: serde_json::Value,
+}
+
+/// Runs a case into `out` (created; refused if not empty unless `force`) on `threads`
+/// threads (0: one per core), writing every output. A numerical failure is an error (exit 4)
+/// after the outputs are written.
+pub fn run_case(
+    case: &Case,
+    out: &Path,
+    threads: usize,
+    quiet: bool,
+    force: bool,
+) -> Result<RunOutcome, CliError> {
+    let pool = thread_pool(threads)?;
+    let threads = pool.current_num_threads();
+    prepare_out(out, force)?;
+    output::write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
+    pool.install(|| run_in(case, out, threads, quiet))
+}
+
+fn run_in(case: &Case, out: &Path, threads: usize, quiet: bool) -> Result<RunOutcome, CliError> {
     let p = prepare(case)?;
     let Prepared {
         lattice,
@@ -226,6 +251,16 @@ fn run_in(case: &Case, out: &Path, threads: usize, quiet: bool) -> Result<(), Cl
     let mut rows: Vec<Sample> = Vec::new();
     let start = Instant::now();
     let mut progress = Progress::new(quiet, case, dt);
+    // Frames at every `frame_ratio`-th history row, thinned with the history.
+    let frame_ratio = case
+        .output
+        .samples
+        .div_ceil(case.output.frames.max(1))
+        .max(1);
+    let frames =
+        std::cell::RefCell::new(crate::pictures::Frames::new(sampling.every * frame_ratio));
+    let mut frame_error: Option<CliError> = None;
+    let want_frames = case.output.frames > 0;
     let result = tension::run(
         &mut solver,
         &setup,
@@ -233,13 +268,29 @@ fn run_in(case: &Case, out: &Path, threads: usize, quiet: bool) -> Result<(), Cl
         sampling,
         |s| {
             progress.tick(s, eps_p);
-            true
+            let mut fr = frames.borrow_mut();
+            if want_frames
+                && frame_error.is_none()
+                && s.steps() % fr.every == 0
+                && let Err(e) = fr.write(out, s)
+            {
+                frame_error = Some(e);
+            }
+            frame_error.is_none()
         },
         |e| match e {
             Event::Sample(s) => rows.push(*s),
-            Event::Decimate(k) => rows.retain(|s| s.step % k == 0),
+            Event::Decimate(k) => {
+                rows.retain(|s| s.step % k == 0);
+                if want_frames {
+                    frames.borrow_mut().thin(out, k * frame_ratio);
+                }
+            }
         },
     );
+    if let Some(e) = frame_error {
+        return Err(e);
+    }
     progress.finish();
     let wall = start.elapsed().as_secs_f64();
     let (responses, status, failure) = match result {
@@ -283,6 +334,21 @@ fn run_in(case: &Case, out: &Path, threads: usize, quiet: bool) -> Result<(), Cl
     if case.output.vtk {
         output::write_atomic(&out.join("final.vtu"), output::vtu(&solver).as_bytes())?;
     }
+    let mut frames = frames.into_inner();
+    if want_frames {
+        if frames.every > 0
+            && !out
+                .join(format!("frames/frame_{:09}.vtu", solver.steps()))
+                .exists()
+        {
+            frames.write(out, &solver)?;
+        }
+        frames.finish(out)?;
+    }
+    if case.output.plots {
+        crate::pictures::curves(out, &case.name, &rows)?;
+        crate::pictures::lattice(out, &case.name, &solver)?;
+    }
     if !quiet {
         eprintln!(
             "ldem: {status} after {} steps (t = {:.4e} s) in {wall:.1} s: sigma_r = {:.4e} Pa at strain {:.4e}, {} of {bars} bars broken; outputs in {}",
@@ -300,13 +366,12 @@ fn run_in(case: &Case, out: &Path, threads: usize, quiet: bool) -> Result<(), Cl
             out.display()
         )));
     }
-    if status == StopReason::Interrupted.name() {
-        return Err(CliError::Io {
-            path: out.display().to_string(),
-            message: "interrupted".into(),
-        });
-    }
-    Ok(())
+    Ok(RunOutcome {
+        responses,
+        status,
+        rows,
+        summary,
+    })
 }
 
 /// A progress bar on a terminal, periodic lines otherwise.

@@ -4,6 +4,8 @@ mod case;
 mod commands;
 mod error;
 mod output;
+mod pictures;
+mod plot_cmd;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -32,6 +34,8 @@ enum Command {
     },
     /// Measure bar-steps per second and bytes per bar on a 20 x 20 x 40 box.
     Bench(commands::BenchArgs),
+    /// Plot the histories of one or more runs on one set of axes.
+    Plot(plot_cmd::PlotArgs),
 }
 
 /// Estimated peak bytes of a run with this many nodes and bars (solver state, model, the
@@ -61,6 +65,7 @@ fn main() {
         Command::Check(a) => commands::check(a),
         Command::Init { file, force } => commands::init(file, force),
         Command::Bench(a) => commands::bench(a),
+        Command::Plot(a) => plot_cmd::plot(a),
     };
     if let Err(e) = result {
         eprintln!("ldem: {e}");

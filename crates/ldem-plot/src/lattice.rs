@@ -172,7 +172,16 @@ pub fn lattice_picture(view: &LatticeView) -> Result<LatticePicture, PlotError> 
                 .cmp(&class[a])
                 .then(view.damage[b].total_cmp(&view.damage[a]))
         });
-        shown.truncate(budget);
+        // Every bar of the classes above the cut; within the class at the cut, an evenly
+        // spaced sample in bar order, so that the sample covers the whole body rather than
+        // its first bars.
+        let cut = class[shown[budget - 1]];
+        let mut picked: Vec<usize> = shown.iter().copied().filter(|&i| class[i] > cut).collect();
+        let mut mid: Vec<usize> = shown.iter().copied().filter(|&i| class[i] == cut).collect();
+        mid.sort_unstable();
+        let need = budget.saturating_sub(picked.len());
+        picked.extend((0..need).map(|k| mid[k * mid.len() / need]));
+        shown = picked;
     }
     let n_intact_shown = shown.iter().filter(|&&i| class[i] == Class::Intact).count();
 

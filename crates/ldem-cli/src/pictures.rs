@@ -1,0 +1,132 @@
+//! The pictures of a run: `stress_strain`, `energies` and `final` (the paper's Figs. 3, 4, 5),
+//! each as SVG and PNG, and the ParaView time series `lattice.pvd` with its frames.
+
+use crate::error::CliError;
+use crate::output::write_atomic;
+use ldem_core::solver::Solver;
+use ldem_core::tension::Sample;
+use ldem_plot::{LatticeView, LinePlot, LineStyle, Series, line_plot_svg, svg_to_png};
+use std::path::Path;
+
+fn plot_err(what: &str, e: impl std::fmt::Display) -> CliError {
+    CliError::Numerical(format!("cannot draw {what}: {e}"))
+}
+
+/// Writes `NAME.svg` and `NAME.png`.
+pub fn write_svg_png(dir: &Path, name: &str, svg: &str) -> Result<(), CliError> {
+    write_atomic(&dir.join(format!("{name}.svg")), svg.as_bytes())?;
+    let png = svg_to_png(svg).map_err(|e| plot_err(name, e))?;
+    write_atomic(&dir.join(format!("{name}.png")), &png)
+}
+
+/// The stress-strain curve and the energies of a history.
+pub fn curves(dir: &Path, title: &str, rows: &[Sample]) -> Result<(), CliError> {
+    if rows.len() < 2 {
+        return Ok(());
+    }
+    let col = |f: fn(&Sample) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    let plot = LinePlot::new(
+        &format!("{title}: nominal stress against overall strain"),
+        "overall strain [-]",
+        "nominal stress [Pa]",
+    );
+    let s = [Series::new("stress", col(|r| r.strain), col(|r| r.stress))];
+    let svg = line_plot_svg(&plot, &s).map_err(|e| plot_err("stress_strain", e))?;
+    write_svg_png(dir, "stress_strain", &svg)?;
+    let mut plot = LinePlot::new(&format!("{title}: energies"), "time [s]", "energy [J]");
+    plot.y2_label = Some("balance residual W - (K+U+F+D) [J]".into());
+    let t = col(|r| r.time);
+    let series = [
+        Series::new("elastic", t.clone(), col(|r| r.energies.elastic)),
+        Series::new("kinetic", t.clone(), col(|r| r.energies.kinetic)),
+        Series::new("fracture (damage)", t.clone(), col(|r| r.energies.fracture)),
+        Series::new("damping", t.clone(), col(|r| r.energies.damping)),
+        Series::new("external work", t.clone(), col(|r| r.energies.work))
+            .with_style(LineStyle::Dashed),
+        Series::new("residual (right)", t, col(|r| r.energies.residual()))
+            .with_style(LineStyle::Dashed)
+            .on_right(),
+    ];
+    let svg = line_plot_svg(&plot, &series).map_err(|e| plot_err("energies", e))?;
+    write_svg_png(dir, "energies", &svg)
+}
+
+/// The cracked lattice at the solver's current state.
+pub fn lattice(dir: &Path, title: &str, solver: &Solver) -> Result<(), CliError> {
+    let m = solver.model();
+    let damage = solver.damage();
+    let broken = solver.broken();
+    let mut view = LatticeView::new(solver.positions(), &m.ends, &damage, &broken);
+    view.title = format!(
+        "{title}: final state at t = {:.4e} s (bars coloured by damage, broken in red)",
+        solver.time()
+    );
+    let svg = ldem_plot::lattice_svg(&view).map_err(|e| plot_err("final", e))?;
+    write_svg_png(dir, "final", &svg)
+}
+
+/// A ParaView time series: `lattice.pvd` naming `frames/frame_NNNNN.vtu`.
+pub struct Frames {
+    /// Steps between frames (doubles as the history's interval doubles).
+    pub every: u64,
+    written: Vec<(u64, f64)>,
+}
+
+impl Frames {
+    /// Frames every `every` steps.
+    pub fn new(every: u64) -> Frames {
+        Frames {
+            every: every.max(1),
+            written: Vec::new(),
+        }
+    }
+
+    fn file(step: u64) -> String {
+        format!("frames/frame_{step:09}.vtu")
+    }
+
+    /// Writes the frame of the solver's current state.
+    pub fn write(&mut self, dir: &Path, solver: &Solver) -> Result<(), CliError> {
+        let d = dir.join("frames");
+        std::fs::create_dir_all(&d).map_err(|e| CliError::io(&d, e))?;
+        let step = solver.steps();
+        write_atomic(
+            &dir.join(Self::file(step)),
+            crate::output::vtu(solver).as_bytes(),
+        )?;
+        self.written.push((step, solver.time()));
+        Ok(())
+    }
+
+    /// Keeps only the frames whose step is a multiple of `every` (after the history's interval
+    /// doubled), deleting the others.
+    pub fn thin(&mut self, dir: &Path, every: u64) {
+        self.every = every.max(1);
+        let keep = self.every;
+        self.written.retain(|&(s, _)| {
+            let ok = s % keep == 0;
+            if !ok {
+                let _ = std::fs::remove_file(dir.join(Self::file(s)));
+            }
+            ok
+        });
+    }
+
+    /// Writes `lattice.pvd`.
+    pub fn finish(&self, dir: &Path) -> Result<(), CliError> {
+        if self.written.is_empty() {
+            return Ok(());
+        }
+        let mut s = String::from(
+            "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"1.0\" byte_order=\"LittleEndian\">\n<Collection>\n",
+        );
+        for &(step, t) in &self.written {
+            s.push_str(&format!(
+                "<DataSet timestep=\"{t:e}\" part=\"0\" file=\"{}\"/>\n",
+                Self::file(step)
+            ));
+        }
+        s.push_str("</Collection>\n</VTKFile>\n");
+        write_atomic(&dir.join("lattice.pvd"), s.as_bytes())
+    }
+}
