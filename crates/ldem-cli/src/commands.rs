@@ -546,6 +546,15 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
         mat.failure_factor * mat.failure_factor * c,
         mat.damping
     );
+    let frame = output::vtu_bytes(m.node_count(), m.bar_count());
+    println!(
+        "output: final.vtu about {:.1} MiB; {} frames of the ParaView series (output.frames), about {:.1} MiB each, {:.1} MiB in all",
+        frame as f64 / (1 << 20) as f64,
+        case.output.frames,
+        frame as f64 / (1 << 20) as f64,
+        (case.output.frames + 1) as f64 * frame as f64 / (1 << 20) as f64
+            * f64::from(u8::from(case.output.frames > 0))
+    );
     let bytes = crate::memory_estimate(m.node_count(), m.bar_count());
     println!(
         "memory: about {:.1} MiB ({:.0} bytes per bar)",

@@ -109,6 +109,12 @@ fn data_array<T: LeBytes>(name: &str, ty: &str, components: usize, values: &[T])
     )
 }
 
+/// Size in bytes of a VTU file written by [`vtu`] (base64 of 72 bytes per node and 57 per
+/// bar, plus the XML around it).
+pub fn vtu_bytes(nodes: usize, bars: usize) -> u64 {
+    (nodes as u64 * 72 + bars as u64 * 57).div_ceil(3) * 4 + 2048
+}
+
 /// The state of a solver as a VTK XML unstructured grid: points at the current positions,
 /// one line cell per bar; per bar `damage`, `strain`, `force`, `broken`, `family`; per node
 /// `displacement` and `velocity`.

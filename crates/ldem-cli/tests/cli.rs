@@ -259,3 +259,140 @@ fn init_writes_the_default_case_which_checks() {
     // A second init refuses to overwrite.
     expect_error(&["init", p.to_str().unwrap()], 74, &["--force"]);
 }
+
+/// Width and height from a PNG's IHDR chunk.
+fn png_size(bytes: &[u8]) -> (u32, u32) {
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "not a PNG");
+    assert_eq!(&bytes[12..16], b"IHDR");
+    let w = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
+    (w, h)
+}
+
+/// Tick labels of an SVG axis: (pixel, value) pairs of the `<text>` elements whose attribute
+/// `key` equals `value` (the labels of one axis share an x or a y).
+fn ticks(svg: &str, fixed: &str, coord: &str) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    for part in svg.split("<text ").skip(1) {
+        let (attrs, rest) = part.split_once('>').unwrap();
+        if !attrs.contains(fixed) {
+            continue;
+        }
+        let text = rest.split('<').next().unwrap().trim();
+        let Ok(v) = text.parse::<f64>() else { continue };
+        let pos = attrs
+            .split(&format!("{coord}=\""))
+            .nth(1)
+            .and_then(|s| s.split('"').next())
+            .and_then(|s| s.parse::<f64>().ok())
+            .unwrap();
+        out.push((pos, v));
+    }
+    out
+}
+
+#[test]
+fn pictures_are_pngs_of_the_run_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("pics");
+    let o = ldem()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .args(SMALL)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    for (name, size) in [
+        ("stress_strain", (800, 500)),
+        ("energies", (800, 500)),
+        ("final", (1000, 560)),
+    ] {
+        let png = std::fs::read(out.join(format!("{name}.png"))).unwrap();
+        assert_eq!(png_size(&png), size, "{name}.png");
+        // Not blank: a PNG of one colour compresses to well under 5 kB at this size.
+        assert!(png.len() > 20_000, "{name}.png is only {} bytes", png.len());
+        assert!(out.join(format!("{name}.svg")).is_file());
+    }
+    // The stress-strain polyline is the history: map each (strain, stress) row through the
+    // axes' tick labels and find it among the polyline's vertices (to 1.5 px; the plot keeps
+    // one vertex per pixel).
+    let svg = std::fs::read_to_string(out.join("stress_strain.svg")).unwrap();
+    assert!(svg.contains("material-1"), "the title names the case");
+    let xt = ticks(&svg, "y=\"444\"", "x");
+    let yt = ticks(&svg, "text-anchor=\"end\"", "y");
+    assert!(xt.len() >= 2 && yt.len() >= 2, "{xt:?} {yt:?}");
+    let map = |t: &[(f64, f64)], v: f64| {
+        let (a, b) = (t[0], t[t.len() - 1]);
+        a.0 + (v - a.1) * (b.0 - a.0) / (b.1 - a.1)
+    };
+    let line = svg
+        .split("<polyline ")
+        .filter(|p| p.contains("stroke=\"#1F77B4\""))
+        .map(|p| {
+            p.split("points=\"")
+                .nth(1)
+                .unwrap()
+                .split('"')
+                .next()
+                .unwrap()
+        })
+        .max_by_key(|p| p.len())
+        .unwrap();
+    let vertices: Vec<(f64, f64)> = line
+        .split_whitespace()
+        .map(|xy| {
+            let (x, y) = xy.split_once(',').unwrap();
+            (x.parse().unwrap(), y.parse().unwrap())
+        })
+        .collect();
+    let history = std::fs::read_to_string(out.join("history.csv")).unwrap();
+    let mut checked = 0;
+    for l in history.lines().skip(1) {
+        let v: Vec<f64> = l.split(',').map(|s| s.parse().unwrap()).collect();
+        let (px, py) = (map(&xt, v[1]), map(&yt, v[2]));
+        let near = vertices
+            .iter()
+            .map(|&(x, y)| (x - px).hypot(y - py))
+            .fold(f64::INFINITY, f64::min);
+        assert!(near <= 1.5, "row {l}: nearest vertex {near} px away");
+        checked += 1;
+    }
+    assert!(checked > 20);
+}
+
+#[test]
+fn plot_command_and_its_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a");
+    let o = ldem()
+        .args(["run", "--quiet", "--out"])
+        .arg(&a)
+        .args(SMALL)
+        .args(["--set", "output.plots=false", "--set", "output.vtk=false"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    assert!(
+        !a.join("stress_strain.png").exists(),
+        "output.plots = false"
+    );
+    let png = dir.path().join("cmp.png");
+    let o = ldem()
+        .arg("plot")
+        .arg(&a)
+        .arg(&a)
+        .args(["--dimensionless", "--out"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    assert_eq!(png_size(&std::fs::read(&png).unwrap()), (800, 500));
+    let svg = std::fs::read_to_string(png.with_extension("svg")).unwrap();
+    assert!(svg.contains("stress / (E eps_p)"));
+    expect_error(
+        &["plot", a.to_str().unwrap(), "--y", "nonsense"],
+        2,
+        &["nonsense", "energy_kinetic"],
+    );
+    expect_error(&["plot", "/nonexistent/run"], 74, &["/nonexistent/run"]);
+}

@@ -1,0 +1,98 @@
+"""Independent check of ldem's VTK output with meshio (a reader ldem does not share code with).
+
+Usage: python check_vtk.py RUN_DIR
+Reads RUN_DIR/final.vtu and every frame of RUN_DIR/lattice.pvd, and checks them against
+RUN_DIR/summary.json and RUN_DIR/history.csv:
+- the numbers of points and line cells equal the run's nodes and bars;
+- the arrays are there with the right shapes; damage lies in [0, 1]; broken bars have damage 1;
+- the broken-bar count of each frame equals history.csv's broken_bars at that frame's step, and
+  that of final.vtu equals the last row's and summary.json's broken_bars;
+- each frame's mean end-face displacement matches the prescribed motion (the history's strain).
+Exits 1 with a message on the first mismatch.
+"""
+
+import csv
+import json
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import meshio
+import numpy as np
+
+
+def fail(msg):
+    print(f"check_vtk: FAIL: {msg}")
+    sys.exit(1)
+
+
+def check_grid(path, summary, row, length):
+    m = meshio.read(path)
+    if len(m.points) != summary["nodes"]:
+        fail(f"{path}: {len(m.points)} points, expected {summary['nodes']}")
+    lines = [c for c in m.cells if c.type == "line"]
+    ncells = sum(len(c.data) for c in lines)
+    if ncells != summary["bars"] or len(lines) != len(m.cells):
+        fail(f"{path}: {ncells} line cells, expected {summary['bars']}")
+    cd = {k: np.concatenate(v) for k, v in m.cell_data.items()}
+    for k in ("damage", "strain", "force", "broken", "family"):
+        if k not in cd or len(cd[k]) != summary["bars"]:
+            fail(f"{path}: cell array {k} missing or of the wrong length")
+    for k in ("displacement", "velocity"):
+        if k not in m.point_data or m.point_data[k].shape != (summary["nodes"], 3):
+            fail(f"{path}: point array {k} missing or of the wrong shape")
+    d = cd["damage"]
+    if d.min() < 0 or d.max() > 1:
+        fail(f"{path}: damage outside [0, 1]")
+    broken = int(cd["broken"].sum())
+    if np.any(d[cd["broken"] == 1] < 1 - 1e-12):
+        fail(f"{path}: a broken bar has damage below 1")
+    if broken != int(row["broken_bars"]):
+        fail(f"{path}: {broken} broken bars, history.csv says {row['broken_bars']} at step {row['step']}")
+    # End faces: the nodes at x = 0 and x = length move apart by strain * length.
+    x0 = m.points[:, 0] - m.point_data["displacement"][:, 0]
+    near = np.abs(x0) < 1e-9 * length
+    far = np.abs(x0 - length) < 1e-9 * length
+    u = m.point_data["displacement"][:, 0]
+    elongation = u[far].mean() - u[near].mean()
+    expected = float(row["strain"]) * length
+    if abs(elongation - expected) > 1e-9 * max(abs(expected), 1e-30) + 1e-18:
+        fail(f"{path}: end faces apart by {elongation}, history says {expected}")
+    return broken
+
+
+def main():
+    run = Path(sys.argv[1])
+    summary = json.loads((run / "summary.json").read_text())
+    rows = list(csv.DictReader((run / "history.csv").open()))
+    by_step = {int(r["step"]): r for r in rows}
+    case = (run / "case.toml").read_text()
+    modules = case.split("modules = [")[1].split("]")[0].split(",")
+    size = float(case.split("module_size = ")[1].split("\n")[0])
+    length = int(modules[0]) * size
+    b = check_grid(run / "final.vtu", summary, rows[-1], length)
+    if b != summary["broken_bars"]:
+        fail(f"final.vtu: {b} broken bars, summary.json says {summary['broken_bars']}")
+    pvd = run / "lattice.pvd"
+    frames = 0
+    if pvd.exists():
+        last = -1
+        for ds in ET.parse(pvd).getroot().iter("DataSet"):
+            f = run / ds.get("file")
+            step = int(f.stem.split("_")[1])
+            if step not in by_step:
+                fail(f"{f}: step {step} is not a row of history.csv")
+            if abs(float(ds.get("timestep")) - float(by_step[step]["time"])) > 1e-12 * max(
+                1.0, float(by_step[step]["time"])
+            ):
+                fail(f"{f}: time {ds.get('timestep')} differs from history's {by_step[step]['time']}")
+            nb = check_grid(f, summary, by_step[step], length)
+            if nb < last:
+                fail(f"{f}: fewer broken bars than the frame before")
+            last = nb
+            frames += 1
+    print(f"check_vtk: ok: final.vtu and {frames} frames agree with history.csv and summary.json")
+
+
+if __name__ == "__main__":
+    main()
