@@ -22,6 +22,94 @@ pub struct Case {
     pub loading: LoadingSpec,
     pub run: RunSpec,
     pub output: OutputSpec,
+    pub random: RandomSpec,
+}
+
+/// One correlation length for every axis, or one per axis [m].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum CorrelationLength {
+    One(f64),
+    PerAxis([f64; 3]),
+}
+
+impl CorrelationLength {
+    pub fn per_axis(&self) -> [f64; 3] {
+        match *self {
+            CorrelationLength::One(l) => [l; 3],
+            CorrelationLength::PerAxis(a) => a,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GeneratorChoice {
+    Poles,
+    Spectral,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CorrelationChoice {
+    Exponential,
+    Gaussian,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum UnstablePolicy {
+    #[default]
+    Refuse,
+    Clip,
+}
+
+/// A Weibull random field of one material property (its mean is the material value).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldChoice {
+    /// Coefficient of variation [-].
+    pub cv: f64,
+    /// Correlation length(s) [m].
+    pub correlation_length: CorrelationLength,
+    #[serde(default = "default_generator")]
+    pub generator: GeneratorChoice,
+    #[serde(default = "default_correlation")]
+    pub correlation: CorrelationChoice,
+}
+
+fn default_generator() -> GeneratorChoice {
+    GeneratorChoice::Poles
+}
+fn default_correlation() -> CorrelationChoice {
+    CorrelationChoice::Exponential
+}
+
+/// Heterogeneity: random fields and perturbed coordinates, all drawn from `seed`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct RandomSpec {
+    /// Seed of every draw; when not set and something is random, one is chosen from the clock
+    /// and written into the run's case.toml.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fracture_energy: Option<FieldChoice>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub young_modulus: Option<FieldChoice>,
+    /// Standard deviation of the node coordinates as a fraction of the module size [-].
+    pub coordinate_cv: f64,
+    /// What to do with a bar whose kr falls below 1: refuse the case, or clip kr to 1.
+    pub unstable_bars: UnstablePolicy,
+}
+
+impl RandomSpec {
+    /// Whether anything is drawn at random.
+    pub fn is_random(&self) -> bool {
+        self.fracture_energy.as_ref().is_some_and(|f| f.cv > 0.0)
+            || self.young_modulus.as_ref().is_some_and(|f| f.cv > 0.0)
+            || self.coordinate_cv > 0.0
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -116,6 +204,55 @@ pub struct RunSpec {
     pub time_step: Option<f64>,
     /// Worker threads (0: one per core).
     pub threads: u64,
+    /// Checkpoint interval: wall seconds (a number, or "60 s"), or steps ("500 steps"); 0: none.
+    pub checkpoint_every: CheckpointEvery,
+}
+
+/// A checkpoint interval as written in the case file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum CheckpointEvery {
+    Seconds(f64),
+    Text(String),
+}
+
+/// A checkpoint interval.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Interval {
+    Never,
+    Seconds(f64),
+    Steps(u64),
+}
+
+impl CheckpointEvery {
+    /// The interval, or what is wrong with the value.
+    pub fn interval(&self) -> Result<Interval, String> {
+        let bad = |v: &str| {
+            format!(
+                "run.checkpoint_every = {v}: give wall seconds (a number, or \"60 s\") or steps (\"500 steps\"); 0 for none"
+            )
+        };
+        match self {
+            CheckpointEvery::Seconds(s) if *s == 0.0 => Ok(Interval::Never),
+            CheckpointEvery::Seconds(s) if s.is_finite() && *s > 0.0 => Ok(Interval::Seconds(*s)),
+            CheckpointEvery::Seconds(s) => Err(bad(&s.to_string())),
+            CheckpointEvery::Text(t) => {
+                let mut it = t.split_whitespace();
+                let (num, unit) = (it.next(), it.next());
+                if it.next().is_some() {
+                    return Err(bad(t));
+                }
+                match (num.and_then(|n| n.parse::<f64>().ok()), unit) {
+                    (Some(n), Some("steps" | "step")) if n >= 1.0 && n.fract() == 0.0 && n < 1e18 => {
+                        Ok(Interval::Steps(n as u64))
+                    }
+                    (Some(n), Some("s") | None) if n == 0.0 => Ok(Interval::Never),
+                    (Some(n), Some("s") | None) if n.is_finite() && n > 0.0 => Ok(Interval::Seconds(n)),
+                    _ => Err(bad(t)),
+                }
+            }
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -140,6 +277,7 @@ impl Default for Case {
             loading: LoadingSpec::default(),
             run: RunSpec::default(),
             output: OutputSpec::default(),
+            random: RandomSpec::default(),
         }
     }
 }
@@ -191,6 +329,7 @@ impl Default for RunSpec {
             time_step_bound: TimeStepBound::Gershgorin,
             time_step: None,
             threads: 0,
+            checkpoint_every: CheckpointEvery::Seconds(300.0),
         }
     }
 }
@@ -349,6 +488,35 @@ impl Case {
                 g.modules
             ));
         }
+        for (key, f) in [
+            ("random.fracture_energy", &self.random.fracture_energy),
+            ("random.young_modulus", &self.random.young_modulus),
+        ] {
+            if let Some(f) = f {
+                if !(f.cv.is_finite() && (f.cv == 0.0 || (1e-6..=3.0).contains(&f.cv))) {
+                    errs.push(format!(
+                        "{key}.cv = {}: the coefficient of variation must be 0 or lie in [1e-6, 3]",
+                        f.cv
+                    ));
+                }
+                for l in f.correlation_length.per_axis() {
+                    if !(l.is_finite() && l > 0.0) {
+                        errs.push(format!(
+                            "{key}.correlation_length = {l}: must be a positive length [m] (one value, or one per axis)"
+                        ));
+                    }
+                }
+            }
+        }
+        let ccv = self.random.coordinate_cv;
+        if !(ccv.is_finite() && (0.0..=0.25).contains(&ccv)) {
+            errs.push(format!(
+                "random.coordinate_cv = {ccv}: must lie in [0, 0.25] (a fraction of the module size; 0.01 to 0.025 is usual)"
+            ));
+        }
+        if let Err(e) = self.run.checkpoint_every.interval() {
+            errs.push(e);
+        }
         if self.output.frames > 10_000 {
             errs.push(format!(
                 "output.frames = {}: at most 10000 frames",
@@ -481,4 +649,109 @@ impl Case {
 /// Shear modulus of the lattice (C44 = lambda) over the isotropic one (mu).
 pub fn shear_ratio(nu: f64) -> f64 {
     2.0 * nu / (1.0 - 2.0 * nu)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn the_default_case_file_is_the_default_case() {
+        // The commented template of `ldem init` and `Case::default()` must not drift apart.
+        let parsed = Case::parse(DEFAULT_CASE, "default", &[]).unwrap();
+        assert_eq!(parsed, Case::default());
+        // And the case as run (every default written out) parses back to itself.
+        let again = Case::parse(&parsed.to_toml(), "again", &[]).unwrap();
+        assert_eq!(again, parsed);
+    }
+
+    #[test]
+    fn overrides_and_their_errors() {
+        let c = Case::parse(DEFAULT_CASE, "d", &["geometry.modules=[4,2,2]".into()]).unwrap();
+        assert_eq!(c.geometry.modules, [4, 2, 2]);
+        let c = Case::parse(DEFAULT_CASE, "d", &["material.peak_strain=plane-strain".into()])
+            .unwrap();
+        assert_eq!(c.material.peak_strain, PeakStrainChoice::PlaneStrain);
+        let e = Case::parse(DEFAULT_CASE, "d", &["material.nope=1".into()]).unwrap_err();
+        assert!(e.to_string().contains("nope"), "{e}");
+        let e = Case::parse(DEFAULT_CASE, "d", &["name.x=1".into()]).unwrap_err();
+        assert_eq!(e.exit_code(), 2, "{e}");
+        let e = Case::parse("", "empty", &[]).unwrap();
+        assert_eq!(e, Case::default(), "an empty file is the default case");
+        let deep = format!("{}1{}", "[".repeat(5000), "]".repeat(5000));
+        let e = Case::parse(&format!("x = {deep}"), "deep", &[]).unwrap_err();
+        assert_eq!(e.exit_code(), 65);
+        let huge = "#".repeat(MAX_CASE_BYTES + 1);
+        assert_eq!(Case::parse(&huge, "huge", &[]).unwrap_err().exit_code(), 65);
+        for bad in ["nan", "inf", "-inf"] {
+            let e = Case::parse(DEFAULT_CASE, "d", &[format!("material.density={bad}")])
+                .unwrap_err();
+            assert!(e.to_string().contains("material.density"), "{e}");
+        }
+    }
+
+    fn mutate(text: &str, edits: &[(usize, u8, u8)]) -> String {
+        let mut b = text.as_bytes().to_vec();
+        for &(pos, op, byte) in edits {
+            if b.is_empty() {
+                break;
+            }
+            let p = pos % b.len();
+            match op % 3 {
+                0 => b[p] = byte,
+                1 => {
+                    b.remove(p);
+                }
+                _ => b.insert(p, byte),
+            }
+        }
+        String::from_utf8_lossy(&b).into_owned()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 400, .. ProptestConfig::default() })]
+
+        /// Mutated case files never panic: they parse or give a case error (exit 65) or a
+        /// usage error (exit 2), with a message.
+        #[test]
+        fn mutated_case_files_never_panic(edits in prop::collection::vec((any::<usize>(), any::<u8>(), any::<u8>()), 1..12)) {
+            let text = mutate(DEFAULT_CASE, &edits);
+            match Case::parse(&text, "fuzz", &[]) {
+                Ok(c) => prop_assert!(c.validate().is_ok()),
+                Err(e) => {
+                    prop_assert!(matches!(e.exit_code(), 2 | 65));
+                    prop_assert!(!e.to_string().is_empty());
+                }
+            }
+        }
+
+        /// Arbitrary values for every numeric key are accepted or refused with the key named.
+        #[test]
+        fn arbitrary_values_are_validated(key in prop::sample::select(vec![
+            "geometry.module_size", "material.young_modulus", "material.density",
+            "material.poisson_ratio", "material.fracture_energy", "material.failure_factor",
+            "material.damping", "loading.strain_rate", "loading.ramp_time",
+            "run.time_step_safety", "run.end_time", "run.end_strain", "output.samples",
+            "random.coordinate_cv",
+        ]), v in prop::num::f64::ANY) {
+            let value = if v.is_nan() { "nan".to_string() } else if v.is_infinite() { if v > 0.0 { "inf".into() } else { "-inf".into() } } else { format!("{v:e}") };
+            match Case::parse(DEFAULT_CASE, "fuzz", &[format!("{key}={value}")]) {
+                Ok(c) => prop_assert!(c.validate().is_ok()),
+                Err(e) => {
+                    // The key is named, or (a material value that makes the bars unstable)
+                    // the kr limit and the module size that would work.
+                    let last = key.rsplit('.').next().unwrap();
+                    let m = e.to_string();
+                    prop_assert!(m.contains(last) || (m.contains("kr") && m.contains("module size")), "{key}={value}: {e}");
+                }
+            }
+        }
+
+        /// Arbitrary text: no panic.
+        #[test]
+        fn arbitrary_text_never_panics(text in ".{0,400}") {
+            let _ = Case::parse(&text, "fuzz", &[]);
+        }
+    }
 }

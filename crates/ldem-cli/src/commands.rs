@@ -1,6 +1,6 @@
 //! The sub-commands.
 
-use crate::case::{Case, DEFAULT_CASE, TimeStepBound};
+use crate::case::{Case, DEFAULT_CASE, Interval, TimeStepBound};
 use crate::error::CliError;
 use crate::output;
 use ldem_core::lattice::{Family, Lattice};
@@ -31,6 +31,12 @@ pub struct RunArgs {
     /// Write into an output directory that is not empty.
     #[arg(long)]
     pub force: bool,
+    /// Seed of every random draw (overrides random.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Continue the run in DIR from its last checkpoint (no CASE, --out or --set).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["case", "out", "set", "seed"])]
+    pub resume: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -40,6 +46,9 @@ pub struct CheckArgs {
     /// Override a case value, as for `ldem run`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Seed of every random draw (overrides random.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -93,21 +102,168 @@ pub struct Prepared {
     pub omega_bound: f64,
     pub dt: f64,
     pub dt_source: String,
+    /// Lines on the random fields and clipped bars, for `ldem check`.
+    pub report: Vec<String>,
 }
 
-/// Builds the lattice, the model, the loading and the time step.
+/// The seed a case's draws come from (0 when nothing is random and no seed is set).
+pub fn seed_of(case: &Case) -> u64 {
+    case.random.seed.unwrap_or(0)
+}
+
+/// Gives a case that draws at random and has no seed one from the clock.
+pub fn resolve_seed(case: &mut Case) {
+    if case.random.seed.is_none() && case.random.is_random() {
+        let t = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos() as u64)
+            .unwrap_or(1);
+        case.random.seed = Some(t % 1_000_000_007);
+    }
+}
+
+/// Samples the random fields of a case at the bar midpoints.
+fn sample_fields(
+    case: &Case,
+    lattice: &Lattice,
+    report: &mut Vec<String>,
+) -> Result<BarFields, CliError> {
+    use ldem_field::{Correlation, FieldSpec, FieldStats, Generator, Purpose, Streams, Weibull};
+    let streams = Streams::new(seed_of(case));
+    let mids: Vec<[f64; 3]> = lattice
+        .ends
+        .iter()
+        .map(|&[i, j]| {
+            let (a, b) = (lattice.positions[i as usize], lattice.positions[j as usize]);
+            [
+                0.5 * (a[0] + b[0]),
+                0.5 * (a[1] + b[1]),
+                0.5 * (a[2] + b[2]),
+            ]
+        })
+        .collect();
+    let bounds = lattice.bounds();
+    let mut one = |key: &str,
+                   f: &Option<crate::case::FieldChoice>,
+                   mean: f64,
+                   purpose: Purpose|
+     -> Result<Option<Vec<f64>>, CliError> {
+        let Some(f) = f else { return Ok(None) };
+        if f.cv == 0.0 {
+            return Ok(None);
+        }
+        let spec = FieldSpec {
+            mean,
+            cv: f.cv,
+            correlation_length: f.correlation_length.per_axis(),
+            generator: match f.generator {
+                crate::case::GeneratorChoice::Poles => Generator::Poles,
+                crate::case::GeneratorChoice::Spectral => Generator::Spectral,
+            },
+            correlation: match f.correlation {
+                crate::case::CorrelationChoice::Exponential => Correlation::Exponential,
+                crate::case::CorrelationChoice::Gaussian => Correlation::Gaussian,
+            },
+        };
+        let values = ldem_field::sample(&spec, bounds, &mids, &mut streams.stream(purpose))
+            .map_err(|e| CliError::Case(format!("{key}: {e}")))?;
+        if let (Ok(st), Ok(w)) = (FieldStats::new(&values), Weibull::from_mean_cv(mean, f.cv)) {
+            let (q05, q95) = (w.quantile(0.05), w.quantile(0.95));
+            report.push(format!(
+                "{key}: Weibull shape {:.4}, sampled mean {:.6e} (target {mean:.6e}), CV {:.4} (target {}), min {:.4e}, max {:.4e}; {} bars below the 5 % quantile {q05:.4e}, {} above the 95 % quantile {q95:.4e}",
+                w.shape,
+                st.mean,
+                st.cv,
+                f.cv,
+                st.min,
+                st.max,
+                st.count_below(q05),
+                st.count_above(q95)
+            ));
+        }
+        Ok(Some(values))
+    };
+    let m = &case.material;
+    Ok(BarFields {
+        fracture_energy: one(
+            "random.fracture_energy",
+            &case.random.fracture_energy,
+            m.fracture_energy,
+            Purpose::FractureEnergy,
+        )?,
+        young_modulus: one(
+            "random.young_modulus",
+            &case.random.young_modulus,
+            m.young_modulus,
+            Purpose::YoungModulus,
+        )?,
+    })
+}
+
+/// Builds the lattice, the random fields, the model, the loading and the time step.
 pub fn prepare(case: &Case) -> Result<Prepared, CliError> {
-    let lattice = case.box_spec().generate();
+    let mut lattice = case.box_spec().generate();
     let material = case.material();
-    let model = Model::new(&lattice, &material, &BarFields::default());
+    // The end faces are found on the regular lattice; perturbed coordinates keep the faces'
+    // x so that the faces stay planes.
+    let setup = TensionSetup::new(
+        &lattice,
+        case.loading.strain_rate,
+        case.loading.ramp_time,
+        case.lateral(),
+    );
+    let mut report = Vec::new();
+    if case.random.coordinate_cv > 0.0 {
+        let mut p = lattice.positions.clone();
+        let mut rng =
+            ldem_field::Streams::new(seed_of(case)).stream(ldem_field::Purpose::Coordinates);
+        ldem_field::perturb_coordinates(
+            &mut p,
+            case.random.coordinate_cv,
+            case.geometry.module_size,
+            &mut rng,
+        )
+        .map_err(|e| CliError::Case(format!("random.coordinate_cv: {e}")))?;
+        for c in &setup.loading.constraints {
+            let i = c.node as usize;
+            p[i][0] = lattice.positions[i][0];
+        }
+        lattice.positions = p;
+        report.push(format!(
+            "node coordinates perturbed by N(0,1) * {} * L (end faces kept plane)",
+            case.random.coordinate_cv
+        ));
+    }
+    let fields = sample_fields(case, &lattice, &mut report)?;
+    let mut model = Model::new(&lattice, &material, &fields);
     let (n, worst) = model.unstable_bars();
     if let Some(w) = worst {
-        return Err(CliError::Case(format!(
-            "{n} bars have kr < 1 (worst: bar {} with kr = {:.4}); the largest module size that works for this material is {:.6e} m",
-            w.bar,
-            w.kr,
-            material.largest_stable_module()
-        )));
+        match case.random.unstable_bars {
+            crate::case::UnstablePolicy::Clip if case.random.is_random() => {
+                for b in 0..model.bar_count() {
+                    if model.eps_r[b] < model.eps_p[b] {
+                        model.eps_r[b] = model.eps_p[b];
+                    }
+                }
+                report.push(format!(
+                    "{n} bars had kr < 1 (worst {:.4}, bar {}): clipped to kr = 1 (random.unstable_bars = \"clip\"); they dissipate less than Gf A_f",
+                    w.kr, w.bar
+                ));
+            }
+            _ => {
+                return Err(CliError::Case(format!(
+                    "{n} bars have kr < 1 (worst: bar {} with kr = {:.4}); the largest module size that works for this material is {:.6e} m{}",
+                    w.bar,
+                    w.kr,
+                    material.largest_stable_module(),
+                    if case.random.is_random() {
+                        "; or lower random.coordinate_cv, or set random.unstable_bars = \"clip\""
+                    } else {
+                        ""
+                    }
+                )));
+            }
+        }
     }
     let (omega_bound, label) = match case.run.time_step_bound {
         TimeStepBound::Gershgorin => (timestep::gershgorin(&model), "Gershgorin bound"),
@@ -123,12 +279,6 @@ pub fn prepare(case: &Case) -> Result<Prepared, CliError> {
             format!("{} x 2 / omega_max ({label})", case.run.time_step_safety),
         ),
     };
-    let setup = TensionSetup::new(
-        &lattice,
-        case.loading.strain_rate,
-        case.loading.ramp_time,
-        case.lateral(),
-    );
     Ok(Prepared {
         lattice,
         model,
@@ -136,6 +286,7 @@ pub fn prepare(case: &Case) -> Result<Prepared, CliError> {
         omega_bound,
         dt,
         dt_source,
+        report,
     })
 }
 
@@ -188,7 +339,14 @@ fn prepare_out(dir: &Path, force: bool) -> Result<(), CliError> {
 
 /// `ldem run`.
 pub fn run(a: RunArgs) -> Result<(), CliError> {
-    let case = load_case(a.case.as_deref(), &a.set)?;
+    if let Some(dir) = &a.resume {
+        return resume(dir, a.threads, a.quiet);
+    }
+    let mut case = load_case(a.case.as_deref(), &a.set)?;
+    if let Some(s) = a.seed {
+        case.random.seed = Some(s);
+    }
+    resolve_seed(&mut case);
     let out = a
         .out
         .clone()
@@ -207,6 +365,7 @@ pub struct RunOutcome {
     /// The paper's response measures.
     pub responses: tension::Responses,
     /// How it stopped (`failed`, `end_time`, `end_strain`).
+    #[allow(dead_code)]
     pub status: String,
     /// The history rows.
     pub rows: Vec<Sample>,
@@ -228,10 +387,74 @@ pub fn run_case(
     let threads = pool.current_num_threads();
     prepare_out(out, force)?;
     output::write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
-    pool.install(|| run_in(case, out, threads, quiet))
+    crate::signals::install();
+    write_status(out, "running", None, 0, 0.0)?;
+    let result = pool.install(|| run_in(case, out, threads, quiet, None));
+    if let Err(e) = &result
+        && !matches!(e, CliError::Interrupted { .. } | CliError::Numerical(_))
+    {
+        let _ = write_status(out, "failed", Some(&e.to_string()), 0, 0.0);
+    }
+    result
 }
 
-fn run_in(case: &Case, out: &Path, threads: usize, quiet: bool) -> Result<RunOutcome, CliError> {
+/// `ldem run --resume DIR`: continues a run from its checkpoint, refusing one of another case
+/// or version.
+fn resume(dir: &Path, threads: Option<usize>, quiet: bool) -> Result<(), CliError> {
+    let cp = dir.join("case.toml");
+    let text = std::fs::read_to_string(&cp).map_err(|e| CliError::io(&cp, e))?;
+    let case = Case::parse(&text, &cp.display().to_string(), &[])?;
+    let ck = crate::checkpoint::Checkpoint::read(dir)?;
+    if ck.case_text != case.to_toml() {
+        return Err(CliError::Case(format!(
+            "{}: the checkpoint belongs to another case than {}; start a new run instead",
+            dir.join(crate::checkpoint::FILE).display(),
+            cp.display()
+        )));
+    }
+    let pool = thread_pool(threads.unwrap_or(case.run.threads as usize))?;
+    let n = pool.current_num_threads();
+    crate::signals::install();
+    write_status(dir, "running", Some("resumed"), ck.solver.step, 0.0)?;
+    let result = pool.install(|| run_in(&case, dir, n, quiet, Some(ck)));
+    if let Err(e) = &result
+        && !matches!(e, CliError::Interrupted { .. } | CliError::Numerical(_))
+    {
+        let _ = write_status(dir, "failed", Some(&e.to_string()), 0, 0.0);
+    }
+    result.map(|_| ())
+}
+
+/// Writes `status.json`: `running`, `finished` (with how the run stopped), `failed` (with the
+/// reason) or `interrupted`, and the step and time reached.
+pub fn write_status(
+    out: &Path,
+    status: &str,
+    reason: Option<&str>,
+    step: u64,
+    time: f64,
+) -> Result<(), CliError> {
+    let v = serde_json::json!({
+        "status": status,
+        "reason": reason,
+        "step": step,
+        "time": time,
+        "version": env!("CARGO_PKG_VERSION"),
+    });
+    let text = serde_json::to_string_pretty(&v).unwrap_or_default() + "\n";
+    output::write_atomic(&out.join("status.json"), text.as_bytes())
+}
+
+/// Wall seconds between rewrites of `history.csv` during a run.
+const FLUSH_SECONDS: f64 = 10.0;
+
+fn run_in(
+    case: &Case,
+    out: &Path,
+    threads: usize,
+    quiet: bool,
+    resume: Option<crate::checkpoint::Checkpoint>,
+) -> Result<RunOutcome, CliError> {
     let p = prepare(case)?;
     let Prepared {
         lattice,
@@ -248,8 +471,29 @@ fn run_in(case: &Case, out: &Path, threads: usize, quiet: bool) -> Result<RunOut
     let eps_p = case.material().eps_p();
     let mut solver =
         Solver::new(model, setup.loading.clone(), dt).map_err(|e| CliError::Case(e.to_string()))?;
-    let mut rows: Vec<Sample> = Vec::new();
+    let mut run_state = tension::RunState::new(sampling);
+    let mut resumed_rows = Vec::new();
+    let mut resumed_frames = None;
+    if let Some(ck) = resume {
+        solver
+            .restore(ck.solver)
+            .map_err(|e| CliError::Case(format!("the checkpoint does not fit the case: {e}")))?;
+        run_state = ck.run;
+        resumed_rows = ck.rows;
+        resumed_frames = Some((ck.frame_every, ck.frames));
+    }
+    let case_text = case.to_toml();
+    let checkpoint_every = case
+        .run
+        .checkpoint_every
+        .interval()
+        .map_err(CliError::Case)?;
+    let mut last_checkpoint = Instant::now();
+    let mut checkpoint_error: Option<CliError> = None;
+    let rows: std::cell::RefCell<Vec<Sample>> = std::cell::RefCell::new(resumed_rows);
     let start = Instant::now();
+    let mut last_flush = Instant::now();
+    let mut flush_error: Option<CliError> = None;
     let mut progress = Progress::new(quiet, case, dt);
     // Frames at every `frame_ratio`-th history row, thinned with the history.
     let frame_ratio = case
@@ -257,17 +501,55 @@ fn run_in(case: &Case, out: &Path, threads: usize, quiet: bool) -> Result<RunOut
         .samples
         .div_ceil(case.output.frames.max(1))
         .max(1);
-    let frames =
-        std::cell::RefCell::new(crate::pictures::Frames::new(sampling.every * frame_ratio));
+    let frames = std::cell::RefCell::new(match resumed_frames {
+        Some((every, written)) => crate::pictures::Frames::resumed(every, written),
+        None => crate::pictures::Frames::new(sampling.every * frame_ratio),
+    });
     let mut frame_error: Option<CliError> = None;
     let want_frames = case.output.frames > 0;
-    let result = tension::run(
+    let result = tension::run_from(
         &mut solver,
         &setup,
         &stop,
         sampling,
-        |s| {
+        &mut run_state,
+        |s, st| {
             progress.tick(s, eps_p);
+            let due = match checkpoint_every {
+                Interval::Never => false,
+                Interval::Seconds(sec) => last_checkpoint.elapsed().as_secs_f64() >= sec,
+                Interval::Steps(k) => s.steps() > 0 && s.steps().is_multiple_of(k),
+            };
+            let stopping = crate::signals::received() != 0;
+            if (due || stopping) && checkpoint_error.is_none() && !st.failed {
+                last_checkpoint = Instant::now();
+                let fr = frames.borrow();
+                let ck = crate::checkpoint::Checkpoint {
+                    case_text: case_text.clone(),
+                    solver: s.state(),
+                    run: *st,
+                    rows: rows.borrow().clone(),
+                    frames: fr.written().to_vec(),
+                    frame_every: fr.every,
+                };
+                drop(fr);
+                if let Err(e) =
+                    output::write_atomic(&out.join(crate::checkpoint::FILE), &ck.encode())
+                {
+                    checkpoint_error = Some(e);
+                }
+            }
+            // history.csv on disk is at most FLUSH_SECONDS behind the run.
+            if last_flush.elapsed().as_secs_f64() >= FLUSH_SECONDS && flush_error.is_none() {
+                last_flush = Instant::now();
+                let text = output::history_csv(&rows.borrow());
+                if let Err(e) = output::write_atomic(&out.join("history.csv"), text.as_bytes()) {
+                    flush_error = Some(e);
+                }
+            }
+            if stopping || flush_error.is_some() || checkpoint_error.is_some() {
+                return false;
+            }
             let mut fr = frames.borrow_mut();
             if want_frames
                 && frame_error.is_none()
@@ -279,23 +561,27 @@ fn run_in(case: &Case, out: &Path, threads: usize, quiet: bool) -> Result<RunOut
             frame_error.is_none()
         },
         |e| match e {
-            Event::Sample(s) => rows.push(*s),
+            Event::Sample(s) => rows.borrow_mut().push(*s),
             Event::Decimate(k) => {
-                rows.retain(|s| s.step % k == 0);
+                rows.borrow_mut().retain(|s| s.step % k == 0);
                 if want_frames {
                     frames.borrow_mut().thin(out, k * frame_ratio);
                 }
             }
         },
     );
-    if let Some(e) = frame_error {
+    let rows = rows.into_inner();
+    if let Some(e) = frame_error.or(flush_error).or(checkpoint_error) {
         return Err(e);
     }
     progress.finish();
     let wall = start.elapsed().as_secs_f64();
     let (responses, status, failure) = match result {
         Ok((r, reason)) => (r, reason.name().to_string(), None),
-        Err((e, r)) => (r, "numerical-failure".to_string(), Some(e)),
+        Err(b) => {
+            let (e, r) = *b;
+            (r, "numerical-failure".to_string(), Some(e))
+        }
     };
     output::write_atomic(
         &out.join("history.csv"),
@@ -360,6 +646,30 @@ fn run_in(case: &Case, out: &Path, threads: usize, quiet: bool) -> Result<RunOut
             out.display()
         );
     }
+    let signal = crate::signals::received();
+    if let Some(e) = &failure {
+        write_status(
+            out,
+            "failed",
+            Some(&format!("numerical failure: {e}")),
+            r.steps,
+            solver.time(),
+        )?;
+    } else if status == "interrupted" {
+        write_status(
+            out,
+            "interrupted",
+            Some(&format!("signal {signal}")),
+            r.steps,
+            solver.time(),
+        )?;
+        return Err(CliError::Interrupted {
+            signal,
+            message: format!("outputs so far are in {}", out.display()),
+        });
+    } else {
+        write_status(out, "finished", Some(&status), r.steps, solver.time())?;
+    }
     if let Some(e) = failure {
         return Err(CliError::Numerical(format!(
             "{e}. What was computed so far is in {}. Try a smaller run.time_step_safety, or remove run.time_step.",
@@ -414,7 +724,7 @@ impl Progress {
     }
 
     fn tick(&mut self, s: &Solver, eps_p: f64) {
-        if self.quiet || s.steps() % 64 != 0 {
+        if self.quiet || !s.steps().is_multiple_of(64) {
             return;
         }
         let now = Instant::now();
@@ -456,13 +766,30 @@ impl Progress {
 
 /// `ldem check`.
 pub fn check(a: CheckArgs) -> Result<(), CliError> {
-    let case = load_case(a.case.as_deref(), &a.set)?;
+    let mut case = load_case(a.case.as_deref(), &a.set)?;
+    if let Some(s) = a.seed {
+        case.random.seed = Some(s);
+    }
     for w in case.warnings() {
         println!("warning: {w}");
     }
     let p = prepare(&case)?;
     let mat = case.material();
     let m = &p.model;
+    if case.random.is_random() {
+        println!(
+            "random: seed {}{}",
+            seed_of(&case),
+            if case.random.seed.is_none() {
+                " (random.seed not set: a run takes one from the clock and records it)"
+            } else {
+                ""
+            }
+        );
+    }
+    for line in &p.report {
+        println!("{line}");
+    }
     let l = case.geometry.module_size;
     let c = mat.wave_speed();
     let spec = case.box_spec();
@@ -599,8 +926,10 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
             ));
         }
     };
-    let mut case = Case::default();
-    case.name = "bench".into();
+    let mut case = Case {
+        name: "bench".into(),
+        ..Case::default()
+    };
     // The long axis is x here (z in the LAMMPS deck): 40 x 20 x 20 modules.
     case.geometry.modules = [nz as u64, nx as u64, ny as u64];
     case.geometry.module_size = 0.01;

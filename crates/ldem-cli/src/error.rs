@@ -7,6 +7,7 @@
 //! | 4 | numerical failure (a NaN, or an energy residual that runs away); what was computed so far is written |
 //! | 65 | invalid case |
 //! | 74 | input/output error |
+//! | 130, 143 | interrupted by SIGINT (Ctrl-C) or SIGTERM; outputs so far are written |
 
 /// An error of the `ldem` command, with its exit code.
 #[derive(Debug, thiserror::Error)]
@@ -23,6 +24,9 @@ pub enum CliError {
     /// Numerical failure (exit 4).
     #[error("numerical failure: {0}")]
     Numerical(String),
+    /// Interrupted by a signal (exit 128 + signal).
+    #[error("interrupted by signal {signal}: {message}")]
+    Interrupted { signal: i32, message: String },
 }
 
 impl CliError {
@@ -33,6 +37,7 @@ impl CliError {
             CliError::Case(_) => 65,
             CliError::Io { .. } => 74,
             CliError::Numerical(_) => 4,
+            CliError::Interrupted { signal, .. } => 128 + signal,
         }
     }
 

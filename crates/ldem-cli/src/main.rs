@@ -1,11 +1,13 @@
 //! `ldem`: lattice discrete element simulations of fracture in quasi-brittle solids.
 
 mod case;
+mod checkpoint;
 mod commands;
 mod error;
 mod output;
 mod pictures;
 mod plot_cmd;
+mod signals;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -53,6 +55,13 @@ pub fn available_memory() -> Option<u64> {
 }
 
 fn main() {
+    // Writing into a closed pipe (`ldem check | head`) ends the program quietly, as for any
+    // Unix tool, instead of failing on the next print.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {

@@ -109,14 +109,16 @@ fn data_array<T: LeBytes>(name: &str, ty: &str, components: usize, values: &[T])
     )
 }
 
-/// Size in bytes of a VTU file written by [`vtu`] (base64 of 72 bytes per node and 57 per
+/// Size in bytes of a VTU file written by [`vtu`] (base64 of 72 bytes per node and 81 per
 /// bar, plus the XML around it).
 pub fn vtu_bytes(nodes: usize, bars: usize) -> u64 {
-    (nodes as u64 * 72 + bars as u64 * 57).div_ceil(3) * 4 + 2048
+    (nodes as u64 * 72 + bars as u64 * 81).div_ceil(3) * 4 + 2048
 }
 
 /// The state of a solver as a VTK XML unstructured grid: points at the current positions,
-/// one line cell per bar; per bar `damage`, `strain`, `force`, `broken`, `family`; per node
+/// one line cell per bar; per bar `damage`, `strain`, `force`, `broken`, `family` and the
+/// bar's parameters `stiffness_ea`, `peak_strain`, `fracture_energy_gf_af` (which carry the
+/// random fields); per node
 /// `displacement` and `velocity`.
 pub fn vtu(solver: &Solver) -> String {
     let m = solver.model();
@@ -142,6 +144,7 @@ pub fn vtu(solver: &Solver) -> String {
     let force: Vec<f64> = (0..nb).map(|b| solver.bar_force(b)).collect();
     let broken: Vec<i32> = solver.broken().iter().map(|&b| i32::from(b)).collect();
     let family: Vec<i32> = m.family.iter().map(|&f| f as i32).collect();
+    let fracture: Vec<f64> = (0..nb).map(|b| m.fracture_energy_of(b)).collect();
     let mut s = String::new();
     s.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n<UnstructuredGrid>\n");
     let _ = writeln!(s, "<Piece NumberOfPoints=\"{nn}\" NumberOfCells=\"{nb}\">");
@@ -154,6 +157,14 @@ pub fn vtu(solver: &Solver) -> String {
     s.push_str(&data_array("force", "Float64", 1, &force));
     s.push_str(&data_array("broken", "Int32", 1, &broken));
     s.push_str(&data_array("family", "Int32", 1, &family));
+    s.push_str(&data_array("stiffness_ea", "Float64", 1, &m.ea));
+    s.push_str(&data_array("peak_strain", "Float64", 1, &m.eps_p));
+    s.push_str(&data_array(
+        "fracture_energy_gf_af",
+        "Float64",
+        1,
+        &fracture,
+    ));
     s.push_str("</CellData>\n<Points>\n");
     s.push_str(&data_array("Points", "Float64", 3, &points));
     s.push_str("</Points>\n<Cells>\n");

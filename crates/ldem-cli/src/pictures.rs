@@ -26,14 +26,14 @@ pub fn curves(dir: &Path, title: &str, rows: &[Sample]) -> Result<(), CliError> 
     }
     let col = |f: fn(&Sample) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
     let plot = LinePlot::new(
-        &format!("{title}: nominal stress against overall strain"),
+        format!("{title}: nominal stress against overall strain"),
         "overall strain [-]",
         "nominal stress [Pa]",
     );
     let s = [Series::new("stress", col(|r| r.strain), col(|r| r.stress))];
     let svg = line_plot_svg(&plot, &s).map_err(|e| plot_err("stress_strain", e))?;
     write_svg_png(dir, "stress_strain", &svg)?;
-    let mut plot = LinePlot::new(&format!("{title}: energies"), "time [s]", "energy [J]");
+    let mut plot = LinePlot::new(format!("{title}: energies"), "time [s]", "energy [J]");
     plot.y2_label = Some("balance residual W - (K+U+F+D) [J]".into());
     let t = col(|r| r.time);
     let series = [
@@ -73,6 +73,19 @@ pub struct Frames {
 }
 
 impl Frames {
+    /// The frames written so far: (step, time).
+    pub fn written(&self) -> &[(u64, f64)] {
+        &self.written
+    }
+
+    /// Frames already written (from a checkpoint), continuing every `every` steps.
+    pub fn resumed(every: u64, written: Vec<(u64, f64)>) -> Frames {
+        Frames {
+            every: every.max(1),
+            written,
+        }
+    }
+
     /// Frames every `every` steps.
     pub fn new(every: u64) -> Frames {
         Frames {

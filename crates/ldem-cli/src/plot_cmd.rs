@@ -143,9 +143,9 @@ pub fn plot(a: PlotArgs) -> Result<(), CliError> {
         }
     };
     let plot = LinePlot::new(
-        &format!("{} against {}", a.y, a.x),
-        &label(&a.x),
-        &label(&a.y),
+        format!("{} against {}", a.y, a.x),
+        label(&a.x),
+        label(&a.y),
     );
     let svg =
         line_plot_svg(&plot, &series).map_err(|e| CliError::Usage(format!("cannot plot: {e}")))?;

@@ -84,15 +84,6 @@ pub(crate) fn range_kernel_dispatch(ctx: &Ctx, p: &mut Piece) -> RangeOut {
     range_kernel(ctx, p)
 }
 
-/// Bars per batch of the explicit vector kernel (one 256-bit register of lengths).
-#[cfg(target_arch = "x86_64")]
-const BATCH4: usize = 4;
-
-/// Bars per chunk of the explicit vector kernel: their force vectors are computed first, then
-/// summed into the nodes.
-#[cfg(target_arch = "x86_64")]
-const CHUNK: usize = 64;
-
 /// Evaluates the bars of a range in batches, adding their forces to both ends in bar order,
 /// and advances every node as soon as its last bar is in.
 #[inline(always)]
@@ -263,18 +254,27 @@ fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: [f64; 3], out: &mut RangeOut)
     out.kinetic[k / NODE_BLOCK] += ctx.m.mass[i] * e;
 }
 
-/// The explicit AVX2 kernel: the same operations in the same order as [`range_kernel`], four
-/// bars per batch in vector registers.
+/// The explicit AVX2 kernel: the same operations in the same order as [`range_kernel`].
+///
+/// The bars are taken in chunks of [`simd::CHUNK`], each in three phases: (A) the force
+/// vectors of all the chunk's bars, four per batch in vector registers (no dependency between
+/// batches, so the square roots and divisions of several batches overlap); (B) the sums into
+/// both ends, in bar order; (C) the advance of the nodes whose forces are then complete.
 ///
 /// A bar's difference vector `d` lives in one register as `(dx, dy, dz, 0)`; the four of a
 /// batch are transposed for the length, strain, law and `t = F / l` (lane-wise, exactly
-/// rounded, no fused multiply-add), and each bar's force vector is `t d` with `t` broadcast,
-/// which the node sums then take as one vector addition (three lane-wise IEEE additions).
+/// rounded, no fused multiply-add), and the force vector is `t d` with `t` broadcast, which
+/// the node sums take as one vector addition (three lane-wise IEEE additions).
 #[cfg(target_arch = "x86_64")]
 mod simd {
-    use super::{BATCH4, CHUNK, Ctx, Piece, advance, eval_slow};
+    use super::{Ctx, Piece, advance, eval_slow};
     use crate::solver::{NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
+
+    /// Bars per batch (one 256-bit register of lengths).
+    const B4: usize = 4;
+    /// Bars per chunk.
+    pub(super) const CHUNK: usize = 64;
 
     /// `(a[0], a[1], a[2], 0)`.
     #[inline]
@@ -288,7 +288,8 @@ mod simd {
         }
     }
 
-    /// Stores lanes 0..3 of `v` to `a`.
+    /// Stores lanes 0..3 of `v` to `a` (as 16 + 8 bytes, like [`load3`] and [`sub3`], so
+    /// loads are forwarded from earlier stores).
     #[inline]
     #[target_feature(enable = "avx2")]
     fn store3(a: &mut [f64; 3], v: __m256d) {
@@ -315,13 +316,14 @@ mod simd {
 
     #[inline]
     #[target_feature(enable = "avx2")]
-    fn load4(a: &[f64; 4]) -> __m256d {
+    fn load4(a: &[f64]) -> __m256d {
+        let a: &[f64; B4] = a.try_into().unwrap();
         // SAFETY: `a` is 32 readable bytes.
         unsafe { _mm256_loadu_pd(a.as_ptr()) }
     }
 
-    /// Position of node `n` as `(x, y, z, *)`: one 32-byte load reaching into the next node
-    /// where there is one (lane 3 is never used), else three.
+    /// Position of node `n` as `(x, y, z, *)` from the flattened positions: one 32-byte load
+    /// reaching into the next node where there is one (lane 3 is never used), else three.
     #[inline]
     #[target_feature(enable = "avx2")]
     fn load_pos(flat: &[f64], n: usize) -> __m256d {
@@ -335,7 +337,7 @@ mod simd {
         }
     }
 
-    /// Advances nodes `from..to` (their forces are complete in `p.f`): [`advance`] with the
+    /// Advances nodes `from..to`, whose forces are complete in `p.f`: [`advance`] with the
     /// same operations lane by lane.
     #[target_feature(enable = "avx2")]
     fn advance_range(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut, from: usize, to: usize) {
@@ -343,36 +345,47 @@ mod simd {
         let cb = _mm256_set1_pd(ctx.cb);
         let dt = _mm256_set1_pd(ctx.dt);
         let half = _mm256_set1_pd(0.5);
-        for i in from..to {
-            let k = i - p.lo;
-            let fi = load3(&p.f[k]);
-            if ctx.node_constraint[i] != NONE {
-                let f = p.f[k];
-                advance(ctx, p, i, f, out);
-                continue;
+        let mut i = from;
+        while i < to {
+            // The nodes of one kinetic-energy block, summed in a register in node order.
+            let block = (i - p.lo) / NODE_BLOCK;
+            let end = to.min(p.lo + (block + 1) * NODE_BLOCK);
+            let mut kin = out.kinetic[block];
+            for i in i..end {
+                let k = i - p.lo;
+                if ctx.node_constraint[i] != NONE {
+                    out.kinetic[block] = kin;
+                    let f = p.f[k];
+                    advance(ctx, p, i, f, out);
+                    kin = out.kinetic[block];
+                    continue;
+                }
+                let fi = load3(&p.f[k]);
+                let xi = load3(&ctx.x[i]);
+                let h = _mm256_set1_pd(ctx.dt_over_m[i]);
+                let vo = load3(&p.v[k]);
+                // vn = (ca * vo + h * f) * cb; vm = 0.5 * (vo + vn); x = xi + dt * vn.
+                let vn = _mm256_mul_pd(
+                    _mm256_add_pd(_mm256_mul_pd(ca, vo), _mm256_mul_pd(h, fi)),
+                    cb,
+                );
+                let vm = _mm256_mul_pd(half, _mm256_add_pd(vo, vn));
+                let sq = _mm256_mul_pd(vm, vm);
+                let xo = _mm256_add_pd(xi, _mm256_mul_pd(dt, vn));
+                store3(&mut p.v[k], vn);
+                store3(&mut p.xn[k], xo);
+                // e = ((0 + sq0) + sq1) + sq2, and 0 + sq0 = sq0 exactly (sq0 >= 0 or NaN).
+                let lo = _mm256_castpd256_pd128(sq);
+                let e01 = _mm_add_sd(lo, _mm_unpackhi_pd(lo, lo));
+                let e = _mm_cvtsd_f64(_mm_add_sd(e01, _mm256_extractf128_pd::<1>(sq)));
+                kin += ctx.m.mass[i] * e;
             }
-            let xi = load3(&ctx.x[i]);
-            let h = _mm256_set1_pd(ctx.dt_over_m[i]);
-            let vo = load3(&p.v[k]);
-            // vn = (ca * vo + h * f) * cb; vm = 0.5 * (vo + vn); x = xi + dt * vn.
-            let vn = _mm256_mul_pd(
-                _mm256_add_pd(_mm256_mul_pd(ca, vo), _mm256_mul_pd(h, fi)),
-                cb,
-            );
-            let vm = _mm256_mul_pd(half, _mm256_add_pd(vo, vn));
-            let sq = _mm256_mul_pd(vm, vm);
-            let xo = _mm256_add_pd(xi, _mm256_mul_pd(dt, vn));
-            store3(&mut p.v[k], vn);
-            store3(&mut p.xn[k], xo);
-            // e = ((0 + sq0) + sq1) + sq2, and 0 + sq0 = sq0 exactly (sq0 >= 0 or NaN).
-            let lo = _mm256_castpd256_pd128(sq);
-            let e01 = _mm_add_sd(lo, _mm_unpackhi_pd(lo, lo));
-            let e = _mm_cvtsd_f64(_mm_add_sd(e01, _mm256_extractf128_pd::<1>(sq)));
-            out.kinetic[k / NODE_BLOCK] += ctx.m.mass[i] * e;
+            out.kinetic[block] = kin;
+            i = end;
         }
     }
 
-    /// One bar in scalar arithmetic (the batch tail), as `(fx, fy, fz, 0)`.
+    /// One bar in scalar arithmetic (a chunk's last bars), as `(fx, fy, fz, 0)`.
     #[inline]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
@@ -400,157 +413,215 @@ mod simd {
         _mm256_set_pd(0.0, t * d[2], t * d[1], t * d[0])
     }
 
+    /// Phase A for bars `b0..b0 + n` of the range (`n <= CHUNK`): their force vectors in
+    /// `fb[..n]`, states updated.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn forces(
+        ctx: &Ctx,
+        p: &mut Piece,
+        out: &mut RangeOut,
+        b_lo: usize,
+        b0: usize,
+        n: usize,
+        fb: &mut [__m256d; CHUNK],
+    ) {
+        let m = ctx.m;
+        let flat = ctx.x.as_flattened();
+        let zero = _mm256_setzero_pd();
+        let nv = n / B4 * B4;
+        let ends = &m.ends[b_lo + b0..b_lo + b0 + n];
+        // A1: the difference vectors (kept in `fb`) and the lengths.
+        let mut len = [0.0f64; CHUNK];
+        // Nodes `n <= lim` have 4 elements from `3 n` on in `flat` (`3 n + 4 <= flat.len()`).
+        let nodes = flat.len() / 3;
+        let lim =
+            _mm256_set1_epi32(u32::try_from(nodes.saturating_sub(2)).unwrap_or(u32::MAX) as i32);
+        let any = nodes >= 2;
+        for (q, e4) in ends[..nv].chunks_exact(B4).enumerate() {
+            let e4: &[[u32; 2]; B4] = e4.try_into().unwrap();
+            // SAFETY: `e4` is 32 readable bytes.
+            let ev = unsafe { _mm256_loadu_si256(e4.as_ptr().cast()) };
+            // All eight ends `<= lim` (unsigned)?
+            let inside = _mm256_movemask_epi8(_mm256_cmpeq_epi32(_mm256_min_epu32(ev, lim), ev));
+            let mut dv = [zero; B4];
+            if any && inside == -1 {
+                let base = flat.as_ptr();
+                for (d, &[i, j]) in dv.iter_mut().zip(e4) {
+                    // SAFETY: `i, j <= lim`, so `flat[3 i..3 i + 4]` and `flat[3 j..3 j + 4]`
+                    // are in bounds (checked just above).
+                    let dj = unsafe {
+                        _mm256_sub_pd(
+                            _mm256_loadu_pd(base.add(3 * j as usize)),
+                            _mm256_loadu_pd(base.add(3 * i as usize)),
+                        )
+                    };
+                    *d = _mm256_blend_pd::<0b1000>(dj, zero);
+                }
+            } else {
+                for (d, &[i, j]) in dv.iter_mut().zip(e4) {
+                    let dj = _mm256_sub_pd(load_pos(flat, j as usize), load_pos(flat, i as usize));
+                    *d = _mm256_blend_pd::<0b1000>(dj, zero);
+                }
+            }
+            // Transpose: t0 = (x0 x1 z0 z1), t1 = (y0 y1 0 0), t2 and t3 likewise.
+            let t0 = _mm256_unpacklo_pd(dv[0], dv[1]);
+            let t1 = _mm256_unpackhi_pd(dv[0], dv[1]);
+            let t2 = _mm256_unpacklo_pd(dv[2], dv[3]);
+            let t3 = _mm256_unpackhi_pd(dv[2], dv[3]);
+            let dx = _mm256_permute2f128_pd::<0x20>(t0, t2);
+            let dz = _mm256_permute2f128_pd::<0x31>(t0, t2);
+            let dy = _mm256_permute2f128_pd::<0x20>(t1, t3);
+            // (dx dx + dy dy) + dz dz, as the scalar sum.
+            let l2 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                _mm256_mul_pd(dz, dz),
+            );
+            let l = _mm256_sqrt_pd(l2);
+            let lq: &mut [f64; B4] = (&mut len[q * B4..q * B4 + B4]).try_into().unwrap();
+            // SAFETY: `lq` is 32 writable bytes.
+            unsafe { _mm256_storeu_pd(lq.as_mut_ptr(), l) };
+            fb[q * B4..q * B4 + B4].copy_from_slice(&dv);
+        }
+        // A2: strain, law, t = F / l and t d.
+        let g0 = b_lo + b0;
+        for q in 0..nv / B4 {
+            let k = q * B4;
+            let g = g0 + k;
+            let l = load4(&len[k..k + B4]);
+            let l0 = load4(&m.l0[g..g + B4]);
+            let eps = _mm256_div_pd(_mm256_sub_pd(l, l0), l0);
+            let r = b0 + k;
+            // Fast path `eps < eps_max`: (eps < 0 ? EA : secant) * eps; every other lane (NaN
+            // too, as in the law) takes the softening branch.
+            let slow =
+                _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, load4(&p.em[r..r + B4])));
+            let kk = _mm256_blendv_pd(
+                load4(&p.se[r..r + B4]),
+                load4(&m.ea[g..g + B4]),
+                _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero),
+            );
+            let mut force = _mm256_mul_pd(kk, eps);
+            if slow != 0 {
+                force = soften_lanes(ctx, p, out, g, r, slow, eps, force);
+            }
+            let t = _mm256_div_pd(force, l);
+            let f4: &mut [__m256d; B4] = (&mut fb[k..k + B4]).try_into().unwrap();
+            f4[0] = _mm256_mul_pd(_mm256_permute4x64_pd::<0x00>(t), f4[0]);
+            f4[1] = _mm256_mul_pd(_mm256_permute4x64_pd::<0x55>(t), f4[1]);
+            f4[2] = _mm256_mul_pd(_mm256_permute4x64_pd::<0xAA>(t), f4[2]);
+            f4[3] = _mm256_mul_pd(_mm256_permute4x64_pd::<0xFF>(t), f4[3]);
+        }
+        for (k, f) in fb.iter_mut().enumerate().take(n).skip(nv) {
+            let (g, r) = (g0 + k, b0 + k);
+            let [i, j] = m.ends[g];
+            *f = bar_scalar(
+                ctx.x[i as usize],
+                ctx.x[j as usize],
+                m.l0[g],
+                m.ea[g],
+                &mut p.se[r],
+                &mut p.em[r],
+                m.eps_p[g],
+                m.eps_r[g],
+                &mut out.newly_damaged,
+            );
+        }
+    }
+
+    /// The softening branch for the lanes of `slow` (bars `g..g + 4` of the model, `r..r + 4`
+    /// of the range); the other lanes keep their `force`.
+    #[cold]
+    #[inline(never)]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    fn soften_lanes(
+        ctx: &Ctx,
+        p: &mut Piece,
+        out: &mut RangeOut,
+        g: usize,
+        r: usize,
+        slow: i32,
+        eps: __m256d,
+        force: __m256d,
+    ) -> __m256d {
+        let m = ctx.m;
+        let mut fa = [0.0; B4];
+        let mut ea = [0.0; B4];
+        // SAFETY: both arrays are 32 writable bytes.
+        unsafe {
+            _mm256_storeu_pd(fa.as_mut_ptr(), force);
+            _mm256_storeu_pd(ea.as_mut_ptr(), eps);
+        }
+        for q in 0..B4 {
+            if slow & (1 << q) != 0 {
+                fa[q] = eval_slow(
+                    m.ea[g + q],
+                    &mut p.se[r + q],
+                    &mut p.em[r + q],
+                    m.eps_p[g + q],
+                    m.eps_r[g + q],
+                    ea[q],
+                    &mut out.newly_damaged,
+                );
+            }
+        }
+        load4(&fa)
+    }
+
+    /// Phase B: the force vectors `fb` of bars `b0..b0 + fb.len()` of the range added to
+    /// their first ends and subtracted from their second ends (within the range), in bar
+    /// order; returns the first end of the last bar.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn sums(ctx: &Ctx, p: &mut Piece, b_lo: usize, b0: usize, fb: &[__m256d]) -> usize {
+        let (lo, hi) = (p.lo, p.hi);
+        let ends = &ctx.m.ends[b_lo + b0..b_lo + b0 + fb.len()];
+        let mut cur = ends[0][0] as usize;
+        let mut acc = load3(&p.f[cur - lo]);
+        for (&[i, j], &f) in ends.iter().zip(fb) {
+            let (i, j) = (i as usize, j as usize);
+            if i != cur {
+                store3(&mut p.f[cur - lo], acc);
+                cur = i;
+                acc = load3(&p.f[i - lo]);
+            }
+            acc = _mm256_add_pd(acc, f);
+            if j < hi {
+                sub3(&mut p.f[j - lo], f);
+            }
+        }
+        store3(&mut p.f[cur - lo], acc);
+        cur
+    }
+
     macro_rules! kernel {
         ($name:ident, $features:literal) => {
             #[target_feature(enable = $features)]
             pub(crate) fn $name(ctx: &Ctx, p: &mut Piece) -> RangeOut {
-                let m = ctx.m;
                 let (lo, hi) = (p.lo, p.hi);
                 let mut out = RangeOut {
                     kinetic: vec![0.0; (hi - lo).div_ceil(NODE_BLOCK)],
                     newly_damaged: 0,
                 };
                 let b_lo = ctx.bar_start[lo] as usize;
-                let b_hi = ctx.bar_start[hi] as usize;
-                let nbars = b_hi - b_lo;
-                let ends = &m.ends[b_lo..b_hi];
-                let l0 = &m.l0[b_lo..b_hi];
-                let ea = &m.ea[b_lo..b_hi];
-                let eps_p = &m.eps_p[b_lo..b_hi];
-                let eps_r = &m.eps_r[b_lo..b_hi];
-                assert!(p.se.len() == nbars && p.em.len() == nbars);
-                let flat = ctx.x.as_flattened();
-                // The next node to advance: every node before it is done.
+                let nbars = ctx.bar_start[hi] as usize - b_lo;
+                let mut fb = [_mm256_setzero_pd(); CHUNK];
+                // Every node before `next_node` has been advanced.
                 let mut next_node = lo;
-                let zero = _mm256_setzero_pd();
-                let mut buf = [zero; CHUNK];
-                let mut c0 = 0;
-                loop {
-                    // Nodes before `done` have all their forces once this chunk is in.
-                    let mut done = hi;
-                    if c0 < nbars {
-                        let n = CHUNK.min(nbars - c0);
-                        // Phase A: the force vectors of the chunk's bars, with no dependency
-                        // between batches (so the square roots and divisions overlap).
-                        let mut k = 0;
-                        while k + BATCH4 <= n {
-                            let k0 = c0 + k;
-                            let e4: &[[u32; 2]; BATCH4] = ends[k0..k0 + BATCH4].try_into().unwrap();
-                            let mut dv = [zero; BATCH4];
-                            for q in 0..BATCH4 {
-                                let [i, j] = e4[q];
-                                let (i, j) = (i as usize, j as usize);
-                                let dj = _mm256_sub_pd(load_pos(flat, j), load_pos(flat, i));
-                                dv[q] = _mm256_blend_pd::<0b1000>(dj, zero);
-                            }
-                            // Transpose: t0 = (x0 x1 z0 z1), t1 = (y0 y1 0 0), t2, t3 likewise.
-                            let t0 = _mm256_unpacklo_pd(dv[0], dv[1]);
-                            let t1 = _mm256_unpackhi_pd(dv[0], dv[1]);
-                            let t2 = _mm256_unpacklo_pd(dv[2], dv[3]);
-                            let t3 = _mm256_unpackhi_pd(dv[2], dv[3]);
-                            let dx = _mm256_permute2f128_pd::<0x20>(t0, t2);
-                            let dz = _mm256_permute2f128_pd::<0x31>(t0, t2);
-                            let dy = _mm256_permute2f128_pd::<0x20>(t1, t3);
-                            let l2 = _mm256_add_pd(
-                                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                                _mm256_mul_pd(dz, dz),
-                            );
-                            let l = _mm256_sqrt_pd(l2);
-                            let l0v = load4(l0[k0..k0 + BATCH4].try_into().unwrap());
-                            let eps = _mm256_div_pd(_mm256_sub_pd(l, l0v), l0v);
-                            let se4: &[f64; BATCH4] = p.se[k0..k0 + BATCH4].try_into().unwrap();
-                            let em4: &[f64; BATCH4] = p.em[k0..k0 + BATCH4].try_into().unwrap();
-                            let ea4: &[f64; BATCH4] = ea[k0..k0 + BATCH4].try_into().unwrap();
-                            // Fast path `eps < eps_max`: (eps < 0 ? EA : secant) * eps; every
-                            // other lane (NaN too, as in the law) takes the softening branch.
-                            let slow =
-                                _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, load4(em4)));
-                            let kk = _mm256_blendv_pd(
-                                load4(se4),
-                                load4(ea4),
-                                _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero),
-                            );
-                            let mut force = _mm256_mul_pd(kk, eps);
-                            if slow != 0 {
-                                let mut fa = [0.0; BATCH4];
-                                let mut ea_ = [0.0; BATCH4];
-                                // SAFETY: both arrays are 32 writable bytes.
-                                unsafe {
-                                    _mm256_storeu_pd(fa.as_mut_ptr(), force);
-                                    _mm256_storeu_pd(ea_.as_mut_ptr(), eps);
-                                }
-                                for q in 0..BATCH4 {
-                                    if slow & (1 << q) != 0 {
-                                        let kb = k0 + q;
-                                        fa[q] = eval_slow(
-                                            ea[kb],
-                                            &mut p.se[kb],
-                                            &mut p.em[kb],
-                                            eps_p[kb],
-                                            eps_r[kb],
-                                            ea_[q],
-                                            &mut out.newly_damaged,
-                                        );
-                                    }
-                                }
-                                force = load4(&fa);
-                            }
-                            let t = _mm256_div_pd(force, l);
-                            let b4: &mut [__m256d; BATCH4] =
-                                (&mut buf[k..k + BATCH4]).try_into().unwrap();
-                            b4[0] = _mm256_mul_pd(_mm256_permute4x64_pd::<0x00>(t), dv[0]);
-                            b4[1] = _mm256_mul_pd(_mm256_permute4x64_pd::<0x55>(t), dv[1]);
-                            b4[2] = _mm256_mul_pd(_mm256_permute4x64_pd::<0xAA>(t), dv[2]);
-                            b4[3] = _mm256_mul_pd(_mm256_permute4x64_pd::<0xFF>(t), dv[3]);
-                            k += BATCH4;
-                        }
-                        while k < n {
-                            let kb = c0 + k;
-                            let [i, j] = ends[kb];
-                            buf[k] = bar_scalar(
-                                ctx.x[i as usize],
-                                ctx.x[j as usize],
-                                l0[kb],
-                                ea[kb],
-                                &mut p.se[kb],
-                                &mut p.em[kb],
-                                eps_p[kb],
-                                eps_r[kb],
-                                &mut out.newly_damaged,
-                            );
-                            k += 1;
-                        }
-                        // Phase B: the sums, in bar order, of the chunk's bars into both ends.
-                        let mut cur = ends[c0][0] as usize;
-                        let mut acc = load3(&p.f[cur - lo]);
-                        for (&[i, j], &fb) in ends[c0..c0 + n].iter().zip(&buf[..n]) {
-                            let (i, j) = (i as usize, j as usize);
-                            if i != cur {
-                                store3(&mut p.f[cur - lo], acc);
-                                cur = i;
-                                acc = load3(&p.f[i - lo]);
-                            }
-                            acc = _mm256_add_pd(acc, fb);
-                            if j < hi {
-                                sub3(&mut p.f[j - lo], fb);
-                            }
-                        }
-                        store3(&mut p.f[cur - lo], acc);
-                        c0 += n;
-                        if c0 < nbars {
-                            // `cur` may have bars in the next chunk.
-                            done = cur;
-                        }
-                    }
-                    // Phase C: advance the nodes whose forces are complete.
-                    if next_node < done {
-                        advance_range(ctx, p, &mut out, next_node, done);
-                        next_node = done;
-                    }
-                    if c0 >= nbars {
-                        break;
-                    }
+                let mut b0 = 0;
+                while b0 < nbars {
+                    let n = CHUNK.min(nbars - b0);
+                    forces(ctx, p, &mut out, b_lo, b0, n, &mut fb);
+                    let cur = sums(ctx, p, b_lo, b0, &fb[..n]);
+                    b0 += n;
+                    // The nodes before `cur` are complete (`cur` may have bars in the next
+                    // chunk); after the last chunk, all of them.
+                    let done = if b0 < nbars { cur } else { hi };
+                    advance_range(ctx, p, &mut out, next_node, done);
+                    next_node = done;
                 }
+                advance_range(ctx, p, &mut out, next_node, hi);
                 out
             }
         };

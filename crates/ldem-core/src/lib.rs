@@ -5,6 +5,9 @@
 //! bars ([`lattice::Lattice`], [`model::Model`]); [`lattice::BoxSpec`] is one generator of such
 //! lists. Formulas cite sections of the model reference (`shared/reference/ldem-model.md`).
 
+// Numeric kernels index several arrays with one loop counter; iterator chains would hide that.
+#![allow(clippy::needless_range_loop)]
+
 mod kernel;
 pub mod lattice;
 pub mod law;

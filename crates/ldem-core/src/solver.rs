@@ -159,6 +159,25 @@ pub enum SolverError {
     TooLarge(usize),
 }
 
+/// The evolving state of a solver (what a checkpoint holds).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverState {
+    /// Steps taken.
+    pub step: u64,
+    /// Positions `x_n`.
+    pub x: Vec<[f64; 3]>,
+    /// Velocities `v_{n-1/2}`.
+    pub v: Vec<[f64; 3]>,
+    /// Secant stiffness per bar.
+    pub secant: Vec<f64>,
+    /// Largest strain per bar.
+    pub eps_max: Vec<f64>,
+    /// External work so far.
+    pub work: f64,
+    /// Damping dissipation so far.
+    pub damping: f64,
+}
+
 /// The solver state.
 pub struct Solver {
     model: Model,
@@ -185,6 +204,10 @@ pub struct Solver {
     /// Per range, the bars whose second end lies in a later range.
     crossing_bars: Vec<Vec<u32>>,
 }
+
+/// Per range: the force vectors of its bars that reach into later ranges, in bar order, and
+/// how many of them reached their peak for the first time.
+type Crossing = Vec<(Vec<(u32, [f64; 3])>, usize)>;
 
 /// Nodes per block: the unit of the kinetic-energy sums and of the split between threads.
 pub const NODE_BLOCK: usize = 1024;
@@ -441,7 +464,7 @@ impl Solver {
 
     /// First pass: the bars of each range whose second end lies in a later range, evaluated
     /// (state updated) with their force vectors kept in bar order.
-    fn crossing_pass(&mut self) -> Vec<(Vec<(u32, [f64; 3])>, usize)> {
+    fn crossing_pass(&mut self) -> Crossing {
         let parts = self.partition.clone();
         if parts.len() <= 1 {
             return vec![(Vec::new(), 0); parts.len()];
@@ -493,12 +516,7 @@ impl Solver {
     }
 
     /// Second pass: every range evaluates its own bars and advances its nodes.
-    fn fused_pass(
-        &mut self,
-        crossing: &[(Vec<(u32, [f64; 3])>, usize)],
-        s0: f64,
-        s1: f64,
-    ) -> Vec<RangeOut> {
+    fn fused_pass(&mut self, crossing: &Crossing, s0: f64, s1: f64) -> Vec<RangeOut> {
         let parts = self.partition.clone();
         let c = 0.5 * self.model.damping * self.dt;
         let ctx = crate::kernel::Ctx {
@@ -727,6 +745,40 @@ impl Solver {
         (0..self.model.bar_count())
             .map(|b| self.eps_max[b] >= self.model.eps_r[b])
             .collect()
+    }
+
+    /// The whole evolving state, for checkpoints.
+    pub fn state(&self) -> SolverState {
+        SolverState {
+            step: self.step,
+            x: self.x.clone(),
+            v: self.v.clone(),
+            secant: self.secant.clone(),
+            eps_max: self.eps_max.clone(),
+            work: self.work,
+            damping: self.damping,
+        }
+    }
+
+    /// Restores a state taken by [`Solver::state`] from a solver of the same model, loading and
+    /// time step; the run then continues bit for bit as if it had never stopped.
+    pub fn restore(&mut self, s: SolverState) -> Result<(), SolverError> {
+        let (nn, nb) = (self.model.node_count(), self.model.bar_count());
+        if s.x.len() != nn || s.v.len() != nn || s.secant.len() != nb || s.eps_max.len() != nb {
+            return Err(SolverError::BadLoading(format!(
+                "the saved state has {} nodes and {} bars, the model {nn} and {nb}",
+                s.x.len(),
+                s.secant.len()
+            )));
+        }
+        self.step = s.step;
+        self.x = s.x;
+        self.v = s.v;
+        self.secant = s.secant;
+        self.eps_max = s.eps_max;
+        self.work = s.work;
+        self.damping = s.damping;
+        Ok(())
     }
 
     /// Replaces the current positions `x_n` (for initial conditions and restarts).

@@ -245,32 +245,100 @@ pub enum NumericalError {
     },
 }
 
-/// Runs a tension test, sampled as `sampling` says (the first row is at `t = 0`, and the last
-/// step is always sampled); `keep_going` is polled every step and may stop the run
-/// (interrupted).
+/// The bookkeeping of a run between steps (what a checkpoint holds besides the solver).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunState {
+    /// The responses so far.
+    pub r: Responses,
+    /// Largest energy term so far.
+    pub largest: f64,
+    /// Largest |residual| so far.
+    pub residual_max: f64,
+    /// Whether a bar has reached its peak.
+    pub first_damage: bool,
+    /// Whether the failure criterion was met at the last step.
+    pub failed: bool,
+    /// Steps between history rows now.
+    pub sample_every: u64,
+    /// History rows kept so far.
+    pub rows: u64,
+}
+
+impl RunState {
+    /// The state at the start of a run.
+    pub fn new(sampling: Sampling) -> Self {
+        RunState {
+            r: Responses::default(),
+            largest: 0.0,
+            residual_max: 0.0,
+            first_damage: false,
+            failed: false,
+            sample_every: sampling.every.max(1),
+            rows: 0,
+        }
+    }
+}
+
+/// Runs a tension test from the start, sampled as `sampling` says (the first row is at
+/// `t = 0`, and the last step is always sampled); `keep_going` is polled before every step
+/// and may stop the run (interrupted).
 pub fn run(
     solver: &mut Solver,
     setup: &TensionSetup,
     stop: &StopRule,
     sampling: Sampling,
     mut keep_going: impl FnMut(&Solver) -> bool,
+    observe: impl FnMut(Event<'_>),
+) -> Result<(Responses, StopReason), Box<(NumericalError, Responses)>> {
+    let mut state = RunState::new(sampling);
+    run_from(
+        solver,
+        setup,
+        stop,
+        sampling,
+        &mut state,
+        |s, _| keep_going(s),
+        observe,
+    )
+}
+
+/// Runs (or continues) a tension test from `state`; `keep_going` sees the solver and the
+/// run state before every step: a checkpoint taken there resumes exactly.
+pub fn run_from(
+    solver: &mut Solver,
+    setup: &TensionSetup,
+    stop: &StopRule,
+    sampling: Sampling,
+    state: &mut RunState,
+    mut keep_going: impl FnMut(&Solver, &RunState) -> bool,
     mut observe: impl FnMut(Event<'_>),
-) -> Result<(Responses, StopReason), (NumericalError, Responses)> {
-    let mut sample_every = sampling.every.max(1);
+) -> Result<(Responses, StopReason), Box<(NumericalError, Responses)>> {
     let max_rows = sampling.max_rows.max(2);
-    let mut rows: u64 = 0;
-    let mut r = Responses::default();
-    let mut largest = 0.0f64;
-    let mut residual_max = 0.0f64;
-    let mut first_damage = false;
-    let mut failed = false;
+    let RunState {
+        mut r,
+        mut largest,
+        mut residual_max,
+        mut first_damage,
+        mut failed,
+        mut sample_every,
+        mut rows,
+    } = *state;
     loop {
         let n = solver.steps();
         let t = solver.time();
         let strain = setup.strain(t);
+        *state = RunState {
+            r,
+            largest,
+            residual_max,
+            first_damage,
+            failed,
+            sample_every,
+            rows,
+        };
         let reason = if failed {
             Some(StopReason::Failed)
-        } else if !keep_going(solver) {
+        } else if !keep_going(solver, state) {
             Some(StopReason::Interrupted)
         } else if stop.end_time.is_some_and(|e| t >= e * (1.0 - 1e-12)) {
             Some(StopReason::EndTime)
@@ -279,7 +347,7 @@ pub fn run(
         } else {
             None
         };
-        let sample = n % sample_every == 0 || reason.is_some();
+        let sample = n.is_multiple_of(sample_every) || reason.is_some();
         let report = solver.step(sample);
         let stress = setup.stress(&report);
         r.steps = solver.steps();
@@ -289,14 +357,14 @@ pub fn run(
             } else {
                 "stress"
             };
-            return Err((
+            return Err(Box::new((
                 NonFinite {
                     what,
                     step: n,
                     time: t,
                 },
                 r,
-            ));
+            )));
         }
         if !first_damage && report.newly_damaged > 0 {
             first_damage = true;
@@ -341,14 +409,14 @@ pub fn run(
             // means the integration has blown up.
             if n >= 2 && r.energy_residual_max > 0.5 {
                 let ratio = r.energy_residual_max;
-                return Err((
+                return Err(Box::new((
                     Runaway {
                         ratio,
                         step: n,
                         time: t,
                     },
                     r,
-                ));
+                )));
             }
         }
         if let Some(reason) = reason {

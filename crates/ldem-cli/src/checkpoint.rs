@@ -1,0 +1,253 @@
+//! Checkpoints: the full state of a run (solver, run bookkeeping, history so far, frames
+//! written, and the case it belongs to), written atomically so that a kill at any moment
+//! leaves the last complete checkpoint readable. Little-endian binary:
+//! `LDEMCKP1`, the program version, the case (TOML text), then the numbers.
+
+use crate::error::CliError;
+use ldem_core::solver::{BarSums, Energies, SolverState};
+use ldem_core::tension::{Responses, RunState, Sample};
+use std::path::Path;
+
+const MAGIC: &[u8; 8] = b"LDEMCKP1";
+
+/// File name of the checkpoint in a run directory.
+pub const FILE: &str = "checkpoint.bin";
+
+/// Everything needed to continue a run.
+pub struct Checkpoint {
+    pub case_text: String,
+    pub solver: SolverState,
+    pub run: RunState,
+    pub rows: Vec<Sample>,
+    pub frames: Vec<(u64, f64)>,
+    pub frame_every: u64,
+}
+
+struct W(Vec<u8>);
+impl W {
+    fn u64(&mut self, v: u64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn f64(&mut self, v: f64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn bytes(&mut self, b: &[u8]) {
+        self.u64(b.len() as u64);
+        self.0.extend_from_slice(b);
+    }
+    fn vec3(&mut self, v: &[[f64; 3]]) {
+        self.u64(v.len() as u64);
+        for p in v {
+            p.iter().for_each(|&x| self.f64(x));
+        }
+    }
+    fn vecf(&mut self, v: &[f64]) {
+        self.u64(v.len() as u64);
+        v.iter().for_each(|&x| self.f64(x));
+    }
+}
+
+struct R<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+impl R<'_> {
+    fn take(&mut self, n: usize) -> Result<&[u8], String> {
+        let end = self.at.checked_add(n).filter(|&e| e <= self.b.len());
+        let end = end.ok_or("the checkpoint is truncated")?;
+        let s = &self.b[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+    fn u64(&mut self) -> Result<u64, String> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().map_err(|_| "bad")?))
+    }
+    fn f64(&mut self) -> Result<f64, String> {
+        Ok(f64::from_bits(self.u64()?))
+    }
+    fn len(&mut self, each: usize) -> Result<usize, String> {
+        let n = self.u64()? as usize;
+        if n.saturating_mul(each) > self.b.len() {
+            return Err("the checkpoint is truncated".into());
+        }
+        Ok(n)
+    }
+    fn bytes(&mut self) -> Result<Vec<u8>, String> {
+        let n = self.len(1)?;
+        Ok(self.take(n)?.to_vec())
+    }
+    fn vec3(&mut self) -> Result<Vec<[f64; 3]>, String> {
+        let n = self.len(24)?;
+        (0..n).map(|_| Ok([self.f64()?, self.f64()?, self.f64()?])).collect()
+    }
+    fn vecf(&mut self) -> Result<Vec<f64>, String> {
+        let n = self.len(8)?;
+        (0..n).map(|_| self.f64()).collect()
+    }
+}
+
+fn responses_w(w: &mut W, r: &Responses) {
+    for v in [
+        r.sigma_f,
+        r.sigma_r,
+        r.eps_r,
+        r.eps_max,
+        r.energy_elastic_max,
+        r.energy_kinetic_max,
+        r.energy_fracture_max,
+        r.energy_fracture_final,
+        r.energy_residual_max,
+    ] {
+        w.f64(v);
+    }
+    w.u64(r.steps);
+    w.u64(r.damaged_bars as u64);
+    w.u64(r.broken_bars as u64);
+}
+
+fn responses_r(r: &mut R) -> Result<Responses, String> {
+    Ok(Responses {
+        sigma_f: r.f64()?,
+        sigma_r: r.f64()?,
+        eps_r: r.f64()?,
+        eps_max: r.f64()?,
+        energy_elastic_max: r.f64()?,
+        energy_kinetic_max: r.f64()?,
+        energy_fracture_max: r.f64()?,
+        energy_fracture_final: r.f64()?,
+        energy_residual_max: r.f64()?,
+        steps: r.u64()?,
+        damaged_bars: r.u64()? as usize,
+        broken_bars: r.u64()? as usize,
+    })
+}
+
+impl Checkpoint {
+    /// Encodes the checkpoint.
+    pub fn encode(&self) -> Vec<u8> {
+        let mut w = W(Vec::new());
+        w.0.extend_from_slice(MAGIC);
+        w.bytes(env!("CARGO_PKG_VERSION").as_bytes());
+        w.bytes(self.case_text.as_bytes());
+        let s = &self.solver;
+        w.u64(s.step);
+        w.vec3(&s.x);
+        w.vec3(&s.v);
+        w.vecf(&s.secant);
+        w.vecf(&s.eps_max);
+        w.f64(s.work);
+        w.f64(s.damping);
+        let r = &self.run;
+        responses_w(&mut w, &r.r);
+        w.f64(r.largest);
+        w.f64(r.residual_max);
+        w.u64(u64::from(r.first_damage));
+        w.u64(u64::from(r.failed));
+        w.u64(r.sample_every);
+        w.u64(r.rows);
+        w.u64(self.rows.len() as u64);
+        for row in &self.rows {
+            w.u64(row.step);
+            for v in [row.time, row.strain, row.stress] {
+                w.f64(v);
+            }
+            let e = &row.energies;
+            for v in [e.kinetic, e.elastic, e.fracture, e.damping, e.work] {
+                w.f64(v);
+            }
+            w.f64(row.bars.elastic);
+            w.f64(row.bars.fracture);
+            w.u64(row.bars.damaged as u64);
+            w.u64(row.bars.broken as u64);
+        }
+        w.u64(self.frames.len() as u64);
+        for &(s, t) in &self.frames {
+            w.u64(s);
+            w.f64(t);
+        }
+        w.u64(self.frame_every);
+        w.0
+    }
+
+    /// Decodes a checkpoint, refusing one of another version.
+    pub fn decode(bytes: &[u8]) -> Result<Checkpoint, String> {
+        let mut r = R { b: bytes, at: 0 };
+        if r.take(8)? != MAGIC {
+            return Err("not an ldem checkpoint".into());
+        }
+        let version = String::from_utf8_lossy(&r.bytes()?).into_owned();
+        if version != env!("CARGO_PKG_VERSION") {
+            return Err(format!(
+                "the checkpoint was written by ldem {version}, this is ldem {}: resume it with that version",
+                env!("CARGO_PKG_VERSION")
+            ));
+        }
+        let case_text = String::from_utf8(r.bytes()?).map_err(|_| "the saved case is not UTF-8")?;
+        let solver = SolverState {
+            step: r.u64()?,
+            x: r.vec3()?,
+            v: r.vec3()?,
+            secant: r.vecf()?,
+            eps_max: r.vecf()?,
+            work: r.f64()?,
+            damping: r.f64()?,
+        };
+        let run = RunState {
+            r: responses_r(&mut r)?,
+            largest: r.f64()?,
+            residual_max: r.f64()?,
+            first_damage: r.u64()? != 0,
+            failed: r.u64()? != 0,
+            sample_every: r.u64()?,
+            rows: r.u64()?,
+        };
+        let n = r.len(8 * 14)?;
+        let mut rows = Vec::with_capacity(n);
+        for _ in 0..n {
+            let step = r.u64()?;
+            let (time, strain, stress) = (r.f64()?, r.f64()?, r.f64()?);
+            let energies = Energies {
+                kinetic: r.f64()?,
+                elastic: r.f64()?,
+                fracture: r.f64()?,
+                damping: r.f64()?,
+                work: r.f64()?,
+            };
+            let bars = BarSums {
+                elastic: r.f64()?,
+                fracture: r.f64()?,
+                damaged: r.u64()? as usize,
+                broken: r.u64()? as usize,
+            };
+            rows.push(Sample {
+                step,
+                time,
+                strain,
+                stress,
+                energies,
+                bars,
+            });
+        }
+        let n = r.len(16)?;
+        let mut frames = Vec::with_capacity(n);
+        for _ in 0..n {
+            frames.push((r.u64()?, r.f64()?));
+        }
+        let frame_every = r.u64()?;
+        Ok(Checkpoint {
+            case_text,
+            solver,
+            run,
+            rows,
+            frames,
+            frame_every,
+        })
+    }
+
+    /// Reads the checkpoint of a run directory.
+    pub fn read(dir: &Path) -> Result<Checkpoint, CliError> {
+        let p = dir.join(FILE);
+        let bytes = std::fs::read(&p).map_err(|e| CliError::io(&p, e))?;
+        Checkpoint::decode(&bytes).map_err(|e| CliError::Case(format!("{}: {e}", p.display())))
+    }
+}
