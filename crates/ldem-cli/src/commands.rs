@@ -475,11 +475,25 @@ fn run_in(
     let mut resumed_rows = Vec::new();
     let mut resumed_frames = None;
     if let Some(ck) = resume {
+        let resumed_step = ck.solver.step;
         solver
             .restore(ck.solver)
             .map_err(|e| CliError::Case(format!("the checkpoint does not fit the case: {e}")))?;
         run_state = ck.run;
         resumed_rows = ck.rows;
+        // Frames the interrupted run wrote after its checkpoint are written again.
+        if let Ok(entries) = std::fs::read_dir(out.join("frames")) {
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().to_string();
+                let step = name
+                    .strip_prefix("frame_")
+                    .and_then(|n| n.strip_suffix(".vtu"))
+                    .and_then(|n| n.parse::<u64>().ok());
+                if step.is_some_and(|k| k >= resumed_step) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
         resumed_frames = Some((ck.frame_every, ck.frames));
     }
     let case_text = case.to_toml();
@@ -622,11 +636,7 @@ fn run_in(
     }
     let mut frames = frames.into_inner();
     if want_frames {
-        if frames.every > 0
-            && !out
-                .join(format!("frames/frame_{:09}.vtu", solver.steps()))
-                .exists()
-        {
+        if frames.written().last().map(|w| w.0) != Some(solver.steps()) {
             frames.write(out, &solver)?;
         }
         frames.finish(out)?;

@@ -396,3 +396,185 @@ fn plot_command_and_its_errors() {
     );
     expect_error(&["plot", "/nonexistent/run"], 74, &["/nonexistent/run"]);
 }
+
+fn ldem_path() -> std::path::PathBuf {
+    assert_cmd::cargo::cargo_bin("ldem")
+}
+
+fn summary_without_timing(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("summary.json"))
+        .unwrap()
+        .lines()
+        .filter(|l| {
+            !l.contains("wall_seconds") && !l.contains("bar_steps") && !l.contains("threads")
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[test]
+fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = [
+        "--set",
+        "geometry.modules=[30,6,6]",
+        "--set",
+        "output.frames=4",
+        "--set",
+        "run.checkpoint_every=\"10 steps\"",
+    ];
+    let whole = dir.path().join("whole");
+    let o = ldem()
+        .args(["run", "--quiet", "--out"])
+        .arg(&whole)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    // Kill -9 the run at growing delays, resume (possibly killed again) until it finishes.
+    let cut = dir.path().join("cut");
+    let mut child = std::process::Command::new(ldem_path())
+        .args(["run", "--quiet", "--out"])
+        .arg(&cut)
+        .args(args)
+        .spawn()
+        .unwrap();
+    let mut kills = 0;
+    for round in 0..40 {
+        std::thread::sleep(std::time::Duration::from_millis(150 + 50 * round));
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        if cut.join("checkpoint.bin").exists() {
+            child.kill().unwrap(); // SIGKILL
+            child.wait().unwrap();
+            kills += 1;
+        }
+        child = std::process::Command::new(ldem_path())
+            .args(["run", "--quiet", "--resume"])
+            .arg(&cut)
+            .spawn()
+            .unwrap();
+    }
+    let status = child.wait().unwrap();
+    assert!(status.success());
+    assert!(kills >= 1, "the run finished before it could be killed");
+    for f in ["history.csv", "final.vtu", "lattice.pvd"] {
+        assert!(
+            std::fs::read(whole.join(f)).unwrap() == std::fs::read(cut.join(f)).unwrap(),
+            "{f} differs after {kills} kills"
+        );
+    }
+    assert_eq!(summary_without_timing(&whole), summary_without_timing(&cut));
+    let st = std::fs::read_to_string(cut.join("status.json")).unwrap();
+    assert!(st.contains("\"finished\""), "{st}");
+}
+
+#[test]
+fn sigint_writes_outputs_and_exits_130() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("int");
+    let mut child = std::process::Command::new(ldem_path())
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .args([
+            "--set",
+            "geometry.modules=[200,20,20]",
+            "--set",
+            "output.vtk=false",
+        ])
+        .spawn()
+        .unwrap();
+    // Wait until the run is stepping (status.json says running), then interrupt it.
+    for _ in 0..200 {
+        if std::fs::read_to_string(out.join("status.json")).is_ok_and(|s| s.contains("running")) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    // SAFETY-free: send SIGINT with the kill command.
+    let pid = child.id().to_string();
+    std::process::Command::new("kill")
+        .args(["-INT", &pid])
+        .status()
+        .unwrap();
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130));
+    let st = std::fs::read_to_string(out.join("status.json")).unwrap();
+    assert!(st.contains("\"interrupted\""), "{st}");
+    assert!(out.join("history.csv").is_file() && out.join("checkpoint.bin").is_file());
+    // Resuming finishes it.
+    let o = ldem()
+        .args(["run", "--quiet", "--resume"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+}
+
+#[test]
+fn checkpoints_of_another_case_or_garbage_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r");
+    let o = ldem()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .args(SMALL)
+        .args(["--set", "run.checkpoint_every=\"5 steps\""])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    // Edit the case: the checkpoint no longer belongs to it.
+    let case = std::fs::read_to_string(out.join("case.toml")).unwrap();
+    std::fs::write(
+        out.join("case.toml"),
+        case.replace("density = 1000.0", "density = 1001.0"),
+    )
+    .unwrap();
+    expect_error(
+        &["run", "--resume", out.to_str().unwrap()],
+        65,
+        &["another case"],
+    );
+    std::fs::write(out.join("case.toml"), case).unwrap();
+    std::fs::write(
+        out.join("checkpoint.bin"),
+        b"LDEMCKP1\x05\0\0\0\0\0\0\09.9.9",
+    )
+    .unwrap();
+    expect_error(&["run", "--resume", out.to_str().unwrap()], 65, &["9.9.9"]);
+    std::fs::write(out.join("checkpoint.bin"), b"garbage").unwrap();
+    expect_error(
+        &["run", "--resume", out.to_str().unwrap()],
+        65,
+        &["checkpoint"],
+    );
+    expect_error(
+        &["check", "--set", "run.checkpoint_every=\"often\""],
+        65,
+        &["run.checkpoint_every"],
+    );
+}
+
+#[test]
+fn a_full_disk_is_an_io_error_that_keeps_what_was_there() {
+    // A file-size limit of 64 KiB (ulimit -f 64): the VTK output cannot be written.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("full");
+    let cmd = format!(
+        "ulimit -f 64; exec {} run --quiet --out {} --set geometry.modules=[20,4,4] --set output.plots=false",
+        ldem_path().display(),
+        out.display()
+    );
+    let o = std::process::Command::new("bash")
+        .args(["-c", &cmd])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(74), "{}", stderr_of(&o));
+    assert!(stderr_of(&o).contains("final.vtu"), "{}", stderr_of(&o));
+    // The files written before are intact, and status.json says why it failed.
+    assert!(out.join("history.csv").is_file());
+    let st = std::fs::read_to_string(out.join("status.json")).unwrap();
+    assert!(st.contains("\"failed\""), "{st}");
+}
