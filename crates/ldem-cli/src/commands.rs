@@ -528,7 +528,7 @@ fn run_in(
         sampling,
         &mut run_state,
         |s, st| {
-            progress.tick(s, eps_p);
+            progress.tick(s);
             let due = match checkpoint_every {
                 Interval::Never => false,
                 Interval::Seconds(sec) => last_checkpoint.elapsed().as_secs_f64() >= sec,
@@ -733,7 +733,7 @@ impl Progress {
         }
     }
 
-    fn tick(&mut self, s: &Solver, eps_p: f64) {
+    fn tick(&mut self, s: &Solver) {
         if self.quiet || !s.steps().is_multiple_of(64) {
             return;
         }
@@ -756,8 +756,6 @@ impl Progress {
                     )
                 })
                 .unwrap_or_default();
-            let strain_over = s.time() * 0.0 + eps_p * 0.0;
-            let _ = strain_over;
             eprintln!(
                 "ldem: step {} t = {:.4e} s, {:.0} steps/s{left}",
                 s.steps(),

@@ -67,20 +67,16 @@ pub fn build(
     lateral: Lateral,
     safety: f64,
 ) -> Run {
-    let lattice = BoxSpec {
+    build_ramped(
         modules,
         module_size,
-    }
-    .generate();
-    let model = Model::new(&lattice, material, fields);
-    let dt = safety * 2.0 / timestep::gershgorin(&model);
-    let setup = TensionSetup::new(&lattice, strain_rate, 0.0, lateral);
-    let solver = Solver::new(model, setup.loading.clone(), dt).unwrap();
-    Run {
-        solver,
-        setup,
-        lattice,
-    }
+        material,
+        fields,
+        strain_rate,
+        0.0,
+        lateral,
+        safety,
+    )
 }
 
 pub fn run_to(run: &mut Run, stop: StopRule, every: u64) -> (Responses, StopReason, Vec<Sample>) {
