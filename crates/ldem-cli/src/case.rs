@@ -243,11 +243,15 @@ impl CheckpointEvery {
                     return Err(bad(t));
                 }
                 match (num.and_then(|n| n.parse::<f64>().ok()), unit) {
-                    (Some(n), Some("steps" | "step")) if n >= 1.0 && n.fract() == 0.0 && n < 1e18 => {
+                    (Some(n), Some("steps" | "step"))
+                        if n >= 1.0 && n.fract() == 0.0 && n < 1e18 =>
+                    {
                         Ok(Interval::Steps(n as u64))
                     }
                     (Some(n), Some("s") | None) if n == 0.0 => Ok(Interval::Never),
-                    (Some(n), Some("s") | None) if n.is_finite() && n > 0.0 => Ok(Interval::Seconds(n)),
+                    (Some(n), Some("s") | None) if n.is_finite() && n > 0.0 => {
+                        Ok(Interval::Seconds(n))
+                    }
                     _ => Err(bad(t)),
                 }
             }
@@ -670,8 +674,12 @@ mod tests {
     fn overrides_and_their_errors() {
         let c = Case::parse(DEFAULT_CASE, "d", &["geometry.modules=[4,2,2]".into()]).unwrap();
         assert_eq!(c.geometry.modules, [4, 2, 2]);
-        let c = Case::parse(DEFAULT_CASE, "d", &["material.peak_strain=plane-strain".into()])
-            .unwrap();
+        let c = Case::parse(
+            DEFAULT_CASE,
+            "d",
+            &["material.peak_strain=plane-strain".into()],
+        )
+        .unwrap();
         assert_eq!(c.material.peak_strain, PeakStrainChoice::PlaneStrain);
         let e = Case::parse(DEFAULT_CASE, "d", &["material.nope=1".into()]).unwrap_err();
         assert!(e.to_string().contains("nope"), "{e}");
@@ -685,8 +693,8 @@ mod tests {
         let huge = "#".repeat(MAX_CASE_BYTES + 1);
         assert_eq!(Case::parse(&huge, "huge", &[]).unwrap_err().exit_code(), 65);
         for bad in ["nan", "inf", "-inf"] {
-            let e = Case::parse(DEFAULT_CASE, "d", &[format!("material.density={bad}")])
-                .unwrap_err();
+            let e =
+                Case::parse(DEFAULT_CASE, "d", &[format!("material.density={bad}")]).unwrap_err();
             assert!(e.to_string().contains("material.density"), "{e}");
         }
     }

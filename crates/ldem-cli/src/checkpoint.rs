@@ -60,7 +60,9 @@ impl R<'_> {
         Ok(s)
     }
     fn u64(&mut self) -> Result<u64, String> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().map_err(|_| "bad")?))
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().map_err(|_| "bad")?,
+        ))
     }
     fn f64(&mut self) -> Result<f64, String> {
         Ok(f64::from_bits(self.u64()?))
@@ -78,7 +80,9 @@ impl R<'_> {
     }
     fn vec3(&mut self) -> Result<Vec<[f64; 3]>, String> {
         let n = self.len(24)?;
-        (0..n).map(|_| Ok([self.f64()?, self.f64()?, self.f64()?])).collect()
+        (0..n)
+            .map(|_| Ok([self.f64()?, self.f64()?, self.f64()?]))
+            .collect()
     }
     fn vecf(&mut self) -> Result<Vec<f64>, String> {
         let n = self.len(8)?;

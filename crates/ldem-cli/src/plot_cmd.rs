@@ -142,11 +142,7 @@ pub fn plot(a: PlotArgs) -> Result<(), CliError> {
             format!("{col} {}", unit(col))
         }
     };
-    let plot = LinePlot::new(
-        format!("{} against {}", a.y, a.x),
-        label(&a.x),
-        label(&a.y),
-    );
+    let plot = LinePlot::new(format!("{} against {}", a.y, a.x), label(&a.x), label(&a.y));
     let svg =
         line_plot_svg(&plot, &series).map_err(|e| CliError::Usage(format!("cannot plot: {e}")))?;
     let (svg_path, png_path) = match a.out.extension().and_then(|e| e.to_str()) {
