@@ -529,6 +529,17 @@ fn run_in(
         &mut run_state,
         |s, st| {
             progress.tick(s);
+            // The frame of the last step first, so that a checkpoint lists it.
+            {
+                let mut fr = frames.borrow_mut();
+                if want_frames
+                    && frame_error.is_none()
+                    && fr.due(s)
+                    && let Err(e) = fr.write(out, s)
+                {
+                    frame_error = Some(e);
+                }
+            }
             let due = match checkpoint_every {
                 Interval::Never => false,
                 Interval::Seconds(sec) => last_checkpoint.elapsed().as_secs_f64() >= sec,
@@ -563,14 +574,6 @@ fn run_in(
             }
             if stopping || flush_error.is_some() || checkpoint_error.is_some() {
                 return false;
-            }
-            let mut fr = frames.borrow_mut();
-            if want_frames
-                && frame_error.is_none()
-                && s.steps() % fr.every == 0
-                && let Err(e) = fr.write(out, s)
-            {
-                frame_error = Some(e);
             }
             frame_error.is_none()
         },
@@ -636,9 +639,7 @@ fn run_in(
     }
     let mut frames = frames.into_inner();
     if want_frames {
-        if frames.written().last().map(|w| w.0) != Some(solver.steps()) {
-            frames.write(out, &solver)?;
-        }
+        frames.write(out, &solver)?;
         frames.finish(out)?;
     }
     if case.output.plots {

@@ -120,11 +120,28 @@ pub fn vtu_bytes(nodes: usize, bars: usize) -> u64 {
 /// bar's parameters `stiffness_ea`, `peak_strain`, `fracture_energy_gf_af` (which carry the
 /// random fields); per node
 /// `displacement` and `velocity`.
+///
+/// The state is that of the solver's last step: its positions `x_n` (the positions that step's
+/// forces were computed from), the bar states after that step, and the velocities
+/// `v_{n+1/2}`: exactly the state of the history row of that step.
 pub fn vtu(solver: &Solver) -> String {
     let m = solver.model();
     let nn = m.node_count();
     let nb = m.bar_count();
-    let x = solver.positions();
+    let x = solver.previous_positions();
+    let strain: Vec<f64> = (0..nb)
+        .map(|b| {
+            let [i, j] = m.ends[b];
+            let l = ldem_core::lattice::distance(x[i as usize], x[j as usize]);
+            (l - m.l0[b]) / m.l0[b]
+        })
+        .collect();
+    let force: Vec<f64> = (0..nb)
+        .map(|b| {
+            let mut st = solver.bar_state(b);
+            ldem_core::law::force(&m.params(b), &mut st, strain[b])
+        })
+        .collect();
     let points: Vec<f64> = x.iter().flatten().copied().collect();
     let disp: Vec<f64> = x
         .iter()
@@ -140,8 +157,6 @@ pub fn vtu(solver: &Solver) -> String {
     let offsets: Vec<i64> = (1..=nb as i64).map(|k| 2 * k).collect();
     let types: Vec<u8> = vec![3u8; nb];
     let damage = solver.damage();
-    let strain: Vec<f64> = (0..nb).map(|b| solver.bar_strain(b)).collect();
-    let force: Vec<f64> = (0..nb).map(|b| solver.bar_force(b)).collect();
     let broken: Vec<i32> = solver.broken().iter().map(|&b| i32::from(b)).collect();
     let family: Vec<i32> = m.family.iter().map(|&f| f as i32).collect();
     let fracture: Vec<f64> = (0..nb).map(|b| m.fracture_energy_of(b)).collect();

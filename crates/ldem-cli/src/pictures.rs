@@ -56,10 +56,10 @@ pub fn lattice(dir: &Path, title: &str, solver: &Solver) -> Result<(), CliError>
     let m = solver.model();
     let damage = solver.damage();
     let broken = solver.broken();
-    let mut view = LatticeView::new(solver.positions(), &m.ends, &damage, &broken);
+    let mut view = LatticeView::new(solver.previous_positions(), &m.ends, &damage, &broken);
     view.title = format!(
         "{title}: final state at t = {:.4e} s (bars coloured by damage, broken in red)",
-        solver.time()
+        solver.steps().saturating_sub(1) as f64 * solver.dt()
     );
     let svg = ldem_plot::lattice_svg(&view).map_err(|e| plot_err("final", e))?;
     write_svg_png(dir, "final", &svg)
@@ -98,16 +98,29 @@ impl Frames {
         format!("frames/frame_{step:09}.vtu")
     }
 
-    /// Writes the frame of the solver's current state.
+    /// Whether the state of the solver's last step is due as a frame and not yet written.
+    pub fn due(&self, solver: &Solver) -> bool {
+        let Some(step) = solver.steps().checked_sub(1) else {
+            return false;
+        };
+        step.is_multiple_of(self.every) && self.written.last().map(|w| w.0) != Some(step)
+    }
+
+    /// Writes the frame of the solver's last step (see [`crate::output::vtu`]), unless written.
     pub fn write(&mut self, dir: &Path, solver: &Solver) -> Result<(), CliError> {
+        let Some(step) = solver.steps().checked_sub(1) else {
+            return Ok(());
+        };
+        if self.written.last().map(|w| w.0) == Some(step) {
+            return Ok(());
+        }
         let d = dir.join("frames");
         std::fs::create_dir_all(&d).map_err(|e| CliError::io(&d, e))?;
-        let step = solver.steps();
         write_atomic(
             &dir.join(Self::file(step)),
             crate::output::vtu(solver).as_bytes(),
         )?;
-        self.written.push((step, solver.time()));
+        self.written.push((step, step as f64 * solver.dt()));
         Ok(())
     }
 

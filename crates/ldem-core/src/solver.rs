@@ -338,6 +338,12 @@ impl Solver {
     pub fn velocities(&self) -> &[[f64; 3]] {
         &self.v
     }
+    /// Positions `x_{n-1}` at the start of the last step (the positions its forces, and so
+    /// the bar states and the history row of that step, belong to); the reference positions
+    /// before the first step.
+    pub fn previous_positions(&self) -> &[[f64; 3]] {
+        &self.x_next
+    }
     /// Bar state of bar `b`.
     pub fn bar_state(&self, b: usize) -> BarState {
         BarState {
@@ -772,6 +778,7 @@ impl Solver {
             )));
         }
         self.step = s.step;
+        self.x_next = s.x.clone();
         self.x = s.x;
         self.v = s.v;
         self.secant = s.secant;
