@@ -248,7 +248,7 @@ impl CheckpointEvery {
                     {
                         Ok(Interval::Steps(n as u64))
                     }
-                    (Some(n), Some("s") | None) if n == 0.0 => Ok(Interval::Never),
+                    (Some(0.0), Some("s") | None) => Ok(Interval::Never),
                     (Some(n), Some("s") | None) if n.is_finite() && n > 0.0 => {
                         Ok(Interval::Seconds(n))
                     }

@@ -56,7 +56,7 @@ fn run_writes_every_output() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["history_rows"].as_u64().unwrap() as usize, rows);
-    assert!(rows >= 25 && rows <= 100, "{rows} rows");
+    assert!((25..=100).contains(&rows), "{rows} rows");
     for key in [
         "sigma_f",
         "sigma_r",
