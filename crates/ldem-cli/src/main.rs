@@ -7,6 +7,7 @@ mod error;
 mod output;
 mod pictures;
 mod plot_cmd;
+mod scale_cmd;
 mod signals;
 
 use clap::{Parser, Subcommand};
@@ -38,6 +39,8 @@ enum Command {
     Bench(commands::BenchArgs),
     /// Plot the histories of one or more runs on one set of axes.
     Plot(plot_cmd::PlotArgs),
+    /// The scale law: dimensionless groups, similar cases, the paper's verification and eq. 18.
+    Scale(scale_cmd::ScaleArgs),
 }
 
 /// Estimated peak bytes of a run with this many nodes and bars (solver state, model, the
@@ -77,6 +80,7 @@ fn main() {
         Command::Init { file, force } => commands::init(file, force),
         Command::Bench(a) => commands::bench(a),
         Command::Plot(a) => plot_cmd::plot(a),
+        Command::Scale(a) => scale_cmd::run(a),
     };
     if let Err(e) = result {
         eprintln!("ldem: {e}");
