@@ -89,6 +89,15 @@ pub fn load_case(path: Option<&Path>, set: &[String]) -> Result<Case, CliError> 
                     e.utf8_error().valid_up_to()
                 ))
             })?;
+            let empty = text
+                .lines()
+                .all(|l| l.trim().is_empty() || l.trim_start().starts_with('#'));
+            if empty {
+                return Err(CliError::Case(format!(
+                    "{}: the case file is empty; `ldem init FILE` writes a complete, commented one (or leave out CASE to run the default case)",
+                    p.display()
+                )));
+            }
             Case::parse(&text, &p.display().to_string(), set)
         }
     }
@@ -683,7 +692,7 @@ fn run_in(
     }
     if let Some(e) = failure {
         return Err(CliError::Numerical(format!(
-            "{e}. What was computed so far is in {}. Try a smaller run.time_step_safety, or remove run.time_step.",
+            "{e}. What was computed so far, the state at that step included (final.vtu), is in {}. Try a smaller run.time_step_safety (or remove run.time_step), a finer lattice, or a velocity ramp (loading.ramp_time) for a fast loading.",
             out.display()
         )));
     }

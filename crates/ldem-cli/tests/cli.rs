@@ -186,6 +186,12 @@ fn invalid_cases_exit_65_with_the_key() {
         65,
         &["kr", "2.727273e-2"],
     );
+    let empty = write(dir.path(), "e.toml", "# nothing\n\n");
+    expect_error(
+        &["check", empty.to_str().unwrap()],
+        65,
+        &["empty", "ldem init"],
+    );
     let bad_utf8 = dir.path().join("b.toml");
     std::fs::write(&bad_utf8, [0x66u8, 0xff, 0xfe]).unwrap();
     expect_error(&["check", bad_utf8.to_str().unwrap()], 65, &["UTF-8"]);

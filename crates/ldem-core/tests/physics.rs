@@ -3,7 +3,6 @@
 
 mod common;
 use common::*;
-use ldem_core::lattice::Family;
 use ldem_core::model::BarFields;
 use ldem_core::tension::{Lateral, StopRule};
 
@@ -156,12 +155,36 @@ fn the_energy_residual_is_a_time_step_error() {
 
 #[test]
 fn a_weakened_plane_breaks_and_dissipates_its_fracture_energy_times_the_section() {
+    // Balanced rule: exactly (Gf / 16) A.
+    let ratio = weakened_plane_ratio(ldem_core::material::FractureArea::Balanced);
+    assert!((ratio - 1.0).abs() < 0.02, "ratio {ratio}");
+}
+
+#[test]
+fn with_the_proportional_rule_a_plane_crack_dissipates_0_981_gf() {
+    // Model reference §4: one coefficient c_A = 3/22 for all bars, A_f proportional to EA:
+    // 2 c_A + 4 c_A (2 delta / sqrt 3) = 0.9811 per unit area at nu = 0.25.
+    let rule = ldem_core::material::FractureArea::Proportional {
+        coefficient: 3.0 / 22.0,
+    };
+    let expected = 3.0 / 22.0 * (2.0 + 4.0 * 2.0 * 1.125 / 3f64.sqrt());
+    let ratio = weakened_plane_ratio(rule);
+    assert!(
+        (ratio - expected).abs() < 0.02,
+        "ratio {ratio}, expected {expected}"
+    );
+}
+
+/// Energy dissipated when the bars crossing the plane x = 5.25 L have Gf / 16, over
+/// (Gf / 16) W_y W_z.
+fn weakened_plane_ratio(rule: ldem_core::material::FractureArea) -> f64 {
     // Bars crossing the plane x = 5.25 L get Gf / 16: their peak strain is a quarter of the
     // others' (eps_p ~ sqrt(Gf)), kr is unchanged. The crack forms there; the balanced
     // fracture-area rule gives exactly the section area per plane (2 normal bars with 3/22 L^2
     // and 4 diagonals with 4/22 L^2 per L^2; corner bars' boundary factors sum to the module
     // count), so the dissipated energy is (Gf / 16) * W_y * W_z.
-    let m = material_1();
+    let mut m = material_1();
+    m.fracture_area = rule;
     let (nx, ny, nz, l) = (10usize, 3usize, 3usize, 0.02);
     let lattice = ldem_core::lattice::BoxSpec {
         modules: [nx, ny, nz],
@@ -235,5 +258,5 @@ fn a_weakened_plane_breaks_and_dissipates_its_fracture_energy_times_the_section(
         }
     }
     assert!(broken.iter().filter(|&&x| x).count() >= weakened * 9 / 10);
-    let _ = Family::Diagonal;
+    ratio
 }
