@@ -9,6 +9,7 @@ mod pictures;
 mod plot_cmd;
 mod scale_cmd;
 mod signals;
+mod study_cmd;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -41,6 +42,12 @@ enum Command {
     Plot(plot_cmd::PlotArgs),
     /// The scale law: dimensionless groups, similar cases, the paper's verification and eq. 18.
     Scale(scale_cmd::ScaleArgs),
+    /// Monte Carlo: N realizations of a heterogeneous case, their mean, spread and curves.
+    Mc(study_cmd::McArgs),
+    /// The size effect: similar specimens of growing size, N realizations each, and fits.
+    SizeEffect(study_cmd::SizeEffectArgs),
+    /// The rate effect: one specimen at several strain rates, N realizations each.
+    RateEffect(study_cmd::RateEffectArgs),
 }
 
 /// Estimated peak bytes of a run with this many nodes and bars (solver state, model, the
@@ -81,6 +88,9 @@ fn main() {
         Command::Bench(a) => commands::bench(a),
         Command::Plot(a) => plot_cmd::plot(a),
         Command::Scale(a) => scale_cmd::run(a),
+        Command::Mc(a) => study_cmd::mc(a),
+        Command::SizeEffect(a) => study_cmd::size_effect(a),
+        Command::RateEffect(a) => study_cmd::rate_effect(a),
     };
     if let Err(e) = result {
         eprintln!("ldem: {e}");

@@ -1,5 +1,6 @@
 //! System tests of the model against analytic values: elastic constants of the lattice, the
 //! energy balance, and the fracture energy of a plane crack.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 use common::*;

@@ -1,4 +1,5 @@
 //! The solver against its plain reference, across thread counts, and its stability.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 use common::*;
