@@ -203,11 +203,9 @@ pub struct Solver {
     partition: Vec<(usize, usize)>,
     /// Per range, the bars whose second end lies in a later range.
     crossing_bars: Vec<Vec<u32>>,
+    /// Their (secant, largest strain) before the current step.
+    crossing_state: Vec<Vec<(f64, f64)>>,
 }
-
-/// Per range: the force vectors of its bars that reach into later ranges, in bar order, and
-/// how many of them reached their peak for the first time.
-type Crossing = Vec<(Vec<(u32, [f64; 3])>, usize)>;
 
 /// Nodes per block: the unit of the kinetic-energy sums and of the split between threads.
 pub const NODE_BLOCK: usize = 1024;
@@ -297,6 +295,7 @@ impl Solver {
             loading,
             partition: Vec::new(),
             crossing_bars: Vec::new(),
+            crossing_state: Vec::new(),
         })
     }
 
@@ -395,6 +394,7 @@ impl Solver {
                     .collect()
             })
             .collect();
+        self.crossing_state = vec![Vec::new(); out.len()];
         self.partition = out;
     }
 
@@ -403,16 +403,28 @@ impl Solver {
     /// One fused pass per thread over its node range: for each node `i` in order, the bars
     /// whose first end is `i` are evaluated and their forces added to both ends; node `i` then
     /// has all its forces (its other bars have smaller first ends) and is advanced at once.
-    /// Bars that reach into a later thread's range are evaluated beforehand, in a first pass,
-    /// and their forces handed over in bar order; so every node sums its bar forces in
-    /// increasing bar order whatever the split, exactly as [`Solver::step_plain`] does.
+    /// A bar that reaches from one thread's range into a later one is evaluated twice: by
+    /// its own range, which updates its state, and by the later range for its other end, from
+    /// a copy of its state taken before the step (the law gives the same force from the same
+    /// strain and state). So a step is one parallel region, and every node sums its bar forces
+    /// in increasing bar order whatever the split, exactly as [`Solver::step_plain`] does.
     pub fn step(&mut self, sample: bool) -> StepReport {
         self.partition_for(rayon::current_num_threads());
         let t = self.time();
         let (s0, s1) = (self.loading.ramp.s(t), self.loading.ramp.s(t + self.dt));
-        let crossing = self.crossing_pass();
-        let outs = self.fused_pass(&crossing, s0, s1);
-        let mut newly_damaged = crossing.iter().map(|c| c.1).sum::<usize>();
+        for (list, snap) in self
+            .crossing_bars
+            .iter()
+            .zip(self.crossing_state.iter_mut())
+        {
+            snap.clear();
+            snap.extend(
+                list.iter()
+                    .map(|&b| (self.secant[b as usize], self.eps_max[b as usize])),
+            );
+        }
+        let outs = self.fused_pass(s0, s1);
+        let mut newly_damaged = 0;
         let mut kinetic2 = 0.0;
         for o in &outs {
             newly_damaged += o.newly_damaged;
@@ -468,61 +480,10 @@ impl Solver {
         [t * d[0], t * d[1], t * d[2]]
     }
 
-    /// First pass: the bars of each range whose second end lies in a later range, evaluated
-    /// (state updated) with their force vectors kept in bar order.
-    fn crossing_pass(&mut self) -> Crossing {
-        let parts = self.partition.clone();
-        if parts.len() <= 1 {
-            return vec![(Vec::new(), 0); parts.len()];
-        }
-        let m = &self.model;
-        let x = &self.x;
-        let bar_start = &self.bar_start;
-        let crossing_bars = &self.crossing_bars;
-        let mut se_parts = Vec::with_capacity(parts.len());
-        let mut em_parts = Vec::with_capacity(parts.len());
-        let (mut se_rest, mut em_rest) = (&mut self.secant[..], &mut self.eps_max[..]);
-        for &(lo, hi) in &parts {
-            let n = (bar_start[hi] - bar_start[lo]) as usize;
-            let (a, b) = std::mem::take(&mut se_rest).split_at_mut(n);
-            let (c, d) = std::mem::take(&mut em_rest).split_at_mut(n);
-            se_parts.push(a);
-            em_parts.push(c);
-            se_rest = b;
-            em_rest = d;
-        }
-        parts
-            .par_iter()
-            .zip(crossing_bars.par_iter())
-            .zip(se_parts.into_par_iter().zip(em_parts.into_par_iter()))
-            .map(|((&(lo, _), list), (se, em))| {
-                let base = bar_start[lo] as usize;
-                let mut out = Vec::with_capacity(list.len());
-                let mut damaged = 0;
-                for &b in list {
-                    let b = b as usize;
-                    let [i, j] = m.ends[b];
-                    let k = b - base;
-                    let fb = Self::eval_bar(
-                        x[i as usize],
-                        x[j as usize],
-                        m.l0[b],
-                        m.ea[b],
-                        &mut se[k],
-                        &mut em[k],
-                        &m.eps_p[b],
-                        &m.eps_r[b],
-                        &mut damaged,
-                    );
-                    out.push((b as u32, fb));
-                }
-                (out, damaged)
-            })
-            .collect()
-    }
-
     /// Second pass: every range evaluates its own bars and advances its nodes.
-    fn fused_pass(&mut self, crossing: &Crossing, s0: f64, s1: f64) -> Vec<RangeOut> {
+    fn fused_pass(&mut self, s0: f64, s1: f64) -> Vec<RangeOut> {
+        let crossing_bars = &self.crossing_bars;
+        let crossing_state = &self.crossing_state;
         let parts = self.partition.clone();
         let c = 0.5 * self.model.damping * self.dt;
         let ctx = crate::kernel::Ctx {
@@ -578,11 +539,28 @@ impl Solver {
             .zip(pieces.into_par_iter())
             .map(|((k, _), mut piece)| {
                 piece.f.iter_mut().for_each(|v| *v = [0.0; 3]);
-                // Forces handed over from earlier ranges' bars, in bar order.
-                for (list, _) in &crossing[..k] {
-                    for &(b, fb) in list {
-                        let j = ctx.m.ends[b as usize][1] as usize;
+                // The forces of earlier ranges' bars on this range's nodes, in bar order,
+                // from the states those bars had before the step.
+                let m = ctx.m;
+                let mut unused = 0usize;
+                for (list, snap) in crossing_bars[..k].iter().zip(&crossing_state[..k]) {
+                    for (&b, &(se0, em0)) in list.iter().zip(snap) {
+                        let b = b as usize;
+                        let [i, j] = m.ends[b];
+                        let j = j as usize;
                         if (piece.lo..piece.hi).contains(&j) {
+                            let (mut se, mut em) = (se0, em0);
+                            let fb = Self::eval_bar(
+                                ctx.x[i as usize],
+                                ctx.x[j],
+                                m.l0[b],
+                                m.ea[b],
+                                &mut se,
+                                &mut em,
+                                &m.eps_p[b],
+                                &m.eps_r[b],
+                                &mut unused,
+                            );
                             let fj = &mut piece.f[j - piece.lo];
                             fj[0] -= fb[0];
                             fj[1] -= fb[1];
