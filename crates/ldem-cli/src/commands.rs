@@ -328,7 +328,7 @@ fn thread_pool(n: usize) -> Result<rayon::ThreadPool, CliError> {
 }
 
 /// Prepares an output directory: created if missing; refused if not empty unless `force`.
-fn prepare_out(dir: &Path, force: bool) -> Result<(), CliError> {
+pub fn prepare_out(dir: &Path, force: bool) -> Result<(), CliError> {
     if dir.exists() {
         if !dir.is_dir() {
             return Err(CliError::io(dir, "exists and is not a directory"));
@@ -396,9 +396,23 @@ pub fn run_case(
     let threads = pool.current_num_threads();
     prepare_out(out, force)?;
     output::write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
+    with_status(out, None, 0, || {
+        pool.install(|| run_in(case, out, threads, quiet, None))
+    })
+}
+
+/// Marks a run directory `running`, runs `f`, and marks it `failed` with the reason if `f`
+/// fails in a way that did not write its own status (numerical failures and interruptions
+/// do).
+fn with_status<T>(
+    out: &Path,
+    note: Option<&str>,
+    step: u64,
+    f: impl FnOnce() -> Result<T, CliError>,
+) -> Result<T, CliError> {
     crate::signals::install();
-    write_status(out, "running", None, 0, 0.0)?;
-    let result = pool.install(|| run_in(case, out, threads, quiet, None));
+    write_status(out, "running", note, step, 0.0)?;
+    let result = f();
     if let Err(e) = &result
         && !matches!(e, CliError::Interrupted { .. } | CliError::Numerical(_))
     {
@@ -423,15 +437,11 @@ fn resume(dir: &Path, threads: Option<usize>, quiet: bool) -> Result<(), CliErro
     }
     let pool = thread_pool(threads.unwrap_or(case.run.threads as usize))?;
     let n = pool.current_num_threads();
-    crate::signals::install();
-    write_status(dir, "running", Some("resumed"), ck.solver.step, 0.0)?;
-    let result = pool.install(|| run_in(&case, dir, n, quiet, Some(ck)));
-    if let Err(e) = &result
-        && !matches!(e, CliError::Interrupted { .. } | CliError::Numerical(_))
-    {
-        let _ = write_status(dir, "failed", Some(&e.to_string()), 0, 0.0);
-    }
-    result.map(|_| ())
+    let step = ck.solver.step;
+    with_status(dir, Some("resumed"), step, || {
+        pool.install(|| run_in(&case, dir, n, quiet, Some(ck)))
+    })
+    .map(|_| ())
 }
 
 /// Writes `status.json`: `running`, `finished` (with how the run stopped), `failed` (with the

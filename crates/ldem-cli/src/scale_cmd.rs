@@ -1171,25 +1171,6 @@ fn largest_group_difference(c: &CaseComparison) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Prepares an output folder: created if missing; refused if not empty unless `force`.
-fn prepare_out(dir: &Path, force: bool) -> Result<(), CliError> {
-    if dir.exists() {
-        if !dir.is_dir() {
-            return Err(CliError::io(dir, "exists and is not a directory"));
-        }
-        let mut entries = std::fs::read_dir(dir).map_err(|e| CliError::io(dir, e))?;
-        if entries.next().is_some() && !force {
-            return Err(CliError::io(
-                dir,
-                "the output folder exists and is not empty; use --force to write into it, or choose another with --out",
-            ));
-        }
-        Ok(())
-    } else {
-        std::fs::create_dir_all(dir).map_err(|e| CliError::io(dir, e))
-    }
-}
-
 fn full_validate(case: &Case, path: &Path) -> Result<(), CliError> {
     case.validate()
         .map_err(|e| CliError::Case(format!("{}: {e}", path.display())))
@@ -1352,7 +1333,7 @@ fn verify(v: VerifyArgs) -> Result<(), CliError> {
             .unwrap_or_else(|| "cases".into());
         PathBuf::from("runs").join(format!("verify-{base}"))
     });
-    prepare_out(&out, v.force)?;
+    crate::commands::prepare_out(&out, v.force)?;
 
     let mut perturbed = cases[0].clone();
     perturbed.material.young_modulus *= 1.0 + v.perturbation;
@@ -1643,7 +1624,7 @@ fn predict(p: PredictArgs) -> Result<(), CliError> {
             p.out.clone()
         };
     if let Some(o) = &out {
-        prepare_out(o, p.force)?;
+        crate::commands::prepare_out(o, p.force)?;
     }
     let mut header = strings(["size", "case of material 2", "d [m]", "epsdot [1/s]"]);
     for (n, _, u) in RESPONSES {

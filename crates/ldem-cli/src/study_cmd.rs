@@ -625,25 +625,6 @@ fn run_jobs(
     }
 }
 
-/// Creates the study's output directory, refused if not empty unless `force`.
-fn prepare_out(dir: &Path, force: bool) -> Result<(), CliError> {
-    if dir.exists() {
-        if !dir.is_dir() {
-            return Err(CliError::io(dir, "exists and is not a directory"));
-        }
-        let mut entries = std::fs::read_dir(dir).map_err(|e| CliError::io(dir, e))?;
-        if entries.next().is_some() && !force {
-            return Err(CliError::io(
-                dir,
-                "the output directory exists and is not empty; use --force to write into it, or choose another with --out",
-            ));
-        }
-    } else {
-        std::fs::create_dir_all(dir).map_err(|e| CliError::io(dir, e))?;
-    }
-    Ok(())
-}
-
 /// The common start of a study: the case with overrides and the seed, the realization count
 /// checked, warnings printed.
 fn load_study_case(
@@ -906,7 +887,7 @@ pub fn mc(a: McArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-mc", case.name)));
-    prepare_out(&out, a.force)?;
+    crate::commands::prepare_out(&out, a.force)?;
     write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
     let threads = a.threads.unwrap_or(case.run.threads as usize);
     let streams = Streams::new(commands::seed_of(&case));
@@ -1374,7 +1355,7 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-size-effect", case.name)));
-    prepare_out(&out, a.force)?;
+    crate::commands::prepare_out(&out, a.force)?;
     write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
     let threads = a.threads.unwrap_or(case.run.threads as usize);
     let groups = run_groups(&case, cases, a.n, &out, threads, a.quiet, a.force)?;
@@ -1738,7 +1719,7 @@ pub fn rate_effect(a: RateEffectArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-rate-effect", case.name)));
-    prepare_out(&out, a.force)?;
+    crate::commands::prepare_out(&out, a.force)?;
     write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
     let threads = a.threads.unwrap_or(case.run.threads as usize);
     let groups = run_groups(&case, cases, a.n, &out, threads, a.quiet, a.force)?;
