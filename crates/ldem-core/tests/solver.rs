@@ -88,7 +88,12 @@ fn one_and_two_threads_give_identical_histories() {
 /// Energy of a free, undamped cube after `steps` steps from a small perturbation of the
 /// highest-frequency pattern (alternate nodes displaced in opposite directions).
 fn free_cube_energy_growth(dt_factor_of_l_over_c: Option<f64>, steps: usize) -> f64 {
+    free_cube_energy_growth_at(0.25, dt_factor_of_l_over_c, steps)
+}
+
+fn free_cube_energy_growth_at(nu: f64, dt_factor_of_l_over_c: Option<f64>, steps: usize) -> f64 {
     let mut m = material_1();
+    m.poisson_ratio = nu;
     m.damping = 0.0;
     m.fracture_energy = 1e12; // keep every bar elastic
     let l = 0.01;
@@ -148,6 +153,17 @@ fn chosen_step_is_stable_where_the_fixed_rule_is_not() {
     assert!(
         chosen < 2.0,
         "the chosen step must stay bounded, energy ratio {chosen}"
+    );
+    // At nu = 0.3 even the infinite lattice's limit is 0.570 L/c (model reference §5).
+    let fixed = free_cube_energy_growth_at(0.3, Some(0.6), 3000);
+    let chosen = free_cube_energy_growth_at(0.3, None, 3000);
+    assert!(
+        fixed > 1e6,
+        "nu = 0.3: 0.6 L/c should blow up, energy ratio {fixed:e}"
+    );
+    assert!(
+        chosen < 2.0,
+        "nu = 0.3: the chosen step must stay bounded, ratio {chosen}"
     );
 }
 
