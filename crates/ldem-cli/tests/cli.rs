@@ -423,7 +423,7 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
     let dir = tempfile::tempdir().unwrap();
     let args = [
         "--set",
-        "geometry.modules=[30,6,6]",
+        "geometry.modules=[50,10,10]",
         "--set",
         "output.frames=4",
         "--set",
@@ -447,15 +447,16 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
         .unwrap();
     let mut kills = 0;
     for round in 0..40 {
-        std::thread::sleep(std::time::Duration::from_millis(150 + 50 * round));
+        std::thread::sleep(std::time::Duration::from_millis(100 + 50 * round));
         if child.try_wait().unwrap().is_some() {
             break;
         }
-        if cut.join("checkpoint.bin").exists() {
-            child.kill().unwrap(); // SIGKILL
-            child.wait().unwrap();
-            kills += 1;
+        if !cut.join("checkpoint.bin").exists() {
+            continue;
         }
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        kills += 1;
         child = std::process::Command::new(ldem_path())
             .args(["run", "--quiet", "--resume"])
             .arg(&cut)
@@ -464,6 +465,7 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
     }
     let status = child.wait().unwrap();
     assert!(status.success());
+    eprintln!("killed {kills} times");
     assert!(kills >= 1, "the run finished before it could be killed");
     for f in ["history.csv", "final.vtu", "lattice.pvd"] {
         assert!(
