@@ -27,14 +27,13 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 // Command-line arguments
 // ---------------------------------------------------------------------------------------
 
+/// The options every study shares.
 #[derive(clap::Args, Debug)]
-pub struct McArgs {
-    /// The case file (TOML), with its `[random]` fields.
-    pub case: PathBuf,
-    /// Number of realizations.
+pub struct StudyOptions {
+    /// Realizations (per size or rate in the size and rate studies).
     #[arg(short = 'n', long = "realizations", value_name = "N")]
     pub n: usize,
-    /// Output directory (default: runs/NAME-mc).
+    /// Output directory (default: runs/NAME-mc, runs/NAME-size-effect, runs/NAME-rate-effect).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Override a case value, as for `ldem run`.
@@ -52,6 +51,14 @@ pub struct McArgs {
     /// Seed the realizations' seeds derive from (overrides random.seed).
     #[arg(long)]
     pub seed: Option<u64>,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct McArgs {
+    /// The case file (TOML), with its `[random]` fields.
+    pub case: PathBuf,
+    #[command(flatten)]
+    pub study: StudyOptions,
 }
 
 #[derive(clap::Args, Debug)]
@@ -62,31 +69,12 @@ pub struct SizeEffectArgs {
     /// each D must give whole module counts (see --round).
     #[arg(long, value_delimiter = ',', required = true, value_name = "D1,D2,...")]
     pub sizes: Vec<f64>,
-    /// Realizations per size.
-    #[arg(short = 'n', long = "realizations", value_name = "N")]
-    pub n: usize,
     /// Round module counts that are not whole to the nearest whole number (and say so)
     /// instead of refusing the size.
     #[arg(long)]
     pub round: bool,
-    /// Output directory (default: runs/NAME-size-effect).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Override a case value, as for `ldem run`.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
-    /// Worker threads, realizations running in parallel (overrides run.threads; 0: one per core).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Print nothing but errors.
-    #[arg(long)]
-    pub quiet: bool,
-    /// Write into an output directory that is not empty.
-    #[arg(long)]
-    pub force: bool,
-    /// Seed the realizations' seeds derive from (overrides random.seed).
-    #[arg(long)]
-    pub seed: Option<u64>,
+    #[command(flatten)]
+    pub study: StudyOptions,
 }
 
 #[derive(clap::Args, Debug)]
@@ -96,27 +84,8 @@ pub struct RateEffectArgs {
     /// Overall strain rates [1/s], comma separated.
     #[arg(long, value_delimiter = ',', required = true, value_name = "R1,R2,...")]
     pub rates: Vec<f64>,
-    /// Realizations per rate.
-    #[arg(short = 'n', long = "realizations", value_name = "N")]
-    pub n: usize,
-    /// Output directory (default: runs/NAME-rate-effect).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Override a case value, as for `ldem run`.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
-    /// Worker threads, realizations running in parallel (overrides run.threads; 0: one per core).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Print nothing but errors.
-    #[arg(long)]
-    pub quiet: bool,
-    /// Write into an output directory that is not empty.
-    #[arg(long)]
-    pub force: bool,
-    /// Seed the realizations' seeds derive from (overrides random.seed).
-    #[arg(long)]
-    pub seed: Option<u64>,
+    #[command(flatten)]
+    pub study: StudyOptions,
 }
 
 // ---------------------------------------------------------------------------------------
@@ -882,16 +851,23 @@ const RED: usize = 3;
 
 /// `ldem mc`.
 pub fn mc(a: McArgs) -> Result<(), CliError> {
-    let case = load_study_case(&a.case, &a.set, a.seed, a.n, a.quiet)?;
+    let case = load_study_case(
+        &a.case,
+        &a.study.set,
+        a.study.seed,
+        a.study.n,
+        a.study.quiet,
+    )?;
     let out = a
+        .study
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-mc", case.name)));
-    crate::commands::prepare_out(&out, a.force)?;
+    crate::commands::prepare_out(&out, a.study.force)?;
     write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
-    let threads = a.threads.unwrap_or(case.run.threads as usize);
+    let threads = a.study.threads.unwrap_or(case.run.threads as usize);
     let streams = Streams::new(commands::seed_of(&case));
-    let jobs: Vec<Job> = (0..a.n)
+    let jobs: Vec<Job> = (0..a.study.n)
         .map(|k| {
             let seed = streams.realization_seed(k as u32);
             Job {
@@ -904,7 +880,7 @@ pub fn mc(a: McArgs) -> Result<(), CliError> {
             }
         })
         .collect();
-    let done = run_jobs(jobs, threads, a.quiet, a.force)?;
+    let done = run_jobs(jobs, threads, a.study.quiet, a.study.force)?;
 
     // realizations.csv
     let mut csv = String::from("k,seed,status");
@@ -971,7 +947,7 @@ pub fn mc(a: McArgs) -> Result<(), CliError> {
         .collect();
     let unfailed = done.iter().filter(|d| d.status != "failed").count();
     let mut md = format!("# Monte Carlo: {}\n\n", case.name);
-    let _ = writeln!(md, "{}\n", seeds_line(&case, a.n));
+    let _ = writeln!(md, "{}\n", seeds_line(&case, a.study.n));
     md.push_str("Random input:\n\n");
     for l in random_description(&case) {
         let _ = writeln!(md, "- {l}");
@@ -1050,9 +1026,9 @@ pub fn mc(a: McArgs) -> Result<(), CliError> {
     );
     match line_plot_svg(&plot, &coloured(0, wanted)) {
         Ok(svg) => write_svg_png(&out, "mc_curves", &thin_grey(svg))?,
-        Err(e) => plot_warning("mc_curves", e, a.quiet),
+        Err(e) => plot_warning("mc_curves", e, a.study.quiet),
     }
-    if !a.quiet {
+    if !a.study.quiet {
         let s = &all[SIGMA_R];
         eprintln!(
             "ldem: {} realizations: sigma_r mean {:.4e} Pa, s.d. {:.4e} Pa (CV {:.4}), 95 % interval of the mean [{:.4e}, {:.4e}] Pa; outputs in {}",
@@ -1327,7 +1303,13 @@ fn material_lengths(case: &Case) -> (f64, f64) {
 
 /// `ldem size-effect`.
 pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
-    let case = load_study_case(&a.case, &a.set, a.seed, a.n, a.quiet)?;
+    let case = load_study_case(
+        &a.case,
+        &a.study.set,
+        a.study.seed,
+        a.study.n,
+        a.study.quiet,
+    )?;
     let sizes = check_groups(&a.sizes, "sizes", "m")?;
     let mut cases = Vec::new();
     let mut notes = Vec::new();
@@ -1338,7 +1320,7 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
         c.validate()
             .map_err(|e| with_context(e, &format!("size {d} m")))?;
         if let Some(n) = note {
-            if !a.quiet {
+            if !a.study.quiet {
                 eprintln!("ldem: warning: {n}");
             }
             notes.push(n);
@@ -1352,13 +1334,22 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
         ));
     }
     let out = a
+        .study
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-size-effect", case.name)));
-    crate::commands::prepare_out(&out, a.force)?;
+    crate::commands::prepare_out(&out, a.study.force)?;
     write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
-    let threads = a.threads.unwrap_or(case.run.threads as usize);
-    let groups = run_groups(&case, cases, a.n, &out, threads, a.quiet, a.force)?;
+    let threads = a.study.threads.unwrap_or(case.run.threads as usize);
+    let groups = run_groups(
+        &case,
+        cases,
+        a.study.n,
+        &out,
+        threads,
+        a.study.quiet,
+        a.study.force,
+    )?;
 
     write_atomic(
         &out.join("realizations.csv"),
@@ -1445,8 +1436,8 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
         md,
         "Geometrically similar specimens with the module size held fixed (L = {} m): the module counts scale with D / D_case, D the length along x. {} realizations per size. {}\n",
         case.geometry.module_size,
-        a.n,
-        seeds_line(&case, a.n)
+        a.study.n,
+        seeds_line(&case, a.study.n)
     );
     md.push_str("Random input:\n\n");
     for l in random_description(&case) {
@@ -1579,7 +1570,7 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
     let mut plot = LinePlot::new(
         format!(
             "{}: nominal strength against size ({} realizations per size)",
-            case.name, a.n
+            case.name, a.study.n
         ),
         "specimen length D [m]",
         "nominal strength σ_r [Pa]",
@@ -1589,9 +1580,9 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
     let groups_pts = vec![("mean with 95 % interval".to_string(), bars)];
     match error_bar_plot_svg(&plot, &groups_pts, &coloured(1, wanted)) {
         Ok(svg) => write_svg_png(&out, "size_effect", &svg)?,
-        Err(e) => plot_warning("size_effect", e, a.quiet),
+        Err(e) => plot_warning("size_effect", e, a.study.quiet),
     }
-    if !a.quiet {
+    if !a.study.quiet {
         for g in &groups {
             let s = g.stats(SIGMA_R);
             eprintln!(
@@ -1703,7 +1694,13 @@ fn d0_comment(
 
 /// `ldem rate-effect`.
 pub fn rate_effect(a: RateEffectArgs) -> Result<(), CliError> {
-    let case = load_study_case(&a.case, &a.set, a.seed, a.n, a.quiet)?;
+    let case = load_study_case(
+        &a.case,
+        &a.study.set,
+        a.study.seed,
+        a.study.n,
+        a.study.quiet,
+    )?;
     let rates = check_groups(&a.rates, "rates", "1/s")?;
     let mut cases = Vec::new();
     for &r in &rates {
@@ -1716,13 +1713,22 @@ pub fn rate_effect(a: RateEffectArgs) -> Result<(), CliError> {
         cases.push((r, c, format!("rate_{}", dir_value(r))));
     }
     let out = a
+        .study
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-rate-effect", case.name)));
-    crate::commands::prepare_out(&out, a.force)?;
+    crate::commands::prepare_out(&out, a.study.force)?;
     write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
-    let threads = a.threads.unwrap_or(case.run.threads as usize);
-    let groups = run_groups(&case, cases, a.n, &out, threads, a.quiet, a.force)?;
+    let threads = a.study.threads.unwrap_or(case.run.threads as usize);
+    let groups = run_groups(
+        &case,
+        cases,
+        a.study.n,
+        &out,
+        threads,
+        a.study.quiet,
+        a.study.force,
+    )?;
     write_atomic(
         &out.join("realizations.csv"),
         group_realizations_csv(&groups, "strain_rate", false).as_bytes(),
@@ -1798,8 +1804,8 @@ pub fn rate_effect(a: RateEffectArgs) -> Result<(), CliError> {
         case.geometry.modules[1],
         case.geometry.modules[2],
         case.geometry.module_size,
-        a.n,
-        seeds_line(&case, a.n)
+        a.study.n,
+        seeds_line(&case, a.study.n)
     );
     md.push_str("Random input:\n\n");
     for l in random_description(&case) {
@@ -1900,7 +1906,7 @@ pub fn rate_effect(a: RateEffectArgs) -> Result<(), CliError> {
     let mut plot = LinePlot::new(
         format!(
             "{}: dynamic increase factor of the strength ({} realizations per rate)",
-            case.name, a.n
+            case.name, a.study.n
         ),
         "overall strain rate [1/s]",
         "DIF = σ_r / σ_r(lowest rate) [-]",
@@ -1909,9 +1915,9 @@ pub fn rate_effect(a: RateEffectArgs) -> Result<(), CliError> {
     let groups_pts = vec![("mean with 95 % interval".to_string(), bars)];
     match error_bar_plot_svg(&plot, &groups_pts, &coloured(1, wanted)) {
         Ok(svg) => write_svg_png(&out, "rate_effect", &svg)?,
-        Err(e) => plot_warning("rate_effect", e, a.quiet),
+        Err(e) => plot_warning("rate_effect", e, a.study.quiet),
     }
-    if !a.quiet {
+    if !a.study.quiet {
         for g in &groups {
             let (d, dl, dh) = dif(g);
             eprintln!(
