@@ -1367,23 +1367,41 @@ fn verify(v: VerifyArgs) -> Result<(), CliError> {
         "paper Y2/Y2a",
         "paper rel. diff",
     ]);
+    // Per response: Y1, Y1a, Y2, Y2a, Y1/Y1a, Y2/Y2a, their relative difference, and the
+    // paper's two ratios with theirs.
+    let table: Vec<[f64; 10]> = (0..RESPONSES.len())
+        .map(|k| {
+            let q1 = r1.responses[k] / r1a.responses[k];
+            let q2 = r2.responses[k] / r2a.responses[k];
+            [
+                r1.responses[k],
+                r1a.responses[k],
+                r2.responses[k],
+                r2a.responses[k],
+                q1,
+                q2,
+                relative_difference(q1, q2),
+                PAPER_Y1[k],
+                PAPER_Y2[k],
+                relative_difference(PAPER_Y1[k], PAPER_Y2[k]),
+            ]
+        })
+        .collect();
     let mut rows = Vec::new();
-    for (k, (name, _, unit)) in RESPONSES.iter().enumerate() {
-        let q1 = r1.responses[k] / r1a.responses[k];
-        let q2 = r2.responses[k] / r2a.responses[k];
+    for ((name, _, unit), v) in RESPONSES.iter().zip(&table) {
         rows.push(vec![
             name.to_string(),
             unit.to_string(),
-            format!("{:.4e}", r1.responses[k]),
-            format!("{:.4e}", r1a.responses[k]),
-            format!("{:.4e}", r2.responses[k]),
-            format!("{:.4e}", r2a.responses[k]),
-            format!("{q1:.6e}"),
-            format!("{q2:.6e}"),
-            format!("{:.2e}", relative_difference(q1, q2)),
-            format!("{}", PAPER_Y1[k]),
-            format!("{}", PAPER_Y2[k]),
-            format!("{:.2e}", relative_difference(PAPER_Y1[k], PAPER_Y2[k])),
+            format!("{:.4e}", v[0]),
+            format!("{:.4e}", v[1]),
+            format!("{:.4e}", v[2]),
+            format!("{:.4e}", v[3]),
+            format!("{:.6e}", v[4]),
+            format!("{:.6e}", v[5]),
+            format!("{:.2e}", v[6]),
+            format!("{}", v[7]),
+            format!("{}", v[8]),
+            format!("{:.2e}", v[9]),
         ]);
     }
     let mut csv = csv_line(&strings([
@@ -1400,23 +1418,10 @@ fn verify(v: VerifyArgs) -> Result<(), CliError> {
         "paper_Y2/Y2a",
         "paper_relative_difference",
     ]));
-    for (k, (name, _, unit)) in RESPONSES.iter().enumerate() {
-        let q1 = r1.responses[k] / r1a.responses[k];
-        let q2 = r2.responses[k] / r2a.responses[k];
-        csv.push_str(&csv_line(&[
-            name.to_string(),
-            unit.to_string(),
-            format!("{:e}", r1.responses[k]),
-            format!("{:e}", r1a.responses[k]),
-            format!("{:e}", r2.responses[k]),
-            format!("{:e}", r2a.responses[k]),
-            format!("{q1:e}"),
-            format!("{q2:e}"),
-            format!("{:e}", relative_difference(q1, q2)),
-            format!("{:e}", PAPER_Y1[k]),
-            format!("{:e}", PAPER_Y2[k]),
-            format!("{:e}", relative_difference(PAPER_Y1[k], PAPER_Y2[k])),
-        ]));
+    for ((name, _, unit), v) in RESPONSES.iter().zip(&table) {
+        let mut line = vec![name.to_string(), unit.to_string()];
+        line.extend(v.iter().map(|x| format!("{x:e}")));
+        csv.push_str(&csv_line(&line));
     }
 
     // Exactness.
