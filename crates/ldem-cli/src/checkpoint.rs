@@ -1,14 +1,14 @@
 //! Checkpoints: the full state of a run (solver, run bookkeeping, history so far, frames
 //! written, and the case it belongs to), written atomically so that a kill at any moment
 //! leaves the last complete checkpoint readable. Little-endian binary:
-//! `LDEMCKP1`, the program version, the case (TOML text), then the numbers.
+//! `LDEMCKP2`, the program version, the case (TOML text), then the numbers.
 
 use crate::error::CliError;
 use ldem_core::solver::{BarSums, Energies, SolverState};
 use ldem_core::tension::{Responses, RunState, Sample};
 use std::path::Path;
 
-const MAGIC: &[u8; 8] = b"LDEMCKP1";
+const MAGIC: &[u8; 8] = b"LDEMCKP2";
 
 /// File name of the checkpoint in a run directory.
 pub const FILE: &str = "checkpoint.bin";
@@ -101,6 +101,9 @@ fn responses_w(w: &mut W, r: &Responses) {
         r.energy_fracture_max,
         r.energy_fracture_final,
         r.energy_residual_max,
+        r.peak_load,
+        r.displacement_at_peak,
+        r.kinetic_ratio_at_peak,
     ] {
         w.f64(v);
     }
@@ -120,6 +123,9 @@ fn responses_r(r: &mut R) -> Result<Responses, String> {
         energy_fracture_max: r.f64()?,
         energy_fracture_final: r.f64()?,
         energy_residual_max: r.f64()?,
+        peak_load: r.f64()?,
+        displacement_at_peak: r.f64()?,
+        kinetic_ratio_at_peak: r.f64()?,
         steps: r.u64()?,
         damaged_bars: r.u64()? as usize,
         broken_bars: r.u64()? as usize,
@@ -163,6 +169,7 @@ impl Checkpoint {
             w.f64(row.bars.fracture);
             w.u64(row.bars.damaged as u64);
             w.u64(row.bars.broken as u64);
+            w.vecf(&row.extra);
         }
         w.u64(self.frames.len() as u64);
         for &(s, t) in &self.frames {
@@ -176,7 +183,11 @@ impl Checkpoint {
     /// Decodes a checkpoint, refusing one of another version.
     pub fn decode(bytes: &[u8]) -> Result<Checkpoint, String> {
         let mut r = R { b: bytes, at: 0 };
-        if r.take(8)? != MAGIC {
+        let magic = r.take(8)?;
+        if magic == b"LDEMCKP1" {
+            return Err("the checkpoint is of an earlier format (before the test kinds): run the case again".into());
+        }
+        if magic != MAGIC {
             return Err("not an ldem checkpoint".into());
         }
         let version = String::from_utf8_lossy(&r.bytes()?).into_owned();
@@ -205,7 +216,7 @@ impl Checkpoint {
             sample_every: r.u64()?,
             rows: r.u64()?,
         };
-        let n = r.len(8 * 14)?;
+        let n = r.len(8 * 15)?;
         let mut rows = Vec::with_capacity(n);
         for _ in 0..n {
             let step = r.u64()?;
@@ -223,6 +234,7 @@ impl Checkpoint {
                 damaged: r.u64()? as usize,
                 broken: r.u64()? as usize,
             };
+            let extra = r.vecf()?;
             rows.push(Sample {
                 step,
                 time,
@@ -230,6 +242,7 @@ impl Checkpoint {
                 stress,
                 energies,
                 bars,
+                extra,
             });
         }
         let n = r.len(16)?;

@@ -597,7 +597,7 @@ fn run_in(
             frame_error.is_none()
         },
         |e| match e {
-            Event::Sample(s) => rows.borrow_mut().push(*s),
+            Event::Sample(s) => rows.borrow_mut().push(s.clone()),
             Event::Decimate(k) => {
                 rows.borrow_mut().retain(|s| s.step % k == 0);
                 if want_frames {

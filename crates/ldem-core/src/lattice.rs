@@ -270,7 +270,7 @@ impl BoxSpec {
 }
 
 /// Sorts bars by (first node, second node), keeping the per-bar arrays aligned.
-fn sort_bars(lat: &mut Lattice) {
+pub(crate) fn sort_bars(lat: &mut Lattice) {
     let mut order: Vec<usize> = (0..lat.ends.len()).collect();
     order.sort_by_key(|&b| lat.ends[b]);
     lat.ends = order.iter().map(|&b| lat.ends[b]).collect();

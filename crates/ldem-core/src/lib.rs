@@ -8,6 +8,8 @@
 // Numeric kernels index several arrays with one loop counter; iterator chains would hide that.
 #![allow(clippy::needless_range_loop)]
 
+pub mod body;
+pub mod experiment;
 mod kernel;
 pub mod lattice;
 pub mod law;

@@ -91,7 +91,7 @@ pub fn run_to(run: &mut Run, stop: StopRule, every: u64) -> (Responses, StopReas
         },
         |_| true,
         |e| match e {
-            tension::Event::Sample(s) => rows.push(*s),
+            tension::Event::Sample(s) => rows.push(s.clone()),
             tension::Event::Decimate(k) => rows.retain(|s| s.step % k == 0),
         },
     )
