@@ -2,6 +2,7 @@
 //! (section "Case file reference") and in the commented template of `ldem init`.
 
 use crate::error::CliError;
+use crate::specimen::{HoleSpec, NotchSpec, ShapeChoice, TestSpec};
 use ldem_core::lattice::BoxSpec;
 use ldem_core::material::{FractureArea, Material, PeakStrain};
 use ldem_core::tension::{Lateral, StopRule};
@@ -23,6 +24,7 @@ pub struct Case {
     pub run: RunSpec,
     pub output: OutputSpec,
     pub random: RandomSpec,
+    pub test: TestSpec,
 }
 
 /// One correlation length for every axis, or one per axis [m].
@@ -115,10 +117,36 @@ impl RandomSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Geometry {
+    /// The shape: box, cylinder, dog-bone or voxels.
+    pub shape: ShapeChoice,
     /// Modules along x (the bar axis), y and z.
     pub modules: [u64; 3],
     /// Module side L [m].
     pub module_size: f64,
+    /// The box's lengths [m], instead of `modules` (rounded to whole modules).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub size: Option<[f64; 3]>,
+    /// Cylinder: its axis (default x).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub axis: Option<crate::specimen::AxisChoice>,
+    /// Cylinder: its diameter [m] (default: the box's smaller extent across the axis).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub diameter: Option<f64>,
+    /// Dog-bone: the width at mid-length [m] (default 0.6 x the end width).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub neck_width: Option<f64>,
+    /// Dog-bone: the flanks' radius [m] (default 0.725 x the end width).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub flank_radius: Option<f64>,
+    /// Voxels: the `.npy` file (relative to the case file's folder).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub voxels: Option<String>,
+    /// Notches.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub notch: Vec<NotchSpec>,
+    /// Holes.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub hole: Vec<HoleSpec>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -282,6 +310,7 @@ impl Default for Case {
             run: RunSpec::default(),
             output: OutputSpec::default(),
             random: RandomSpec::default(),
+            test: TestSpec::default(),
         }
     }
 }
@@ -289,8 +318,17 @@ impl Default for Case {
 impl Default for Geometry {
     fn default() -> Self {
         Geometry {
+            shape: ShapeChoice::Box,
             modules: [100, 20, 20],
             module_size: 0.02,
+            size: None,
+            axis: None,
+            diameter: None,
+            neck_width: None,
+            flank_radius: None,
+            voxels: None,
+            notch: Vec::new(),
+            hole: Vec::new(),
         }
     }
 }
@@ -404,8 +442,16 @@ impl Case {
             };
             set_key(&mut table, k.trim(), v.trim())?;
         }
-        let case = Case::deserialize(toml::Value::Table(table))
+        let mut case = Case::deserialize(toml::Value::Table(table))
             .map_err(|e| CliError::Case(format!("{origin} with --set: {e}")))?;
+        if let Some(size) = case.geometry.size
+            && size.iter().all(|s| s.is_finite() && *s > 0.0)
+            && case.geometry.module_size.is_finite()
+            && case.geometry.module_size > 0.0
+        {
+            case.geometry.modules =
+                crate::specimen::modules_for_size(size, case.geometry.module_size);
+        }
         case.validate()?;
         Ok(case)
     }
@@ -533,6 +579,7 @@ impl Case {
         if self.run.threads > 1024 {
             errs.push(format!("run.threads = {}: at most 1024", self.run.threads));
         }
+        crate::specimen::validate(self, &mut errs);
         if !errs.is_empty() {
             return Err(CliError::Case(errs.join("\n")));
         }
@@ -584,6 +631,7 @@ impl Case {
                 100.0 * shear_ratio(nu)
             ));
         }
+        w.extend(crate::specimen::warnings(self));
         w
     }
 
@@ -641,7 +689,7 @@ impl Case {
     /// The planned duration [s]: the end time, the time to the end strain, or the time to the
     /// strain limit, whichever comes first.
     pub fn planned_duration(&self) -> f64 {
-        let rate = self.loading.strain_rate;
+        let rate = crate::specimen::nominal_strain_rate(self);
         let stop = self.stop_rule();
         let by_strain =
             stop.end_strain.map_or(f64::INFINITY, |e| e / rate) + 0.5 * self.loading.ramp_time;

@@ -3,10 +3,10 @@
 use crate::case::{Case, DEFAULT_CASE, Interval, TimeStepBound};
 use crate::error::CliError;
 use crate::output;
+use ldem_core::experiment::{self as tension, Event, Experiment, Sample, Sampling};
 use ldem_core::lattice::{Family, Lattice};
 use ldem_core::model::{BarFields, Model};
 use ldem_core::solver::Solver;
-use ldem_core::tension::{self, Event, Sample, Sampling, TensionSetup};
 use ldem_core::timestep;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -70,7 +70,14 @@ pub struct BenchArgs {
 /// Reads and parses a case (the default one when no path is given).
 pub fn load_case(path: Option<&Path>, set: &[String]) -> Result<Case, CliError> {
     match path {
-        None => Case::parse(DEFAULT_CASE, "default case", set),
+        None => {
+            let mut case = Case::parse(DEFAULT_CASE, "default case", set)?;
+            if case.geometry.voxels.is_some() {
+                crate::specimen::resolve_voxels(&mut case, None)?;
+                case.validate()?;
+            }
+            Ok(case)
+        }
         Some(p) => {
             let meta = std::fs::metadata(p).map_err(|e| CliError::io(p, e))?;
             if meta.len() > crate::case::MAX_CASE_BYTES as u64 {
@@ -98,16 +105,22 @@ pub fn load_case(path: Option<&Path>, set: &[String]) -> Result<Case, CliError> 
                     p.display()
                 )));
             }
-            Case::parse(&text, &p.display().to_string(), set)
+            let mut case = Case::parse(&text, &p.display().to_string(), set)?;
+            if case.geometry.voxels.is_some() {
+                crate::specimen::resolve_voxels(&mut case, p.parent())?;
+                case.validate()?;
+            }
+            Ok(case)
         }
     }
 }
 
 /// Everything derived from a case before a run.
 pub struct Prepared {
+    pub body: ldem_core::body::Body,
     pub lattice: Lattice,
     pub model: Model,
-    pub setup: TensionSetup,
+    pub setup: Experiment,
     pub omega_bound: f64,
     pub dt: f64,
     pub dt_source: String,
@@ -209,18 +222,15 @@ fn sample_fields(
     })
 }
 
-/// Builds the lattice, the random fields, the model, the loading and the time step.
+/// Builds the body, its lattice, the test, the random fields, the model and the time step.
 pub fn prepare(case: &Case) -> Result<Prepared, CliError> {
-    let mut lattice = case.box_spec().generate();
+    let body = crate::specimen::body(case)?;
+    let mut lattice = body.generate();
     let material = case.material();
-    // The end faces are found on the regular lattice; perturbed coordinates keep the faces'
-    // x so that the faces stay planes.
-    let setup = TensionSetup::new(
-        &lattice,
-        case.loading.strain_rate,
-        case.loading.ramp_time,
-        case.lateral(),
-    );
+    // The test's node sets are selected on the regular lattice; perturbed coordinates keep the
+    // prescribed coordinates of the loaded and supported nodes, so that the end faces and
+    // support lines stay where the test puts them.
+    let setup = crate::specimen::experiment(case, &lattice, &body)?;
     let mut report = Vec::new();
     if case.random.coordinate_cv > 0.0 {
         let mut p = lattice.positions.clone();
@@ -233,13 +243,19 @@ pub fn prepare(case: &Case) -> Result<Prepared, CliError> {
             &mut rng,
         )
         .map_err(|e| CliError::Case(format!("random.coordinate_cv: {e}")))?;
-        for c in &setup.loading.constraints {
-            let i = c.node as usize;
-            p[i][0] = lattice.positions[i][0];
+        for set in setup.sets.iter().filter(|s| s.report) {
+            for &i in &set.nodes {
+                let (q, q0) = (&mut p[i as usize], lattice.positions[i as usize]);
+                for (a, v) in set.velocity.iter().enumerate() {
+                    if v.is_some() {
+                        q[a] = q0[a];
+                    }
+                }
+            }
         }
         lattice.positions = p;
         report.push(format!(
-            "node coordinates perturbed by N(0,1) * {} * L (end faces kept plane)",
+            "node coordinates perturbed by N(0,1) * {} * L (the loaded and supported nodes kept in place along their prescribed axes)",
             case.random.coordinate_cv
         ));
     }
@@ -289,6 +305,7 @@ pub fn prepare(case: &Case) -> Result<Prepared, CliError> {
         ),
     };
     Ok(Prepared {
+        body,
         lattice,
         model,
         setup,
@@ -306,7 +323,8 @@ pub fn sampling(case: &Case, dt: f64) -> Sampling {
     let horizon = if r.end_time.is_some() || r.end_strain.is_some() {
         case.planned_duration()
     } else {
-        (2.0 * case.material().eps_p() / case.loading.strain_rate + 0.5 * case.loading.ramp_time)
+        (2.0 * case.material().eps_p() / crate::specimen::nominal_strain_rate(case)
+            + 0.5 * case.loading.ramp_time)
             .min(case.planned_duration())
     };
     let every = (horizon / case.output.samples as f64 / dt).round().max(1.0);
@@ -485,6 +503,7 @@ fn run_in(
     } = p;
     let (nodes, bars) = (lattice.node_count(), lattice.bar_count());
     drop(lattice);
+    let columns = setup.columns();
     let sampling = sampling(case, dt);
     let stop = case.stop_rule();
     let eps_p = case.material().eps_p();
@@ -586,7 +605,7 @@ fn run_in(
             // history.csv on disk is at most FLUSH_SECONDS behind the run.
             if last_flush.elapsed().as_secs_f64() >= FLUSH_SECONDS && flush_error.is_none() {
                 last_flush = Instant::now();
-                let text = output::history_csv(&rows.borrow());
+                let text = output::history_csv(&rows.borrow(), &columns);
                 if let Err(e) = output::write_atomic(&out.join("history.csv"), text.as_bytes()) {
                     flush_error = Some(e);
                 }
@@ -612,22 +631,28 @@ fn run_in(
     }
     progress.finish();
     let wall = start.elapsed().as_secs_f64();
-    let (responses, status, failure) = match result {
-        Ok((r, reason)) => (r, reason.name().to_string(), None),
+    let (responses, status, said, failure) = match result {
+        Ok((r, reason)) => (r, reason.name().to_string(), reason.describe(), None),
         Err(b) => {
             let (e, r) = *b;
-            (r, "numerical-failure".to_string(), Some(e))
+            (
+                r,
+                "numerical-failure".to_string(),
+                "numerical failure",
+                Some(e),
+            )
         }
     };
     output::write_atomic(
         &out.join("history.csv"),
-        output::history_csv(&rows).as_bytes(),
+        output::history_csv(&rows, &columns).as_bytes(),
     )?;
     let r = &responses;
     let summary = serde_json::json!({
         "name": case.name,
         "version": env!("CARGO_PKG_VERSION"),
         "status": status,
+        "test": setup.kind.name(),
         "sigma_f": r.sigma_f,
         "sigma_r": r.sigma_r,
         "eps_r": r.eps_r,
@@ -637,6 +662,12 @@ fn run_in(
         "energy_fracture_max": r.energy_fracture_max,
         "energy_fracture_final": r.energy_fracture_final,
         "energy_residual_max": r.energy_residual_max,
+        "peak_load": r.peak_load,
+        "displacement_at_peak": r.displacement_at_peak,
+        "sigma_n": r.sigma_r,
+        "sigma_n_formula": setup.stress_formula,
+        "kinetic_ratio_at_peak": r.kinetic_ratio_at_peak,
+        "characteristic_size": setup.characteristic_size,
         "eps_p": eps_p,
         "nodes": nodes,
         "bars": bars,
@@ -662,14 +693,20 @@ fn run_in(
         frames.finish(out)?;
     }
     if case.output.plots {
-        crate::pictures::curves(out, &case.name, &rows)?;
+        crate::pictures::curves(out, &case.name, &rows, &columns)?;
         crate::pictures::lattice(out, &case.name, &solver)?;
     }
     if !quiet {
         eprintln!(
-            "ldem: {status} after {} steps (t = {:.4e} s) in {wall:.1} s: sigma_r = {:.4e} Pa at strain {:.4e}, {} of {bars} bars broken; outputs in {}",
+            "ldem: {said} after {} steps (t = {:.4e} s) in {wall:.1} s: peak load {:.4e} N, {} = {:.4e} Pa at strain {:.4e}, {} of {bars} bars broken; outputs in {}",
             r.steps,
             solver.time(),
+            r.peak_load,
+            if setup.kind == ldem_core::experiment::TestKind::Tension {
+                "sigma_r"
+            } else {
+                "sigma_n"
+            },
             r.sigma_r,
             r.eps_r,
             r.broken_bars,
@@ -827,12 +864,70 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
         "body: {} x {} x {} modules of {} m = {} x {} x {} m",
         spec.modules[0], spec.modules[1], spec.modules[2], l, dims[0], dims[1], dims[2]
     );
+    let present = p.body.present_count();
+    if !p.body.is_full() {
+        println!(
+            "shape: {:?}, {} notches, {} holes: {present} of {} modules ({:.2} %)",
+            case.geometry.shape,
+            case.geometry.notch.len(),
+            case.geometry.hole.len(),
+            p.body.mask().len(),
+            100.0 * present as f64 / p.body.mask().len() as f64
+        );
+    }
     println!("nodes: {}", m.node_count());
     println!("bars: {}", m.bar_count());
     println!(
         "total mass: {:.6e} kg (rho * volume = {:.6e} kg)",
         m.total_mass(),
-        mat.density * dims[0] * dims[1] * dims[2]
+        mat.density * present as f64 * l * l * l
+    );
+    let t = &p.setup;
+    println!(
+        "test: {}, characteristic size D = {:.6e} m, nominal stress {}, nominal strain = displacement / {:.6e} m, loading velocity {:.6e} m/s",
+        t.kind.name(),
+        t.characteristic_size,
+        t.stress_formula,
+        t.gauge_length,
+        t.velocity
+    );
+    for set in &t.sets {
+        let v: Vec<String> = (0..3)
+            .map(|a| match set.velocity[a] {
+                None => format!("{} free", ["x", "y", "z"][a]),
+                Some(0.0) => format!("{} held", ["x", "y", "z"][a]),
+                Some(v) => format!("{} {v:.4e} m/s", ["x", "y", "z"][a]),
+            })
+            .collect();
+        println!(
+            "  node set {:<16} {:>7} nodes: {}{}",
+            set.name,
+            set.nodes.len(),
+            v.join(", "),
+            if set.report {
+                ""
+            } else {
+                " (removes a rigid-body mode)"
+            }
+        );
+    }
+    for g in &t.gauges {
+        println!(
+            "  gauge {:<20} {} - {} nodes along {}",
+            g.name,
+            g.b.len(),
+            g.a.len(),
+            g.axis.name()
+        );
+    }
+    let longest = dims.iter().cloned().fold(0.0, f64::max);
+    let transit = longest / mat.wave_speed();
+    let rate = crate::specimen::nominal_strain_rate(&case);
+    let to_peak = mat.eps_p() / rate + 0.5 * case.loading.ramp_time;
+    println!(
+        "quasi-static indicator: the loading reaches the nominal strain eps_p in {to_peak:.4e} s = {:.1} wave transit times of the specimen ({longest} m at c = {:.1} m/s); a quasi-static test needs tens (runs report energy_kinetic / work_external at the peak load)",
+        to_peak / transit,
+        mat.wave_speed()
     );
     let k = mat.constants();
     println!(

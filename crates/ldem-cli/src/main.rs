@@ -4,11 +4,13 @@ mod case;
 mod checkpoint;
 mod commands;
 mod error;
+mod npy;
 mod output;
 mod pictures;
 mod plot_cmd;
 mod scale_cmd;
 mod signals;
+mod specimen;
 mod study_cmd;
 
 use clap::{Parser, Subcommand};

@@ -22,13 +22,18 @@ pub const HISTORY_COLUMNS: [&str; 12] = [
     "step",
 ];
 
-/// The history as CSV text (numbers in Rust's shortest round-trip form).
-pub fn history_csv(rows: &[Sample]) -> String {
+/// The history as CSV text (numbers in Rust's shortest round-trip form): the columns of
+/// [`HISTORY_COLUMNS`], then the test's own (`extra`, the names of each row's `extra` values).
+pub fn history_csv(rows: &[Sample], extra: &[String]) -> String {
     let mut s = HISTORY_COLUMNS.join(",");
+    for name in extra {
+        s.push(',');
+        s.push_str(name);
+    }
     s.push('\n');
     for r in rows {
         let e = &r.energies;
-        let _ = writeln!(
+        let _ = write!(
             s,
             "{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{}",
             r.time,
@@ -44,6 +49,10 @@ pub fn history_csv(rows: &[Sample]) -> String {
             r.bars.broken,
             r.step
         );
+        for v in &r.extra {
+            let _ = write!(s, ",{v:e}");
+        }
+        s.push('\n');
     }
     s
 }

@@ -19,20 +19,57 @@ pub fn write_svg_png(dir: &Path, name: &str, svg: &str) -> Result<(), CliError> 
     write_atomic(&dir.join(format!("{name}.png")), &png)
 }
 
-/// The stress-strain curve and the energies of a history.
-pub fn curves(dir: &Path, title: &str, rows: &[Sample]) -> Result<(), CliError> {
+/// The curves of a history: the stress-strain curve of a tension test, or the
+/// load-displacement curve (and the load against the CMOD in bending) of the other tests,
+/// whose stress is not uniform; and the energies. `columns` names each row's `extra` values.
+pub fn curves(
+    dir: &Path,
+    title: &str,
+    rows: &[Sample],
+    columns: &[String],
+) -> Result<(), CliError> {
     if rows.len() < 2 {
         return Ok(());
     }
     let col = |f: fn(&Sample) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
-    let plot = LinePlot::new(
-        format!("{title}: nominal stress against overall strain"),
-        "overall strain [-]",
-        "nominal stress [Pa]",
-    );
-    let s = [Series::new("stress", col(|r| r.strain), col(|r| r.stress))];
-    let svg = line_plot_svg(&plot, &s).map_err(|e| plot_err("stress_strain", e))?;
-    write_svg_png(dir, "stress_strain", &svg)?;
+    let extra = |name: &str| {
+        columns
+            .iter()
+            .position(|c| c == name)
+            .map(|k| rows.iter().map(|r| r.extra[k]).collect::<Vec<f64>>())
+    };
+    match (extra("load"), extra("displacement")) {
+        (Some(load), Some(disp)) => {
+            let plot = LinePlot::new(
+                format!("{title}: load against displacement"),
+                "displacement [m]",
+                "load [N]",
+            );
+            let s = [Series::new("load", disp, load.clone())];
+            let svg = line_plot_svg(&plot, &s).map_err(|e| plot_err("load_displacement", e))?;
+            write_svg_png(dir, "load_displacement", &svg)?;
+            if let Some(cmod) = extra("cmod") {
+                let plot = LinePlot::new(
+                    format!("{title}: load against crack mouth opening"),
+                    "CMOD [m]",
+                    "load [N]",
+                );
+                let s = [Series::new("load", cmod, load)];
+                let svg = line_plot_svg(&plot, &s).map_err(|e| plot_err("load_cmod", e))?;
+                write_svg_png(dir, "load_cmod", &svg)?;
+            }
+        }
+        _ => {
+            let plot = LinePlot::new(
+                format!("{title}: nominal stress against overall strain"),
+                "overall strain [-]",
+                "nominal stress [Pa]",
+            );
+            let s = [Series::new("stress", col(|r| r.strain), col(|r| r.stress))];
+            let svg = line_plot_svg(&plot, &s).map_err(|e| plot_err("stress_strain", e))?;
+            write_svg_png(dir, "stress_strain", &svg)?;
+        }
+    }
     let mut plot = LinePlot::new(format!("{title}: energies"), "time [s]", "energy [J]");
     plot.y2_label = Some("balance residual W - (K+U+F+D) [J]".into());
     let t = col(|r| r.time);

@@ -719,6 +719,9 @@ mod tests {
         // The voxel disc's area against pi D^2 / 4 = 100 pi modules per slice: within 3 %.
         let per_slice = n / 4.0;
         let disc = std::f64::consts::PI * 100.0;
-        assert!((per_slice / disc - 1.0).abs() < 0.03, "{per_slice} vs {disc}");
+        assert!(
+            (per_slice / disc - 1.0).abs() < 0.03,
+            "{per_slice} vs {disc}"
+        );
     }
 }

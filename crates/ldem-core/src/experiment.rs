@@ -509,7 +509,10 @@ impl Experiment {
         let bottom = strip(lo[2], 1.0)?;
         let v = strain_rate * diameter;
         let middle = |s: &[u32]| sel.nearest_to(s, [xc, 0.5 * (lo[1] + hi[1]), 0.0], &[0, 1]);
-        let pins_x: Vec<u32> = [middle(&top), middle(&bottom)].into_iter().flatten().collect();
+        let pins_x: Vec<u32> = [middle(&top), middle(&bottom)]
+            .into_iter()
+            .flatten()
+            .collect();
         let sets = vec![
             NodeSet {
                 name: "top".into(),
@@ -687,12 +690,7 @@ impl Experiment {
 
     /// Values of [`Experiment::columns`] at a step: `x` the positions the step's forces were
     /// computed on and `x0` the reference positions.
-    pub fn column_values(
-        &self,
-        report: &StepReport,
-        x: &[[f64; 3]],
-        x0: &[[f64; 3]],
-    ) -> Vec<f64> {
+    pub fn column_values(&self, report: &StepReport, x: &[[f64; 3]], x0: &[[f64; 3]]) -> Vec<f64> {
         if !self.extra_columns {
             return Vec::new();
         }

@@ -7,8 +7,8 @@
 //! [`Experiment::new`], and the run loop is [`crate::experiment::run`].
 
 pub use crate::experiment::{
-    Event, Experiment, Lateral, NumericalError, Responses, RunState, Sample, Sampling,
-    StopReason, StopRule, run, run_from,
+    Event, Experiment, Lateral, NumericalError, Responses, RunState, Sample, Sampling, StopReason,
+    StopRule, run, run_from,
 };
 
 /// The tension test on a lattice: [`Experiment::new`].
