@@ -228,8 +228,8 @@ pub fn prepare(case: &Case) -> Result<Prepared, CliError> {
     let mut lattice = body.generate();
     let material = case.material();
     // The test's node sets are selected on the regular lattice; perturbed coordinates keep the
-    // prescribed coordinates of the loaded and supported nodes, so that the end faces and
-    // support lines stay where the test puts them.
+    // loaded and supported nodes' coordinate along the loading axis, so that the end faces
+    // and the support and load lines stay planes.
     let setup = crate::specimen::experiment(case, &lattice, &body)?;
     let mut report = Vec::new();
     if case.random.coordinate_cv > 0.0 {
@@ -244,18 +244,14 @@ pub fn prepare(case: &Case) -> Result<Prepared, CliError> {
         )
         .map_err(|e| CliError::Case(format!("random.coordinate_cv: {e}")))?;
         for set in setup.sets.iter().filter(|s| s.report) {
+            let a = setup.axis.index();
             for &i in &set.nodes {
-                let (q, q0) = (&mut p[i as usize], lattice.positions[i as usize]);
-                for (a, v) in set.velocity.iter().enumerate() {
-                    if v.is_some() {
-                        q[a] = q0[a];
-                    }
-                }
+                p[i as usize][a] = lattice.positions[i as usize][a];
             }
         }
         lattice.positions = p;
         report.push(format!(
-            "node coordinates perturbed by N(0,1) * {} * L (the loaded and supported nodes kept in place along their prescribed axes)",
+            "node coordinates perturbed by N(0,1) * {} * L (the loaded and supported nodes kept in place along the loading axis)",
             case.random.coordinate_cv
         ));
     }

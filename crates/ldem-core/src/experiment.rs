@@ -137,6 +137,8 @@ pub struct Experiment {
     pub gauges: Vec<Gauge>,
     /// The characteristic size `D` of the specimen [m] (the size of size-effect studies).
     pub characteristic_size: f64,
+    /// The axis of the loading (x in tension and compression, z in bending and splitting).
+    pub axis: Axis,
     /// Whether the history gains the test's columns (load, displacement, gauges, reactions);
     /// the tension test keeps the paper's columns alone.
     pub extra_columns: bool,
@@ -628,8 +630,16 @@ impl Experiment {
         let reported: Vec<usize> = (0..sets.len()).filter(|&s| sets[s].report).collect();
         let mut loading = loading;
         loading.groups = reported.iter().map(|&s| sets[s].nodes.clone()).collect();
+        let axis = match kind {
+            TestKind::Tension | TestKind::Compression => Axis::X,
+            TestKind::ThreePointBending | TestKind::Brazilian => Axis::Z,
+            TestKind::Custom => {
+                Axis::from_index(load.first().map_or(0, |l| l.1)).unwrap_or(Axis::X)
+            }
+        };
         Ok(Experiment {
             kind,
+            axis,
             sets,
             loading,
             reported,
