@@ -42,8 +42,9 @@ fn field<'a>(header: &'a str, key: &str) -> Option<&'a str> {
     None
 }
 
-/// Parses an `.npy` file of one-byte values.
-pub fn parse(bytes: &[u8]) -> Result<Npy, NpyError> {
+/// The header of an `.npy` file of one-byte values: the shape, the order, and where the data
+/// start.
+pub fn parse_header(bytes: &[u8]) -> Result<(Vec<usize>, bool, usize), NpyError> {
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return err("not a NumPy .npy file (save the array with numpy.save)");
     }
@@ -108,6 +109,14 @@ pub fn parse(bytes: &[u8]) -> Result<Npy, NpyError> {
                 "the shape {shape:?} has more values than a lattice can index (at most 2^31 modules)"
             ))
         })?;
+    let _ = count;
+    Ok((shape, fortran_order, end))
+}
+
+/// Parses an `.npy` file of one-byte values.
+pub fn parse(bytes: &[u8]) -> Result<Npy, NpyError> {
+    let (shape, fortran_order, end) = parse_header(bytes)?;
+    let count: usize = shape.iter().product();
     let data = &bytes[end..];
     if data.len() != count {
         return err(format!(

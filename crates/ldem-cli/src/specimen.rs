@@ -555,18 +555,26 @@ pub fn resolve_voxels(case: &mut Case, base: Option<&Path>) -> Result<(), CliErr
             "geometry.voxels = \"{v}\": {e} (a path relative to the case file's folder, or absolute)"
         ))
     })?;
-    let size = std::fs::metadata(&p)
-        .map_err(|e| CliError::io(&p, e))?
-        .len();
-    let limit = 1u64 << 31;
-    if size > limit + 4096 {
-        return Err(CliError::Case(format!(
-            "geometry.voxels = \"{v}\": the file is {size} bytes, more modules than a lattice can index (at most 2^31)"
-        )));
-    }
-    let (shape, _) = read_voxels(&p)?;
+    // The header alone gives the modules, so that a body too large for memory is refused by
+    // the case's checks before its data are read.
+    use std::io::Read;
+    let mut head = Vec::new();
+    std::fs::File::open(&p)
+        .and_then(|f| f.take(1 << 16).read_to_end(&mut head))
+        .map_err(|e| CliError::io(&p, e))?;
+    let (shape, _, _) = crate::npy::parse_header(&head)
+        .map_err(|e| CliError::Case(format!("geometry.voxels = \"{}\": {e}", p.display())))?;
+    let [nx, ny, nz] = match shape[..] {
+        [x, y, z] if x > 0 && y > 0 && z > 0 => [x, y, z],
+        _ => {
+            return Err(CliError::Case(format!(
+                "geometry.voxels = \"{}\": the array has shape {shape:?}: it must be 3-D with no zero extent, one value per module [nx, ny, nz]",
+                p.display()
+            )));
+        }
+    };
     case.geometry.voxels = Some(p.display().to_string());
-    case.geometry.modules = shape;
+    case.geometry.modules = [nx as u64, ny as u64, nz as u64];
     Ok(())
 }
 

@@ -486,26 +486,33 @@ impl Experiment {
         let sel = Select::new(lattice);
         let xc = 0.5 * (lo[0] + hi[0]);
         let strip = |z: f64, sign: f64| -> Result<Vec<u32>, TestError> {
-            let nodes: Vec<u32> = sel
-                .plane(2, z)
-                .into_iter()
-                .filter(|&i| (sel.p(i)[0] - xc).abs() <= 0.5 * strip_width + sel.tol)
-                .collect();
-            let xs: Vec<f64> = nodes.iter().map(|&i| sel.p(i)[0]).collect();
-            let span = xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
-                - xs.iter().cloned().fold(f64::INFINITY, f64::min);
-            if nodes.is_empty() || span < strip_width - l - sel.tol {
+            // The disc's flat face on this plane (a voxel disc is flat over a few modules at
+            // its top and bottom) must hold the whole strip.
+            let face = sel.plane(2, z);
+            let xs: Vec<f64> = face.iter().map(|&i| sel.p(i)[0]).collect();
+            let (x0, x1) = xs
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                    (a.min(x), b.max(x))
+                });
+            if face.is_empty()
+                || x0 > xc - 0.5 * strip_width + sel.tol
+                || x1 < xc + 0.5 * strip_width - sel.tol
+            {
                 return Err(value_error(
                     "test.strip_width",
                     strip_width,
                     format!(
-                        "the disc's flat {} face at this module size is {} m wide, narrower than the strip: use a narrower strip or finer modules (geometry.module_size)",
+                        "the disc's flat {} face at this module size is {} m wide, narrower than the strip: use a strip of at most that width, or finer modules (geometry.module_size)",
                         if sign < 0.0 { "top" } else { "bottom" },
-                        span.max(0.0)
+                        (x1 - x0).max(0.0)
                     ),
                 ));
             }
-            Ok(nodes)
+            Ok(face
+                .into_iter()
+                .filter(|&i| (sel.p(i)[0] - xc).abs() <= 0.5 * strip_width + sel.tol)
+                .collect())
         };
         let top = strip(hi[2], -1.0)?;
         let bottom = strip(lo[2], 1.0)?;

@@ -1,0 +1,383 @@
+//! Specimens and tests from case files: shapes, notches, voxel files, the test kinds' columns
+//! and summary keys, and the errors of bad specimen input.
+
+use assert_cmd::Command;
+use std::path::Path;
+
+fn ldem() -> Command {
+    Command::cargo_bin("ldem").unwrap()
+}
+
+fn stderr_of(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stderr).to_string()
+}
+
+/// Writes an `.npy` file of `u1` values in C order (NumPy's version-1 format).
+fn write_npy(path: &Path, shape: &[usize], data: &[u8], descr: &str) {
+    let dims: Vec<String> = shape.iter().map(|n| n.to_string()).collect();
+    let shape_text = if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    };
+    let mut header =
+        format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape_text}, }}");
+    while !(10 + header.len() + 1).is_multiple_of(64) {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    out.extend_from_slice(header.as_bytes());
+    out.extend_from_slice(data);
+    std::fs::write(path, out).unwrap();
+}
+
+/// A concrete-like material with bars that soften far from the loading in these short runs.
+const CONCRETE: &str = r#"
+[material]
+young_modulus = 30e9
+density = 2400
+poisson_ratio = 0.25
+fracture_energy = 100
+failure_factor = 1.732
+damping = 100
+"#;
+
+fn run_case(dir: &Path, name: &str, text: &str, extra: &[&str]) -> std::process::Output {
+    let case = dir.join(format!("{name}.toml"));
+    std::fs::write(&case, text).unwrap();
+    ldem()
+        .args(["run", "--quiet", "--out"])
+        .arg(dir.join(name))
+        .arg(&case)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+fn header(dir: &Path) -> Vec<String> {
+    let h = std::fs::read_to_string(dir.join("history.csv")).unwrap();
+    h.lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn a_full_box_from_a_voxel_file_gives_the_box_s_bytes() {
+    // The general (mask) path with every module present is the box: same history.csv and
+    // final.vtu, byte for byte.
+    let dir = tempfile::tempdir().unwrap();
+    let npy = dir.path().join("full.npy");
+    write_npy(&npy, &[20, 4, 4], &[1u8; 20 * 4 * 4], "|u1");
+    let common = ["--set", "output.plots=false", "--set", "output.samples=40"];
+    let a = run_case(
+        dir.path(),
+        "box",
+        "[geometry]\nmodules = [20, 4, 4]\n",
+        &common,
+    );
+    assert!(a.status.success(), "{}", stderr_of(&a));
+    let b = run_case(
+        dir.path(),
+        "voxels",
+        "[geometry]\nshape = \"voxels\"\nvoxels = \"full.npy\"\n",
+        &common,
+    );
+    assert!(b.status.success(), "{}", stderr_of(&b));
+    for f in ["history.csv", "final.vtu"] {
+        let x = std::fs::read(dir.path().join("box").join(f)).unwrap();
+        let y = std::fs::read(dir.path().join("voxels").join(f)).unwrap();
+        assert!(x == y, "{f} differs");
+    }
+    // The run's case.toml holds the voxel file's absolute path and its module counts.
+    let case = std::fs::read_to_string(dir.path().join("voxels/case.toml")).unwrap();
+    assert!(
+        case.contains(&npy.canonicalize().unwrap().display().to_string()),
+        "{case}"
+    );
+    assert!(case.contains("modules = [\n    20,") || case.contains("modules = [20, 4, 4]"));
+}
+
+#[test]
+fn three_point_bending_writes_its_columns_and_responses() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = format!(
+        "name = \"beam\"\n[geometry]\nmodules = [21, 2, 6]\nmodule_size = 0.01\n[[geometry.notch]]\ndepth = 0.02\n{CONCRETE}\n[loading]\nstrain_rate = 0.05\nramp_time = 1e-3\n[test]\nkind = \"three-point-bending\"\n[run]\nfailure_fraction = 0.5\n"
+    );
+    let o = run_case(dir.path(), "beam", &text, &["--set", "output.samples=30"]);
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let run = dir.path().join("beam");
+    let h = header(&run);
+    for c in [
+        "load",
+        "displacement",
+        "cmod",
+        "reaction_load_z",
+        "reaction_support_pinned_x",
+        "reaction_support_pinned_z",
+        "reaction_support_roller_z",
+    ] {
+        assert!(h.contains(&c.to_string()), "column {c} missing in {h:?}");
+    }
+    let s = summary(&run);
+    assert_eq!(s["test"], "three-point-bending");
+    for k in [
+        "peak_load",
+        "displacement_at_peak",
+        "sigma_n",
+        "kinetic_ratio_at_peak",
+    ] {
+        assert!(s[k].as_f64().is_some(), "{k} missing");
+    }
+    // sigma_n = 3 P S / (2 b D^2) with S = 2.5 D = 0.15 m, b = 0.02 m, D = 0.06 m: the ratio
+    // of the summary's two values, to round-off (1e-12).
+    let (p, sn) = (
+        s["peak_load"].as_f64().unwrap(),
+        s["sigma_n"].as_f64().unwrap(),
+    );
+    let expected = 3.0 * p * 0.15 / (2.0 * 0.02 * 0.06 * 0.06);
+    assert!(
+        p > 0.0 && ((sn - expected) / expected).abs() < 1e-12,
+        "{sn} vs {expected}"
+    );
+    // The supports carry the load: the load equals minus the sum of the support reactions
+    // along z plus the inertia of the beam, which is small in this slow loading (the peak
+    // load is reached after some 30 wave transits of the beam): within 2 % at the peak.
+    let text = std::fs::read_to_string(run.join("history.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let k = h.iter().position(|c| c == "load").unwrap();
+    let last = rows
+        .iter()
+        .max_by(|a, b| a[k].total_cmp(&b[k]))
+        .unwrap()
+        .clone();
+    let col = |name: &str| last[h.iter().position(|c| c == name).unwrap()];
+    let supports = col("reaction_support_pinned_z") + col("reaction_support_roller_z");
+    assert!(
+        (col("load") + supports).abs() < 0.02 * col("load"),
+        "load {} against supports {supports}",
+        col("load")
+    );
+    for f in ["load_displacement.png", "load_cmod.png", "final.png"] {
+        assert!(run.join(f).is_file(), "{f} missing");
+    }
+}
+
+#[test]
+fn compression_brazilian_and_custom_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            "cube",
+            "[geometry]\nmodules = [6, 6, 6]\nmodule_size = 0.01\n[test]\nkind = \"compression\"\nplaten = \"fixed\"\n",
+            vec!["lateral_expansion", "reaction_near_x", "reaction_far_y"],
+        ),
+        (
+            "disc",
+            "[geometry]\nshape = \"cylinder\"\naxis = \"y\"\nmodules = [16, 3, 16]\nmodule_size = 0.005\n[test]\nkind = \"brazilian\"\nstrip_width = 0.015\n",
+            vec!["reaction_top_z", "reaction_bottom_z"],
+        ),
+        (
+            "custom",
+            "[geometry]\nmodules = [10, 3, 3]\nmodule_size = 0.01\n[test]\nkind = \"custom\"\nload_set = \"pull\"\n[[test.node_set]]\nname = \"base\"\nface = \"-x\"\nvelocity = { x = 0.0, y = 0.0, z = 0.0 }\n[[test.node_set]]\nname = \"pull\"\nface = \"+x\"\nvelocity = { x = 0.01 }\n",
+            vec!["reaction_base_x", "reaction_base_y", "reaction_pull_x"],
+        ),
+    ];
+    for (name, geometry, columns) in cases {
+        let text = format!("name = \"{name}\"\n{geometry}{CONCRETE}\n[run]\nend_time = 2e-4\n");
+        let o = run_case(
+            dir.path(),
+            name,
+            &text,
+            &["--set", "output.samples=20", "--set", "output.plots=false"],
+        );
+        assert!(o.status.success(), "{name}: {}", stderr_of(&o));
+        let h = header(&dir.path().join(name));
+        for c in columns {
+            assert!(h.contains(&c.to_string()), "{name}: {c} missing in {h:?}");
+        }
+        let s = summary(&dir.path().join(name));
+        // Loading has begun: a positive load against the prescribed motion.
+        assert!(s["peak_load"].as_f64().unwrap() > 0.0, "{name}: {s}");
+    }
+}
+
+#[test]
+fn shaped_bodies_report_their_modules_and_mass() {
+    // A cylinder of diameter 12 modules: ldem check counts its modules and its mass is
+    // rho x modules x L^3.
+    let o = ldem()
+        .args([
+            "check",
+            "--set",
+            "geometry.shape=cylinder",
+            "--set",
+            "geometry.modules=[10,12,12]",
+            "--set",
+            "geometry.module_size=0.01",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let shape = text.lines().find(|l| l.starts_with("shape:")).unwrap();
+    // 12 modules across: the module centres within a radius of 6 modules of the axis, 112
+    // per slice (counted: (i + 0.5)^2 + (j + 0.5)^2 <= 36 over i, j in -6..6), 10 slices.
+    assert!(shape.contains("1120 of 1440 modules"), "{shape}");
+    let mass = text.lines().find(|l| l.starts_with("total mass")).unwrap();
+    // rho = 1000, L^3 = 1e-6: 1.12 kg.
+    assert!(
+        mass.contains("1.120000e0 kg (rho * volume = 1.120000e0 kg)"),
+        "{mass}"
+    );
+}
+
+fn refused(args: &[&str], key: &str) {
+    let o = ldem().arg("check").args(args).output().unwrap();
+    let e = stderr_of(&o);
+    assert_eq!(o.status.code(), Some(65), "{args:?}: {e}");
+    assert!(
+        e.contains(key),
+        "{args:?}: the message does not name {key}: {e}"
+    );
+    assert!(!e.contains("panicked"), "{e}");
+}
+
+#[test]
+fn bad_specimens_are_refused_with_the_key() {
+    let beam = [
+        "--set",
+        "test.kind=three-point-bending",
+        "--set",
+        "geometry.modules=[21,2,6]",
+        "--set",
+        "geometry.module_size=0.01",
+    ];
+    let with = |extra: &[&'static str]| -> Vec<&'static str> {
+        let mut v = beam.to_vec();
+        v.extend_from_slice(extra);
+        v
+    };
+    // A notch deeper than the beam.
+    refused(
+        &with(&["--set", "geometry.notch=[{depth = 0.07}]"]),
+        "geometry.notch[0].depth",
+    );
+    // A span longer than the beam.
+    refused(&with(&["--set", "test.span=0.5"]), "test.span");
+    // A load width of zero.
+    refused(&with(&["--set", "test.load_width=0"]), "test.load_width");
+    // A disc too small for its strips, and a Brazilian test on a box.
+    let disc = [
+        "--set",
+        "test.kind=brazilian",
+        "--set",
+        "geometry.shape=cylinder",
+        "--set",
+        "geometry.axis=y",
+        "--set",
+        "geometry.modules=[20,2,20]",
+        "--set",
+        "geometry.module_size=0.01",
+    ];
+    // A disc of 20 modules is flat over 6 modules at its top and bottom (the module centres
+    // of its top row within the radius: |x - xc| <= sqrt(10^2 - 9.5^2) = 3.1 modules).
+    let mut d = disc.to_vec();
+    d.extend_from_slice(&["--set", "test.strip_width=0.11"]);
+    refused(&d, "test.strip_width");
+    let mut d = disc.to_vec();
+    d.extend_from_slice(&["--set", "test.strip_width=0.08"]);
+    refused(&d, "test.strip_width");
+    let mut d = disc.to_vec();
+    d.extend_from_slice(&["--set", "test.strip_width=0.06"]);
+    let o = ldem().arg("check").args(&d).output().unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    refused(&["--set", "test.kind=brazilian"], "geometry.shape");
+    // A shape with no module left.
+    refused(
+        &[
+            "--set",
+            "geometry.shape=cylinder",
+            "--set",
+            "geometry.diameter=0.001",
+        ],
+        "no module is left",
+    );
+    // A dog-bone whose neck is wider than its ends.
+    refused(
+        &[
+            "--set",
+            "geometry.shape=dog-bone",
+            "--set",
+            "geometry.neck_width=1.0",
+        ],
+        "geometry.neck_width",
+    );
+    // Node sets on a built-in test; a custom test without a load set.
+    refused(
+        &["--set", "test.node_set=[{name = \"a\", face = \"-x\"}]"],
+        "test.node_set",
+    );
+    refused(
+        &[
+            "--set",
+            "test.kind=custom",
+            "--set",
+            "test.node_set=[{name = \"a\", face = \"-x\", velocity = { x = 1.0 }}]",
+        ],
+        "test.load_set",
+    );
+}
+
+#[test]
+fn bad_voxel_files_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let check = |file: &str| {
+        let case = dir.path().join("v.toml");
+        std::fs::write(
+            &case,
+            format!("[geometry]\nshape = \"voxels\"\nvoxels = \"{file}\"\n"),
+        )
+        .unwrap();
+        let o = ldem().arg("check").arg(&case).output().unwrap();
+        (o.status.code(), stderr_of(&o))
+    };
+    write_npy(&dir.path().join("f8.npy"), &[2, 2, 2], &[0u8; 64], "<f8");
+    let (code, e) = check("f8.npy");
+    assert_eq!(code, Some(65), "{e}");
+    assert!(e.contains("uint8 or bool"), "{e}");
+    write_npy(&dir.path().join("2d.npy"), &[4, 4], &[1u8; 16], "|u1");
+    let (code, e) = check("2d.npy");
+    assert_eq!(code, Some(65), "{e}");
+    assert!(e.contains("3-D"), "{e}");
+    // A header that claims more modules than this machine's memory holds (2 x 10^9 modules,
+    // some 28 x 10^9 bars): refused from the header, before any data are read.
+    write_npy(
+        &dir.path().join("huge.npy"),
+        &[2000, 1000, 1000],
+        &[],
+        "|u1",
+    );
+    let (code, e) = check("huge.npy");
+    assert_eq!(code, Some(65), "{e}");
+    assert!(e.contains("geometry.modules"), "{e}");
+    write_npy(&dir.path().join("empty.npy"), &[3, 3, 3], &[0u8; 27], "|u1");
+    let (code, e) = check("empty.npy");
+    assert_eq!(code, Some(65), "{e}");
+    assert!(e.contains("no module is left"), "{e}");
+    let (code, e) = check("missing.npy");
+    assert_eq!(code, Some(65), "{e}");
+    assert!(e.contains("geometry.voxels"), "{e}");
+}
