@@ -181,14 +181,22 @@ mod tests {
 
     #[test]
     fn refuses_what_is_not_a_byte_array() {
+        // Byte-level replacement in a file (the magic is not UTF-8).
+        fn replace(b: &[u8], from: &str, to: &str) -> Vec<u8> {
+            let at = b
+                .windows(from.len())
+                .position(|w| w == from.as_bytes())
+                .unwrap();
+            [&b[..at], to.as_bytes(), &b[at + from.len()..]].concat()
+        }
         let good = write_u8(&[2, 2, 2], &[1; 8]);
-        let text = String::from_utf8_lossy(&good).replace("|u1", "<f8");
-        let e = parse(text.as_bytes()).unwrap_err();
+        assert_eq!(parse(&good).unwrap().data, vec![1; 8]);
+        let e = parse(&replace(&good, "|u1", "<f8")).unwrap_err();
         assert!(e.0.contains("uint8 or bool"), "{e}");
         assert!(parse(b"hello").unwrap_err().0.contains("not a NumPy"));
         let short = &good[..good.len() - 1];
-        assert!(parse(short).unwrap_err().0.contains("needs 8"));
-        let huge = String::from_utf8_lossy(&good).replace("(2, 2, 2)", "(99999, 99999, 9)");
-        assert!(parse(huge.as_bytes()).unwrap_err().0.contains("2^31"));
+        assert!(parse(short).unwrap_err().0.contains("needs 8"), "short");
+        let huge = replace(&good, "(2, 2, 2)", "(99999, 99999, 9)");
+        assert!(parse(&huge).unwrap_err().0.contains("2^31"));
     }
 }

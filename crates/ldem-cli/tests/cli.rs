@@ -548,10 +548,16 @@ fn checkpoints_of_another_case_or_garbage_are_refused() {
     std::fs::write(out.join("case.toml"), case).unwrap();
     std::fs::write(
         out.join("checkpoint.bin"),
-        b"LDEMCKP1\x05\0\0\0\0\0\0\09.9.9",
+        b"LDEMCKP2\x05\0\0\0\0\0\0\09.9.9",
     )
     .unwrap();
     expect_error(&["run", "--resume", out.to_str().unwrap()], 65, &["9.9.9"]);
+    std::fs::write(out.join("checkpoint.bin"), b"LDEMCKP1").unwrap();
+    expect_error(
+        &["run", "--resume", out.to_str().unwrap()],
+        65,
+        &["earlier format"],
+    );
     std::fs::write(out.join("checkpoint.bin"), b"garbage").unwrap();
     expect_error(
         &["run", "--resume", out.to_str().unwrap()],
