@@ -789,7 +789,9 @@ mod tests {
             "material.poisson_ratio", "material.fracture_energy", "material.failure_factor",
             "material.damping", "loading.strain_rate", "loading.ramp_time",
             "run.time_step_safety", "run.end_time", "run.end_strain", "output.samples",
-            "random.coordinate_cv",
+            "random.coordinate_cv", "geometry.diameter", "geometry.neck_width",
+            "geometry.flank_radius", "test.span", "test.load_width", "test.cmod_gauge",
+            "test.strip_width", "test.area", "test.characteristic_size",
         ]), v in prop::num::f64::ANY) {
             let value = if v.is_nan() { "nan".to_string() } else if v.is_infinite() { if v > 0.0 { "inf".into() } else { "-inf".into() } } else { format!("{v:e}") };
             match Case::parse(DEFAULT_CASE, "fuzz", &[format!("{key}={value}")]) {
@@ -801,6 +803,40 @@ mod tests {
                     let m = e.to_string();
                     prop_assert!(m.contains(last) || (m.contains("kr") && m.contains("module size")), "{key}={value}: {e}");
                 }
+            }
+        }
+
+        /// Any test kind on any shape with arbitrary sizes: the case is refused with a message
+        /// (exit 65 or 2) or prepared, never a panic.
+        #[test]
+        fn arbitrary_specimens_never_panic(
+            kind in prop::sample::select(vec!["tension", "compression", "three-point-bending", "brazilian"]),
+            shape in prop::sample::select(vec!["box", "cylinder", "dog-bone"]),
+            axis in prop::sample::select(vec!["x", "y", "z"]),
+            modules in prop::array::uniform3(1u64..9),
+            sizes in prop::collection::vec(prop::sample::select(vec![-1.0, 0.0, 0.002, 0.01, 0.03, 0.05, 0.2, f64::NAN]), 6),
+            notch in any::<bool>(),
+        ) {
+            let mut set = vec![
+                format!("test.kind={kind}"),
+                format!("geometry.shape={shape}"),
+                format!("geometry.axis={axis}"),
+                format!("geometry.modules=[{},{},{}]", modules[0], modules[1], modules[2]),
+                "geometry.module_size=0.01".to_string(),
+            ];
+            let v = |x: f64| if x.is_nan() { "nan".to_string() } else { format!("{x:e}") };
+            for (key, x) in ["test.span", "test.load_width", "test.strip_width", "geometry.diameter", "geometry.neck_width"].iter().zip(&sizes) {
+                set.push(format!("{key}={}", v(*x)));
+            }
+            if notch {
+                set.push(format!("geometry.notch=[{{depth = {}}}]", v(sizes[5])));
+            }
+            match Case::parse(DEFAULT_CASE, "fuzz", &set) {
+                Ok(case) => match crate::commands::prepare(&case) {
+                    Ok(p) => prop_assert!(p.model.bar_count() > 0),
+                    Err(e) => prop_assert!(matches!(e.exit_code(), 2 | 65), "{e}"),
+                },
+                Err(e) => prop_assert!(matches!(e.exit_code(), 2 | 65), "{e}"),
             }
         }
 
