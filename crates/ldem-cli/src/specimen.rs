@@ -805,3 +805,95 @@ pub fn nominal_strain_rate(case: &Case) -> f64 {
     let d = t.characteristic_size.unwrap_or(dims[a]);
     v[a].map_or(case.loading.strain_rate, |v| v.abs() / d)
 }
+
+/// The characteristic size `D` of a case's specimen [m], the size of size-effect studies:
+/// the length of a tension bar (the end width of a dog-bone), the depth of a beam, the width
+/// (y) of a compression specimen, the diameter of a disc, or `test.characteristic_size` (by
+/// default the extent along the load axis) of a custom test.
+pub fn characteristic_size(case: &Case) -> f64 {
+    let g = &case.geometry;
+    let dims = g.modules.map(|n| n as f64 * g.module_size);
+    match case.test.kind {
+        TestKindChoice::Tension if g.shape == ShapeChoice::DogBone => dims[2],
+        TestKindChoice::Tension => dims[0],
+        TestKindChoice::ThreePointBending => dims[2],
+        TestKindChoice::Compression => dims[1],
+        TestKindChoice::Brazilian => dims[0],
+        TestKindChoice::Custom => {
+            let set = case
+                .test
+                .node_set
+                .iter()
+                .find(|s| Some(&s.name) == case.test.load_set.as_ref());
+            let a = case.test.load_axis.map(|a| a.axis().index()).or_else(|| {
+                set.and_then(|s| {
+                    let v = [s.velocity.x, s.velocity.y, s.velocity.z];
+                    (0..3).find(|&a| v[a].is_some_and(|v| v != 0.0))
+                })
+            });
+            case.test
+                .characteristic_size
+                .unwrap_or(dims[a.unwrap_or(0)])
+        }
+    }
+}
+
+/// The case with every length of its specimen multiplied by `lambda` at the same module size
+/// (`modules` are set by the caller): the box's `size`, a cylinder's diameter, a dog-bone's
+/// neck and flanks, notches, holes, the test's span, load width, CMOD gauge, strip width,
+/// area (by `lambda^2`), characteristic size and node-set regions, and the velocities of custom
+/// node sets (so that the nominal strain rate stays the same). Defaults given relative to the
+/// specimen (a span of 2.5 D, ...) scale by themselves; a default of one module does not.
+pub fn scale_specimen(case: &Case, lambda: f64) -> Result<Case, CliError> {
+    if case.geometry.shape == ShapeChoice::Voxels {
+        return Err(CliError::Usage(
+            "a voxel body (geometry.shape = \"voxels\") cannot be scaled: make one voxel file per size and run each".into(),
+        ));
+    }
+    let mut c = case.clone();
+    let s = |v: &mut Option<f64>| {
+        if let Some(x) = v {
+            *x *= lambda;
+        }
+    };
+    let g = &mut c.geometry;
+    if let Some(size) = &mut g.size {
+        *size = size.map(|v| v * lambda);
+    }
+    s(&mut g.diameter);
+    s(&mut g.neck_width);
+    s(&mut g.flank_radius);
+    for n in &mut g.notch {
+        n.depth *= lambda;
+        s(&mut n.position);
+        s(&mut n.width);
+        if let Some(e) = &mut n.extent {
+            *e = e.map(|v| v * lambda);
+        }
+    }
+    for h in &mut g.hole {
+        h.centre = h.centre.map(|v| v * lambda);
+        h.radius *= lambda;
+    }
+    let t = &mut c.test;
+    s(&mut t.span);
+    s(&mut t.load_width);
+    s(&mut t.cmod_gauge);
+    s(&mut t.strip_width);
+    s(&mut t.characteristic_size);
+    if let Some(a) = &mut t.area {
+        *a *= lambda * lambda;
+    }
+    for n in &mut t.node_set {
+        if let Some(m) = &mut n.min {
+            *m = m.map(|v| v * lambda);
+        }
+        if let Some(m) = &mut n.max {
+            *m = m.map(|v| v * lambda);
+        }
+        for v in [&mut n.velocity.x, &mut n.velocity.y, &mut n.velocity.z] {
+            s(v);
+        }
+    }
+    Ok(c)
+}

@@ -1234,7 +1234,7 @@ fn similar_modules(
     round: bool,
 ) -> Result<([u64; 3], Option<String>), CliError> {
     let g = &case.geometry;
-    let d_case = g.modules[0] as f64 * g.module_size;
+    let d_case = crate::specimen::characteristic_size(case);
     let lambda = d / d_case;
     let exact = g.modules.map(|m| m as f64 * lambda);
     let rounded = exact.map(|m| m.round().max(1.0));
@@ -1248,7 +1248,7 @@ fn similar_modules(
     }
     let step = g.modules[0] / gcd(gcd(g.modules[0], g.modules[1]), g.modules[2]);
     let text = format!(
-        "a specimen {d} m long similar to the case's ({} x {} x {} modules of {} m, D = {d_case} m) needs {} x {} x {} modules",
+        "a specimen of size D = {d} m similar to the case's ({} x {} x {} modules of {} m, D = {d_case} m) needs {} x {} x {} modules",
         g.modules[0],
         g.modules[1],
         g.modules[2],
@@ -1315,7 +1315,8 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
     let mut notes = Vec::new();
     for &d in &sizes {
         let (modules, note) = similar_modules(&case, d, a.round)?;
-        let mut c = case.clone();
+        let lambda = modules[0] as f64 / case.geometry.modules[0] as f64;
+        let mut c = crate::specimen::scale_specimen(&case, lambda)?;
         c.geometry.modules = modules;
         c.validate()
             .map_err(|e| with_context(e, &format!("size {d} m")))?;
@@ -1325,7 +1326,7 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
             }
             notes.push(n);
         }
-        let dd = modules[0] as f64 * c.geometry.module_size;
+        let dd = crate::specimen::characteristic_size(&c);
         cases.push((dd, c, format!("size_D{}m", dir_value(dd))));
     }
     if cases.windows(2).any(|w| w[0].0 == w[1].0) {

@@ -473,7 +473,6 @@ impl Experiment {
     ) -> Result<Self, TestError> {
         let (lo, hi) = lattice.bounds();
         let (diameter, thickness) = (hi[0] - lo[0], hi[1] - lo[1]);
-        let l = lattice.module_size;
         if !(strip_width > 0.0 && strip_width < 0.5 * diameter) {
             return Err(value_error(
                 "test.strip_width",
