@@ -14,6 +14,7 @@ const MAGIC: &[u8; 8] = b"LDEMCKP1";
 pub const FILE: &str = "checkpoint.bin";
 
 /// Everything needed to continue a run.
+#[derive(Clone, Debug, PartialEq)]
 pub struct Checkpoint {
     pub case_text: String,
     pub solver: SolverState,
@@ -253,5 +254,136 @@ impl Checkpoint {
         let p = dir.join(FILE);
         let bytes = std::fs::read(&p).map_err(|e| CliError::io(&p, e))?;
         Checkpoint::decode(&bytes).map_err(|e| CliError::Case(format!("{}: {e}", p.display())))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A checkpoint whose every number differs from every other (so that a field dropped,
+    /// swapped with another or written as a default does not decode to the same value);
+    /// `k` varies them and the flags between two checkpoints.
+    fn sample(k: u64) -> Checkpoint {
+        let mut next = 0.0_f64;
+        let mut val = || {
+            next += 1.0;
+            // Non-round values of mixed sign and magnitude, all distinct.
+            (next + 0.123_456_789 * k as f64)
+                * 1.7e-3
+                * if (next as u64).is_multiple_of(3) {
+                    -1.0
+                } else {
+                    1.0
+                }
+        };
+        let x: Vec<[f64; 3]> = (0..5).map(|_| [val(), val(), val()]).collect();
+        let v: Vec<[f64; 3]> = (0..5).map(|_| [val(), val(), val()]).collect();
+        let secant: Vec<f64> = (0..7).map(|_| val()).collect();
+        let eps_max: Vec<f64> = (0..7).map(|_| val()).collect();
+        let solver = SolverState {
+            step: 12_345 + k,
+            x,
+            v,
+            secant,
+            eps_max,
+            work: val(),
+            damping: val(),
+        };
+        let r = Responses {
+            sigma_f: val(),
+            sigma_r: val(),
+            eps_r: val(),
+            eps_max: val(),
+            energy_elastic_max: val(),
+            energy_kinetic_max: val(),
+            energy_fracture_max: val(),
+            energy_fracture_final: val(),
+            energy_residual_max: val(),
+            steps: 12_000 + k,
+            damaged_bars: 31 + k as usize,
+            broken_bars: 17 + k as usize,
+        };
+        let run = RunState {
+            r,
+            largest: val(),
+            residual_max: val(),
+            first_damage: k.is_multiple_of(2),
+            failed: k % 2 == 1,
+            sample_every: 64 + k,
+            rows: 3 + k,
+        };
+        let rows = (0..3)
+            .map(|i| Sample {
+                step: 100 * (i + 1) + k,
+                time: val(),
+                strain: val(),
+                stress: val(),
+                energies: Energies {
+                    kinetic: val(),
+                    elastic: val(),
+                    fracture: val(),
+                    damping: val(),
+                    work: val(),
+                },
+                bars: BarSums {
+                    elastic: val(),
+                    fracture: val(),
+                    damaged: 5 + i as usize,
+                    broken: 2 + i as usize,
+                },
+            })
+            .collect();
+        Checkpoint {
+            case_text: format!("name = \"ckp-{k}\"\n[geometry]\nmodules = [3, 2, 2] # é ü\n"),
+            solver,
+            run,
+            rows,
+            frames: vec![(0, 0.0), (200 + k, val()), (400 + k, val())],
+            frame_every: 200 + k,
+        }
+    }
+
+    #[test]
+    fn every_field_survives_encoding_and_decoding() {
+        // Exact equality (no tolerance): the codec stores the bits of every f64.
+        for k in 0..2 {
+            let c = sample(k);
+            let bytes = c.encode();
+            let d = Checkpoint::decode(&bytes).unwrap();
+            assert_eq!(d, c, "checkpoint {k}");
+            // Both values of each flag went through (k = 0 and k = 1 swap them).
+            assert_eq!(d.run.first_damage, k == 0);
+            assert_eq!(d.run.failed, k == 1);
+        }
+        assert_ne!(sample(0), sample(1));
+    }
+
+    #[test]
+    fn truncated_or_corrupt_checkpoints_are_refused() {
+        let bytes = sample(0).encode();
+        // Every proper prefix, the empty one included, is an error, never a checkpoint.
+        for n in 0..bytes.len() {
+            match Checkpoint::decode(&bytes[..n]) {
+                Err(e) => assert!(
+                    e.contains("truncated") || e.contains("not an ldem checkpoint"),
+                    "prefix of {n} bytes: {e}"
+                ),
+                Ok(_) => panic!("a prefix of {n} of {} bytes decoded", bytes.len()),
+            }
+        }
+        // A length field past the end of the file (that of the case text, after the magic
+        // and the version) is refused before anything of that length is allocated.
+        let mut bad = bytes.clone();
+        let at = 8 + 8 + env!("CARGO_PKG_VERSION").len();
+        bad[at..at + 8].copy_from_slice(&u64::MAX.to_le_bytes());
+        assert!(Checkpoint::decode(&bad).unwrap_err().contains("truncated"));
+        let mut other = bytes;
+        other[0] = b'X';
+        assert!(
+            Checkpoint::decode(&other)
+                .unwrap_err()
+                .contains("not an ldem checkpoint")
+        );
     }
 }
