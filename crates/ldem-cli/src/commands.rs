@@ -438,6 +438,9 @@ fn resume(dir: &Path, threads: Option<usize>, quiet: bool) -> Result<(), CliErro
     let pool = thread_pool(threads.unwrap_or(case.run.threads as usize))?;
     let n = pool.current_num_threads();
     let step = ck.solver.step;
+    if !quiet {
+        eprintln!("ldem: resuming at step {step} on {n} threads");
+    }
     with_status(dir, Some("resumed"), step, || {
         pool.install(|| run_in(&case, dir, n, quiet, Some(ck)))
     })
