@@ -418,6 +418,26 @@ fn summary_without_timing(dir: &Path) -> String {
         .join("\n")
 }
 
+/// The step of the checkpoint in a run directory, read from the file's layout (checkpoint.rs:
+/// `LDEMCKP1`, the version and the case text, each a u64 length and bytes, then the step as a
+/// u64, little-endian); `None` if there is none or it cannot be read.
+fn checkpoint_step(dir: &Path) -> Option<u64> {
+    let b = std::fs::read(dir.join("checkpoint.bin")).ok()?;
+    let u64_at = |at: usize| -> Option<u64> {
+        Some(u64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
+    };
+    if b.get(..8)? != b"LDEMCKP1" {
+        return None;
+    }
+    let mut at: usize = 8;
+    for _ in 0..2 {
+        at = at
+            .checked_add(8)?
+            .checked_add(usize::try_from(u64_at(at)?).ok()?)?;
+    }
+    u64_at(at)
+}
+
 #[test]
 fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
     let dir = tempfile::tempdir().unwrap();
@@ -431,42 +451,99 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
     ];
     let whole = dir.path().join("whole");
     let o = ldem()
-        .args(["run", "--quiet", "--out"])
+        .args(["run", "--quiet", "--threads", "2", "--out"])
         .arg(&whole)
         .args(args)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr_of(&o));
     // Kill -9 the run at growing delays, resume (possibly killed again) until it finishes.
+    // The run starts on 2 threads; the resumes alternate between 1 and 3.
     let cut = dir.path().join("cut");
     let mut child = std::process::Command::new(ldem_path())
-        .args(["run", "--quiet", "--out"])
+        .args(["run", "--quiet", "--threads", "2", "--out"])
         .arg(&cut)
         .args(args)
         .spawn()
         .unwrap();
+    // The resume running now: the checkpoint step it started from, its thread count and the
+    // file its stderr goes to.
+    let mut resumed: Option<(u64, usize, std::path::PathBuf)> = None;
+    // Its stderr holds "resuming at step S on T threads", S the checkpoint's step read just
+    // before it started (exact: both are the same integer).
+    let says_resumed = |r: &(u64, usize, std::path::PathBuf)| {
+        let needle = format!("resuming at step {} on {} threads", r.0, r.1);
+        std::fs::read_to_string(&r.2).is_ok_and(|e| e.contains(&needle))
+    };
     let mut kills = 0;
+    let mut starts = Vec::new();
     for round in 0..40 {
-        std::thread::sleep(std::time::Duration::from_millis(100 + 50 * round));
+        // Sleep, and meanwhile watch the checkpoint: a resume from step S writes its first
+        // checkpoint at the next multiple of 10 after S, never one before S, as a run from
+        // step 0 would (every 10 steps, about 60 ms apart here; polled every 5 ms).
+        let until = std::time::Instant::now() + std::time::Duration::from_millis(100 + 50 * round);
+        while std::time::Instant::now() < until {
+            if let (Some((s, _, _)), Some(now)) = (&resumed, checkpoint_step(&cut)) {
+                assert!(
+                    now >= *s,
+                    "checkpoint at step {now} during a resume from step {s}"
+                );
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
         if child.try_wait().unwrap().is_some() {
             break;
         }
         if !cut.join("checkpoint.bin").exists() {
             continue;
         }
+        if let Some(r) = &resumed {
+            // Kill a resume only once it has said where it started (within 20 s).
+            for _ in 0..2000 {
+                if says_resumed(r) || child.try_wait().unwrap().is_some() {
+                    break;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+            assert!(
+                says_resumed(r),
+                "no \"resuming at step {} on {} threads\" in: {}",
+                r.0,
+                r.1,
+                std::fs::read_to_string(&r.2).unwrap()
+            );
+        }
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
         kills += 1;
+        let step = checkpoint_step(&cut).expect("a readable checkpoint after the kill");
+        assert!(step > 0);
+        starts.push(step);
+        let threads = if kills % 2 == 1 { 1 } else { 3 };
+        let log = dir.path().join(format!("resume{kills}.txt"));
         child = std::process::Command::new(ldem_path())
-            .args(["run", "--quiet", "--resume"])
+            .args(["run", "--threads", &threads.to_string(), "--resume"])
             .arg(&cut)
+            .stderr(std::fs::File::create(&log).unwrap())
             .spawn()
             .unwrap();
+        resumed = Some((step, threads, log));
     }
     let status = child.wait().unwrap();
     assert!(status.success());
-    eprintln!("killed {kills} times");
+    eprintln!("killed {kills} times, resumed at steps {starts:?}");
     assert!(kills >= 1, "the run finished before it could be killed");
+    let last = resumed.unwrap();
+    assert!(
+        says_resumed(&last),
+        "no \"resuming at step {} on {} threads\" in: {}",
+        last.0,
+        last.1,
+        std::fs::read_to_string(&last.2).unwrap()
+    );
     for f in ["history.csv", "final.vtu", "lattice.pvd"] {
         assert!(
             std::fs::read(whole.join(f)).unwrap() == std::fs::read(cut.join(f)).unwrap(),
@@ -474,6 +551,10 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
         );
     }
     assert_eq!(summary_without_timing(&whole), summary_without_timing(&cut));
+    // The last resume ran on the threads it was given, not the original run's 2.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cut.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["threads"].as_u64(), Some(last.1 as u64));
     let st = std::fs::read_to_string(cut.join("status.json")).unwrap();
     assert!(st.contains("\"finished\""), "{st}");
 }
