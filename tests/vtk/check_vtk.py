@@ -1,8 +1,13 @@
 """Independent check of ldem's VTK output with meshio (a reader ldem does not share code with).
 
-Usage: python check_vtk.py RUN_DIR
+Usage: python check_vtk.py RUN_DIR [FRAMES]
 Reads RUN_DIR/final.vtu and every frame of RUN_DIR/lattice.pvd, and checks them against
-RUN_DIR/summary.json and RUN_DIR/history.csv:
+RUN_DIR/summary.json, RUN_DIR/history.csv and RUN_DIR/case.toml:
+- FRAMES, if given, is the output.frames the run was asked for: case.toml must say the same;
+- with output.frames = 0 there is no lattice.pvd; otherwise lattice.pvd lists exactly the frames
+  the run owes: one at every history row whose step is a multiple of the frame interval
+  (the history's row interval times ceil(output.samples / output.frames), as the run thins its
+  frames with its history), and one at the last row's step; frames/ holds those files only;
 - the numbers of points and line cells equal the run's nodes and bars;
 - the arrays are there with the right shapes; damage lies in [0, 1]; broken bars have damage 1;
 - the broken-bar count of each frame equals history.csv's broken_bars at that frame's step, and
@@ -13,6 +18,7 @@ Exits 1 with a message on the first mismatch.
 
 import csv
 import json
+import re
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -61,7 +67,33 @@ def check_grid(path, summary, row, length):
     return broken
 
 
+def output_section(case):
+    """The integer keys of case.toml's [output] table (ldem writes `key = value  # comment`)."""
+    section, values = None, {}
+    for line in case.splitlines():
+        line = line.split("#")[0].strip()
+        if line.startswith("["):
+            section = line.strip("[]").strip()
+        elif section == "output":
+            m = re.fullmatch(r"(\w+)\s*=\s*(\d+)", line)
+            if m:
+                values[m.group(1)] = int(m.group(2))
+    return values
+
+
+def expected_frames(steps, samples, asked):
+    """The steps of the frames a run asked for `asked` frames owes (see the module docstring)."""
+    interval = steps[1] - steps[0] if len(steps) > 1 else 1
+    every = interval * max(1, -(-samples // asked))
+    want = [s for s in steps if s % every == 0]
+    if not want or want[-1] != steps[-1]:
+        want.append(steps[-1])
+    return want
+
+
 def main():
+    if len(sys.argv) not in (2, 3):
+        fail("usage: check_vtk.py RUN_DIR [FRAMES]")
     run = Path(sys.argv[1])
     summary = json.loads((run / "summary.json").read_text())
     rows = list(csv.DictReader((run / "history.csv").open()))
@@ -73,15 +105,33 @@ def main():
     b = check_grid(run / "final.vtu", summary, rows[-1], length)
     if b != summary["broken_bars"]:
         fail(f"final.vtu: {b} broken bars, summary.json says {summary['broken_bars']}")
+    output = output_section(case)
+    if "frames" not in output or "samples" not in output:
+        fail("case.toml: output.frames or output.samples missing")
+    asked = output["frames"]
+    if len(sys.argv) == 3 and asked != int(sys.argv[2]):
+        fail(f"case.toml: output.frames = {asked}, the run was asked for {sys.argv[2]}")
     pvd = run / "lattice.pvd"
     frames = 0
-    if pvd.exists():
+    if asked == 0:
+        if pvd.exists() or (run / "frames").exists():
+            fail("output.frames = 0, yet lattice.pvd or frames/ was written")
+    else:
+        if not pvd.exists():
+            fail(f"output.frames = {asked}, but {pvd} is missing")
+        steps = [int(r["step"]) for r in rows]
+        want = expected_frames(steps, output["samples"], asked)
+        listed = [run / ds.get("file") for ds in ET.parse(pvd).getroot().iter("DataSet")]
+        got = [int(f.stem.split("_")[1]) for f in listed]
+        if got != want:
+            fail(f"lattice.pvd lists the frames of steps {got}, the run owes {want}")
+        on_disk = sorted(p.name for p in (run / "frames").glob("*"))
+        if on_disk != sorted(f.name for f in listed):
+            fail(f"frames/ holds {on_disk}, lattice.pvd lists {[f.name for f in listed]}")
         last = -1
         for ds in ET.parse(pvd).getroot().iter("DataSet"):
             f = run / ds.get("file")
             step = int(f.stem.split("_")[1])
-            if step not in by_step:
-                fail(f"{f}: step {step} is not a row of history.csv")
             if abs(float(ds.get("timestep")) - float(by_step[step]["time"])) > 1e-12 * max(
                 1.0, float(by_step[step]["time"])
             ):
@@ -91,7 +141,7 @@ def main():
                 fail(f"{f}: fewer broken bars than the frame before")
             last = nb
             frames += 1
-    print(f"check_vtk: ok: final.vtu and {frames} frames agree with history.csv and summary.json")
+    print(f"check_vtk: ok: final.vtu and {frames} frames (output.frames = {asked}) agree with history.csv and summary.json")
 
 
 if __name__ == "__main__":
