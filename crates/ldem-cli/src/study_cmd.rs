@@ -2073,25 +2073,143 @@ mod tests {
         assert!(flat.d0.is_infinite() || flat.d0 > 1e12);
     }
 
+    // The reference values of the next four tests come from numpy 2.4.6 and scipy 1.17.1
+    // (Python 3.11.7), by the calls quoted in each, printed with repr (17 significant digits).
+
     #[test]
-    fn bazant_standard_errors_follow_the_regression() {
-        // Noisy synthetic data: the delta-method errors from the line's.
-        let d = [0.1, 0.2, 0.4, 0.8];
-        let s = [1.0e6, 0.93e6, 0.80e6, 0.66e6];
-        let f = bazant_fit(&d, &s, 1.2e6).unwrap();
-        let (a, b) = (f.line.intercept, f.line.slope);
-        assert!(close(f.b, a.powf(-0.5), 1e-14));
-        assert!(close(f.d0, a / b, 1e-14));
-        assert!(close(
-            f.b_se,
-            0.5 * a.powf(-1.5) * f.line.se_intercept,
-            1e-14
-        ));
-        let rel = ((f.line.se_intercept / a).powi(2) + (f.line.se_slope / b).powi(2)
-            - 2.0 * f.line.cov / (a * b))
-            .sqrt();
-        assert!(close(f.d0_se, f.d0 * rel, 1e-12));
-        assert!(f.d0_se > 0.0);
+    fn power_law_fit_matches_scipy_linregress() {
+        let lam = [1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 4.0, 4.0, 8.0];
+        let y = [
+            3.1e6, 2.8e6, 3.4e6, 2.6e6, 2.9e6, 2.45e6, 2.2e6, 2.5e6, 1.9e6,
+        ];
+        // scipy.stats.linregress(np.log(lam), np.log(y)): slope, intercept, stderr,
+        // intercept_stderr, rvalue**2.
+        let (slope, intercept, se_slope, se_intercept, r2) = (
+            -0.220_277_513_731_186_43,
+            14.946_016_838_088_38,
+            0.038_449_990_573_998_81,
+            0.039_729_714_282_842_055,
+            0.824_212_036_142_268_2,
+        );
+        // np.polyfit(np.log(lam), np.log(y), 1, cov=True)[1][0, 1]: cov(slope, intercept).
+        let cov = -0.001_138_611_135_748_38;
+        let p = power_law_fit(&lam, &y).unwrap();
+        // Relative tolerance 1e-12 on each (the same least squares, summed in another order).
+        assert!(close(p.r, slope, 1e-12), "r {}", p.r);
+        assert!(close(p.r_se, se_slope, 1e-12), "r_se {}", p.r_se);
+        // np.exp(intercept) = 3097224.1662874063.
+        assert!(close(p.ya, 3_097_224.166_287_406_3, 1e-12), "ya {}", p.ya);
+        assert_eq!(p.n, 9);
+        let (lx, ly): (Vec<f64>, Vec<f64>) =
+            lam.iter().zip(&y).map(|(l, v)| (l.ln(), v.ln())).unzip();
+        let f = linear_fit(&lx, &ly).unwrap();
+        assert!(close(f.intercept, intercept, 1e-12), "{}", f.intercept);
+        assert!(
+            close(f.se_intercept, se_intercept, 1e-12),
+            "{}",
+            f.se_intercept
+        );
+        assert!(close(f.cov, cov, 1e-12), "{}", f.cov);
+        assert!(close(f.r2, r2, 1e-12), "{}", f.r2);
+        // Points with a non-positive value are left out: the same fit (exactly).
+        let (mut lam0, mut y0) = (lam.to_vec(), y.to_vec());
+        lam0.push(16.0);
+        y0.push(0.0);
+        assert_eq!(power_law_fit(&lam0, &y0), Some(p));
+    }
+
+    #[test]
+    fn bazant_fit_matches_scipy() {
+        let ft = 3.0e6;
+        let d = [0.1, 0.2, 0.4, 0.8, 1.6];
+        let s = [2.61e6, 2.38e6, 2.12e6, 1.71e6, 1.33e6];
+        // scipy.stats.linregress(D, (ft / sigma)**2): intercept, intercept_stderr, slope,
+        // stderr; np.polyfit(D, (ft / sigma)**2, 1, cov=True)[1][0, 1]: their covariance.
+        let (a, a_se, b, b_se, cov) = (
+            1.055_130_752_905_673_3,
+            0.027_006_616_923_313_163,
+            2.516_988_842_686_016_5,
+            0.032_702_277_303_345_476,
+            -0.000_663_052_143_311_35,
+        );
+        // scipy.optimize.curve_fit(lambda D, B, D0: 1 / B**2 + D / (B**2 * D0), D,
+        //     (ft / sigma)**2, p0=[1, 1], jac=<its analytic Jacobian>, ftol=1e-15, xtol=1e-15,
+        //     gtol=1e-15): popt and np.sqrt(np.diag(pcov)). The covariance curve_fit gives the
+        // parameters (B, D0) of this linear model is the delta method's of the line's.
+        let (bb, d0, bb_se, d0_se) = (
+            0.973_524_441_332_57,
+            0.419_203_587_640_732_6,
+            0.012_458_930_601_797_96,
+            0.015_249_284_306_042_08,
+        );
+        let f = bazant_fit(&d, &s, ft).unwrap();
+        // The regression: relative 1e-12 (the same least squares).
+        assert!(close(f.line.intercept, a, 1e-12), "{}", f.line.intercept);
+        assert!(
+            close(f.line.se_intercept, a_se, 1e-12),
+            "{}",
+            f.line.se_intercept
+        );
+        assert!(close(f.line.slope, b, 1e-12), "{}", f.line.slope);
+        assert!(close(f.line.se_slope, b_se, 1e-12), "{}", f.line.se_slope);
+        assert!(close(f.line.cov, cov, 1e-12), "{}", f.line.cov);
+        // B and D0: relative 1e-10 (curve_fit's iterations converge to about 1e-12); their
+        // standard errors: relative 1e-8 (curve_fit's covariance is taken at its optimum).
+        assert!(close(f.b, bb, 1e-10), "B {}", f.b);
+        assert!(close(f.d0, d0, 1e-10), "D0 {}", f.d0);
+        assert!(close(f.b_se, bb_se, 1e-8), "B se {}", f.b_se);
+        assert!(close(f.d0_se, d0_se, 1e-8), "D0 se {}", f.d0_se);
+        assert_eq!(f.ft, ft);
+    }
+
+    #[test]
+    fn t_quantiles_match_scipy() {
+        // scipy.stats.t.ppf(p, dof), fractional dof included.
+        for (p, dof, t) in [
+            (0.975, 1.0, 12.706_204_736_174_694),
+            (0.975, 2.0, 4.302_652_729_749_462),
+            (0.975, 3.0, 3.182_446_305_283_707_8),
+            (0.975, 5.0, 2.570_581_835_636_314_6),
+            (0.975, 10.0, 2.228_138_851_986_274),
+            (0.975, 30.0, 2.042_272_456_301_237_8),
+            (0.975, 100.0, 1.983_971_518_523_551_8),
+            (0.95, 7.0, 1.894_578_605_090_006_2),
+            (0.995, 4.0, 4.604_094_871_349_992),
+            (0.9, 2.5, 1.730_250_928_807_176_6),
+            (0.6, 12.0, 0.259_032_745_676_887_33),
+        ] {
+            let q = student_t_quantile(p, dof);
+            // Relative 1e-10: the bisection stops at 1e-15, the incomplete beta is good to
+            // about 1e-13.
+            assert!(close(q, t, 1e-10), "t({p}, {dof}) = {q}, scipy {t}");
+        }
+    }
+
+    #[test]
+    fn stats_match_scipy() {
+        let v = [2.61e6, 2.38e6, 2.12e6, 1.71e6, 1.33e6, 2.05e6, 1.98e6];
+        // v.mean(), v.std(ddof=1), scipy.stats.sem(v),
+        // scipy.stats.t.interval(0.95, 6, loc=mean, scale=sem),
+        // np.quantile(v, 0.025), np.quantile(v, 0.975) (method "linear", type 7).
+        let s = stats(&v);
+        assert_eq!(s.n, 7);
+        // Relative 1e-14 for the sums, 1e-10 for what holds t (see above), 1e-14 for the
+        // quantiles (one interpolation).
+        assert!(close(s.mean, 2_025_714.285_714_285_7, 1e-14), "{}", s.mean);
+        assert!(close(s.sd, 420_747.633_895_392_7, 1e-14), "{}", s.sd);
+        assert!(close(s.se, 159_027.657_715_151_38, 1e-14), "{}", s.se);
+        assert!(
+            close(s.ci_low, 1_636_587.625_391_254_7, 1e-10),
+            "{}",
+            s.ci_low
+        );
+        assert!(
+            close(s.ci_high, 2_414_840.946_037_316_7, 1e-10),
+            "{}",
+            s.ci_high
+        );
+        assert!(close(s.q025, 1_387_000.0, 1e-14), "{}", s.q025);
+        assert!(close(s.q975, 2_575_500.0, 1e-14), "{}", s.q975);
     }
 
     #[test]
