@@ -258,6 +258,131 @@ fn rate_effect_writes_the_dynamic_increase_factor() {
     assert!(read(&out.join("rate_effect.md")).contains("Rf² sqrt(E/ρ)"));
 }
 
+/// Least squares of `y` on `x` through the normal equations: the coefficients
+/// `(X'X)^-1 X'y` and their covariance `s^2 (X'X)^-1`, `s^2 = SSR / (n - 2)`, as
+/// `([intercept, slope], [[var a, cov], [cov, var b]])`.
+fn normal_equations(x: &[f64], y: &[f64]) -> ([f64; 2], [[f64; 2]; 2]) {
+    let n = x.len() as f64;
+    let (sx, sxx) = (x.iter().sum::<f64>(), x.iter().map(|v| v * v).sum::<f64>());
+    let sy = y.iter().sum::<f64>();
+    let sxy = x.iter().zip(y).map(|(a, b)| a * b).sum::<f64>();
+    let det = n * sxx - sx * sx;
+    let inv = [[sxx / det, -sx / det], [-sx / det, n / det]];
+    let a = inv[0][0] * sy + inv[0][1] * sxy;
+    let b = inv[1][0] * sy + inv[1][1] * sxy;
+    let ssr: f64 = x.iter().zip(y).map(|(u, v)| (v - a - b * u).powi(2)).sum();
+    let s2 = ssr / (n - 2.0);
+    (
+        [a, b],
+        [
+            [s2 * inv[0][0], s2 * inv[0][1]],
+            [s2 * inv[1][0], s2 * inv[1][1]],
+        ],
+    )
+}
+
+/// The fits a size-effect study writes (fits.csv) are those of the per-realization values it
+/// writes (realizations.csv), recomputed here another way: the power law over every
+/// realization with lambda = D / D_1, Bazant's law through the means of the sizes with
+/// f_t = E eps_p of the case's material and the delta method written with the gradient.
+#[test]
+fn size_effect_fits_are_those_of_its_realizations() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(dir.path());
+    let out = dir.path().join("fits");
+    let o = ldem()
+        .args([
+            "size-effect",
+            "--sizes",
+            "0.24,0.32,0.40",
+            "-n",
+            "3",
+            "--quiet",
+        ])
+        .arg(&case)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let rows = csv_rows(&out.join("realizations.csv"));
+    assert_eq!(rows.len(), 9);
+    let fits = csv_rows(&out.join("fits.csv"));
+    let fit = |kind: &str, response: &str, parameter: &str| -> (f64, Option<f64>) {
+        let r = fits
+            .iter()
+            .find(|r| r["fit"] == kind && r["response"] == response && r["parameter"] == parameter)
+            .unwrap_or_else(|| panic!("fits.csv: no {kind} {response} {parameter}"));
+        (f(r, "value"), r["standard_error"].parse().ok())
+    };
+    // The CSV numbers are Rust's shortest round-trip forms, so the inputs here are the
+    // study's own to the bit; the fits differ by the order of the sums only: relative 1e-9.
+    let near = |a: f64, b: f64, what: &str| {
+        assert!(
+            (a - b).abs() <= 1e-9 * b.abs(),
+            "{what}: fits.csv {a:e}, recomputed {b:e}"
+        )
+    };
+    let d1 = 0.24;
+    let lx: Vec<f64> = rows.iter().map(|r| (f(r, "D") / d1).ln()).collect();
+    for response in [
+        "sigma_r",
+        "eps_r",
+        "energy_fracture_final",
+        "energy_fracture_final_per_area",
+    ] {
+        let ly: Vec<f64> = rows.iter().map(|r| f(r, response).ln()).collect();
+        let ([a, b], c) = normal_equations(&lx, &ly);
+        near(
+            fit("power_law", response, "Ya").0,
+            a.exp(),
+            &format!("{response} Ya"),
+        );
+        let (r, r_se) = fit("power_law", response, "r");
+        near(r, b, &format!("{response} r"));
+        near(r_se.unwrap(), c[1][1].sqrt(), &format!("{response} r se"));
+    }
+    // Bazant: the means of the three sizes, and f_t = E eps_p = E Rf sqrt(Gf / E) =
+    // Rf sqrt(Gf E) of the paper's material 1 (E = 2e11 Pa, Gf = 100 N/m, Rf = 5, the
+    // defaults the case keeps; model reference §4).
+    let ft = 5.0 * (100.0f64 * 2e11).sqrt();
+    near(fit("bazant", "sigma_r", "ft").0, ft, "ft");
+    let sizes = [0.24, 0.32, 0.40];
+    let means: Vec<f64> = sizes
+        .iter()
+        .map(|&d| {
+            let v: Vec<f64> = rows
+                .iter()
+                .filter(|r| f(r, "D") == d)
+                .map(|r| f(r, "sigma_r"))
+                .collect();
+            assert_eq!(v.len(), 3, "D = {d}");
+            v.iter().sum::<f64>() / 3.0
+        })
+        .collect();
+    let y: Vec<f64> = means.iter().map(|m| (ft / m).powi(2)).collect();
+    let ([a, b], c) = normal_equations(&sizes, &y);
+    assert!(
+        a > 0.0 && b > 0.0,
+        "this study's strength falls with size: {a} {b}"
+    );
+    let (bb, bb_se) = fit("bazant", "sigma_r", "B");
+    near(bb, 1.0 / a.sqrt(), "B");
+    // d B / d a = -a^-1.5 / 2.
+    near(bb_se.unwrap(), 0.5 * a.powf(-1.5) * c[0][0].sqrt(), "B se");
+    let (d0, d0_se) = fit("bazant", "sigma_r", "D0");
+    near(d0, a / b, "D0");
+    // D0 = a / b: gradient (1 / b, -a / b^2).
+    let g = [1.0 / b, -a / (b * b)];
+    let var = g[0] * g[0] * c[0][0] + 2.0 * g[0] * g[1] * c[0][1] + g[1] * g[1] * c[1][1];
+    near(d0_se.unwrap(), var.sqrt(), "D0 se");
+    // size_effect.csv's means are those of the realizations too.
+    let table = csv_rows(&out.join("size_effect.csv"));
+    for (r, m) in table.iter().zip(&means) {
+        near(f(r, "sigma_r_mean"), *m, "sigma_r_mean");
+    }
+}
+
 fn fails_with(args: &[&str], code: i32, needle: &str) {
     let o = ldem().args(args).output().unwrap();
     let err = stderr_of(&o);
