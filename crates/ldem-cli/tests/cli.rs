@@ -559,8 +559,10 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
     assert!(st.contains("\"finished\""), "{st}");
 }
 
-#[test]
-fn sigint_writes_outputs_and_exits_130() {
+/// Sends `signal` (a name for `kill -s`) to a run once it has written a checkpoint (every 50
+/// steps); the run must exit with `code` (128 + the signal's `number`, signals.rs), having
+/// written its outputs, a checkpoint and an `interrupted` status; resuming then finishes it.
+fn interrupted_run_writes_outputs(signal: &str, number: i32, code: i32) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("int");
     let mut child = std::process::Command::new(ldem_path())
@@ -568,31 +570,57 @@ fn sigint_writes_outputs_and_exits_130() {
         .arg(&out)
         .args([
             "--set",
-            "geometry.modules=[200,20,20]",
+            "geometry.modules=[100,20,20]",
             "--set",
             "output.vtk=false",
+            "--set",
+            "output.plots=false",
+            "--set",
+            "run.checkpoint_every=\"50 steps\"",
         ])
         .spawn()
         .unwrap();
-    // Wait until the run is stepping (status.json says running), then interrupt it.
-    for _ in 0..200 {
-        if std::fs::read_to_string(out.join("status.json")).is_ok_and(|s| s.contains("running")) {
+    // Wait until the run is stepping (its first checkpoint, at step 50: about 420 steps in
+    // all), then interrupt it.
+    for _ in 0..3000 {
+        if checkpoint_step(&out).is_some() || child.try_wait().unwrap().is_some() {
             break;
         }
-        std::thread::sleep(std::time::Duration::from_millis(50));
+        std::thread::sleep(std::time::Duration::from_millis(10));
     }
-    std::thread::sleep(std::time::Duration::from_millis(300));
-    // SAFETY-free: send SIGINT with the kill command.
+    let seen = checkpoint_step(&out).expect("no checkpoint: the run ended or never stepped");
     let pid = child.id().to_string();
     std::process::Command::new("kill")
-        .args(["-INT", &pid])
+        .args(["-s", signal, &pid])
         .status()
         .unwrap();
     let status = child.wait().unwrap();
-    assert_eq!(status.code(), Some(130));
-    let st = std::fs::read_to_string(out.join("status.json")).unwrap();
-    assert!(st.contains("\"interrupted\""), "{st}");
-    assert!(out.join("history.csv").is_file() && out.join("checkpoint.bin").is_file());
+    assert_eq!(status.code(), Some(code), "SIG{signal}");
+    let st: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("status.json")).unwrap()).unwrap();
+    assert_eq!(st["status"], "interrupted", "{st}");
+    assert_eq!(st["reason"], format!("signal {number}"), "{st}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "interrupted", "{summary}");
+    // The run stopped after step 50 and before the end. The checkpoint is that of the step
+    // the signal was seen at, before the one sampled step that ends the run (tension.rs
+    // run_from): its step is exactly the last history row's, one less than the steps taken.
+    let steps = st["step"].as_u64().unwrap();
+    assert!(steps > seen && steps < 400, "{st}");
+    assert_eq!(summary["steps"].as_u64(), Some(steps));
+    assert_eq!(checkpoint_step(&out), Some(steps - 1));
+    let history = std::fs::read_to_string(out.join("history.csv")).unwrap();
+    let last = history.lines().last().unwrap();
+    assert_eq!(
+        last.rsplit(',').next(),
+        Some((steps - 1).to_string().as_str()),
+        "{last}"
+    );
+    assert_eq!(
+        history.lines().count() - 1,
+        summary["history_rows"].as_u64().unwrap() as usize
+    );
     // Resuming finishes it.
     let o = ldem()
         .args(["run", "--quiet", "--resume"])
@@ -600,6 +628,18 @@ fn sigint_writes_outputs_and_exits_130() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr_of(&o));
+    let st = std::fs::read_to_string(out.join("status.json")).unwrap();
+    assert!(st.contains("\"finished\""), "{st}");
+}
+
+#[test]
+fn sigint_writes_outputs_and_exits_130() {
+    interrupted_run_writes_outputs("INT", 2, 130);
+}
+
+#[test]
+fn sigterm_writes_outputs_and_exits_143() {
+    interrupted_run_writes_outputs("TERM", 15, 143);
 }
 
 #[test]
