@@ -418,10 +418,12 @@ fn summary_without_timing(dir: &Path) -> String {
         .join("\n")
 }
 
-/// The step of the checkpoint in a run directory, read from the file's layout (checkpoint.rs:
-/// `LDEMCKP1`, the version and the case text, each a u64 length and bytes, then the step as a
-/// u64, little-endian); `None` if there is none or it cannot be read.
-fn checkpoint_step(dir: &Path) -> Option<u64> {
+/// The step and the per-bar (secant stiffness, largest strain) of the checkpoint in a run
+/// directory, read from the file's layout (checkpoint.rs: `LDEMCKP1`, the version and the
+/// case text, each a u64 length and bytes, then the step, the positions and velocities (a u64
+/// count and 3 f64 each), the secants and largest strains (a u64 count and an f64 each), all
+/// little-endian); `None` if there is none or it cannot be read.
+fn checkpoint_bars(dir: &Path) -> Option<(u64, Vec<f64>, Vec<f64>)> {
     let b = std::fs::read(dir.join("checkpoint.bin")).ok()?;
     let u64_at = |at: usize| -> Option<u64> {
         Some(u64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
@@ -435,7 +437,28 @@ fn checkpoint_step(dir: &Path) -> Option<u64> {
             .checked_add(8)?
             .checked_add(usize::try_from(u64_at(at)?).ok()?)?;
     }
-    u64_at(at)
+    let step = u64_at(at)?;
+    at += 8;
+    for _ in 0..2 {
+        let n = usize::try_from(u64_at(at)?).ok()?;
+        at = at.checked_add(8)?.checked_add(n.checked_mul(24)?)?;
+    }
+    let mut floats = || -> Option<Vec<f64>> {
+        let n = usize::try_from(u64_at(at)?).ok()?;
+        let v = (0..n)
+            .map(|k| u64_at(at + 8 + 8 * k).map(f64::from_bits))
+            .collect();
+        at = at.checked_add(8)?.checked_add(n.checked_mul(8)?)?;
+        v
+    };
+    let secant = floats()?;
+    let eps_max = floats()?;
+    Some((step, secant, eps_max))
+}
+
+/// The step of the checkpoint in a run directory (see [`checkpoint_bars`]).
+fn checkpoint_step(dir: &Path) -> Option<u64> {
+    checkpoint_bars(dir).map(|c| c.0)
 }
 
 #[test]
@@ -706,4 +729,169 @@ fn a_full_disk_is_an_io_error_that_keeps_what_was_there() {
     assert!(out.join("history.csv").is_file());
     let st = std::fs::read_to_string(out.join("status.json")).unwrap();
     assert!(st.contains("\"failed\""), "{st}");
+}
+
+fn summary_of(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// Perturbed coordinates at a module size just under the stability limit (0.027 m against
+/// 0.02727 m, model reference §4: kr of the normal bars 0.6818 / (Rf^2 L) = 1.0101): the
+/// longer bars get kr < 1. Without `clip` the case is refused; with it, the run runs, and
+/// each clipped bar breaks at its peak strain: `eps_r = eps_p`, observable in the checkpoint,
+/// where a broken bar's largest strain is its eps_r (law.rs `soften`) and its secant 0.
+#[test]
+fn clipped_unstable_bars_run_and_break_at_their_peak_strain() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = [
+        "--set",
+        "geometry.modules=[20,4,4]",
+        "--set",
+        "geometry.module_size=0.027",
+        "--set",
+        "random.coordinate_cv=0.02",
+        "--set",
+        "random.seed=5",
+        "--set",
+        "output.plots=false",
+        "--set",
+        "output.vtk=false",
+        "--set",
+        "run.checkpoint_every=\"10 steps\"",
+    ];
+    expect_error(
+        &[&["check"], &case[..]].concat(),
+        65,
+        &["kr < 1", "random.unstable_bars = \"clip\""],
+    );
+    let clip = ["--set", "random.unstable_bars=\"clip\""];
+    let o = ldem().arg("check").args(case).args(clip).output().unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    // "N bars had kr < 1 (worst W, bar B): clipped to kr = 1 ..."
+    let line = text
+        .lines()
+        .find(|l| l.contains("bars had kr < 1"))
+        .unwrap_or_else(|| panic!("no clipped bars reported: {text}"));
+    let clipped: usize = line.split_whitespace().next().unwrap().parse().unwrap();
+    let worst: f64 = line
+        .split("(worst ")
+        .nth(1)
+        .and_then(|r| r.split(',').next())
+        .and_then(|w| w.parse().ok())
+        .unwrap();
+    let worst_bar: usize = line
+        .split(", bar ")
+        .nth(1)
+        .and_then(|r| r.split(')').next())
+        .and_then(|b| b.parse().ok())
+        .unwrap();
+    assert!(line.contains("clipped to kr = 1"), "{line}");
+    assert!(clipped > 0 && worst < 1.0, "{line}");
+    let out = dir.path().join("clip");
+    let o = ldem()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .args(case)
+        .args(clip)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let summary = summary_of(&out);
+    assert_eq!(summary["status"], "failed", "{summary}");
+    // eps_p of the homogeneous material (summary.json; each bar's is the same expression):
+    // compared to a relative 1e-15 (a few ulps: serde_json reads decimals to within an ulp
+    // or two). The bars' kr lie 1e-4 and more from 1 (the worst is 0.92).
+    let eps_p = summary["eps_p"].as_f64().unwrap();
+    let tol = 1e-15 * eps_p;
+    let (step, secant, eps_max) = checkpoint_bars(&out).unwrap();
+    assert_eq!(secant.len(), summary["bars"].as_u64().unwrap() as usize);
+    let broken: Vec<(usize, f64)> = (0..secant.len())
+        .filter(|&b| secant[b] == 0.0)
+        .map(|b| (b, eps_max[b]))
+        .collect();
+    // An unclipped bar with kr < 1 would break at eps_r = kr eps_p < eps_p.
+    let below: Vec<&(usize, f64)> = broken.iter().filter(|b| b.1 < eps_p - tol).collect();
+    assert!(
+        below.is_empty(),
+        "{} bars broken below eps_p {eps_p:e}, e.g. (bar, eps_r) {:?}",
+        below.len(),
+        &below[..below.len().min(4)]
+    );
+    let at_peak = broken.iter().filter(|b| (b.1 - eps_p).abs() <= tol).count();
+    eprintln!(
+        "{clipped} bars clipped; at step {step} {} bars broken, {at_peak} of them at eps_r = eps_p",
+        broken.len()
+    );
+    assert!(
+        at_peak > 0 && at_peak <= clipped,
+        "{at_peak} broken bars with eps_r = eps_p, {clipped} clipped"
+    );
+    if secant[worst_bar] == 0.0 {
+        assert!(
+            (eps_max[worst_bar] - eps_p).abs() <= tol,
+            "the worst bar, broken, at {:e}",
+            eps_max[worst_bar]
+        );
+    }
+}
+
+/// `material.peak_strain = "plane-strain"`: eps_p = Rf sqrt(Gf / (E (1 - nu^2))) (material.rs,
+/// model reference §4) in the summary and in every bar of the run: the checkpoint's bars that
+/// have not reached their peak keep their largest strain at its initial value, their eps_p
+/// (solver.rs), so the smallest largest strain is the bars' eps_p.
+#[test]
+fn plane_strain_peak_strain_is_the_bars_peak_strain() {
+    let dir = tempfile::tempdir().unwrap();
+    // The default material: E = 2e11 Pa, Gf = 100 N/m, Rf = 5, nu = 0.25.
+    let classic = 5.0 * (100.0f64 / 2e11).sqrt();
+    let plane = 5.0 * (100.0f64 / (2e11 * (1.0 - 0.25 * 0.25))).sqrt();
+    // 1 / sqrt(1 - nu^2) = 1.0328.
+    assert!(plane / classic > 1.03);
+    for (form, expected) in [("classic", classic), ("plane-strain", plane)] {
+        let out = dir.path().join(form);
+        let o = ldem()
+            .args(["run", "--quiet", "--out"])
+            .arg(&out)
+            .args(SMALL)
+            .args([
+                "--set",
+                &format!("material.peak_strain=\"{form}\""),
+                "--set",
+                "run.checkpoint_every=\"10 steps\"",
+                "--set",
+                "output.plots=false",
+                "--set",
+                "output.vtk=false",
+            ])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr_of(&o));
+        let summary = summary_of(&out);
+        // Relative 1e-15: the same expression, evaluated here.
+        let eps_p = summary["eps_p"].as_f64().unwrap();
+        assert!(
+            (eps_p - expected).abs() <= 1e-15 * expected,
+            "{form}: summary eps_p {eps_p:e}, formula {expected:e}"
+        );
+        let (_, _, eps_max) = checkpoint_bars(&out).unwrap();
+        let smallest = eps_max.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(
+            (smallest - expected).abs() <= 1e-15 * expected,
+            "{form}: the bars' eps_p {smallest:e}, formula {expected:e}"
+        );
+    }
+    // ldem check: the same, and kr of the normal bars (15/22) / (Rf^2 L) (1 - nu^2) =
+    // 1.363636 x 0.9375 = 1.278409 (kr scales as 1 / eps_p^2), to its 7 printed digits.
+    let o = ldem()
+        .args(["check", "--set", "material.peak_strain=\"plane-strain\""])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(text.contains("eps_p: 1.154701e-4"), "{text}");
+    assert!(
+        text.lines()
+            .any(|l| l.contains("centre-normal") && l.contains("kr = 1.278409")),
+        "{text}"
+    );
 }
