@@ -735,11 +735,63 @@ fn summary_of(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
+/// Decodes standard base64 (with `=` padding).
+fn base64_decode(text: &str) -> Vec<u8> {
+    let val = |c: u8| match c {
+        b'A'..=b'Z' => c - b'A',
+        b'a'..=b'z' => c - b'a' + 26,
+        b'0'..=b'9' => c - b'0' + 52,
+        b'+' => 62,
+        b'/' => 63,
+        _ => panic!("not base64: {c}"),
+    };
+    let mut out = Vec::new();
+    for chunk in text.trim().as_bytes().chunks(4) {
+        let pad = chunk.iter().filter(|&&c| c == b'=').count();
+        let n = chunk
+            .iter()
+            .map(|&c| if c == b'=' { 0 } else { u32::from(val(c)) })
+            .fold(0u32, |acc, v| (acc << 6) | v);
+        out.extend_from_slice(&n.to_be_bytes()[1..4 - pad]);
+    }
+    out
+}
+
+/// The values of the binary `DataArray` called `name` of a VTU file written by ldem (base64 of
+/// a u64 byte count, then the little-endian values), as f64 (Float64 and Int32 arrays).
+fn vtu_array(vtu: &str, name: &str) -> Vec<f64> {
+    let tag = vtu
+        .split("<DataArray ")
+        .find(|t| t.contains(&format!("Name=\"{name}\"")))
+        .unwrap_or_else(|| panic!("no array {name}"));
+    let (attrs, rest) = tag.split_once('>').unwrap();
+    let bytes = base64_decode(rest.split('<').next().unwrap());
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let data = &bytes[8..8 + n];
+    if attrs.contains("type=\"Float64\"") {
+        data.chunks(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+            .collect()
+    } else if attrs.contains("type=\"Int32\"") {
+        data.chunks(4)
+            .map(|c| f64::from(i32::from_le_bytes(c.try_into().unwrap())))
+            .collect()
+    } else if attrs.contains("type=\"Int64\"") {
+        data.chunks(8)
+            .map(|c| i64::from_le_bytes(c.try_into().unwrap()) as f64)
+            .collect()
+    } else {
+        panic!("{name}: type not read here: {attrs}")
+    }
+}
+
 /// Perturbed coordinates at a module size just under the stability limit (0.027 m against
 /// 0.02727 m, model reference §4: kr of the normal bars 0.6818 / (Rf^2 L) = 1.0101): the
 /// longer bars get kr < 1. Without `clip` the case is refused; with it, the run runs, and
-/// each clipped bar breaks at its peak strain: `eps_r = eps_p`, observable in the checkpoint,
-/// where a broken bar's largest strain is its eps_r (law.rs `soften`) and its secant 0.
+/// each clipped bar gets `eps_r = eps_p`. Observable in final.vtu, whose per-bar
+/// `fracture_energy_gf_af` is `EA eps_p eps_r l0 / 2` (model.rs) beside `stiffness_ea`,
+/// `peak_strain` and the initial positions, and in the checkpoint, where a broken bar's largest
+/// strain is its eps_r (law.rs `soften`) and its secant 0.
 #[test]
 fn clipped_unstable_bars_run_and_break_at_their_peak_strain() {
     let dir = tempfile::tempdir().unwrap();
@@ -754,8 +806,6 @@ fn clipped_unstable_bars_run_and_break_at_their_peak_strain() {
         "random.seed=5",
         "--set",
         "output.plots=false",
-        "--set",
-        "output.vtk=false",
         "--set",
         "run.checkpoint_every=\"10 steps\"",
     ];
@@ -834,6 +884,70 @@ fn clipped_unstable_bars_run_and_break_at_their_peak_strain() {
             eps_max[worst_bar]
         );
     }
+    // Bar by bar from final.vtu: kr before clipping, 2 Gf A_f / (EA eps_p^2 l0), is
+    // 2 Gf c / (k E eps_p^2 l0) with the boundary factor cancelled (model reference §4):
+    // c = 3/22, k = phi = 0.4 for normal bars; c = 4/22, k = (2 delta / sqrt 3) phi with
+    // delta = 1.125 for diagonals (nu = 0.25; E = 2e11 Pa, Gf = 100 N/m).
+    let vtu = std::fs::read_to_string(out.join("final.vtu")).unwrap();
+    let (ea, peak, gf_af) = (
+        vtu_array(&vtu, "stiffness_ea"),
+        vtu_array(&vtu, "peak_strain"),
+        vtu_array(&vtu, "fracture_energy_gf_af"),
+    );
+    let (family, conn) = (vtu_array(&vtu, "family"), vtu_array(&vtu, "connectivity"));
+    let (points, disp) = (vtu_array(&vtu, "Points"), vtu_array(&vtu, "displacement"));
+    let x0 =
+        |i: usize| -> [f64; 3] { std::array::from_fn(|k| points[3 * i + k] - disp[3 * i + k]) };
+    let nb = ea.len();
+    assert_eq!(nb, secant.len());
+    let phi = 0.4;
+    let diag_k = 2.0 * 1.125 / 3f64.sqrt() * phi;
+    let mut predicted = 0;
+    for b in 0..nb {
+        let (a, c) = (x0(conn[2 * b] as usize), x0(conn[2 * b + 1] as usize));
+        let l0 = ((a[0] - c[0]).powi(2) + (a[1] - c[1]).powi(2) + (a[2] - c[2]).powi(2)).sqrt();
+        let (c_a, k) = if family[b] == 2.0 {
+            (4.0 / 22.0, diag_k)
+        } else {
+            (3.0 / 22.0, phi)
+        };
+        assert!(
+            (peak[b] - eps_p).abs() <= tol,
+            "bar {b}: eps_p {:e}",
+            peak[b]
+        );
+        let kr = 2.0 * 100.0 * c_a / (k * 2e11 * eps_p * eps_p * l0);
+        if kr < 1.0 {
+            predicted += 1;
+        }
+        // The bar's eps_r, from what it dissipates when broken, against max(kr, 1) eps_p:
+        // relative 1e-12 (l0 from positions less displacements, rounded to about 1e-15).
+        let eps_r = 2.0 * gf_af[b] / (ea[b] * peak[b] * l0);
+        let want = kr.max(1.0) * eps_p;
+        assert!(
+            (eps_r - want).abs() <= 1e-12 * want,
+            "bar {b}: eps_r {eps_r:e}, expected {want:e} (kr before clipping {kr})"
+        );
+        if b == worst_bar {
+            // ldem check prints the worst kr to 4 decimals.
+            assert!(
+                (kr - worst).abs() <= 5e-5,
+                "worst bar {b}: kr {kr} vs {worst}"
+            );
+        }
+        // A broken bar's largest strain is its eps_r.
+        if secant[b] == 0.0 {
+            assert!(
+                (eps_max[b] - want).abs() <= 1e-12 * want,
+                "broken bar {b}: eps_max {:e}, eps_r {want:e}",
+                eps_max[b]
+            );
+        }
+    }
+    assert_eq!(
+        predicted, clipped,
+        "bars with kr < 1 from final.vtu vs ldem check"
+    );
 }
 
 /// `material.peak_strain = "plane-strain"`: eps_p = Rf sqrt(Gf / (E (1 - nu^2))) (material.rs,
