@@ -320,7 +320,7 @@ fn size_effect_fits_are_those_of_its_realizations() {
     let near = |a: f64, b: f64, what: &str| {
         assert!(
             (a - b).abs() <= 1e-9 * b.abs(),
-            "{what}: fits.csv {a:e}, recomputed {b:e}"
+            "{what}: written {a:e}, recomputed {b:e}"
         )
     };
     let d1 = 0.24;
@@ -376,10 +376,24 @@ fn size_effect_fits_are_those_of_its_realizations() {
     let g = [1.0 / b, -a / (b * b)];
     let var = g[0] * g[0] * c[0][0] + 2.0 * g[0] * g[1] * c[0][1] + g[1] * g[1] * c[1][1];
     near(d0_se.unwrap(), var.sqrt(), "D0 se");
-    // size_effect.csv's means are those of the realizations too.
+    // size_effect.csv's means and 95 % intervals are those of the realizations too:
+    // mean -+ t sd / sqrt(3), t = scipy.stats.t.ppf(0.975, 2) = 4.302652729749462 (scipy
+    // 1.17.1), sd the sample standard deviation (divisor n - 1 = 2).
     let table = csv_rows(&out.join("size_effect.csv"));
-    for (r, m) in table.iter().zip(&means) {
+    assert_eq!(table.len(), 3);
+    for ((r, m), &d) in table.iter().zip(&means).zip(&sizes) {
+        near(f(r, "D"), d, "D");
         near(f(r, "sigma_r_mean"), *m, "sigma_r_mean");
+        let v: Vec<f64> = rows
+            .iter()
+            .filter(|r| f(r, "D") == d)
+            .map(|r| f(r, "sigma_r"))
+            .collect();
+        let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / 2.0).sqrt();
+        near(f(r, "sigma_r_sd"), sd, "sigma_r_sd");
+        let half = 4.302_652_729_749_462 * sd / 3f64.sqrt();
+        near(f(r, "sigma_r_ci95_low"), m - half, "sigma_r_ci95_low");
+        near(f(r, "sigma_r_ci95_high"), m + half, "sigma_r_ci95_high");
     }
 }
 
