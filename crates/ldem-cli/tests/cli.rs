@@ -593,7 +593,7 @@ fn interrupted_run_writes_outputs(signal: &str, number: i32, code: i32) {
         .arg(&out)
         .args([
             "--set",
-            "geometry.modules=[100,20,20]",
+            "geometry.modules=[50,10,10]",
             "--set",
             "output.vtk=false",
             "--set",
@@ -603,8 +603,8 @@ fn interrupted_run_writes_outputs(signal: &str, number: i32, code: i32) {
         ])
         .spawn()
         .unwrap();
-    // Wait until the run is stepping (its first checkpoint, at step 50: about 420 steps in
-    // all), then interrupt it.
+    // Wait until the run is stepping (its first checkpoint, at step 50 of about 345), then
+    // interrupt it.
     for _ in 0..3000 {
         if checkpoint_step(&out).is_some() || child.try_wait().unwrap().is_some() {
             break;
@@ -630,7 +630,7 @@ fn interrupted_run_writes_outputs(signal: &str, number: i32, code: i32) {
     // the signal was seen at, before the one sampled step that ends the run (tension.rs
     // run_from): its step is exactly the last history row's, one less than the steps taken.
     let steps = st["step"].as_u64().unwrap();
-    assert!(steps > seen && steps < 400, "{st}");
+    assert!(steps > seen && steps < 345, "{st}");
     assert_eq!(summary["steps"].as_u64(), Some(steps));
     assert_eq!(checkpoint_step(&out), Some(steps - 1));
     let history = std::fs::read_to_string(out.join("history.csv")).unwrap();
@@ -998,7 +998,9 @@ fn plane_strain_peak_strain_is_the_bars_peak_strain() {
     // ldem check: the same, and kr of the normal bars (15/22) / (Rf^2 L) (1 - nu^2) =
     // 1.363636 x 0.9375 = 1.278409 (kr scales as 1 / eps_p^2), to its 7 printed digits.
     let o = ldem()
-        .args(["check", "--set", "material.peak_strain=\"plane-strain\""])
+        .arg("check")
+        .args(SMALL)
+        .args(["--set", "material.peak_strain=\"plane-strain\""])
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&o.stdout).to_string();
