@@ -418,15 +418,14 @@ fn summary_without_timing(dir: &Path) -> String {
         .join("\n")
 }
 
-/// The step and the per-bar (secant stiffness, largest strain) of the checkpoint in a run
-/// directory, read from the file's layout (checkpoint.rs: `LDEMCKP1`, the version and the
-/// case text, each a u64 length and bytes, then the step, the positions and velocities (a u64
-/// count and 3 f64 each), the secants and largest strains (a u64 count and an f64 each), all
-/// little-endian); `None` if there is none or it cannot be read.
-fn checkpoint_bars(dir: &Path) -> Option<(u64, Vec<f64>, Vec<f64>)> {
-    let b = std::fs::read(dir.join("checkpoint.bin")).ok()?;
+/// The checkpoint's bytes from `LDEMCKP1` to its step, read from the file's layout
+/// (checkpoint.rs: the magic, the version and the case text, each a u64 length and bytes, then
+/// the step, all little-endian): the offset just past the step and the step.
+fn checkpoint_header(b: &[u8]) -> Option<(usize, u64)> {
     let u64_at = |at: usize| -> Option<u64> {
-        Some(u64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
+        Some(u64::from_le_bytes(
+            b.get(at..at.checked_add(8)?)?.try_into().ok()?,
+        ))
     };
     if b.get(..8)? != b"LDEMCKP1" {
         return None;
@@ -437,8 +436,34 @@ fn checkpoint_bars(dir: &Path) -> Option<(u64, Vec<f64>, Vec<f64>)> {
             .checked_add(8)?
             .checked_add(usize::try_from(u64_at(at)?).ok()?)?;
     }
-    let step = u64_at(at)?;
-    at += 8;
+    Some((at + 8, u64_at(at)?))
+}
+
+/// The step of the checkpoint in a run directory, from its first 64 KiB; `None` if there is
+/// none or it cannot be read.
+fn checkpoint_step(dir: &Path) -> Option<u64> {
+    use std::io::Read;
+    let mut b = Vec::new();
+    std::fs::File::open(dir.join("checkpoint.bin"))
+        .ok()?
+        .take(1 << 16)
+        .read_to_end(&mut b)
+        .ok()?;
+    checkpoint_header(&b).map(|h| h.1)
+}
+
+/// The step and the per-bar (secant stiffness, largest strain) of the checkpoint in a run
+/// directory: after the step (see [`checkpoint_header`]) come the positions and velocities
+/// (a u64 count and 3 f64 each), then the secants and the largest strains (a u64 count and an
+/// f64 each).
+fn checkpoint_bars(dir: &Path) -> Option<(u64, Vec<f64>, Vec<f64>)> {
+    let b = std::fs::read(dir.join("checkpoint.bin")).ok()?;
+    let u64_at = |at: usize| -> Option<u64> {
+        Some(u64::from_le_bytes(
+            b.get(at..at.checked_add(8)?)?.try_into().ok()?,
+        ))
+    };
+    let (mut at, step) = checkpoint_header(&b)?;
     for _ in 0..2 {
         let n = usize::try_from(u64_at(at)?).ok()?;
         at = at.checked_add(8)?.checked_add(n.checked_mul(24)?)?;
@@ -454,11 +479,6 @@ fn checkpoint_bars(dir: &Path) -> Option<(u64, Vec<f64>, Vec<f64>)> {
     let secant = floats()?;
     let eps_max = floats()?;
     Some((step, secant, eps_max))
-}
-
-/// The step of the checkpoint in a run directory (see [`checkpoint_bars`]).
-fn checkpoint_step(dir: &Path) -> Option<u64> {
-    checkpoint_bars(dir).map(|c| c.0)
 }
 
 #[test]
