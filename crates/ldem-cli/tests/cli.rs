@@ -418,6 +418,69 @@ fn summary_without_timing(dir: &Path) -> String {
         .join("\n")
 }
 
+/// The checkpoint's bytes from `LDEMCKP1` to its step, read from the file's layout
+/// (checkpoint.rs: the magic, the version and the case text, each a u64 length and bytes, then
+/// the step, all little-endian): the offset just past the step and the step.
+fn checkpoint_header(b: &[u8]) -> Option<(usize, u64)> {
+    let u64_at = |at: usize| -> Option<u64> {
+        Some(u64::from_le_bytes(
+            b.get(at..at.checked_add(8)?)?.try_into().ok()?,
+        ))
+    };
+    if b.get(..8)? != b"LDEMCKP1" {
+        return None;
+    }
+    let mut at: usize = 8;
+    for _ in 0..2 {
+        at = at
+            .checked_add(8)?
+            .checked_add(usize::try_from(u64_at(at)?).ok()?)?;
+    }
+    Some((at + 8, u64_at(at)?))
+}
+
+/// The step of the checkpoint in a run directory, from its first 64 KiB; `None` if there is
+/// none or it cannot be read.
+fn checkpoint_step(dir: &Path) -> Option<u64> {
+    use std::io::Read;
+    let mut b = Vec::new();
+    std::fs::File::open(dir.join("checkpoint.bin"))
+        .ok()?
+        .take(1 << 16)
+        .read_to_end(&mut b)
+        .ok()?;
+    checkpoint_header(&b).map(|h| h.1)
+}
+
+/// The step and the per-bar (secant stiffness, largest strain) of the checkpoint in a run
+/// directory: after the step (see [`checkpoint_header`]) come the positions and velocities
+/// (a u64 count and 3 f64 each), then the secants and the largest strains (a u64 count and an
+/// f64 each).
+fn checkpoint_bars(dir: &Path) -> Option<(u64, Vec<f64>, Vec<f64>)> {
+    let b = std::fs::read(dir.join("checkpoint.bin")).ok()?;
+    let u64_at = |at: usize| -> Option<u64> {
+        Some(u64::from_le_bytes(
+            b.get(at..at.checked_add(8)?)?.try_into().ok()?,
+        ))
+    };
+    let (mut at, step) = checkpoint_header(&b)?;
+    for _ in 0..2 {
+        let n = usize::try_from(u64_at(at)?).ok()?;
+        at = at.checked_add(8)?.checked_add(n.checked_mul(24)?)?;
+    }
+    let mut floats = || -> Option<Vec<f64>> {
+        let n = usize::try_from(u64_at(at)?).ok()?;
+        let v = (0..n)
+            .map(|k| u64_at(at + 8 + 8 * k).map(f64::from_bits))
+            .collect();
+        at = at.checked_add(8)?.checked_add(n.checked_mul(8)?)?;
+        v
+    };
+    let secant = floats()?;
+    let eps_max = floats()?;
+    Some((step, secant, eps_max))
+}
+
 #[test]
 fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
     let dir = tempfile::tempdir().unwrap();
@@ -431,42 +494,99 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
     ];
     let whole = dir.path().join("whole");
     let o = ldem()
-        .args(["run", "--quiet", "--out"])
+        .args(["run", "--quiet", "--threads", "2", "--out"])
         .arg(&whole)
         .args(args)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr_of(&o));
     // Kill -9 the run at growing delays, resume (possibly killed again) until it finishes.
+    // The run starts on 2 threads; the resumes alternate between 1 and 3.
     let cut = dir.path().join("cut");
     let mut child = std::process::Command::new(ldem_path())
-        .args(["run", "--quiet", "--out"])
+        .args(["run", "--quiet", "--threads", "2", "--out"])
         .arg(&cut)
         .args(args)
         .spawn()
         .unwrap();
+    // The resume running now: the checkpoint step it started from, its thread count and the
+    // file its stderr goes to.
+    let mut resumed: Option<(u64, usize, std::path::PathBuf)> = None;
+    // Its stderr holds "resuming at step S on T threads", S the checkpoint's step read just
+    // before it started (exact: both are the same integer).
+    let says_resumed = |r: &(u64, usize, std::path::PathBuf)| {
+        let needle = format!("resuming at step {} on {} threads", r.0, r.1);
+        std::fs::read_to_string(&r.2).is_ok_and(|e| e.contains(&needle))
+    };
     let mut kills = 0;
+    let mut starts = Vec::new();
     for round in 0..40 {
-        std::thread::sleep(std::time::Duration::from_millis(100 + 50 * round));
+        // Sleep, and meanwhile watch the checkpoint: a resume from step S writes its first
+        // checkpoint at the next multiple of 10 after S, never one before S, as a run from
+        // step 0 would (every 10 steps, about 60 ms apart here; polled every 5 ms).
+        let until = std::time::Instant::now() + std::time::Duration::from_millis(100 + 50 * round);
+        while std::time::Instant::now() < until {
+            if let (Some((s, _, _)), Some(now)) = (&resumed, checkpoint_step(&cut)) {
+                assert!(
+                    now >= *s,
+                    "checkpoint at step {now} during a resume from step {s}"
+                );
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
         if child.try_wait().unwrap().is_some() {
             break;
         }
         if !cut.join("checkpoint.bin").exists() {
             continue;
         }
+        if let Some(r) = &resumed {
+            // Kill a resume only once it has said where it started (within 20 s).
+            for _ in 0..2000 {
+                if says_resumed(r) || child.try_wait().unwrap().is_some() {
+                    break;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+            assert!(
+                says_resumed(r),
+                "no \"resuming at step {} on {} threads\" in: {}",
+                r.0,
+                r.1,
+                std::fs::read_to_string(&r.2).unwrap()
+            );
+        }
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
         kills += 1;
+        let step = checkpoint_step(&cut).expect("a readable checkpoint after the kill");
+        assert!(step > 0);
+        starts.push(step);
+        let threads = if kills % 2 == 1 { 1 } else { 3 };
+        let log = dir.path().join(format!("resume{kills}.txt"));
         child = std::process::Command::new(ldem_path())
-            .args(["run", "--quiet", "--resume"])
+            .args(["run", "--threads", &threads.to_string(), "--resume"])
             .arg(&cut)
+            .stderr(std::fs::File::create(&log).unwrap())
             .spawn()
             .unwrap();
+        resumed = Some((step, threads, log));
     }
     let status = child.wait().unwrap();
     assert!(status.success());
-    eprintln!("killed {kills} times");
+    eprintln!("killed {kills} times, resumed at steps {starts:?}");
     assert!(kills >= 1, "the run finished before it could be killed");
+    let last = resumed.unwrap();
+    assert!(
+        says_resumed(&last),
+        "no \"resuming at step {} on {} threads\" in: {}",
+        last.0,
+        last.1,
+        std::fs::read_to_string(&last.2).unwrap()
+    );
     for f in ["history.csv", "final.vtu", "lattice.pvd"] {
         assert!(
             std::fs::read(whole.join(f)).unwrap() == std::fs::read(cut.join(f)).unwrap(),
@@ -474,12 +594,18 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
         );
     }
     assert_eq!(summary_without_timing(&whole), summary_without_timing(&cut));
+    // The last resume ran on the threads it was given, not the original run's 2.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cut.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["threads"].as_u64(), Some(last.1 as u64));
     let st = std::fs::read_to_string(cut.join("status.json")).unwrap();
     assert!(st.contains("\"finished\""), "{st}");
 }
 
-#[test]
-fn sigint_writes_outputs_and_exits_130() {
+/// Sends `signal` (a name for `kill -s`) to a run once it has written a checkpoint (every 50
+/// steps); the run must exit with `code` (128 + the signal's `number`, signals.rs), having
+/// written its outputs, a checkpoint and an `interrupted` status; resuming then finishes it.
+fn interrupted_run_writes_outputs(signal: &str, number: i32, code: i32) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("int");
     let mut child = std::process::Command::new(ldem_path())
@@ -487,31 +613,57 @@ fn sigint_writes_outputs_and_exits_130() {
         .arg(&out)
         .args([
             "--set",
-            "geometry.modules=[200,20,20]",
+            "geometry.modules=[50,10,10]",
             "--set",
             "output.vtk=false",
+            "--set",
+            "output.plots=false",
+            "--set",
+            "run.checkpoint_every=\"50 steps\"",
         ])
         .spawn()
         .unwrap();
-    // Wait until the run is stepping (status.json says running), then interrupt it.
-    for _ in 0..200 {
-        if std::fs::read_to_string(out.join("status.json")).is_ok_and(|s| s.contains("running")) {
+    // Wait until the run is stepping (its first checkpoint, at step 50 of about 345), then
+    // interrupt it.
+    for _ in 0..3000 {
+        if checkpoint_step(&out).is_some() || child.try_wait().unwrap().is_some() {
             break;
         }
-        std::thread::sleep(std::time::Duration::from_millis(50));
+        std::thread::sleep(std::time::Duration::from_millis(10));
     }
-    std::thread::sleep(std::time::Duration::from_millis(300));
-    // SAFETY-free: send SIGINT with the kill command.
+    let seen = checkpoint_step(&out).expect("no checkpoint: the run ended or never stepped");
     let pid = child.id().to_string();
     std::process::Command::new("kill")
-        .args(["-INT", &pid])
+        .args(["-s", signal, &pid])
         .status()
         .unwrap();
     let status = child.wait().unwrap();
-    assert_eq!(status.code(), Some(130));
-    let st = std::fs::read_to_string(out.join("status.json")).unwrap();
-    assert!(st.contains("\"interrupted\""), "{st}");
-    assert!(out.join("history.csv").is_file() && out.join("checkpoint.bin").is_file());
+    assert_eq!(status.code(), Some(code), "SIG{signal}");
+    let st: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("status.json")).unwrap()).unwrap();
+    assert_eq!(st["status"], "interrupted", "{st}");
+    assert_eq!(st["reason"], format!("signal {number}"), "{st}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "interrupted", "{summary}");
+    // The run stopped after step 50 and before the end. The checkpoint is that of the step
+    // the signal was seen at, before the one sampled step that ends the run (tension.rs
+    // run_from): its step is exactly the last history row's, one less than the steps taken.
+    let steps = st["step"].as_u64().unwrap();
+    assert!(steps > seen && steps < 345, "{st}");
+    assert_eq!(summary["steps"].as_u64(), Some(steps));
+    assert_eq!(checkpoint_step(&out), Some(steps - 1));
+    let history = std::fs::read_to_string(out.join("history.csv")).unwrap();
+    let last = history.lines().last().unwrap();
+    assert_eq!(
+        last.rsplit(',').next(),
+        Some((steps - 1).to_string().as_str()),
+        "{last}"
+    );
+    assert_eq!(
+        history.lines().count() - 1,
+        summary["history_rows"].as_u64().unwrap() as usize
+    );
     // Resuming finishes it.
     let o = ldem()
         .args(["run", "--quiet", "--resume"])
@@ -519,6 +671,18 @@ fn sigint_writes_outputs_and_exits_130() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr_of(&o));
+    let st = std::fs::read_to_string(out.join("status.json")).unwrap();
+    assert!(st.contains("\"finished\""), "{st}");
+}
+
+#[test]
+fn sigint_writes_outputs_and_exits_130() {
+    interrupted_run_writes_outputs("INT", 2, 130);
+}
+
+#[test]
+fn sigterm_writes_outputs_and_exits_143() {
+    interrupted_run_writes_outputs("TERM", 15, 143);
 }
 
 #[test]
@@ -591,4 +755,285 @@ fn a_full_disk_is_an_io_error_that_keeps_what_was_there() {
     assert!(out.join("history.csv").is_file());
     let st = std::fs::read_to_string(out.join("status.json")).unwrap();
     assert!(st.contains("\"failed\""), "{st}");
+}
+
+fn summary_of(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// Decodes standard base64 (with `=` padding).
+fn base64_decode(text: &str) -> Vec<u8> {
+    let val = |c: u8| match c {
+        b'A'..=b'Z' => c - b'A',
+        b'a'..=b'z' => c - b'a' + 26,
+        b'0'..=b'9' => c - b'0' + 52,
+        b'+' => 62,
+        b'/' => 63,
+        _ => panic!("not base64: {c}"),
+    };
+    let mut out = Vec::new();
+    for chunk in text.trim().as_bytes().chunks(4) {
+        let pad = chunk.iter().filter(|&&c| c == b'=').count();
+        let n = chunk
+            .iter()
+            .map(|&c| if c == b'=' { 0 } else { u32::from(val(c)) })
+            .fold(0u32, |acc, v| (acc << 6) | v);
+        out.extend_from_slice(&n.to_be_bytes()[1..4 - pad]);
+    }
+    out
+}
+
+/// The values of the binary `DataArray` called `name` of a VTU file written by ldem (base64 of
+/// a u64 byte count, then the little-endian values), as f64 (Float64 and Int32 arrays).
+fn vtu_array(vtu: &str, name: &str) -> Vec<f64> {
+    let tag = vtu
+        .split("<DataArray ")
+        .find(|t| t.contains(&format!("Name=\"{name}\"")))
+        .unwrap_or_else(|| panic!("no array {name}"));
+    let (attrs, rest) = tag.split_once('>').unwrap();
+    let bytes = base64_decode(rest.split('<').next().unwrap());
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let data = &bytes[8..8 + n];
+    if attrs.contains("type=\"Float64\"") {
+        data.chunks(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+            .collect()
+    } else if attrs.contains("type=\"Int32\"") {
+        data.chunks(4)
+            .map(|c| f64::from(i32::from_le_bytes(c.try_into().unwrap())))
+            .collect()
+    } else if attrs.contains("type=\"Int64\"") {
+        data.chunks(8)
+            .map(|c| i64::from_le_bytes(c.try_into().unwrap()) as f64)
+            .collect()
+    } else {
+        panic!("{name}: type not read here: {attrs}")
+    }
+}
+
+/// Perturbed coordinates at a module size just under the stability limit (0.027 m against
+/// 0.02727 m, model reference §4: kr of the normal bars 0.6818 / (Rf^2 L) = 1.0101): the
+/// longer bars get kr < 1. Without `clip` the case is refused; with it, the run runs, and
+/// each clipped bar gets `eps_r = eps_p`. Observable in final.vtu, whose per-bar
+/// `fracture_energy_gf_af` is `EA eps_p eps_r l0 / 2` (model.rs) beside `stiffness_ea`,
+/// `peak_strain` and the initial positions, and in the checkpoint, where a broken bar's largest
+/// strain is its eps_r (law.rs `soften`) and its secant 0.
+#[test]
+fn clipped_unstable_bars_run_and_break_at_their_peak_strain() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = [
+        "--set",
+        "geometry.modules=[20,4,4]",
+        "--set",
+        "geometry.module_size=0.027",
+        "--set",
+        "random.coordinate_cv=0.02",
+        "--set",
+        "random.seed=5",
+        "--set",
+        "output.plots=false",
+        "--set",
+        "run.checkpoint_every=\"10 steps\"",
+    ];
+    expect_error(
+        &[&["check"], &case[..]].concat(),
+        65,
+        &["kr < 1", "random.unstable_bars = \"clip\""],
+    );
+    let clip = ["--set", "random.unstable_bars=\"clip\""];
+    let o = ldem().arg("check").args(case).args(clip).output().unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    // "N bars had kr < 1 (worst W, bar B): clipped to kr = 1 ..."
+    let line = text
+        .lines()
+        .find(|l| l.contains("bars had kr < 1"))
+        .unwrap_or_else(|| panic!("no clipped bars reported: {text}"));
+    let clipped: usize = line.split_whitespace().next().unwrap().parse().unwrap();
+    let worst: f64 = line
+        .split("(worst ")
+        .nth(1)
+        .and_then(|r| r.split(',').next())
+        .and_then(|w| w.parse().ok())
+        .unwrap();
+    let worst_bar: usize = line
+        .split(", bar ")
+        .nth(1)
+        .and_then(|r| r.split(')').next())
+        .and_then(|b| b.parse().ok())
+        .unwrap();
+    assert!(line.contains("clipped to kr = 1"), "{line}");
+    assert!(clipped > 0 && worst < 1.0, "{line}");
+    let out = dir.path().join("clip");
+    let o = ldem()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .args(case)
+        .args(clip)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let summary = summary_of(&out);
+    assert_eq!(summary["status"], "failed", "{summary}");
+    // eps_p of the homogeneous material (summary.json; each bar's is the same expression):
+    // compared to a relative 1e-15 (a few ulps: serde_json reads decimals to within an ulp
+    // or two). The bars' kr lie 1e-4 and more from 1 (the worst is 0.92).
+    let eps_p = summary["eps_p"].as_f64().unwrap();
+    let tol = 1e-15 * eps_p;
+    let (step, secant, eps_max) = checkpoint_bars(&out).unwrap();
+    assert_eq!(secant.len(), summary["bars"].as_u64().unwrap() as usize);
+    let broken: Vec<(usize, f64)> = (0..secant.len())
+        .filter(|&b| secant[b] == 0.0)
+        .map(|b| (b, eps_max[b]))
+        .collect();
+    // An unclipped bar with kr < 1 would break at eps_r = kr eps_p < eps_p.
+    let below: Vec<&(usize, f64)> = broken.iter().filter(|b| b.1 < eps_p - tol).collect();
+    assert!(
+        below.is_empty(),
+        "{} bars broken below eps_p {eps_p:e}, e.g. (bar, eps_r) {:?}",
+        below.len(),
+        &below[..below.len().min(4)]
+    );
+    let at_peak = broken.iter().filter(|b| (b.1 - eps_p).abs() <= tol).count();
+    eprintln!(
+        "{clipped} bars clipped; at step {step} {} bars broken, {at_peak} of them at eps_r = eps_p",
+        broken.len()
+    );
+    assert!(
+        at_peak > 0 && at_peak <= clipped,
+        "{at_peak} broken bars with eps_r = eps_p, {clipped} clipped"
+    );
+    if secant[worst_bar] == 0.0 {
+        assert!(
+            (eps_max[worst_bar] - eps_p).abs() <= tol,
+            "the worst bar, broken, at {:e}",
+            eps_max[worst_bar]
+        );
+    }
+    // Bar by bar from final.vtu: kr before clipping, 2 Gf A_f / (EA eps_p^2 l0), is
+    // 2 Gf c / (k E eps_p^2 l0) with the boundary factor cancelled (model reference §4):
+    // c = 3/22, k = phi = 0.4 for normal bars; c = 4/22, k = (2 delta / sqrt 3) phi with
+    // delta = 1.125 for diagonals (nu = 0.25; E = 2e11 Pa, Gf = 100 N/m).
+    let vtu = std::fs::read_to_string(out.join("final.vtu")).unwrap();
+    let (ea, peak, gf_af) = (
+        vtu_array(&vtu, "stiffness_ea"),
+        vtu_array(&vtu, "peak_strain"),
+        vtu_array(&vtu, "fracture_energy_gf_af"),
+    );
+    let (family, conn) = (vtu_array(&vtu, "family"), vtu_array(&vtu, "connectivity"));
+    let (points, disp) = (vtu_array(&vtu, "Points"), vtu_array(&vtu, "displacement"));
+    let x0 =
+        |i: usize| -> [f64; 3] { std::array::from_fn(|k| points[3 * i + k] - disp[3 * i + k]) };
+    let nb = ea.len();
+    assert_eq!(nb, secant.len());
+    let phi = 0.4;
+    let diag_k = 2.0 * 1.125 / 3f64.sqrt() * phi;
+    let mut predicted = 0;
+    for b in 0..nb {
+        let (a, c) = (x0(conn[2 * b] as usize), x0(conn[2 * b + 1] as usize));
+        let l0 = ((a[0] - c[0]).powi(2) + (a[1] - c[1]).powi(2) + (a[2] - c[2]).powi(2)).sqrt();
+        let (c_a, k) = if family[b] == 2.0 {
+            (4.0 / 22.0, diag_k)
+        } else {
+            (3.0 / 22.0, phi)
+        };
+        assert!(
+            (peak[b] - eps_p).abs() <= tol,
+            "bar {b}: eps_p {:e}",
+            peak[b]
+        );
+        let kr = 2.0 * 100.0 * c_a / (k * 2e11 * eps_p * eps_p * l0);
+        if kr < 1.0 {
+            predicted += 1;
+        }
+        // The bar's eps_r, from what it dissipates when broken, against max(kr, 1) eps_p:
+        // relative 1e-12 (l0 from positions less displacements, rounded to about 1e-15).
+        let eps_r = 2.0 * gf_af[b] / (ea[b] * peak[b] * l0);
+        let want = kr.max(1.0) * eps_p;
+        assert!(
+            (eps_r - want).abs() <= 1e-12 * want,
+            "bar {b}: eps_r {eps_r:e}, expected {want:e} (kr before clipping {kr})"
+        );
+        if b == worst_bar {
+            // ldem check prints the worst kr to 4 decimals.
+            assert!(
+                (kr - worst).abs() <= 5e-5,
+                "worst bar {b}: kr {kr} vs {worst}"
+            );
+        }
+        // A broken bar's largest strain is its eps_r.
+        if secant[b] == 0.0 {
+            assert!(
+                (eps_max[b] - want).abs() <= 1e-12 * want,
+                "broken bar {b}: eps_max {:e}, eps_r {want:e}",
+                eps_max[b]
+            );
+        }
+    }
+    assert_eq!(
+        predicted, clipped,
+        "bars with kr < 1 from final.vtu vs ldem check"
+    );
+}
+
+/// `material.peak_strain = "plane-strain"`: eps_p = Rf sqrt(Gf / (E (1 - nu^2))) (material.rs,
+/// model reference §4) in the summary and in every bar of the run: the checkpoint's bars that
+/// have not reached their peak keep their largest strain at its initial value, their eps_p
+/// (solver.rs), so the smallest largest strain is the bars' eps_p.
+#[test]
+fn plane_strain_peak_strain_is_the_bars_peak_strain() {
+    let dir = tempfile::tempdir().unwrap();
+    // The default material: E = 2e11 Pa, Gf = 100 N/m, Rf = 5, nu = 0.25.
+    let classic = 5.0 * (100.0f64 / 2e11).sqrt();
+    let plane = 5.0 * (100.0f64 / (2e11 * (1.0 - 0.25 * 0.25))).sqrt();
+    // 1 / sqrt(1 - nu^2) = 1.0328.
+    assert!(plane / classic > 1.03);
+    for (form, expected) in [("classic", classic), ("plane-strain", plane)] {
+        let out = dir.path().join(form);
+        let o = ldem()
+            .args(["run", "--quiet", "--out"])
+            .arg(&out)
+            .args(SMALL)
+            .args([
+                "--set",
+                &format!("material.peak_strain=\"{form}\""),
+                "--set",
+                "run.checkpoint_every=\"10 steps\"",
+                "--set",
+                "output.plots=false",
+                "--set",
+                "output.vtk=false",
+            ])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr_of(&o));
+        let summary = summary_of(&out);
+        // Relative 1e-15: the same expression, evaluated here.
+        let eps_p = summary["eps_p"].as_f64().unwrap();
+        assert!(
+            (eps_p - expected).abs() <= 1e-15 * expected,
+            "{form}: summary eps_p {eps_p:e}, formula {expected:e}"
+        );
+        let (_, _, eps_max) = checkpoint_bars(&out).unwrap();
+        let smallest = eps_max.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(
+            (smallest - expected).abs() <= 1e-15 * expected,
+            "{form}: the bars' eps_p {smallest:e}, formula {expected:e}"
+        );
+    }
+    // ldem check: the same, and kr of the normal bars (15/22) / (Rf^2 L) (1 - nu^2) =
+    // 1.363636 x 0.9375 = 1.278409 (kr scales as 1 / eps_p^2), to its 7 printed digits.
+    let o = ldem()
+        .arg("check")
+        .args(SMALL)
+        .args(["--set", "material.peak_strain=\"plane-strain\""])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(text.contains("eps_p: 1.154701e-4"), "{text}");
+    assert!(
+        text.lines()
+            .any(|l| l.contains("centre-normal") && l.contains("kr = 1.278409")),
+        "{text}"
+    );
 }
