@@ -313,6 +313,9 @@ mod tests {
             energy_fracture_max: val(),
             energy_fracture_final: val(),
             energy_residual_max: val(),
+            peak_load: val(),
+            displacement_at_peak: val(),
+            kinetic_ratio_at_peak: val(),
             steps: 12_000 + k,
             damaged_bars: 31 + k as usize,
             broken_bars: 17 + k as usize,
@@ -345,6 +348,8 @@ mod tests {
                     damaged: 5 + i as usize,
                     broken: 2 + i as usize,
                 },
+                // Rows of different tests have different numbers of columns.
+                extra: (0..i).map(|_| val()).collect(),
             })
             .collect();
         Checkpoint {

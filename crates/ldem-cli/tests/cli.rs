@@ -418,7 +418,7 @@ fn summary_without_timing(dir: &Path) -> String {
         .join("\n")
 }
 
-/// The checkpoint's bytes from `LDEMCKP1` to its step, read from the file's layout
+/// The checkpoint's bytes from `LDEMCKP2` to its step, read from the file's layout
 /// (checkpoint.rs: the magic, the version and the case text, each a u64 length and bytes, then
 /// the step, all little-endian): the offset just past the step and the step.
 fn checkpoint_header(b: &[u8]) -> Option<(usize, u64)> {
@@ -427,7 +427,7 @@ fn checkpoint_header(b: &[u8]) -> Option<(usize, u64)> {
             b.get(at..at.checked_add(8)?)?.try_into().ok()?,
         ))
     };
-    if b.get(..8)? != b"LDEMCKP1" {
+    if b.get(..8)? != b"LDEMCKP2" {
         return None;
     }
     let mut at: usize = 8;
