@@ -329,8 +329,10 @@ mod tests {
         // Model reference §3: total mass = rho * volume = 24 modules of rho L^3.
         let total: f64 = lat.mass_factor.iter().sum();
         assert!((total - 24.0).abs() < 1e-12, "{total}");
-        // No duplicate bars.
+        // No duplicate bars: sorted first, so that `dedup` (which only drops consecutive
+        // repeats) sees every repeat, whatever order the generator leaves the bars in.
         let mut ends = lat.ends.clone();
+        ends.sort_unstable();
         ends.dedup();
         assert_eq!(ends.len(), lat.bar_count());
     }
