@@ -12,6 +12,110 @@ use crate::law::{self, BarParams, BarState};
 use crate::model::Model;
 use crate::solver::{Constraint, NODE_BLOCK, NONE, RangeOut};
 
+/// Which implementation of the fused kernel a [`crate::solver::Solver`] runs. All of them give
+/// the same bits (the same IEEE operations in the same order); they differ in speed only.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Kernel {
+    /// The fastest one the CPU supports: AVX-512, else AVX2, else the batched scalar kernel.
+    /// The default.
+    #[default]
+    Auto,
+    /// The batched scalar kernel (any CPU).
+    Scalar,
+    /// The explicit AVX2 kernel (x86-64 with AVX2).
+    Avx2,
+    /// The AVX2 kernel compiled for AVX-512F and AVX-512VL (x86-64 with AVX2, AVX-512F and
+    /// AVX-512VL).
+    Avx512,
+}
+
+/// A kernel name that [`Kernel::from_str`](std::str::FromStr::from_str) does not know, or a
+/// kernel the CPU cannot run.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum KernelError {
+    /// Not one of the names of [`Kernel::name`].
+    #[error("unknown kernel {0:?}: expected one of auto, scalar, avx2, avx512")]
+    Unknown(String),
+    /// The CPU lacks the instructions of this kernel.
+    #[error("the {} kernel is not supported by this CPU", .0.name())]
+    Unsupported(Kernel),
+}
+
+impl Kernel {
+    /// Every kernel, `Auto` first.
+    pub const ALL: [Kernel; 4] = [Kernel::Auto, Kernel::Scalar, Kernel::Avx2, Kernel::Avx512];
+
+    /// The name parsed by [`Kernel::from_str`](std::str::FromStr::from_str): `auto`,
+    /// `scalar`, `avx2`, `avx512`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Auto => "auto",
+            Kernel::Scalar => "scalar",
+            Kernel::Avx2 => "avx2",
+            Kernel::Avx512 => "avx512",
+        }
+    }
+
+    /// Whether this CPU can run the kernel (`Auto` and `Scalar` always).
+    pub fn is_supported(self) -> bool {
+        match self {
+            Kernel::Auto | Kernel::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => {
+                std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512vl")
+                    && std::arch::is_x86_feature_detected!("avx2")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            Kernel::Avx2 | Kernel::Avx512 => false,
+        }
+    }
+
+    /// The kernels this CPU can run, in the order of [`Kernel::ALL`] (`Auto` first).
+    pub fn supported() -> Vec<Kernel> {
+        Kernel::ALL
+            .into_iter()
+            .filter(|k| k.is_supported())
+            .collect()
+    }
+
+    /// The kernel that runs: `Auto` resolved to the fastest supported one, any other kernel
+    /// itself.
+    pub fn resolve(self) -> Kernel {
+        match self {
+            Kernel::Auto => {
+                if Kernel::Avx512.is_supported() {
+                    Kernel::Avx512
+                } else if Kernel::Avx2.is_supported() {
+                    Kernel::Avx2
+                } else {
+                    Kernel::Scalar
+                }
+            }
+            k => k,
+        }
+    }
+}
+
+impl std::fmt::Display for Kernel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Kernel {
+    type Err = KernelError;
+    /// One of the names of [`Kernel::name`], in any case.
+    fn from_str(s: &str) -> Result<Kernel, KernelError> {
+        Kernel::ALL
+            .into_iter()
+            .find(|k| k.name().eq_ignore_ascii_case(s.trim()))
+            .ok_or_else(|| KernelError::Unknown(s.to_string()))
+    }
+}
+
 #[inline(never)]
 pub(crate) fn eval_slow(
     ea: f64,
@@ -37,6 +141,7 @@ pub(crate) fn eval_slow(
 
 /// Read-only data of a fused pass.
 pub(crate) struct Ctx<'a> {
+    pub(crate) kernel: Kernel,
     pub(crate) ca: f64,
     pub(crate) cb: f64,
     pub(crate) dt: f64,
@@ -66,22 +171,29 @@ pub(crate) struct Piece<'a> {
 /// bits as one at a time).
 const BATCH: usize = 8;
 
+/// Runs the kernel `ctx.kernel` (resolved: `Auto` is the fastest the CPU supports) on one
+/// range. A kernel the CPU lacks cannot be chosen ([`crate::solver::Solver::set_kernel`]
+/// refuses it); should one get here, the support is checked again and it panics.
 pub(crate) fn range_kernel_dispatch(ctx: &Ctx, p: &mut Piece) -> RangeOut {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("avx2")
-        {
+    match ctx.kernel.resolve() {
+        Kernel::Auto | Kernel::Scalar => range_kernel(ctx, p),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx512 => {
+            assert!(Kernel::Avx512.is_supported(), "AVX-512 kernel on this CPU");
             // SAFETY: the CPU supports AVX2, AVX-512F and AVX-512VL, checked just above.
-            return unsafe { simd::range_kernel_avx512(ctx, p) };
+            unsafe { simd::range_kernel_avx512(ctx, p) }
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 => {
+            assert!(Kernel::Avx2.is_supported(), "AVX2 kernel on this CPU");
             // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { simd::range_kernel_avx2(ctx, p) };
+            unsafe { simd::range_kernel_avx2(ctx, p) }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        k @ (Kernel::Avx2 | Kernel::Avx512) => {
+            panic!("the {k} kernel on a CPU that is not x86-64")
         }
     }
-    range_kernel(ctx, p)
 }
 
 /// Evaluates the bars of a range in batches, adding their forces to both ends in bar order,

@@ -16,3 +16,5 @@ pub mod model;
 pub mod solver;
 pub mod tension;
 pub mod timestep;
+
+pub use kernel::{Kernel, KernelError};

@@ -23,6 +23,7 @@
 //! only the ends, l0, EA, the secant and the largest strain (40 bytes): eps_p and eps_r are read
 //! on the softening branch alone, and no per-bar force is stored.
 
+use crate::kernel::{Kernel, KernelError};
 use crate::law::{self, BarState};
 use crate::model::Model;
 use rayon::prelude::*;
@@ -205,6 +206,8 @@ pub struct Solver {
     crossing_bars: Vec<Vec<u32>>,
     /// Their (secant, largest strain) before the current step.
     crossing_state: Vec<Vec<(f64, f64)>>,
+    /// The kernel of [`Solver::step`].
+    kernel: Kernel,
 }
 
 /// Nodes per block: the unit of the kinetic-energy sums and of the split between threads.
@@ -296,6 +299,7 @@ impl Solver {
             partition: Vec::new(),
             crossing_bars: Vec::new(),
             crossing_state: Vec::new(),
+            kernel: Kernel::Auto,
         })
     }
 
@@ -309,6 +313,20 @@ impl Solver {
         (4 * 24 + 2 * 8 + 2 * 4 + 24, 8 + 5 * 8 + 1 + 2 * 8)
     }
 
+    /// Chooses the kernel of [`Solver::step`] (the default is [`Kernel::Auto`]); refuses one
+    /// the CPU cannot run, leaving the choice as it was. Every kernel gives the same bits.
+    pub fn set_kernel(&mut self, kernel: Kernel) -> Result<(), KernelError> {
+        if !kernel.is_supported() {
+            return Err(KernelError::Unsupported(kernel));
+        }
+        self.kernel = kernel;
+        Ok(())
+    }
+    /// The kernel chosen for [`Solver::step`] (`Auto` unless [`Solver::set_kernel`] was
+    /// called); [`Kernel::resolve`] tells which one runs.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
     /// The model.
     pub fn model(&self) -> &Model {
         &self.model
@@ -487,6 +505,7 @@ impl Solver {
         let parts = self.partition.clone();
         let c = 0.5 * self.model.damping * self.dt;
         let ctx = crate::kernel::Ctx {
+            kernel: self.kernel,
             ca: 1.0 - c,
             cb: 1.0 / (1.0 + c),
             dt: self.dt,
