@@ -5,53 +5,245 @@ mod common;
 use common::*;
 use ldem_core::lattice::BoxSpec;
 use ldem_core::model::{BarFields, Model};
-use ldem_core::solver::{Loading, Ramp, Solver};
-use ldem_core::tension::{Lateral, StopRule};
+use ldem_core::solver::{Loading, NODE_BLOCK, Ramp, Solver};
+use ldem_core::tension::{Lateral, StopRule, TensionSetup};
 use ldem_core::timestep;
+use ldem_core::{Kernel, KernelError};
 
-#[test]
-fn optimised_kernel_equals_plain_kernel_bit_for_bit() {
-    // Run past the peak so every branch of the law is exercised, then compare every state
-    // array: both kernels do the same operations in the same order per bar and per node.
-    let m = material_1();
-    let mut a = build(
-        [8, 3, 3],
-        0.02,
-        &m,
-        &BarFields::default(),
-        50.0,
-        Lateral::Free,
-        0.9,
-    );
-    let mut b = build(
-        [8, 3, 3],
-        0.02,
-        &m,
-        &BarFields::default(),
-        50.0,
-        Lateral::Free,
-        0.9,
-    );
-    let mut damaged = 0;
-    for n in 0..1500 {
-        let rep = a.solver.step(n % 100 == 0);
-        b.solver.step_plain();
-        damaged += rep.newly_damaged;
-    }
-    assert!(damaged > 0, "the run must reach the softening branch");
-    assert_eq!(a.solver.positions(), b.solver.positions());
-    assert_eq!(a.solver.velocities(), b.solver.velocities());
-    for bar in 0..a.solver.model().bar_count() {
-        assert_eq!(
-            a.solver.bar_state(bar),
-            b.solver.bar_state(bar),
-            "bar {bar}"
+/// Asserts that two solvers hold the same state bit for bit (positions, velocities, every
+/// bar's state): the contract of every kernel against [`Solver::step_plain`].
+fn assert_same_state(a: &Solver, b: &Solver, what: &str) {
+    assert_eq!(a.steps(), b.steps(), "{what}: steps");
+    let (xa, xb) = (a.positions(), b.positions());
+    if let Some(i) = (0..xa.len()).find(|&i| xa[i].map(f64::to_bits) != xb[i].map(f64::to_bits)) {
+        panic!(
+            "{what}: position of node {i} differs after {} steps: {:?} vs {:?}",
+            a.steps(),
+            xa[i],
+            xb[i]
         );
     }
+    let (va, vb) = (a.velocities(), b.velocities());
+    if let Some(i) = (0..va.len()).find(|&i| va[i].map(f64::to_bits) != vb[i].map(f64::to_bits)) {
+        panic!(
+            "{what}: velocity of node {i} differs after {} steps: {:?} vs {:?}",
+            a.steps(),
+            va[i],
+            vb[i]
+        );
+    }
+    for bar in 0..a.model().bar_count() {
+        let (sa, sb) = (a.bar_state(bar), b.bar_state(bar));
+        assert!(
+            sa.secant.to_bits() == sb.secant.to_bits()
+                && sa.eps_max.to_bits() == sb.eps_max.to_bits(),
+            "{what}: state of bar {bar} differs after {} steps: {sa:?} vs {sb:?}",
+            a.steps()
+        );
+    }
+}
+
+#[test]
+fn kernel_names_parse_and_unsupported_kernels_are_refused() {
+    for k in Kernel::ALL {
+        assert_eq!(k.name().parse::<Kernel>(), Ok(k));
+        assert_eq!(k.name().to_uppercase().parse::<Kernel>(), Ok(k));
+        assert_eq!(k.to_string(), k.name());
+    }
+    assert!(matches!(
+        "avx1024".parse::<Kernel>(),
+        Err(KernelError::Unknown(_))
+    ));
+    assert_eq!(Kernel::default(), Kernel::Auto);
+    // Auto runs the fastest supported kernel: AVX-512, else AVX2, else scalar.
+    let best = Kernel::Auto.resolve();
+    assert!(best != Kernel::Auto && best.is_supported());
+    let expected = [Kernel::Avx512, Kernel::Avx2, Kernel::Scalar]
+        .into_iter()
+        .find(|k| k.is_supported())
+        .unwrap();
+    assert_eq!(best, expected);
+    assert!(Kernel::Scalar.is_supported());
+    let supported = Kernel::supported();
+    assert_eq!(supported[..2], [Kernel::Auto, Kernel::Scalar]);
+    eprintln!(
+        "kernels this CPU runs: {:?}",
+        supported.iter().map(|k| k.name()).collect::<Vec<_>>()
+    );
+    let m = material_1();
+    let mut r = build(
+        [2, 1, 1],
+        0.02,
+        &m,
+        &BarFields::default(),
+        1.0,
+        Lateral::Free,
+        0.9,
+    );
+    assert_eq!(r.solver.kernel(), Kernel::Auto);
+    for k in Kernel::ALL {
+        let before = r.solver.kernel();
+        match r.solver.set_kernel(k) {
+            Ok(()) => {
+                assert!(k.is_supported());
+                assert_eq!(r.solver.kernel(), k);
+            }
+            Err(e) => {
+                assert_eq!(e, KernelError::Unsupported(k));
+                assert!(!k.is_supported());
+                assert_eq!(
+                    r.solver.kernel(),
+                    before,
+                    "a refused kernel changes nothing"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn every_kernel_equals_plain_kernel_bit_for_bit() {
+    // Run past the peak so every branch of the law is exercised, then compare every state
+    // array: every kernel the CPU runs (Auto, the default, included) does the same operations
+    // in the same order per bar and per node as the plain step.
+    let m = material_1();
+    let make = || {
+        build(
+            [8, 3, 3],
+            0.02,
+            &m,
+            &BarFields::default(),
+            50.0,
+            Lateral::Free,
+            0.9,
+        )
+    };
+    let mut plain = make();
+    let mut runs: Vec<(Kernel, Run, usize)> = Kernel::supported()
+        .into_iter()
+        .map(|k| {
+            let mut r = make();
+            r.solver.set_kernel(k).unwrap();
+            (k, r, 0)
+        })
+        .collect();
+    for n in 0..1500 {
+        plain.solver.step_plain();
+        for (_, r, damaged) in runs.iter_mut() {
+            *damaged += r.solver.step(n % 100 == 0).newly_damaged;
+        }
+    }
     assert!(
-        a.solver.broken().iter().any(|&x| x),
+        plain.solver.broken().iter().any(|&x| x),
         "some bar must have broken"
     );
+    for (k, r, damaged) in &runs {
+        assert!(*damaged > 0, "{k}: the run must reach the softening branch");
+        assert_same_state(&r.solver, &plain.solver, k.name());
+    }
+}
+
+/// A deterministic uniform number in [0, 1) from an index (splitmix64).
+fn uniform(seed: u64, i: u64) -> f64 {
+    let mut z = seed
+        .wrapping_add(i.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        .wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
+}
+
+#[test]
+fn every_kernel_on_1_2_3_threads_equals_plain_on_a_varied_multi_block_lattice() {
+    // A 24 x 8 x 8 box has 3561 nodes: four node blocks of the partition (1024 nodes each), so
+    // 2 and 3 threads split it into 2 and 3 ranges, and the bars from one range into a later
+    // one take the crossing-bar path (evaluated by both ranges). E and Gf vary per bar by
+    // +-30 % and +-40 %, and the reference coordinates by +-5 % of L, so that no two bars are
+    // alike and damage is spread along the prism, across the range boundaries.
+    let m = material_1();
+    let l = 0.02;
+    let modules = [24, 8, 8];
+    let mut lattice = BoxSpec {
+        modules,
+        module_size: l,
+    }
+    .generate();
+    let nn = lattice.node_count();
+    assert!(nn > 3 * NODE_BLOCK, "{nn} nodes");
+    // The end faces and their constraints from the regular box (by node index); then every
+    // node is moved.
+    let setup = TensionSetup::new(&lattice, 4.0, 0.0, Lateral::Free);
+    for (i, p) in lattice.positions.iter_mut().enumerate() {
+        for a in 0..3 {
+            p[a] += 0.05 * l * (uniform(1, (3 * i + a) as u64) - 0.5) * 2.0;
+        }
+    }
+    let nb = lattice.bar_count();
+    let fields = BarFields {
+        young_modulus: Some(
+            (0..nb)
+                .map(|b| m.young_modulus * (1.0 + 0.6 * (uniform(2, b as u64) - 0.5)))
+                .collect(),
+        ),
+        fracture_energy: Some(
+            (0..nb)
+                .map(|b| m.fracture_energy * (1.0 + 0.8 * (uniform(3, b as u64) - 0.5)))
+                .collect(),
+        ),
+    };
+    let model = Model::new(&lattice, &m, &fields);
+    assert_eq!(model.unstable_bars().0, 0);
+    let dt = 0.9 * 2.0 / timestep::gershgorin(&model);
+    let make = || Solver::new(model.clone(), setup.loading.clone(), dt).unwrap();
+    let mut plain = make();
+    let pools: Vec<rayon::ThreadPool> = (1..=3)
+        .map(|t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+        })
+        .collect();
+    let mut runs: Vec<(Kernel, usize, Solver)> = Vec::new();
+    for k in Kernel::supported() {
+        for t in 0..pools.len() {
+            let mut s = make();
+            s.set_kernel(k).unwrap();
+            runs.push((k, t, s));
+        }
+    }
+    let steps = 1200;
+    for n in 0..steps {
+        plain.step_plain();
+        for (_, t, s) in runs.iter_mut() {
+            pools[*t].install(|| s.step(n % 50 == 0));
+        }
+        if (n + 1) % 100 == 0 || n + 1 == steps {
+            for (k, t, s) in &runs {
+                assert_same_state(s, &plain, &format!("{k} kernel, {} threads", t + 1));
+            }
+        }
+    }
+    // Damage and breaking across every block boundary (so across any split between ranges).
+    let broken = plain.broken();
+    let damage = plain.damage();
+    for c in 1..nn.div_ceil(NODE_BLOCK) {
+        let cut = c * NODE_BLOCK;
+        let crossing: Vec<usize> = (0..nb)
+            .filter(|&b| {
+                let [i, j] = model.ends[b];
+                (i as usize) < cut && j as usize >= cut
+            })
+            .collect();
+        let d = crossing.iter().filter(|&&b| damage[b] > 0.0).count();
+        let k = crossing.iter().filter(|&&b| broken[b]).count();
+        eprintln!(
+            "node {cut}: {} bars cross, {d} damaged, {k} broken",
+            crossing.len()
+        );
+        assert!(d > 0 && k > 0, "node {cut}: {d} damaged, {k} broken");
+    }
 }
 
 #[test]
