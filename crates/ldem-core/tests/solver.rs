@@ -10,37 +10,33 @@ use ldem_core::tension::{Lateral, StopRule, TensionSetup};
 use ldem_core::timestep;
 use ldem_core::{Kernel, KernelError};
 
-/// Asserts that two solvers hold the same state bit for bit (positions, velocities, every
-/// bar's state): the contract of every kernel against [`Solver::step_plain`].
-fn assert_same_state(a: &Solver, b: &Solver, what: &str) {
-    assert_eq!(a.steps(), b.steps(), "{what}: steps");
+/// Where two solvers' states differ (positions, velocities, every bar's state), if they do:
+/// the contract of every kernel against [`Solver::step_plain`] is that they never do.
+fn state_difference(a: &Solver, b: &Solver) -> Option<String> {
+    let n = a.steps();
+    if n != b.steps() {
+        return Some(format!("{n} steps against {}", b.steps()));
+    }
+    let bits = |v: &[f64; 3]| v.map(f64::to_bits);
     let (xa, xb) = (a.positions(), b.positions());
-    if let Some(i) = (0..xa.len()).find(|&i| xa[i].map(f64::to_bits) != xb[i].map(f64::to_bits)) {
-        panic!(
-            "{what}: position of node {i} differs after {} steps: {:?} vs {:?}",
-            a.steps(),
-            xa[i],
-            xb[i]
-        );
+    if let Some(i) = (0..xa.len()).find(|&i| bits(&xa[i]) != bits(&xb[i])) {
+        return Some(format!(
+            "position of node {i} after {n} steps: {:?} vs {:?}",
+            xa[i], xb[i]
+        ));
     }
     let (va, vb) = (a.velocities(), b.velocities());
-    if let Some(i) = (0..va.len()).find(|&i| va[i].map(f64::to_bits) != vb[i].map(f64::to_bits)) {
-        panic!(
-            "{what}: velocity of node {i} differs after {} steps: {:?} vs {:?}",
-            a.steps(),
-            va[i],
-            vb[i]
-        );
+    if let Some(i) = (0..va.len()).find(|&i| bits(&va[i]) != bits(&vb[i])) {
+        return Some(format!(
+            "velocity of node {i} after {n} steps: {:?} vs {:?}",
+            va[i], vb[i]
+        ));
     }
-    for bar in 0..a.model().bar_count() {
+    (0..a.model().bar_count()).find_map(|bar| {
         let (sa, sb) = (a.bar_state(bar), b.bar_state(bar));
-        assert!(
-            sa.secant.to_bits() == sb.secant.to_bits()
-                && sa.eps_max.to_bits() == sb.eps_max.to_bits(),
-            "{what}: state of bar {bar} differs after {} steps: {sa:?} vs {sb:?}",
-            a.steps()
-        );
-    }
+        (sa.secant.to_bits() != sb.secant.to_bits() || sa.eps_max.to_bits() != sb.eps_max.to_bits())
+            .then(|| format!("state of bar {bar} after {n} steps: {sa:?} vs {sb:?}"))
+    })
 }
 
 #[test]
@@ -137,10 +133,18 @@ fn every_kernel_equals_plain_kernel_bit_for_bit() {
         plain.solver.broken().iter().any(|&x| x),
         "some bar must have broken"
     );
+    let mut differ = Vec::new();
     for (k, r, damaged) in &runs {
         assert!(*damaged > 0, "{k}: the run must reach the softening branch");
-        assert_same_state(&r.solver, &plain.solver, k.name());
+        if let Some(d) = state_difference(&r.solver, &plain.solver) {
+            differ.push(format!("{k}: {d}"));
+        }
     }
+    assert!(
+        differ.is_empty(),
+        "kernels unlike the plain step:\n{}",
+        differ.join("\n")
+    );
 }
 
 /// A deterministic uniform number in [0, 1) from an index (splitmix64).
@@ -220,9 +224,17 @@ fn every_kernel_on_1_2_3_threads_equals_plain_on_a_varied_multi_block_lattice() 
             pools[*t].install(|| s.step(n % 50 == 0));
         }
         if (n + 1) % 100 == 0 || n + 1 == steps {
-            for (k, t, s) in &runs {
-                assert_same_state(s, &plain, &format!("{k} kernel, {} threads", t + 1));
-            }
+            let differ: Vec<String> = runs
+                .iter()
+                .filter_map(|(k, t, s)| {
+                    state_difference(s, &plain).map(|d| format!("{k}, {} threads: {d}", t + 1))
+                })
+                .collect();
+            assert!(
+                differ.is_empty(),
+                "unlike the plain step:\n{}",
+                differ.join("\n")
+            );
         }
     }
     // Damage and breaking across every block boundary (so across any split between ranges).
