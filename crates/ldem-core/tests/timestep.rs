@@ -1,0 +1,397 @@
+//! The time-step functions against the exact largest eigenvalue of `M^-1 K`, computed densely
+//! on small lattices (free cube, constrained prism, nu = 0.3, random per-bar E with perturbed
+//! coordinates, a body with bars removed and uneven masses).
+#![allow(clippy::needless_range_loop)]
+
+mod common;
+use common::*;
+use ldem_core::lattice::{BoxSpec, Lattice};
+use ldem_core::model::{BarFields, Model};
+use ldem_core::tension::{Lateral, TensionSetup};
+use ldem_core::timestep;
+
+/// Power iterations used against the exact values: 200, as the CLI uses (within 3e-4 of the
+/// exact value on every case here; 20 are not enough, 1.9 % low on the random case).
+const ITERATIONS: usize = 200;
+
+/// The dense symmetric `M^-1/2 K M^-1/2` of the degrees of freedom with `free[3 i + a]`, with
+/// `K` assembled from the bars: `k_b [n n^T, -n n^T; -n n^T, n n^T]`, `k_b = EA / l0`, `n` the
+/// unit direction in the reference configuration (model reference §5). Row-major, `n x n`.
+fn dense_matrix(model: &Model, free: &[bool]) -> (Vec<f64>, usize) {
+    let mut index = vec![usize::MAX; free.len()];
+    let mut n = 0;
+    for (d, &f) in free.iter().enumerate() {
+        if f {
+            index[d] = n;
+            n += 1;
+        }
+    }
+    let mut a = vec![0.0; n * n];
+    for b in 0..model.bar_count() {
+        let [i, j] = model.ends[b].map(|e| e as usize);
+        let (pi, pj) = (model.positions[i], model.positions[j]);
+        let d = [pj[0] - pi[0], pj[1] - pi[1], pj[2] - pi[2]];
+        let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let u = d.map(|x| x / l);
+        let k = model.ea[b] / model.l0[b];
+        let nodes = [i, j];
+        for (p, &ni) in nodes.iter().enumerate() {
+            for (q, &nj) in nodes.iter().enumerate() {
+                let sign = if p == q { 1.0 } else { -1.0 };
+                let scale = 1.0 / (model.mass[ni] * model.mass[nj]).sqrt();
+                for ax in 0..3 {
+                    for bx in 0..3 {
+                        let (r, c) = (index[3 * ni + ax], index[3 * nj + bx]);
+                        if r != usize::MAX && c != usize::MAX {
+                            a[r * n + c] += sign * k * u[ax] * u[bx] * scale;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    (a, n)
+}
+
+/// Largest eigenvalue of a dense symmetric matrix: Householder reduction to tridiagonal form
+/// (orthogonal similarity, so the eigenvalues are kept), then bisection on the Sturm count of
+/// the tridiagonal matrix to 1e-14 relative.
+fn largest_eigenvalue(mut a: Vec<f64>, n: usize) -> f64 {
+    for k in 0..n.saturating_sub(2) {
+        let m = n - k - 1;
+        let x: Vec<f64> = (0..m).map(|r| a[(k + 1 + r) * n + k]).collect();
+        let norm = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if norm == 0.0 {
+            continue;
+        }
+        let alpha = if x[0] > 0.0 { -norm } else { norm };
+        let mut v = x;
+        v[0] -= alpha;
+        let vn = v.iter().map(|t| t * t).sum::<f64>().sqrt();
+        if vn == 0.0 {
+            continue;
+        }
+        v.iter_mut().for_each(|t| *t /= vn);
+        // A' = H A H with H = I - 2 v v^T on the trailing block: p = A v, w = p - (v.p) v,
+        // A' = A - 2 v w^T - 2 w v^T.
+        let p: Vec<f64> = (0..m)
+            .map(|r| (0..m).map(|c| a[(k + 1 + r) * n + k + 1 + c] * v[c]).sum())
+            .collect();
+        let vp: f64 = v.iter().zip(&p).map(|(s, t)| s * t).sum();
+        let w: Vec<f64> = (0..m).map(|r| p[r] - vp * v[r]).collect();
+        for r in 0..m {
+            for c in 0..m {
+                a[(k + 1 + r) * n + k + 1 + c] -= 2.0 * (v[r] * w[c] + w[r] * v[c]);
+            }
+        }
+        for r in 0..m {
+            let val = if r == 0 { alpha } else { 0.0 };
+            a[(k + 1 + r) * n + k] = val;
+            a[k * n + k + 1 + r] = val;
+        }
+    }
+    let d: Vec<f64> = (0..n).map(|i| a[i * n + i]).collect();
+    let e: Vec<f64> = (0..n.saturating_sub(1))
+        .map(|i| a[(i + 1) * n + i])
+        .collect();
+    // Eigenvalues below x: the negative pivots of the LDL^T factorisation of T - x I.
+    let below = |x: f64| {
+        let mut count = 0;
+        let mut q = 1.0;
+        for i in 0..n {
+            let off = if i == 0 { 0.0 } else { e[i - 1] * e[i - 1] };
+            q = d[i] - x - if i == 0 { 0.0 } else { off / q };
+            if q == 0.0 {
+                q = -1e-300;
+            }
+            if q < 0.0 {
+                count += 1;
+            }
+        }
+        count
+    };
+    let radius = |i: usize| {
+        (if i > 0 { e[i - 1].abs() } else { 0.0 }) + (if i + 1 < n { e[i].abs() } else { 0.0 })
+    };
+    let mut lo = (0..n)
+        .map(|i| d[i] - radius(i))
+        .fold(f64::INFINITY, f64::min);
+    let mut hi = (0..n)
+        .map(|i| d[i] + radius(i))
+        .fold(f64::NEG_INFINITY, f64::max);
+    while hi - lo > 1e-14 * hi.abs().max(lo.abs()) {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if below(mid) == n {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
+}
+
+/// The exact `omega_max` of `M^-1 K` over the degrees of freedom with `free`.
+fn exact_omega(model: &Model, free: &[bool]) -> f64 {
+    let (a, n) = dense_matrix(model, free);
+    largest_eigenvalue(a, n).max(0.0).sqrt()
+}
+
+#[test]
+fn the_dense_eigenvalue_routine_finds_known_eigenvalues() {
+    // A = H D H with the Householder reflector H = I - 2 v v^T / (v.v) (orthogonal and dense),
+    // D = diag(1, 2, ..., n) scaled: the largest eigenvalue is exactly the largest of D.
+    let n = 40;
+    let v: Vec<f64> = (0..n).map(|i| 1.0 + ((i * 7 + 3) % 11) as f64).collect();
+    let vv: f64 = v.iter().map(|t| t * t).sum();
+    let dvals: Vec<f64> = (0..n).map(|i| 3.0 * ((i * 17) % n) as f64 + 0.5).collect();
+    let h = |r: usize, c: usize| f64::from(u8::from(r == c)) - 2.0 * v[r] * v[c] / vv;
+    let mut a = vec![0.0; n * n];
+    for r in 0..n {
+        for c in 0..n {
+            a[r * n + c] = (0..n).map(|k| h(r, k) * dvals[k] * h(k, c)).sum();
+        }
+    }
+    let top = largest_eigenvalue(a, n);
+    let expected = dvals.iter().copied().fold(f64::MIN, f64::max);
+    // Round-off of the reflection and reduction: a few ulps of the matrix norm (~1e-13).
+    assert!(
+        (top - expected).abs() < 1e-10 * expected,
+        "{top} vs {expected}"
+    );
+    // The chain 2, -1: eigenvalues 2 - 2 cos(k pi / (n + 1)), the largest 2 + 2 cos(pi / 41).
+    let mut t = vec![0.0; n * n];
+    for i in 0..n {
+        t[i * n + i] = 2.0;
+        if i + 1 < n {
+            t[i * n + i + 1] = -1.0;
+            t[(i + 1) * n + i] = -1.0;
+        }
+    }
+    let top = largest_eigenvalue(t, n);
+    let expected = 2.0 + 2.0 * (std::f64::consts::PI / (n as f64 + 1.0)).cos();
+    assert!((top - expected).abs() < 1e-12, "{top} vs {expected}");
+}
+
+/// The figures of one case: Gershgorin bound, exact values, power estimate, in units of c / L.
+struct Figures {
+    bound: f64,
+    exact_free: f64,
+    exact_constrained: f64,
+    power: f64,
+}
+
+/// Checks the time-step functions on a model whose degrees of freedom `free` are not
+/// prescribed: the Gershgorin bound is at least the exact `omega_max` of the free lattice,
+/// which is at least that of the constrained one (interlacing: removing rows and columns of
+/// a symmetric matrix cannot raise its largest eigenvalue); the power iteration, which
+/// ignores constraints (it runs on every node), is within 1 % below the free lattice's exact
+/// value after [`ITERATIONS`] iterations.
+fn check(what: &str, model: &Model, free: &[bool], unit: f64) -> Figures {
+    let all = vec![true; free.len()];
+    let f = Figures {
+        bound: timestep::gershgorin(model) / unit,
+        exact_free: exact_omega(model, &all) / unit,
+        exact_constrained: exact_omega(model, free) / unit,
+        power: timestep::power_iteration(model, ITERATIONS) / unit,
+    };
+    eprintln!(
+        "{what}: omega L/c: Gershgorin {:.5}, exact {:.5} (free) {:.5} (constrained), power {:.5} \
+         ({:+.3e} of exact); 2/omega: {:.4} {:.4} {:.4} L/c",
+        f.bound,
+        f.exact_free,
+        f.exact_constrained,
+        f.power,
+        f.power / f.exact_free - 1.0,
+        2.0 / f.bound,
+        2.0 / f.exact_free,
+        2.0 / f.exact_constrained,
+    );
+    // The bound is rigorous: no tolerance but round-off (1e-12 relative, the dense sums).
+    assert!(
+        f.bound >= f.exact_free * (1.0 - 1e-12),
+        "{what}: bound {} below exact {}",
+        f.bound,
+        f.exact_free
+    );
+    assert!(
+        f.exact_constrained <= f.exact_free * (1.0 + 1e-12),
+        "{what}: constrained {} above free {}",
+        f.exact_constrained,
+        f.exact_free
+    );
+    // The Rayleigh quotient is never above the largest eigenvalue (round-off 1e-12), and the
+    // README promises within 1 % of it.
+    assert!(
+        f.power <= f.exact_free * (1.0 + 1e-12),
+        "{what}: power {} above exact {}",
+        f.power,
+        f.exact_free
+    );
+    assert!(
+        f.power >= 0.99 * f.exact_free,
+        "{what}: power {} more than 1 % below exact {}",
+        f.power,
+        f.exact_free
+    );
+    f
+}
+
+fn lattice(modules: [usize; 3], l: f64) -> Lattice {
+    BoxSpec {
+        modules,
+        module_size: l,
+    }
+    .generate()
+}
+
+/// A deterministic uniform number in [0, 1) from an index (splitmix64).
+fn uniform(seed: u64, i: u64) -> f64 {
+    let mut z = seed
+        .wrapping_add(i.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        .wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
+}
+
+#[test]
+fn free_cube_exact_omega_is_below_the_bound_and_matches_the_reference() {
+    let m = material_1();
+    let l = 0.01;
+    let unit = m.wave_speed() / l;
+    let lat = lattice([4, 4, 4], l);
+    let model = Model::new(&lat, &m, &BarFields::default());
+    let free = vec![true; 3 * model.node_count()];
+    let f = check("free 4x4x4 cube, nu = 0.25", &model, &free, unit);
+    assert!((m.constants().phi * 2.0 * (4.0 + 24.0) - 22.4).abs() < 1e-12);
+    assert_interior_row_bound(&m, &f);
+    // Model reference §5: a free finite cube's limit is 2 / omega_max = 0.557 L/c (printed
+    // to 3 digits: within 0.0005 L/c).
+    assert!(
+        (2.0 / f.exact_free - 0.557).abs() < 5e-4,
+        "2/omega = {} L/c",
+        2.0 / f.exact_free
+    );
+}
+
+#[test]
+fn fixed_end_prism_exact_omega_with_constrained_dofs_removed() {
+    let m = material_1();
+    let l = 0.01;
+    let unit = m.wave_speed() / l;
+    let lat = lattice([5, 2, 2], l);
+    let model = Model::new(&lat, &m, &BarFields::default());
+    for lateral in [Lateral::Fixed, Lateral::Free] {
+        let setup = TensionSetup::new(&lat, 1.0, 0.0, lateral);
+        let mut free = vec![true; 3 * model.node_count()];
+        for c in &setup.loading.constraints {
+            for a in 0..3 {
+                if c.mask & (1 << a) != 0 {
+                    free[3 * c.node as usize + a] = false;
+                }
+            }
+        }
+        let f = check(
+            &format!("5x2x2 prism, ends held ({lateral:?} laterally)"),
+            &model,
+            &free,
+            unit,
+        );
+        // The constraints do remove modes here: the constrained value is strictly lower.
+        assert!(f.exact_constrained < f.exact_free, "{lateral:?}");
+        assert_interior_row_bound(&m, &f);
+    }
+}
+
+#[test]
+fn cube_at_nu_0_3_exact_omega() {
+    let mut m = material_1();
+    m.poisson_ratio = 0.3;
+    let l = 0.01;
+    let unit = m.wave_speed() / l;
+    let model = Model::new(&lattice([3, 3, 3], l), &m, &BarFields::default());
+    let free = vec![true; 3 * model.node_count()];
+    let f = check("free 3x3x3 cube, nu = 0.3", &model, &free, unit);
+    assert_interior_row_bound(&m, &f);
+}
+
+/// The Gershgorin bound of a homogeneous box is the row of an interior node (module docs of
+/// `timestep`): a corner node has 2 normal bars along each axis (`k_n = phi E L`) and 8
+/// diagonals (`k_d = EA_d / l_d = (2 delta / sqrt 3) phi E L^2 / (sqrt 3 L / 2) =
+/// 4 delta phi E L / 3`); the absolute row sum of axis x is `sum 2 k |n_x| (|n_x| + |n_y| +
+/// |n_z|)` = `2 * 2 k_n + 8 * 2 k_d` = `4 k_n + 16 k_d` (a centre node the same), over
+/// `m = rho L^3 / 2`: `omega^2 <= 2 phi (4 + 64 delta / 3) c^2 / L^2`, 22.4 c^2/L^2 at
+/// nu = 0.25. Boundary rows (halved bars and masses) are no larger. Round-off: 1e-12.
+fn assert_interior_row_bound(m: &ldem_core::material::Material, f: &Figures) {
+    let c = m.constants();
+    let expected = (2.0 * c.phi * (4.0 + 64.0 * c.delta / 3.0)).sqrt();
+    assert!(
+        (f.bound - expected).abs() < 1e-12 * expected,
+        "Gershgorin {} c/L, interior row {expected} c/L",
+        f.bound
+    );
+}
+
+#[test]
+fn random_bar_moduli_and_perturbed_coordinates_exact_omega() {
+    let m = material_1();
+    let l = 0.01;
+    let unit = m.wave_speed() / l;
+    let mut lat = lattice([4, 3, 2], l);
+    for (i, p) in lat.positions.iter_mut().enumerate() {
+        for a in 0..3 {
+            p[a] += 0.1 * l * (uniform(11, (3 * i + a) as u64) - 0.5);
+        }
+    }
+    let fields = BarFields {
+        young_modulus: Some(
+            (0..lat.bar_count())
+                .map(|b| m.young_modulus * (0.5 + uniform(12, b as u64)))
+                .collect(),
+        ),
+        fracture_energy: None,
+    };
+    let model = Model::new(&lat, &m, &fields);
+    let free = vec![true; 3 * model.node_count()];
+    check(
+        "4x3x2 box, E per bar in [0.5, 1.5] E, nodes moved by up to 0.05 L",
+        &model,
+        &free,
+        unit,
+    );
+}
+
+#[test]
+fn body_with_bars_removed_and_uneven_masses_exact_omega() {
+    let m = material_1();
+    let l = 0.01;
+    let unit = m.wave_speed() / l;
+    let full = lattice([4, 3, 3], l);
+    // Drop a fifth of the bars and scale every node's mass by a factor in [0.5, 1.5].
+    let keep: Vec<usize> = (0..full.bar_count())
+        .filter(|&b| uniform(21, b as u64) >= 0.2)
+        .collect();
+    let lat = Lattice {
+        positions: full.positions.clone(),
+        mass_factor: (0..full.node_count())
+            .map(|i| full.mass_factor[i] * (0.5 + uniform(22, i as u64)))
+            .collect(),
+        ends: keep.iter().map(|&b| full.ends[b]).collect(),
+        family: keep.iter().map(|&b| full.family[b]).collect(),
+        boundary_factor: keep.iter().map(|&b| full.boundary_factor[b]).collect(),
+        module_size: l,
+    };
+    assert!(lat.bar_count() < full.bar_count() * 85 / 100);
+    let model = Model::new(&lat, &m, &BarFields::default());
+    let free = vec![true; 3 * model.node_count()];
+    check(
+        "4x3x3 box, 20 % of bars removed, masses x [0.5, 1.5]",
+        &model,
+        &free,
+        unit,
+    );
+}
