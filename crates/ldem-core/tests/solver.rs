@@ -385,10 +385,15 @@ fn gershgorin_bounds_the_power_iteration_and_the_known_limits() {
     let bound = timestep::gershgorin(&model);
     let estimate = timestep::power_iteration(&model, 400);
     assert!(estimate <= bound, "{estimate} > {bound}");
-    // A free cube's exact limit is 0.557 L/c (model reference §5): omega_max = 3.59 c/L.
-    // The power estimate is a lower bound of omega_max; after 400 iterations it is within a
-    // few per cent of it.
+    // A free cube's exact limit is 0.557 L/c (model reference §5; 0.5572 L/c for the 4x4x4
+    // cube by a dense eigenvalue computation in tests/timestep.rs): omega_max = 3.59 c/L.
+    // The power estimate is a lower bound of omega_max; after 400 iterations it is within
+    // 1 % of it (the README's claim), plus 0.09 %, the rounding of the 3-digit 0.557.
     let exact = 2.0 / 0.557 * c / l;
+    eprintln!(
+        "power estimate: 2/omega = {:.5} L/c",
+        2.0 / estimate * c / l
+    );
     assert!(
         estimate <= exact * 1.01,
         "{} vs {}",
@@ -396,7 +401,7 @@ fn gershgorin_bounds_the_power_iteration_and_the_known_limits() {
         exact * l / c
     );
     assert!(
-        estimate >= exact * 0.90,
+        estimate >= exact * (1.0 - 0.01 - 0.0009),
         "{} vs {}",
         estimate * l / c,
         exact * l / c
