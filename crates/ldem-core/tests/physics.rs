@@ -154,39 +154,73 @@ fn the_energy_residual_is_a_time_step_error() {
     assert!(fine < 5e-3, "{fine}");
 }
 
+/// Fracture area per unit section area of a plane crack normal to x, from the rule's
+/// coefficients (model reference §4): per module of the section, the bars crossing a plane
+/// between two corner planes are 1 corner-lattice x-bar (the (ny+1)(nz+1) grid lines have
+/// boundary factors 1 inside, 1/2 on a face and 1/4 on an edge, which sum to
+/// (ny - 1 + 2/2)(nz - 1 + 2/2) = ny nz), 1 centre x-bar and 4 diagonals: `2 c_n + 4 c_d`.
+fn plane_fracture_area_per_unit_area(m: &ldem_core::material::Material) -> f64 {
+    2.0 * m.fracture_area_coefficient(false) + 4.0 * m.fracture_area_coefficient(true)
+}
+
 #[test]
 fn a_weakened_plane_breaks_and_dissipates_its_fracture_energy_times_the_section() {
-    // Balanced rule: exactly (Gf / 16) A.
-    let ratio = weakened_plane_ratio(ldem_core::material::FractureArea::Balanced);
-    assert!((ratio - 1.0).abs() < 0.02, "ratio {ratio}");
+    // Balanced rule: 2 * 3/22 + 4 * 4/22 = 1, so exactly (Gf / 16) A. Every weakened bar
+    // breaks and no other is damaged (asserted inside), so the dissipation is the sum of
+    // Gf A_f of the broken bars: exact but for round-off (61 terms: 1e-12 relative).
+    let m = material_1();
+    assert_eq!(plane_fracture_area_per_unit_area(&m), 1.0);
+    let ratio = weakened_plane_ratio(ldem_core::material::FractureArea::Balanced, [3, 3]);
+    assert!((ratio - 1.0).abs() < 1e-12, "ratio {ratio}");
 }
 
 #[test]
 fn with_the_proportional_rule_a_plane_crack_dissipates_0_981_gf() {
     // Model reference §4: one coefficient c_A = 3/22 for all bars, A_f proportional to EA:
-    // 2 c_A + 4 c_A (2 delta / sqrt 3) = 0.9811 per unit area at nu = 0.25.
+    // 2 c_A + 4 c_A (2 delta / sqrt 3) = 3/22 (2 + 9 / sqrt 3) = 0.981294 per unit area at
+    // nu = 0.25 (delta = 9/8). Exact but for round-off (1e-12 relative): the balanced rule's
+    // 1 is 1.9 % away, 1.6e10 times the tolerance.
     let rule = ldem_core::material::FractureArea::Proportional {
         coefficient: 3.0 / 22.0,
     };
-    let expected = 3.0 / 22.0 * (2.0 + 4.0 * 2.0 * 1.125 / 3f64.sqrt());
-    let ratio = weakened_plane_ratio(rule);
+    let expected = 3.0 / 22.0 * (2.0 + 9.0 / 3f64.sqrt());
+    let mut m = material_1();
+    m.fracture_area = rule;
+    assert!((plane_fracture_area_per_unit_area(&m) - expected).abs() < 1e-15);
+    assert!((expected - 0.981294).abs() < 5e-7, "{expected}");
+    let ratio = weakened_plane_ratio(rule, [3, 3]);
     assert!(
-        (ratio - expected).abs() < 0.02,
+        (ratio - expected).abs() < 1e-12 * expected,
         "ratio {ratio}, expected {expected}"
     );
 }
 
-/// Energy dissipated when the bars crossing the plane x = 5.25 L have Gf / 16, over
-/// (Gf / 16) W_y W_z.
-fn weakened_plane_ratio(rule: ldem_core::material::FractureArea) -> f64 {
+#[test]
+fn a_plane_crack_through_one_module_counts_its_edge_bars_at_a_quarter() {
+    // A 1 x 1 module section: the 4 corner-lattice x-bars crossing the plane are all edge
+    // bars (boundary factor 1/4 each, one bar in all), with 1 centre x-bar and 4 diagonals:
+    // (3/22 + 3/22 + 4 * 4/22) L^2 = L^2 with the balanced rule. Edge bars with 1/2 would
+    // give (2 * 3/22 + 3/22 + 16/22) = 25/22 = 1.136; faces with 1 instead of 1/2 do not
+    // appear here. Exact but for round-off (9 terms: 1e-12 relative).
+    let ratio = weakened_plane_ratio(ldem_core::material::FractureArea::Balanced, [1, 1]);
+    assert!((ratio - 1.0).abs() < 1e-12, "ratio {ratio}");
+    // A 2 x 1 section: 6 corner x-bars, 4 on edges (1/4) and 2 on faces (1/2): 2 modules.
+    let ratio = weakened_plane_ratio(ldem_core::material::FractureArea::Balanced, [2, 1]);
+    assert!((ratio - 1.0).abs() < 1e-12, "ratio {ratio}");
+}
+
+/// Energy dissipated when the bars crossing the plane x = 5.25 L of a 10 x ny x nz box have
+/// Gf / 16, over (Gf / 16) W_y W_z. Asserts that every weakened bar broke and that no other
+/// bar was damaged, so that the dissipation is exactly the sum of their Gf A_f.
+fn weakened_plane_ratio(rule: ldem_core::material::FractureArea, section: [usize; 2]) -> f64 {
     // Bars crossing the plane x = 5.25 L get Gf / 16: their peak strain is a quarter of the
-    // others' (eps_p ~ sqrt(Gf)), kr is unchanged. The crack forms there; the balanced
-    // fracture-area rule gives exactly the section area per plane (2 normal bars with 3/22 L^2
-    // and 4 diagonals with 4/22 L^2 per L^2; corner bars' boundary factors sum to the module
-    // count), so the dissipated energy is (Gf / 16) * W_y * W_z.
+    // others' (eps_p ~ sqrt(Gf)), kr is unchanged. The crack forms there; the dissipated
+    // energy is (Gf / 16) times the fracture areas of the bars crossing the plane, which is
+    // `plane_fracture_area_per_unit_area` times W_y W_z.
     let mut m = material_1();
     m.fracture_area = rule;
-    let (nx, ny, nz, l) = (10usize, 3usize, 3usize, 0.02);
+    let [ny, nz] = section;
+    let (nx, l) = (10usize, 0.02);
     let lattice = ldem_core::lattice::BoxSpec {
         modules: [nx, ny, nz],
         module_size: l,
@@ -242,22 +276,22 @@ fn weakened_plane_ratio(rule: ldem_core::material::FractureArea) -> f64 {
     let expected = m.fracture_energy / 16.0 * area;
     let ratio = resp.energy_fracture_final / expected;
     eprintln!(
-        "dissipated / (Gf/16 A) = {ratio:.5}, broken bars {}",
+        "section {ny} x {nz}: dissipated / (Gf/16 A) = {ratio:.15}, broken bars {}",
         resp.broken_bars
     );
-    assert!((ratio - 1.0).abs() < 0.02, "ratio {ratio}");
-    // Only weakened bars broke.
+    // Every weakened bar broke, and no other bar reached its peak.
     let model = r.solver.model();
     let broken = r.solver.broken();
+    let damage = r.solver.damage();
     for b in 0..model.bar_count() {
-        if broken[b] {
-            assert!(
-                model.eps_p[b] < 0.5 * m.eps_p(),
-                "bar {b} of {:?} broke",
-                model.family[b]
-            );
-        }
+        let weak = model.eps_p[b] < 0.5 * m.eps_p();
+        assert!(
+            broken[b] == weak && (weak || damage[b] == 0.0),
+            "bar {b} of {:?}: weakened {weak}, broken {}, damage {}",
+            model.family[b],
+            broken[b],
+            damage[b]
+        );
     }
-    assert!(broken.iter().filter(|&&x| x).count() >= weakened * 9 / 10);
     ratio
 }
