@@ -7,10 +7,237 @@ use common::*;
 use ldem_core::model::BarFields;
 use ldem_core::tension::{Lateral, StopRule};
 
+/// The `4n x n x n` prism of module 0.02 m of the apparent-constant tests, with the tension
+/// test's constraints (`Lateral::Free`), and its linear statics: `K` from the bars (`k n n^T`
+/// blocks, `k = EA / l0`, reference directions), solved on the free degrees of freedom.
+struct Prism {
+    n: usize,
+    lattice: ldem_core::lattice::Lattice,
+    model: ldem_core::model::Model,
+    setup: ldem_core::tension::TensionSetup,
+    /// Per degree of freedom `3 i + a`: not prescribed.
+    free: Vec<bool>,
+    /// Per bar: unit direction and `EA / l0`.
+    axes: Vec<([f64; 3], f64)>,
+}
+
+impl Prism {
+    fn new(n: usize, m: &ldem_core::material::Material, rate: f64, ramp: f64) -> Prism {
+        let lattice = ldem_core::lattice::BoxSpec {
+            modules: [4 * n, n, n],
+            module_size: 0.02,
+        }
+        .generate();
+        let model = ldem_core::model::Model::new(&lattice, m, &BarFields::default());
+        let setup = ldem_core::tension::TensionSetup::new(&lattice, rate, ramp, Lateral::Free);
+        let mut free = vec![true; 3 * model.node_count()];
+        for c in &setup.loading.constraints {
+            for a in 0..3 {
+                if c.mask & (1 << a) != 0 {
+                    free[3 * c.node as usize + a] = false;
+                }
+            }
+        }
+        let axes = (0..model.bar_count())
+            .map(|b| {
+                let [i, j] = model.ends[b].map(|e| e as usize);
+                let (pi, pj) = (model.positions[i], model.positions[j]);
+                let d = [pj[0] - pi[0], pj[1] - pi[1], pj[2] - pi[2]];
+                let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                (d.map(|v| v / len), model.ea[b] / model.l0[b])
+            })
+            .collect();
+        Prism {
+            n,
+            lattice,
+            model,
+            setup,
+            free,
+            axes,
+        }
+    }
+
+    /// The prescribed displacements at `s(t) = 1` (the constraints' amplitudes), zero
+    /// elsewhere.
+    fn prescribed(&self) -> Vec<f64> {
+        let mut u = vec![0.0; self.free.len()];
+        for c in &self.setup.loading.constraints {
+            for a in 0..3 {
+                if c.mask & (1 << a) != 0 {
+                    u[3 * c.node as usize + a] = c.amplitude[a];
+                }
+            }
+        }
+        u
+    }
+
+    /// Bar forces on the nodes for displacements `u`: `-K u`.
+    fn forces(&self, u: &[f64], y: &mut [f64]) {
+        y.iter_mut().for_each(|v| *v = 0.0);
+        for b in 0..self.model.bar_count() {
+            let [i, j] = self.model.ends[b].map(|e| e as usize);
+            let (nv, k) = self.axes[b];
+            let du: f64 = (0..3).map(|a| nv[a] * (u[3 * j + a] - u[3 * i + a])).sum();
+            for a in 0..3 {
+                y[3 * i + a] += k * du * nv[a];
+                y[3 * j + a] -= k * du * nv[a];
+            }
+        }
+    }
+
+    /// Equilibrium `-K u + body = 0` on the free degrees of freedom, the prescribed ones kept
+    /// as they are in `u`: conjugate gradients on `K_ff` (symmetric positive definite: the
+    /// constraints remove the rigid modes) to a true residual below 1e-12 of the load.
+    fn solve(&self, u: &mut [f64], body: &[f64]) {
+        let nd = u.len();
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let residual = |u: &[f64], r: &mut [f64]| {
+            self.forces(u, r);
+            for d in 0..nd {
+                r[d] = if self.free[d] { r[d] + body[d] } else { 0.0 };
+            }
+        };
+        let mut r = vec![0.0; nd];
+        residual(u, &mut r);
+        let load = dot(&r, &r).sqrt();
+        let mut p = r.clone();
+        let mut ap = vec![0.0; nd];
+        let mut rr = dot(&r, &r);
+        for _ in 0..100_000 {
+            if rr.sqrt() <= 1e-14 * load {
+                break;
+            }
+            self.forces(&p, &mut ap);
+            for d in 0..nd {
+                ap[d] = if self.free[d] { -ap[d] } else { 0.0 };
+            }
+            let alpha = rr / dot(&p, &ap);
+            for d in 0..nd {
+                u[d] += alpha * p[d];
+                r[d] -= alpha * ap[d];
+            }
+            let rr1 = dot(&r, &r);
+            for d in 0..nd {
+                p[d] = r[d] + rr1 / rr * p[d];
+            }
+            rr = rr1;
+        }
+        residual(u, &mut r);
+        let res = dot(&r, &r).sqrt();
+        assert!(res <= 1e-12 * load, "CG: residual {res} of {load}");
+    }
+
+    /// Nominal stress as [`ldem_core::tension::TensionSetup::stress`] takes it (the mean of
+    /// the bar forces on the two end faces over the section), for displacements `u`.
+    fn stress(&self, u: &[f64]) -> f64 {
+        let mut f = vec![0.0; u.len()];
+        self.forces(u, &mut f);
+        let fx = |g: &[u32]| g.iter().map(|&i| f[3 * i as usize]).sum::<f64>();
+        let g = &self.setup.loading.groups;
+        0.5 * (fx(&g[0]) - fx(&g[1])) / self.setup.section_area
+    }
+
+    /// `(E_app, nu_app)` for displacements `u`.
+    fn constants(&self, u: &[f64]) -> (f64, f64) {
+        let x: Vec<[f64; 3]> = (0..self.model.node_count())
+            .map(|i| [0, 1, 2].map(|a| self.lattice.positions[i][a] + u[3 * i + a]))
+            .collect();
+        central_constants(&self.lattice, &x, self.stress(u), self.n)
+    }
+}
+
+/// The apparent modulus of the central half (mean axial displacements of the corner nodes of
+/// the planes x = len/4 and 3 len/4) and the Poisson ratio at mid-length (mean transverse
+/// displacements of the two side faces' corner nodes) of a `4n x n x n` prism from its node
+/// positions `x`, over the nominal stress.
+fn central_constants(
+    lattice: &ldem_core::lattice::Lattice,
+    x: &[[f64; 3]],
+    stress: f64,
+    n: usize,
+) -> (f64, f64) {
+    let l = lattice.module_size;
+    let len = 4.0 * n as f64 * l;
+    let p0 = &lattice.positions;
+    // Corner nodes in the planes x = len/4, 3 len/4 and len/2.
+    let plane = |xp: f64| -> Vec<usize> {
+        (0..p0.len())
+            .filter(|&i| (p0[i][0] - xp).abs() < 1e-9 && (p0[i][1] / l).fract().abs() < 1e-9)
+            .collect()
+    };
+    let mean_ux = |nodes: &[usize]| {
+        nodes.iter().map(|&i| x[i][0] - p0[i][0]).sum::<f64>() / nodes.len() as f64
+    };
+    let (a, b) = (plane(len / 4.0), plane(3.0 * len / 4.0));
+    let strain_x = (mean_ux(&b) - mean_ux(&a)) / (len / 2.0);
+    let mid = plane(len / 2.0);
+    let w = n as f64 * l;
+    let side = |y: f64| -> f64 {
+        let s: Vec<usize> = mid
+            .iter()
+            .copied()
+            .filter(|&i| (p0[i][1] - y).abs() < 1e-9)
+            .collect();
+        s.iter().map(|&i| x[i][1] - p0[i][1]).sum::<f64>() / s.len() as f64
+    };
+    let strain_y = (side(w) - side(0.0)) / w;
+    (stress / strain_x, -strain_y / strain_x)
+}
+
+/// `(E_app / E, nu_app)` of the `4n x n x n` prism in linear statics (no dynamics at all).
+fn static_constants(n: usize) -> (f64, f64) {
+    let m = material_1();
+    let p = Prism::new(n, &m, 1.0, 0.0);
+    let mut u = p.prescribed();
+    let zero = vec![0.0; u.len()];
+    p.solve(&mut u, &zero);
+    let (e, nu) = p.constants(&u);
+    (e / m.young_modulus, nu)
+}
+
+#[test]
+fn static_apparent_modulus_and_poisson_ratio_tend_to_the_input_as_one_over_the_section() {
+    // Model reference §2: in the infinite lattice the uniaxial modulus along an axis is E and
+    // the Poisson ratio is nu. A finite prism has a boundary layer at its lateral faces, a
+    // share ~ 1/n of the n x n section: the central part's E_app and nu_app approach E and nu
+    // as 1/n. Linear statics gives the lattice's own values, free of any dynamics.
+    // Measured: 1 - E_app/E = 0.04257, 0.02178, 0.01455, 0.01090 for n = 2, 4, 6, 8, i.e.
+    // n (1 - E_app/E) = 0.0851, 0.0871, 0.0873, 0.0873; nu_app - nu = 0.0429, 0.0224, 0.0155,
+    // 0.0119 (n times: 0.086 to 0.095).
+    let sections = [2usize, 4, 6, 8];
+    let results: Vec<(f64, f64)> = sections.iter().map(|&n| static_constants(n)).collect();
+    for (&n, &(e, nu)) in sections.iter().zip(&results) {
+        eprintln!(
+            "statics, section {n} x {n}: E_app / E = {e:.6}, nu_app = {nu:.6}, n (1 - E_app/E) = {:.5}, n (nu_app - nu) = {:.5}",
+            n as f64 * (1.0 - e),
+            n as f64 * (nu - 0.25)
+        );
+    }
+    for k in 0..sections.len() {
+        let (n, (e, nu)) = (sections[k] as f64, results[k]);
+        // The 1/n law, with a 5 % margin on its coefficient 0.0873 (the measured value at
+        // n = 4 to 8; n = 2 is 2.5 % below it): both errors positive, E_app 0.0873 / n below E
+        // (1.46 % at n = 6), nu_app within 0.1 / n above nu.
+        let (de, dnu) = (1.0 - e, nu - 0.25);
+        assert!(
+            de > 0.0 && n * de < 0.0873 * 1.05 && n * de > 0.0873 * 0.95,
+            "n = {n}: E_app/E = {e}"
+        );
+        assert!(dnu > 0.0 && n * dnu < 0.1, "n = {n}: nu_app = {nu}");
+        if k > 0 {
+            // Strictly decreasing errors, each at most (n_prev / n) * 1.05 of the previous one
+            // (measured ratios 0.51, 0.67, 0.75 for 1/n ratios 0.5, 0.67, 0.75).
+            let (np, (ep, nup)) = (sections[k - 1] as f64, results[k - 1]);
+            assert!(de < (1.0 - ep) * np / n * 1.05, "E errors {results:?}");
+            assert!(dnu < (nup - 0.25) * np / n * 1.05, "nu errors {results:?}");
+        }
+    }
+}
+
 /// Quasi-static elastic tension of a prism of `n x n` modules in section and `4n` long (slow
-/// ramp, strong damping): the apparent modulus of the central half and the Poisson ratio at
-/// mid-length, from node displacements and the nominal stress.
-fn apparent_constants(n: usize) -> (f64, f64) {
+/// ramp, strong damping): `(E_app / E, nu_app)` measured in the run, and the same predicted
+/// by linear statics with the damping drag.
+fn apparent_constants(n: usize) -> ((f64, f64), (f64, f64)) {
     let mut m = material_1();
     let l = 0.02;
     let len = 4.0 * n as f64 * l;
@@ -38,62 +265,72 @@ fn apparent_constants(n: usize) -> (f64, f64) {
         failure_fraction: 0.01,
     };
     let (_, _, rows) = run_to(&mut r, stop, 50);
-    let stress = rows.last().unwrap().stress;
-    let x = r.solver.positions();
-    let p0 = &r.lattice.positions;
-    // Corner nodes in the planes x = len/4, 3 len/4 and len/2.
-    let plane = |xp: f64| -> Vec<usize> {
-        (0..p0.len())
-            .filter(|&i| (p0[i][0] - xp).abs() < 1e-9 && (p0[i][1] / l).fract().abs() < 1e-9)
-            .collect()
-    };
-    let mean_ux = |nodes: &[usize]| {
-        nodes.iter().map(|&i| x[i][0] - p0[i][0]).sum::<f64>() / nodes.len() as f64
-    };
-    let (a, b) = (plane(len / 4.0), plane(3.0 * len / 4.0));
-    let strain_x = (mean_ux(&b) - mean_ux(&a)) / (len / 2.0);
-    let mid = plane(len / 2.0);
-    let w = n as f64 * l;
-    let side = |y: f64| -> f64 {
-        let s: Vec<usize> = mid
-            .iter()
-            .copied()
-            .filter(|&i| (p0[i][1] - y).abs() < 1e-9)
-            .collect();
-        s.iter().map(|&i| x[i][1] - p0[i][1]).sum::<f64>() / s.len() as f64
-    };
-    let strain_y = (side(w) - side(0.0)) / w;
-    (stress / strain_x / m.young_modulus, -strain_y / strain_x)
+    let last = rows.last().unwrap();
+    // The stress of the last row is at t_n, the positions x_n of that step.
+    let (e, nu) = central_constants(&r.lattice, r.solver.previous_positions(), last.stress, n);
+    // Long after the ramp every point moves at the quasi-static velocity `u1 ds/dt` with
+    // `ds/dt = 1` (u1: the static displacements at s = 1), and mass-proportional damping
+    // pulls on every free node with `-Df m u1` (the inertia of the constant velocity is nil):
+    // u = s u1 + u_d, K_ff u_d = -Df M u1, with s = strain / rate at the last row.
+    let p = Prism::new(n, &m, rate, ramp);
+    let mut u1 = p.prescribed();
+    let zero = vec![0.0; u1.len()];
+    p.solve(&mut u1, &zero);
+    let body: Vec<f64> = (0..u1.len())
+        .map(|d| -m.damping * p.model.mass[d / 3] * u1[d])
+        .collect();
+    let mut ud = zero.clone();
+    p.solve(&mut ud, &body);
+    let s = last.strain / rate;
+    let u: Vec<f64> = (0..u1.len()).map(|d| s * u1[d] + ud[d]).collect();
+    let (ep, nup) = p.constants(&u);
+    ((e / m.young_modulus, nu), (ep / m.young_modulus, nup))
 }
 
 #[test]
-fn apparent_modulus_and_poisson_ratio_tend_to_the_input() {
-    // Model reference §2: in the infinite lattice the uniaxial modulus along an axis is E and
-    // the Poisson ratio is nu. A finite prism has a boundary layer; as the section grows the
-    // central part's apparent values approach E and nu.
-    let results: Vec<(usize, f64, f64)> = [2, 4, 6]
-        .into_iter()
-        .map(|n| {
-            let (e, nu) = apparent_constants(n);
-            (n, e, nu)
-        })
-        .collect();
-    for &(n, e, nu) in &results {
-        eprintln!("section {n} x {n}: E_app / E = {e:.5}, nu_app = {nu:.5}");
+fn apparent_modulus_and_poisson_ratio_of_a_damped_run_are_the_statics_with_the_drag() {
+    // The slow, damped run is quasi-static but for the damping drag: Df = 2 pi c / len pulls
+    // every node back against its velocity, so the end faces carry more than the central
+    // section (for a uniform stretch, sigma_end - sigma_mid = Df rho rate len^2 / 8, which at
+    // strain = rate * 60 len / c is 2 pi / 480 = 1.3 % of sigma), and the nominal stress reads
+    // high by ~1.2 %: about as much as the boundary layer takes away at n = 6, so the run's
+    // E_app / E (0.967, 0.989, 0.997) is no measure of the lattice's own (0.957, 0.978,
+    // 0.985, see the static test). The drag is a static load, `-Df M v`: statics with it
+    // predict the run's values; what is left is geometric nonlinearity (strains ~2e-5), the
+    // decayed transient of the ramp and the second-order lag.
+    // Measured: E_run / E_pred - 1 = 5.5e-6, 6.1e-6, 6.4e-6 and nu_run - nu_pred = 2.5e-6,
+    // 2.2e-6, 2.1e-6 for n = 2, 4, 6.
+    let drag_estimate = (1.0 + 2.0 * std::f64::consts::PI / 480.0)
+        / (1.0 + 2.0 * std::f64::consts::PI / (480.0 * 12.0));
+    for n in [2, 4, 6] {
+        let ((e, nu), (ep, nup)) = apparent_constants(n);
+        let (es, _) = static_constants(n);
+        eprintln!(
+            "run, section {n} x {n}: E_app / E = {e:.6} (statics with drag {ep:.6}, {:+.2e}; drag factor {:.5}), nu_app = {nu:.6} (statics with drag {nup:.6}, {:+.2e})",
+            e / ep - 1.0,
+            ep / es,
+            nu - nup
+        );
+        // Tolerances: 5e-5 in E (8 times the largest measured), 2e-5 in nu (8 times).
+        assert!(
+            (e / ep - 1.0).abs() < 5e-5,
+            "n = {n}: run {e}, predicted {ep}"
+        );
+        assert!(
+            (nu - nup).abs() < 2e-5,
+            "n = {n}: run {nu}, predicted {nup}"
+        );
+        // The drag raises the nominal stress over the central strain by
+        // (1 + 2 pi / 480) / (1 + 2 pi / 5760) = 1.01199 for a uniform stretch: the excess at
+        // the ends over the excess averaged on the central half, len^2/8 against len^2/96.
+        // Measured 1.01085, 1.01150, 1.01170: the prism's stretch is not quite uniform near
+        // its ends; within 0.15 %.
+        assert!(
+            (ep / es - drag_estimate).abs() < 1.5e-3,
+            "n = {n}: drag factor {} against {drag_estimate}",
+            ep / es
+        );
     }
-    let (_, e_last, nu_last) = results[2];
-    // The largest section: within 3 % of E and 0.02 of nu (quasi-static to within the
-    // residual dynamics of the slow ramp, ~1 %).
-    assert!((e_last - 1.0).abs() < 0.03, "E_app/E = {e_last}");
-    assert!((nu_last - 0.25).abs() < 0.02, "nu_app = {nu_last}");
-    // Poisson ratio: measured 0.292, 0.272, 0.265 for sections 2, 4, 6: falling towards 0.25.
-    assert!(
-        results[0].2 > results[1].2 && results[1].2 > results[2].2,
-        "{results:?}"
-    );
-    // The trend: the error in E shrinks (or stays within 0.5 %) as the section grows.
-    let err: Vec<f64> = results.iter().map(|r| (r.1 - 1.0).abs()).collect();
-    assert!(err[2] <= err[0] + 0.005, "errors {err:?}");
 }
 
 #[test]
