@@ -7,11 +7,12 @@ use common::*;
 use ldem_core::model::BarFields;
 use ldem_core::tension::{Lateral, StopRule};
 
-/// The `4n x n x n` prism of module 0.02 m of the apparent-constant tests, with the tension
-/// test's constraints (`Lateral::Free`), and its linear statics: `K` from the bars (`k n n^T`
-/// blocks, `k = EA / l0`, reference directions), solved on the free degrees of freedom.
+/// A box of module 0.02 m (the `4n x n x n` prisms of the apparent-constant tests, among
+/// others) with the tension test's constraints (`Lateral::Free`), and its linear statics: `K`
+/// from the bars (`k n n^T` blocks, `k = EA / l0`, reference directions), solved on the free
+/// degrees of freedom.
 struct Prism {
-    n: usize,
+    modules: [usize; 3],
     lattice: ldem_core::lattice::Lattice,
     model: ldem_core::model::Model,
     setup: ldem_core::tension::TensionSetup,
@@ -23,12 +24,22 @@ struct Prism {
 
 impl Prism {
     fn new(n: usize, m: &ldem_core::material::Material, rate: f64, ramp: f64) -> Prism {
+        Prism::build([4 * n, n, n], m, &BarFields::default(), rate, ramp)
+    }
+
+    fn build(
+        modules: [usize; 3],
+        m: &ldem_core::material::Material,
+        fields: &BarFields,
+        rate: f64,
+        ramp: f64,
+    ) -> Prism {
         let lattice = ldem_core::lattice::BoxSpec {
-            modules: [4 * n, n, n],
+            modules,
             module_size: 0.02,
         }
         .generate();
-        let model = ldem_core::model::Model::new(&lattice, m, &BarFields::default());
+        let model = ldem_core::model::Model::new(&lattice, m, fields);
         let setup = ldem_core::tension::TensionSetup::new(&lattice, rate, ramp, Lateral::Free);
         let mut free = vec![true; 3 * model.node_count()];
         for c in &setup.loading.constraints {
@@ -48,7 +59,7 @@ impl Prism {
             })
             .collect();
         Prism {
-            n,
+            modules,
             lattice,
             model,
             setup,
@@ -137,12 +148,51 @@ impl Prism {
         0.5 * (fx(&g[0]) - fx(&g[1])) / self.setup.section_area
     }
 
+    /// The quasi-static state of a slow, damped run long after its ramp: every point moves at
+    /// the static velocity `u1 ds/dt` with `ds/dt = 1` (`u1` the static displacements at
+    /// `s = 1`), and mass-proportional damping pulls on every free node with `-Df m u1` (the
+    /// inertia of a constant velocity is nil), so `u(s) = s u1 + u_d`, `K_ff u_d = -Df M u1`.
+    /// Returns `(u1, u_d)`.
+    fn quasi_static(&self, damping: f64) -> (Vec<f64>, Vec<f64>) {
+        let mut u1 = self.prescribed();
+        let zero = vec![0.0; u1.len()];
+        self.solve(&mut u1, &zero);
+        let body: Vec<f64> = (0..u1.len())
+            .map(|d| -damping * self.model.mass[d / 3] * u1[d])
+            .collect();
+        let mut ud = zero;
+        self.solve(&mut ud, &body);
+        (u1, ud)
+    }
+
+    /// Engineering strain of bar `b` for small displacements `u`: `n . (u_j - u_i) / l0`.
+    fn bar_strain(&self, u: &[f64], b: usize) -> f64 {
+        let [i, j] = self.model.ends[b].map(|e| e as usize);
+        let (nv, _) = self.axes[b];
+        (0..3)
+            .map(|a| nv[a] * (u[3 * j + a] - u[3 * i + a]))
+            .sum::<f64>()
+            / self.model.l0[b]
+    }
+
+    /// The first bar to reach its peak strain along `u(s) = s u1 + u_d`: `(s, bar)`, the
+    /// smallest `s` with `s e1_b + ed_b = eps_p_b`.
+    fn first_peak(&self, u1: &[f64], ud: &[f64]) -> (f64, usize) {
+        (0..self.model.bar_count())
+            .filter_map(|b| {
+                let (e1, ed) = (self.bar_strain(u1, b), self.bar_strain(ud, b));
+                (e1 > 0.0).then(|| ((self.model.eps_p[b] - ed) / e1, b))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap()
+    }
+
     /// `(E_app, nu_app)` for displacements `u`.
     fn constants(&self, u: &[f64]) -> (f64, f64) {
         let x: Vec<[f64; 3]> = (0..self.model.node_count())
             .map(|i| [0, 1, 2].map(|a| self.lattice.positions[i][a] + u[3 * i + a]))
             .collect();
-        central_constants(&self.lattice, &x, self.stress(u), self.n)
+        central_constants(&self.lattice, &x, self.stress(u), self.modules)
     }
 }
 
@@ -154,10 +204,10 @@ fn central_constants(
     lattice: &ldem_core::lattice::Lattice,
     x: &[[f64; 3]],
     stress: f64,
-    n: usize,
+    modules: [usize; 3],
 ) -> (f64, f64) {
     let l = lattice.module_size;
-    let len = 4.0 * n as f64 * l;
+    let len = modules[0] as f64 * l;
     let p0 = &lattice.positions;
     // Corner nodes in the planes x = len/4, 3 len/4 and len/2.
     let plane = |xp: f64| -> Vec<usize> {
@@ -171,7 +221,7 @@ fn central_constants(
     let (a, b) = (plane(len / 4.0), plane(3.0 * len / 4.0));
     let strain_x = (mean_ux(&b) - mean_ux(&a)) / (len / 2.0);
     let mid = plane(len / 2.0);
-    let w = n as f64 * l;
+    let w = modules[1] as f64 * l;
     let side = |y: f64| -> f64 {
         let s: Vec<usize> = mid
             .iter()
@@ -267,20 +317,15 @@ fn apparent_constants(n: usize) -> ((f64, f64), (f64, f64)) {
     let (_, _, rows) = run_to(&mut r, stop, 50);
     let last = rows.last().unwrap();
     // The stress of the last row is at t_n, the positions x_n of that step.
-    let (e, nu) = central_constants(&r.lattice, r.solver.previous_positions(), last.stress, n);
-    // Long after the ramp every point moves at the quasi-static velocity `u1 ds/dt` with
-    // `ds/dt = 1` (u1: the static displacements at s = 1), and mass-proportional damping
-    // pulls on every free node with `-Df m u1` (the inertia of the constant velocity is nil):
-    // u = s u1 + u_d, K_ff u_d = -Df M u1, with s = strain / rate at the last row.
+    let (e, nu) = central_constants(
+        &r.lattice,
+        r.solver.previous_positions(),
+        last.stress,
+        [4 * n, n, n],
+    );
+    // The quasi-static state with the drag at s = strain / rate of the last row.
     let p = Prism::new(n, &m, rate, ramp);
-    let mut u1 = p.prescribed();
-    let zero = vec![0.0; u1.len()];
-    p.solve(&mut u1, &zero);
-    let body: Vec<f64> = (0..u1.len())
-        .map(|d| -m.damping * p.model.mass[d / 3] * u1[d])
-        .collect();
-    let mut ud = zero.clone();
-    p.solve(&mut ud, &body);
+    let (u1, ud) = p.quasi_static(m.damping);
     let s = last.strain / rate;
     let u: Vec<f64> = (0..u1.len()).map(|d| s * u1[d] + ud[d]).collect();
     let (ep, nup) = p.constants(&u);
@@ -531,4 +576,241 @@ fn weakened_plane_ratio(rule: ldem_core::material::FractureArea, section: [usize
         );
     }
     ratio
+}
+
+/// `u(s) = s u1 + u_d`.
+fn along(u1: &[f64], ud: &[f64], s: f64) -> Vec<f64> {
+    (0..u1.len()).map(|d| s * u1[d] + ud[d]).collect()
+}
+
+#[test]
+fn the_first_bar_peaks_in_an_end_module_at_the_quasi_static_stress() {
+    // Slow, damped tension of a homogeneous 4n x n x n prism (ramp 20 transits, then eps_p in
+    // 60 transits; Df = 2 pi c / len). Which bar peaks first: all bars have the same eps_p,
+    // and under uniaxial stress the bars along x have the strain eps_x, the diagonals
+    // (eps_x + eps_y + eps_z) / 3 = eps_x (1 - 2 nu) / 3 ~ eps_x / 6 and the transverse
+    // bars -nu eps_x: the x bars peak first. Away from the ends every x bar, of either
+    // lattice, has the central strain eps_c exactly (the prism is invariant under a shift by
+    // L along x there), and sigma = E_app eps_c: without the ends the first peak would be at
+    // E_app eps_p. The boundary effect is at the loaded faces: only corner nodes lie on them,
+    // the centre lattice's x bars start half a module inside (the end module's centre node
+    // hangs on the face by diagonals), so the end module's corner-lattice x bars carry more,
+    // kappa eps_c with kappa = 1.495 (n = 2) and 1.423 (n = 4) by statics, and one of them
+    // peaks first: at sigma_f = E_app eps_p / kappa, 0.67 E_app eps_p, plus the damping drag
+    // (which loads the end modules more: +0.08 % and +0.06 %). The quasi-static state with the
+    // drag (`Prism::quasi_static`) gives that bar and that stress without these words.
+    for n in [2usize, 4] {
+        let mut m = material_1();
+        let l = 0.02;
+        let len = 4.0 * n as f64 * l;
+        let c = m.wave_speed();
+        let transit = len / c;
+        m.damping = 2.0 * std::f64::consts::PI * c / len;
+        let ramp = 20.0 * transit;
+        let rate = m.eps_p() / (60.0 * transit);
+        let p = Prism::new(n, &m, rate, ramp);
+        let (u1, ud) = p.quasi_static(m.damping);
+        let (s, bar) = p.first_peak(&u1, &ud);
+        let sigma_pred = p.stress(&along(&u1, &ud, s));
+        let (e_app, _) = p.constants(&u1);
+        let kappa = p.bar_strain(&u1, bar) / (p.stress(&u1) / e_app);
+        let pos = |b: usize| p.model.ends[b].map(|e| p.model.positions[e as usize]);
+        let is_end_corner_x_bar = |b: usize| {
+            let [a, z] = pos(b);
+            p.model.family[b] == ldem_core::lattice::Family::CornerNormal
+                && (z[0] - a[0] - l).abs() < 1e-12
+                && (a[0].abs() < 1e-12 || (z[0] - len).abs() < 1e-12)
+        };
+        assert!(
+            is_end_corner_x_bar(bar),
+            "n = {n}: bar {bar} at {:?}",
+            pos(bar)
+        );
+        // sigma_pred against E_app eps_p / kappa: the drag's share, measured 8.1e-4 and
+        // 5.6e-4; within 1.5e-3.
+        let simple = e_app * m.eps_p() / kappa;
+        assert!(
+            (sigma_pred / simple - 1.0).abs() < 1.5e-3,
+            "n = {n}: {sigma_pred} vs E_app eps_p / kappa = {simple}"
+        );
+        let mut r = build_ramped(
+            [4 * n, n, n],
+            l,
+            &m,
+            &BarFields::default(),
+            rate,
+            ramp,
+            Lateral::Free,
+            0.9,
+        );
+        // The bars damaged by the first damaging step: the solver as `keep_going` sees it
+        // before the next step.
+        let mut first_damaged: Option<Vec<usize>> = None;
+        let mut rows = Vec::new();
+        let stop = StopRule {
+            end_time: None,
+            end_strain: Some(1.02 * rate * s),
+            at_failure: false,
+            failure_fraction: 0.01,
+        };
+        let (resp, _) = ldem_core::tension::run(
+            &mut r.solver,
+            &r.setup,
+            &stop,
+            ldem_core::tension::Sampling {
+                every: 1,
+                max_rows: u64::MAX,
+            },
+            |solver| {
+                if first_damaged.is_none() {
+                    let d = solver.damage();
+                    if d.iter().any(|&x| x > 0.0) {
+                        first_damaged = Some((0..d.len()).filter(|&b| d[b] > 0.0).collect());
+                    }
+                }
+                true
+            },
+            |e| {
+                if let ldem_core::tension::Event::Sample(s) = e {
+                    rows.push(*s)
+                }
+            },
+        )
+        .unwrap();
+        let first_damaged = first_damaged.expect("a bar must peak");
+        let k = rows.iter().position(|s| s.bars.damaged > 0).unwrap();
+        eprintln!(
+            "section {n} x {n}: first bar {bar} (kappa {kappa:.4}, with {} bars in the run's first damaging step), sigma_f = {:.6e} Pa, predicted {sigma_pred:.6e} = {:.5} E_app eps_p ({:+.2e}; the step before {:.6e}); strain {:.6e}, predicted {:.6e}",
+            first_damaged.len(),
+            resp.sigma_f,
+            sigma_pred / (e_app * m.eps_p()),
+            resp.sigma_f / sigma_pred - 1.0,
+            rows[k - 1].stress,
+            rows[k].strain,
+            rate * s
+        );
+        // The run damages the predicted bar first, with perhaps others like it (ties by
+        // symmetry, or within the last step).
+        assert!(first_damaged.contains(&bar), "{first_damaged:?}");
+        assert!(first_damaged.iter().all(|&b| is_end_corner_x_bar(b)));
+        // sigma_f is the stress of the first damaging step: the prediction lies between the
+        // stresses of that step and of the one before (one step apart, ~8e-4 of the stress),
+        // to 5e-5, 8 times the quasi-static model's error on E_app (see the drag test).
+        assert_eq!(resp.sigma_f, rows[k].stress);
+        assert!(
+            rows[k - 1].stress <= sigma_pred * (1.0 + 5e-5)
+                && sigma_pred <= resp.sigma_f * (1.0 + 5e-5),
+            "n = {n}: sigma_f {} (before {}), predicted {sigma_pred}",
+            resp.sigma_f,
+            rows[k - 1].stress
+        );
+        assert!(
+            rows[k - 1].strain <= rate * s * (1.0 + 5e-5)
+                && rate * s <= rows[k].strain * (1.0 + 5e-5),
+            "n = {n}: strain at first damage {} (before {}), predicted {}",
+            rows[k].strain,
+            rows[k - 1].strain,
+            rate * s
+        );
+    }
+}
+
+#[test]
+fn a_weakened_plane_peaks_between_its_first_and_last_x_bar_peaks() {
+    // The plane-crack specimen (10 x 3 x 3, the bars crossing x = 5.25 L with Gf / 16, so
+    // eps_p / 4). In the middle of the prism the x bars crossing the plane have the central
+    // strain, so the weakened x bars peak first (at E_app eps_p / 4, the ends' concentration
+    // of 1.5 being far from the 4 of the weakening), one after another as the small transverse
+    // variation of their strain says (0.12 % in s here); sigma_f is the quasi-static stress
+    // at the first. Once all of them soften the plane's tangent is negative (they carry 0.8 E
+    // of the section's E: -0.8 E / (kr - 1) with kr = 1.364, against +0.2 E from the
+    // diagonals): the section unloads. The end faces, where the stress is measured, learn of
+    // it only when the unloading wave gets there: from the bars' nodes at x = 5 L and 6 L, 5 L
+    // and 4 L away, at a speed between 0.9 c (the bar speed sqrt(E_app / rho) less dispersion)
+    // and 1.1 c (the P-wave speed sqrt(C11 / rho) = 1.095 c at nu = 0.25, the front). Until
+    // then both end forces follow the quasi-static rise. So the peak sigma_r and its strain
+    // eps_r lie between the quasi-static states at s_first + 4 L / (1.1 c) and
+    // s_last + 5 L / (0.9 c), a band of 0.3 % here.
+    let mut m = material_1();
+    let (nx, ny, nz, l) = (10usize, 3usize, 3usize, 0.02);
+    let lattice = ldem_core::lattice::BoxSpec {
+        modules: [nx, ny, nz],
+        module_size: l,
+    }
+    .generate();
+    let cut = 5.25 * l;
+    let crosses = |b: usize| {
+        let [i, j] = lattice.ends[b];
+        let (a, c) = (
+            lattice.positions[i as usize][0],
+            lattice.positions[j as usize][0],
+        );
+        (a - cut) * (c - cut) < 0.0
+    };
+    let gf: Vec<f64> = (0..lattice.bar_count())
+        .map(|b| m.fracture_energy / if crosses(b) { 16.0 } else { 1.0 })
+        .collect();
+    let fields = BarFields {
+        young_modulus: None,
+        fracture_energy: Some(gf),
+    };
+    let len = nx as f64 * l;
+    let transit = len / m.wave_speed();
+    m.damping = 0.1 * 2.0 * std::f64::consts::PI * m.wave_speed() / len;
+    let rate = m.eps_p() / 4.0 / (100.0 * transit);
+    let ramp = 20.0 * transit;
+    let p = Prism::build([nx, ny, nz], &m, &fields, rate, ramp);
+    let (u1, ud) = p.quasi_static(m.damping);
+    let peak_s = |b: usize| (p.model.eps_p[b] - p.bar_strain(&ud, b)) / p.bar_strain(&u1, b);
+    let (s_first, first) = p.first_peak(&u1, &ud);
+    let weak_x: Vec<usize> = (0..p.model.bar_count())
+        .filter(|&b| crosses(b) && !p.model.family[b].is_diagonal())
+        .collect();
+    assert!(weak_x.contains(&first));
+    let s_last = weak_x.iter().map(|&b| peak_s(b)).fold(f64::MIN, f64::max);
+    let c = m.wave_speed();
+    let (s_lo, s_hi) = (s_first + 4.0 * l / (1.1 * c), s_last + 5.0 * l / (0.9 * c));
+    let sig_first = p.stress(&along(&u1, &ud, s_first));
+    let (sig_lo, sig_hi) = (
+        p.stress(&along(&u1, &ud, s_lo)),
+        p.stress(&along(&u1, &ud, s_hi)),
+    );
+    let mut r = build_ramped([nx, ny, nz], l, &m, &fields, rate, ramp, Lateral::Free, 0.9);
+    let mut stop = to_failure();
+    stop.end_time = Some(400.0 * transit);
+    let (resp, reason, rows) = run_to(&mut r, stop, 1);
+    assert_eq!(reason, ldem_core::tension::StopReason::Failed);
+    let k = rows.iter().position(|s| s.bars.damaged > 0).unwrap();
+    eprintln!(
+        "weakened plane: first x bar peaks at {sig_first:.6e} Pa, strain {:.6e}; last at strain {:.6e}; peak band [{sig_lo:.6e}, {sig_hi:.6e}] Pa, strain [{:.6e}, {:.6e}]; run: sigma_f {:.6e} (step before {:.6e}), sigma_r {:.6e}, eps_r {:.6e}",
+        rate * s_first,
+        rate * s_last,
+        rate * s_lo,
+        rate * s_hi,
+        resp.sigma_f,
+        rows[k - 1].stress,
+        resp.sigma_r,
+        resp.eps_r
+    );
+    // Tolerance 5e-5 as in the homogeneous test (the quasi-static model's error, 8 times);
+    // the strain of a row is exact (prescribed).
+    let tol = 1.0 + 5e-5;
+    assert!(
+        rows[k - 1].stress <= sig_first * tol && sig_first <= resp.sigma_f * tol,
+        "sigma_f {} (before {}), predicted {sig_first}",
+        resp.sigma_f,
+        rows[k - 1].stress
+    );
+    assert!(
+        sig_lo <= resp.sigma_r * tol && resp.sigma_r <= sig_hi * tol,
+        "sigma_r {} not in [{sig_lo}, {sig_hi}]",
+        resp.sigma_r
+    );
+    assert!(
+        rate * s_lo <= resp.eps_r * tol && resp.eps_r <= rate * s_hi * tol,
+        "eps_r {} not in [{}, {}]",
+        resp.eps_r,
+        rate * s_lo,
+        rate * s_hi
+    );
 }
