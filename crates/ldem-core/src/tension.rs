@@ -629,13 +629,15 @@ mod tests {
 
     #[test]
     fn sampling_starts_at_zero_keeps_the_last_step_and_decimates_by_doubling() {
-        // Every 3 steps, at most 8 rows, a run of 200 steps (end time 199.5 dt: the step at
-        // t_200 is the first at or past it, and the last, sampled whatever the interval).
+        // Every 3 steps, at most 7 rows (odd, so that halving rounds), a run of 200 steps (end
+        // time 199.5 dt: the step at t_200 is the first at or past it, and the last, sampled
+        // whatever the interval).
         let (mut solver, setup) = prism([4, 2, 2], 1.0, 0.0, Lateral::Free);
         let dt = solver.dt();
         let mut kept: Vec<Sample> = Vec::new();
         let mut all = Vec::new();
         let mut intervals = Vec::new();
+        let mut held = Vec::new();
         let stop = stop_rule(Some(199.5 * dt), None, false);
         let (resp, reason) = run(
             &mut solver,
@@ -643,7 +645,7 @@ mod tests {
             &stop,
             Sampling {
                 every: 3,
-                max_rows: 8,
+                max_rows: 7,
             },
             |_| true,
             |e| match e {
@@ -653,6 +655,7 @@ mod tests {
                 }
                 Event::Decimate(k) => {
                     intervals.push(k);
+                    held.push(kept.len());
                     kept.retain(|s| s.step % k == 0);
                 }
             },
@@ -660,8 +663,11 @@ mod tests {
         .unwrap();
         assert_eq!(reason, StopReason::EndTime);
         assert_eq!(resp.steps, 201);
-        // The intervals double from 3: 6, 12, 24, 48 (8 rows of 48 reach step 336 > 200).
+        // The intervals double from 3: 6, 12, 24, 48 (7 rows of 48 reach step 288 > 200),
+        // each time the history holds exactly max_rows rows (the kept half is rounded up:
+        // rows 0, 2, 4, 6 of 7).
         assert_eq!(intervals, vec![6, 12, 24, 48]);
+        assert_eq!(held, vec![7; 4]);
         // Rows were taken at the multiples of the interval then in force, and at the end.
         assert_eq!(all[0], 0);
         assert_eq!(*all.last().unwrap(), 200);
@@ -672,7 +678,7 @@ mod tests {
         let steps: Vec<u64> = kept.iter().map(|s| s.step).collect();
         assert_eq!(steps, expected);
         // Between half and all of max_rows (the last row, forced, may be one over).
-        assert!((4..=9).contains(&kept.len()), "{}", kept.len());
+        assert!((4..=8).contains(&kept.len()), "{}", kept.len());
         // Each row's time and strain belong to its step.
         for s in &kept {
             assert_eq!(s.time, s.step as f64 * dt);
