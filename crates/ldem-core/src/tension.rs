@@ -456,12 +456,32 @@ mod tests {
         ramp: f64,
         lateral: Lateral,
     ) -> (Solver, TensionSetup) {
+        prism_with(modules, rate, ramp, lateral, |_| 1.0)
+    }
+
+    /// [`prism`] with bar `b`'s fracture energy scaled by `gf_factor(b)`.
+    fn prism_with(
+        modules: [usize; 3],
+        rate: f64,
+        ramp: f64,
+        lateral: Lateral,
+        gf_factor: impl Fn(usize) -> f64,
+    ) -> (Solver, TensionSetup) {
         let lattice = BoxSpec {
             modules,
             module_size: 0.02,
         }
         .generate();
-        let model = Model::new(&lattice, &material(), &BarFields::default());
+        let m = material();
+        let fields = BarFields {
+            young_modulus: None,
+            fracture_energy: Some(
+                (0..lattice.bar_count())
+                    .map(|b| m.fracture_energy * gf_factor(b))
+                    .collect(),
+            ),
+        };
+        let model = Model::new(&lattice, &m, &fields);
         let dt = 0.9 * 2.0 / crate::timestep::gershgorin(&model);
         let setup = TensionSetup::new(&lattice, rate, ramp, lateral);
         let solver = Solver::new(model, setup.loading.clone(), dt).unwrap();
@@ -601,10 +621,30 @@ mod tests {
 
     #[test]
     fn sigma_f_is_the_stress_of_the_first_step_that_damages_a_bar() {
-        let (mut solver, setup) = prism([6, 2, 2], 5.0, 0.0, Lateral::Free);
+        // One bar with 0.3 Gf (0.55 eps_p) peaks alone, first: the corner-lattice x bar from (3 L, L, L)
+        // to (4 L, L, L), in the middle of the prism.
+        let lattice = BoxSpec {
+            modules: [6, 2, 2],
+            module_size: 0.02,
+        }
+        .generate();
+        let at = |i: u32, p: [f64; 3]| {
+            let q = lattice.positions[i as usize];
+            (0..3).all(|a| (q[a] - p[a]).abs() < 1e-12)
+        };
+        let weak = (0..lattice.bar_count())
+            .find(|&b| {
+                let [i, j] = lattice.ends[b];
+                at(i, [0.06, 0.02, 0.02]) && at(j, [0.08, 0.02, 0.02])
+            })
+            .unwrap();
+        let (mut solver, setup) = prism_with([6, 2, 2], 5.0, 0.0, Lateral::Free, |b| {
+            if b == weak { 0.3 } else { 1.0 }
+        });
         let (resp, _, rows) = run_rows(&mut solver, &setup, stop_rule(None, None, true), 1);
         // `bars.damaged` of a row counts the bars damaged up to and including its step.
         let k = rows.iter().position(|s| s.bars.damaged > 0).unwrap();
+        assert_eq!(rows[k].bars.damaged, 1, "one bar peaks first");
         assert_eq!(resp.sigma_f, rows[k].stress);
         assert!(rows[k - 1].bars.damaged == 0);
         // sigma_r and eps_r: the largest stress over the steps and the strain of its step.
