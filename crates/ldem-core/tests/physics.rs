@@ -1,5 +1,7 @@
-//! System tests of the model against analytic values: elastic constants of the lattice, the
-//! energy balance, and the fracture energy of a plane crack.
+//! System tests of the model against analytic values and linear statics: elastic constants of
+//! the lattice (statics, and a damped run against statics with the damping drag), the energy
+//! balance, the fracture energy of a plane crack, and the stresses of the first bar peak and of
+//! the peak against the quasi-static state.
 #![allow(clippy::needless_range_loop)]
 
 mod common;
