@@ -65,6 +65,9 @@ pub struct BenchArgs {
     /// Modules of the box.
     #[arg(long, default_value = "20,20,40", value_delimiter = ',')]
     pub modules: Vec<usize>,
+    /// The bar kernel: auto (the fastest this CPU runs), scalar, avx2 or avx512.
+    #[arg(long, default_value = "auto")]
+    pub kernel: String,
 }
 
 /// Reads and parses a case (the default one when no path is given).
@@ -267,7 +270,7 @@ pub fn prepare(case: &Case) -> Result<Prepared, CliError> {
                     }
                 }
                 report.push(format!(
-                    "{n} bars had kr < 1 (worst {:.4}, bar {}): clipped to kr = 1 (random.unstable_bars = \"clip\"); they dissipate less than Gf A_f",
+                    "{n} bars had kr < 1 (worst {:.4}, bar {}): clipped to kr = 1 (random.unstable_bars = \"clip\"); they dissipate EA eps_p^2 l0 / 2, more than their Gf A_f",
                     w.kr, w.bar
                 ));
             }
@@ -1062,6 +1065,22 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     case.material.failure_factor = 5.0;
     case.loading.strain_rate = 0.03 / (nz as f64 * 0.01);
     case.validate()?;
+    let kernel: ldem_core::Kernel = a.kernel.parse().map_err(|e| {
+        CliError::Usage(format!(
+            "--kernel {}: {e}; this CPU runs {}",
+            a.kernel,
+            ldem_core::Kernel::supported()
+                .iter()
+                .map(|k| k.name())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))
+    })?;
+    println!(
+        "ldem kernel: {} ({})",
+        kernel.name(),
+        kernel.resolve().name()
+    );
     println!("ldem,threads,run,loop_seconds,bar_steps_per_second,peak_rss_bytes,bytes_per_bar");
     let mut medians = Vec::new();
     for &t in &a.threads {
@@ -1073,6 +1092,8 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
             let (secs, rss) = pool.install(|| {
                 let mut s = Solver::new(p.model, p.setup.loading.clone(), p.dt)
                     .map_err(|e| CliError::Case(e.to_string()))?;
+                s.set_kernel(kernel)
+                    .map_err(|e| CliError::Usage(format!("--kernel {}: {e}", a.kernel)))?;
                 drop(p.lattice);
                 let t0 = Instant::now();
                 for n in 0..a.steps {
