@@ -424,6 +424,17 @@ impl Case {
     /// Parses a case from TOML text with `--set` overrides; `origin` names the source in
     /// messages.
     pub fn parse(text: &str, origin: &str, overrides: &[String]) -> Result<Case, CliError> {
+        Self::parse_with(text, origin, overrides, true)
+    }
+
+    /// [`Case::parse`], with or without the check that the lattice fits this machine's
+    /// memory.
+    pub fn parse_with(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+        memory: bool,
+    ) -> Result<Case, CliError> {
         if text.len() > MAX_CASE_BYTES {
             return Err(CliError::Case(format!(
                 "{origin}: the case file is {} bytes; a case file is at most {MAX_CASE_BYTES} bytes",
@@ -452,7 +463,7 @@ impl Case {
             case.geometry.modules =
                 crate::specimen::modules_for_size(size, case.geometry.module_size);
         }
-        case.validate()?;
+        case.validate_with(memory)?;
         Ok(case)
     }
 
@@ -463,6 +474,12 @@ impl Case {
 
     /// Checks every value: the key, the value, what is wrong and what would be right.
     pub fn validate(&self) -> Result<(), CliError> {
+        self.validate_with(true)
+    }
+
+    /// [`Case::validate`], with or without the check that the lattice fits this machine's
+    /// memory (a case written for another machine is checked without).
+    pub fn validate_with(&self, memory: bool) -> Result<(), CliError> {
         let mut errs = Vec::new();
         let mut positive = |key: &str, v: f64, unit: &str| {
             if !(v.is_finite() && v > 0.0) {
@@ -597,6 +614,7 @@ impl Case {
         let bytes = crate::memory_estimate(counts.nodes(), counts.bars());
         let available = crate::available_memory();
         if let Some(avail) = available
+            && memory
             && bytes > avail
         {
             return Err(CliError::Case(format!(

@@ -209,18 +209,9 @@ pub fn read_case(path: &Path) -> Result<Case, CliError> {
         ))
     })?;
     let origin = file.display().to_string();
-    // Every check but the lattice's size, on a 1 x 1 x 1 box (kr depends on the module size
-    // alone); then the real counts.
-    let mut case = Case::parse(&text, &origin, &["geometry.modules=[1,1,1]".to_string()])?;
-    let real: Case = toml::from_str(&text).map_err(|e| CliError::Case(format!("{origin}: {e}")))?;
-    if real.geometry.modules.contains(&0) {
-        return Err(CliError::Case(format!(
-            "{origin}: geometry.modules = {:?}: every count must be at least 1",
-            real.geometry.modules
-        )));
-    }
-    case.geometry.modules = real.geometry.modules;
-    Ok(case)
+    // Every check but whether the lattice fits this machine's memory (a case may be written
+    // for a larger one).
+    Case::parse_with(&text, &origin, &[], false)
 }
 
 /// Bar length `d = modules[0] * module_size` [m].
@@ -279,6 +270,14 @@ pub fn inputs_with(case: &Case, opt: Optional) -> LdemInputs {
         Variable::new(V_WZ, Dim::NONE, g.modules[2] as f64 / nx),
         Variable::new(V_RAMP, Dim::TIME, case.loading.ramp_time),
     ];
+    // The specimen's own lengths as ratios to d, and the velocities of custom node sets.
+    let d = bar_length(case);
+    for (name, value) in crate::specimen::length_ratios(case, d) {
+        extra.push(Variable::new(name, Dim::NONE, value));
+    }
+    for (name, value) in crate::specimen::velocities(case) {
+        extra.push(Variable::new(name, Dim::ints(0, 1, -1), value));
+    }
     if let (true, Some(t)) = (opt.end_time, case.run.end_time) {
         extra.push(Variable::new(V_END, Dim::TIME, t));
     }
@@ -336,6 +335,10 @@ pub fn case_key(var: &str) -> &'static str {
         "cv_E" => "random.young_modulus.cv",
         v if v.starts_with("lcorr_Gf") => "random.fracture_energy.correlation_length",
         v if v.starts_with("lcorr_E") => "random.young_modulus.correlation_length",
+        v if v.ends_with("/d") || v.ends_with("/d^2") => {
+            "a length of the specimen ([geometry], [test]) over d"
+        }
+        v if v.starts_with("v_") => "test.node_set velocity",
         _ => "?",
     }
 }
@@ -485,10 +488,12 @@ pub fn make_similar(case: &Case, lf: f64, tf: f64, mf: f64) -> Result<Case, CliE
             CorrelationLength::PerAxis(a) => CorrelationLength::PerAxis(a.map(|l| l * lf)),
         };
     }
+    // The specimen's lengths scale with the lengths, the custom node sets' velocities with
+    // lengths over times.
+    let mut c = crate::specimen::scale_specimen(&c, lf, lf / tf)?;
+    c.geometry.module_size = s.module_size;
     // Every value must still be admissible (kr is dimensionless, so it is).
-    let mut probe = c.clone();
-    probe.geometry.modules = [1, 1, 1];
-    probe.validate().map_err(|e| {
+    c.validate_with(false).map_err(|e| {
         CliError::Case(format!(
             "the similar case (lengths x {lf:e}, times x {tf:e}, masses x {mf:e}) is not valid: {e}"
         ))

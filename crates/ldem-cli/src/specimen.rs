@@ -84,7 +84,8 @@ pub struct NotchSpec {
     /// The axis normal to the notch plane (default x).
     #[serde(default = "default_normal")]
     pub normal: AxisChoice,
-    /// The plane's position along the normal [m] (default: the middle of the body).
+    /// The plane's position along the normal [m] (default: the module centre nearest the
+    /// middle of the body).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub position: Option<f64>,
     /// The face it runs in from (default "-z", the bottom).
@@ -467,6 +468,13 @@ fn dog_bone_params(case: &Case) -> (f64, f64) {
     )
 }
 
+/// The default position of a notch along its normal: the module centre nearest the middle of
+/// the body (the middle itself for an odd module count; half a module past it for an even
+/// one), so that a notch of one module's width is one layer of modules.
+pub fn default_notch_position(modules: usize, l: f64) -> f64 {
+    ((modules / 2) as f64 + 0.5) * l
+}
+
 /// Module counts for `geometry.size`: each length over the module size, rounded (at least 1).
 pub fn modules_for_size(size: [f64; 3], module_size: f64) -> [u64; 3] {
     size.map(|s| (s / module_size).round().max(1.0) as u64)
@@ -486,14 +494,13 @@ pub fn warnings(case: &Case) -> Vec<String> {
         }
     }
     for (n, notch) in g.notch.iter().enumerate() {
-        let nrm = notch.normal.axis().index();
-        let dims = g.modules.map(|m| m as f64 * g.module_size);
-        let p = notch.position.unwrap_or(0.5 * dims[nrm]);
+        let Some(p) = notch.position else { continue };
         let frac = p / g.module_size;
         if (frac - frac.floor() - 0.5).abs() > 1e-6 && notch.width.is_none() {
             w.push(format!(
-                "geometry.notch[{n}].position = {p} m lies on a module face, not a module centre: a notch of one module's width takes the two layers of modules beside the face (an odd number of modules along {} puts the middle at a module centre)",
-                notch.normal.axis().name()
+                "geometry.notch[{n}].position = {p} m lies on a module face, not a module centre: a notch of one module's width takes the two layers of modules beside the face (put it at a module centre along {}, (i + 1/2) x {} m)",
+                notch.normal.axis().name(),
+                g.module_size
             ));
         }
     }
@@ -613,7 +620,9 @@ pub fn body(case: &Case) -> Result<Body, CliError> {
             let third = 3 - normal.index() - from_axis.index();
             Notch {
                 normal,
-                position: n.position.unwrap_or(0.5 * dims[normal.index()]),
+                position: n
+                    .position
+                    .unwrap_or(default_notch_position(modules[normal.index()], l)),
                 from_axis,
                 from_high,
                 depth: n.depth,
@@ -841,10 +850,11 @@ pub fn characteristic_size(case: &Case) -> f64 {
 /// The case with every length of its specimen multiplied by `lambda` at the same module size
 /// (`modules` are set by the caller): the box's `size`, a cylinder's diameter, a dog-bone's
 /// neck and flanks, notches, holes, the test's span, load width, CMOD gauge, strip width,
-/// area (by `lambda^2`), characteristic size and node-set regions, and the velocities of custom
-/// node sets (so that the nominal strain rate stays the same). Defaults given relative to the
-/// specimen (a span of 2.5 D, ...) scale by themselves; a default of one module does not.
-pub fn scale_specimen(case: &Case, lambda: f64) -> Result<Case, CliError> {
+/// area (by `lambda^2`), characteristic size and node-set regions; the velocities of custom
+/// node sets are multiplied by `velocity` (`lambda` keeps the nominal strain rate). Defaults
+/// given relative to the specimen (a span of 2.5 D, ...) scale by themselves; a default of
+/// one module does not.
+pub fn scale_specimen(case: &Case, lambda: f64, velocity: f64) -> Result<Case, CliError> {
     if case.geometry.shape == ShapeChoice::Voxels {
         return Err(CliError::Usage(
             "a voxel body (geometry.shape = \"voxels\") cannot be scaled: make one voxel file per size and run each".into(),
@@ -891,9 +901,89 @@ pub fn scale_specimen(case: &Case, lambda: f64) -> Result<Case, CliError> {
         if let Some(m) = &mut n.max {
             *m = m.map(|v| v * lambda);
         }
-        for v in [&mut n.velocity.x, &mut n.velocity.y, &mut n.velocity.z] {
-            s(v);
+        for v in [&mut n.velocity.x, &mut n.velocity.y, &mut n.velocity.z]
+            .into_iter()
+            .flatten()
+        {
+            *v *= velocity;
         }
     }
     Ok(c)
+}
+
+/// The specimen's lengths given in the case, each over `d`, named for the dimensional
+/// analysis (`span/d`, `notch1_depth/d`, ...; an area over `d^2`).
+pub fn length_ratios(case: &Case, d: f64) -> Vec<(String, f64)> {
+    let g = &case.geometry;
+    let t = &case.test;
+    let mut v = Vec::new();
+    let mut one = |name: String, x: Option<f64>| {
+        if let Some(x) = x {
+            v.push((name, x / d));
+        }
+    };
+    if let Some(s) = g.size {
+        for (a, x) in s.iter().enumerate() {
+            one(format!("size_{}/d", ["x", "y", "z"][a]), Some(*x));
+        }
+    }
+    one("diameter/d".into(), g.diameter);
+    one("neck_width/d".into(), g.neck_width);
+    one("flank_radius/d".into(), g.flank_radius);
+    for (i, n) in g.notch.iter().enumerate() {
+        let k = i + 1;
+        one(format!("notch{k}_depth/d"), Some(n.depth));
+        one(format!("notch{k}_position/d"), n.position);
+        one(format!("notch{k}_width/d"), n.width);
+        if let Some([a, b]) = n.extent {
+            one(format!("notch{k}_extent_lo/d"), Some(a));
+            one(format!("notch{k}_extent_hi/d"), Some(b));
+        }
+    }
+    for (i, h) in g.hole.iter().enumerate() {
+        let k = i + 1;
+        one(format!("hole{k}_radius/d"), Some(h.radius));
+        for (a, c) in h.centre.iter().enumerate() {
+            one(format!("hole{k}_centre_{}/d", ["x", "y", "z"][a]), Some(*c));
+        }
+    }
+    one("span/d".into(), t.span);
+    one("load_width/d".into(), t.load_width);
+    one("cmod_gauge/d".into(), t.cmod_gauge);
+    one("strip_width/d".into(), t.strip_width);
+    one("characteristic_size/d".into(), t.characteristic_size);
+    for s in &t.node_set {
+        for (corner, c) in [("min", s.min), ("max", s.max)] {
+            if let Some(c) = c {
+                for (a, x) in c.iter().enumerate() {
+                    if x.is_finite() {
+                        one(
+                            format!("set_{}_{corner}_{}/d", s.name, ["x", "y", "z"][a]),
+                            Some(*x),
+                        );
+                    }
+                }
+            }
+        }
+    }
+    if let Some(a) = t.area {
+        v.push(("area/d^2".into(), a / (d * d)));
+    }
+    v
+}
+
+/// The velocities of custom node sets [m/s], named `v_<set>_<axis>`.
+pub fn velocities(case: &Case) -> Vec<(String, f64)> {
+    let mut v = Vec::new();
+    for s in &case.test.node_set {
+        for (a, x) in [s.velocity.x, s.velocity.y, s.velocity.z]
+            .iter()
+            .enumerate()
+        {
+            if let Some(x) = x {
+                v.push((format!("v_{}_{}", s.name, ["x", "y", "z"][a]), *x));
+            }
+        }
+    }
+    v
 }

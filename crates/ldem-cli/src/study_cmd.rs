@@ -1316,7 +1316,7 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
     for &d in &sizes {
         let (modules, note) = similar_modules(&case, d, a.round)?;
         let lambda = modules[0] as f64 / case.geometry.modules[0] as f64;
-        let mut c = crate::specimen::scale_specimen(&case, lambda)?;
+        let mut c = crate::specimen::scale_specimen(&case, lambda, lambda)?;
         c.geometry.modules = modules;
         c.validate()
             .map_err(|e| with_context(e, &format!("size {d} m")))?;
