@@ -381,3 +381,147 @@ fn bad_voxel_files_are_refused() {
     assert_eq!(code, Some(65), "{e}");
     assert!(e.contains("geometry.voxels"), "{e}");
 }
+
+const NOTCHED_BEAM: &str = r#"
+name = "nb"
+[geometry]
+modules = [21, 2, 6]
+module_size = 0.01
+[[geometry.notch]]
+depth = 0.02
+[material]
+young_modulus = 30e9
+density = 2400
+fracture_energy = 100
+failure_factor = 1.732
+damping = 100
+[loading]
+strain_rate = 0.2
+ramp_time = 2e-4
+[test]
+kind = "three-point-bending"
+span = 0.15
+[run]
+failure_fraction = 0.3
+[output]
+plots = false
+vtk = false
+"#;
+
+#[test]
+fn a_size_effect_study_scales_every_length_of_a_notched_beam() {
+    // D is the beam's depth; the span (given) and the notch depth scale with it, the module
+    // size does not.
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("nb.toml");
+    std::fs::write(&case, NOTCHED_BEAM).unwrap();
+    let out = dir.path().join("se");
+    let o = ldem()
+        .args([
+            "size-effect",
+            "--quiet",
+            "--sizes",
+            "0.06,0.12",
+            "-n",
+            "1",
+            "--out",
+        ])
+        .arg(&out)
+        .arg(&case)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let table = std::fs::read_to_string(out.join("size_effect.csv")).unwrap();
+    let d: Vec<&str> = table
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(d, vec!["6e-2", "1.2e-1"]);
+    let big = std::fs::read_to_string(out.join("size_D0.12m/k0000/case.toml")).unwrap();
+    let parsed: toml::Table = toml::from_str(&big).unwrap();
+    let g = &parsed["geometry"];
+    assert_eq!(
+        g["modules"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_integer().unwrap())
+            .collect::<Vec<_>>(),
+        vec![42, 4, 12]
+    );
+    assert_eq!(g["module_size"].as_float(), Some(0.01));
+    assert_eq!(g["notch"][0]["depth"].as_float(), Some(0.04));
+    assert_eq!(parsed["test"]["span"].as_float(), Some(0.3));
+    // The larger beam's summary names its D.
+    let s = summary(&out.join("size_D0.12m/k0000"));
+    assert_eq!(s["characteristic_size"].as_f64(), Some(0.12));
+    assert_eq!(s["test"], "three-point-bending");
+}
+
+#[test]
+fn the_scale_law_carries_the_specimen_s_lengths() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("nb.toml");
+    std::fs::write(&case, NOTCHED_BEAM).unwrap();
+    let o = ldem()
+        .args(["scale", "groups"])
+        .arg(&case)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    // d = 21 x 0.01 m: notch depth 0.02 / 0.21 and span 0.15 / 0.21.
+    for (group, value) in [("notch1_depth/d", 0.02 / 0.21), ("span/d", 0.15 / 0.21)] {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(group))
+            .unwrap_or_else(|| panic!("{group} missing: {text}"));
+        let v: f64 = line.split_whitespace().last().unwrap().parse().unwrap();
+        assert!((v - value).abs() < 1e-6 * value, "{line}");
+    }
+    // The similar case at twice the lengths has twice the notch and the span, and is similar.
+    let twice = dir.path().join("twice.toml");
+    let o = ldem()
+        .args([
+            "scale", "make", "--length", "2", "--time", "2", "--mass", "8", "--out",
+        ])
+        .arg(&twice)
+        .arg(&case)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let parsed: toml::Table = toml::from_str(&std::fs::read_to_string(&twice).unwrap()).unwrap();
+    assert_eq!(
+        parsed["geometry"]["notch"][0]["depth"].as_float(),
+        Some(0.04)
+    );
+    assert_eq!(parsed["test"]["span"].as_float(), Some(0.3));
+    let o = ldem()
+        .args(["scale", "compare"])
+        .arg(&case)
+        .arg(&twice)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && text.contains("similar (every group within"),
+        "{text}"
+    );
+    // A deeper notch breaks similarity in that group alone.
+    let deeper = std::fs::read_to_string(&twice)
+        .unwrap()
+        .replace("depth = 0.04", "depth = 0.05");
+    std::fs::write(&twice, deeper).unwrap();
+    let o = ldem()
+        .args(["scale", "compare"])
+        .arg(&case)
+        .arg(&twice)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("not similar: 1 of") && text.contains("notch1_depth/d"),
+        "{text}"
+    );
+}
