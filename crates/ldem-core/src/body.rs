@@ -1,5 +1,5 @@
 //! Bodies of any shape on the cubic lattice: the modules of a box that a shape keeps, and the
-//! lattice they make (`docs/model.md`, "Bodies of any shape").
+//! lattice they make (`docs/specimens.md`, "Bodies").
 //!
 //! A [`Body`] is a box of `nx * ny * nz` modules of side `L` with a flag per module. Nodes and
 //! bars exist where modules exist, and the boundary rules of the box generalise by counting the

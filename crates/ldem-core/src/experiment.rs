@@ -1,5 +1,5 @@
 //! Tests on a lattice: node sets with prescribed motions, what is measured, and the run loop
-//! (`docs/tests.md`).
+//! (`docs/specimens.md`, "Tests").
 //!
 //! Every test is an [`Experiment`]: named node sets, each with a prescribed velocity or none
 //! per axis (held when the velocity is zero), all following one time history `s(t)` (a
