@@ -3,6 +3,7 @@
 
 use crate::error::CliError;
 use crate::output::write_atomic;
+use ldem_core::lattice::Family;
 use ldem_core::solver::Solver;
 use ldem_core::tension::Sample;
 use ldem_plot::{LatticeView, LinePlot, LineStyle, Series, line_plot_svg, svg_to_png};
@@ -93,7 +94,24 @@ pub fn lattice(dir: &Path, title: &str, solver: &Solver) -> Result<(), CliError>
     let m = solver.model();
     let damage = solver.damage();
     let broken = solver.broken();
+    // The body's edges: the corner-lattice normal bars that carry a quarter or three
+    // quarters of the interior's share (1 or 3 of their 4 modules exist: convex and re-entrant
+    // edges of the shape, of notches and holes). The share is the fracture area over the
+    // family's largest, which no random field changes.
+    let full = (0..m.bar_count())
+        .filter(|&b| m.family[b] == Family::CornerNormal)
+        .map(|b| m.fracture_area[b])
+        .fold(0.0, f64::max);
+    let edges: Vec<[u32; 2]> = (0..m.bar_count())
+        .filter(|&b| {
+            let share = m.fracture_area[b] / full;
+            m.family[b] == Family::CornerNormal
+                && ((share - 0.25).abs() < 1e-9 || (share - 0.75).abs() < 1e-9)
+        })
+        .map(|b| m.ends[b])
+        .collect();
     let mut view = LatticeView::new(solver.previous_positions(), &m.ends, &damage, &broken);
+    view.outline = Some(&edges);
     view.title = format!(
         "{title}: final state at t = {:.4e} s (bars coloured by damage, broken in red)",
         solver.steps().saturating_sub(1) as f64 * solver.dt()

@@ -41,9 +41,14 @@ pub struct LatticeView<'a> {
     pub height: u32,
     /// Magnification of displacements, used with [`LatticeView::reference`].
     pub displacement_scale: f64,
-    /// With more bars than this, intact bars are not drawn (only the bounding box, damaged
+    /// With more bars than this, intact bars are not drawn (only the outline, damaged
     /// and broken bars), and at most this many bars are drawn, most damaged first.
     pub max_bars: usize,
+    /// Segments (pairs of node indices) that outline the body, e.g. its edges: drawn in the
+    /// outline's colour instead of the bounding box when not every bar is drawn, so that the
+    /// shape of a body (a cylinder, a notch, a hole) shows. At most `max_bars / 2` of them are
+    /// drawn, evenly sampled.
+    pub outline: Option<&'a [[u32; 2]]>,
 }
 
 impl<'a> LatticeView<'a> {
@@ -66,6 +71,7 @@ impl<'a> LatticeView<'a> {
             height: 560,
             displacement_scale: 1.0,
             max_bars: DEFAULT_MAX_BARS,
+            outline: None,
         }
     }
 }
@@ -184,6 +190,29 @@ pub fn lattice_picture(view: &LatticeView) -> Result<LatticePicture, PlotError> 
         shown = picked;
     }
     let n_intact_shown = shown.iter().filter(|&&i| class[i] == Class::Intact).count();
+    let outline: Option<Vec<[u32; 2]>> = match view.outline {
+        Some(edges) => {
+            if let Some(e) = edges
+                .iter()
+                .find(|e| e.iter().any(|&n| n as usize >= pos.len()))
+            {
+                return Err(PlotError::InvalidInput(format!(
+                    "an outline segment joins nodes {} and {} but there are {} nodes",
+                    e[0],
+                    e[1],
+                    pos.len()
+                )));
+            }
+            let cap = (budget / 2).max(1);
+            Some(if edges.len() > cap {
+                (0..cap).map(|k| edges[k * edges.len() / cap]).collect()
+            } else {
+                edges.to_vec()
+            })
+        }
+        None => None,
+    };
+    let outline = outline.as_deref();
 
     // layout
     let (w, h) = (f64::from(view.width), f64::from(view.height));
@@ -243,11 +272,23 @@ pub fn lattice_picture(view: &LatticeView) -> Result<LatticePicture, PlotError> 
             (body_t - 12.0).max(panel.y + 13.0),
             INK.hex()
         );
-        // bounding box outline
+        // the body's outline: its edges when given and not every bar is drawn, else the
+        // bounding box
         let mut d = String::new();
-        for (a, b) in box_edges(ext.bbox) {
-            let (pa, pb) = (map.apply(project(a, *v)), map.apply(project(b, *v)));
-            let _ = write!(d, "M{:.1} {:.1}L{:.1} {:.1}", pa.0, pa.1, pb.0, pb.1);
+        match outline {
+            Some(edges) if !all_bars_drawn => {
+                for [a, b] in edges {
+                    let pa = map.apply(project(pos[*a as usize], *v));
+                    let pb = map.apply(project(pos[*b as usize], *v));
+                    let _ = write!(d, "M{:.1} {:.1}L{:.1} {:.1}", pa.0, pa.1, pb.0, pb.1);
+                }
+            }
+            _ => {
+                for (a, b) in box_edges(ext.bbox) {
+                    let (pa, pb) = (map.apply(project(a, *v)), map.apply(project(b, *v)));
+                    let _ = write!(d, "M{:.1} {:.1}L{:.1} {:.1}", pa.0, pa.1, pb.0, pb.1);
+                }
+            }
         }
         let _ = writeln!(
             svg,

@@ -321,3 +321,52 @@ fn bad_lattice_input_is_an_error() {
     assert!(!svg.contains("NaN") && !svg.contains("inf"));
     assert!(svg_to_png(&svg).is_ok());
 }
+
+/// The outline segments of a view: every `M..L..` pair of the panel's `outline` path.
+fn outline_segments(svg: &str) -> Vec<usize> {
+    svg.match_indices(r#"<path class="outline""#)
+        .map(|(at, _)| {
+            let rest = &svg[at..];
+            let d = rest
+                .split(" d=\"")
+                .nth(1)
+                .unwrap()
+                .split('"')
+                .next()
+                .unwrap();
+            d.matches('M').count()
+        })
+        .collect()
+}
+
+#[test]
+fn a_large_lattice_is_outlined_by_its_edges_when_given() {
+    // 10 x 4 x 4 cells: 1,000 bars. With a budget of 100 bars the intact ones are not drawn;
+    // the outline is the 3 segments given, in each of the two panels, instead of the
+    // bounding box's 12 edges; with every bar drawn the box is outlined.
+    let (nodes, bars) = cube(10, 4, 4);
+    let (damage, broken) = crack(&nodes, &bars, 4.0);
+    let edges = [bars[0], bars[1], bars[2]];
+    let mut view = LatticeView::new(&nodes, &bars, &damage, &broken);
+    view.max_bars = 100;
+    view.outline = Some(&edges);
+    let svg = lattice_svg(&view).unwrap();
+    assert_eq!(outline_segments(&svg), vec![3, 3]);
+    view.outline = None;
+    assert_eq!(outline_segments(&lattice_svg(&view).unwrap()), vec![12, 12]);
+    view.outline = Some(&edges);
+    view.max_bars = DEFAULT_MAX_BARS;
+    assert_eq!(outline_segments(&lattice_svg(&view).unwrap()), vec![12, 12]);
+    // More outline segments than half the budget: an even sample of max_bars / 2.
+    let many: Vec<[u32; 2]> = bars.clone();
+    view.outline = Some(&many);
+    view.max_bars = 100;
+    assert_eq!(outline_segments(&lattice_svg(&view).unwrap()), vec![50, 50]);
+    // A segment naming a node that does not exist is refused.
+    let bad = [[0, 99_999]];
+    view.outline = Some(&bad);
+    assert!(matches!(
+        lattice_svg(&view),
+        Err(PlotError::InvalidInput(_))
+    ));
+}
