@@ -577,9 +577,10 @@ fn fixed_platens_carry_a_higher_peak_load_than_frictionless_ones() {
 
 /// A notched beam in three-point bending at `n` modules over the depth (L = 0.02 m, D = n L):
 /// span S = 4 D + L, notch depth D / 4 (a slot one module wide in the module-centre plane at
-/// mid-span), width two modules, one module of overhang beyond each support. Returns the
-/// depth and the responses.
-fn notched_beam(n: usize, m0: &Material) -> (f64, Responses) {
+/// mid-span), width two modules, one module of overhang beyond each support, sampled every
+/// `every` steps. Returns the depth, the responses and the quasi-static peak stress: the
+/// largest sampled stress among the samples whose kinetic energy is at most 0.5 % of the work.
+fn notched_beam(n: usize, m0: &Material, every: u64) -> (f64, Responses, f64) {
     assert_eq!(n % 4, 0);
     let l = 0.02;
     let d = n as f64 * l;
@@ -620,8 +621,13 @@ fn notched_beam(n: usize, m0: &Material) -> (f64, Responses) {
         at_failure: true,
         failure_fraction: 0.3,
     };
-    let (r, reason, _, _) = run_test(&mut solver, &test, stop, 100, &[]);
+    let (r, reason, rows, _) = run_test(&mut solver, &test, stop, every, &[]);
     assert_eq!(reason, StopReason::Failed, "D = {n} L");
+    let quasi_static = rows
+        .iter()
+        .filter(|r| r.energies.kinetic <= 5e-3 * r.energies.work)
+        .map(|r| r.stress)
+        .fold(0.0, f64::max);
     // sigma_n = 3 P S / (2 b D^2).
     let b = nb as f64 * l;
     let sigma = 3.0 * r.peak_load * s / (2.0 * b * d * d);
@@ -635,7 +641,7 @@ fn notched_beam(n: usize, m0: &Material) -> (f64, Responses) {
         r.energy_residual_max,
         r.steps
     );
-    (d, r)
+    (d, r, quasi_static)
 }
 
 /// Material 1 with Rf = 2.5: the material length E Gf / ft^2 with ft = E eps_p (the stress
@@ -656,7 +662,7 @@ fn size_effect(sizes: &[usize]) -> (Vec<(f64, f64)>, Vec<f64>) {
     let points: Vec<(f64, f64)> = sizes
         .iter()
         .map(|&n| {
-            let (d, r) = notched_beam(n, &m);
+            let (d, r, _) = notched_beam(n, &m, 100);
             assert!(
                 r.kinetic_ratio_at_peak < 1e-2,
                 "D = {n} L: {}",
@@ -870,4 +876,49 @@ fn energy_balance_holds_through_failure_in_every_kind_of_test() {
     {
         assert!(*res < 5e-3, "{name}: residual {res}");
     }
+}
+
+#[test]
+#[ignore = "about 25 s in release: cargo test -p ldem-core --release --test specimens -- --ignored"]
+fn brittle_notched_beams_follow_lefm_on_average_with_a_dynamic_peak() {
+    // Material 1 itself (Rf = 5): l_ch = 1 / Rf^2 = 0.04 m = 2 modules, kr = 1.36 for the
+    // normal bars, so D = 4 .. 24 modules is 2 .. 12 l_ch, large against the material length.
+    // The bars nearly snap: the crack grows by a few bars and then runs unstably, and while it
+    // runs the load on the load lines rises for a few steps (the waves sent out by the bars
+    // that snap); Responses::sigma_r takes that, with kinetic / work ~3 % at it. The peak
+    // of the quasi-static branch is the largest sampled stress while the kinetic energy is
+    // under 0.5 % of the work.
+    // Measured quasi-static sigma_n: 23.82, 17.86, 15.12, 11.82, 11.00 MPa at D = 4, 8, 12,
+    // 16, 24 L; recorded sigma_r 21 %, 8 %, 1.4 %, 2.3 %, 1.2 % above them. (The energy
+    // residual of these runs reaches 0.62 % at D = 12 and 16 L: the snapping bars pass their
+    // softening branch within a step or two, the time-step error physics.rs describes.) Slopes between
+    // consecutive sizes -0.42, -0.41, -0.86, -0.18 (which bars fail first, and the path of the
+    // crack through the lattice, move each strength by several per cent), the least-squares
+    // slope over all five -0.45: near LEFM's -1/2 on average, but with no monotone trend a
+    // test could assert.
+    let m = material_1();
+    let sizes = [4usize, 8, 12, 16, 24];
+    let mut points = Vec::new();
+    for &n in &sizes {
+        let (d, r, qs) = notched_beam(n, &m, 5);
+        eprintln!(
+            "brittle D = {n} L: quasi-static sigma_n {qs:.4e} Pa, recorded {:.4e} ({:.3})",
+            r.sigma_r,
+            r.sigma_r / qs
+        );
+        // The recorded peak is never below the quasi-static one.
+        assert!(r.sigma_r >= qs);
+        points.push((d.ln(), qs.ln()));
+    }
+    let k = points.len() as f64;
+    let (mx, my) = (
+        points.iter().map(|p| p.0).sum::<f64>() / k,
+        points.iter().map(|p| p.1).sum::<f64>() / k,
+    );
+    let sxy: f64 = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = points.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum();
+    let slope = sxy / sxx;
+    eprintln!("brittle: least-squares slope {slope:.4}");
+    assert!(points.windows(2).all(|w| w[1].1 < w[0].1), "{points:?}");
+    assert!(slope < -0.35 && slope > -0.55, "{slope}");
 }
