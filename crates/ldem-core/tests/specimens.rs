@@ -275,9 +275,9 @@ fn elastic_brazilian_disc_centre_stress_is_the_splitting_stress() {
     // A disc of D = 32 L (L = 0.01 m), thickness t = 4 L, loaded over strips of D/12.
     // Plane elasticity (stresses independent of the elastic constants): for point loads
     // sigma_xx = 2 P / (pi D t) (tension) all along the loaded diameter. Over strips (uniform
-    // pressure on an arc 2 alpha, sin alpha = w / D) Hondros's solution lowers the centre
-    // value by (sin 2 alpha - alpha) / alpha = 0.991 and the value at a quarter of the radius
-    // by ~1.3 %.
+    // pressure on an arc 2 alpha, sin alpha = w / D) Hondros's solution multiplies the centre
+    // value by (sin 2 alpha - alpha) / alpha = 0.991, and the value at a quarter of the
+    // radius by 0.987.
     // sigma_xx in the lattice: the x-components of the forces of the bars crossing the planes
     // x = xc -/+ L/4 (between the corner plane x = xc and the centre planes; no node on them),
     // where the crossing point is within h = 2 L of zc, over the area 2 h t, the two planes
@@ -360,9 +360,11 @@ fn elastic_brazilian_disc_centre_stress_is_the_splitting_stress() {
     let (early, late) = (ratio(1), ratio(2));
     eprintln!("Brazilian: sigma_xx / (2 P / (pi D t)) = {late:.5} ({early:.5})");
     assert!((early - late).abs() < 1e-3, "{early} vs {late}");
-    // Measured 0.9769 (0.9756 at D = 24 L with t = 3 L, 0.9741 at D = 48 L): tension, 2.3 %
-    // under 2 P / (pi D t) and 1.4 % under Hondros's centre value; the remainder is the
-    // voxel disc (its stepped outline and the flats the strips sit on).
+    // Measured 0.9769: tension, 2.3 % under 2 P / (pi D t) and 1.4 % under Hondros's centre
+    // value. The rest is the voxel disc's (its stepped outline, the flats the strips sit
+    // on), as far as can be told: it changes with D without a trend (0.962, 0.977, 0.974 at
+    // D = 24 L with t = 3 L, 32 L, 48 L with t = 4 L) and hardly with t (0.976 to 0.978 for t
+    // = 2 .. 8 L at D = 32 L).
     assert!(late > 0.0 && (late - 1.0).abs() < 0.03, "{late}");
 }
 
@@ -535,18 +537,21 @@ fn cube_compression(platens: Lateral) -> (Responses, StopReason, f64) {
 
 #[test]
 fn fixed_platens_carry_a_higher_peak_load_than_frictionless_ones() {
-    // The bars soften in tension only: in compression the lateral (y, z) bars stretch by
-    // nu eps and break, splitting the cube into columns parallel to the load, which carry
-    // the load until they lose their lateral support. Platens that hold the end faces
-    // laterally restrain the lateral expansion, and so delay the splitting and raise the peak.
+    // The bars soften in tension only: in compression the lateral (y, z) bars stretch and
+    // break, splitting the cube into columns parallel to the load, which carry the load until
+    // they lose their lateral support. Platens that hold the end faces laterally restrain the
+    // lateral expansion, and so delay the splitting and raise the peak.
     // Measured (kinetic / work at the peaks ~1.5e-4): the first bar reaches its peak at 1.52
-    // (free) and 3.12 (fixed) E eps_p; peak loads 4.09e6 N (12.7 E eps_p A at 35 eps_p) and
-    // 1.12e7 N (34.7 E eps_p A at 42 eps_p), 2.7 times as much.
+    // (free) and 3.12 (fixed) E eps_p; with free platens all 112 bars broken at 3 eps_p are y
+    // and z normals, and by the peak 860 lateral normals, 620 diagonals and 92 axial normals
+    // have broken (the columns bend). Peak loads 4.09e6 N (12.7 E eps_p A at 35 eps_p, free)
+    // and 1.12e7 N (34.7 E eps_p A at 42 eps_p, fixed), 2.7 times as much.
     // The peaks after the splitting depend on the loading rate, because the mass-proportional
     // damping (on absolute velocities) also resists the columns' lateral motion: with 50,
     // 100, 200, 400 transits to 4 eps_p the peaks were 16.7, 12.7, 9.96, 7.52 (free) and 40.4,
     // 34.7, 32.1, 27.3 (fixed) E eps_p A, a ratio of 2.4 to 3.6 that grows as the loading
-    // slows. The onset of damage is an elastic quantity and does not depend on the rate.
+    // slows. The onset of damage does not (free: 1.521 and 1.515 E eps_p with 50 and 200
+    // transits).
     let (free, free_reason, free_last) = cube_compression(Lateral::Free);
     let (fixed, fixed_reason, fixed_last) = cube_compression(Lateral::Fixed);
     // Both ran past their peak: the load fell to half of it.
@@ -612,8 +617,15 @@ fn notched_beam(n: usize, m0: &Material, every: u64) -> (f64, Responses, f64) {
     m.damping = omega1;
     let rate = m.eps_p() / (8.0 * t1);
     let test = Experiment::three_point_bending(&lattice, s, l, 2.0 * l, rate, None, t1).unwrap();
-    // The load lines straddle the notch.
+    // The load lines straddle the notch; the supports are the bottom lines at xc -/+ S/2.
     assert_eq!(test.sets[0].nodes.len(), 2 * (nb + 1));
+    for (set, x) in [(1, xc - 0.5 * s), (2, xc + 0.5 * s)] {
+        assert_eq!(test.sets[set].nodes.len(), nb + 1);
+        assert!(test.sets[set].nodes.iter().all(|&i| {
+            let p = lattice.positions[i as usize];
+            near(p[0], x, l) && near(p[2], 0.0, l)
+        }));
+    }
     let mut solver = solver_for(&lattice, &m, &test, 0.9);
     let stop = StopRule {
         end_time: None,
@@ -697,7 +709,7 @@ fn notched_beam_strength_falls_with_size_towards_the_lefm_slope() {
     // criterion, small sizes) and -1/2 (LEFM, sizes large against l_ch), steepening with
     // size (Bazant's law sigma_n ~ (1 + D / D0)^(-1/2) has the slope -(D/D0) / (2 (1 + D /
     // D0))). The slopes measured fit it: 1 / sigma_n^2 grows by 2.55e-3 and 2 x 2.74e-3
-    // (MPa^-2) over the two intervals, linear in D to 7 %, D0 ~ 0.07 m.
+    // (MPa^-2) over the two intervals, linear in D to 7 %, D0 ~ 0.065 m (0.4 l_ch).
     // Asserted: the strength falls; the largest pair's slope is negative, steeper than the
     // smallest pair's by more than the rate effect (halving the loading rate changed the
     // slopes by 0.01), and not steeper than LEFM's -1/2 beyond a margin of 0.05 for the
@@ -716,7 +728,8 @@ fn notched_beam_size_effect_up_to_four_material_lengths() {
     // As above with D = 32 modules (0.64 m = 4 l_ch). Measured slopes -0.307, -0.401, -0.401:
     // steepening from the smallest pair and within the bounds, but no steeper from 2 -> 4
     // l_ch than from 1 -> 2 l_ch (Bazant's law fitted to the first three sizes predicts
-    // -0.43 there): -1/2 is approached slowly.
+    // -0.43 to -0.44 there): -1/2 is approached slowly. Kinetic / work at the peak 2.3e-3 at
+    // D = 32 L.
     let (points, slopes) = size_effect(&[4, 8, 16, 32]);
     assert!(points.windows(2).all(|w| w[1].1 < w[0].1), "{points:?}");
     let (small, large) = (slopes[0], slopes[slopes.len() - 1]);
