@@ -259,7 +259,7 @@ fn elastic_bending_deflection_matches_timoshenko_beam_theory() {
 }
 
 #[test]
-#[ignore = "about 15 s in release: cargo test -p ldem-core --release --test specimens -- --ignored"]
+#[ignore = "about 15 s in release: cargo test -p ldem-core --release --test specimens -- --ignored elastic_bending"]
 fn elastic_bending_deflection_converges_at_a_finer_lattice() {
     // As above with D = 16 L (190 000 bars). Measured: 1.0110, 1.0071, 0.9997 at 4, 8, 16 L.
     let r8 = bending_ratio(8);
@@ -616,7 +616,8 @@ fn notched_beam(n: usize, m0: &Material, every: u64) -> (f64, Responses, f64) {
     let t1 = 2.0 * PI / omega1;
     m.damping = omega1;
     let rate = m.eps_p() / (8.0 * t1);
-    let test = Experiment::three_point_bending(&lattice, s, l, 2.0 * l, rate, None, t1).unwrap();
+    // cmod over the notch's faces, the corner planes xc -/+ L/2.
+    let test = Experiment::three_point_bending(&lattice, s, l, l, rate, None, t1).unwrap();
     // The load lines straddle the notch; the supports are the bottom lines at xc -/+ S/2.
     assert_eq!(test.sets[0].nodes.len(), 2 * (nb + 1));
     for (set, x) in [(1, xc - 0.5 * s), (2, xc + 0.5 * s)] {
@@ -626,6 +627,16 @@ fn notched_beam(n: usize, m0: &Material, every: u64) -> (f64, Responses, f64) {
             near(p[0], x, l) && near(p[2], 0.0, l)
         }));
     }
+    let g = &test.gauges[0];
+    assert!(
+        g.a.iter()
+            .all(|&i| near(lattice.positions[i as usize][0], xc - 0.5 * l, l))
+    );
+    assert!(
+        g.b.iter()
+            .all(|&i| near(lattice.positions[i as usize][0], xc + 0.5 * l, l))
+    );
+    assert_eq!(test.columns()[2], "cmod");
     let mut solver = solver_for(&lattice, &m, &test, 0.9);
     let stop = StopRule {
         end_time: None,
@@ -635,6 +646,18 @@ fn notched_beam(n: usize, m0: &Material, every: u64) -> (f64, Responses, f64) {
     };
     let (r, reason, rows, _) = run_test(&mut solver, &test, stop, every, &[]);
     assert_eq!(reason, StopReason::Failed, "D = {n} L");
+    // The crack has opened: the cmod at the end is positive, larger than its elastic value at
+    // the peak would be.
+    let cmod_end = rows.last().unwrap().extra[2];
+    let cmod_peak = rows
+        .iter()
+        .max_by(|a, b| a.stress.total_cmp(&b.stress))
+        .unwrap()
+        .extra[2];
+    assert!(
+        cmod_peak > 0.0 && cmod_end > cmod_peak,
+        "{cmod_peak} then {cmod_end}"
+    );
     let quasi_static = rows
         .iter()
         .filter(|r| r.energies.kinetic <= 5e-3 * r.energies.work)
@@ -723,7 +746,7 @@ fn notched_beam_strength_falls_with_size_towards_the_lefm_slope() {
 }
 
 #[test]
-#[ignore = "about 40 s in release: cargo test -p ldem-core --release --test specimens -- --ignored"]
+#[ignore = "about 40 s in release: cargo test -p ldem-core --release --test specimens -- --ignored notched_beam_size"]
 fn notched_beam_size_effect_up_to_four_material_lengths() {
     // As above with D = 32 modules (0.64 m = 4 l_ch). Measured slopes -0.307, -0.401, -0.401:
     // steepening from the smallest pair and within the bounds, but no steeper from 2 -> 4
@@ -735,6 +758,63 @@ fn notched_beam_size_effect_up_to_four_material_lengths() {
     let (small, large) = (slopes[0], slopes[slopes.len() - 1]);
     assert!(large < small - 0.05, "{slopes:?}");
     assert!(slopes.iter().all(|&s| s < 0.0 && s > -0.55), "{slopes:?}");
+}
+
+#[test]
+#[ignore = "Experiment::three_point_bending resolves a support or gauge position midway between corner planes by round-off (see the comment)"]
+fn three_point_bending_lines_midway_between_planes_are_placed_symmetrically() {
+    // With an odd module count along x, mid-span xc is a module centre, and a span of an even
+    // number of modules puts both supports midway between two corner planes (likewise the
+    // cmod lines for an even gauge). The builder takes "the nearest" plane, and which of the
+    // two is nearer is decided by the rounding of xc -/+ S/2: on 4n + 3 modules with S = 4 n L
+    // (L = 0.02 m) it picked supports at x = 1 L and 17 L for n = 4 (8.5 L and 7.5 L from
+    // mid-span at 9.5 L), 2 L and 33 L for n = 8 (span 31 L, not 32 L), 2 L and 65 L for n =
+    // 16 (63 L), and cmod lines 9 L, 10 L (n = 4: a gauge of L for 2 L asked), 16 L, 19 L (n
+    // = 8: 3 L) and 32 L, 34 L (n = 16: 1.5 L and 0.5 L from mid-span). The nominal stress
+    // 3 P S / (2 b D^2) and strain 6 D delta / S^2 still use the span asked for.
+    // Expected: the two supports (and the two gauge lines) at equal distances from mid-span,
+    // and the nominal stress and strain from the span between the supports chosen; or an
+    // error asking for a position on a corner plane.
+    let l = 0.02;
+    for n in [4usize, 8, 16] {
+        let nx = 4 * n + 3;
+        let lattice = Body::full([nx, 2, n], l).unwrap().generate();
+        let xc = 0.5 * nx as f64 * l;
+        let s = (4 * n) as f64 * l;
+        let Ok(test) = Experiment::three_point_bending(&lattice, s, l, 2.0 * l, 1.0, None, 0.0)
+        else {
+            continue;
+        };
+        let x = |nodes: &[u32]| lattice.positions[nodes[0] as usize][0];
+        let (a, b) = (x(&test.sets[1].nodes), x(&test.sets[2].nodes));
+        assert!(
+            near(xc - a, b - xc, l),
+            "n = {n}: supports at {} L and {} L about {} L",
+            a / l,
+            b / l,
+            xc / l
+        );
+        let span = b - a;
+        assert!(
+            near(
+                test.stress_divisor,
+                2.0 * 2.0 * l * (n as f64 * l).powi(2) / (3.0 * span),
+                l
+            ),
+            "n = {n}: sigma_n for a span of {} L, the supports are {} L apart",
+            s / l,
+            span / l
+        );
+        let g = &test.gauges[0];
+        let (ga, gb) = (x(&g.a), x(&g.b));
+        assert!(
+            near(xc - ga, gb - xc, l),
+            "n = {n}: cmod lines at {} L and {} L about {} L",
+            ga / l,
+            gb / l,
+            xc / l
+        );
+    }
 }
 
 // --- 5. Energy balance through failure in every kind of test ----------------------------------
@@ -787,16 +867,9 @@ fn energy_balance_holds_through_failure_in_every_kind_of_test() {
         let omega1 = (PI / s).powi(2) * m.wave_speed() * d / 12f64.sqrt();
         let t1 = 2.0 * PI / omega1;
         m.damping = omega1;
-        let test = Experiment::three_point_bending(
-            &lattice,
-            s,
-            l,
-            2.0 * l,
-            m.eps_p() / (4.0 * t1),
-            None,
-            t1,
-        )
-        .unwrap();
+        let test =
+            Experiment::three_point_bending(&lattice, s, l, l, m.eps_p() / (4.0 * t1), None, t1)
+                .unwrap();
         let mut solver = solver_for(&lattice, &m, &test, 0.9);
         let mut stop = to_failure();
         stop.end_strain = Some(12.0 * m.eps_p());
@@ -892,7 +965,7 @@ fn energy_balance_holds_through_failure_in_every_kind_of_test() {
 }
 
 #[test]
-#[ignore = "about 25 s in release: cargo test -p ldem-core --release --test specimens -- --ignored"]
+#[ignore = "about 25 s in release: cargo test -p ldem-core --release --test specimens -- --ignored brittle"]
 fn brittle_notched_beams_follow_lefm_on_average_with_a_dynamic_peak() {
     // Material 1 itself (Rf = 5): l_ch = 1 / Rf^2 = 0.04 m = 2 modules, kr = 1.36 for the
     // normal bars, so D = 4 .. 24 modules is 2 .. 12 l_ch, large against the material length.
