@@ -144,8 +144,8 @@ fn near(a: f64, b: f64, l: f64) -> bool {
 }
 
 /// Material 1 with bars that stay elastic: `Gf = 1e9 N/m` makes `eps_p = 5 sqrt(1e9 / 2e11)
-/// = 0.35`, far above the strains of the elastic runs (<= 1e-4); `kr` does not depend on `Gf`
-/// (`kr = 2 c E / (phi E Rf^2 L)`), so the stable module size stays 0.027 m.
+/// = 0.35`, far above the strains of the elastic runs (~1e-5); `kr` does not depend on `Gf`
+/// (`kr = 2 c / (phi Rf^2 L)` for a normal bar), so the stable module size stays 0.027 m.
 fn elastic_material() -> Material {
     let mut m = material_1();
     m.fracture_energy = 1e9;
