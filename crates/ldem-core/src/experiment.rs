@@ -325,9 +325,11 @@ impl Experiment {
 
     /// Three-point bending of a beam along x of depth `D` (z) and width `b` (y): supports on
     /// the bottom face at `x = (length -/+ span) / 2` (the corner-node lines across the width
-    /// nearest those, one pinned: held in x and z, one a roller: held in z; one node of the
-    /// pinned line held in y), the top-face nodes within `load_width / 2` of mid-span (at least
-    /// the nearest line) moved down at `velocity`. Load `P` the reaction of the loaded nodes;
+    /// nearest those, placed symmetrically about mid-span, at a tie the outer ones; one pinned:
+    /// held in x and z, one a roller: held in z; one node of the pinned line held in y), the
+    /// top-face nodes within `load_width / 2` of mid-span (at least the nearest line, or the
+    /// two nearest) moved down at `velocity`. `S` below is the distance between the supports
+    /// chosen (the span asked for when both lie on corner planes). Load `P` the reaction of the loaded nodes;
     /// displacement their deflection (the supports do not move); nominal strain the elastic
     /// extreme-fibre strain `6 D delta / S^2`, so `velocity = strain_rate S^2 / (6 D)` unless
     /// `velocity` is given; stress `sigma_n = 3 P S / (2 b D^2)`; the gauge `cmod` is the
@@ -378,45 +380,53 @@ impl Experiment {
         let xc = 0.5 * (lo[0] + hi[0]);
         let top = sel.plane(2, hi[2]);
         let bottom = sel.plane(2, lo[2]);
-        let line = |among: &[u32], x: f64, key: &str| -> Result<Vec<u32>, TestError> {
-            let at = sel.nearest_plane(among, 0, x).ok_or_else(|| {
-                value_error(key, x, "no node of the body's face is there".to_string())
-            })?;
-            if (at - x).abs() > 0.5 * l + sel.tol {
+        // Lines of nodes in pairs at equal distances from mid-span: the corner plane nearest
+        // `xc - half` (at a tie, the outer one) and its mirror image about mid-span. The body's
+        // x-extent is whole modules, so the mirror of plane k is plane `(lo + hi) / L - k`.
+        let nsum = ((lo[0] + hi[0]) / l).round() as i64;
+        let pair = |among: &[u32], half: f64, key: &str| {
+            let k = ((xc - half) / l + 0.5 - 1e-6).floor() as i64;
+            let at = [k as f64 * l, (nsum - k) as f64 * l];
+            let lines = at.map(|x| -> Vec<u32> {
+                among
+                    .iter()
+                    .copied()
+                    .filter(|&i| (sel.p(i)[0] - x).abs() <= sel.tol)
+                    .collect()
+            });
+            if let Some(x) = (0..2).find(|&j| lines[j].is_empty()).map(|j| at[j]) {
                 return Err(value_error(
                     key,
-                    x,
-                    format!(
-                        "the nearest node of the face is at x = {at} m, farther than half a module: the body has no face there"
-                    ),
+                    2.0 * half,
+                    format!("the body has no node on that face at x = {x} m"),
                 ));
             }
-            Ok(among
-                .iter()
-                .copied()
-                .filter(|&i| (sel.p(i)[0] - at).abs() <= sel.tol)
-                .collect())
+            let [a, b] = lines;
+            Ok((a, b, at[1] - at[0]))
         };
-        let pinned = line(&bottom, xc - 0.5 * span, "test.span")?;
-        let roller = line(&bottom, xc + 0.5 * span, "test.span")?;
+        let (pinned, roller, span) = pair(&bottom, 0.5 * span, "test.span")?;
         let mut load: Vec<u32> = top
             .iter()
             .copied()
             .filter(|&i| (sel.p(i)[0] - xc).abs() <= 0.5 * load_width + sel.tol)
             .collect();
         if load.is_empty() {
-            load = line(&top, xc, "test.load_width")?;
+            let (a, b, _) = pair(&top, 0.0, "test.load_width")?;
+            load = a;
+            load.extend(b);
+            load.sort_unstable();
+            load.dedup();
         }
         let v = velocity.unwrap_or(strain_rate * span * span / (6.0 * depth));
         let pin_y = sel
             .nearest_to(&pinned, [0.0, 0.5 * (lo[1] + hi[1]), 0.0], &[1])
             .into_iter()
             .collect();
-        let gauge_line = |x: f64| line(&bottom, x, "test.cmod_gauge");
+        let (cmod_a, cmod_b, _) = pair(&bottom, 0.5 * cmod_gauge, "test.cmod_gauge")?;
         let gauges = vec![Gauge {
             name: "cmod".into(),
-            a: gauge_line(xc - 0.5 * cmod_gauge)?,
-            b: gauge_line(xc + 0.5 * cmod_gauge)?,
+            a: cmod_a,
+            b: cmod_b,
             axis: Axis::X,
         }];
         let sets = vec![

@@ -369,7 +369,7 @@ fn elastic_brazilian_disc_centre_stress_is_the_splitting_stress() {
 }
 
 #[test]
-#[ignore = "Experiment::brazilian rejects D/12 strips on discs whose flat is wide enough (see the comment)"]
+
 fn brazilian_accepts_a_strip_narrower_than_the_flat() {
     // A disc of D = 40 L: the top row of modules spans x = 16 L .. 24 L, a flat 8 L wide.
     // A strip of D/12 = 3.33 L holds the corner nodes within 1.67 L of mid-span, x = 19, 20,
@@ -761,7 +761,7 @@ fn notched_beam_size_effect_up_to_four_material_lengths() {
 }
 
 #[test]
-#[ignore = "Experiment::three_point_bending resolves a support or gauge position midway between corner planes by round-off (see the comment)"]
+
 fn three_point_bending_lines_midway_between_planes_are_placed_symmetrically() {
     // With an odd module count along x, mid-span xc is a module centre, and a span of an even
     // number of modules puts both supports midway between two corner planes (likewise the
