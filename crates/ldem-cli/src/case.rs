@@ -217,6 +217,9 @@ pub struct RunSpec {
     /// End strain [-].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub end_strain: Option<f64>,
+    /// End displacement of the test's driving motion [m].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub end_displacement: Option<f64>,
     /// Stop once the specimen has failed.
     pub stop_at_failure: bool,
     /// Fraction of the peak stress below which the specimen has failed.
@@ -364,6 +367,7 @@ impl Default for RunSpec {
         RunSpec {
             end_time: None,
             end_strain: None,
+            end_displacement: None,
             stop_at_failure: true,
             failure_fraction: 0.01,
             strain_limit: 100.0,
@@ -515,6 +519,9 @@ impl Case {
         }
         if let Some(e) = self.run.end_strain {
             positive("run.end_strain", e, "-");
+        }
+        if let Some(e) = self.run.end_displacement {
+            positive("run.end_displacement", e, "m");
         }
         if let Some(dt) = self.run.time_step {
             positive("run.time_step", dt, "s");
@@ -698,9 +705,22 @@ impl Case {
         let limit = self.run.strain_limit * self.material().eps_p();
         StopRule {
             end_time: r.end_time,
-            end_strain: r.end_strain.or(r.end_time.is_none().then_some(limit)),
+            end_strain: self.end_strain().or(r.end_time.is_none().then_some(limit)),
             at_failure: r.stop_at_failure,
             failure_fraction: r.failure_fraction,
+        }
+    }
+
+    /// The nominal strain at which the run ends, if one is set: `run.end_strain`, or
+    /// `run.end_displacement` over the test's gauge length, whichever comes first.
+    pub fn end_strain(&self) -> Option<f64> {
+        let by_displacement = self
+            .run
+            .end_displacement
+            .map(|d| d / crate::specimen::gauge_length(self));
+        match (self.run.end_strain, by_displacement) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
         }
     }
 

@@ -319,7 +319,7 @@ pub fn prepare(case: &Case) -> Result<Prepared, CliError> {
 /// over twice the time to the peak strain, with the interval doubling as needed.
 pub fn sampling(case: &Case, dt: f64) -> Sampling {
     let r = &case.run;
-    let horizon = if r.end_time.is_some() || r.end_strain.is_some() {
+    let horizon = if r.end_time.is_some() || case.end_strain().is_some() {
         case.planned_duration()
     } else {
         (2.0 * case.material().eps_p() / crate::specimen::nominal_strain_rate(case)
@@ -764,7 +764,7 @@ struct Progress {
 
 impl Progress {
     fn new(quiet: bool, case: &Case, dt: f64) -> Progress {
-        let planned = if case.run.end_time.is_some() || case.run.end_strain.is_some() {
+        let planned = if case.run.end_time.is_some() || case.end_strain().is_some() {
             Some((case.planned_duration() / dt).ceil() as u64)
         } else {
             None
@@ -973,7 +973,7 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
     let s = sampling(&case, p.dt);
     println!(
         "planned: {} (history every {} steps, at most {} rows)",
-        match (case.run.end_time, case.run.end_strain) {
+        match (case.run.end_time, case.end_strain()) {
             (None, None) => format!(
                 "until failure, at the latest strain {:.4e} ({} eps_p)",
                 case.run.strain_limit * mat.eps_p(),

@@ -847,10 +847,27 @@ pub fn characteristic_size(case: &Case) -> f64 {
     }
 }
 
+/// The gauge length of a case's test [m]: its nominal strain is the driving displacement over
+/// this (the length in tension and compression, `S^2 / (6 D)` in bending with the span asked
+/// for, the diameter in splitting, the characteristic size of a custom test).
+pub fn gauge_length(case: &Case) -> f64 {
+    let g = &case.geometry;
+    let dims = g.modules.map(|n| n as f64 * g.module_size);
+    match case.test.kind {
+        TestKindChoice::Tension | TestKindChoice::Compression => dims[0],
+        TestKindChoice::ThreePointBending => {
+            let s = case.test.span.unwrap_or(2.5 * dims[2]);
+            s * s / (6.0 * dims[2])
+        }
+        TestKindChoice::Brazilian => dims[0],
+        TestKindChoice::Custom => characteristic_size(case),
+    }
+}
+
 /// The case with every length of its specimen multiplied by `lambda` at the same module size
 /// (`modules` are set by the caller): the box's `size`, a cylinder's diameter, a dog-bone's
-/// neck and flanks, notches, holes, the test's span, load width, CMOD gauge, strip width,
-/// area (by `lambda^2`), characteristic size and node-set regions; the velocities of custom
+/// neck and flanks, notches, holes, the test's span, load width, CMOD gauge, strip width, the end
+/// displacement, area (by `lambda^2`), characteristic size and node-set regions; the velocities of custom
 /// node sets are multiplied by `velocity` (`lambda` keeps the nominal strain rate). Defaults
 /// given relative to the specimen (a span of 2.5 D, ...) scale by themselves; a default of
 /// one module does not.
@@ -885,6 +902,7 @@ pub fn scale_specimen(case: &Case, lambda: f64, velocity: f64) -> Result<Case, C
         h.centre = h.centre.map(|v| v * lambda);
         h.radius *= lambda;
     }
+    s(&mut c.run.end_displacement);
     let t = &mut c.test;
     s(&mut t.span);
     s(&mut t.load_width);
@@ -947,6 +965,7 @@ pub fn length_ratios(case: &Case, d: f64) -> Vec<(String, f64)> {
             one(format!("hole{k}_centre_{}/d", ["x", "y", "z"][a]), Some(*c));
         }
     }
+    one("end_displacement/d".into(), case.run.end_displacement);
     one("span/d".into(), t.span);
     one("load_width/d".into(), t.load_width);
     one("cmod_gauge/d".into(), t.cmod_gauge);

@@ -525,3 +525,48 @@ fn the_scale_law_carries_the_specimen_s_lengths() {
         "{text}"
     );
 }
+
+#[test]
+fn a_run_stops_at_an_end_displacement() {
+    // A beam stopped at a deflection of 2e-5 m: the run ends by its end strain (the
+    // deflection over the gauge length S^2 / (6 D)), and the last row's displacement is the one
+    // asked for to within one step's advance (the load point moves 2.6e-3 m/s x 5.4e-7 s).
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("nb.toml");
+    std::fs::write(&case, NOTCHED_BEAM).unwrap();
+    let out = dir.path().join("run");
+    let o = ldem()
+        .args([
+            "run",
+            "--quiet",
+            "--set",
+            "run.end_displacement=2e-5",
+            "--out",
+        ])
+        .arg(&out)
+        .arg(&case)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let s = summary(&out);
+    assert_eq!(s["status"], "end_strain", "{s}");
+    let h = header(&out);
+    let k = h.iter().position(|c| c == "displacement").unwrap();
+    let text = std::fs::read_to_string(out.join("history.csv")).unwrap();
+    let last: f64 = text
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .nth(k)
+        .unwrap()
+        .parse()
+        .unwrap();
+    let dt = s["dt"].as_f64().unwrap();
+    // v = strain_rate S^2 / (6 D) = 0.2 x 0.15^2 / 0.36.
+    let v = 0.2 * 0.15 * 0.15 / 0.36;
+    assert!(
+        last >= 2e-5 * (1.0 - 1e-9) && last <= 2e-5 + v * dt * 1.0001,
+        "{last}"
+    );
+}
