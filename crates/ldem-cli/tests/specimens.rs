@@ -570,3 +570,28 @@ fn a_run_stops_at_an_end_displacement() {
         "{last}"
     );
 }
+
+#[test]
+fn every_example_case_is_valid() {
+    // Every case file of the gallery and examples/ is checked as a user would (`ldem check
+    // FILE`), the voxel file of the L-shaped panel read relative to its case file. (The
+    // paper's cases, at its resolution of up to 44 M bars, are checked by the scale tests.)
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
+    let mut cases = Vec::new();
+    for dir in [root.clone(), root.join("gallery")] {
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                cases.push(p);
+            }
+        }
+    }
+    cases.sort();
+    assert!(cases.len() >= 8, "{cases:?}");
+    for case in &cases {
+        let o = ldem().arg("check").arg(case).output().unwrap();
+        assert!(o.status.success(), "{}: {}", case.display(), stderr_of(&o));
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(text.contains("test: "), "{}: {text}", case.display());
+    }
+}
