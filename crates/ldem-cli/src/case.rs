@@ -196,6 +196,20 @@ pub struct MaterialSpec {
     pub fracture_area: FractureAreaChoice,
     /// c_A of the proportional rule [-].
     pub fracture_area_coefficient: f64,
+    /// The bars' softening branch: linear (the paper's) or bilinear.
+    pub softening: SofteningChoice,
+    /// Bilinear: the force at the knee over the peak force [-].
+    pub knee_force: f64,
+    /// Bilinear: the knee's strain as a fraction of the softening range [-].
+    pub knee_strain: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum SofteningChoice {
+    #[default]
+    Linear,
+    Bilinear,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -348,6 +362,9 @@ impl Default for MaterialSpec {
             peak_strain: PeakStrainChoice::Classic,
             fracture_area: FractureAreaChoice::Balanced,
             fracture_area_coefficient: 3.0 / 22.0,
+            softening: SofteningChoice::Linear,
+            knee_force: 1.0 / 3.0,
+            knee_strain: 0.15,
         }
     }
 }
@@ -604,6 +621,16 @@ impl Case {
             errs.push(format!("run.threads = {}: at most 1024", self.run.threads));
         }
         crate::specimen::validate(self, &mut errs);
+        for (key, v) in [
+            ("material.knee_force", m.knee_force),
+            ("material.knee_strain", m.knee_strain),
+        ] {
+            if !(v > 0.0 && v < 1.0) {
+                errs.push(format!(
+                    "{key} = {v}: must lie in (0, 1) (a fraction of the peak force, or of the softening range; Petersson's concrete law: 1/3 and 0.15)"
+                ));
+            }
+        }
         if !errs.is_empty() {
             return Err(CliError::Case(errs.join("\n")));
         }
@@ -687,6 +714,18 @@ impl Case {
                 FractureAreaChoice::Proportional => FractureArea::Proportional {
                     coefficient: m.fracture_area_coefficient,
                 },
+            },
+        }
+    }
+
+    /// The bars' softening branch for the core.
+    pub fn softening(&self) -> ldem_core::law::Softening {
+        let m = &self.material;
+        match m.softening {
+            SofteningChoice::Linear => ldem_core::law::Softening::Linear,
+            SofteningChoice::Bilinear => ldem_core::law::Softening::Bilinear {
+                knee_force: m.knee_force,
+                knee_strain: m.knee_strain,
             },
         }
     }
@@ -825,6 +864,7 @@ mod tests {
         fn arbitrary_values_are_validated(key in prop::sample::select(vec![
             "geometry.module_size", "material.young_modulus", "material.density",
             "material.poisson_ratio", "material.fracture_energy", "material.failure_factor",
+            "material.knee_force", "material.knee_strain",
             "material.damping", "loading.strain_rate", "loading.ramp_time",
             "run.time_step_safety", "run.end_time", "run.end_strain", "output.samples",
             "random.coordinate_cv", "geometry.diameter", "geometry.neck_width",

@@ -289,6 +289,7 @@ pub fn prepare(case: &Case) -> Result<Prepared, CliError> {
             }
         }
     }
+    model.set_softening(case.softening());
     let (omega_bound, label) = match case.run.time_step_bound {
         TimeStepBound::Gershgorin => (timestep::gershgorin(&model), "Gershgorin bound"),
         TimeStepBound::Power => (
@@ -937,6 +938,20 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
         k.delta, k.phi
     );
     println!("eps_p: {:.6e}", mat.eps_p());
+    if let ldem_core::law::Softening::Bilinear {
+        knee_force,
+        knee_strain,
+    } = case.softening()
+    {
+        println!(
+            "softening: bilinear, knee at {knee_force:.4} of the peak force and {knee_strain:.4} of the softening range; tension is lost at up to {:.4} eps_p, where the linear law with the same Gf A_f ends at kr eps_p",
+            m.eps_r
+                .iter()
+                .zip(&m.eps_p)
+                .map(|(r, p)| r / p)
+                .fold(0.0, f64::max)
+        );
+    }
     for f in Family::ALL {
         let bars: Vec<usize> = (0..m.bar_count()).filter(|&b| m.family[b] == f).collect();
         if bars.is_empty() {

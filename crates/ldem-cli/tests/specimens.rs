@@ -595,3 +595,65 @@ fn every_example_case_is_valid() {
         assert!(text.contains("test: "), "{}: {text}", case.display());
     }
 }
+
+#[test]
+fn bilinear_softening_from_the_case_file() {
+    // The same kr per family (the linear law's: the energy is the same), the knee reported,
+    // and a beam run through failure keeps its energy balance (under 0.5 %).
+    let check = |extra: &[&str]| {
+        let o = ldem()
+            .args(["check", "--set", "geometry.modules=[20,4,4]"])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr_of(&o));
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    let kr = |text: &str| -> Vec<String> {
+        text.lines()
+            .filter(|l| l.contains("kr ="))
+            .map(str::to_string)
+            .collect()
+    };
+    let linear = check(&[]);
+    let bilinear = check(&["--set", "material.softening=bilinear"]);
+    assert_eq!(kr(&linear), kr(&bilinear));
+    assert!(
+        bilinear.contains("softening: bilinear, knee at 0.3333"),
+        "{bilinear}"
+    );
+    assert!(!linear.contains("softening: bilinear"));
+    let o = ldem()
+        .args([
+            "check",
+            "--set",
+            "material.softening=bilinear",
+            "--set",
+            "material.knee_force=1.5",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(65));
+    assert!(stderr_of(&o).contains("material.knee_force"));
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("nb.toml");
+    std::fs::write(&case, NOTCHED_BEAM).unwrap();
+    let out = dir.path().join("run");
+    let o = ldem()
+        .args([
+            "run",
+            "--quiet",
+            "--set",
+            "material.softening=bilinear",
+            "--out",
+        ])
+        .arg(&out)
+        .arg(&case)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let s = summary(&out);
+    assert_eq!(s["status"], "failed");
+    assert!(s["energy_residual_max"].as_f64().unwrap() < 5e-3, "{s}");
+    assert!(s["broken_bars"].as_u64().unwrap() > 0);
+}

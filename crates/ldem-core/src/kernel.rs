@@ -125,8 +125,14 @@ pub(crate) fn eval_slow(
     eps_r: f64,
     eps: f64,
     first_damage: &mut usize,
+    softening: law::Softening,
 ) -> f64 {
-    let p = BarParams { ea, eps_p, eps_r };
+    let p = BarParams {
+        ea,
+        eps_p,
+        eps_r,
+        softening,
+    };
     let mut s = BarState {
         secant: *se,
         eps_max: *em,
@@ -270,6 +276,7 @@ fn range_kernel(ctx: &Ctx, p: &mut Piece) -> RangeOut {
                         eps_r[kb],
                         e,
                         &mut out.newly_damaged,
+                        m.softening,
                     )
                 };
             }
@@ -511,6 +518,7 @@ mod simd {
         eps_p: f64,
         eps_r: f64,
         first_damage: &mut usize,
+        softening: crate::law::Softening,
     ) -> __m256d {
         let d = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
         let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
@@ -519,7 +527,7 @@ mod simd {
             let k = if eps < 0.0 { ea } else { *se };
             k * eps
         } else {
-            eval_slow(ea, se, em, eps_p, eps_r, eps, first_damage)
+            eval_slow(ea, se, em, eps_p, eps_r, eps, first_damage, softening)
         };
         let t = f / l;
         _mm256_set_pd(0.0, t * d[2], t * d[1], t * d[0])
@@ -637,6 +645,7 @@ mod simd {
                 m.eps_p[g],
                 m.eps_r[g],
                 &mut out.newly_damaged,
+                m.softening,
             );
         }
     }
@@ -675,6 +684,7 @@ mod simd {
                     m.eps_r[g + q],
                     ea[q],
                     &mut out.newly_damaged,
+                    m.softening,
                 );
             }
         }

@@ -29,6 +29,8 @@ pub struct Model {
     pub fracture_area: Vec<f64>,
     /// Mass-proportional damping factor `Df` [1/s].
     pub damping: f64,
+    /// The softening branch of every bar.
+    pub softening: crate::law::Softening,
 }
 
 /// Per-bar material values that override the homogeneous material (random fields).
@@ -74,6 +76,7 @@ impl Model {
             eps_r: Vec::with_capacity(nb),
             fracture_area: Vec::with_capacity(nb),
             damping: material.damping,
+            softening: crate::law::Softening::Linear,
         };
         for b in 0..nb {
             let diag = lattice.family[b].is_diagonal();
@@ -138,9 +141,15 @@ impl Model {
         self.ends.len()
     }
 
-    /// `kr` of bar `b`.
+    /// `kr` of bar `b`: `eps_r / eps_p` of the linear law that dissipates the same energy.
     pub fn kr(&self, b: usize) -> f64 {
-        self.eps_r[b] / self.eps_p[b]
+        match self.softening {
+            crate::law::Softening::Linear => self.eps_r[b] / self.eps_p[b],
+            crate::law::Softening::Bilinear {
+                knee_force,
+                knee_strain,
+            } => 1.0 + (self.eps_r[b] / self.eps_p[b] - 1.0) * (knee_force + knee_strain),
+        }
     }
 
     /// The bars with `kr < 1` (unstable: the bar would snap back), and the worst one.
@@ -164,9 +173,37 @@ impl Model {
         self.mass.iter().sum()
     }
 
-    /// `Gf A_f` of bar `b`, the energy it dissipates when it breaks: `EA eps_p eps_r l0 / 2`.
+    /// `Gf A_f` of bar `b`, the energy it dissipates when it breaks: `EA eps_p eps_r l0 / 2`
+    /// for the linear law, the area under the envelope for another.
     pub fn fracture_energy_of(&self, b: usize) -> f64 {
-        0.5 * self.ea[b] * self.eps_p[b] * self.eps_r[b] * self.l0[b]
+        match self.softening {
+            crate::law::Softening::Linear => {
+                0.5 * self.ea[b] * self.eps_p[b] * self.eps_r[b] * self.l0[b]
+            }
+            _ => {
+                let p = self.params(b);
+                let broken = crate::law::BarState {
+                    secant: 0.0,
+                    eps_max: p.eps_r,
+                };
+                crate::law::dissipated(&p, &broken, self.l0[b])
+            }
+        }
+    }
+
+    /// Gives every bar the softening branch `softening`, each still dissipating its
+    /// `Gf A_f`: the strain at which tension is lost becomes
+    /// [`crate::law::Softening::ultimate_strain`] of the linear law's (model reference §4 for
+    /// the linear law; `docs/softening.md`). Call it once, on a model made by
+    /// [`Model::new`] (with the linear law).
+    pub fn set_softening(&mut self, softening: crate::law::Softening) {
+        if self.softening != crate::law::Softening::Linear {
+            return;
+        }
+        for b in 0..self.bar_count() {
+            self.eps_r[b] = softening.ultimate_strain(self.eps_p[b], self.eps_r[b]);
+        }
+        self.softening = softening;
     }
 
     /// The law parameters of bar `b`.
@@ -175,6 +212,7 @@ impl Model {
             ea: self.ea[b],
             eps_p: self.eps_p[b],
             eps_r: self.eps_r[b],
+            softening: self.softening,
         }
     }
 }

@@ -484,6 +484,7 @@ impl Solver {
         eps_p: &f64,
         eps_r: &f64,
         first_damage: &mut usize,
+        softening: law::Softening,
     ) -> [f64; 3] {
         let d = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
         let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
@@ -492,7 +493,7 @@ impl Solver {
             let k = if eps < 0.0 { ea } else { *se };
             k * eps
         } else {
-            crate::kernel::eval_slow(ea, se, em, *eps_p, *eps_r, eps, first_damage)
+            crate::kernel::eval_slow(ea, se, em, *eps_p, *eps_r, eps, first_damage, softening)
         };
         let t = f / l;
         [t * d[0], t * d[1], t * d[2]]
@@ -579,6 +580,7 @@ impl Solver {
                                 &m.eps_p[b],
                                 &m.eps_r[b],
                                 &mut unused,
+                                m.softening,
                             );
                             let fj = &mut piece.f[j - piece.lo];
                             fj[0] -= fb[0];

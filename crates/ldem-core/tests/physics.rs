@@ -497,6 +497,14 @@ fn a_plane_crack_through_one_module_counts_its_edge_bars_at_a_quarter() {
 /// Gf / 16, over (Gf / 16) W_y W_z. Asserts that every weakened bar broke and that no other
 /// bar was damaged, so that the dissipation is exactly the sum of their Gf A_f.
 fn weakened_plane_ratio(rule: ldem_core::material::FractureArea, section: [usize; 2]) -> f64 {
+    weakened_plane_ratio_with(rule, section, ldem_core::law::Softening::Linear)
+}
+
+fn weakened_plane_ratio_with(
+    rule: ldem_core::material::FractureArea,
+    section: [usize; 2],
+    softening: ldem_core::law::Softening,
+) -> f64 {
     // Bars crossing the plane x = 5.25 L get Gf / 16: their peak strain is a quarter of the
     // others' (eps_p ~ sqrt(Gf)), kr is unchanged. The crack forms there; the dissipated
     // energy is (Gf / 16) times the fracture areas of the bars crossing the plane, which is
@@ -541,7 +549,7 @@ fn weakened_plane_ratio(rule: ldem_core::material::FractureArea, section: [usize
     // stress, so the failure criterion can see the failure.
     mm.damping = 0.1 * 2.0 * std::f64::consts::PI * m.wave_speed() / len;
     let eps_weak = m.eps_p() / 4.0;
-    let mut r = build_ramped(
+    let mut r = build_softening(
         [nx, ny, nz],
         l,
         &mm,
@@ -550,6 +558,7 @@ fn weakened_plane_ratio(rule: ldem_core::material::FractureArea, section: [usize
         20.0 * transit,
         Lateral::Free,
         0.9,
+        softening,
     );
     let mut stop = to_failure();
     stop.end_time = Some(400.0 * transit);
@@ -815,4 +824,21 @@ fn a_weakened_plane_peaks_between_its_first_and_last_x_bar_peaks() {
         rate * s_lo,
         rate * s_hi
     );
+}
+
+#[test]
+fn with_bilinear_softening_a_plane_crack_still_dissipates_gf() {
+    // The bilinear law keeps each bar's Gf A_f (its eps_r is set for that), so the plane
+    // crack of the balanced rule dissipates exactly (Gf / 16) A as with the linear law, to
+    // round-off (1e-12 relative); a bilinear law whose tail were not lengthened (eps_r of the
+    // linear law) would dissipate (alpha + psi) = 0.48 of it.
+    let ratio = weakened_plane_ratio_with(
+        ldem_core::material::FractureArea::Balanced,
+        [2, 2],
+        ldem_core::law::Softening::Bilinear {
+            knee_force: 1.0 / 3.0,
+            knee_strain: 0.15,
+        },
+    );
+    assert!((ratio - 1.0).abs() < 1e-12, "ratio {ratio}");
 }

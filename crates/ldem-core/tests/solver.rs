@@ -441,3 +441,65 @@ fn end_time_and_end_strain_stop_rules() {
     assert!(last.strain >= 2e-5 && last.strain < 2e-5 + 1.0 * r.solver.dt() * 1.0001);
     assert_eq!(resp.steps, r.solver.steps());
 }
+
+#[test]
+fn every_kernel_equals_plain_kernel_with_bilinear_softening() {
+    // As above with the bilinear law (knee at 1/3 of the peak force, 15 % of the softening
+    // range): the kernels take the law's slow branch for both of its lines, and must still
+    // give the plain step's bits; the broken bars have dissipated their Gf A_f.
+    let m = material_1();
+    let make = || {
+        let lattice = BoxSpec {
+            modules: [8, 3, 3],
+            module_size: 0.02,
+        }
+        .generate();
+        let mut model = Model::new(&lattice, &m, &BarFields::default());
+        model.set_softening(ldem_core::law::Softening::Bilinear {
+            knee_force: 1.0 / 3.0,
+            knee_strain: 0.15,
+        });
+        let dt = 0.9 * 2.0 / timestep::gershgorin(&model);
+        let setup = TensionSetup::new(&lattice, 50.0, 0.0, Lateral::Free);
+        Solver::new(model, setup.loading.clone(), dt).unwrap()
+    };
+    let mut plain = make();
+    let mut runs: Vec<(Kernel, Solver)> = Kernel::supported()
+        .into_iter()
+        .map(|k| {
+            let mut s = make();
+            s.set_kernel(k).unwrap();
+            (k, s)
+        })
+        .collect();
+    for n in 0..2500 {
+        plain.step_plain();
+        for (_, s) in runs.iter_mut() {
+            s.step(n % 100 == 0);
+        }
+    }
+    let broken = plain.broken();
+    let model = plain.model();
+    // Bars on each line of the law: past the knee and not broken, before it and damaged.
+    let (mut first, mut tail) = (0, 0);
+    for b in 0..model.bar_count() {
+        let p = model.params(b);
+        let st = plain.bar_state(b);
+        let knee = p.eps_p + 0.15 * (p.eps_r - p.eps_p);
+        if st.eps_max > p.eps_p && st.eps_max < knee {
+            first += 1;
+        } else if st.eps_max >= knee && !broken[b] {
+            tail += 1;
+        }
+    }
+    assert!(broken.iter().any(|&x| x), "some bar must have broken");
+    assert!(
+        first + tail > 0,
+        "bars on the softening lines: {first}, {tail}"
+    );
+    for (k, s) in &runs {
+        if let Some(d) = state_difference(s, &plain) {
+            panic!("{k} with bilinear softening: {d}");
+        }
+    }
+}

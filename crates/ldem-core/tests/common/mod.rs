@@ -42,12 +42,39 @@ pub fn build_ramped(
     lateral: Lateral,
     safety: f64,
 ) -> Run {
+    build_softening(
+        modules,
+        module_size,
+        material,
+        fields,
+        strain_rate,
+        ramp_time,
+        lateral,
+        safety,
+        ldem_core::law::Softening::Linear,
+    )
+}
+
+/// Like [`build_ramped`], with a softening law.
+#[allow(clippy::too_many_arguments)]
+pub fn build_softening(
+    modules: [usize; 3],
+    module_size: f64,
+    material: &Material,
+    fields: &BarFields,
+    strain_rate: f64,
+    ramp_time: f64,
+    lateral: Lateral,
+    safety: f64,
+    softening: ldem_core::law::Softening,
+) -> Run {
     let lattice = BoxSpec {
         modules,
         module_size,
     }
     .generate();
-    let model = Model::new(&lattice, material, fields);
+    let mut model = Model::new(&lattice, material, fields);
+    model.set_softening(softening);
     let dt = safety * 2.0 / timestep::gershgorin(&model);
     let setup = TensionSetup::new(&lattice, strain_rate, ramp_time, lateral);
     let solver = Solver::new(model, setup.loading.clone(), dt).unwrap();
