@@ -117,6 +117,7 @@ impl std::str::FromStr for Kernel {
 }
 
 #[inline(never)]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn eval_slow(
     ea: f64,
     se: &mut f64,
