@@ -9,6 +9,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod body;
+pub mod calibrate;
 pub mod experiment;
 mod kernel;
 pub mod lattice;
