@@ -196,6 +196,29 @@ pub struct MaterialSpec {
     pub fracture_area: FractureAreaChoice,
     /// c_A of the proportional rule [-].
     pub fracture_area_coefficient: f64,
+    /// ft [Pa]: when set, the failure factor is calibrated so that the lattice's quasi-static
+    /// uniaxial tensile strength at this module size is ft (`docs/calibration.md`), and
+    /// `failure_factor` holds the result.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tensile_strength: Option<f64>,
+    /// The calibration made at parse time when `tensile_strength` is set (not in the file:
+    /// it is recomputed, deterministically, from the other values).
+    #[serde(skip)]
+    pub calibration: Option<ldem_core::calibrate::Calibration>,
+    /// The failure factor the file gave that the calibration replaced, for a warning.
+    #[serde(skip)]
+    pub replaced_failure_factor: ParseNote,
+}
+
+/// A value noted while parsing, for warnings; cases that differ only in it are equal (a case
+/// re-parsed from its own `case.toml` has no such note).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ParseNote(pub Option<f64>);
+
+impl PartialEq for ParseNote {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -345,6 +368,9 @@ impl Default for MaterialSpec {
             peak_strain: PeakStrainChoice::Classic,
             fracture_area: FractureAreaChoice::Balanced,
             fracture_area_coefficient: 3.0 / 22.0,
+            tensile_strength: None,
+            calibration: None,
+            replaced_failure_factor: ParseNote(None),
         }
     }
 }
@@ -453,6 +479,10 @@ impl Case {
             };
             set_key(&mut table, k.trim(), v.trim())?;
         }
+        let given = table
+            .get("material")
+            .and_then(|m| m.get("failure_factor"))
+            .and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)));
         let mut case = Case::deserialize(toml::Value::Table(table))
             .map_err(|e| CliError::Case(format!("{origin} with --set: {e}")))?;
         if let Some(size) = case.geometry.size
@@ -463,8 +493,33 @@ impl Case {
             case.geometry.modules =
                 crate::specimen::modules_for_size(size, case.geometry.module_size);
         }
+        case.calibrate(given)?;
         case.validate_with(memory)?;
         Ok(case)
+    }
+
+    /// With `material.tensile_strength` set, calibrates the failure factor to it
+    /// (`ldem_core::calibrate`) and stores it in `material.failure_factor`, so that
+    /// everything downstream uses it and `case.toml` re-parses to the same case. `given` is
+    /// the failure factor the file or `--set` gave, if any: the calibration wins, and a
+    /// warning says so when the two differ.
+    pub fn calibrate(&mut self, given: Option<f64>) -> Result<(), CliError> {
+        let Some(ft) = self.material.tensile_strength else {
+            self.material.calibration = None;
+            return Ok(());
+        };
+        let c = ldem_core::calibrate::calibrate_peak_strain(
+            &self.material(),
+            self.geometry.module_size,
+            ft,
+        )
+        .map_err(|e| CliError::Case(e.to_string()))?;
+        self.material.failure_factor = c.failure_factor;
+        self.material.calibration = Some(c);
+        self.material.replaced_failure_factor = ParseNote(
+            given.filter(|g| (g - c.failure_factor).abs() > 1e-12 * c.failure_factor || g.is_nan()),
+        );
+        Ok(())
     }
 
     /// The case as TOML with every default filled in.
@@ -649,6 +704,15 @@ impl Case {
                 100.0 * shear_ratio(nu)
             ));
         }
+        if let (Some(given), Some(c)) = (
+            self.material.replaced_failure_factor.0,
+            self.material.calibration,
+        ) {
+            w.push(format!(
+                "material.failure_factor = {given} is not used: material.tensile_strength = {} Pa sets it to the calibrated {:.6} m^-1/2 (eps_p = {:.6e}); give one of the two",
+                c.target, c.failure_factor, c.eps_p
+            ));
+        }
         w.extend(crate::specimen::warnings(self));
         w
     }
@@ -765,6 +829,38 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_calibrated_case_re_parses_to_itself() {
+        // The default material (E 200 GPa, Gf 100 N/m, 20 mm modules) calibrated to ft =
+        // 10 MPa: the failure factor is replaced, the case written out (as into a run's
+        // case.toml) parses back to the same case and the same text, and the warning about the
+        // replaced failure factor (the default file gives 5) is gone from the re-parsed one.
+        let set = ["material.tensile_strength=1e7".to_string()];
+        let a = Case::parse(DEFAULT_CASE, "d", &set).unwrap();
+        let c = a.material.calibration.expect("calibrated");
+        assert_eq!(a.material.failure_factor, c.failure_factor);
+        assert!((c.strength / 1e7 - 1.0).abs() <= 1e-4, "{c:?}");
+        assert!((a.material().eps_p() / c.eps_p - 1.0).abs() < 1e-12);
+        assert!(
+            a.warnings()
+                .iter()
+                .any(|w| w.contains("failure_factor = 5 is not used"))
+        );
+        let text = a.to_toml();
+        assert!(text.contains("tensile_strength = 10000000.0"), "{text}");
+        let b = Case::parse(&text, "again", &[]).unwrap();
+        assert_eq!(b, a);
+        assert_eq!(b.to_toml(), text);
+        assert!(!b.warnings().iter().any(|w| w.contains("not used")));
+        // Deterministic: a second parse gives the same bits.
+        let again = Case::parse(DEFAULT_CASE, "d", &set).unwrap();
+        assert_eq!(again.material.calibration, a.material.calibration);
+        // Without the key nothing changes and nothing is written.
+        let d = Case::parse(DEFAULT_CASE, "d", &[]).unwrap();
+        assert_eq!(d.material.failure_factor, 5.0);
+        assert!(!d.to_toml().contains("tensile_strength"));
+    }
+
     fn mutate(text: &str, edits: &[(usize, u8, u8)]) -> String {
         let mut b = text.as_bytes().to_vec();
         for &(pos, op, byte) in edits {
@@ -805,7 +901,7 @@ mod tests {
         fn arbitrary_values_are_validated(key in prop::sample::select(vec![
             "geometry.module_size", "material.young_modulus", "material.density",
             "material.poisson_ratio", "material.fracture_energy", "material.failure_factor",
-            "material.damping", "loading.strain_rate", "loading.ramp_time",
+            "material.damping", "material.tensile_strength", "loading.strain_rate", "loading.ramp_time",
             "run.time_step_safety", "run.end_time", "run.end_strain", "output.samples",
             "random.coordinate_cv", "geometry.diameter", "geometry.neck_width",
             "geometry.flank_radius", "test.span", "test.load_width", "test.cmod_gauge",

@@ -937,6 +937,35 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
         k.delta, k.phi
     );
     println!("eps_p: {:.6e}", mat.eps_p());
+    if let Some(c) = case.material.calibration {
+        println!(
+            "calibrated to material.tensile_strength = {:.6e} Pa: Rf = {:.6} m^-1/2, eps_p = {:.6e}, kr = {:.4} (normal bars), {:.4} (diagonals); the representative prism reaches {:.6e} Pa ({:+.2e} relative) after {} runs; E eps_p / ft = {:.4} (eps_p = ft / E would be {:.3} times this eps_p)",
+            c.target,
+            c.failure_factor,
+            c.eps_p,
+            c.kr_normal,
+            c.kr_diagonal,
+            c.strength,
+            c.strength / c.target - 1.0,
+            c.iterations,
+            c.raw_ratio(&mat),
+            1.0 / c.raw_ratio(&mat)
+        );
+    }
+    let raw = mat.young_modulus * mat.eps_p();
+    // The loading of the strength prism is scaled to the strength expected.
+    let expected = case.material.calibration.map_or(raw, |c| c.target);
+    match ldem_core::calibrate::prism_strength(&mat, l, mat.eps_p(), expected) {
+        Ok(s) => println!(
+            "lattice tension strength: about {:.4} E eps_p = {:.6e} Pa (representative {} x {} x {} prism with strong ends, docs/calibration.md)",
+            s.strength / raw,
+            s.strength,
+            ldem_core::calibrate::PRISM[0],
+            ldem_core::calibrate::PRISM[1],
+            ldem_core::calibrate::PRISM[2]
+        ),
+        Err(e) => println!("lattice tension strength: not measured ({e})"),
+    }
     for f in Family::ALL {
         let bars: Vec<usize> = (0..m.bar_count()).filter(|&b| m.family[b] == f).collect();
         if bars.is_empty() {

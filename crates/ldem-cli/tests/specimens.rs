@@ -525,3 +525,104 @@ fn the_scale_law_carries_the_specimen_s_lengths() {
         "{text}"
     );
 }
+
+/// The concrete of the gallery (E 33.6 GPa, Gf 141 N/m) on a small tension prism of 5 mm
+/// modules, as `--set` arguments.
+const CALIBRATED: [&str; 12] = [
+    "--set",
+    "material.young_modulus=33.6e9",
+    "--set",
+    "material.density=2400",
+    "--set",
+    "material.fracture_energy=141",
+    "--set",
+    "geometry.modules=[8,2,2]",
+    "--set",
+    "geometry.module_size=0.005",
+    "--set",
+    "material.damping=200",
+];
+
+#[test]
+fn a_tensile_strength_calibrates_the_failure_factor() {
+    // ft = 2.9 MPa: `ldem check` reports the calibration (E eps_p / ft = 0.525 at 5 mm, from
+    // docs/calibration.md) and warns that the failure factor given is not used; the run's
+    // case.toml holds the calibrated failure factor and checks to the same eps_p without the
+    // warning.
+    let dir = tempfile::tempdir().unwrap();
+    let mut args = CALIBRATED.to_vec();
+    args.extend(["--set", "material.tensile_strength=2.9e6"]);
+    let o = ldem()
+        .arg("check")
+        .args(&args)
+        .args(["--set", "material.failure_factor=1.332"])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr_of(&o));
+    assert!(
+        out.contains("material.failure_factor = 1.332 is not used"),
+        "{out}"
+    );
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("calibrated to material.tensile_strength = 2.900000e6 Pa"))
+        .unwrap_or_else(|| panic!("{out}"));
+    let ratio: f64 = line
+        .split("E eps_p / ft = ")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|t| t.parse().ok())
+        .unwrap();
+    assert!((ratio - 0.525).abs() < 0.005, "{line}");
+    let eps_line = |text: &str| {
+        text.lines()
+            .find(|l| l.starts_with("eps_p: "))
+            .map(str::to_string)
+            .unwrap()
+    };
+    let run = dir.path().join("run");
+    let o = ldem()
+        .args(["run", "--quiet", "--out"])
+        .arg(&run)
+        .args(&args)
+        .args(["--set", "run.end_strain=2e-5"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr_of(&o));
+    let written = std::fs::read_to_string(run.join("case.toml")).unwrap();
+    assert!(
+        written.contains("tensile_strength = 2900000.0"),
+        "{written}"
+    );
+    let o = ldem()
+        .arg("check")
+        .arg(run.join("case.toml"))
+        .output()
+        .unwrap();
+    let again = String::from_utf8_lossy(&o.stdout).to_string();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr_of(&o));
+    assert_eq!(eps_line(&again), eps_line(&out));
+    assert!(!again.contains("is not used"), "{again}");
+}
+
+#[test]
+fn bad_tensile_strengths_are_refused_with_the_key() {
+    for bad in ["0", "-1", "nan", "inf", "3.36e9"] {
+        let mut args = CALIBRATED.to_vec();
+        let set = format!("material.tensile_strength={bad}");
+        args.extend(["--set", &set]);
+        refused(&args, "material.tensile_strength");
+    }
+    // A 0.5 m module: kr of the normal bars at eps_p = ft / E is 0.77 (77 at 5 mm), so no
+    // stable eps_p gives 2.9 MPa; the message names the key and a module size that works.
+    let mut args = CALIBRATED.to_vec();
+    args.extend([
+        "--set",
+        "geometry.module_size=0.5",
+        "--set",
+        "material.tensile_strength=2.9e6",
+    ]);
+    refused(&args, "material.tensile_strength");
+    refused(&args, "Use a module size below about");
+}

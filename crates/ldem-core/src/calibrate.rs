@@ -252,8 +252,13 @@ fn check_inputs(material: &Material, module_size: f64, ft: f64) -> Result<(), Ca
     pos("material.fracture_energy", material.fracture_energy, "N/m")?;
     pos("geometry.module_size", module_size, "m")?;
     let nu = material.poisson_ratio;
-    if !(nu > 0.0 && nu < 0.5) {
-        return Err(input("material.poisson_ratio", nu, "must lie in (0, 0.5)"));
+    // Near 0.5 the diagonals' stiffness grows without bound and the time step with it shrinks.
+    if !(0.01..=0.45).contains(&nu) {
+        return Err(input(
+            "material.poisson_ratio",
+            nu,
+            "the calibration of material.tensile_strength works for nu in [0.01, 0.45]",
+        ));
     }
     let strain = ft / material.young_modulus;
     if !(1e-9..=1e-2).contains(&strain) {
