@@ -953,13 +953,16 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
         );
     }
     let raw = mat.young_modulus * mat.eps_p();
-    // The loading of the strength prism is scaled to the strength expected.
-    let expected = case.material.calibration.map_or(raw, |c| c.target);
-    match ldem_core::calibrate::prism_strength(&mat, l, mat.eps_p(), expected) {
+    // A calibrated case has measured it already.
+    let strength = match case.material.calibration {
+        Some(c) => Ok(c.strength),
+        None => ldem_core::calibrate::prism_strength(&mat, l, mat.eps_p(), raw).map(|s| s.strength),
+    };
+    match strength {
         Ok(s) => println!(
             "lattice tension strength: about {:.4} E eps_p = {:.6e} Pa (representative {} x {} x {} prism with strong ends, docs/calibration.md)",
-            s.strength / raw,
-            s.strength,
+            s / raw,
+            s,
             ldem_core::calibrate::PRISM[0],
             ldem_core::calibrate::PRISM[1],
             ldem_core::calibrate::PRISM[2]
