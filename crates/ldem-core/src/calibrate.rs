@@ -18,15 +18,19 @@
 //!   about 1.5 times the mean strain);
 //! - the loading is slow and smooth: the nominal strain `ft / E` is reached after
 //!   [`TRANSITS_TO_FT`] transits of a wave along the prism (`8 L / c`, `c = sqrt(E / rho)`),
-//!   the velocity rising linearly over the first half of that; the peak comes after 1 to 3
-//!   times that many transits;
+//!   the velocity rising linearly over the first half of that; the peak comes after 2 to 6
+//!   times that many transits (45 to 110 measured), with a kinetic energy of 0.5e-4 to 2e-4
+//!   of the work;
 //! - a light mass-proportional damping `Df = DAMPING_TRANSITS c / (8 L)` replaces the
 //!   material's (it takes out ringing, and biases the end reactions by about
 //!   `DAMPING_TRANSITS / (8 * transits to the peak)`, below 5e-4);
 //! - the time step is 0.9 of the Gershgorin bound.
 //!
-//! The run stops once the stress has fallen below 0.7 of its peak. Every quantity of the
-//! definition is a multiple of the module size and the wave transit, so the strength over
+//! The run stops once the stress has fallen below 0.95 of its peak (the stress-strain curve
+//! of the homogeneous lattice has one maximum: where the x bars or the diagonals peak).
+//!
+//! Every quantity of the definition is a multiple of the module size and the wave transit,
+//! so the strength over
 //! `E eps_p` depends only on the dimensionless inputs (`nu`, the rules, `kr`) and the
 //! calibrated `eps_p` on `ft / E`, `nu`, the rules and `Gf / (E L)`: the module size enters
 //! through `kr` alone.
