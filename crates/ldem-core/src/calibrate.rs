@@ -482,6 +482,30 @@ mod tests {
     }
 
     #[test]
+    fn the_peak_strain_form_changes_rf_not_eps_p() {
+        // The definition depends on eps_p, not on how Rf maps to it: with the plane-strain
+        // form the calibrated eps_p is the classic one (to the 1e-4 tolerance of the search,
+        // here 2e-3 to allow for a different path) and Rf is smaller by sqrt(1 - nu^2).
+        let mut m = concrete();
+        let classic = calibrate_peak_strain(&m, 0.02, 3.9e6).unwrap();
+        m.peak_strain = PeakStrain::PlaneStrain;
+        let plane = calibrate_peak_strain(&m, 0.02, 3.9e6).unwrap();
+        assert!(
+            (plane.eps_p / classic.eps_p - 1.0).abs() < 2e-3,
+            "{plane:?}"
+        );
+        let expected = (1.0f64 - 0.0625).sqrt();
+        let ratio = plane.failure_factor / classic.failure_factor;
+        assert!(
+            (ratio / expected - 1.0).abs() < 2e-3,
+            "{ratio} vs {expected}"
+        );
+        let mut back = m;
+        back.failure_factor = plane.failure_factor;
+        assert!((back.eps_p() / plane.eps_p - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
     fn calibration_refusals() {
         let m = concrete();
         // A 0.5 m module: at eps_p = ft / E, kr_n = 0.47 (47 at 5 mm, proportional to 1/L),
