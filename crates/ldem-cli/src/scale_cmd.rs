@@ -472,6 +472,11 @@ pub fn make_similar(case: &Case, lf: f64, tf: f64, mf: f64) -> Result<Case, CliE
     c.material.density = s.density;
     c.material.fracture_energy = s.fracture_energy;
     c.material.failure_factor = s.failure_factor;
+    // A tensile strength to calibrate to is a stress, like E (the calibration is then made
+    // again for the similar case, to its tolerance of 1e-4).
+    if let Some(ft) = &mut c.material.tensile_strength {
+        *ft *= mf / (lf * tf * tf);
+    }
     c.material.damping = s.damping;
     c.geometry.module_size = s.module_size;
     c.loading.strain_rate = s.strain_rate;
