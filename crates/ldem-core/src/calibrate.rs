@@ -482,7 +482,7 @@ mod tests {
 
     #[test]
     fn calibrated_strength_holds_in_a_longer_prism() {
-        // The brief's concrete (E 37 GPa, Gf 143 N/m, ft 3.9 MPa) at 5 mm and 20 mm modules:
+        // The brief's concrete (E 37 GPa, Gf 143 N/m, ft 3.9 MPa, the values measured in the model reference §10) at 5 mm and 20 mm modules:
         // a 12 x 4 x 4 prism (the definition's is 8 x 4 x 4), loaded 1.5 times slower, with
         // the calibrated Rf reaches ft within 2 %. Measured: -0.6 % and -0.2 %.
         let ft = 3.9e6;
