@@ -420,7 +420,7 @@ mod tests {
     use super::*;
     use crate::material::{FractureArea, PeakStrain};
 
-    /// The brief's concrete: E 37 GPa, Gf 143 N/m, ft 3.9 MPa.
+    /// A normal-strength concrete: E 37 GPa, Gf 143 N/m, ft 3.9 MPa (the values of the model reference §10).
     fn concrete() -> Material {
         Material {
             young_modulus: 37e9,
@@ -482,7 +482,7 @@ mod tests {
 
     #[test]
     fn calibrated_strength_holds_in_a_longer_prism() {
-        // The brief's concrete (E 37 GPa, Gf 143 N/m, ft 3.9 MPa, the values measured in the model reference §10) at 5 mm and 20 mm modules:
+        // That concrete at 5 mm and 20 mm modules:
         // a 12 x 4 x 4 prism (the definition's is 8 x 4 x 4), loaded 1.5 times slower, with
         // the calibrated Rf reaches ft within 2 %. Measured: -0.6 % and -0.2 %.
         let ft = 3.9e6;

@@ -395,7 +395,7 @@ fn energy_balance_holds_through_a_run_to_failure() {
     let (resp, reason, rows) = run_to(&mut r, to_failure(), 5);
     assert_eq!(reason, ldem_core::tension::StopReason::Failed);
     assert!(resp.broken_bars > 0);
-    // Issue criterion: residual under 0.5 % of the largest energy term over the run.
+    // Criterion: a residual under 0.5 % of the largest energy term over the run.
     assert!(
         resp.energy_residual_max < 5e-3,
         "{}",
