@@ -987,6 +987,16 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
         ),
         Err(e) => println!("lattice tension strength: not measured ({e})"),
     }
+    match ldem_core::calibrate::crack_energy(&mat, l, case.softening()) {
+        Ok(c) => println!(
+            "crack energy: a notched 9 x 4 x 4 prism of this lattice dissipates {:.4} Gf per unit area of its ligament ({:.4} Gf in its {} broken bars; Gf = {} N/m; docs/calibration.md)",
+            c.per_area / mat.fracture_energy,
+            c.broken_per_area / mat.fracture_energy,
+            c.broken_bars,
+            mat.fracture_energy
+        ),
+        Err(e) => println!("crack energy: not measured ({e})"),
+    }
     for f in Family::ALL {
         let bars: Vec<usize> = (0..m.bar_count()).filter(|&b| m.family[b] == f).collect();
         if bars.is_empty() {

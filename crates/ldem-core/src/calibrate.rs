@@ -268,6 +268,114 @@ pub fn strength_of_with(
     })
 }
 
+/// The energy a crack of the lattice dissipates per unit area, measured on a notched tension
+/// specimen: a prism of 9 x 4 x 4 modules with the strong end zones of the strength prism and
+/// two notches of one module at mid-length (from the bottom and the top faces, through the
+/// thickness), so that the crack forms in the 4 x 2 module ligament; pulled slowly (the
+/// nominal strain `eps_p` after 20 wave transits) to twice the opening at which the bar of the
+/// largest rupture strain breaks over a module. The result is the fracture energy dissipated
+/// over the ligament's area. It need not be `Gf`: the two halves separate once the bars of one
+/// crack surface are broken, and a centre node left hanging by a few bars to one side swings
+/// free without breaking them (a mechanism of the pin-jointed lattice), so a crack may
+/// dissipate less than the plane's `Gf` per unit area; the damage around it adds to it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CrackEnergy {
+    /// Energy dissipated per unit area of the ligament [N/m].
+    pub per_area: f64,
+    /// The ligament's area [m^2].
+    pub ligament: f64,
+    /// Bars broken at the end.
+    pub broken_bars: usize,
+    /// `Gf A_f` of the broken bars over the ligament's area [N/m] (the rest of `per_area` is
+    /// the damage of bars that did not break).
+    pub broken_per_area: f64,
+    /// Steps run.
+    pub steps: u64,
+}
+
+/// [`CrackEnergy`] of the lattice of `material` (its own peak strain) at `module_size`.
+pub fn crack_energy(
+    material: &Material,
+    module_size: f64,
+    softening: crate::law::Softening,
+) -> Result<CrackEnergy, CalibrationError> {
+    use crate::body::{Axis, Notch, Shape};
+    let run_err = |e: String| CalibrationError::Run(e);
+    let l = module_size;
+    let modules = [9, 4, 4];
+    let notch = |from_high| Notch {
+        normal: Axis::X,
+        position: 4.5 * l,
+        from_axis: Axis::Z,
+        from_high,
+        depth: l,
+        width: l,
+        extent: None,
+    };
+    let body = Body::shaped(modules, l, &Shape::Box, &[notch(false), notch(true)], &[])
+        .map_err(|e| run_err(e.to_string()))?;
+    let lattice = body.generate();
+    let length = 9.0 * l;
+    let mut mat = *material;
+    let eps_p = mat.eps_p();
+    let transit = length / mat.wave_speed();
+    mat.damping = DAMPING_TRANSITS / transit;
+    let mut model = Model::new(&lattice, &mat, &BarFields::default());
+    let tol = 1e-9 * l;
+    for b in 0..model.bar_count() {
+        let [i, j] = model.ends[b];
+        let x = 0.5 * (model.positions[i as usize][0] + model.positions[j as usize][0]);
+        if x <= l + tol || x >= length - l - tol {
+            model.eps_p[b] *= END_FACTOR;
+            model.eps_r[b] *= END_FACTOR;
+        }
+    }
+    model.set_softening(softening);
+    model.sort_bars();
+    // The nominal strain at which the ligament has opened by the largest rupture strain of
+    // its bars over a module, twice over: past any complete separation.
+    let kr_max = (0..model.bar_count())
+        .map(|b| model.eps_r[b] / model.eps_p[b])
+        .fold(1.0, f64::max);
+    let time_to_eps_p = TRANSITS_TO_FT * transit;
+    let ramp_time = 0.5 * time_to_eps_p;
+    let rate = eps_p / (time_to_eps_p - 0.5 * ramp_time);
+    let test = Experiment::tension(&lattice, Some(&body), rate, ramp_time, Lateral::Free)
+        .map_err(|e| run_err(e.to_string()))?;
+    let dt = 0.9 * 2.0 / gershgorin(&model);
+    let mut solver =
+        Solver::new(model, test.loading.clone(), dt).map_err(|e| run_err(e.to_string()))?;
+    let end_strain = 2.0 * (kr_max * eps_p * l / length + 4.0 * eps_p);
+    // Not stopped when the load has fallen (the bars of the tail carry little but still
+    // dissipate): run to that strain.
+    let stop = StopRule {
+        end_time: None,
+        end_strain: Some(end_strain),
+        at_failure: false,
+        failure_fraction: 0.01,
+    };
+    let sampling = Sampling {
+        every: 1 << 20,
+        max_rows: 1 << 20,
+    };
+    let (r, _) = run(&mut solver, &test, &stop, sampling, |_| true, |_| {})
+        .map_err(|b| run_err(b.0.to_string()))?;
+    let broken = solver.broken();
+    let m = solver.model();
+    let broken_energy: f64 = (0..m.bar_count())
+        .filter(|&b| broken[b])
+        .map(|b| m.fracture_energy_of(b))
+        .sum();
+    let ligament = 8.0 * l * l;
+    Ok(CrackEnergy {
+        per_area: r.energy_fracture_final / ligament,
+        ligament,
+        broken_bars: r.broken_bars,
+        broken_per_area: broken_energy / ligament,
+        steps: r.steps,
+    })
+}
+
 /// Checks the inputs of a calibration.
 fn check_inputs(material: &Material, module_size: f64, ft: f64) -> Result<(), CalibrationError> {
     let pos = |key, v: f64, unit: &str| {
@@ -564,5 +672,35 @@ mod tests {
         assert!(e.to_string().contains("ft / E"), "{e}");
         let e = calibrate_peak_strain(&m, f64::NAN, 3.9e6).unwrap_err();
         assert!(e.to_string().contains("geometry.module_size"), "{e}");
+    }
+
+    #[test]
+    fn a_crack_of_the_lattice_dissipates_what_its_bars_do() {
+        // Every broken bar has dissipated its Gf A_f and the others something between 0 and
+        // theirs, so the crack's energy is at least the broken bars' share, to round-off
+        // (1e-9 relative); with the balanced rule (a plane of bars: exactly Gf per unit area)
+        // it lies within a factor of two of Gf. Measured at 20 mm modules: 0.826 Gf with the
+        // linear law (41 bars broken: the centre nodes of the crack's slab swing free on
+        // their remaining bars), and the same order with the bilinear law.
+        let m = concrete();
+        for softening in [
+            crate::law::Softening::Linear,
+            crate::law::Softening::Bilinear {
+                knee_force: 1.0 / 3.0,
+                knee_strain: 0.15,
+            },
+        ] {
+            let c = crack_energy(&m, 0.02, softening).unwrap();
+            let ratio = c.per_area / m.fracture_energy;
+            eprintln!(
+                "{softening:?}: {ratio:.4} Gf ({:.4} Gf in the broken bars), {} bars broken, {} steps",
+                c.broken_per_area / m.fracture_energy,
+                c.broken_bars,
+                c.steps
+            );
+            assert!(c.per_area >= c.broken_per_area * (1.0 - 1e-9), "{c:?}");
+            assert!(ratio > 0.5 && ratio < 2.0, "{softening:?}: {ratio}");
+            assert!(c.broken_bars > 0);
+        }
     }
 }
