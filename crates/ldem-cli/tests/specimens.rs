@@ -758,3 +758,43 @@ fn bad_tensile_strengths_are_refused_with_the_key() {
     refused(&args, "material.tensile_strength");
     refused(&args, "Use a module size below about");
 }
+
+#[test]
+fn random_fields_and_perturbed_coordinates_work_on_a_shaped_body() {
+    // A Brazilian disc with a Weibull field of Gf and perturbed coordinates: it runs, its
+    // history is the same bytes on 1 and 2 threads, and another seed gives another history.
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("disc.toml");
+    std::fs::write(
+        &case,
+        format!(
+            "[geometry]\nshape = \"cylinder\"\naxis = \"y\"\nmodules = [16, 2, 16]\nmodule_size = 0.005\n{CONCRETE}\n[test]\nkind = \"brazilian\"\nstrip_width = 0.01\n[random]\nfracture_energy = {{ cv = 0.3, correlation_length = 0.02 }}\ncoordinate_cv = 0.02\n[run]\nend_time = 2e-4\n[output]\nplots = false\nvtk = false\n"
+        ),
+    )
+    .unwrap();
+    let run = |seed: &str, threads: &str, name: &str| {
+        let out = dir.path().join(name);
+        let o = ldem()
+            .args([
+                "run",
+                "--quiet",
+                "--seed",
+                seed,
+                "--threads",
+                threads,
+                "--out",
+            ])
+            .arg(&out)
+            .arg(&case)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr_of(&o));
+        std::fs::read(out.join("history.csv")).unwrap()
+    };
+    let a = run("11", "1", "a");
+    assert!(a == run("11", "2", "b"), "1 and 2 threads differ");
+    assert!(
+        a != run("12", "2", "c"),
+        "another seed gave the same history"
+    );
+}
