@@ -743,6 +743,23 @@ fn notched_beam_strength_falls_with_size_towards_the_lefm_slope() {
     assert!(large < 0.0 && small < 0.0, "{slopes:?}");
     assert!(large < small - 0.05, "{slopes:?}");
     assert!(large > -0.55, "{slopes:?}");
+    // Bazant's law fits the series: its linear form 1 / sigma_n^2 = a + b D by least squares
+    // has a > 0 and b > 0 (so D0 = a / b > 0) and leaves residuals under 3 % of each point
+    // (measured: 1.1 %, 1.1 %, 0.2 %, D0 = 0.062 m).
+    let y: Vec<f64> = points.iter().map(|p| 1.0 / (p.1 * p.1)).collect();
+    let x: Vec<f64> = points.iter().map(|p| p.0).collect();
+    let n = x.len() as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let sxx: f64 = x.iter().map(|v| (v - mx) * (v - mx)).sum();
+    let sxy: f64 = x.iter().zip(&y).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let b = sxy / sxx;
+    let a = my - b * mx;
+    assert!(a > 0.0 && b > 0.0, "a {a}, b {b}");
+    for (xi, yi) in x.iter().zip(&y) {
+        let r = (a + b * xi - yi) / yi;
+        assert!(r.abs() < 0.03, "D = {xi}: residual {r}");
+    }
+    eprintln!("Bazant fit: D0 = {:.4} m", a / b);
 }
 
 #[test]
@@ -761,20 +778,17 @@ fn notched_beam_size_effect_up_to_four_material_lengths() {
 }
 
 #[test]
-
 fn three_point_bending_lines_midway_between_planes_are_placed_symmetrically() {
     // With an odd module count along x, mid-span xc is a module centre, and a span of an even
     // number of modules puts both supports midway between two corner planes (likewise the
-    // cmod lines for an even gauge). The builder takes "the nearest" plane, and which of the
-    // two is nearer is decided by the rounding of xc -/+ S/2: on 4n + 3 modules with S = 4 n L
-    // (L = 0.02 m) it picked supports at x = 1 L and 17 L for n = 4 (8.5 L and 7.5 L from
-    // mid-span at 9.5 L), 2 L and 33 L for n = 8 (span 31 L, not 32 L), 2 L and 65 L for n =
-    // 16 (63 L), and cmod lines 9 L, 10 L (n = 4: a gauge of L for 2 L asked), 16 L, 19 L (n
-    // = 8: 3 L) and 32 L, 34 L (n = 16: 1.5 L and 0.5 L from mid-span). The nominal stress
-    // 3 P S / (2 b D^2) and strain 6 D delta / S^2 still use the span asked for.
-    // Expected: the two supports (and the two gauge lines) at equal distances from mid-span,
-    // and the nominal stress and strain from the span between the supports chosen; or an
-    // error asking for a position on a corner plane.
+    // cmod lines for an even gauge). Taking "the nearest" plane leaves the choice to the
+    // rounding of xc -/+ S/2: on 4n + 3 modules with S = 4 n L (L = 0.02 m) that gave
+    // supports at x = 1 L and 17 L for n = 4 (8.5 L and 7.5 L from mid-span at 9.5 L), 2 L
+    // and 33 L for n = 8 (a span of 31 L, not 32 L), 2 L and 65 L for n = 16, and cmod lines
+    // 9 L, 10 L (n = 4: a gauge of L for 2 L asked), with the nominal stress and strain of
+    // the span asked for. Expected: the two supports (and the two gauge lines) at equal
+    // distances from mid-span, and the nominal stress from the span between the supports
+    // chosen.
     let l = 0.02;
     for n in [4usize, 8, 16] {
         let nx = 4 * n + 3;
