@@ -965,7 +965,7 @@ mod tests {
             "material.damping", "material.tensile_strength", "loading.strain_rate", "loading.ramp_time",
             "run.time_step_safety", "run.end_time", "run.end_strain", "output.samples",
             "random.coordinate_cv", "geometry.diameter", "geometry.neck_width",
-            "geometry.flank_radius", "test.span", "test.load_width", "test.cmod_gauge",
+            "geometry.flank_radius", "test.span", "test.load_width", "test.cmod_gauge", "test.load_span",
             "test.strip_width", "test.area", "test.characteristic_size",
         ]), v in prop::num::f64::ANY) {
             let value = if v.is_nan() { "nan".to_string() } else if v.is_infinite() { if v > 0.0 { "inf".into() } else { "-inf".into() } } else { format!("{v:e}") };
@@ -985,7 +985,7 @@ mod tests {
         /// (exit 65 or 2) or prepared, never a panic.
         #[test]
         fn arbitrary_specimens_never_panic(
-            kind in prop::sample::select(vec!["tension", "compression", "three-point-bending", "brazilian"]),
+            kind in prop::sample::select(vec!["tension", "compression", "three-point-bending", "four-point-bending", "brazilian"]),
             shape in prop::sample::select(vec!["box", "cylinder", "dog-bone"]),
             axis in prop::sample::select(vec!["x", "y", "z"]),
             modules in prop::array::uniform3(1u64..9),

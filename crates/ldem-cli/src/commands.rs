@@ -716,6 +716,12 @@ fn run_in(
             out.display()
         );
     }
+    if !quiet && r.kinetic_ratio_at_peak > 0.01 {
+        eprintln!(
+            "ldem: warning: at the peak load the kinetic energy was {:.1} % of the external work: the test was not quasi-static, and the peak holds a dynamic part; a lower loading.strain_rate, a longer loading.ramp_time or more damping makes it so (ldem check prints the loading time in wave transits)",
+            100.0 * r.kinetic_ratio_at_peak
+        );
+    }
     let signal = crate::signals::received();
     if let Some(e) = &failure {
         write_status(

@@ -128,6 +128,7 @@ pub enum TestKindChoice {
     #[default]
     Tension,
     ThreePointBending,
+    FourPointBending,
     Compression,
     Brazilian,
     Custom,
@@ -194,6 +195,9 @@ pub struct TestSpec {
     /// Three-point bending: gauge length of the CMOD [m] (default 0.4 depth).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cmod_gauge: Option<f64>,
+    /// Four-point bending: distance between the two load lines [m] (default span / 3).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub load_span: Option<f64>,
     /// Compression: "frictionless" or "fixed" platens.
     pub platen: PlatenChoice,
     /// Brazilian: width of the loading strips [m] (default D / 12).
@@ -240,6 +244,7 @@ pub fn validate(case: &Case, errs: &mut Vec<String>) {
     positive("test.span", case.test.span);
     positive("test.load_width", case.test.load_width);
     positive("test.cmod_gauge", case.test.cmod_gauge);
+    positive("test.load_span", case.test.load_span);
     positive("test.strip_width", case.test.strip_width);
     positive("test.area", case.test.area);
     positive("test.characteristic_size", case.test.characteristic_size);
@@ -452,6 +457,7 @@ pub fn kind_name(k: TestKindChoice) -> &'static str {
     match k {
         TestKindChoice::Tension => "tension",
         TestKindChoice::ThreePointBending => "three-point-bending",
+        TestKindChoice::FourPointBending => "four-point-bending",
         TestKindChoice::Compression => "compression",
         TestKindChoice::Brazilian => "brazilian",
         TestKindChoice::Custom => "custom",
@@ -714,6 +720,21 @@ pub fn experiment(case: &Case, lattice: &Lattice, body: &Body) -> Result<Experim
             )
             .map_err(test_error)
         }
+        TestKindChoice::FourPointBending => {
+            let depth = dims[2];
+            let span = t.span.unwrap_or(3.0 * depth);
+            Experiment::four_point_bending(
+                lattice,
+                span,
+                t.load_span.unwrap_or(span / 3.0),
+                t.load_width.unwrap_or(l),
+                t.cmod_gauge.unwrap_or(0.4 * depth),
+                rate,
+                None,
+                ramp,
+            )
+            .map_err(test_error)
+        }
         TestKindChoice::Brazilian => {
             Experiment::brazilian(lattice, t.strip_width.unwrap_or(dims[0] / 12.0), rate, ramp)
                 .map_err(test_error)
@@ -825,7 +846,7 @@ pub fn characteristic_size(case: &Case) -> f64 {
     match case.test.kind {
         TestKindChoice::Tension if g.shape == ShapeChoice::DogBone => dims[2],
         TestKindChoice::Tension => dims[0],
-        TestKindChoice::ThreePointBending => dims[2],
+        TestKindChoice::ThreePointBending | TestKindChoice::FourPointBending => dims[2],
         TestKindChoice::Compression => dims[1],
         TestKindChoice::Brazilian => dims[0],
         TestKindChoice::Custom => {
@@ -858,6 +879,11 @@ pub fn gauge_length(case: &Case) -> f64 {
         TestKindChoice::ThreePointBending => {
             let s = case.test.span.unwrap_or(2.5 * dims[2]);
             s * s / (6.0 * dims[2])
+        }
+        TestKindChoice::FourPointBending => {
+            let s = case.test.span.unwrap_or(3.0 * dims[2]);
+            let a = 0.5 * (s - case.test.load_span.unwrap_or(s / 3.0));
+            a * (3.0 * s - 4.0 * a) / (3.0 * dims[2])
         }
         TestKindChoice::Brazilian => dims[0],
         TestKindChoice::Custom => characteristic_size(case),
@@ -907,6 +933,7 @@ pub fn scale_specimen(case: &Case, lambda: f64, velocity: f64) -> Result<Case, C
     s(&mut t.span);
     s(&mut t.load_width);
     s(&mut t.cmod_gauge);
+    s(&mut t.load_span);
     s(&mut t.strip_width);
     s(&mut t.characteristic_size);
     if let Some(a) = &mut t.area {
@@ -969,6 +996,7 @@ pub fn length_ratios(case: &Case, d: f64) -> Vec<(String, f64)> {
     one("span/d".into(), t.span);
     one("load_width/d".into(), t.load_width);
     one("cmod_gauge/d".into(), t.cmod_gauge);
+    one("load_span/d".into(), t.load_span);
     one("strip_width/d".into(), t.strip_width);
     one("characteristic_size/d".into(), t.characteristic_size);
     for s in &t.node_set {

@@ -798,3 +798,57 @@ fn random_fields_and_perturbed_coordinates_work_on_a_shaped_body() {
         "another seed gave the same history"
     );
 }
+
+#[test]
+fn four_point_bending_loads_two_lines_and_reports_its_nominal_strength() {
+    // A beam of 22 x 2 x 6 modules of 0.01 m: default span 3 D = 0.18 m, load span S / 3 =
+    // 0.06 m, both on corner planes (mid-span x = 0.11 m). sigma_n = 3 P (S - S_l) / (2 b D^2)
+    // = P S / (b D^2) for third-point loading, checked on the summary's values to 1e-12.
+    let dir = tempfile::tempdir().unwrap();
+    let text = format!(
+        "name = \"fpb\"\n[geometry]\nmodules = [22, 2, 6]\nmodule_size = 0.01\n{CONCRETE}\n[loading]\nstrain_rate = 0.05\nramp_time = 1e-3\n[test]\nkind = \"four-point-bending\"\n[run]\nfailure_fraction = 0.5\n[output]\nplots = false\n"
+    );
+    let o = run_case(dir.path(), "fpb", &text, &["--set", "output.samples=40"]);
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let run = dir.path().join("fpb");
+    let s = summary(&run);
+    assert_eq!(s["test"], "four-point-bending");
+    let (p, sn) = (
+        s["peak_load"].as_f64().unwrap(),
+        s["sigma_n"].as_f64().unwrap(),
+    );
+    let expected = p * 0.18 / (0.02 * 0.06 * 0.06);
+    assert!(
+        p > 0.0 && ((sn - expected) / expected).abs() < 1e-12,
+        "{sn} vs {expected}"
+    );
+    // The load lines: ldem check counts the load set's nodes: two lines of 3 nodes across the
+    // width (y = 0, 0.01, 0.02) at x = 0.08 and 0.14 m.
+    let case = dir.path().join("fpb.toml");
+    let o = ldem().arg("check").arg(&case).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    let load = text
+        .lines()
+        .find(|l| l.contains("node set load "))
+        .unwrap_or_else(|| panic!("{text}"));
+    assert!(load.contains(" 6 nodes"), "{load}");
+    // Equilibrium at the peak: the load against the support reactions, within 2 %.
+    let h = header(&run);
+    let csv = std::fs::read_to_string(run.join("history.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
+    let peak = rows
+        .iter()
+        .max_by(|a, b| a[col("load")].total_cmp(&b[col("load")]))
+        .unwrap();
+    let supports = peak[col("reaction_support_pinned_z")] + peak[col("reaction_support_roller_z")];
+    assert!(
+        (peak[col("load")] + supports).abs() < 0.02 * peak[col("load")],
+        "{} vs {supports}",
+        peak[col("load")]
+    );
+}

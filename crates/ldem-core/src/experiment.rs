@@ -28,6 +28,8 @@ pub enum TestKind {
     Tension,
     /// Three-point bending of a beam on two supports, loaded at mid-span.
     ThreePointBending,
+    /// Four-point bending: two load lines between the supports.
+    FourPointBending,
     /// Compression between the end faces x = 0 and x = length.
     Compression,
     /// Brazilian splitting of a disc between two loading strips.
@@ -42,6 +44,7 @@ impl TestKind {
         match self {
             TestKind::Tension => "tension",
             TestKind::ThreePointBending => "three-point-bending",
+            TestKind::FourPointBending => "four-point-bending",
             TestKind::Compression => "compression",
             TestKind::Brazilian => "brazilian",
             TestKind::Custom => "custom",
@@ -345,6 +348,61 @@ impl Experiment {
         velocity: Option<f64>,
         ramp_time: f64,
     ) -> Result<Self, TestError> {
+        Self::bending(
+            lattice,
+            span,
+            None,
+            load_width,
+            cmod_gauge,
+            strain_rate,
+            velocity,
+            ramp_time,
+        )
+    }
+
+    /// Four-point bending: as [`Experiment::three_point_bending`] with two load lines on the
+    /// top face at `mid-span -/+ load_span / 2` (placed symmetrically like the supports, each
+    /// with the top nodes within `load_width / 2` of it), moved down together; `P` the total
+    /// of their reactions. With `a = (S - S_l) / 2` the distance of a load line from its
+    /// support: `sigma_n = 3 P (S - S_l) / (2 b D^2)` (`P S / (b D^2)` for third-point
+    /// loading) and the nominal strain the elastic extreme-fibre strain
+    /// `3 D delta / (a (3 S - 4 a))` (beam theory: the deflection under a load
+    /// `F a^2 (3 S - 4 a) / (6 E I)` with `F = P / 2`), which is three-point bending's for
+    /// `S_l = 0`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn four_point_bending(
+        lattice: &Lattice,
+        span: f64,
+        load_span: f64,
+        load_width: f64,
+        cmod_gauge: f64,
+        strain_rate: f64,
+        velocity: Option<f64>,
+        ramp_time: f64,
+    ) -> Result<Self, TestError> {
+        Self::bending(
+            lattice,
+            span,
+            Some(load_span),
+            load_width,
+            cmod_gauge,
+            strain_rate,
+            velocity,
+            ramp_time,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn bending(
+        lattice: &Lattice,
+        span: f64,
+        load_span: Option<f64>,
+        load_width: f64,
+        cmod_gauge: f64,
+        strain_rate: f64,
+        velocity: Option<f64>,
+        ramp_time: f64,
+    ) -> Result<Self, TestError> {
         let (lo, hi) = lattice.bounds();
         let (length, width, depth) = (hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]);
         let l = lattice.module_size;
@@ -405,10 +463,35 @@ impl Experiment {
             Ok((a, b, at[1] - at[0]))
         };
         let (pinned, roller, span) = pair(&bottom, 0.5 * span, "test.span")?;
+        // The load lines: the top nodes within load_width / 2 of mid-span (three-point) or of
+        // the two load points (four-point), at least the nearest symmetric pair of lines.
+        let (centres, load_span) = match load_span {
+            None => (vec![xc], 0.0),
+            Some(sl) => {
+                if !(sl >= 2.0 * l - sel.tol && sl <= span - 2.0 * l + sel.tol) {
+                    return Err(value_error(
+                        "test.load_span",
+                        sl,
+                        format!(
+                            "must lie between two modules ({} m) and the span less two modules ({} m)",
+                            2.0 * l,
+                            span - 2.0 * l
+                        ),
+                    ));
+                }
+                let (a, b, sl) = pair(&top, 0.5 * sl, "test.load_span")?;
+                let x = |n: &[u32]| sel.p(n[0])[0];
+                (vec![x(&a), x(&b)], sl)
+            }
+        };
         let mut load: Vec<u32> = top
             .iter()
             .copied()
-            .filter(|&i| (sel.p(i)[0] - xc).abs() <= 0.5 * load_width + sel.tol)
+            .filter(|&i| {
+                centres
+                    .iter()
+                    .any(|c| (sel.p(i)[0] - c).abs() <= 0.5 * load_width + sel.tol)
+            })
             .collect();
         if load.is_empty() {
             let (a, b, _) = pair(&top, 0.0, "test.load_width")?;
@@ -417,7 +500,15 @@ impl Experiment {
             load.sort_unstable();
             load.dedup();
         }
-        let v = velocity.unwrap_or(strain_rate * span * span / (6.0 * depth));
+        // The nominal strain: 3 D delta / (a (3 S - 4 a)), a = (S - S_l) / 2 (S^2 / (6 D) for
+        // three-point bending).
+        let gauge_length = if load_span > 0.0 {
+            let a = 0.5 * (span - load_span);
+            a * (3.0 * span - 4.0 * a) / (3.0 * depth)
+        } else {
+            span * span / (6.0 * depth)
+        };
+        let v = velocity.unwrap_or(strain_rate * gauge_length);
         let pin_y = sel
             .nearest_to(&pinned, [0.0, 0.5 * (lo[1] + hi[1]), 0.0], &[1])
             .into_iter()
@@ -456,17 +547,29 @@ impl Experiment {
             },
         ];
         Self::assemble(
-            TestKind::ThreePointBending,
+            if load_span > 0.0 {
+                TestKind::FourPointBending
+            } else {
+                TestKind::ThreePointBending
+            },
             sets,
             Ramp { ramp_time },
             vec![(0, 2, 1.0)],
             v,
-            span * span / (6.0 * depth),
-            2.0 * width * depth * depth / (3.0 * span),
+            gauge_length,
+            if load_span > 0.0 {
+                2.0 * width * depth * depth / (3.0 * (span - load_span))
+            } else {
+                2.0 * width * depth * depth / (3.0 * span)
+            },
             gauges,
             depth,
             true,
-            "3 P S / (2 b D^2)",
+            if load_span > 0.0 {
+                "3 P (S - S_l) / (2 b D^2)"
+            } else {
+                "3 P S / (2 b D^2)"
+            },
         )
     }
 
@@ -648,7 +751,9 @@ impl Experiment {
         loading.groups = reported.iter().map(|&s| sets[s].nodes.clone()).collect();
         let axis = match kind {
             TestKind::Tension | TestKind::Compression => Axis::X,
-            TestKind::ThreePointBending | TestKind::Brazilian => Axis::Z,
+            TestKind::ThreePointBending | TestKind::FourPointBending | TestKind::Brazilian => {
+                Axis::Z
+            }
             TestKind::Custom => {
                 Axis::from_index(load.first().map_or(0, |l| l.1)).unwrap_or(Axis::X)
             }
