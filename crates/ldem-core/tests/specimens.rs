@@ -166,6 +166,15 @@ fn elastic_material() -> Material {
 /// moving away from it. Subtracting the supports' mid-depth motion removes their indentation,
 /// and the mid-depth line at mid-span is D/2 from the load line.
 fn bending_ratio(n: usize) -> f64 {
+    bending_ratio_of(n, false)
+}
+
+/// [`bending_ratio`] of three-point bending, or of four-point bending with the load lines at
+/// the third points (`S_l = S / 3`, `D` from mid-span): then Timoshenko's mid-span deflection
+/// under two loads `P / 2` at `a = S / 3` from the supports is
+/// `(P/2) a (3 S^2 - 4 a^2) / (24 E I) + (P/2) a / (kappa G A)`
+/// `= 23 P S^3 / (1296 E I) + P S / (6 kappa G A)`.
+fn bending_ratio_of(n: usize, four_point: bool) -> f64 {
     let mut m = elastic_material();
     let d = 0.08;
     let l = d / n as f64;
@@ -181,9 +190,21 @@ fn bending_ratio(n: usize) -> f64 {
     // Nominal strain 1e-5 at the end (geometric nonlinearity ~1e-5 relative).
     let end = 14.0 / omega1;
     let rate = 1e-5 / end;
-    let test =
+    let test = if four_point {
+        Experiment::four_point_bending(
+            &lattice,
+            s,
+            s / 3.0,
+            0.5 * l,
+            0.5 * s,
+            rate,
+            None,
+            2.0 / omega1,
+        )
+    } else {
         Experiment::three_point_bending(&lattice, s, 0.5 * l, 0.5 * s, rate, None, 2.0 / omega1)
-            .unwrap();
+    }
+    .unwrap();
     let mut solver = solver_for(&lattice, &m, &test, 0.9);
     // Transients decay as exp(-omega_1 t): e^-8 at the first snapshot.
     let (_, _, rows, snaps) = run_test(
@@ -196,11 +217,16 @@ fn bending_ratio(n: usize) -> f64 {
     assert_eq!(snaps.len(), 3);
     let model = solver.model();
     let load = &test.sets[0].nodes;
-    // The load line is the top line at mid-span across the width.
-    assert_eq!(load.len(), modules[1] + 1);
+    // The load lines are the top lines across the width at mid-span, or at the third points.
+    let lines: Vec<f64> = if four_point {
+        vec![xc - s / 6.0, xc + s / 6.0]
+    } else {
+        vec![xc]
+    };
+    assert_eq!(load.len(), lines.len() * (modules[1] + 1));
     assert!(load.iter().all(|&i| {
         let p = lattice.positions[i as usize];
-        near(p[0], xc, l) && near(p[2], d, l)
+        lines.iter().any(|&x| near(p[0], x, l)) && near(p[2], d, l)
     }));
     let line = |x: f64, z: f64| nodes_where(&lattice, |p| near(p[0], x, l) && near(p[2], z, l));
     let (mid, left, right) = (
@@ -227,12 +253,16 @@ fn bending_ratio(n: usize) -> f64 {
     let e = m.young_modulus;
     let ei = e * b * d.powi(3) / 12.0;
     let g = e / (2.0 * (1.0 + m.poisson_ratio));
-    let flexibility = s.powi(3) / (48.0 * ei) + s / (4.0 * 5.0 / 6.0 * g * b * d);
+    let flexibility = if four_point {
+        23.0 * s.powi(3) / (1296.0 * ei) + s / (6.0 * 5.0 / 6.0 * g * b * d)
+    } else {
+        s.powi(3) / (48.0 * ei) + s / (4.0 * 5.0 / 6.0 * g * b * d)
+    };
     let ratio = |k: usize| (v[k].1 - v[0].1) / (v[k].0 - v[0].0) / flexibility;
     let (early, late) = (ratio(1), ratio(2));
     eprintln!(
-        "bending, D = {n} L: lattice / Timoshenko = {late:.5} ({early:.5} over the shorter \
-         interval, t = {:.3e} .. {:.3e} s)",
+        "bending (four-point: {four_point}), D = {n} L: lattice / Timoshenko = {late:.5} \
+         ({early:.5} over the shorter interval, t = {:.3e} .. {:.3e} s)",
         snaps[0].time, snaps[2].time
     );
     // Static: the two intervals agree (transients have decayed).
@@ -255,6 +285,19 @@ fn elastic_bending_deflection_matches_timoshenko_beam_theory() {
     assert!((r4 - 1.0).abs() < 0.02, "D = 4 L: {r4}");
     assert!((r8 - 1.0).abs() < 0.015, "D = 8 L: {r8}");
     // Converging: the finer lattice is closer.
+    assert!((r8 - 1.0).abs() < (r4 - 1.0).abs(), "{r4} then {r8}");
+}
+
+#[test]
+fn elastic_four_point_bending_deflection_matches_timoshenko_beam_theory() {
+    // As above with the load lines at the third points (S_l = S / 3): Timoshenko's mid-span
+    // deflection 23 P S^3 / (1296 E I) + P S / (6 kappa G A); the shear term is 6.5 % of the
+    // bending term at S = 6 D. The load lines' indentation does not enter the mid-span
+    // deflection, so within 2 % at D = 4 L and 1.5 % at 8 L, converging.
+    let r4 = bending_ratio_of(4, true);
+    let r8 = bending_ratio_of(8, true);
+    assert!((r4 - 1.0).abs() < 0.02, "D = 4 L: {r4}");
+    assert!((r8 - 1.0).abs() < 0.015, "D = 8 L: {r8}");
     assert!((r8 - 1.0).abs() < (r4 - 1.0).abs(), "{r4} then {r8}");
 }
 
