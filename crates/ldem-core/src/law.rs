@@ -126,30 +126,28 @@ pub fn soften(p: &BarParams, s: &mut BarState, eps: f64) -> f64 {
         s.secant = 0.0;
         0.0
     } else {
-        let f = envelope(p, eps);
+        let f = match p.softening {
+            Softening::Linear => p.ea * p.eps_p * (p.eps_r - eps) / (p.eps_r - p.eps_p),
+            Softening::Bilinear {
+                knee_force,
+                knee_strain,
+            } => bilinear_envelope(p, knee_force, knee_strain, eps),
+        };
         s.eps_max = eps;
         s.secant = f / eps;
         f
     }
 }
 
-/// The softening envelope at `eps_p <= eps < eps_r` [N].
-#[inline]
-fn envelope(p: &BarParams, eps: f64) -> f64 {
-    match p.softening {
-        Softening::Linear => p.ea * p.eps_p * (p.eps_r - eps) / (p.eps_r - p.eps_p),
-        Softening::Bilinear {
-            knee_force,
-            knee_strain,
-        } => {
-            let fp = p.ea * p.eps_p;
-            let (ek, fk) = knee(p, knee_force, knee_strain);
-            if eps < ek {
-                fp - (fp - fk) * (eps - p.eps_p) / (ek - p.eps_p)
-            } else {
-                fk * (p.eps_r - eps) / (p.eps_r - ek)
-            }
-        }
+/// The bilinear softening envelope at `eps_p <= eps < eps_r` [N].
+#[inline(never)]
+fn bilinear_envelope(p: &BarParams, knee_force: f64, knee_strain: f64, eps: f64) -> f64 {
+    let fp = p.ea * p.eps_p;
+    let (ek, fk) = knee(p, knee_force, knee_strain);
+    if eps < ek {
+        fp - (fp - fk) * (eps - p.eps_p) / (ek - p.eps_p)
+    } else {
+        fk * (p.eps_r - eps) / (p.eps_r - ek)
     }
 }
 
@@ -185,12 +183,15 @@ pub fn dissipated(p: &BarParams, s: &BarState, l0: f64) -> f64 {
                     + (fp + fk) * (ek - p.eps_p)
                     + (fk + sec * em) * (em - ek))
         }
-        _ => {
-            0.5 * l0
-                * (p.ea * p.eps_p * p.eps_p - sec * em * em
-                    + (p.ea * p.eps_p + sec * em) * (em - p.eps_p))
-        }
+        _ => dissipated_linear(p.ea, p.eps_p, sec, em, l0),
     }
+}
+
+/// [`dissipated`] of the linear law (and of the bilinear one before its knee), from the bar's
+/// `EA`, `eps_p`, secant and largest strain.
+#[inline(always)]
+pub fn dissipated_linear(ea: f64, eps_p: f64, sec: f64, em: f64, l0: f64) -> f64 {
+    0.5 * l0 * (ea * eps_p * eps_p - sec * em * em + (ea * eps_p + sec * em) * (em - eps_p))
 }
 
 /// Recoverable (elastic) energy of a bar at strain `eps` carrying force `f` [J]: `f eps l0 / 2`

@@ -598,27 +598,17 @@ impl Solver {
     /// evaluation (the law gives the same force again), summed per fixed chunk of bars.
     fn bar_sums(&self) -> BarSums {
         let m = &self.model;
-        let x = &self.x;
         let parts: Vec<BarSums> = (0..m.bar_count().div_ceil(BAR_CHUNK))
             .into_par_iter()
             .map(|c| {
-                let mut s = BarSums::default();
-                for b in c * BAR_CHUNK..((c + 1) * BAR_CHUNK).min(m.bar_count()) {
-                    let [i, j] = m.ends[b];
-                    let l = crate::lattice::distance(x[i as usize], x[j as usize]);
-                    let eps = (l - m.l0[b]) / m.l0[b];
-                    let p = m.params(b);
-                    let mut st = BarState {
-                        secant: self.secant[b],
-                        eps_max: self.eps_max[b],
-                    };
-                    let f = law::force(&p, &mut st, eps);
-                    s.elastic += law::elastic(f, eps, m.l0[b]);
-                    s.fracture += law::dissipated(&p, &st, m.l0[b]);
-                    s.damaged += usize::from(st.is_damaged(&p));
-                    s.broken += usize::from(st.is_broken(&p));
+                let bars = c * BAR_CHUNK..((c + 1) * BAR_CHUNK).min(m.bar_count());
+                // The linear law's loop on its own: the same operations as `law::force` and
+                // `law::dissipated`, without the choice of law per bar.
+                if m.softening == law::Softening::Linear {
+                    self.chunk_sums::<true>(bars)
+                } else {
+                    self.chunk_sums::<false>(bars)
                 }
-                s
             })
             .collect();
         let mut total = BarSums::default();
@@ -629,6 +619,43 @@ impl Solver {
             total.broken += p.broken;
         }
         total
+    }
+
+    /// [`Solver::bar_sums`] of the bars `bars`, at the positions `x_n`; `LINEAR`: the model's
+    /// law is the linear one.
+    #[inline(always)]
+    fn chunk_sums<const LINEAR: bool>(&self, bars: std::ops::Range<usize>) -> BarSums {
+        let m = &self.model;
+        let x = &self.x;
+        let mut s = BarSums::default();
+        for b in bars {
+            let [i, j] = m.ends[b];
+            let l = crate::lattice::distance(x[i as usize], x[j as usize]);
+            let eps = (l - m.l0[b]) / m.l0[b];
+            let mut st = BarState {
+                secant: self.secant[b],
+                eps_max: self.eps_max[b],
+            };
+            let (f, dissipated) = if LINEAR {
+                let f = if eps < st.eps_max {
+                    let k = if eps < 0.0 { m.ea[b] } else { st.secant };
+                    k * eps
+                } else {
+                    law::soften(&m.params(b), &mut st, eps)
+                };
+                let d = law::dissipated_linear(m.ea[b], m.eps_p[b], st.secant, st.eps_max, m.l0[b]);
+                (f, d)
+            } else {
+                let p = m.params(b);
+                let f = law::force(&p, &mut st, eps);
+                (f, law::dissipated(&p, &st, m.l0[b]))
+            };
+            s.elastic += law::elastic(f, eps, m.l0[b]);
+            s.fracture += dissipated;
+            s.damaged += usize::from(st.eps_max > m.eps_p[b]);
+            s.broken += usize::from(st.eps_max >= m.eps_r[b]);
+        }
+        s
     }
 
     /// Reactions of the groups at `t_n` and the external work increment over
