@@ -810,30 +810,39 @@ fn custom(case: &Case, lattice: &Lattice, dims: [f64; 3]) -> Result<Experiment, 
     .map_err(test_error)
 }
 
+/// The load set of a custom test (if the case names one that exists) and the axis of its
+/// load: `test.load_axis`, else the set's first moving axis, else x.
+fn custom_load(case: &Case) -> (Option<&NodeSetSpec>, usize) {
+    let t = &case.test;
+    let set = t
+        .node_set
+        .iter()
+        .find(|s| Some(&s.name) == t.load_set.as_ref());
+    let moving = set.and_then(|s| {
+        let v = [s.velocity.x, s.velocity.y, s.velocity.z];
+        (0..3).find(|&a| v[a].is_some_and(|v| v != 0.0))
+    });
+    let axis = t
+        .load_axis
+        .map(|a| a.axis().index())
+        .or(moving)
+        .unwrap_or(0);
+    (set, axis)
+}
+
 /// The nominal strain rate of a case's test [1/s]: `loading.strain_rate`, or for a custom
 /// test the load set's speed over the characteristic size.
 pub fn nominal_strain_rate(case: &Case) -> f64 {
-    let t = &case.test;
-    if t.kind != TestKindChoice::Custom {
+    if case.test.kind != TestKindChoice::Custom {
         return case.loading.strain_rate;
     }
-    let g = &case.geometry;
-    let dims = g.modules.map(|n| n as f64 * g.module_size);
-    let Some(set) = t
-        .node_set
-        .iter()
-        .find(|s| Some(&s.name) == t.load_set.as_ref())
-    else {
+    let (Some(set), a) = custom_load(case) else {
         return case.loading.strain_rate;
     };
-    let v = [set.velocity.x, set.velocity.y, set.velocity.z];
-    let a = t
-        .load_axis
-        .map(|a| a.axis().index())
-        .or_else(|| (0..3).find(|&a| v[a].is_some_and(|v| v != 0.0)))
-        .unwrap_or(0);
-    let d = t.characteristic_size.unwrap_or(dims[a]);
-    v[a].map_or(case.loading.strain_rate, |v| v.abs() / d)
+    let v = [set.velocity.x, set.velocity.y, set.velocity.z][a];
+    v.map_or(case.loading.strain_rate, |v| {
+        v.abs() / characteristic_size(case)
+    })
 }
 
 /// The characteristic size `D` of a case's specimen [m], the size of size-effect studies:
@@ -850,20 +859,8 @@ pub fn characteristic_size(case: &Case) -> f64 {
         TestKindChoice::Compression => dims[1],
         TestKindChoice::Brazilian => dims[0],
         TestKindChoice::Custom => {
-            let set = case
-                .test
-                .node_set
-                .iter()
-                .find(|s| Some(&s.name) == case.test.load_set.as_ref());
-            let a = case.test.load_axis.map(|a| a.axis().index()).or_else(|| {
-                set.and_then(|s| {
-                    let v = [s.velocity.x, s.velocity.y, s.velocity.z];
-                    (0..3).find(|&a| v[a].is_some_and(|v| v != 0.0))
-                })
-            });
-            case.test
-                .characteristic_size
-                .unwrap_or(dims[a.unwrap_or(0)])
+            let (_, a) = custom_load(case);
+            case.test.characteristic_size.unwrap_or(dims[a])
         }
     }
 }

@@ -216,16 +216,7 @@ pub fn strength_of_with(
     let transit = length / c;
     mat.damping = DAMPING_TRANSITS / transit;
     let mut model = Model::new(&lattice, &mat, &BarFields::default());
-    // The end zones: bars whose midpoint lies within one module of a loaded face.
-    let tol = 1e-9 * module_size;
-    for b in 0..model.bar_count() {
-        let [i, j] = model.ends[b];
-        let x = 0.5 * (model.positions[i as usize][0] + model.positions[j as usize][0]);
-        if x <= module_size + tol || x >= length - module_size - tol {
-            model.eps_p[b] *= END_FACTOR;
-            model.eps_r[b] *= END_FACTOR;
-        }
-    }
+    strengthen_ends(&mut model, length, module_size);
     model.set_softening(softening);
     model.sort_bars();
     let e_ft = ft / mat.young_modulus;
@@ -321,15 +312,7 @@ pub fn crack_energy(
     let transit = length / mat.wave_speed();
     mat.damping = DAMPING_TRANSITS / transit;
     let mut model = Model::new(&lattice, &mat, &BarFields::default());
-    let tol = 1e-9 * l;
-    for b in 0..model.bar_count() {
-        let [i, j] = model.ends[b];
-        let x = 0.5 * (model.positions[i as usize][0] + model.positions[j as usize][0]);
-        if x <= l + tol || x >= length - l - tol {
-            model.eps_p[b] *= END_FACTOR;
-            model.eps_r[b] *= END_FACTOR;
-        }
-    }
+    strengthen_ends(&mut model, length, l);
     model.set_softening(softening);
     model.sort_bars();
     // The nominal strain at which the ligament has opened by the largest rupture strain of
@@ -374,6 +357,20 @@ pub fn crack_energy(
         broken_per_area: broken_energy / ligament,
         steps: r.steps,
     })
+}
+
+/// The end zones of a test prism of `length` along x: the bars whose midpoint lies within one
+/// module of a loaded face get [`END_FACTOR`] times their `eps_p` and `eps_r` (`kr` unchanged).
+fn strengthen_ends(model: &mut Model, length: f64, module_size: f64) {
+    let tol = 1e-9 * module_size;
+    for b in 0..model.bar_count() {
+        let [i, j] = model.ends[b];
+        let x = 0.5 * (model.positions[i as usize][0] + model.positions[j as usize][0]);
+        if x <= module_size + tol || x >= length - module_size - tol {
+            model.eps_p[b] *= END_FACTOR;
+            model.eps_r[b] *= END_FACTOR;
+        }
+    }
 }
 
 /// Checks the inputs of a calibration.
