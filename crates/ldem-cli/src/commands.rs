@@ -1,13 +1,17 @@
 //! The sub-commands.
 
-use crate::case::{Case, DEFAULT_CASE, Interval, TimeStepBound};
 use crate::error::CliError;
-use crate::output;
-use ldem_core::experiment::{self as tension, Event, Experiment, Sample, Sampling};
-use ldem_core::lattice::{Family, Lattice};
-use ldem_core::model::{BarFields, Model};
+use ldem_case::case::Case;
+use ldem_case::{load_case, resolve_seed};
+use ldem_case::{prepare, sampling, seed_of};
+use ldem_core::experiment::Sample;
+use ldem_core::lattice::Family;
 use ldem_core::solver::Solver;
 use ldem_core::timestep;
+use ldem_io::RunDir;
+use ldem_io::output;
+use ldem_run::thread_pool;
+use ldem_run::{Observer, RunInfo, RunOptions, Step, StopReason};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -70,300 +74,6 @@ pub struct BenchArgs {
     pub kernel: String,
 }
 
-/// Reads and parses a case (the default one when no path is given).
-pub fn load_case(path: Option<&Path>, set: &[String]) -> Result<Case, CliError> {
-    match path {
-        None => {
-            let mut case = Case::parse(DEFAULT_CASE, "default case", set)?;
-            if case.geometry.voxels.is_some() {
-                crate::specimen::resolve_voxels(&mut case, None)?;
-                case.validate()?;
-            }
-            Ok(case)
-        }
-        Some(p) => {
-            let meta = std::fs::metadata(p).map_err(|e| CliError::io(p, e))?;
-            if meta.len() > crate::case::MAX_CASE_BYTES as u64 {
-                return Err(CliError::Case(format!(
-                    "{}: the case file is {} bytes; a case file is at most {} bytes",
-                    p.display(),
-                    meta.len(),
-                    crate::case::MAX_CASE_BYTES
-                )));
-            }
-            let bytes = std::fs::read(p).map_err(|e| CliError::io(p, e))?;
-            let text = String::from_utf8(bytes).map_err(|e| {
-                CliError::Case(format!(
-                    "{}: not UTF-8 text (invalid byte at offset {})",
-                    p.display(),
-                    e.utf8_error().valid_up_to()
-                ))
-            })?;
-            let empty = text
-                .lines()
-                .all(|l| l.trim().is_empty() || l.trim_start().starts_with('#'));
-            if empty {
-                return Err(CliError::Case(format!(
-                    "{}: the case file is empty; `ldem init FILE` writes a complete, commented one (or leave out CASE to run the default case)",
-                    p.display()
-                )));
-            }
-            let mut case = Case::parse(&text, &p.display().to_string(), set)?;
-            if case.geometry.voxels.is_some() {
-                crate::specimen::resolve_voxels(&mut case, p.parent())?;
-                case.validate()?;
-            }
-            Ok(case)
-        }
-    }
-}
-
-/// Everything derived from a case before a run.
-pub struct Prepared {
-    pub body: ldem_core::body::Body,
-    pub lattice: Lattice,
-    pub model: Model,
-    pub setup: Experiment,
-    pub omega_bound: f64,
-    pub dt: f64,
-    pub dt_source: String,
-    /// Lines on the random fields and clipped bars, for `ldem check`.
-    pub report: Vec<String>,
-}
-
-/// The seed a case's draws come from (0 when nothing is random and no seed is set).
-pub fn seed_of(case: &Case) -> u64 {
-    case.random.seed.unwrap_or(0)
-}
-
-/// Gives a case that draws at random and has no seed one from the clock.
-pub fn resolve_seed(case: &mut Case) {
-    if case.random.seed.is_none() && case.random.is_random() {
-        let t = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_nanos() as u64)
-            .unwrap_or(1);
-        case.random.seed = Some(t % 1_000_000_007);
-    }
-}
-
-/// Samples the random fields of a case at the bar midpoints.
-fn sample_fields(
-    case: &Case,
-    lattice: &Lattice,
-    report: &mut Vec<String>,
-) -> Result<BarFields, CliError> {
-    use ldem_field::{Correlation, FieldSpec, FieldStats, Generator, Purpose, Streams, Weibull};
-    let streams = Streams::new(seed_of(case));
-    let mids: Vec<[f64; 3]> = lattice
-        .ends
-        .iter()
-        .map(|&[i, j]| {
-            let (a, b) = (lattice.positions[i as usize], lattice.positions[j as usize]);
-            [
-                0.5 * (a[0] + b[0]),
-                0.5 * (a[1] + b[1]),
-                0.5 * (a[2] + b[2]),
-            ]
-        })
-        .collect();
-    let bounds = lattice.bounds();
-    let mut one = |key: &str,
-                   f: &Option<crate::case::FieldChoice>,
-                   mean: f64,
-                   purpose: Purpose|
-     -> Result<Option<Vec<f64>>, CliError> {
-        let Some(f) = f else { return Ok(None) };
-        if f.cv == 0.0 {
-            return Ok(None);
-        }
-        let spec = FieldSpec {
-            mean,
-            cv: f.cv,
-            correlation_length: f.correlation_length.per_axis(),
-            generator: match f.generator {
-                crate::case::GeneratorChoice::Poles => Generator::Poles,
-                crate::case::GeneratorChoice::Spectral => Generator::Spectral,
-            },
-            correlation: match f.correlation {
-                crate::case::CorrelationChoice::Exponential => Correlation::Exponential,
-                crate::case::CorrelationChoice::Gaussian => Correlation::Gaussian,
-            },
-        };
-        let values = ldem_field::sample(&spec, bounds, &mids, &mut streams.stream(purpose))
-            .map_err(|e| CliError::Case(format!("{key}: {e}")))?;
-        if let (Ok(st), Ok(w)) = (FieldStats::new(&values), Weibull::from_mean_cv(mean, f.cv)) {
-            let (q05, q95) = (w.quantile(0.05), w.quantile(0.95));
-            report.push(format!(
-                "{key}: Weibull shape {:.4}, sampled mean {:.6e} (target {mean:.6e}), CV {:.4} (target {}), min {:.4e}, max {:.4e}; {} bars below the 5 % quantile {q05:.4e}, {} above the 95 % quantile {q95:.4e}",
-                w.shape,
-                st.mean,
-                st.cv,
-                f.cv,
-                st.min,
-                st.max,
-                st.count_below(q05),
-                st.count_above(q95)
-            ));
-        }
-        Ok(Some(values))
-    };
-    let m = &case.material;
-    Ok(BarFields {
-        fracture_energy: one(
-            "random.fracture_energy",
-            &case.random.fracture_energy,
-            m.fracture_energy,
-            Purpose::FractureEnergy,
-        )?,
-        young_modulus: one(
-            "random.young_modulus",
-            &case.random.young_modulus,
-            m.young_modulus,
-            Purpose::YoungModulus,
-        )?,
-    })
-}
-
-/// Builds the body, its lattice, the test, the random fields, the model and the time step.
-pub fn prepare(case: &Case) -> Result<Prepared, CliError> {
-    let body = crate::specimen::body(case)?;
-    let mut lattice = body.generate();
-    let material = case.material();
-    // The test's node sets are selected on the regular lattice; perturbed coordinates keep the
-    // loaded and supported nodes' coordinate along the loading axis, so that the end faces
-    // and the support and load lines stay planes.
-    let setup = crate::specimen::experiment(case, &lattice, &body)?;
-    let mut report = Vec::new();
-    if case.random.coordinate_cv > 0.0 {
-        let mut p = lattice.positions.clone();
-        let mut rng =
-            ldem_field::Streams::new(seed_of(case)).stream(ldem_field::Purpose::Coordinates);
-        ldem_field::perturb_coordinates(
-            &mut p,
-            case.random.coordinate_cv,
-            case.geometry.module_size,
-            &mut rng,
-        )
-        .map_err(|e| CliError::Case(format!("random.coordinate_cv: {e}")))?;
-        for set in setup.sets.iter().filter(|s| s.report) {
-            let a = setup.axis.index();
-            for &i in &set.nodes {
-                p[i as usize][a] = lattice.positions[i as usize][a];
-            }
-        }
-        lattice.positions = p;
-        report.push(format!(
-            "node coordinates perturbed by N(0,1) * {} * L (the loaded and supported nodes kept in place along the loading axis)",
-            case.random.coordinate_cv
-        ));
-    }
-    let fields = sample_fields(case, &lattice, &mut report)?;
-    let mut model = Model::new(&lattice, &material, &fields);
-    let (n, worst) = model.unstable_bars();
-    if let Some(w) = worst {
-        match case.random.unstable_bars {
-            crate::case::UnstablePolicy::Clip if case.random.is_random() => {
-                for b in 0..model.bar_count() {
-                    if model.eps_r[b] < model.eps_p[b] {
-                        model.eps_r[b] = model.eps_p[b];
-                    }
-                }
-                report.push(format!(
-                    "{n} bars had kr < 1 (worst {:.4}, bar {}): clipped to kr = 1 (random.unstable_bars = \"clip\"); they dissipate EA eps_p^2 l0 / 2, more than their Gf A_f",
-                    w.kr, w.bar
-                ));
-            }
-            _ => {
-                return Err(CliError::Case(format!(
-                    "{n} bars have kr < 1 (worst: bar {} with kr = {:.4}); the largest module size that works for this material is {:.6e} m{}",
-                    w.bar,
-                    w.kr,
-                    material.largest_stable_module(),
-                    if case.random.is_random() {
-                        "; or lower random.coordinate_cv, or set random.unstable_bars = \"clip\""
-                    } else {
-                        ""
-                    }
-                )));
-            }
-        }
-    }
-    model.set_softening(case.softening());
-    let (omega_bound, label) = match case.run.time_step_bound {
-        TimeStepBound::Gershgorin => (timestep::gershgorin(&model), "Gershgorin bound"),
-        TimeStepBound::Power => (
-            timestep::power_iteration(&model, 200) * 1.05,
-            "power-iteration estimate x 1.05",
-        ),
-    };
-    let (dt, dt_source) = match case.run.time_step {
-        Some(dt) => (dt, "fixed by run.time_step".to_string()),
-        None => (
-            case.run.time_step_safety * 2.0 / omega_bound,
-            format!("{} x 2 / omega_max ({label})", case.run.time_step_safety),
-        ),
-    };
-    Ok(Prepared {
-        body,
-        lattice,
-        model,
-        setup,
-        omega_bound,
-        dt,
-        dt_source,
-        report,
-    })
-}
-
-/// How the history is sampled: rows over the planned duration, or, for a run to failure,
-/// over twice the time to the peak strain, with the interval doubling as needed.
-pub fn sampling(case: &Case, dt: f64) -> Sampling {
-    let r = &case.run;
-    let horizon = if r.end_time.is_some() || case.end_strain().is_some() {
-        case.planned_duration()
-    } else {
-        (2.0 * case.material().eps_p() / crate::specimen::nominal_strain_rate(case)
-            + 0.5 * case.loading.ramp_time)
-            .min(case.planned_duration())
-    };
-    let every = (horizon / case.output.samples as f64 / dt).round().max(1.0);
-    Sampling {
-        every: if every.is_finite() && every < 1e15 {
-            every as u64
-        } else {
-            1
-        },
-        max_rows: 2 * case.output.samples,
-    }
-}
-
-fn thread_pool(n: usize) -> Result<rayon::ThreadPool, CliError> {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(n)
-        .build()
-        .map_err(|e| CliError::Usage(format!("cannot start {n} threads: {e}")))
-}
-
-/// Prepares an output directory: created if missing; refused if not empty unless `force`.
-pub fn prepare_out(dir: &Path, force: bool) -> Result<(), CliError> {
-    if dir.exists() {
-        if !dir.is_dir() {
-            return Err(CliError::io(dir, "exists and is not a directory"));
-        }
-        let mut entries = std::fs::read_dir(dir).map_err(|e| CliError::io(dir, e))?;
-        if entries.next().is_some() && !force {
-            return Err(CliError::io(
-                dir,
-                "the output directory exists and is not empty; use --force to write into it, or choose another with --out",
-            ));
-        }
-    } else {
-        std::fs::create_dir_all(dir).map_err(|e| CliError::io(dir, e))?;
-    }
-    Ok(())
-}
-
 /// `ldem run`.
 pub fn run(a: RunArgs) -> Result<(), CliError> {
     if let Some(dir) = &a.resume {
@@ -390,9 +100,8 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
 /// What a run gives back to the commands that run cases (studies, the scale law).
 pub struct RunOutcome {
     /// The paper's response measures.
-    pub responses: tension::Responses,
-    /// How it stopped (`failed`, `end_time`, `end_strain`).
-    #[allow(dead_code)]
+    pub responses: ldem_core::experiment::Responses,
+    /// How it stopped ([`StopReason::name`]).
     pub status: String,
     /// The history rows.
     pub rows: Vec<Sample>,
@@ -410,309 +119,95 @@ pub fn run_case(
     quiet: bool,
     force: bool,
 ) -> Result<RunOutcome, CliError> {
-    let pool = thread_pool(threads)?;
-    let threads = pool.current_num_threads();
-    prepare_out(out, force)?;
-    output::write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
-    with_status(out, None, 0, || {
-        pool.install(|| run_in(case, out, threads, quiet, None))
-    })
+    case.check_memory(ldem_io::available_memory())?;
+    let mut dir = RunDir::create(out, case, force)?;
+    run_with(
+        case,
+        dir_prepare(case, &dir)?,
+        &mut dir,
+        threads,
+        quiet,
+        None,
+    )
 }
 
-/// Marks a run directory `running`, runs `f`, and marks it `failed` with the reason if `f`
-/// fails in a way that did not write its own status (numerical failures and interruptions
-/// do).
-fn with_status<T>(
-    out: &Path,
-    note: Option<&str>,
-    step: u64,
-    f: impl FnOnce() -> Result<T, CliError>,
-) -> Result<T, CliError> {
-    crate::signals::install();
-    write_status(out, "running", note, step, 0.0)?;
-    let result = f();
-    if let Err(e) = &result
-        && !matches!(e, CliError::Interrupted { .. } | CliError::Numerical(_))
-    {
-        let _ = write_status(out, "failed", Some(&e.to_string()), 0, 0.0);
-    }
-    result
+fn dir_prepare(case: &Case, dir: &RunDir) -> Result<ldem_case::Prepared, CliError> {
+    ldem_case::prepare(case).inspect_err(|e| dir.write_error(e))
 }
 
 /// `ldem run --resume DIR`: continues a run from its checkpoint, refusing one of another case
 /// or version.
 fn resume(dir: &Path, threads: Option<usize>, quiet: bool) -> Result<(), CliError> {
-    let cp = dir.join("case.toml");
-    let text = std::fs::read_to_string(&cp).map_err(|e| CliError::io(&cp, e))?;
-    let case = Case::parse(&text, &cp.display().to_string(), &[])?;
-    let ck = crate::checkpoint::Checkpoint::read(dir)?;
-    if ck.case_text != case.to_toml() {
-        return Err(CliError::Case(format!(
-            "{}: the checkpoint belongs to another case than {}; start a new run instead",
-            dir.join(crate::checkpoint::FILE).display(),
-            cp.display()
-        )));
-    }
-    let pool = thread_pool(threads.unwrap_or(case.run.threads as usize))?;
-    let n = pool.current_num_threads();
-    let step = ck.solver.step;
-    if !quiet {
-        eprintln!("ldem: resuming at step {step} on {n} threads");
-    }
-    with_status(dir, Some("resumed"), step, || {
-        pool.install(|| run_in(&case, dir, n, quiet, Some(ck)))
-    })
-    .map(|_| ())
-}
-
-/// Writes `status.json`: `running`, `finished` (with how the run stopped), `failed` (with the
-/// reason) or `interrupted`, and the step and time reached.
-pub fn write_status(
-    out: &Path,
-    status: &str,
-    reason: Option<&str>,
-    step: u64,
-    time: f64,
-) -> Result<(), CliError> {
-    let v = serde_json::json!({
-        "status": status,
-        "reason": reason,
-        "step": step,
-        "time": time,
-        "version": env!("CARGO_PKG_VERSION"),
-    });
-    let text = serde_json::to_string_pretty(&v).unwrap_or_default() + "\n";
-    output::write_atomic(&out.join("status.json"), text.as_bytes())
-}
-
-/// Wall seconds between rewrites of `history.csv` during a run.
-const FLUSH_SECONDS: f64 = 10.0;
-
-fn run_in(
-    case: &Case,
-    out: &Path,
-    threads: usize,
-    quiet: bool,
-    resume: Option<crate::checkpoint::Checkpoint>,
-) -> Result<RunOutcome, CliError> {
-    let p = prepare(case)?;
-    let Prepared {
-        lattice,
-        model,
-        setup,
-        omega_bound,
-        dt,
-        ..
-    } = p;
-    let (nodes, bars) = (lattice.node_count(), lattice.bar_count());
-    drop(lattice);
-    let columns = setup.columns();
-    let sampling = sampling(case, dt);
-    let stop = case.stop_rule();
-    let eps_p = case.material().eps_p();
-    let mut solver =
-        Solver::new(model, setup.loading.clone(), dt).map_err(|e| CliError::Case(e.to_string()))?;
-    let mut run_state = tension::RunState::new(sampling);
-    let mut resumed_rows = Vec::new();
-    let mut resumed_frames = None;
-    if let Some(ck) = resume {
-        let resumed_step = ck.solver.step;
-        solver
-            .restore(ck.solver)
-            .map_err(|e| CliError::Case(format!("the checkpoint does not fit the case: {e}")))?;
-        run_state = ck.run;
-        resumed_rows = ck.rows;
-        // Frames the interrupted run wrote after its checkpoint are written again.
-        if let Ok(entries) = std::fs::read_dir(out.join("frames")) {
-            for e in entries.flatten() {
-                let name = e.file_name().to_string_lossy().to_string();
-                let step = name
-                    .strip_prefix("frame_")
-                    .and_then(|n| n.strip_suffix(".vtu"))
-                    .and_then(|n| n.parse::<u64>().ok());
-                if step.is_some_and(|k| k >= resumed_step) {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
-        }
-        resumed_frames = Some((ck.frame_every, ck.frames));
-    }
-    let case_text = case.to_toml();
-    let checkpoint_every = case
-        .run
-        .checkpoint_every
-        .interval()
-        .map_err(CliError::Case)?;
-    let mut last_checkpoint = Instant::now();
-    let mut checkpoint_error: Option<CliError> = None;
-    let rows: std::cell::RefCell<Vec<Sample>> = std::cell::RefCell::new(resumed_rows);
-    let start = Instant::now();
-    let mut last_flush = Instant::now();
-    let mut flush_error: Option<CliError> = None;
-    let mut progress = Progress::new(quiet, case, dt);
-    // Frames at every `frame_ratio`-th history row, thinned with the history.
-    let frame_ratio = case
-        .output
-        .samples
-        .div_ceil(case.output.frames.max(1))
-        .max(1);
-    let frames = std::cell::RefCell::new(match resumed_frames {
-        Some((every, written)) => crate::pictures::Frames::resumed(every, written),
-        None => crate::pictures::Frames::new(sampling.every * frame_ratio),
-    });
-    let mut frame_error: Option<CliError> = None;
-    let want_frames = case.output.frames > 0;
-    let result = tension::run_from(
-        &mut solver,
-        &setup,
-        &stop,
-        sampling,
-        &mut run_state,
-        |s, st| {
-            progress.tick(s);
-            // The frame of the last step first, so that a checkpoint lists it.
-            {
-                let mut fr = frames.borrow_mut();
-                if want_frames
-                    && frame_error.is_none()
-                    && fr.due(s)
-                    && let Err(e) = fr.write(out, s)
-                {
-                    frame_error = Some(e);
-                }
-            }
-            let due = match checkpoint_every {
-                Interval::Never => false,
-                Interval::Seconds(sec) => last_checkpoint.elapsed().as_secs_f64() >= sec,
-                Interval::Steps(k) => s.steps() > 0 && s.steps().is_multiple_of(k),
-            };
-            let stopping = crate::signals::received() != 0;
-            if (due || stopping) && checkpoint_error.is_none() && !st.failed {
-                last_checkpoint = Instant::now();
-                let fr = frames.borrow();
-                let ck = crate::checkpoint::Checkpoint {
-                    case_text: case_text.clone(),
-                    solver: s.state(),
-                    run: *st,
-                    rows: rows.borrow().clone(),
-                    frames: fr.written().to_vec(),
-                    frame_every: fr.every,
-                };
-                drop(fr);
-                if let Err(e) =
-                    output::write_atomic(&out.join(crate::checkpoint::FILE), &ck.encode())
-                {
-                    checkpoint_error = Some(e);
-                }
-            }
-            // history.csv on disk is at most FLUSH_SECONDS behind the run.
-            if last_flush.elapsed().as_secs_f64() >= FLUSH_SECONDS && flush_error.is_none() {
-                last_flush = Instant::now();
-                let text = output::history_csv(&rows.borrow(), &columns);
-                if let Err(e) = output::write_atomic(&out.join("history.csv"), text.as_bytes()) {
-                    flush_error = Some(e);
-                }
-            }
-            if stopping || flush_error.is_some() || checkpoint_error.is_some() {
-                return false;
-            }
-            frame_error.is_none()
-        },
-        |e| match e {
-            Event::Sample(s) => rows.borrow_mut().push(s.clone()),
-            Event::Decimate(k) => {
-                rows.borrow_mut().retain(|s| s.step % k == 0);
-                if want_frames {
-                    frames.borrow_mut().thin(out, k * frame_ratio);
-                }
-            }
-        },
-    );
-    let rows = rows.into_inner();
-    if let Some(e) = frame_error.or(flush_error).or(checkpoint_error) {
-        return Err(e);
-    }
-    progress.finish();
-    let wall = start.elapsed().as_secs_f64();
-    let (responses, status, said, failure) = match result {
-        Ok((r, reason)) => (r, reason.name().to_string(), reason.describe(), None),
-        Err(b) => {
-            let (e, r) = *b;
-            (
-                r,
-                "numerical-failure".to_string(),
-                "numerical failure",
-                Some(e),
-            )
-        }
-    };
-    output::write_atomic(
-        &out.join("history.csv"),
-        output::history_csv(&rows, &columns).as_bytes(),
-    )?;
-    let r = &responses;
-    let summary = serde_json::json!({
-        "name": case.name,
-        "version": env!("CARGO_PKG_VERSION"),
-        "status": status,
-        "test": setup.kind.name(),
-        "sigma_f": r.sigma_f,
-        "sigma_r": r.sigma_r,
-        "eps_r": r.eps_r,
-        "eps_max": r.eps_max,
-        "energy_elastic_max": r.energy_elastic_max,
-        "energy_kinetic_max": r.energy_kinetic_max,
-        "energy_fracture_max": r.energy_fracture_max,
-        "energy_fracture_final": r.energy_fracture_final,
-        "energy_residual_max": r.energy_residual_max,
-        "peak_load": r.peak_load,
-        "displacement_at_peak": r.displacement_at_peak,
-        "sigma_n": r.sigma_r,
-        "sigma_n_formula": setup.stress_formula,
-        "kinetic_ratio_at_peak": r.kinetic_ratio_at_peak,
-        "characteristic_size": setup.characteristic_size,
-        "eps_p": eps_p,
-        "nodes": nodes,
-        "bars": bars,
-        "steps": r.steps,
-        "dt": dt,
-        "omega_max_bound": omega_bound,
-        "time_end": solver.time(),
-        "history_rows": rows.len(),
-        "damaged_bars": r.damaged_bars,
-        "broken_bars": r.broken_bars,
-        "threads": threads,
-        "wall_seconds": wall,
-        "bar_steps_per_second": bars as f64 * r.steps as f64 / wall.max(1e-9),
-    });
-    let text = serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n";
-    output::write_atomic(&out.join("summary.json"), text.as_bytes())?;
-    if case.output.vtk {
-        output::write_atomic(&out.join("final.vtu"), output::vtu(&solver).as_bytes())?;
-    }
-    let mut frames = frames.into_inner();
-    if want_frames {
-        frames.write(out, &solver)?;
-        frames.finish(out)?;
-    }
-    if case.output.plots {
-        crate::pictures::curves(out, &case.name, &rows, &columns)?;
-        crate::pictures::lattice(out, &case.name, &solver)?;
-    }
+    let (case, resume, mut writer) = RunDir::resume(dir)?;
+    let threads = threads.unwrap_or(case.run.threads as usize);
+    let n = ldem_run::thread_pool(threads)?.current_num_threads();
     if !quiet {
         eprintln!(
-            "ldem: {said} after {} steps (t = {:.4e} s) in {wall:.1} s: peak load {:.4e} N, {} = {:.4e} Pa at strain {:.4e}, {} of {bars} bars broken; outputs in {}",
+            "ldem: resuming at step {} on {n} threads",
+            resume.solver.step
+        );
+    }
+    let prepared = dir_prepare(&case, &writer)?;
+    run_with(&case, prepared, &mut writer, threads, quiet, Some(resume)).map(|_| ())
+}
+
+/// Runs a prepared case into a run directory, with the progress on standard error and the
+/// signals to the stop flag; reports the end.
+fn run_with(
+    case: &Case,
+    prepared: ldem_case::Prepared,
+    dir: &mut RunDir,
+    threads: usize,
+    quiet: bool,
+    resume: Option<ldem_run::Resume>,
+) -> Result<RunOutcome, CliError> {
+    let options = RunOptions {
+        threads: Some(threads),
+        stop: Some(crate::signals::install()),
+    };
+    let mut progress = Progress::new(quiet);
+    let result = ldem_run::run_prepared(
+        case,
+        prepared,
+        &options,
+        resume,
+        &mut (&mut progress, &mut *dir),
+    );
+    progress.finish();
+    let result = match result {
+        Ok(r) => r,
+        Err(e) => {
+            dir.write_error(&e);
+            return Err(e);
+        }
+    };
+    if let Some(e) = dir.take_error() {
+        dir.write_error(&e);
+        return Err(e);
+    }
+    if result.stop_reason == StopReason::Interrupted {
+        dir.set_message(format!("signal {}", crate::signals::received()));
+    }
+    dir.finish(&result).inspect_err(|e| dir.write_error(e))?;
+    let out = dir.dir();
+    let r = &result.responses;
+    if !quiet {
+        eprintln!(
+            "ldem: {} after {} steps (t = {:.4e} s) in {:.1} s: peak load {:.4e} N, {} = {:.4e} Pa at strain {:.4e}, {} of {} bars broken; outputs in {}",
+            result.stop_reason.describe(),
             r.steps,
-            solver.time(),
+            result.solver.time(),
+            result.wall_seconds,
             r.peak_load,
-            if setup.kind == ldem_core::experiment::TestKind::Tension {
+            if result.test == ldem_core::experiment::TestKind::Tension {
                 "sigma_r"
             } else {
                 "sigma_n"
             },
-            r.sigma_r,
-            r.eps_r,
+            r.peak_stress,
+            r.strain_at_peak,
             r.broken_bars,
+            result.bars,
             out.display()
         );
     }
@@ -722,42 +217,26 @@ fn run_in(
             100.0 * r.kinetic_ratio_at_peak
         );
     }
-    let signal = crate::signals::received();
-    if let Some(e) = &failure {
-        write_status(
-            out,
-            "failed",
-            Some(&format!("numerical failure: {e}")),
-            r.steps,
-            solver.time(),
-        )?;
-    } else if status == "interrupted" {
-        write_status(
-            out,
-            "interrupted",
-            Some(&format!("signal {signal}")),
-            r.steps,
-            solver.time(),
-        )?;
-        return Err(CliError::Interrupted {
-            signal,
-            message: format!("outputs so far are in {}", out.display()),
-        });
-    } else {
-        write_status(out, "finished", Some(&status), r.steps, solver.time())?;
-    }
-    if let Some(e) = failure {
-        return Err(CliError::Numerical(format!(
-            "{e}. What was computed so far, the state at that step included (final.vtu), is in {}. Try a smaller run.time_step_safety (or remove run.time_step), a finer lattice, or a velocity ramp (loading.ramp_time) for a fast loading.",
+    match result.stop_reason {
+        StopReason::Interrupted => {
+            let signal = crate::signals::received();
+            Err(CliError::Interrupted {
+                signal,
+                message: format!("outputs so far are in {}", out.display()),
+            })
+        }
+        StopReason::NumericalFailure => Err(CliError::Numerical(format!(
+            "{}. What was computed so far, the state at that step included (final.vtu), is in {}. Try a smaller run.time_step_safety (or remove run.time_step), a finer lattice, or a velocity ramp (loading.ramp_time) for a fast loading.",
+            result.failure.as_deref().unwrap_or(""),
             out.display()
-        )));
+        ))),
+        _ => Ok(RunOutcome {
+            responses: result.responses,
+            status: result.stop_reason.name().to_string(),
+            summary: serde_json::to_value(result.summary()).unwrap_or_default(),
+            rows: result.rows,
+        }),
     }
-    Ok(RunOutcome {
-        responses,
-        status,
-        rows,
-        summary,
-    })
 }
 
 /// A progress bar on a terminal, periodic lines otherwise.
@@ -770,13 +249,28 @@ struct Progress {
 }
 
 impl Progress {
-    fn new(quiet: bool, case: &Case, dt: f64) -> Progress {
-        let planned = if case.run.end_time.is_some() || case.end_strain().is_some() {
-            Some((case.planned_duration() / dt).ceil() as u64)
-        } else {
-            None
-        };
-        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+    fn new(quiet: bool) -> Progress {
+        Progress {
+            bar: None,
+            quiet,
+            last: Instant::now(),
+            start: Instant::now(),
+            planned_steps: None,
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+impl Observer for Progress {
+    fn started(&mut self, info: &RunInfo) {
+        let planned = info.planned_steps;
+        self.planned_steps = planned;
+        self.bar = (!self.quiet && std::io::stderr().is_terminal()).then(|| {
             let b = match planned {
                 Some(n) => indicatif::ProgressBar::new(n),
                 None => indicatif::ProgressBar::new_spinner(),
@@ -790,24 +284,18 @@ impl Progress {
             }
             b
         });
-        Progress {
-            bar,
-            quiet,
-            last: Instant::now(),
-            start: Instant::now(),
-            planned_steps: planned,
-        }
     }
 
-    fn tick(&mut self, s: &Solver) {
+    fn step(&mut self, st: &Step<'_>) -> bool {
+        let s = st.solver;
         if self.quiet || !s.steps().is_multiple_of(64) {
-            return;
+            return true;
         }
         let now = Instant::now();
         if let Some(b) = &self.bar {
             b.set_position(s.steps());
             b.set_message(format!("t = {:.3e} s", s.time()));
-            return;
+            return true;
         }
         if now.duration_since(self.last).as_secs_f64() >= 5.0 {
             self.last = now;
@@ -829,12 +317,7 @@ impl Progress {
                 rate
             );
         }
-    }
-
-    fn finish(&self) {
-        if let Some(b) = &self.bar {
-            b.finish_and_clear();
-        }
+        true
     }
 }
 
@@ -844,6 +327,7 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
     if let Some(s) = a.seed {
         case.random.seed = Some(s);
     }
+    case.check_memory(ldem_io::available_memory())?;
     for w in case.warnings() {
         println!("warning: {w}");
     }
@@ -931,7 +415,7 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
     }
     let longest = dims.iter().cloned().fold(0.0, f64::max);
     let transit = longest / mat.wave_speed();
-    let rate = crate::specimen::nominal_strain_rate(&case);
+    let rate = ldem_case::specimen::nominal_strain_rate(&case);
     let to_peak = mat.eps_p() / rate + 0.5 * case.loading.ramp_time;
     println!(
         "quasi-static indicator: the loading reaches the nominal strain eps_p in {to_peak:.4e} s = {:.1} wave transit times of the specimen ({longest} m at c = {:.1} m/s); a quasi-static test needs tens (runs report energy_kinetic / work_external at the peak load)",
@@ -1073,7 +557,7 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
         (case.output.frames + 1) as f64 * frame as f64 / (1 << 20) as f64
             * f64::from(u8::from(case.output.frames > 0))
     );
-    let bytes = crate::memory_estimate(m.node_count(), m.bar_count());
+    let bytes = ldem_case::memory_estimate(m.node_count(), m.bar_count());
     println!(
         "memory: about {:.1} MiB ({:.0} bytes per bar)",
         bytes as f64 / (1 << 20) as f64,
@@ -1086,14 +570,14 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
 pub fn init(file: Option<PathBuf>, force: bool) -> Result<(), CliError> {
     match file {
         None => {
-            print!("{DEFAULT_CASE}");
+            print!("{}", ldem_case::DEFAULT_CASE);
             Ok(())
         }
         Some(p) => {
             if p.exists() && !force {
                 return Err(CliError::io(&p, "exists; use --force to overwrite it"));
             }
-            std::fs::write(&p, DEFAULT_CASE).map_err(|e| CliError::io(&p, e))
+            std::fs::write(&p, ldem_case::DEFAULT_CASE).map_err(|e| CliError::io(&p, e))
         }
     }
 }

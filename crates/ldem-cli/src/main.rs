@@ -1,24 +1,20 @@
 //! `ldem`: lattice discrete element simulations of fracture in quasi-brittle solids.
 
-mod case;
-mod checkpoint;
 mod commands;
 mod error;
-mod npy;
-mod output;
-mod pictures;
 mod plot_cmd;
 mod scale_cmd;
 mod signals;
-mod specimen;
 mod study_cmd;
+
+use error::ExitCode as _;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 /// Lattice discrete element method (LDEM) simulations of fracture in quasi-brittle solids.
 #[derive(Parser, Debug)]
-#[command(name = "ldem", version, about, long_about = None)]
+#[command(name = "ldem", version = ldem_run::VERSION, about, long_about = None, after_help = error::EXIT_CODES)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -50,20 +46,6 @@ enum Command {
     SizeEffect(study_cmd::SizeEffectArgs),
     /// The rate effect: one specimen at several strain rates, N realizations each.
     RateEffect(study_cmd::RateEffectArgs),
-}
-
-/// Estimated peak bytes of a run with this many nodes and bars (solver state, model, the
-/// transient lattice and the final VTK output).
-pub fn memory_estimate(nodes: usize, bars: usize) -> u64 {
-    nodes as u64 * 200 + bars as u64 * 250
-}
-
-/// Available memory from /proc/meminfo, if known.
-pub fn available_memory() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
 }
 
 fn main() {

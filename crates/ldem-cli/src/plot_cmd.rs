@@ -94,7 +94,7 @@ fn unit(col: &str) -> &'static str {
 fn scales(dir: &Path) -> Result<(String, f64, f64), CliError> {
     let cp = dir.join("case.toml");
     let text = std::fs::read_to_string(&cp).map_err(|e| CliError::io(&cp, e))?;
-    let case = crate::case::Case::parse(&text, &cp.display().to_string(), &[])?;
+    let case = ldem_case::case::Case::parse(&text, &cp.display().to_string(), &[])?;
     Ok((
         case.name.clone(),
         case.material.young_modulus,

@@ -13,11 +13,11 @@
 //! samples) are not groups, but the discrete model is exactly similar only if they agree too
 //! ([`settings`]).
 
-use crate::case::{Case, CorrelationLength, FractureAreaChoice};
 use crate::commands;
 use crate::error::CliError;
-use crate::output;
+use ldem_case::case::{Case, CorrelationLength, FractureAreaChoice};
 use ldem_core::tension::{Responses, Sample};
+use ldem_io::output;
 use ldem_scale::{
     Comparison, DEFAULT_TOLERANCE, Dim, LdemInputs, ScaleError, Variable, characteristic,
     compare_with_tolerance, paper_named_groups, relative_difference,
@@ -192,12 +192,12 @@ pub fn read_case(path: &Path) -> Result<Case, CliError> {
         path.to_path_buf()
     };
     let meta = std::fs::metadata(&file).map_err(|e| CliError::io(&file, e))?;
-    if meta.len() > crate::case::MAX_CASE_BYTES as u64 {
+    if meta.len() > ldem_case::case::MAX_CASE_BYTES as u64 {
         return Err(CliError::Case(format!(
             "{}: the case file is {} bytes; a case file is at most {} bytes",
             file.display(),
             meta.len(),
-            crate::case::MAX_CASE_BYTES
+            ldem_case::case::MAX_CASE_BYTES
         )));
     }
     let bytes = std::fs::read(&file).map_err(|e| CliError::io(&file, e))?;
@@ -211,7 +211,7 @@ pub fn read_case(path: &Path) -> Result<Case, CliError> {
     let origin = file.display().to_string();
     // Every check but whether the lattice fits this machine's memory (a case may be written
     // for a larger one).
-    Case::parse_with(&text, &origin, &[], false)
+    Case::parse(&text, &origin, &[])
 }
 
 /// Bar length `d = modules[0] * module_size` [m].
@@ -272,10 +272,10 @@ pub fn inputs_with(case: &Case, opt: Optional) -> LdemInputs {
     ];
     // The specimen's own lengths as ratios to d, and the velocities of custom node sets.
     let d = bar_length(case);
-    for (name, value) in crate::specimen::length_ratios(case, d) {
+    for (name, value) in ldem_case::specimen::length_ratios(case, d) {
         extra.push(Variable::new(name, Dim::NONE, value));
     }
-    for (name, value) in crate::specimen::velocities(case) {
+    for (name, value) in ldem_case::specimen::velocities(case) {
         extra.push(Variable::new(name, Dim::ints(0, 1, -1), value));
     }
     if let (true, Some(t)) = (opt.end_time, case.run.end_time) {
@@ -407,7 +407,7 @@ pub fn settings(case: &Case) -> Vec<(&'static str, String)> {
 }
 
 /// A random field's choices (its cv and correlation lengths are groups).
-fn field_setting(f: &Option<crate::case::FieldChoice>) -> String {
+fn field_setting(f: &Option<ldem_case::case::FieldChoice>) -> String {
     match f {
         None => "not set".into(),
         Some(f) => format!(
@@ -495,10 +495,10 @@ pub fn make_similar(case: &Case, lf: f64, tf: f64, mf: f64) -> Result<Case, CliE
     }
     // The specimen's lengths scale with the lengths, the custom node sets' velocities with
     // lengths over times.
-    let mut c = crate::specimen::scale_specimen(&c, lf, lf / tf)?;
+    let mut c = ldem_case::specimen::scale_specimen(&c, lf, lf / tf)?;
     c.geometry.module_size = s.module_size;
     // Every value must still be admissible (kr is dimensionless, so it is).
-    c.validate_with(false).map_err(|e| {
+    c.validate().map_err(|e| {
         CliError::Case(format!(
             "the similar case (lengths x {lf:e}, times x {tf:e}, masses x {mf:e}) is not valid: {e}"
         ))
@@ -878,10 +878,10 @@ pub const PAPER_Y2: [f64; 7] = [4.18, 4.25, 5.89e-2, 4.19e-2, 0.61, 1.52, 0.33];
 /// The Table 5 responses of a run, in [`RESPONSES`] order.
 pub fn response_values(r: &Responses) -> [f64; 7] {
     [
-        r.sigma_f,
-        r.sigma_r,
-        r.eps_max,
-        r.eps_r,
+        r.stress_first_damage,
+        r.peak_stress,
+        r.strain_at_end,
+        r.strain_at_peak,
         r.energy_elastic_max,
         r.energy_kinetic_max,
         r.energy_fracture_max,
@@ -1217,7 +1217,7 @@ fn run_one(
         );
     }
     let o = commands::run_case(case, &dir, t, quiet, force)?;
-    if o.status != "failed" {
+    if o.status != "specimen-failed" {
         eprintln!(
             "ldem: warning: {name} stopped ({}) before the specimen failed; its responses are those of the run so far",
             o.status
@@ -1343,7 +1343,7 @@ fn verify(v: VerifyArgs) -> Result<(), CliError> {
             .unwrap_or_else(|| "cases".into());
         PathBuf::from("runs").join(format!("verify-{base}"))
     });
-    crate::commands::prepare_out(&out, v.force)?;
+    ldem_io::prepare_out(&out, v.force)?;
 
     let mut perturbed = cases[0].clone();
     perturbed.material.young_modulus *= 1.0 + v.perturbation;
@@ -1639,7 +1639,7 @@ fn predict(p: PredictArgs) -> Result<(), CliError> {
             p.out.clone()
         };
     if let Some(o) = &out {
-        crate::commands::prepare_out(o, p.force)?;
+        ldem_io::prepare_out(o, p.force)?;
     }
     let mut header = strings(["size", "case of material 2", "d [m]", "epsdot [1/s]"]);
     for (n, _, u) in RESPONSES {
@@ -1836,7 +1836,7 @@ mod tests {
 
     #[test]
     fn random_fields_enter_the_groups_and_scale() {
-        use crate::case::{CorrelationChoice, FieldChoice, GeneratorChoice};
+        use ldem_case::case::{CorrelationChoice, FieldChoice, GeneratorChoice};
         let mut c = small();
         c.random.seed = Some(7);
         c.random.fracture_energy = Some(FieldChoice {

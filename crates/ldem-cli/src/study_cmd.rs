@@ -10,13 +10,13 @@
 //! realization `k` of group `i` has the seed `Streams::new(seed).realization(i)
 //! .realization_seed(k)`: independent of the other groups and of `-n`.
 
-use crate::case::Case;
 use crate::commands::{self, RunOutcome};
 use crate::error::CliError;
-use crate::output::write_atomic;
-use crate::pictures::write_svg_png;
+use ldem_case::case::Case;
 use ldem_core::tension::Responses;
 use ldem_field::Streams;
+use ldem_io::output::write_atomic;
+use ldem_io::pictures::write_svg_png;
 use ldem_plot::{ErrorBar, LinePlot, LineStyle, Series, error_bar_plot_svg, line_plot_svg};
 use rayon::prelude::*;
 use std::fmt::Write as _;
@@ -460,10 +460,10 @@ pub const RESPONSES: [(&str, &str); 9] = [
 
 fn response_values(r: &Responses) -> [f64; 9] {
     [
-        r.sigma_f,
-        r.sigma_r,
-        r.eps_r,
-        r.eps_max,
+        r.stress_first_damage,
+        r.peak_stress,
+        r.strain_at_peak,
+        r.strain_at_end,
         r.energy_elastic_max,
         r.energy_kinetic_max,
         r.energy_fracture_max,
@@ -614,12 +614,12 @@ fn load_study_case(
             "-n {n}: at most 100000 realizations"
         )));
     }
-    let mut case = commands::load_case(Some(path), set)?;
+    let mut case = ldem_case::load_case(Some(path), set)?;
     if let Some(s) = seed {
         case.random.seed = Some(s);
     }
     let had_seed = case.random.seed.is_some();
-    commands::resolve_seed(&mut case);
+    ldem_case::resolve_seed(&mut case);
     if !quiet {
         for w in case.warnings() {
             eprintln!("ldem: warning: {w}");
@@ -631,7 +631,7 @@ fn load_study_case(
         } else if !had_seed {
             eprintln!(
                 "ldem: random.seed not set: seed {} taken from the clock (recorded in case.toml)",
-                commands::seed_of(&case)
+                ldem_case::seed_of(&case)
             );
         }
     }
@@ -706,7 +706,7 @@ fn stats_cells(s: &Stats) -> String {
 fn seeds_line(case: &Case, n: usize) -> String {
     format!(
         "Seed {} ({} realization{}); realization seeds derive from it through `Streams::realization_seed`.",
-        commands::seed_of(case),
+        ldem_case::seed_of(case),
         n,
         if n == 1 { "" } else { "s" }
     )
@@ -802,7 +802,7 @@ fn mean_curve(done: &[Done], points: usize) -> Vec<(f64, f64, f64, usize)> {
                 .filter_map(|d| {
                     interpolate(&d.curve, x).or_else(|| {
                         let last = d.curve.last()?;
-                        (x > last.0 && d.status == "failed").then_some(0.0)
+                        (x > last.0 && d.status == "specimen-failed").then_some(0.0)
                     })
                 })
                 .collect();
@@ -863,10 +863,10 @@ pub fn mc(a: McArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-mc", case.name)));
-    crate::commands::prepare_out(&out, a.study.force)?;
+    ldem_io::prepare_out(&out, a.study.force)?;
     write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
     let threads = a.study.threads.unwrap_or(case.run.threads as usize);
-    let streams = Streams::new(commands::seed_of(&case));
+    let streams = Streams::new(ldem_case::seed_of(&case));
     let jobs: Vec<Job> = (0..a.study.n)
         .map(|k| {
             let seed = streams.realization_seed(k as u32);
@@ -945,7 +945,10 @@ pub fn mc(a: McArgs) -> Result<(), CliError> {
             ]
         })
         .collect();
-    let unfailed = done.iter().filter(|d| d.status != "failed").count();
+    let unfailed = done
+        .iter()
+        .filter(|d| d.status != "specimen-failed")
+        .count();
     let mut md = format!("# Monte Carlo: {}\n\n", case.name);
     let _ = writeln!(md, "{}\n", seeds_line(&case, a.study.n));
     md.push_str("Random input:\n\n");
@@ -1079,7 +1082,7 @@ fn run_groups(
     quiet: bool,
     force: bool,
 ) -> Result<Vec<Group>, CliError> {
-    let streams = Streams::new(commands::seed_of(base));
+    let streams = Streams::new(ldem_case::seed_of(base));
     let mut jobs = Vec::new();
     for (i, (_, c, dir)) in cases.iter().enumerate() {
         let gs = streams.realization(i as u32);
@@ -1234,7 +1237,7 @@ fn similar_modules(
     round: bool,
 ) -> Result<([u64; 3], Option<String>), CliError> {
     let g = &case.geometry;
-    let d_case = crate::specimen::characteristic_size(case);
+    let d_case = ldem_case::specimen::characteristic_size(case);
     let lambda = d / d_case;
     let exact = g.modules.map(|m| m as f64 * lambda);
     let rounded = exact.map(|m| m.round().max(1.0));
@@ -1316,7 +1319,7 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
     for &d in &sizes {
         let (modules, note) = similar_modules(&case, d, a.round)?;
         let lambda = modules[0] as f64 / case.geometry.modules[0] as f64;
-        let mut c = crate::specimen::scale_specimen(&case, lambda, lambda)?;
+        let mut c = ldem_case::specimen::scale_specimen(&case, lambda, lambda)?;
         c.geometry.modules = modules;
         c.validate()
             .map_err(|e| with_context(e, &format!("size {d} m")))?;
@@ -1326,7 +1329,7 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
             }
             notes.push(n);
         }
-        let dd = crate::specimen::characteristic_size(&c);
+        let dd = ldem_case::specimen::characteristic_size(&c);
         cases.push((dd, c, format!("size_D{}m", dir_value(dd))));
     }
     if cases.windows(2).any(|w| w[0].0 == w[1].0) {
@@ -1339,7 +1342,7 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-size-effect", case.name)));
-    crate::commands::prepare_out(&out, a.study.force)?;
+    ldem_io::prepare_out(&out, a.study.force)?;
     write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
     let threads = a.study.threads.unwrap_or(case.run.threads as usize);
     let groups = run_groups(
@@ -1718,7 +1721,7 @@ pub fn rate_effect(a: RateEffectArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-rate-effect", case.name)));
-    crate::commands::prepare_out(&out, a.study.force)?;
+    ldem_io::prepare_out(&out, a.study.force)?;
     write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
     let threads = a.study.threads.unwrap_or(case.run.threads as usize);
     let groups = run_groups(
@@ -2236,7 +2239,7 @@ mod tests {
         let e = similar_modules(&case, 0.3, false).unwrap_err();
         let text = e.to_string();
         assert!(text.contains("multiples of 4 x 0.02 m"), "{text}");
-        assert_eq!(e.exit_code(), 2);
+        assert!(matches!(e, CliError::Usage(_)), "{e}");
         let (m, note) = similar_modules(&case, 0.3, true).unwrap();
         assert_eq!(m, [15, 4, 4]);
         assert!(note.unwrap().contains("rounded"));

@@ -80,7 +80,7 @@ fn run_writes_every_output() {
     ] {
         assert!(summary.get(key).is_some(), "summary key {key} missing");
     }
-    assert_eq!(summary["status"], "failed");
+    assert_eq!(summary["stop_reason"], "specimen-failed");
     // Closed-form counts of a 20 x 4 x 4 box (model reference §1).
     assert_eq!(summary["nodes"], 21 * 5 * 5 + 20 * 4 * 4);
     assert_eq!(
@@ -418,20 +418,21 @@ fn summary_without_timing(dir: &Path) -> String {
         .join("\n")
 }
 
-/// The checkpoint's bytes from `LDEMCKP2` to its step, read from the file's layout
-/// (checkpoint.rs: the magic, the version and the case text, each a u64 length and bytes, then
-/// the step, all little-endian): the offset just past the step and the step.
+/// The checkpoint's bytes from `LDEMCKP3` to its step, read from the file's layout
+/// (ldem-io's checkpoint.rs: the magic, the version, the commit and the case text, each a u64
+/// length and bytes, then the step, all little-endian): the offset just past the step and the
+/// step.
 fn checkpoint_header(b: &[u8]) -> Option<(usize, u64)> {
     let u64_at = |at: usize| -> Option<u64> {
         Some(u64::from_le_bytes(
             b.get(at..at.checked_add(8)?)?.try_into().ok()?,
         ))
     };
-    if b.get(..8)? != b"LDEMCKP2" {
+    if b.get(..8)? != b"LDEMCKP3" {
         return None;
     }
     let mut at: usize = 8;
-    for _ in 0..2 {
+    for _ in 0..3 {
         at = at
             .checked_add(8)?
             .checked_add(usize::try_from(u64_at(at)?).ok()?)?;
@@ -642,10 +643,10 @@ fn interrupted_run_writes_outputs(signal: &str, number: i32, code: i32) {
     let st: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("status.json")).unwrap()).unwrap();
     assert_eq!(st["status"], "interrupted", "{st}");
-    assert_eq!(st["reason"], format!("signal {number}"), "{st}");
+    assert_eq!(st["message"], format!("signal {number}"), "{st}");
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["status"], "interrupted", "{summary}");
+    assert_eq!(summary["stop_reason"], "interrupted", "{summary}");
     // The run stopped after step 50 and before the end. The checkpoint is that of the step
     // the signal was seen at, before the one sampled step that ends the run (tension.rs
     // run_from): its step is exactly the last history row's, one less than the steps taken.
@@ -712,7 +713,7 @@ fn checkpoints_of_another_case_or_garbage_are_refused() {
     std::fs::write(out.join("case.toml"), case).unwrap();
     std::fs::write(
         out.join("checkpoint.bin"),
-        b"LDEMCKP2\x05\0\0\0\0\0\0\09.9.9",
+        b"LDEMCKP3\x05\0\0\0\0\0\0\09.9.9",
     )
     .unwrap();
     expect_error(&["run", "--resume", out.to_str().unwrap()], 65, &["9.9.9"]);
@@ -754,7 +755,7 @@ fn a_full_disk_is_an_io_error_that_keeps_what_was_there() {
     // The files written before are intact, and status.json says why it failed.
     assert!(out.join("history.csv").is_file());
     let st = std::fs::read_to_string(out.join("status.json")).unwrap();
-    assert!(st.contains("\"failed\""), "{st}");
+    assert!(st.contains("\"error\""), "{st}");
 }
 
 fn summary_of(dir: &Path) -> serde_json::Value {
@@ -874,7 +875,7 @@ fn clipped_unstable_bars_run_and_break_at_their_peak_strain() {
         .unwrap();
     assert!(o.status.success(), "{}", stderr_of(&o));
     let summary = summary_of(&out);
-    assert_eq!(summary["status"], "failed", "{summary}");
+    assert_eq!(summary["stop_reason"], "specimen-failed", "{summary}");
     // eps_p of the homogeneous material (summary.json; each bar's is the same expression):
     // compared to a relative 1e-15 (a few ulps: serde_json reads decimals to within an ulp
     // or two). The bars' kr lie 1e-4 and more from 1 (the worst is 0.92).

@@ -549,7 +549,7 @@ fn a_run_stops_at_an_end_displacement() {
         .unwrap();
     assert!(o.status.success(), "{}", stderr_of(&o));
     let s = summary(&out);
-    assert_eq!(s["status"], "end_strain", "{s}");
+    assert_eq!(s["stop_reason"], "end-strain", "{s}");
     let h = header(&out);
     let k = h.iter().position(|c| c == "displacement").unwrap();
     let text = std::fs::read_to_string(out.join("history.csv")).unwrap();
@@ -653,7 +653,7 @@ fn bilinear_softening_from_the_case_file() {
         .unwrap();
     assert!(o.status.success(), "{}", stderr_of(&o));
     let s = summary(&out);
-    assert_eq!(s["status"], "failed");
+    assert_eq!(s["stop_reason"], "specimen-failed");
     assert!(s["energy_residual_max"].as_f64().unwrap() < 5e-3, "{s}");
     assert!(s["broken_bars"].as_u64().unwrap() > 0);
 }

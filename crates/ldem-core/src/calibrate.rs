@@ -242,19 +242,22 @@ pub fn strength_of_with(
     };
     let (r, reason) = run(&mut solver, &test, &stop, sampling, |_| true, |_| {})
         .map_err(|b| run_err(b.0.to_string()))?;
-    if reason != crate::experiment::StopReason::Failed || r.sigma_r.is_nan() || r.sigma_r <= 0.0 {
+    if reason != crate::experiment::StopReason::Failed
+        || r.peak_stress.is_nan()
+        || r.peak_stress <= 0.0
+    {
         return Err(run_err(format!(
             "the prism did not fail before the nominal strain {:.4e} (peak {:.4e} Pa)",
             12.0 * eps_p + 4.0 * e_ft,
-            r.sigma_r
+            r.peak_stress
         )));
     }
     Ok(StrengthRun {
-        strength: r.sigma_r,
-        first_damage: r.sigma_f,
-        strain_at_peak: r.eps_r,
+        strength: r.peak_stress,
+        first_damage: r.stress_first_damage,
+        strain_at_peak: r.strain_at_peak,
         kinetic_ratio: r.kinetic_ratio_at_peak,
-        transits_to_peak: (r.eps_r / rate + 0.5 * ramp_time) / transit,
+        transits_to_peak: (r.strain_at_peak / rate + 0.5 * ramp_time) / transit,
         steps: r.steps,
     })
 }
@@ -582,7 +585,7 @@ mod tests {
             "{}",
             r.kinetic_ratio_at_peak
         );
-        r.sigma_r
+        r.peak_stress
     }
 
     #[test]

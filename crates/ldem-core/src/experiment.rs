@@ -621,10 +621,18 @@ impl Experiment {
                     ),
                 ));
             }
-            Ok(face
+            let nodes: Vec<u32> = face
                 .into_iter()
                 .filter(|&i| (sel.p(i)[0] - xc).abs() <= 0.5 * strip_width + sel.tol)
-                .collect())
+                .collect();
+            if nodes.is_empty() {
+                return Err(value_error(
+                    "test.strip_width",
+                    strip_width,
+                    "no node of the disc's flat face lies under the strip: use a strip at least one module wide (geometry.module_size), or finer modules".to_string(),
+                ));
+            }
+            Ok(nodes)
         };
         let top = strip(hi[2], -1.0)?;
         let bottom = strip(lo[2], 1.0)?;
@@ -1031,14 +1039,16 @@ pub struct Sample {
 /// The paper's response measures (its Table 5), the test's, and run statistics.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Responses {
-    /// Stress when the first bar reached its peak strain [Pa].
-    pub sigma_f: f64,
-    /// Peak (nominal) stress [Pa]: `sigma_n` of the test.
-    pub sigma_r: f64,
-    /// Nominal strain at the peak stress.
-    pub eps_r: f64,
-    /// Nominal strain at failure (or at the end of the run).
-    pub eps_max: f64,
+    /// Nominal stress when the first bar reached its peak strain [Pa] (the paper's sigma_f).
+    pub stress_first_damage: f64,
+    /// Peak nominal stress [Pa]: `sigma_n` of the test (the paper's sigma_r).
+    pub peak_stress: f64,
+    /// The specimen's nominal strain at the peak stress (the paper's eps_r; not the bars'
+    /// rupture strain).
+    pub strain_at_peak: f64,
+    /// The specimen's nominal strain at failure, or at the end of the run (the paper's
+    /// eps_max).
+    pub strain_at_end: f64,
     /// Largest elastic energy over the samples [J].
     pub energy_elastic_max: f64,
     /// Largest kinetic energy over the steps [J].
@@ -1166,6 +1176,26 @@ pub fn run(
     )
 }
 
+/// What a run loop reports to: polled before every step, told of every history row.
+pub trait Monitor {
+    /// Polled before every step with the solver and the run state (a checkpoint taken here
+    /// resumes exactly); `false` stops the run (interrupted).
+    fn keep_going(&mut self, solver: &Solver, state: &RunState) -> bool;
+    /// A history row, or a thinning of the rows.
+    fn event(&mut self, event: Event<'_>);
+}
+
+struct Closures<K, O>(K, O);
+
+impl<K: FnMut(&Solver, &RunState) -> bool, O: FnMut(Event<'_>)> Monitor for Closures<K, O> {
+    fn keep_going(&mut self, solver: &Solver, state: &RunState) -> bool {
+        (self.0)(solver, state)
+    }
+    fn event(&mut self, event: Event<'_>) {
+        (self.1)(event)
+    }
+}
+
 /// Runs (or continues) a test from `state`; `keep_going` sees the solver and the run state
 /// before every step: a checkpoint taken there resumes exactly.
 pub fn run_from(
@@ -1174,8 +1204,28 @@ pub fn run_from(
     stop: &StopRule,
     sampling: Sampling,
     state: &mut RunState,
-    mut keep_going: impl FnMut(&Solver, &RunState) -> bool,
-    mut observe: impl FnMut(Event<'_>),
+    keep_going: impl FnMut(&Solver, &RunState) -> bool,
+    observe: impl FnMut(Event<'_>),
+) -> Result<(Responses, StopReason), Box<(NumericalError, Responses)>> {
+    run_monitored(
+        solver,
+        test,
+        stop,
+        sampling,
+        state,
+        &mut Closures(keep_going, observe),
+    )
+}
+
+/// Runs (or continues) a test from `state`, reporting to `monitor`; `state` holds the run's
+/// bookkeeping after its last step when it returns.
+pub fn run_monitored(
+    solver: &mut Solver,
+    test: &Experiment,
+    stop: &StopRule,
+    sampling: Sampling,
+    state: &mut RunState,
+    monitor: &mut impl Monitor,
 ) -> Result<(Responses, StopReason), Box<(NumericalError, Responses)>> {
     let max_rows = sampling.max_rows.max(2);
     let RunState {
@@ -1202,7 +1252,7 @@ pub fn run_from(
         };
         let reason = if failed {
             Some(StopReason::Failed)
-        } else if !keep_going(solver, state) {
+        } else if !monitor.keep_going(solver, state) {
             Some(StopReason::Interrupted)
         } else if stop.end_time.is_some_and(|e| t >= e * (1.0 - 1e-12)) {
             Some(StopReason::EndTime)
@@ -1222,6 +1272,15 @@ pub fn run_from(
             } else {
                 "stress"
             };
+            *state = RunState {
+                r,
+                largest,
+                residual_max,
+                first_damage,
+                failed,
+                sample_every,
+                rows,
+            };
             return Err(Box::new((
                 NonFinite {
                     what,
@@ -1233,11 +1292,11 @@ pub fn run_from(
         }
         if !first_damage && report.newly_damaged > 0 {
             first_damage = true;
-            r.sigma_f = stress;
+            r.stress_first_damage = stress;
         }
-        if stress > r.sigma_r {
-            r.sigma_r = stress;
-            r.eps_r = strain;
+        if stress > r.peak_stress {
+            r.peak_stress = stress;
+            r.strain_at_peak = strain;
             r.peak_load = load;
             r.displacement_at_peak = test.displacement(t);
             r.kinetic_ratio_at_peak = if report.work > 0.0 {
@@ -1261,7 +1320,7 @@ pub fn run_from(
             r.energy_fracture_final = e.fracture;
             r.damaged_bars = bars.damaged;
             r.broken_bars = bars.broken;
-            r.eps_max = strain;
+            r.strain_at_end = strain;
             let extra = if test.extra_columns {
                 test.column_values(
                     &report,
@@ -1280,17 +1339,26 @@ pub fn run_from(
                 bars,
                 extra,
             };
-            observe(Event::Sample(&s));
+            monitor.event(Event::Sample(&s));
             rows += 1;
             if rows >= max_rows && reason.is_none() {
                 sample_every *= 2;
                 rows = rows.div_ceil(2);
-                observe(Event::Decimate(sample_every));
+                monitor.event(Event::Decimate(sample_every));
             }
             // A residual above half the largest energy term, once energies are meaningful,
             // means the integration has blown up.
             if n >= 2 && r.energy_residual_max > 0.5 {
                 let ratio = r.energy_residual_max;
+                *state = RunState {
+                    r,
+                    largest,
+                    residual_max,
+                    first_damage,
+                    failed,
+                    sample_every,
+                    rows,
+                };
                 return Err(Box::new((
                     Runaway {
                         ratio,
@@ -1302,10 +1370,19 @@ pub fn run_from(
             }
         }
         if let Some(reason) = reason {
+            *state = RunState {
+                r,
+                largest,
+                residual_max,
+                first_damage,
+                failed,
+                sample_every,
+                rows,
+            };
             return Ok((r, reason));
         }
         // Failed: some bar has reached its peak and the load has fallen below the fraction
         // of the peak; the next step is sampled and ends the run.
-        failed = stop.at_failure && first_damage && stress < stop.failure_fraction * r.sigma_r;
+        failed = stop.at_failure && first_damage && stress < stop.failure_fraction * r.peak_stress;
     }
 }

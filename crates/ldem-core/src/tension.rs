@@ -190,7 +190,7 @@ mod tests {
                 "fraction {fraction}: stops one step later"
             );
             assert_eq!(rows[hit + 1].step, rows[hit].step + 1);
-            assert_eq!(resp.sigma_r, peak);
+            assert_eq!(resp.peak_stress, peak);
             assert_eq!(resp.steps, rows.last().unwrap().step + 1);
         }
         // Compression never damages a bar (transverse bars stretch by nu eps, far below
@@ -203,7 +203,9 @@ mod tests {
         assert_eq!(reason, StopReason::EndTime);
         assert!(rows.len() > 30, "{} rows", rows.len());
         assert!(rows.iter().skip(1).all(|s| s.stress < 0.0));
-        assert!(resp.damaged_bars == 0 && resp.sigma_f == 0.0 && resp.sigma_r == 0.0);
+        assert!(
+            resp.damaged_bars == 0 && resp.stress_first_damage == 0.0 && resp.peak_stress == 0.0
+        );
     }
 
     #[test]
@@ -232,17 +234,20 @@ mod tests {
         // `bars.damaged` of a row counts the bars damaged up to and including its step.
         let k = rows.iter().position(|s| s.bars.damaged > 0).unwrap();
         assert_eq!(rows[k].bars.damaged, 1, "one bar peaks first");
-        assert_eq!(resp.sigma_f, rows[k].stress);
+        assert_eq!(resp.stress_first_damage, rows[k].stress);
         assert!(rows[k - 1].bars.damaged == 0);
         // sigma_r and eps_r: the largest stress over the steps and the strain of its step.
         let top = rows
             .iter()
             .max_by(|a, b| a.stress.total_cmp(&b.stress))
             .unwrap();
-        assert_eq!((resp.sigma_r, resp.eps_r), (top.stress, top.strain));
+        assert_eq!(
+            (resp.peak_stress, resp.strain_at_peak),
+            (top.stress, top.strain)
+        );
         // eps_max: the strain of the last sample; the fracture energy its value there.
         let last = rows.last().unwrap();
-        assert_eq!(resp.eps_max, last.strain);
+        assert_eq!(resp.strain_at_end, last.strain);
         assert_eq!(resp.energy_fracture_final, last.energies.fracture);
         assert_eq!(
             resp.energy_fracture_max,

@@ -406,10 +406,10 @@ fn energy_balance_holds_through_a_run_to_failure() {
     // The run stopped on the failure criterion: the stress is below 1 % of the peak (the
     // broken halves ring, so it may be compressive).
     assert!(
-        last.stress < 0.01 * resp.sigma_r,
+        last.stress < 0.01 * resp.peak_stress,
         "{} vs {}",
         last.stress,
-        resp.sigma_r
+        resp.peak_stress
     );
 }
 
@@ -693,9 +693,9 @@ fn the_first_bar_peaks_in_an_end_module_at_the_quasi_static_stress() {
         eprintln!(
             "section {n} x {n}: first bar {bar} (kappa {kappa:.4}, with {} bars in the run's first damaging step), sigma_f = {:.6e} Pa, predicted {sigma_pred:.6e} = {:.5} E_app eps_p ({:+.2e}; the step before {:.6e}); strain {:.6e}, predicted {:.6e}",
             first_damaged.len(),
-            resp.sigma_f,
+            resp.stress_first_damage,
             sigma_pred / (e_app * m.eps_p()),
-            resp.sigma_f / sigma_pred - 1.0,
+            resp.stress_first_damage / sigma_pred - 1.0,
             rows[k - 1].stress,
             rows[k].strain,
             rate * s
@@ -707,12 +707,12 @@ fn the_first_bar_peaks_in_an_end_module_at_the_quasi_static_stress() {
         // sigma_f is the stress of the first damaging step: the prediction lies between the
         // stresses of that step and of the one before (one step apart, ~8e-4 of the stress),
         // to 5e-5, 8 times the quasi-static model's error on E_app (see the drag test).
-        assert_eq!(resp.sigma_f, rows[k].stress);
+        assert_eq!(resp.stress_first_damage, rows[k].stress);
         assert!(
             rows[k - 1].stress <= sigma_pred * (1.0 + 5e-5)
-                && sigma_pred <= resp.sigma_f * (1.0 + 5e-5),
+                && sigma_pred <= resp.stress_first_damage * (1.0 + 5e-5),
             "n = {n}: sigma_f {} (before {}), predicted {sigma_pred}",
-            resp.sigma_f,
+            resp.stress_first_damage,
             rows[k - 1].stress
         );
         assert!(
@@ -798,29 +798,29 @@ fn a_weakened_plane_peaks_between_its_first_and_last_x_bar_peaks() {
         rate * s_last,
         rate * s_lo,
         rate * s_hi,
-        resp.sigma_f,
+        resp.stress_first_damage,
         rows[k - 1].stress,
-        resp.sigma_r,
-        resp.eps_r
+        resp.peak_stress,
+        resp.strain_at_peak
     );
     // Tolerance 5e-5 as in the homogeneous test (the quasi-static model's error, 8 times);
     // the strain of a row is exact (prescribed).
     let tol = 1.0 + 5e-5;
     assert!(
-        rows[k - 1].stress <= sig_first * tol && sig_first <= resp.sigma_f * tol,
+        rows[k - 1].stress <= sig_first * tol && sig_first <= resp.stress_first_damage * tol,
         "sigma_f {} (before {}), predicted {sig_first}",
-        resp.sigma_f,
+        resp.stress_first_damage,
         rows[k - 1].stress
     );
     assert!(
-        sig_lo <= resp.sigma_r * tol && resp.sigma_r <= sig_hi * tol,
+        sig_lo <= resp.peak_stress * tol && resp.peak_stress <= sig_hi * tol,
         "sigma_r {} not in [{sig_lo}, {sig_hi}]",
-        resp.sigma_r
+        resp.peak_stress
     );
     assert!(
-        rate * s_lo <= resp.eps_r * tol && resp.eps_r <= rate * s_hi * tol,
+        rate * s_lo <= resp.strain_at_peak * tol && resp.strain_at_peak <= rate * s_hi * tol,
         "eps_r {} not in [{}, {}]",
-        resp.eps_r,
+        resp.strain_at_peak,
         rate * s_lo,
         rate * s_hi
     );

@@ -566,10 +566,10 @@ fn cube_compression(platens: Lateral) -> (Responses, StopReason, f64) {
         "compression, {platens:?} platens: first bar at its peak at {:.3} E eps_p, peak load \
          {:.4e} N (sigma_r = {:.3} E eps_p at {:.2} eps_p), kinetic / work at the peak {:.2e}, \
          residual {:.2e}, {} bars broken, {reason:?}, {} steps",
-        r.sigma_f / (m.young_modulus * m.eps_p()),
+        r.stress_first_damage / (m.young_modulus * m.eps_p()),
         r.peak_load,
-        r.sigma_r / (m.young_modulus * m.eps_p()),
-        r.eps_r / m.eps_p(),
+        r.peak_stress / (m.young_modulus * m.eps_p()),
+        r.strain_at_peak / m.eps_p(),
         r.kinetic_ratio_at_peak,
         r.energy_residual_max,
         r.broken_bars,
@@ -600,16 +600,16 @@ fn fixed_platens_carry_a_higher_peak_load_than_frictionless_ones() {
     // Both ran past their peak: the load fell to half of it.
     assert_eq!(free_reason, StopReason::Failed);
     assert_eq!(fixed_reason, StopReason::Failed);
-    assert!(free_last < 0.5 * free.sigma_r && fixed_last < 0.5 * fixed.sigma_r);
+    assert!(free_last < 0.5 * free.peak_stress && fixed_last < 0.5 * fixed.peak_stress);
     assert!(free.broken_bars > 0 && fixed.broken_bars > 0);
     // Quasi-static at the peaks.
     assert!(free.kinetic_ratio_at_peak < 1e-2 && fixed.kinetic_ratio_at_peak < 1e-2);
     // Damage starts later with friction (by the restraint of the elastic lateral expansion).
     assert!(
-        fixed.sigma_f > 1.5 * free.sigma_f,
+        fixed.stress_first_damage > 1.5 * free.stress_first_damage,
         "{} vs {}",
-        fixed.sigma_f,
-        free.sigma_f
+        fixed.stress_first_damage,
+        free.stress_first_damage
     );
     // A higher peak with friction; the margin (1.5 against the 2.4 to 3.6 measured) covers the
     // rate dependence of the post-split peak.
@@ -709,12 +709,12 @@ fn notched_beam(n: usize, m0: &Material, every: u64) -> (f64, Responses, f64) {
     // sigma_n = 3 P S / (2 b D^2).
     let b = nb as f64 * l;
     let sigma = 3.0 * r.peak_load * s / (2.0 * b * d * d);
-    assert!(((r.sigma_r - sigma) / sigma).abs() < 1e-12);
+    assert!(((r.peak_stress - sigma) / sigma).abs() < 1e-12);
     eprintln!(
         "notched beam D = {n} L = {d:.2} m: sigma_n = {:.4e} Pa = {:.4} ft, kinetic / work at \
          the peak {:.2e}, residual {:.2e}, {} steps",
-        r.sigma_r,
-        r.sigma_r / (m.young_modulus * m.eps_p()),
+        r.peak_stress,
+        r.peak_stress / (m.young_modulus * m.eps_p()),
         r.kinetic_ratio_at_peak,
         r.energy_residual_max,
         r.steps
@@ -746,7 +746,7 @@ fn size_effect(sizes: &[usize]) -> (Vec<(f64, f64)>, Vec<f64>) {
                 "D = {n} L: {}",
                 r.kinetic_ratio_at_peak
             );
-            (d, r.sigma_r)
+            (d, r.peak_stress)
         })
         .collect();
     let slopes: Vec<f64> = points
@@ -885,11 +885,15 @@ fn residual_of(name: &str, r: &Responses, reason: StopReason, last: f64) -> f64 
         r.energy_residual_max,
         r.broken_bars,
         r.peak_load,
-        last / r.sigma_r,
+        last / r.peak_stress,
         r.steps
     );
     assert!(r.broken_bars > 0, "{name}: nothing broke");
-    assert!(last < 0.6 * r.sigma_r, "{name}: {last} vs {}", r.sigma_r);
+    assert!(
+        last < 0.6 * r.peak_stress,
+        "{name}: {last} vs {}",
+        r.peak_stress
+    );
     r.energy_residual_max
 }
 
@@ -1046,11 +1050,11 @@ fn brittle_notched_beams_follow_lefm_on_average_with_a_dynamic_peak() {
         let (d, r, qs) = notched_beam(n, &m, 5);
         eprintln!(
             "brittle D = {n} L: quasi-static sigma_n {qs:.4e} Pa, recorded {:.4e} ({:.3})",
-            r.sigma_r,
-            r.sigma_r / qs
+            r.peak_stress,
+            r.peak_stress / qs
         );
         // The recorded peak is never below the quasi-static one.
-        assert!(r.sigma_r >= qs);
+        assert!(r.peak_stress >= qs);
         points.push((d.ln(), qs.ln()));
     }
     let k = points.len() as f64;

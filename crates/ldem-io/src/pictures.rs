@@ -1,20 +1,20 @@
 //! The pictures of a run: `stress_strain`, `energies` and `final` (the paper's Figs. 3, 4, 5),
 //! each as SVG and PNG, and the ParaView time series `lattice.pvd` with its frames.
 
-use crate::error::CliError;
 use crate::output::write_atomic;
+use ldem_case::Error;
 use ldem_core::lattice::Family;
 use ldem_core::solver::Solver;
 use ldem_core::tension::Sample;
 use ldem_plot::{LatticeView, LinePlot, LineStyle, Series, line_plot_svg, svg_to_png};
 use std::path::Path;
 
-fn plot_err(what: &str, e: impl std::fmt::Display) -> CliError {
-    CliError::Numerical(format!("cannot draw {what}: {e}"))
+fn plot_err(what: &str, e: impl std::fmt::Display) -> Error {
+    Error::Numerical(format!("cannot draw {what}: {e}"))
 }
 
 /// Writes `NAME.svg` and `NAME.png`.
-pub fn write_svg_png(dir: &Path, name: &str, svg: &str) -> Result<(), CliError> {
+pub fn write_svg_png(dir: &Path, name: &str, svg: &str) -> Result<(), Error> {
     write_atomic(&dir.join(format!("{name}.svg")), svg.as_bytes())?;
     let png = svg_to_png(svg).map_err(|e| plot_err(name, e))?;
     write_atomic(&dir.join(format!("{name}.png")), &png)
@@ -23,12 +23,7 @@ pub fn write_svg_png(dir: &Path, name: &str, svg: &str) -> Result<(), CliError> 
 /// The curves of a history: the stress-strain curve of a tension test, or the
 /// load-displacement curve (and the load against the CMOD in bending) of the other tests,
 /// whose stress is not uniform; and the energies. `columns` names each row's `extra` values.
-pub fn curves(
-    dir: &Path,
-    title: &str,
-    rows: &[Sample],
-    columns: &[String],
-) -> Result<(), CliError> {
+pub fn curves(dir: &Path, title: &str, rows: &[Sample], columns: &[String]) -> Result<(), Error> {
     if rows.len() < 2 {
         return Ok(());
     }
@@ -90,7 +85,7 @@ pub fn curves(
 }
 
 /// The cracked lattice at the solver's current state.
-pub fn lattice(dir: &Path, title: &str, solver: &Solver) -> Result<(), CliError> {
+pub fn lattice(dir: &Path, title: &str, solver: &Solver) -> Result<(), Error> {
     let m = solver.model();
     let damage = solver.damage();
     let broken = solver.broken();
@@ -162,7 +157,7 @@ impl Frames {
     }
 
     /// Writes the frame of the solver's last step (see [`crate::output::vtu`]), unless written.
-    pub fn write(&mut self, dir: &Path, solver: &Solver) -> Result<(), CliError> {
+    pub fn write(&mut self, dir: &Path, solver: &Solver) -> Result<(), Error> {
         let Some(step) = solver.steps().checked_sub(1) else {
             return Ok(());
         };
@@ -170,7 +165,7 @@ impl Frames {
             return Ok(());
         }
         let d = dir.join("frames");
-        std::fs::create_dir_all(&d).map_err(|e| CliError::io(&d, e))?;
+        std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
         write_atomic(
             &dir.join(Self::file(step)),
             crate::output::vtu(solver).as_bytes(),
@@ -194,7 +189,7 @@ impl Frames {
     }
 
     /// Writes `lattice.pvd`.
-    pub fn finish(&self, dir: &Path) -> Result<(), CliError> {
+    pub fn finish(&self, dir: &Path) -> Result<(), Error> {
         if self.written.is_empty() {
             return Ok(());
         }

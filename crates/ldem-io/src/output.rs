@@ -1,6 +1,6 @@
 //! Files of a run directory: `case.toml`, `history.csv`, `summary.json`, `final.vtu`.
 
-use crate::error::CliError;
+use ldem_case::Error;
 use ldem_core::solver::Solver;
 use ldem_core::tension::Sample;
 use std::fmt::Write as _;
@@ -58,7 +58,7 @@ pub fn history_csv(rows: &[Sample], extra: &[String]) -> String {
 }
 
 /// Writes a file atomically: a temporary file in the same folder, flushed, then renamed.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CliError> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
     use std::io::Write;
     let dir = path.parent().unwrap_or(Path::new("."));
     let name = path
@@ -66,11 +66,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CliError> {
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.tmp"));
-    let mut f = std::fs::File::create(&tmp).map_err(|e| CliError::io(&tmp, e))?;
-    f.write_all(bytes).map_err(|e| CliError::io(&tmp, e))?;
-    f.sync_all().map_err(|e| CliError::io(&tmp, e))?;
+    let mut f = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    f.write_all(bytes).map_err(|e| Error::io(&tmp, e))?;
+    f.sync_all().map_err(|e| Error::io(&tmp, e))?;
     drop(f);
-    std::fs::rename(&tmp, path).map_err(|e| CliError::io(path, e))
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
 fn base64(bytes: &[u8]) -> String {

@@ -1,14 +1,14 @@
 //! Checkpoints: the full state of a run (solver, run bookkeeping, history so far, frames
 //! written, and the case it belongs to), written atomically so that a kill at any moment
 //! leaves the last complete checkpoint readable. Little-endian binary:
-//! `LDEMCKP2`, the program version, the case (TOML text), then the numbers.
+//! `LDEMCKP3`, the program version, the commit it was built from, the case (TOML text), then the numbers.
 
-use crate::error::CliError;
+use ldem_case::Error;
 use ldem_core::solver::{BarSums, Energies, SolverState};
 use ldem_core::tension::{Responses, RunState, Sample};
 use std::path::Path;
 
-const MAGIC: &[u8; 8] = b"LDEMCKP2";
+const MAGIC: &[u8; 8] = b"LDEMCKP3";
 
 /// File name of the checkpoint in a run directory.
 pub const FILE: &str = "checkpoint.bin";
@@ -93,10 +93,10 @@ impl R<'_> {
 
 fn responses_w(w: &mut W, r: &Responses) {
     for v in [
-        r.sigma_f,
-        r.sigma_r,
-        r.eps_r,
-        r.eps_max,
+        r.stress_first_damage,
+        r.peak_stress,
+        r.strain_at_peak,
+        r.strain_at_end,
         r.energy_elastic_max,
         r.energy_kinetic_max,
         r.energy_fracture_max,
@@ -115,10 +115,10 @@ fn responses_w(w: &mut W, r: &Responses) {
 
 fn responses_r(r: &mut R) -> Result<Responses, String> {
     Ok(Responses {
-        sigma_f: r.f64()?,
-        sigma_r: r.f64()?,
-        eps_r: r.f64()?,
-        eps_max: r.f64()?,
+        stress_first_damage: r.f64()?,
+        peak_stress: r.f64()?,
+        strain_at_peak: r.f64()?,
+        strain_at_end: r.f64()?,
         energy_elastic_max: r.f64()?,
         energy_kinetic_max: r.f64()?,
         energy_fracture_max: r.f64()?,
@@ -139,6 +139,7 @@ impl Checkpoint {
         let mut w = W(Vec::new());
         w.0.extend_from_slice(MAGIC);
         w.bytes(env!("CARGO_PKG_VERSION").as_bytes());
+        w.bytes(ldem_run::COMMIT.as_bytes());
         w.bytes(self.case_text.as_bytes());
         let s = &self.solver;
         w.u64(s.step);
@@ -185,8 +186,10 @@ impl Checkpoint {
     pub fn decode(bytes: &[u8]) -> Result<Checkpoint, String> {
         let mut r = R { b: bytes, at: 0 };
         let magic = r.take(8)?;
-        if magic == b"LDEMCKP1" {
-            return Err("the checkpoint is of an earlier format (before the test kinds): run the case again".into());
+        if magic == b"LDEMCKP1" || magic == b"LDEMCKP2" {
+            return Err(
+                "the checkpoint is of an earlier format of ldem: run the case again".into(),
+            );
         }
         if magic != MAGIC {
             return Err("not an ldem checkpoint".into());
@@ -198,6 +201,8 @@ impl Checkpoint {
                 env!("CARGO_PKG_VERSION")
             ));
         }
+        // The commit is a record only: a checkpoint resumes on any build of its version.
+        let _commit = r.bytes()?;
         let case_text = String::from_utf8(r.bytes()?).map_err(|_| "the saved case is not UTF-8")?;
         let solver = SolverState {
             step: r.u64()?,
@@ -263,10 +268,10 @@ impl Checkpoint {
     }
 
     /// Reads the checkpoint of a run directory.
-    pub fn read(dir: &Path) -> Result<Checkpoint, CliError> {
+    pub fn read(dir: &Path) -> Result<Checkpoint, Error> {
         let p = dir.join(FILE);
-        let bytes = std::fs::read(&p).map_err(|e| CliError::io(&p, e))?;
-        Checkpoint::decode(&bytes).map_err(|e| CliError::Case(format!("{}: {e}", p.display())))
+        let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
+        Checkpoint::decode(&bytes).map_err(|e| Error::Case(format!("{}: {e}", p.display())))
     }
 }
 
@@ -304,10 +309,10 @@ mod tests {
             damping: val(),
         };
         let r = Responses {
-            sigma_f: val(),
-            sigma_r: val(),
-            eps_r: val(),
-            eps_max: val(),
+            stress_first_damage: val(),
+            peak_stress: val(),
+            strain_at_peak: val(),
+            strain_at_end: val(),
             energy_elastic_max: val(),
             energy_kinetic_max: val(),
             energy_fracture_max: val(),

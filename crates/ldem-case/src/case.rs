@@ -1,7 +1,7 @@
 //! Case files: TOML, SI units. Every key, its unit and default is documented in the README
 //! (section "Case file reference") and in the commented template of `ldem init`.
 
-use crate::error::CliError;
+use crate::error::Error;
 use crate::specimen::{HoleSpec, NotchSpec, ShapeChoice, TestSpec};
 use ldem_core::lattice::BoxSpec;
 use ldem_core::material::{FractureArea, Material, PeakStrain};
@@ -435,14 +435,14 @@ impl Default for OutputSpec {
 }
 
 /// Sets `key` (dotted) in a TOML table to `value` (TOML syntax; a bare word is a string).
-fn set_key(table: &mut toml::Table, key: &str, value: &str) -> Result<(), CliError> {
+fn set_key(table: &mut toml::Table, key: &str, value: &str) -> Result<(), Error> {
     let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
         Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(value.into())),
         Err(_) => toml::Value::String(value.to_string()),
     };
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
-        return Err(CliError::Usage(format!(
+        return Err(Error::Usage(format!(
             "--set {key}={value}: the key must be dotted names like material.young_modulus"
         )));
     }
@@ -454,7 +454,7 @@ fn set_key(table: &mut toml::Table, key: &str, value: &str) -> Result<(), CliErr
         t = match entry {
             toml::Value::Table(t) => t,
             _ => {
-                return Err(CliError::Usage(format!(
+                return Err(Error::Usage(format!(
                     "--set {key}={value}: `{p}` is not a table"
                 )));
             }
@@ -468,33 +468,23 @@ fn set_key(table: &mut toml::Table, key: &str, value: &str) -> Result<(), CliErr
 pub const MAX_CASE_BYTES: usize = 1 << 20;
 
 impl Case {
-    /// Parses a case from TOML text with `--set` overrides; `origin` names the source in
-    /// messages.
-    pub fn parse(text: &str, origin: &str, overrides: &[String]) -> Result<Case, CliError> {
-        Self::parse_with(text, origin, overrides, true)
-    }
-
-    /// [`Case::parse`], with or without the check that the lattice fits this machine's
-    /// memory.
-    pub fn parse_with(
-        text: &str,
-        origin: &str,
-        overrides: &[String],
-        memory: bool,
-    ) -> Result<Case, CliError> {
+    /// Parses a case from TOML text with `--set` overrides (`KEY=VALUE`, the value in TOML
+    /// syntax); `origin` names the source in messages. Does not check that the lattice fits
+    /// this machine's memory: see [`Case::memory_needed`].
+    pub fn parse(text: &str, origin: &str, overrides: &[String]) -> Result<Case, Error> {
         if text.len() > MAX_CASE_BYTES {
-            return Err(CliError::Case(format!(
+            return Err(Error::Case(format!(
                 "{origin}: the case file is {} bytes; a case file is at most {MAX_CASE_BYTES} bytes",
                 text.len()
             )));
         }
-        let invalid = |e: toml::de::Error| CliError::Case(format!("{origin}: {e}"));
+        let invalid = |e: toml::de::Error| Error::Case(format!("{origin}: {e}"));
         // Parsing the text itself first gives messages with the line and column.
         let mut table: toml::Table = toml::from_str(text).map_err(invalid)?;
         let _: Case = toml::from_str(text).map_err(invalid)?;
         for o in overrides {
             let Some((k, v)) = o.split_once('=') else {
-                return Err(CliError::Usage(format!(
+                return Err(Error::Usage(format!(
                     "--set {o}: expected KEY=VALUE, e.g. --set geometry.modules=[40,8,8]"
                 )));
             };
@@ -505,7 +495,7 @@ impl Case {
             .and_then(|m| m.get("failure_factor"))
             .and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)));
         let mut case = Case::deserialize(toml::Value::Table(table))
-            .map_err(|e| CliError::Case(format!("{origin} with --set: {e}")))?;
+            .map_err(|e| Error::Case(format!("{origin} with --set: {e}")))?;
         if let Some(size) = case.geometry.size
             && size.iter().all(|s| s.is_finite() && *s > 0.0)
             && case.geometry.module_size.is_finite()
@@ -515,7 +505,7 @@ impl Case {
                 crate::specimen::modules_for_size(size, case.geometry.module_size);
         }
         case.calibrate(given)?;
-        case.validate_with(memory)?;
+        case.validate()?;
         Ok(case)
     }
 
@@ -524,7 +514,7 @@ impl Case {
     /// everything downstream uses it and `case.toml` re-parses to the same case. `given` is
     /// the failure factor the file or `--set` gave, if any: the calibration wins, and a
     /// warning says so when the two differ.
-    pub fn calibrate(&mut self, given: Option<f64>) -> Result<(), CliError> {
+    pub fn calibrate(&mut self, given: Option<f64>) -> Result<(), Error> {
         let Some(ft) = self.material.tensile_strength else {
             self.material.calibration = None;
             return Ok(());
@@ -535,7 +525,7 @@ impl Case {
             ft,
             self.softening(),
         )
-        .map_err(|e| CliError::Case(e.to_string()))?;
+        .map_err(|e| Error::Case(e.to_string()))?;
         self.material.failure_factor = c.failure_factor;
         self.material.calibration = Some(c);
         self.material.replaced_failure_factor = ParseNote(
@@ -549,14 +539,13 @@ impl Case {
         toml::to_string(self).unwrap_or_default()
     }
 
-    /// Checks every value: the key, the value, what is wrong and what would be right.
-    pub fn validate(&self) -> Result<(), CliError> {
-        self.validate_with(true)
+    /// The default case with `--set` overrides.
+    pub fn default_with(overrides: &[String]) -> Result<Case, Error> {
+        Case::parse(DEFAULT_CASE, "default case", overrides)
     }
 
-    /// [`Case::validate`], with or without the check that the lattice fits this machine's
-    /// memory (a case written for another machine is checked without).
-    pub fn validate_with(&self, memory: bool) -> Result<(), CliError> {
+    /// Checks every value: the key, the value, what is wrong and what would be right.
+    pub fn validate(&self) -> Result<(), Error> {
         let mut errs = Vec::new();
         let mut positive = |key: &str, v: f64, unit: &str| {
             if !(v.is_finite() && v > 0.0) {
@@ -688,32 +677,13 @@ impl Case {
             }
         }
         if !errs.is_empty() {
-            return Err(CliError::Case(errs.join("\n")));
+            return Err(Error::Case(errs.join("\n")));
         }
-        // The lattice must fit in memory, and in 32-bit indices.
-        let spec = self.box_spec();
-        let counts = spec
-            .counts()
-            .filter(|c| c.bars() < (1 << 31) && c.nodes() < (1 << 31));
-        let Some(counts) = counts else {
-            return Err(CliError::Case(format!(
+        // The lattice must fit in 32-bit indices.
+        if self.lattice_counts().is_none() {
+            return Err(Error::Case(format!(
                 "geometry.modules = {:?}: the lattice has too many nodes or bars (at most 2^31 of each)",
                 g.modules
-            )));
-        };
-        let bytes = crate::memory_estimate(counts.nodes(), counts.bars());
-        let available = crate::available_memory();
-        if let Some(avail) = available
-            && memory
-            && bytes > avail
-        {
-            return Err(CliError::Case(format!(
-                "geometry.modules = {:?}: the run needs about {:.1} GiB ({} nodes, {} bars) but this machine has {:.1} GiB available; use fewer or larger modules",
-                g.modules,
-                bytes as f64 / (1u64 << 30) as f64,
-                counts.nodes(),
-                counts.bars(),
-                avail as f64 / (1u64 << 30) as f64
             )));
         }
         // kr >= 1 for every bar family (model reference §4).
@@ -721,9 +691,41 @@ impl Case {
         let largest = mat.largest_stable_module();
         if g.module_size > largest {
             let (kn, kd) = (mat.kr(false, g.module_size), mat.kr(true, g.module_size));
-            return Err(CliError::Case(format!(
+            return Err(Error::Case(format!(
                 "geometry.module_size = {} m: the bars would have kr < 1 (normal bars kr = {kn:.4}, diagonals kr = {kd:.4}) and snap back on softening; the largest module size that works for this material is {largest:.6e} m (kr = 2 Gf A_f / (EA eps_p^2 l0) is inversely proportional to it)",
                 g.module_size
+            )));
+        }
+        Ok(())
+    }
+
+    /// Nodes and bars of the case's box of modules, if they fit in 32-bit indices.
+    pub fn lattice_counts(&self) -> Option<(usize, usize)> {
+        self.box_spec()
+            .counts()
+            .filter(|c| c.bars() < (1 << 31) && c.nodes() < (1 << 31))
+            .map(|c| (c.nodes(), c.bars()))
+    }
+
+    /// Estimated peak bytes of a run of this case ([`crate::memory_estimate`] of its box).
+    pub fn memory_needed(&self) -> u64 {
+        self.lattice_counts()
+            .map(|(n, b)| crate::memory_estimate(n, b))
+            .unwrap_or(u64::MAX)
+    }
+
+    /// Refuses a case whose run needs more than `available` bytes (the caller reads the
+    /// machine's available memory; `None`: unknown, nothing is refused).
+    pub fn check_memory(&self, available: Option<u64>) -> Result<(), Error> {
+        let bytes = self.memory_needed();
+        if let (Some(avail), Some((nodes, bars))) = (available, self.lattice_counts())
+            && bytes > avail
+        {
+            return Err(Error::Case(format!(
+                "geometry.modules = {:?}: the run needs about {:.1} GiB ({nodes} nodes, {bars} bars) but this machine has {:.1} GiB available; use fewer or larger modules",
+                self.geometry.modules,
+                bytes as f64 / (1u64 << 30) as f64,
+                avail as f64 / (1u64 << 30) as f64
             )));
         }
         Ok(())
@@ -874,14 +876,17 @@ mod tests {
         let e = Case::parse(DEFAULT_CASE, "d", &["material.nope=1".into()]).unwrap_err();
         assert!(e.to_string().contains("nope"), "{e}");
         let e = Case::parse(DEFAULT_CASE, "d", &["name.x=1".into()]).unwrap_err();
-        assert_eq!(e.exit_code(), 2, "{e}");
+        assert!(matches!(e, Error::Usage(_)), "{e}");
         let e = Case::parse("", "empty", &[]).unwrap();
         assert_eq!(e, Case::default(), "an empty file is the default case");
         let deep = format!("{}1{}", "[".repeat(5000), "]".repeat(5000));
         let e = Case::parse(&format!("x = {deep}"), "deep", &[]).unwrap_err();
-        assert_eq!(e.exit_code(), 65);
+        assert!(matches!(e, Error::Case(_)), "{e}");
         let huge = "#".repeat(MAX_CASE_BYTES + 1);
-        assert_eq!(Case::parse(&huge, "huge", &[]).unwrap_err().exit_code(), 65);
+        assert!(matches!(
+            Case::parse(&huge, "huge", &[]),
+            Err(Error::Case(_))
+        ));
         for bad in ["nan", "inf", "-inf"] {
             let e =
                 Case::parse(DEFAULT_CASE, "d", &[format!("material.density={bad}")]).unwrap_err();
@@ -950,7 +955,7 @@ mod tests {
             match Case::parse(&text, "fuzz", &[]) {
                 Ok(c) => prop_assert!(c.validate().is_ok()),
                 Err(e) => {
-                    prop_assert!(matches!(e.exit_code(), 2 | 65));
+                    prop_assert!(matches!(e, Error::Usage(_) | Error::Case(_)));
                     prop_assert!(!e.to_string().is_empty());
                 }
             }
@@ -1007,11 +1012,11 @@ mod tests {
                 set.push(format!("geometry.notch=[{{depth = {}}}]", v(sizes[5])));
             }
             match Case::parse(DEFAULT_CASE, "fuzz", &set) {
-                Ok(case) => match crate::commands::prepare(&case) {
+                Ok(case) => match crate::prepare::prepare(&case) {
                     Ok(p) => prop_assert!(p.model.bar_count() > 0),
-                    Err(e) => prop_assert!(matches!(e.exit_code(), 2 | 65), "{e}"),
+                    Err(e) => prop_assert!(matches!(e, Error::Usage(_) | Error::Case(_)), "{e}"),
                 },
-                Err(e) => prop_assert!(matches!(e.exit_code(), 2 | 65), "{e}"),
+                Err(e) => prop_assert!(matches!(e, Error::Usage(_) | Error::Case(_)), "{e}"),
             }
         }
 

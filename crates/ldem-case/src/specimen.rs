@@ -4,7 +4,7 @@
 //! README's case-file reference.
 
 use crate::case::Case;
-use crate::error::CliError;
+use crate::error::Error;
 use ldem_core::body::{Axis, Body, Hole, Notch, Shape};
 use ldem_core::experiment::{Experiment, Gauge, Lateral, NodeSet};
 use ldem_core::lattice::Lattice;
@@ -515,10 +515,10 @@ pub fn warnings(case: &Case) -> Vec<String> {
 
 /// Reads a voxel file (`.npy`, a 3-D array of u8 or bool in C or Fortran order): its shape and
 /// one flag per module in C order.
-pub fn read_voxels(path: &Path) -> Result<([u64; 3], Vec<bool>), CliError> {
-    let bytes = std::fs::read(path).map_err(|e| CliError::io(path, e))?;
+pub fn read_voxels(path: &Path) -> Result<([u64; 3], Vec<bool>), Error> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let bad =
-        |what: String| CliError::Case(format!("geometry.voxels = \"{}\": {what}", path.display()));
+        |what: String| Error::Case(format!("geometry.voxels = \"{}\": {what}", path.display()));
     let npy = crate::npy::parse(&bytes).map_err(|e| bad(e.to_string()))?;
     let [nx, ny, nz] = match npy.shape[..] {
         [x, y, z] => [x, y, z],
@@ -553,7 +553,7 @@ pub fn read_voxels(path: &Path) -> Result<([u64; 3], Vec<bool>), CliError> {
 
 /// Reads a case's voxel file (if any), sets `geometry.modules` to its shape and makes its path
 /// absolute (relative to `base`, the folder of the case file).
-pub fn resolve_voxels(case: &mut Case, base: Option<&Path>) -> Result<(), CliError> {
+pub fn resolve_voxels(case: &mut Case, base: Option<&Path>) -> Result<(), Error> {
     let Some(v) = &case.geometry.voxels else {
         return Ok(());
     };
@@ -564,7 +564,7 @@ pub fn resolve_voxels(case: &mut Case, base: Option<&Path>) -> Result<(), CliErr
         p = b.join(p);
     }
     let p = std::fs::canonicalize(&p).map_err(|e| {
-        CliError::Case(format!(
+        Error::Case(format!(
             "geometry.voxels = \"{v}\": {e} (a path relative to the case file's folder, or absolute)"
         ))
     })?;
@@ -574,13 +574,13 @@ pub fn resolve_voxels(case: &mut Case, base: Option<&Path>) -> Result<(), CliErr
     let mut head = Vec::new();
     std::fs::File::open(&p)
         .and_then(|f| f.take(1 << 16).read_to_end(&mut head))
-        .map_err(|e| CliError::io(&p, e))?;
+        .map_err(|e| Error::io(&p, e))?;
     let (shape, _, _) = crate::npy::parse_header(&head)
-        .map_err(|e| CliError::Case(format!("geometry.voxels = \"{}\": {e}", p.display())))?;
+        .map_err(|e| Error::Case(format!("geometry.voxels = \"{}\": {e}", p.display())))?;
     let [nx, ny, nz] = match shape[..] {
         [x, y, z] if x > 0 && y > 0 && z > 0 => [x, y, z],
         _ => {
-            return Err(CliError::Case(format!(
+            return Err(Error::Case(format!(
                 "geometry.voxels = \"{}\": the array has shape {shape:?}: it must be 3-D with no zero extent, one value per module [nx, ny, nz]",
                 p.display()
             )));
@@ -592,7 +592,7 @@ pub fn resolve_voxels(case: &mut Case, base: Option<&Path>) -> Result<(), CliErr
 }
 
 /// The body of a case.
-pub fn body(case: &Case) -> Result<Body, CliError> {
+pub fn body(case: &Case) -> Result<Body, Error> {
     let g = &case.geometry;
     let l = g.module_size;
     let modules = g.modules.map(|n| n as usize);
@@ -656,19 +656,19 @@ pub fn body(case: &Case) -> Result<Body, CliError> {
         let path = g.voxels.as_deref().unwrap_or_default();
         let (shape, flags) = read_voxels(Path::new(path))?;
         if shape != g.modules {
-            return Err(CliError::Case(format!(
+            return Err(Error::Case(format!(
                 "geometry.voxels = \"{path}\": the array's shape {shape:?} is not geometry.modules = {:?}; leave geometry.modules out with a voxel file",
                 g.modules
             )));
         }
-        Body::from_mask(modules, l, flags).map_err(|e| CliError::Case(format!("geometry: {e}")))?
+        Body::from_mask(modules, l, flags).map_err(|e| Error::Case(format!("geometry: {e}")))?
     } else {
         Body::shaped(modules, l, &shape, &[], &[])
-            .map_err(|e| CliError::Case(format!("geometry: {e}")))?
+            .map_err(|e| Error::Case(format!("geometry: {e}")))?
     };
     body.cut(&notches, &holes);
     if body.present_count() == 0 {
-        return Err(CliError::Case(format!(
+        return Err(Error::Case(format!(
             "geometry: no module is left of the {:?} modules (shape \"{:?}\", {} notches, {} holes): check the sizes, or for a voxel file that it has non-zero values",
             g.modules,
             g.shape,
@@ -679,12 +679,12 @@ pub fn body(case: &Case) -> Result<Body, CliError> {
     Ok(body)
 }
 
-fn test_error(e: ldem_core::experiment::TestError) -> CliError {
-    CliError::Case(e.to_string())
+fn test_error(e: ldem_core::experiment::TestError) -> Error {
+    Error::Case(e.to_string())
 }
 
 /// The test of a case on its lattice (selected on the reference positions).
-pub fn experiment(case: &Case, lattice: &Lattice, body: &Body) -> Result<Experiment, CliError> {
+pub fn experiment(case: &Case, lattice: &Lattice, body: &Body) -> Result<Experiment, Error> {
     let t = &case.test;
     let rate = case.loading.strain_rate;
     let ramp = case.loading.ramp_time;
@@ -743,7 +743,7 @@ pub fn experiment(case: &Case, lattice: &Lattice, body: &Body) -> Result<Experim
     }
 }
 
-fn custom(case: &Case, lattice: &Lattice, dims: [f64; 3]) -> Result<Experiment, CliError> {
+fn custom(case: &Case, lattice: &Lattice, dims: [f64; 3]) -> Result<Experiment, Error> {
     let t = &case.test;
     let (lo, hi) = lattice.bounds();
     let tol = 1e-9 * lattice.module_size;
@@ -764,7 +764,7 @@ fn custom(case: &Case, lattice: &Lattice, dims: [f64; 3]) -> Result<Experiment, 
             .filter(|&i| inside(lattice.positions[i as usize]))
             .collect();
         if nodes.is_empty() {
-            return Err(CliError::Case(format!(
+            return Err(Error::Case(format!(
                 "test.node_set[{n}] ({}): no node of the body lies in it (the body spans {lo:?} to {hi:?} m)",
                 s.name
             )));
@@ -779,7 +779,7 @@ fn custom(case: &Case, lattice: &Lattice, dims: [f64; 3]) -> Result<Experiment, 
     }
     let name = t.load_set.clone().unwrap_or_default();
     let load_set = sets.iter().position(|s| s.name == name).ok_or_else(|| {
-        CliError::Case(format!(
+        Error::Case(format!(
             "test.load_set = \"{name}\": no node set has that name"
         ))
     })?;
@@ -788,7 +788,7 @@ fn custom(case: &Case, lattice: &Lattice, dims: [f64; 3]) -> Result<Experiment, 
         None => {
             let v = sets[load_set].velocity;
             let a = (0..3).find(|&a| v[a].is_some_and(|v| v != 0.0)).ok_or_else(|| {
-                CliError::Case(format!(
+                Error::Case(format!(
                     "test.load_set = \"{name}\": the set does not move (no non-zero velocity): the load is measured on a moving set"
                 ))
             })?;
@@ -894,9 +894,9 @@ pub fn gauge_length(case: &Case) -> f64 {
 /// node sets are multiplied by `velocity` (`lambda` keeps the nominal strain rate). Defaults
 /// given relative to the specimen (a span of 2.5 D, ...) scale by themselves; a default of
 /// one module does not.
-pub fn scale_specimen(case: &Case, lambda: f64, velocity: f64) -> Result<Case, CliError> {
+pub fn scale_specimen(case: &Case, lambda: f64, velocity: f64) -> Result<Case, Error> {
     if case.geometry.shape == ShapeChoice::Voxels {
-        return Err(CliError::Usage(
+        return Err(Error::Usage(
             "a voxel body (geometry.shape = \"voxels\") cannot be scaled: make one voxel file per size and run each".into(),
         ));
     }

@@ -1,0 +1,285 @@
+//! From a case to a prepared model: one way to read a case (file, text or the default) and
+//! one preparation (body, lattice, test, random fields, perturbed coordinates, kr clipping,
+//! time step, sampling) that every caller uses.
+
+use crate::case::{Case, DEFAULT_CASE, TimeStepBound};
+use crate::error::Error;
+use ldem_core::experiment::{Experiment, Sampling};
+use ldem_core::lattice::Lattice;
+use ldem_core::model::{BarFields, Model};
+use ldem_core::timestep;
+use std::path::Path;
+
+/// Estimated peak bytes of a run with this many nodes and bars (solver state, model, the
+/// transient lattice and the final VTK output).
+pub fn memory_estimate(nodes: usize, bars: usize) -> u64 {
+    nodes as u64 * 200 + bars as u64 * 250
+}
+
+/// Reads and parses a case (the default one when no path is given).
+pub fn load_case(path: Option<&Path>, set: &[String]) -> Result<Case, Error> {
+    match path {
+        None => {
+            let mut case = Case::parse(DEFAULT_CASE, "default case", set)?;
+            if case.geometry.voxels.is_some() {
+                crate::specimen::resolve_voxels(&mut case, None)?;
+                case.validate()?;
+            }
+            Ok(case)
+        }
+        Some(p) => {
+            let meta = std::fs::metadata(p).map_err(|e| Error::io(p, e))?;
+            if meta.len() > crate::case::MAX_CASE_BYTES as u64 {
+                return Err(Error::Case(format!(
+                    "{}: the case file is {} bytes; a case file is at most {} bytes",
+                    p.display(),
+                    meta.len(),
+                    crate::case::MAX_CASE_BYTES
+                )));
+            }
+            let bytes = std::fs::read(p).map_err(|e| Error::io(p, e))?;
+            let text = String::from_utf8(bytes).map_err(|e| {
+                Error::Case(format!(
+                    "{}: not UTF-8 text (invalid byte at offset {})",
+                    p.display(),
+                    e.utf8_error().valid_up_to()
+                ))
+            })?;
+            let empty = text
+                .lines()
+                .all(|l| l.trim().is_empty() || l.trim_start().starts_with('#'));
+            if empty {
+                return Err(Error::Case(format!(
+                    "{}: the case file is empty; `ldem init FILE` writes a complete, commented one (or leave out CASE to run the default case)",
+                    p.display()
+                )));
+            }
+            let mut case = Case::parse(&text, &p.display().to_string(), set)?;
+            if case.geometry.voxels.is_some() {
+                crate::specimen::resolve_voxels(&mut case, p.parent())?;
+                case.validate()?;
+            }
+            Ok(case)
+        }
+    }
+}
+
+/// Everything derived from a case before a run.
+pub struct Prepared {
+    pub body: ldem_core::body::Body,
+    pub lattice: Lattice,
+    pub model: Model,
+    pub setup: Experiment,
+    pub omega_bound: f64,
+    pub dt: f64,
+    pub dt_source: String,
+    /// Lines on the random fields and clipped bars, for `ldem check`.
+    pub report: Vec<String>,
+}
+
+/// The seed a case's draws come from (0 when nothing is random and no seed is set).
+pub fn seed_of(case: &Case) -> u64 {
+    case.random.seed.unwrap_or(0)
+}
+
+/// Gives a case that draws at random and has no seed one from the clock.
+pub fn resolve_seed(case: &mut Case) {
+    if case.random.seed.is_none() && case.random.is_random() {
+        let t = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos() as u64)
+            .unwrap_or(1);
+        case.random.seed = Some(t % 1_000_000_007);
+    }
+}
+
+/// Samples the random fields of a case at the bar midpoints.
+fn sample_fields(
+    case: &Case,
+    lattice: &Lattice,
+    report: &mut Vec<String>,
+) -> Result<BarFields, Error> {
+    use ldem_field::{Correlation, FieldSpec, FieldStats, Generator, Purpose, Streams, Weibull};
+    let streams = Streams::new(seed_of(case));
+    let mids: Vec<[f64; 3]> = lattice
+        .ends
+        .iter()
+        .map(|&[i, j]| {
+            let (a, b) = (lattice.positions[i as usize], lattice.positions[j as usize]);
+            [
+                0.5 * (a[0] + b[0]),
+                0.5 * (a[1] + b[1]),
+                0.5 * (a[2] + b[2]),
+            ]
+        })
+        .collect();
+    let bounds = lattice.bounds();
+    let mut one = |key: &str,
+                   f: &Option<crate::case::FieldChoice>,
+                   mean: f64,
+                   purpose: Purpose|
+     -> Result<Option<Vec<f64>>, Error> {
+        let Some(f) = f else { return Ok(None) };
+        if f.cv == 0.0 {
+            return Ok(None);
+        }
+        let spec = FieldSpec {
+            mean,
+            cv: f.cv,
+            correlation_length: f.correlation_length.per_axis(),
+            generator: match f.generator {
+                crate::case::GeneratorChoice::Poles => Generator::Poles,
+                crate::case::GeneratorChoice::Spectral => Generator::Spectral,
+            },
+            correlation: match f.correlation {
+                crate::case::CorrelationChoice::Exponential => Correlation::Exponential,
+                crate::case::CorrelationChoice::Gaussian => Correlation::Gaussian,
+            },
+        };
+        let values = ldem_field::sample(&spec, bounds, &mids, &mut streams.stream(purpose))
+            .map_err(|e| Error::Case(format!("{key}: {e}")))?;
+        if let (Ok(st), Ok(w)) = (FieldStats::new(&values), Weibull::from_mean_cv(mean, f.cv)) {
+            let (q05, q95) = (w.quantile(0.05), w.quantile(0.95));
+            report.push(format!(
+                "{key}: Weibull shape {:.4}, sampled mean {:.6e} (target {mean:.6e}), CV {:.4} (target {}), min {:.4e}, max {:.4e}; {} bars below the 5 % quantile {q05:.4e}, {} above the 95 % quantile {q95:.4e}",
+                w.shape,
+                st.mean,
+                st.cv,
+                f.cv,
+                st.min,
+                st.max,
+                st.count_below(q05),
+                st.count_above(q95)
+            ));
+        }
+        Ok(Some(values))
+    };
+    let m = &case.material;
+    Ok(BarFields {
+        fracture_energy: one(
+            "random.fracture_energy",
+            &case.random.fracture_energy,
+            m.fracture_energy,
+            Purpose::FractureEnergy,
+        )?,
+        young_modulus: one(
+            "random.young_modulus",
+            &case.random.young_modulus,
+            m.young_modulus,
+            Purpose::YoungModulus,
+        )?,
+    })
+}
+
+/// Builds the body, its lattice, the test, the random fields, the model and the time step.
+pub fn prepare(case: &Case) -> Result<Prepared, Error> {
+    let body = crate::specimen::body(case)?;
+    let mut lattice = body.generate();
+    let material = case.material();
+    // The test's node sets are selected on the regular lattice; perturbed coordinates keep the
+    // loaded and supported nodes' coordinate along the loading axis, so that the end faces
+    // and the support and load lines stay planes.
+    let setup = crate::specimen::experiment(case, &lattice, &body)?;
+    let mut report = Vec::new();
+    if case.random.coordinate_cv > 0.0 {
+        let mut p = lattice.positions.clone();
+        let mut rng =
+            ldem_field::Streams::new(seed_of(case)).stream(ldem_field::Purpose::Coordinates);
+        ldem_field::perturb_coordinates(
+            &mut p,
+            case.random.coordinate_cv,
+            case.geometry.module_size,
+            &mut rng,
+        )
+        .map_err(|e| Error::Case(format!("random.coordinate_cv: {e}")))?;
+        for set in setup.sets.iter().filter(|s| s.report) {
+            let a = setup.axis.index();
+            for &i in &set.nodes {
+                p[i as usize][a] = lattice.positions[i as usize][a];
+            }
+        }
+        lattice.positions = p;
+        report.push(format!(
+            "node coordinates perturbed by N(0,1) * {} * L (the loaded and supported nodes kept in place along the loading axis)",
+            case.random.coordinate_cv
+        ));
+    }
+    let fields = sample_fields(case, &lattice, &mut report)?;
+    let mut model = Model::new(&lattice, &material, &fields);
+    let (n, worst) = model.unstable_bars();
+    if let Some(w) = worst {
+        match case.random.unstable_bars {
+            crate::case::UnstablePolicy::Clip if case.random.is_random() => {
+                for b in 0..model.bar_count() {
+                    if model.eps_r[b] < model.eps_p[b] {
+                        model.eps_r[b] = model.eps_p[b];
+                    }
+                }
+                report.push(format!(
+                    "{n} bars had kr < 1 (worst {:.4}, bar {}): clipped to kr = 1 (random.unstable_bars = \"clip\"); they dissipate EA eps_p^2 l0 / 2, more than their Gf A_f",
+                    w.kr, w.bar
+                ));
+            }
+            _ => {
+                return Err(Error::Case(format!(
+                    "{n} bars have kr < 1 (worst: bar {} with kr = {:.4}); the largest module size that works for this material is {:.6e} m{}",
+                    w.bar,
+                    w.kr,
+                    material.largest_stable_module(),
+                    if case.random.is_random() {
+                        "; or lower random.coordinate_cv, or set random.unstable_bars = \"clip\""
+                    } else {
+                        ""
+                    }
+                )));
+            }
+        }
+    }
+    model.set_softening(case.softening());
+    let (omega_bound, label) = match case.run.time_step_bound {
+        TimeStepBound::Gershgorin => (timestep::gershgorin(&model), "Gershgorin bound"),
+        TimeStepBound::Power => (
+            timestep::power_iteration(&model, 200) * 1.05,
+            "power-iteration estimate x 1.05",
+        ),
+    };
+    let (dt, dt_source) = match case.run.time_step {
+        Some(dt) => (dt, "fixed by run.time_step".to_string()),
+        None => (
+            case.run.time_step_safety * 2.0 / omega_bound,
+            format!("{} x 2 / omega_max ({label})", case.run.time_step_safety),
+        ),
+    };
+    Ok(Prepared {
+        body,
+        lattice,
+        model,
+        setup,
+        omega_bound,
+        dt,
+        dt_source,
+        report,
+    })
+}
+
+/// How the history is sampled: rows over the planned duration, or, for a run to failure,
+/// over twice the time to the peak strain, with the interval doubling as needed.
+pub fn sampling(case: &Case, dt: f64) -> Sampling {
+    let r = &case.run;
+    let horizon = if r.end_time.is_some() || case.end_strain().is_some() {
+        case.planned_duration()
+    } else {
+        (2.0 * case.material().eps_p() / crate::specimen::nominal_strain_rate(case)
+            + 0.5 * case.loading.ramp_time)
+            .min(case.planned_duration())
+    };
+    let every = (horizon / case.output.samples as f64 / dt).round().max(1.0);
+    Sampling {
+        every: if every.is_finite() && every < 1e15 {
+            every as u64
+        } else {
+            1
+        },
+        max_rows: 2 * case.output.samples,
+    }
+}

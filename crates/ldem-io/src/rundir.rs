@@ -1,0 +1,314 @@
+//! A run directory: `case.toml`, `status.json`, `history.csv` (rewritten every
+//! [`FLUSH_SECONDS`] during the run), `checkpoint.bin`, `frames/` with `lattice.pvd`, and at
+//! the end `summary.json`, `final.vtu` and the pictures. [`RunDir`] is the [`Observer`] that
+//! writes them; [`RunDir::finish`] writes what a run leaves.
+
+use crate::checkpoint::{self, Checkpoint};
+use crate::output::{self, write_atomic};
+use crate::pictures::{self, Frames};
+use ldem_case::case::Interval;
+use ldem_case::{Case, Error};
+use ldem_run::{Observer, Resume, RunInfo, RunResult, Step, StopReason};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Wall seconds between rewrites of `history.csv` during a run.
+pub const FLUSH_SECONDS: f64 = 10.0;
+
+/// Prepares an output directory: created if missing; refused if not empty unless `force`.
+pub fn prepare_out(dir: &Path, force: bool) -> Result<(), Error> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            return Err(Error::io(dir, "exists and is not a directory"));
+        }
+        let mut entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+        if entries.next().is_some() && !force {
+            return Err(Error::io(
+                dir,
+                "the output directory exists and is not empty; use --force to write into it, or choose another with --out",
+            ));
+        }
+    } else {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    Ok(())
+}
+
+/// The state of a run directory in `status.json`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum State {
+    /// A process is running it.
+    Running,
+    /// It reached one of its ends (`stop_reason` says which).
+    Finished,
+    /// It was stopped by a signal; `ldem run --resume` continues it.
+    Interrupted,
+    /// It ended with an error (`message` says which).
+    Error,
+}
+
+impl State {
+    /// The word in `status.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            State::Running => "running",
+            State::Finished => "finished",
+            State::Interrupted => "interrupted",
+            State::Error => "error",
+        }
+    }
+}
+
+/// Writes `status.json`: the state, how the run stopped (for a finished one), a message, and
+/// the step and time reached.
+pub fn write_status(
+    dir: &Path,
+    state: State,
+    stop_reason: Option<StopReason>,
+    message: Option<&str>,
+    step: u64,
+    time: f64,
+) -> Result<(), Error> {
+    let v = serde_json::json!({
+        "status": state.name(),
+        "stop_reason": stop_reason.map(StopReason::name),
+        "message": message,
+        "step": step,
+        "time": time,
+        "version": env!("CARGO_PKG_VERSION"),
+        "commit": ldem_run::COMMIT,
+    });
+    let text = serde_json::to_string_pretty(&v).unwrap_or_default() + "\n";
+    write_atomic(&dir.join("status.json"), text.as_bytes())
+}
+
+/// The observer that writes a run directory as the run goes.
+pub struct RunDir {
+    dir: PathBuf,
+    case: Case,
+    case_text: String,
+    checkpoint_every: Interval,
+    last_checkpoint: Instant,
+    last_flush: Instant,
+    frames: Option<Frames>,
+    resumed_frames: Option<(u64, Vec<(u64, f64)>)>,
+    extra_columns: Vec<String>,
+    error: Option<Error>,
+    message: Option<String>,
+}
+
+impl RunDir {
+    fn new(dir: &Path, case: &Case) -> Result<RunDir, Error> {
+        Ok(RunDir {
+            dir: dir.to_path_buf(),
+            case: case.clone(),
+            case_text: case.to_toml(),
+            checkpoint_every: case.run.checkpoint_every.interval().map_err(Error::Case)?,
+            last_checkpoint: Instant::now(),
+            last_flush: Instant::now(),
+            frames: None,
+            resumed_frames: None,
+            extra_columns: Vec::new(),
+            error: None,
+            message: None,
+        })
+    }
+
+    /// A new run directory for `case` (created; refused if not empty unless `force`), with
+    /// its `case.toml` and a `running` status.
+    pub fn create(dir: &Path, case: &Case, force: bool) -> Result<RunDir, Error> {
+        prepare_out(dir, force)?;
+        write_atomic(&dir.join("case.toml"), case.to_toml().as_bytes())?;
+        write_status(dir, State::Running, None, None, 0, 0.0)?;
+        RunDir::new(dir, case)
+    }
+
+    /// Opens an interrupted run directory: its case, where to resume, and the writer. Frames
+    /// written after the checkpoint are removed (they are written again).
+    pub fn resume(dir: &Path) -> Result<(Case, Resume, RunDir), Error> {
+        let cp = dir.join("case.toml");
+        let text = std::fs::read_to_string(&cp).map_err(|e| Error::io(&cp, e))?;
+        let case = Case::parse(&text, &cp.display().to_string(), &[])?;
+        let ck = Checkpoint::read(dir)?;
+        if ck.case_text != case.to_toml() {
+            return Err(Error::Case(format!(
+                "{}: the checkpoint belongs to another case than {}; start a new run instead",
+                dir.join(checkpoint::FILE).display(),
+                cp.display()
+            )));
+        }
+        let step = ck.solver.step;
+        if let Ok(entries) = std::fs::read_dir(dir.join("frames")) {
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().to_string();
+                let k = name
+                    .strip_prefix("frame_")
+                    .and_then(|n| n.strip_suffix(".vtu"))
+                    .and_then(|n| n.parse::<u64>().ok());
+                if k.is_some_and(|k| k >= step) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+        let mut w = RunDir::new(dir, &case)?;
+        w.resumed_frames = Some((ck.frame_every, ck.frames));
+        write_status(dir, State::Running, None, Some("resumed"), step, 0.0)?;
+        let resume = Resume {
+            solver: ck.solver,
+            state: ck.run,
+            rows: ck.rows,
+        };
+        Ok((case, resume, w))
+    }
+
+    /// The directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The first error met while writing during the run (the run was stopped by it).
+    pub fn take_error(&mut self) -> Option<Error> {
+        self.error.take()
+    }
+
+    /// A message for `status.json` at the end (what interrupted the run).
+    pub fn set_message(&mut self, message: impl Into<String>) {
+        self.message = Some(message.into());
+    }
+
+    /// Marks the directory as ended by an error.
+    pub fn write_error(&self, e: &Error) {
+        let _ = write_status(&self.dir, State::Error, None, Some(&e.to_string()), 0, 0.0);
+    }
+
+    /// Writes what a run leaves: `history.csv`, `summary.json`, `final.vtu`, the last frame
+    /// and `lattice.pvd`, the pictures, and the status.
+    pub fn finish(&mut self, result: &RunResult) -> Result<(), Error> {
+        let dir = self.dir.clone();
+        write_atomic(
+            &dir.join("history.csv"),
+            output::history_csv(&result.rows, &result.extra_columns).as_bytes(),
+        )?;
+        let summary = serde_json::to_string_pretty(&result.summary()).unwrap_or_default() + "\n";
+        write_atomic(&dir.join("summary.json"), summary.as_bytes())?;
+        let case = &self.case;
+        if case.output.vtk {
+            write_atomic(
+                &dir.join("final.vtu"),
+                output::vtu(&result.solver).as_bytes(),
+            )?;
+        }
+        if let Some(frames) = &mut self.frames {
+            frames.write(&dir, &result.solver)?;
+            frames.finish(&dir)?;
+        }
+        if case.output.plots {
+            pictures::curves(&dir, &case.name, &result.rows, &result.extra_columns)?;
+            pictures::lattice(&dir, &case.name, &result.solver)?;
+        }
+        let (steps, time) = (result.responses.steps, result.solver.time());
+        match result.stop_reason {
+            StopReason::NumericalFailure => write_status(
+                &dir,
+                State::Error,
+                Some(StopReason::NumericalFailure),
+                Some(&format!(
+                    "numerical failure: {}",
+                    result.failure.as_deref().unwrap_or("")
+                )),
+                steps,
+                time,
+            ),
+            StopReason::Interrupted => write_status(
+                &dir,
+                State::Interrupted,
+                Some(StopReason::Interrupted),
+                self.message.as_deref(),
+                steps,
+                time,
+            ),
+            r => write_status(&dir, State::Finished, Some(r), None, steps, time),
+        }
+    }
+
+    fn checkpoint(&mut self, s: &Step<'_>) {
+        let (frames, frame_every) = match &self.frames {
+            Some(f) => (f.written().to_vec(), f.every),
+            None => (Vec::new(), 1),
+        };
+        let ck = Checkpoint {
+            case_text: self.case_text.clone(),
+            solver: s.solver.state(),
+            run: *s.state,
+            rows: s.rows.to_vec(),
+            frames,
+            frame_every,
+        };
+        if let Err(e) = write_atomic(&self.dir.join(checkpoint::FILE), &ck.encode()) {
+            self.error = Some(e);
+        }
+    }
+}
+
+impl Observer for RunDir {
+    fn started(&mut self, info: &RunInfo) {
+        self.extra_columns = info.extra_columns.clone();
+        if self.case.output.frames > 0 {
+            // Frames at every `ratio`-th history row, thinned with the history.
+            let ratio = self
+                .case
+                .output
+                .samples
+                .div_ceil(self.case.output.frames.max(1))
+                .max(1);
+            self.frames = Some(match self.resumed_frames.take() {
+                Some((every, written)) => Frames::resumed(every, written),
+                None => Frames::new(info.sampling.every * ratio),
+            });
+        }
+    }
+
+    fn step(&mut self, s: &Step<'_>) -> bool {
+        if self.error.is_some() {
+            return false;
+        }
+        // The frame of the last step first, so that a checkpoint lists it.
+        if let Some(fr) = &mut self.frames
+            && fr.due(s.solver)
+            && let Err(e) = fr.write(&self.dir, s.solver)
+        {
+            self.error = Some(e);
+            return false;
+        }
+        let due = match self.checkpoint_every {
+            Interval::Never => false,
+            Interval::Seconds(sec) => self.last_checkpoint.elapsed().as_secs_f64() >= sec,
+            Interval::Steps(k) => s.solver.steps() > 0 && s.solver.steps().is_multiple_of(k),
+        };
+        if (due || s.stopping) && !s.state.failed {
+            self.last_checkpoint = Instant::now();
+            self.checkpoint(s);
+        }
+        // history.csv on disk is at most FLUSH_SECONDS behind the run.
+        if self.last_flush.elapsed().as_secs_f64() >= FLUSH_SECONDS && self.error.is_none() {
+            self.last_flush = Instant::now();
+            let text = output::history_csv(s.rows, &self.extra_columns);
+            if let Err(e) = write_atomic(&self.dir.join("history.csv"), text.as_bytes()) {
+                self.error = Some(e);
+            }
+        }
+        self.error.is_none()
+    }
+
+    fn decimate(&mut self, every: u64) {
+        if let Some(fr) = &mut self.frames {
+            let ratio = self
+                .case
+                .output
+                .samples
+                .div_ceil(self.case.output.frames.max(1))
+                .max(1);
+            fr.thin(&self.dir, every * ratio);
+        }
+    }
+}

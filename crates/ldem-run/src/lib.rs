@@ -1,0 +1,34 @@
+//! Runs of the lattice discrete element method in memory: one run with its observers and a
+//! typed result, and the studies built on runs.
+//!
+//! ```
+//! use ldem_run::{Case, RunOptions, StopReason, run};
+//! // The default case on a short, coarse bar, run to failure on one thread.
+//! let case = Case::default_with(&["geometry.modules=[10,2,2]".into()]).unwrap();
+//! let options = RunOptions { threads: Some(1), ..Default::default() };
+//! let result = run(&case, &options, &mut ()).unwrap();
+//! assert_eq!(result.stop_reason, StopReason::SpecimenFailed);
+//! let s = result.summary();
+//! assert!(s.sigma_r.unwrap() > 0.0 && s.broken_bars > 0);
+//! ```
+
+pub mod response;
+pub mod run;
+
+pub use ldem_case::{Case, Error, Prepared, prepare};
+pub use response::Response;
+pub use run::{
+    Observer, Resume, RunInfo, RunOptions, RunResult, Step, StopReason, Summary, run, run_prepared,
+    thread_pool,
+};
+
+/// The commit this library was built from ("unknown" outside a git checkout).
+pub const COMMIT: &str = env!("LDEM_COMMIT");
+
+/// The version and the commit, as `ldem --version` prints them.
+pub const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("LDEM_COMMIT"),
+    ")"
+);
