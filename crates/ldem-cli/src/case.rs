@@ -716,7 +716,7 @@ impl Case {
                 avail as f64 / (1u64 << 30) as f64
             )));
         }
-        // kr >= 1 for every bar family (model reference §4).
+        // kr >= 1 for every bar family (docs/model.md §4).
         let mat = self.material();
         let largest = mat.largest_stable_module();
         if g.module_size > largest {

@@ -81,7 +81,7 @@ fn run_writes_every_output() {
         assert!(summary.get(key).is_some(), "summary key {key} missing");
     }
     assert_eq!(summary["status"], "failed");
-    // Closed-form counts of a 20 x 4 x 4 box (model reference §1).
+    // Closed-form counts of a 20 x 4 x 4 box (docs/model.md §1).
     assert_eq!(summary["nodes"], 21 * 5 * 5 + 20 * 4 * 4);
     assert_eq!(
         summary["bars"],
@@ -180,7 +180,7 @@ fn invalid_cases_exit_65_with_the_key() {
         &["geometry.modules"],
     );
     // kr < 1: the message names the largest module size that works (0.68 / Rf^2 = 0.02727 m
-    // for the default material, model reference §4).
+    // for the default material, docs/model.md §4).
     expect_error(
         &["check", "--set", "geometry.module_size=0.05"],
         65,
@@ -812,7 +812,7 @@ fn vtu_array(vtu: &str, name: &str) -> Vec<f64> {
 }
 
 /// Perturbed coordinates at a module size just under the stability limit (0.027 m against
-/// 0.02727 m, model reference §4: kr of the normal bars 0.6818 / (Rf^2 L) = 1.0101): the
+/// 0.02727 m, `docs/model.md` §4: kr of the normal bars 0.6818 / (Rf^2 L) = 1.0101): the
 /// longer bars get kr < 1. Without `clip` the case is refused; with it, the run runs, and
 /// each clipped bar gets `eps_r = eps_p`. Observable in final.vtu, whose per-bar
 /// `fracture_energy_gf_af` is `EA eps_p eps_r l0 / 2` (model.rs) beside `stiffness_ea`,
@@ -911,7 +911,7 @@ fn clipped_unstable_bars_run_and_break_at_their_peak_strain() {
         );
     }
     // Bar by bar from final.vtu: kr before clipping, 2 Gf A_f / (EA eps_p^2 l0), is
-    // 2 Gf c / (k E eps_p^2 l0) with the boundary factor cancelled (model reference §4):
+    // 2 Gf c / (k E eps_p^2 l0) with the boundary factor cancelled (docs/model.md §4):
     // c = 3/22, k = phi = 0.4 for normal bars; c = 4/22, k = (2 delta / sqrt 3) phi with
     // delta = 1.125 for diagonals (nu = 0.25; E = 2e11 Pa, Gf = 100 N/m).
     let vtu = std::fs::read_to_string(out.join("final.vtu")).unwrap();
@@ -977,7 +977,7 @@ fn clipped_unstable_bars_run_and_break_at_their_peak_strain() {
 }
 
 /// `material.peak_strain = "plane-strain"`: eps_p = Rf sqrt(Gf / (E (1 - nu^2))) (material.rs,
-/// model reference §4) in the summary and in every bar of the run: the checkpoint's bars that
+/// `docs/model.md` §4) in the summary and in every bar of the run: the checkpoint's bars that
 /// have not reached their peak keep their largest strain at its initial value, their eps_p
 /// (solver.rs), so the smallest largest strain is the bars' eps_p.
 #[test]

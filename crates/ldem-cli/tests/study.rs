@@ -344,7 +344,7 @@ fn size_effect_fits_are_those_of_its_realizations() {
     }
     // Bazant: the means of the three sizes, and f_t = E eps_p = E Rf sqrt(Gf / E) =
     // Rf sqrt(Gf E) of the paper's material 1 (E = 2e11 Pa, Gf = 100 N/m, Rf = 5, the
-    // defaults the case keeps; model reference §4).
+    // defaults the case keeps; docs/model.md §4).
     let ft = 5.0 * (100.0f64 * 2e11).sqrt();
     near(fit("bazant", "sigma_r", "ft").0, ft, "ft");
     let sizes = [0.24, 0.32, 0.40];

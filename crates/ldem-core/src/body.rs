@@ -6,7 +6,7 @@
 //! modules that exist around each node and bar:
 //!
 //! - a corner node gets `rho L^3 / 16` from each of the (up to 8) modules around it; a centre
-//!   node gets `rho L^3 / 2` from its module. In a box this is the reference's
+//!   node gets `rho L^3 / 2` from its module. In a box this is `docs/model.md` §3's
 //!   `0.5 (1/2)^k rho L^3`, `k` the number of boundary coordinates of the node (8, 4, 2 or 1
 //!   modules of 16ths);
 //! - a corner-lattice normal bar along axis `a` is an edge of the (up to 4) modules around it:

@@ -525,7 +525,7 @@ mod tests {
     use super::*;
     use crate::material::{FractureArea, PeakStrain};
 
-    /// A normal-strength concrete: E 37 GPa, Gf 143 N/m, ft 3.9 MPa (the values of the model reference §10).
+    /// A normal-strength concrete: E 37 GPa, Gf 143 N/m, ft 3.9 MPa (the values of `docs/model.md` §10).
     fn concrete() -> Material {
         Material {
             young_modulus: 37e9,

@@ -1,5 +1,5 @@
 //! Lattices as lists of nodes and bars, and the generator of the Nayfeh-Hefzy cubic box
-//! (model reference §1 to §3).
+//! (`docs/model.md` §1 to §3).
 //!
 //! The solver never sees a box: it works on a [`Lattice`] (reference positions, lumped mass
 //! factors, bar ends, bar family and boundary factor), which any generator may produce.
@@ -40,14 +40,14 @@ impl Family {
 pub struct Lattice {
     /// Reference position of every node [m].
     pub positions: Vec<[f64; 3]>,
-    /// Lumped mass of every node as a multiple of `rho L^3` (model reference §3).
+    /// Lumped mass of every node as a multiple of `rho L^3` (`docs/model.md` §3).
     pub mass_factor: Vec<f64>,
     /// The two end nodes of every bar.
     pub ends: Vec<[u32; 2]>,
     /// The family of every bar.
     pub family: Vec<Family>,
     /// Boundary factor of every bar (1, 1/2 or 1/4), applied to its `EA` and its fracture area
-    /// (model reference §2).
+    /// (`docs/model.md` §2).
     pub boundary_factor: Vec<f64>,
     /// The module size `L` [m].
     pub module_size: f64,
@@ -99,7 +99,7 @@ pub struct BoxSpec {
     pub module_size: f64,
 }
 
-/// Closed-form counts of a box lattice (model reference §1).
+/// Closed-form counts of a box lattice (`docs/model.md` §1).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BoxCounts {
     /// `(nx+1)(ny+1)(nz+1)`.
@@ -326,7 +326,7 @@ mod tests {
             };
             assert!((lat.bar_length(b) - expected).abs() < 1e-15, "bar {b}");
         }
-        // Model reference §3: total mass = rho * volume = 24 modules of rho L^3.
+        // docs/model.md §3: total mass = rho * volume = 24 modules of rho L^3.
         let total: f64 = lat.mass_factor.iter().sum();
         assert!((total - 24.0).abs() < 1e-12, "{total}");
         // No duplicate bars: sorted first, so that `dedup` (which only drops consecutive

@@ -1,4 +1,4 @@
-//! The bilinear (Hillerborg-type) bar law with damage, model reference §4.
+//! The bilinear (Hillerborg-type) bar law with damage, `docs/model.md` §4.
 //!
 //! Per bar parameters: `ea` (axial stiffness EA [N]), `eps_p` (peak strain), `eps_r`
 //! (`kr * eps_p`, the strain at which tension is lost). Per bar state: `secant` (the current
@@ -10,7 +10,7 @@
 //! - `0 <= eps < eps_max`: `F = secant * eps` (elastic loading below the peak, or unloading
 //!   and reloading along the secant to the origin; zero for a broken bar);
 //! - `eps_max <= eps < eps_r` (so `eps >= eps_p`): on the softening line
-//!   `F = ea eps_p (eps_r - eps) / (eps_r - eps_p)`, which is the reference's
+//!   `F = ea eps_p (eps_r - eps) / (eps_r - eps_p)`, which is `docs/model.md` §4's
 //!   `ea (eps_p - (eps - eps_p) / (kr - 1))`; the state moves to `eps_max = eps`,
 //!   `secant = F / eps`;
 //! - `eps >= eps_r`: `F = 0`, broken for good (`eps_max = eps_r`, `secant = 0`).
@@ -161,7 +161,7 @@ fn knee(p: &BarParams, knee_force: f64, knee_strain: f64) -> (f64, f64) {
 }
 
 /// Energy dissipated by a bar of reference length `l0` in its current state [J]:
-/// `(l0 / 2) (EA eps_p^2 - s em^2 + (EA eps_p + s em)(em - eps_p))` (model reference §4),
+/// `(l0 / 2) (EA eps_p^2 - s em^2 + (EA eps_p + s em)(em - eps_p))` (`docs/model.md` §4),
 /// the area under the envelope up to `em` less what unloading along the secant gives back.
 /// A broken bar has dissipated `EA eps_p eps_r l0 / 2 = Gf A_f`.
 ///
@@ -195,7 +195,7 @@ pub fn dissipated_linear(ea: f64, eps_p: f64, sec: f64, em: f64, l0: f64) -> f64
 }
 
 /// Recoverable (elastic) energy of a bar at strain `eps` carrying force `f` [J]: `f eps l0 / 2`
-/// (model reference §7; the force is linear in the strain on the current branch).
+/// (`docs/model.md` §7; the force is linear in the strain on the current branch).
 #[inline]
 pub fn elastic(f: f64, eps: f64, l0: f64) -> f64 {
     0.5 * f * eps * l0
@@ -227,7 +227,7 @@ mod tests {
     fn softening_unloading_reloading() {
         let mut s = BarState::new(&P);
         // On the softening line at eps = 2e-3: F = EA eps_p (eps_r - eps)/(eps_r - eps_p)
-        // = 1000 * 1e-3 * 1e-3 / 2e-3 = 0.5 N; the reference's form
+        // = 1000 * 1e-3 * 1e-3 / 2e-3 = 0.5 N; docs/model.md §4's form
         // EA (eps_p - (eps - eps_p)/(kr - 1)) = 1000 (1e-3 - 1e-3/2) = 0.5 N.
         let f = force(&P, &mut s, 2e-3);
         assert!((f - 0.5).abs() < 1e-15, "{f}");

@@ -3,7 +3,8 @@
 //!
 //! This crate holds the model and the solver and does no I/O. It works on a list of nodes and
 //! bars ([`lattice::Lattice`], [`model::Model`]); [`lattice::BoxSpec`] is one generator of such
-//! lists. Formulas cite sections of the model reference (`shared/reference/ldem-model.md`).
+//! lists. Formulas cite the sections of `docs/model.md` (the model, formula by formula, with
+//! its sources and the choices where published versions differ).
 
 // Numeric kernels index several arrays with one loop counter; iterator chains would hide that.
 #![allow(clippy::needless_range_loop)]

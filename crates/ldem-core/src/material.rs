@@ -1,7 +1,7 @@
 //! Material constants of the Nayfeh-Hefzy cubic lattice and the choices that published
-//! versions of the model differ on (model reference, sections 2 and 4).
+//! versions of the model differ on (`docs/model.md` §2 and §4).
 
-/// How the critical (peak) strain of a bar follows from the material (model reference §4).
+/// How the critical (peak) strain of a bar follows from the material (`docs/model.md` §4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PeakStrain {
     /// `eps_p = Rf * sqrt(Gf / E)`, as in the paper (its eq. 2). The default.
@@ -10,7 +10,7 @@ pub enum PeakStrain {
     PlaneStrain,
 }
 
-/// How the fracture area `A_f` of a bar is chosen (model reference §4).
+/// How the fracture area `A_f` of a bar is chosen (`docs/model.md` §4).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum FractureArea {
     /// `A_f = 3/22 L^2` for normal bars and `4/22 L^2` for diagonals: a crack plane parallel to
@@ -167,7 +167,7 @@ mod tests {
 
     #[test]
     fn constants_at_quarter_poisson() {
-        // Model reference §2: at nu = 0.25, delta = 1.125, EA_n = 0.4 E L^2,
+        // docs/model.md §2: at nu = 0.25, delta = 1.125, EA_n = 0.4 E L^2,
         // EA_d = 0.3 sqrt(3) E L^2. Exact in binary up to a few ulps.
         let c = LatticeConstants::new(0.25);
         assert!((c.delta - 1.125).abs() < 1e-15);
@@ -177,7 +177,7 @@ mod tests {
 
     #[test]
     fn phi_is_one_over_two_one_plus_nu() {
-        // Model reference §2: phi = 1 / (2 (1 + nu)) for every nu.
+        // docs/model.md §2: phi = 1 / (2 (1 + nu)) for every nu.
         for nu in [0.05, 0.1, 0.2, 0.25, 0.3, 0.4, 0.45] {
             let c = LatticeConstants::new(nu);
             assert!(
@@ -197,13 +197,13 @@ mod tests {
         };
         let per_area =
             2.0 * m.fracture_area_coefficient(false) + 4.0 * m.fracture_area_coefficient(true);
-        // Model reference §4: 0.981 Gf with c_A = 3/22 (printed to 3 digits).
+        // docs/model.md §4: 0.981 Gf with c_A = 3/22 (printed to 3 digits).
         assert!((per_area - 0.981).abs() < 5e-4, "{per_area}");
     }
 
     #[test]
     fn largest_stable_module_of_paper_material() {
-        // Model reference §4: at nu = 0.25 with c_n = 3/22 the normal bars bind,
+        // docs/model.md §4: at nu = 0.25 with c_n = 3/22 the normal bars bind,
         // L <= 0.68 / Rf^2; kr_n = 2 c_n / (phi Rf^2 L) = (15/22) / (Rf^2 L).
         let m = paper_material_1();
         let expected = 15.0 / 22.0 / 25.0;

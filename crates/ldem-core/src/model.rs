@@ -52,7 +52,7 @@ pub struct UnstableBar {
 }
 
 impl Model {
-    /// Applies a material (and optional per-bar fields) to a lattice (model reference §2-§4).
+    /// Applies a material (and optional per-bar fields) to a lattice (`docs/model.md` §2 to §4).
     ///
     /// `EA = factor * (phi or 2 delta/sqrt3 phi) * E L^2`, `A_f = factor * c * L^2`,
     /// `eps_p` from the material's peak-strain form with the bar's own `E` and `Gf`,
@@ -193,7 +193,7 @@ impl Model {
 
     /// Gives every bar the softening branch `softening`, each still dissipating its
     /// `Gf A_f`: the strain at which tension is lost becomes
-    /// [`crate::law::Softening::ultimate_strain`] of the linear law's (model reference §4 for
+    /// [`crate::law::Softening::ultimate_strain`] of the linear law's (`docs/model.md` §4 for
     /// the linear law; `docs/softening.md`). Call it once, on a model made by
     /// [`Model::new`] (with the linear law).
     pub fn set_softening(&mut self, softening: crate::law::Softening) {

@@ -1,8 +1,8 @@
-//! Explicit central-difference integration with mass-proportional damping (model reference §5),
+//! Explicit central-difference integration with mass-proportional damping (`docs/model.md` §5),
 //! and the energy bookkeeping of §7.
 //!
-//! Scheme (velocity form of the reference's position update), per free degree of freedom with
-//! `c = Df dt / 2`:
+//! Scheme (velocity form of the position update of `docs/model.md` §5), per free degree of
+//! freedom with `c = Df dt / 2`:
 //!
 //! ```text
 //! v_{n+1/2} = ((1 - c) v_{n-1/2} + dt f_n / m) / (1 + c)
@@ -10,8 +10,8 @@
 //! ```
 //!
 //! Eliminating the velocities gives `x_{n+1} = [dt^2 f_n/m + 2 x_n - (1 - c) x_{n-1}] / (1 + c)`,
-//! the reference's form. Constrained degrees of freedom follow their prescribed displacement
-//! `x = x0 + amplitude * s(t)` exactly (no accumulated round-off).
+//! the position form of `docs/model.md` §5. Constrained degrees of freedom follow their
+//! prescribed displacement `x = x0 + amplitude * s(t)` exactly (no accumulated round-off).
 //!
 //! Determinism: bar forces are computed per bar into a buffer, and each node gathers the
 //! forces of its bars in increasing bar order; energies are summed per fixed-size chunk and the

@@ -1,4 +1,4 @@
-//! Stable time steps from the model itself (model reference §5).
+//! Stable time steps from the model itself (`docs/model.md` §5).
 //!
 //! Central differences are stable for `dt <= 2 / omega_max`, `omega_max^2` the largest
 //! eigenvalue of `M^-1 K`; mass-proportional damping does not change the limit. With the

@@ -249,7 +249,7 @@ fn static_constants(n: usize) -> (f64, f64) {
 
 #[test]
 fn static_apparent_modulus_and_poisson_ratio_tend_to_the_input_as_one_over_the_section() {
-    // Model reference §2: in the infinite lattice the uniaxial modulus along an axis is E and
+    // docs/model.md §2: in the infinite lattice the uniaxial modulus along an axis is E and
     // the Poisson ratio is nu. A finite prism has a boundary layer at its lateral faces, a
     // share ~ 1/n of the n x n section: the central part's E_app and nu_app approach E and nu
     // as 1/n. Linear statics gives the lattice's own values, free of any dynamics.
@@ -439,7 +439,7 @@ fn the_energy_residual_is_a_time_step_error() {
 }
 
 /// Fracture area per unit section area of a plane crack normal to x, from the rule's
-/// coefficients (model reference §4): per module of the section, the bars crossing a plane
+/// coefficients (`docs/model.md` §4): per module of the section, the bars crossing a plane
 /// between two corner planes are 1 corner-lattice x-bar (the (ny+1)(nz+1) grid lines have
 /// boundary factors 1 inside, 1/2 on a face and 1/4 on an edge, which sum to
 /// (ny - 1 + 2/2)(nz - 1 + 2/2) = ny nz), 1 centre x-bar and 4 diagonals: `2 c_n + 4 c_d`.
@@ -460,7 +460,7 @@ fn a_weakened_plane_breaks_and_dissipates_its_fracture_energy_times_the_section(
 
 #[test]
 fn with_the_proportional_rule_a_plane_crack_dissipates_0_981_gf() {
-    // Model reference §4: one coefficient c_A = 3/22 for all bars, A_f proportional to EA:
+    // docs/model.md §4: one coefficient c_A = 3/22 for all bars, A_f proportional to EA:
     // 2 c_A + 4 c_A (2 delta / sqrt 3) = 3/22 (2 + 9 / sqrt 3) = 0.981294 per unit area at
     // nu = 0.25 (delta = 9/8). Exact but for round-off (1e-12 relative): the balanced rule's
     // 1 is 1.9 % away, 1.6e10 times the tolerance.

@@ -346,7 +346,7 @@ fn free_cube_energy_growth_at(nu: f64, dt_factor_of_l_over_c: Option<f64>, steps
 
 #[test]
 fn chosen_step_is_stable_where_the_fixed_rule_is_not() {
-    // Model reference §5: a free finite cube at nu = 0.25 has 2/omega_max = 0.557 L/c, so the
+    // docs/model.md §5: a free finite cube at nu = 0.25 has 2/omega_max = 0.557 L/c, so the
     // fixed 0.6 L/c rule of the codes of the field is unstable on the body's corners.
     let fixed = free_cube_energy_growth(Some(0.6), 3000);
     let chosen = free_cube_energy_growth(None, 3000);
@@ -358,7 +358,7 @@ fn chosen_step_is_stable_where_the_fixed_rule_is_not() {
         chosen < 2.0,
         "the chosen step must stay bounded, energy ratio {chosen}"
     );
-    // At nu = 0.3 even the infinite lattice's limit is 0.570 L/c (model reference §5).
+    // At nu = 0.3 even the infinite lattice's limit is 0.570 L/c (docs/model.md §5).
     let fixed = free_cube_energy_growth_at(0.3, Some(0.6), 3000);
     let chosen = free_cube_energy_growth_at(0.3, None, 3000);
     assert!(
@@ -385,7 +385,7 @@ fn gershgorin_bounds_the_power_iteration_and_the_known_limits() {
     let bound = timestep::gershgorin(&model);
     let estimate = timestep::power_iteration(&model, 400);
     assert!(estimate <= bound, "{estimate} > {bound}");
-    // A free cube's exact limit is 0.557 L/c (model reference §5; 0.5572 L/c for the 4x4x4
+    // A free cube's exact limit is 0.557 L/c (docs/model.md §5; 0.5572 L/c for the 4x4x4
     // cube by a dense eigenvalue computation in tests/timestep.rs): omega_max = 3.59 c/L.
     // The power estimate is a lower bound of omega_max; after 400 iterations it is within
     // 1 % of it (the README's claim), plus 0.09 %, the rounding of the 3-digit 0.557.

@@ -16,7 +16,7 @@ const ITERATIONS: usize = 200;
 
 /// The dense symmetric `M^-1/2 K M^-1/2` of the degrees of freedom with `free[3 i + a]`, with
 /// `K` assembled from the bars: `k_b [n n^T, -n n^T; -n n^T, n n^T]`, `k_b = EA / l0`, `n` the
-/// unit direction in the reference configuration (model reference §5). Row-major, `n x n`.
+/// unit direction in the reference configuration (`docs/model.md` §5). Row-major, `n x n`.
 fn dense_matrix(model: &Model, free: &[bool]) -> (Vec<f64>, usize) {
     let mut index = vec![usize::MAX; free.len()];
     let mut n = 0;
@@ -269,7 +269,7 @@ fn free_cube_exact_omega_is_below_the_bound_and_matches_the_reference() {
     let f = check("free 4x4x4 cube, nu = 0.25", &model, &free, unit);
     assert!((m.constants().phi * 2.0 * (4.0 + 24.0) - 22.4).abs() < 1e-12);
     assert_interior_row_bound(&m, &f);
-    // Model reference §5: a free finite cube's limit is 2 / omega_max = 0.557 L/c (printed
+    // docs/model.md §5: a free finite cube's limit is 2 / omega_max = 0.557 L/c (printed
     // to 3 digits: within 0.0005 L/c).
     assert!(
         (2.0 / f.exact_free - 0.557).abs() < 5e-4,

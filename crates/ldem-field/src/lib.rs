@@ -2,11 +2,11 @@
 //!
 //! This crate samples the random material fields of an LDEM model (the specific fracture
 //! energy `Gf`, Young's modulus `E`, ...) at given points (e.g. bar midpoints),
-//! deterministically from a seed. It follows section 6 of the model reference
-//! (`shared/reference/ldem-model.md`, "Random fields", after section 6d of the paper on the
-//! scale effect in DEM, Rios and Riera 2004 and Kosteski et al.): a field is described by its
-//! mean, its coefficient of variation and its correlation length, the marginal law is a
-//! two-parameter Weibull law, and every draw comes from the case seed.
+//! deterministically from a seed. It follows `docs/model.md` §6 ("Random fields", after
+//! section 6d of the paper on the scale effect in DEM, Rios and Riera 2004 and Kosteski et
+//! al.): a field is described by its mean, its coefficient of variation and its correlation
+//! length, the marginal law is a two-parameter Weibull law, and every draw comes from the
+//! case seed.
 //!
 //! It does no I/O and prints nothing.
 //!

@@ -1,4 +1,4 @@
-//! Random perturbation of nodal coordinates (model reference, section 6): each coordinate
+//! Random perturbation of nodal coordinates (`docs/model.md` §6): each coordinate
 //! gets `N(0, 1) * cv * spacing`.
 
 use rand::Rng;
@@ -7,7 +7,7 @@ use crate::error::FieldError;
 use crate::streams::normal_pair;
 
 /// Largest admissible coordinate CV: beyond a quarter of the spacing, neighbouring nodes may
-/// swap and bars invert (the model reference suggests 1 to 2.5 %).
+/// swap and bars invert (`docs/model.md` §6: the field uses 1 to 2.5 %).
 pub const MAX_COORDINATE_CV: f64 = 0.25;
 
 /// Adds `N(0,1) * cv * spacing` to every coordinate of `points`, drawing the normals in the

@@ -1,4 +1,4 @@
-//! The "poles" generator of the LDEM codes of the field (model reference, section 6).
+//! The "poles" generator of the LDEM codes of the field (`docs/model.md` §6).
 //!
 //! Independent Weibull values are drawn on a grid of poles at `min[a] + i lc_a`,
 //! `i = 0 .. n_a - 1`, with `n_a = ceil(extent_a / lc_a) + 1` (a flat axis has one pole),

@@ -15,7 +15,7 @@ pub type Bounds = ([f64; 3], [f64; 3]);
 pub enum Generator {
     /// Independent Weibull values on a grid of poles spaced at the correlation length, each
     /// point trilinearly interpolated between the 8 poles around it (the LDEM codes of the
-    /// field; model reference, section 6). [`FieldSpec::correlation`] is not used.
+    /// field; `docs/model.md` §6). [`FieldSpec::correlation`] is not used.
     #[default]
     Poles,
     /// Stationary Gaussian field with the correlation function [`FieldSpec::correlation`]

@@ -1,6 +1,6 @@
 //! The spectral generator: a stationary standard Gaussian field with correlation `rho`
-//! (model reference, section 6: "spectral / circulant embedding of a Gaussian field, mapped
-//! to Weibull through its CDF"), by circulant embedding and FFT (Dietrich and Newsam 1997).
+//! (`docs/model.md` §6: a Gaussian field by circulant embedding, mapped to Weibull through
+//! its CDF), by circulant embedding and FFT (Dietrich and Newsam 1997).
 //!
 //! # Grid
 //!

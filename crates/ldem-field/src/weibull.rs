@@ -1,6 +1,6 @@
 //! Two-parameter Weibull marginal defined by its mean and coefficient of variation.
 //!
-//! Model reference, section 6: the shape `g` solves
+//! `docs/model.md` §6: the shape `g` solves
 //! `CV^2 = Gamma(1 + 2/g) / Gamma(1 + 1/g)^2 - 1` and the scale is
 //! `b = mean / Gamma(1 + 1/g)`. The CDF is `F(x) = 1 - exp(-(x/b)^g)` for `x >= 0`.
 
@@ -88,7 +88,7 @@ impl Weibull {
     }
 
     /// The Weibull law with the given mean and coefficient of variation
-    /// (model reference, section 6). `mean` finite and positive, `cv` in
+    /// (`docs/model.md` §6). `mean` finite and positive, `cv` in
     /// [`MIN_CV`, `MAX_CV`] (`cv = 0` is no Weibull law; [`crate::FieldSpec`] treats it as a
     /// constant field).
     pub fn from_mean_cv(mean: f64, cv: f64) -> Result<Self, FieldError> {
