@@ -3,6 +3,7 @@
 mod commands;
 mod error;
 mod plot_cmd;
+mod report;
 mod scale_cmd;
 mod signals;
 mod study_cmd;
