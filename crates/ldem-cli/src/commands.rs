@@ -2,12 +2,10 @@
 
 use crate::error::CliError;
 use ldem_case::case::Case;
+use ldem_case::prepare;
 use ldem_case::{load_case, resolve_seed};
-use ldem_case::{prepare, sampling, seed_of};
 use ldem_core::experiment::Sample;
-use ldem_core::lattice::Family;
 use ldem_core::solver::Solver;
-use ldem_core::timestep;
 use ldem_io::RunDir;
 use ldem_io::output;
 use ldem_run::thread_pool;
@@ -328,63 +326,75 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
         case.random.seed = Some(s);
     }
     case.check_memory(ldem_io::available_memory())?;
-    for w in case.warnings() {
-        println!("warning: {w}");
+    let k = ldem_run::check(&case)?;
+    print!("{}", check_text(&k, &case));
+    Ok(())
+}
+
+/// The text of `ldem check`.
+fn check_text(k: &ldem_run::Check, case: &Case) -> String {
+    use std::fmt::Write as _;
+    let mut o = String::new();
+    macro_rules! out {
+        ($($t:tt)*) => {{ let _ = writeln!(o, $($t)*); }};
     }
-    let p = prepare(&case)?;
-    let mat = case.material();
-    let m = &p.model;
-    if case.random.is_random() {
-        println!(
-            "random: seed {}{}",
-            seed_of(&case),
-            if case.random.seed.is_none() {
+    for w in &k.warnings {
+        out!("warning: {w}");
+    }
+    if let Some(seed) = k.seed {
+        out!(
+            "random: seed {seed}{}",
+            if k.seed_from_clock {
                 " (random.seed not set: a run takes one from the clock and records it)"
             } else {
                 ""
             }
         );
     }
-    for line in &p.report {
-        println!("{line}");
+    for f in &k.fields {
+        out!("{f}");
     }
-    let l = case.geometry.module_size;
-    let c = mat.wave_speed();
-    let spec = case.box_spec();
-    let dims = spec.dimensions();
-    println!("case: {}", case.name);
-    println!(
+    let l = k.module_size;
+    let (m, d) = (k.modules, k.dimensions);
+    out!("case: {}", k.name);
+    out!(
         "body: {} x {} x {} modules of {} m = {} x {} x {} m",
-        spec.modules[0], spec.modules[1], spec.modules[2], l, dims[0], dims[1], dims[2]
+        m[0],
+        m[1],
+        m[2],
+        l,
+        d[0],
+        d[1],
+        d[2]
     );
-    let present = p.body.present_count();
-    if !p.body.is_full() {
-        println!(
-            "shape: {:?}, {} notches, {} holes: {present} of {} modules ({:.2} %)",
-            case.geometry.shape,
-            case.geometry.notch.len(),
-            case.geometry.hole.len(),
-            p.body.mask().len(),
-            100.0 * present as f64 / p.body.mask().len() as f64
+    if let Some(s) = &k.shape {
+        out!(
+            "shape: {}, {} notches, {} holes: {} of {} modules ({:.2} %)",
+            s.shape,
+            s.notches,
+            s.holes,
+            s.modules_present,
+            s.modules_total,
+            100.0 * s.modules_present as f64 / s.modules_total as f64
         );
     }
-    println!("nodes: {}", m.node_count());
-    println!("bars: {}", m.bar_count());
-    println!(
+    out!("nodes: {}", k.nodes);
+    out!("bars: {}", k.bars);
+    out!(
         "total mass: {:.6e} kg (rho * volume = {:.6e} kg)",
-        m.total_mass(),
-        mat.density * present as f64 * l * l * l
+        k.total_mass,
+        k.nominal_mass
     );
-    let t = &p.setup;
-    println!(
+    let t = &k.test;
+    out!(
         "test: {}, characteristic size D = {:.6e} m, nominal stress {}, nominal strain = displacement / {:.6e} m, loading velocity {:.6e} m/s",
-        t.kind.name(),
+        t.kind,
         t.characteristic_size,
         t.stress_formula,
         t.gauge_length,
         t.velocity
     );
-    for set in &t.sets {
+    for set in &t.node_sets {
         let v: Vec<String> = (0..3)
             .map(|a| match set.velocity[a] {
                 None => format!("{} free", ["x", "y", "z"][a]),
@@ -392,12 +402,12 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
                 Some(v) => format!("{} {v:.4e} m/s", ["x", "y", "z"][a]),
             })
             .collect();
-        println!(
+        out!(
             "  node set {:<16} {:>7} nodes: {}{}",
             set.name,
-            set.nodes.len(),
+            set.nodes,
             v.join(", "),
-            if set.report {
+            if set.loads {
                 ""
             } else {
                 " (removes a rigid-body mode)"
@@ -405,45 +415,38 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
         );
     }
     for g in &t.gauges {
-        println!(
+        out!(
             "  gauge {:<20} {} - {} nodes along {}",
             g.name,
-            g.b.len(),
-            g.a.len(),
-            g.axis.name()
+            g.nodes_b,
+            g.nodes_a,
+            g.axis
         );
     }
-    let longest = dims.iter().cloned().fold(0.0, f64::max);
-    let transit = longest / mat.wave_speed();
-    let rate = ldem_case::specimen::nominal_strain_rate(&case);
-    let to_peak = mat.eps_p() / rate + 0.5 * case.loading.ramp_time;
-    println!(
-        "quasi-static indicator: the loading reaches the nominal strain eps_p in {to_peak:.4e} s = {:.1} wave transit times of the specimen ({longest} m at c = {:.1} m/s); a quasi-static test needs tens (runs report energy_kinetic / work_external at the peak load)",
-        to_peak / transit,
-        mat.wave_speed()
+    let q = &k.quasi_static;
+    out!(
+        "quasi-static indicator: the loading reaches the nominal strain eps_p in {:.4e} s = {:.1} wave transit times of the specimen ({} m at c = {:.1} m/s); a quasi-static test needs tens (runs report energy_kinetic / work_external at the peak load)",
+        q.time_to_peak_strain,
+        q.transits,
+        q.longest_side,
+        q.wave_speed
     );
-    let k = mat.constants();
-    println!(
+    out!(
         "lattice constants: delta = {:.6}, phi = {:.6}",
-        k.delta, k.phi
+        k.delta,
+        k.phi
     );
-    println!("eps_p: {:.6e}", mat.eps_p());
-    if let ldem_core::law::Softening::Bilinear {
-        knee_force,
-        knee_strain,
-    } = case.softening()
-    {
-        println!(
-            "softening: bilinear, knee at {knee_force:.4} of the peak force and {knee_strain:.4} of the softening range; tension is lost at up to {:.4} eps_p, where the linear law with the same Gf A_f ends at kr eps_p",
-            m.eps_r
-                .iter()
-                .zip(&m.eps_p)
-                .map(|(r, p)| r / p)
-                .fold(0.0, f64::max)
+    out!("eps_p: {:.6e}", k.eps_p);
+    if let Some(b) = &k.bilinear {
+        out!(
+            "softening: bilinear, knee at {:.4} of the peak force and {:.4} of the softening range; tension is lost at up to {:.4} eps_p, where the linear law with the same Gf A_f ends at kr eps_p",
+            b.knee_force,
+            b.knee_strain,
+            b.end_over_eps_p
         );
     }
-    if let Some(c) = case.material.calibration {
-        println!(
+    if let Some(c) = &k.calibration {
+        out!(
             "calibrated to material.tensile_strength = {:.6e} Pa: Rf = {:.6} m^-1/2, eps_p = {:.6e}, kr = {:.4} (normal bars), {:.4} (diagonals); the representative prism reaches {:.6e} Pa ({:+.2e} relative) after {} runs; E eps_p / ft = {:.4} (eps_p = ft / E would be {:.3} times this eps_p)",
             c.target,
             c.failure_factor,
@@ -452,118 +455,102 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
             c.kr_diagonal,
             c.strength,
             c.strength / c.target - 1.0,
-            c.iterations,
-            c.raw_ratio(&mat),
-            1.0 / c.raw_ratio(&mat)
+            c.runs,
+            c.raw_ratio,
+            1.0 / c.raw_ratio
         );
     }
-    let raw = mat.young_modulus * mat.eps_p();
-    // A calibrated case has measured it already.
-    let strength = match case.material.calibration {
-        Some(c) => Ok(c.strength),
-        None => {
-            ldem_core::calibrate::prism_strength_with(&mat, l, mat.eps_p(), raw, case.softening())
-                .map(|s| s.strength)
-        }
-    };
-    match strength {
-        Ok(s) => println!(
-            "lattice tension strength: about {:.4} E eps_p = {:.6e} Pa (representative {} x {} x {} prism with strong ends, docs/calibration.md)",
-            s / raw,
-            s,
+    match (k.lattice_strength, k.lattice_strength_ratio) {
+        (Some(s), Some(r)) => out!(
+            "lattice tension strength: about {r:.4} E eps_p = {s:.6e} Pa (representative {} x {} x {} prism with strong ends, docs/calibration.md)",
             ldem_core::calibrate::PRISM[0],
             ldem_core::calibrate::PRISM[1],
             ldem_core::calibrate::PRISM[2]
         ),
-        Err(e) => println!("lattice tension strength: not measured ({e})"),
-    }
-    match ldem_core::calibrate::crack_energy(&mat, l, case.softening()) {
-        Ok(c) => println!(
-            "crack energy: a notched 9 x 4 x 4 prism of this lattice dissipates {:.4} Gf per unit area of its ligament ({:.4} Gf in its {} broken bars; Gf = {} N/m; docs/calibration.md)",
-            c.per_area / mat.fracture_energy,
-            c.broken_per_area / mat.fracture_energy,
-            c.broken_bars,
-            mat.fracture_energy
+        _ => out!(
+            "lattice tension strength: not measured ({})",
+            k.lattice_strength_error.as_deref().unwrap_or("")
         ),
-        Err(e) => println!("crack energy: not measured ({e})"),
     }
-    for f in Family::ALL {
-        let bars: Vec<usize> = (0..m.bar_count()).filter(|&b| m.family[b] == f).collect();
-        if bars.is_empty() {
-            continue;
-        }
-        let ea_full = bars.iter().map(|&b| m.ea[b]).fold(0.0, f64::max);
-        let kr = m.kr(bars[0]);
-        println!(
+    match &k.crack_energy {
+        Some(c) => out!(
+            "crack energy: a notched 9 x 4 x 4 prism of this lattice dissipates {:.4} Gf per unit area of its ligament ({:.4} Gf in its {} broken bars; Gf = {} N/m; docs/calibration.md)",
+            c.per_area_over_gf,
+            c.broken_over_gf,
+            c.broken_bars,
+            case.material.fracture_energy
+        ),
+        None => out!(
+            "crack energy: not measured ({})",
+            k.crack_energy_error.as_deref().unwrap_or("")
+        ),
+    }
+    for f in &k.families {
+        out!(
             "  {:<14} {:>9} bars, EA = {:.6e} N (interior), kr = {:.6}, A_f = {:.6e} m^2 (interior)",
-            f.name(),
-            bars.len(),
-            ea_full,
-            kr,
-            bars.iter().map(|&b| m.fracture_area[b]).fold(0.0, f64::max)
+            f.family,
+            f.bars,
+            f.ea,
+            f.kr,
+            f.fracture_area
         );
     }
-    println!(
+    out!(
         "largest module size with kr >= 1: {:.6e} m",
-        mat.largest_stable_module()
+        k.largest_stable_module
     );
-    let power = timestep::power_iteration(m, 200);
-    println!(
+    out!(
         "omega_max: bound {:.6e} rad/s (Gershgorin), estimate {:.6e} rad/s (power iteration, from below)",
-        timestep::gershgorin(m),
-        power
+        k.omega_gershgorin,
+        k.omega_power_iteration
     );
-    println!(
+    out!(
         "time step: {:.6e} s = {:.4} L/c, {}; the fixed rule 0.6 L/c would be {:.6e} s",
-        p.dt,
-        p.dt * c / l,
-        p.dt_source,
-        0.6 * l / c
+        k.dt,
+        k.dt_over_transit,
+        k.dt_source,
+        k.dt_fixed_rule
     );
-    let s = sampling(&case, p.dt);
-    println!(
+    let p = &k.planned;
+    out!(
         "planned: {} (history every {} steps, at most {} rows)",
-        match (case.run.end_time, case.end_strain()) {
-            (None, None) => format!(
+        if p.to_failure {
+            format!(
                 "until failure, at the latest strain {:.4e} ({} eps_p)",
-                case.run.strain_limit * mat.eps_p(),
-                case.run.strain_limit
-            ),
-            _ => format!(
-                "{:.6e} s, about {:.0} steps",
-                case.planned_duration(),
-                case.planned_duration() / p.dt
-            ),
+                p.strain_limit, p.strain_limit_over_eps_p
+            )
+        } else {
+            format!("{:.6e} s, about {:.0} steps", p.duration, p.steps)
         },
-        s.every,
-        s.max_rows
+        k.sample_every,
+        k.max_rows
     );
-    println!(
+    out!(
         "material characteristic lengths: 1/Rf^2 = {:.6e} m, Gf/E = {:.6e} m",
-        1.0 / (mat.failure_factor * mat.failure_factor),
-        mat.fracture_energy / mat.young_modulus
+        k.length_rf,
+        k.length_gf_e
     );
-    println!(
+    out!(
         "material characteristic strain rates: Rf^2 sqrt(E/rho) = {:.6e} 1/s, Df = {:.6e} 1/s",
-        mat.failure_factor * mat.failure_factor * c,
-        mat.damping
+        k.rate_rf,
+        k.rate_damping
     );
-    let frame = output::vtu_bytes(m.node_count(), m.bar_count());
-    println!(
+    let frame = output::vtu_bytes(k.nodes, k.bars);
+    let mib = |b: f64| b / (1 << 20) as f64;
+    out!(
         "output: final.vtu about {:.1} MiB; {} frames of the ParaView series (output.frames), about {:.1} MiB each, {:.1} MiB in all",
-        frame as f64 / (1 << 20) as f64,
+        mib(frame as f64),
         case.output.frames,
-        frame as f64 / (1 << 20) as f64,
-        (case.output.frames + 1) as f64 * frame as f64 / (1 << 20) as f64
+        mib(frame as f64),
+        mib((case.output.frames + 1) as f64 * frame as f64)
             * f64::from(u8::from(case.output.frames > 0))
     );
-    let bytes = ldem_case::memory_estimate(m.node_count(), m.bar_count());
-    println!(
+    out!(
         "memory: about {:.1} MiB ({:.0} bytes per bar)",
-        bytes as f64 / (1 << 20) as f64,
-        bytes as f64 / m.bar_count() as f64
+        mib(k.memory_bytes as f64),
+        k.memory_bytes as f64 / k.bars as f64
     );
-    Ok(())
+    o
 }
 
 /// `ldem init`.

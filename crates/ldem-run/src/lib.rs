@@ -12,9 +12,11 @@
 //! assert!(s.sigma_r.unwrap() > 0.0 && s.broken_bars > 0);
 //! ```
 
+pub mod check;
 pub mod response;
 pub mod run;
 
+pub use check::{Check, check};
 pub use ldem_case::{Case, Error, Prepared, prepare};
 pub use response::Response;
 pub use run::{
