@@ -27,7 +27,7 @@ pub struct Case {
     pub test: TestSpec,
 }
 
-/// One correlation length for every axis, or one per axis [m].
+/// One correlation length for every axis, or one per axis \[m\].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum CorrelationLength {
@@ -70,9 +70,9 @@ pub enum UnstablePolicy {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FieldChoice {
-    /// Coefficient of variation [-].
+    /// Coefficient of variation \[-\].
     pub cv: f64,
-    /// Correlation length(s) [m].
+    /// Correlation length(s) \[m\].
     pub correlation_length: CorrelationLength,
     #[serde(default = "default_generator")]
     pub generator: GeneratorChoice,
@@ -99,7 +99,7 @@ pub struct RandomSpec {
     pub fracture_energy: Option<FieldChoice>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub young_modulus: Option<FieldChoice>,
-    /// Standard deviation of the node coordinates as a fraction of the module size [-].
+    /// Standard deviation of the node coordinates as a fraction of the module size \[-\].
     pub coordinate_cv: f64,
     /// What to do with a bar whose kr falls below 1: refuse the case, or clip kr to 1.
     pub unstable_bars: UnstablePolicy,
@@ -121,21 +121,21 @@ pub struct Geometry {
     pub shape: ShapeChoice,
     /// Modules along x (the bar axis), y and z.
     pub modules: [u64; 3],
-    /// Module side L [m].
+    /// Module side L \[m\].
     pub module_size: f64,
-    /// The box's lengths [m], instead of `modules` (rounded to whole modules).
+    /// The box's lengths \[m\], instead of `modules` (rounded to whole modules).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub size: Option<[f64; 3]>,
     /// Cylinder: its axis (default x).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub axis: Option<crate::specimen::AxisChoice>,
-    /// Cylinder: its diameter [m] (default: the box's smaller extent across the axis).
+    /// Cylinder: its diameter \[m\] (default: the box's smaller extent across the axis).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub diameter: Option<f64>,
-    /// Dog-bone: the width at mid-length [m] (default 0.6 x the end width).
+    /// Dog-bone: the width at mid-length \[m\] (default 0.6 x the end width).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub neck_width: Option<f64>,
-    /// Dog-bone: the flanks' radius [m] (default 0.725 x the end width).
+    /// Dog-bone: the flanks' radius \[m\] (default 0.725 x the end width).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub flank_radius: Option<f64>,
     /// Voxels: the `.npy` file (relative to the case file's folder).
@@ -180,29 +180,29 @@ pub enum TimeStepBound {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MaterialSpec {
-    /// E [Pa].
+    /// E \[Pa\].
     pub young_modulus: f64,
-    /// rho [kg/m^3].
+    /// rho \[kg/m^3\].
     pub density: f64,
-    /// nu [-].
+    /// nu \[-\].
     pub poisson_ratio: f64,
-    /// Gf [N/m].
+    /// Gf \[N/m\].
     pub fracture_energy: f64,
-    /// Rf [m^-1/2].
+    /// Rf \[m^-1/2\].
     pub failure_factor: f64,
-    /// Df [1/s].
+    /// Df \[1/s\].
     pub damping: f64,
     pub peak_strain: PeakStrainChoice,
     pub fracture_area: FractureAreaChoice,
-    /// c_A of the proportional rule [-].
+    /// c_A of the proportional rule \[-\].
     pub fracture_area_coefficient: f64,
     /// The bars' softening branch: linear (the paper's) or bilinear.
     pub softening: SofteningChoice,
-    /// Bilinear: the force at the knee over the peak force [-].
+    /// Bilinear: the force at the knee over the peak force \[-\].
     pub knee_force: f64,
-    /// Bilinear: the knee's strain as a fraction of the softening range [-].
+    /// Bilinear: the knee's strain as a fraction of the softening range \[-\].
     pub knee_strain: f64,
-    /// ft [Pa]: when set, the failure factor is calibrated so that the lattice's quasi-static
+    /// ft \[Pa\]: when set, the failure factor is calibrated so that the lattice's quasi-static
     /// uniaxial tensile strength at this module size is ft (`docs/calibration.md`), and
     /// `failure_factor` holds the result.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -238,9 +238,9 @@ impl PartialEq for ParseNote {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LoadingSpec {
-    /// Overall strain rate [1/s].
+    /// Overall strain rate \[1/s\].
     pub strain_rate: f64,
-    /// Linear velocity ramp [s].
+    /// Linear velocity ramp \[s\].
     pub ramp_time: f64,
     pub lateral: LateralChoice,
 }
@@ -248,13 +248,13 @@ pub struct LoadingSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunSpec {
-    /// End time [s].
+    /// End time \[s\].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub end_time: Option<f64>,
-    /// End strain [-].
+    /// End strain \[-\].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub end_strain: Option<f64>,
-    /// End displacement of the test's driving motion [m].
+    /// End displacement of the test's driving motion \[m\].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub end_displacement: Option<f64>,
     /// Stop once the specimen has failed.
@@ -267,7 +267,7 @@ pub struct RunSpec {
     /// Safety factor on the stable time step.
     pub time_step_safety: f64,
     pub time_step_bound: TimeStepBound,
-    /// A fixed time step [s] instead of the computed one (at your own risk).
+    /// A fixed time step \[s\] instead of the computed one (at your own risk).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub time_step: Option<f64>,
     /// Worker threads (0: one per core).
@@ -464,7 +464,7 @@ fn set_key(table: &mut toml::Table, key: &str, value: &str) -> Result<(), Error>
     Ok(())
 }
 
-/// Largest case file accepted [bytes].
+/// Largest case file accepted \[bytes\].
 pub const MAX_CASE_BYTES: usize = 1 << 20;
 
 impl Case {
@@ -830,7 +830,7 @@ impl Case {
         }
     }
 
-    /// The planned duration [s]: the end time, the time to the end strain, or the time to the
+    /// The planned duration \[s\]: the end time, the time to the end strain, or the time to the
     /// strain limit, whichever comes first.
     pub fn planned_duration(&self) -> f64 {
         let rate = crate::specimen::nominal_strain_rate(self);
@@ -1012,7 +1012,7 @@ mod tests {
                 set.push(format!("geometry.notch=[{{depth = {}}}]", v(sizes[5])));
             }
             match Case::parse(DEFAULT_CASE, "fuzz", &set) {
-                Ok(case) => match crate::prepare::prepare(&case) {
+                Ok(case) => match crate::preparation::prepare(&case) {
                     Ok(p) => prop_assert!(p.model.bar_count() > 0),
                     Err(e) => prop_assert!(matches!(e, Error::Usage(_) | Error::Case(_)), "{e}"),
                 },

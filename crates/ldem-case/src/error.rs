@@ -33,7 +33,7 @@ impl Error {
     }
 
     /// The case key an invalid case is about (`geometry.modules`), when its message starts
-    /// with one (`geometry.modules = [0, 4, 4]: ...` or `random.fracture_energy: ...`).
+    /// with one (`geometry.modules = \[0, 4, 4\]: ...` or `random.fracture_energy: ...`).
     pub fn key(&self) -> Option<&str> {
         let Error::Case(m) = self else { return None };
         key_of(m)

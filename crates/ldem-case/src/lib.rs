@@ -15,9 +15,11 @@
 pub mod case;
 pub mod error;
 pub mod npy;
-pub mod prepare;
+pub mod preparation;
 pub mod specimen;
 
 pub use case::{Case, DEFAULT_CASE};
 pub use error::Error;
-pub use prepare::{Prepared, load_case, memory_estimate, prepare, resolve_seed, sampling, seed_of};
+pub use preparation::{
+    Prepared, load_case, memory_estimate, prepare, resolve_seed, sampling, seed_of,
+};

@@ -84,19 +84,19 @@ pub struct NotchSpec {
     /// The axis normal to the notch plane (default x).
     #[serde(default = "default_normal")]
     pub normal: AxisChoice,
-    /// The plane's position along the normal [m] (default: the module centre nearest the
+    /// The plane's position along the normal \[m\] (default: the module centre nearest the
     /// middle of the body).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub position: Option<f64>,
     /// The face it runs in from (default "-z", the bottom).
     #[serde(default = "default_from")]
     pub from: FaceChoice,
-    /// Depth [m].
+    /// Depth \[m\].
     pub depth: f64,
-    /// Width along the normal [m] (default: one module).
+    /// Width along the normal \[m\] (default: one module).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub width: Option<f64>,
-    /// Extent along the third axis `[lo, hi]` [m] (default: the whole body).
+    /// Extent along the third axis `[lo, hi]` \[m\] (default: the whole body).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub extent: Option<[f64; 2]>,
 }
@@ -113,9 +113,9 @@ pub enum HoleShape {
 #[serde(deny_unknown_fields)]
 pub struct HoleSpec {
     pub shape: HoleShape,
-    /// Centre (a point of the axis for a cylinder) [m].
+    /// Centre (a point of the axis for a cylinder) \[m\].
     pub centre: [f64; 3],
-    /// Radius [m].
+    /// Radius \[m\].
     pub radius: f64,
     /// Axis of a cylinder (default y).
     #[serde(skip_serializing_if = "Option::is_none", default)]
@@ -142,7 +142,7 @@ pub enum PlatenChoice {
     Fixed,
 }
 
-/// Velocities per axis of a node set [m/s]; an axis not given is free, 0 holds it.
+/// Velocities per axis of a node set \[m/s\]; an axis not given is free, 0 holds it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct AxisVelocities {
@@ -167,13 +167,13 @@ pub struct NodeSetSpec {
     /// The nodes on this face of the body's bounding box.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub face: Option<FaceChoice>,
-    /// Lower corner of a box region [m] (default: no bound).
+    /// Lower corner of a box region \[m\] (default: no bound).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub min: Option<[f64; 3]>,
-    /// Upper corner of a box region [m] (default: no bound).
+    /// Upper corner of a box region \[m\] (default: no bound).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub max: Option<[f64; 3]>,
-    /// Velocities [m/s]: `{ x = 0.0, z = -1e-3 }`; axes not given are free.
+    /// Velocities \[m/s\]: `{ x = 0.0, z = -1e-3 }`; axes not given are free.
     #[serde(default)]
     pub velocity: AxisVelocities,
     /// Report its reactions in the history (default true).
@@ -186,21 +186,21 @@ pub struct NodeSetSpec {
 #[serde(deny_unknown_fields, default)]
 pub struct TestSpec {
     pub kind: TestKindChoice,
-    /// Three-point bending: distance between the supports [m] (default 2.5 depth).
+    /// Three-point bending: distance between the supports \[m\] (default 2.5 depth).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub span: Option<f64>,
-    /// Three-point bending: width of the loaded zone at mid-span [m] (default one module).
+    /// Three-point bending: width of the loaded zone at mid-span \[m\] (default one module).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub load_width: Option<f64>,
-    /// Three-point bending: gauge length of the CMOD [m] (default 0.4 depth).
+    /// Three-point bending: gauge length of the CMOD \[m\] (default 0.4 depth).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cmod_gauge: Option<f64>,
-    /// Four-point bending: distance between the two load lines [m] (default span / 3).
+    /// Four-point bending: distance between the two load lines \[m\] (default span / 3).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub load_span: Option<f64>,
     /// Compression: "frictionless" or "fixed" platens.
     pub platen: PlatenChoice,
-    /// Brazilian: width of the loading strips [m] (default D / 12).
+    /// Brazilian: width of the loading strips \[m\] (default D / 12).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub strip_width: Option<f64>,
     /// Custom: the node sets.
@@ -212,11 +212,11 @@ pub struct TestSpec {
     /// Custom: the axis of the load (default: the load set's first moving axis).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub load_axis: Option<AxisChoice>,
-    /// Custom: the area of the nominal stress `load / area` [m^2] (default: the section of
+    /// Custom: the area of the nominal stress `load / area` \[m^2\] (default: the section of
     /// the bounding box normal to the load axis).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub area: Option<f64>,
-    /// Custom: the characteristic size `D` [m] (default: the bounding box's extent along the
+    /// Custom: the characteristic size `D` \[m\] (default: the bounding box's extent along the
     /// load axis); the nominal strain is `displacement / D`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub characteristic_size: Option<f64>,
@@ -830,7 +830,7 @@ fn custom_load(case: &Case) -> (Option<&NodeSetSpec>, usize) {
     (set, axis)
 }
 
-/// The nominal strain rate of a case's test [1/s]: `loading.strain_rate`, or for a custom
+/// The nominal strain rate of a case's test \[1/s\]: `loading.strain_rate`, or for a custom
 /// test the load set's speed over the characteristic size.
 pub fn nominal_strain_rate(case: &Case) -> f64 {
     if case.test.kind != TestKindChoice::Custom {
@@ -845,7 +845,7 @@ pub fn nominal_strain_rate(case: &Case) -> f64 {
     })
 }
 
-/// The characteristic size `D` of a case's specimen [m], the size of size-effect studies:
+/// The characteristic size `D` of a case's specimen \[m\], the size of size-effect studies:
 /// the length of a tension bar (the end width of a dog-bone), the depth of a beam, the width
 /// (y) of a compression specimen, the diameter of a disc, or `test.characteristic_size` (by
 /// default the extent along the load axis) of a custom test.
@@ -865,7 +865,7 @@ pub fn characteristic_size(case: &Case) -> f64 {
     }
 }
 
-/// The gauge length of a case's test [m]: its nominal strain is the driving displacement over
+/// The gauge length of a case's test \[m\]: its nominal strain is the driving displacement over
 /// this (the length in tension and compression, `S^2 / (6 D)` in bending with the span asked
 /// for, the diameter in splitting, the characteristic size of a custom test).
 pub fn gauge_length(case: &Case) -> f64 {
@@ -1016,7 +1016,7 @@ pub fn length_ratios(case: &Case, d: f64) -> Vec<(String, f64)> {
     v
 }
 
-/// The velocities of custom node sets [m/s], named `v_<set>_<axis>`.
+/// The velocities of custom node sets \[m/s\], named `v_<set>_<axis>`.
 pub fn velocities(case: &Case) -> Vec<(String, f64)> {
     let mut v = Vec::new();
     for s in &case.test.node_set {

@@ -55,7 +55,7 @@ impl Axis {
 pub struct Body {
     /// Modules of the bounding box along x, y, z.
     modules: [usize; 3],
-    /// Module side `L` [m].
+    /// Module side `L` \[m\].
     module_size: f64,
     /// One flag per module, index `(i ny + j) nz + k`.
     present: Vec<bool>,
@@ -125,12 +125,12 @@ impl Body {
         self.modules
     }
 
-    /// Module side `L` [m].
+    /// Module side `L` \[m\].
     pub fn module_size(&self) -> f64 {
         self.module_size
     }
 
-    /// Dimensions of the bounding box `n L` [m].
+    /// Dimensions of the bounding box `n L` \[m\].
     pub fn dimensions(&self) -> [f64; 3] {
         self.modules.map(|n| n as f64 * self.module_size)
     }
@@ -162,7 +162,7 @@ impl Body {
         self.present[self.index(m.map(|v| v as usize))]
     }
 
-    /// The centre of module `m` [m].
+    /// The centre of module `m` \[m\].
     pub fn centre(&self, m: [usize; 3]) -> [f64; 3] {
         m.map(|v| (v as f64 + 0.5) * self.module_size)
     }
@@ -354,7 +354,7 @@ pub enum Shape {
     Cylinder {
         /// Its axis.
         axis: Axis,
-        /// Its diameter [m].
+        /// Its diameter \[m\].
         diameter: f64,
     },
     /// A plate along x of thickness the box's y extent, whose width along z narrows from the
@@ -362,9 +362,9 @@ pub enum Shape {
     /// of radius `flank_radius`, symmetric about the mid-plane `z = W/2` (van Vliet and van
     /// Mier's dog-bones).
     DogBone {
-        /// Width at mid-length [m].
+        /// Width at mid-length \[m\].
         neck_width: f64,
-        /// Radius of the flanks [m].
+        /// Radius of the flanks \[m\].
         flank_radius: f64,
     },
 }
@@ -411,18 +411,18 @@ pub fn dog_bone_width(dims: [f64; 3], neck: f64, radius: f64, x: f64) -> f64 {
 pub struct Notch {
     /// The notch plane's normal.
     pub normal: Axis,
-    /// The plane's position along the normal [m].
+    /// The plane's position along the normal \[m\].
     pub position: f64,
     /// The axis along which it runs in from a face.
     pub from_axis: Axis,
     /// Whether it starts from the face at the largest coordinate of `from_axis` (else the
     /// smallest).
     pub from_high: bool,
-    /// How deep it runs in [m].
+    /// How deep it runs in \[m\].
     pub depth: f64,
-    /// The slot's width along the normal [m].
+    /// The slot's width along the normal \[m\].
     pub width: f64,
-    /// Its extent along the third axis [m], `(lo, hi)`; `None`: the whole body.
+    /// Its extent along the third axis \[m\], `(lo, hi)`; `None`: the whole body.
     pub extent: Option<(f64, f64)>,
 }
 
@@ -447,18 +447,18 @@ impl Notch {
 pub enum Hole {
     /// A ball.
     Sphere {
-        /// Centre [m].
+        /// Centre \[m\].
         centre: [f64; 3],
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
     },
     /// An infinite circular cylinder along `axis` through `centre`.
     Cylinder {
         /// Its axis.
         axis: Axis,
-        /// A point of the axis [m].
+        /// A point of the axis \[m\].
         centre: [f64; 3],
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
     },
 }

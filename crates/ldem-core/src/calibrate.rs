@@ -60,17 +60,17 @@ pub const MAX_RUNS: usize = 40;
 /// The result of a calibration.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Calibration {
-    /// The target tensile strength `ft` [Pa].
+    /// The target tensile strength `ft` \[Pa\].
     pub target: f64,
     /// The bars' peak strain.
     pub eps_p: f64,
-    /// The failure factor that gives it, `Rf` [m^-1/2].
+    /// The failure factor that gives it, `Rf` \[m^-1/2\].
     pub failure_factor: f64,
     /// `kr` of the normal bars.
     pub kr_normal: f64,
     /// `kr` of the diagonals.
     pub kr_diagonal: f64,
-    /// The strength of the representative prism at this `eps_p` [Pa].
+    /// The strength of the representative prism at this `eps_p` \[Pa\].
     pub strength: f64,
     /// Strength runs made.
     pub iterations: usize,
@@ -103,15 +103,15 @@ pub enum CalibrationError {
         "material.tensile_strength = {target} Pa: at module size {module} m the lattice reaches at most {reached:.6e} Pa with kr >= 1 (eps_p <= {eps_max:.6e}); kr = 2 Gf A_f / (EA eps_p^2 l0) would fall below 1. Use a module size below about {module_hint:.3e} m, a lower tensile strength, or a larger fracture energy"
     )]
     TooStrong {
-        /// `ft` [Pa].
+        /// `ft` \[Pa\].
         target: f64,
-        /// The module size [m].
+        /// The module size \[m\].
         module: f64,
-        /// The strength at the largest stable `eps_p` [Pa].
+        /// The strength at the largest stable `eps_p` \[Pa\].
         reached: f64,
         /// That `eps_p`.
         eps_max: f64,
-        /// A module size at which `eps_p = ft / E` keeps `kr >= 1` [m].
+        /// A module size at which `eps_p = ft / E` keeps `kr >= 1` \[m\].
         module_hint: f64,
     },
     /// A strength run failed or did not reach a peak.
@@ -130,9 +130,9 @@ fn input(key: &'static str, value: f64, what: impl Into<String>) -> CalibrationE
 /// One strength run of a prism.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StrengthRun {
-    /// Peak nominal stress [Pa].
+    /// Peak nominal stress \[Pa\].
     pub strength: f64,
-    /// Stress when the first bar reached its peak strain [Pa].
+    /// Stress when the first bar reached its peak strain \[Pa\].
     pub first_damage: f64,
     /// Nominal strain at the peak.
     pub strain_at_peak: f64,
@@ -274,13 +274,13 @@ pub fn strength_of_with(
 /// dissipate less than the plane's `Gf` per unit area; the damage around it adds to it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CrackEnergy {
-    /// Energy dissipated per unit area of the ligament [N/m].
+    /// Energy dissipated per unit area of the ligament \[N/m\].
     pub per_area: f64,
-    /// The ligament's area [m^2].
+    /// The ligament's area \[m^2\].
     pub ligament: f64,
     /// Bars broken at the end.
     pub broken_bars: usize,
-    /// `Gf A_f` of the broken bars over the ligament's area [N/m] (the rest of `per_area` is
+    /// `Gf A_f` of the broken bars over the ligament's area \[N/m\] (the rest of `per_area` is
     /// the damage of bars that did not break).
     pub broken_per_area: f64,
     /// Steps run.

@@ -59,7 +59,7 @@ pub struct NodeSet {
     pub name: String,
     /// Node indices.
     pub nodes: Vec<u32>,
-    /// Per axis: `Some(v)` prescribes the velocity `v` [m/s] (0: held), `None` leaves the axis
+    /// Per axis: `Some(v)` prescribes the velocity `v` \[m/s\] (0: held), `None` leaves the axis
     /// free.
     pub velocity: [Option<f64>; 3],
     /// Whether its reactions are reported (a set that only removes a rigid-body mode is not).
@@ -67,7 +67,7 @@ pub struct NodeSet {
 }
 
 /// A relative displacement between two node groups along an axis: the mean displacement of
-/// `b` minus that of `a` [m].
+/// `b` minus that of `a` \[m\].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Gauge {
     /// Column name.
@@ -130,15 +130,15 @@ pub struct Experiment {
     pub reported: Vec<usize>,
     /// `load = sum coefficient * reaction[group][axis]`: (group, axis, coefficient).
     pub load: Vec<(usize, usize, f64)>,
-    /// Rate of the driving displacement [m/s]: `displacement = velocity * s(t)`.
+    /// Rate of the driving displacement \[m/s\]: `displacement = velocity * s(t)`.
     pub velocity: f64,
-    /// Nominal strain = displacement / this [m].
+    /// Nominal strain = displacement / this \[m\].
     pub gauge_length: f64,
-    /// Nominal stress = load / this [m^2].
+    /// Nominal stress = load / this \[m^2\].
     pub stress_divisor: f64,
     /// Gauges reported in the history.
     pub gauges: Vec<Gauge>,
-    /// The characteristic size `D` of the specimen [m] (the size of size-effect studies).
+    /// The characteristic size `D` of the specimen \[m\] (the size of size-effect studies).
     pub characteristic_size: f64,
     /// The axis of the loading (x in tension and compression, z in bending and splitting).
     pub axis: Axis,
@@ -783,7 +783,7 @@ impl Experiment {
         })
     }
 
-    /// The driving displacement at time `t` [m].
+    /// The driving displacement at time `t` \[m\].
     pub fn displacement(&self, t: f64) -> f64 {
         self.velocity * self.loading.ramp.s(t)
     }
@@ -793,7 +793,7 @@ impl Experiment {
         self.displacement(t) / self.gauge_length
     }
 
-    /// The load [N] from a step's reactions.
+    /// The load \[N\] from a step's reactions.
     pub fn load(&self, report: &StepReport) -> f64 {
         // Summed from the first term (not from 0.0), so that the tension test's load is
         // bit for bit `0.5 (R_near - R_far)`, signed zeros included.
@@ -803,7 +803,7 @@ impl Experiment {
         terms.fold(first, |p, t| p + t)
     }
 
-    /// Nominal stress from a step's reactions [Pa].
+    /// Nominal stress from a step's reactions \[Pa\].
     pub fn stress(&self, report: &StepReport) -> f64 {
         self.load(report) / self.stress_divisor
     }
@@ -971,7 +971,7 @@ pub fn loading_of(sets: &[NodeSet], ramp: Ramp) -> Result<Loading, TestError> {
 /// When a run stops.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StopRule {
-    /// Stop at this time [s], if set.
+    /// Stop at this time \[s\], if set.
     pub end_time: Option<f64>,
     /// Stop at this nominal strain, if set.
     pub end_strain: Option<f64>,
@@ -1022,11 +1022,11 @@ impl StopReason {
 pub struct Sample {
     /// Step index.
     pub step: u64,
-    /// Time [s].
+    /// Time \[s\].
     pub time: f64,
     /// Nominal strain.
     pub strain: f64,
-    /// Nominal stress [Pa].
+    /// Nominal stress \[Pa\].
     pub stress: f64,
     /// Energies.
     pub energies: Energies,
@@ -1039,9 +1039,9 @@ pub struct Sample {
 /// The paper's response measures (its Table 5), the test's, and run statistics.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Responses {
-    /// Nominal stress when the first bar reached its peak strain [Pa] (the paper's sigma_f).
+    /// Nominal stress when the first bar reached its peak strain \[Pa\] (the paper's sigma_f).
     pub stress_first_damage: f64,
-    /// Peak nominal stress [Pa]: `sigma_n` of the test (the paper's sigma_r).
+    /// Peak nominal stress \[Pa\]: `sigma_n` of the test (the paper's sigma_r).
     pub peak_stress: f64,
     /// The specimen's nominal strain at the peak stress (the paper's eps_r; not the bars'
     /// rupture strain).
@@ -1049,13 +1049,13 @@ pub struct Responses {
     /// The specimen's nominal strain at failure, or at the end of the run (the paper's
     /// eps_max).
     pub strain_at_end: f64,
-    /// Largest elastic energy over the samples [J].
+    /// Largest elastic energy over the samples \[J\].
     pub energy_elastic_max: f64,
-    /// Largest kinetic energy over the steps [J].
+    /// Largest kinetic energy over the steps \[J\].
     pub energy_kinetic_max: f64,
-    /// Largest fracture energy over the samples [J].
+    /// Largest fracture energy over the samples \[J\].
     pub energy_fracture_max: f64,
-    /// Fracture energy at the end [J].
+    /// Fracture energy at the end \[J\].
     pub energy_fracture_final: f64,
     /// Largest |residual| over the samples / largest energy term over the run.
     pub energy_residual_max: f64,
@@ -1065,9 +1065,9 @@ pub struct Responses {
     pub damaged_bars: usize,
     /// Bars broken at the end.
     pub broken_bars: usize,
-    /// Peak load [N].
+    /// Peak load \[N\].
     pub peak_load: f64,
-    /// Driving displacement at the peak load [m].
+    /// Driving displacement at the peak load \[m\].
     pub displacement_at_peak: f64,
     /// Kinetic energy over the external work at the peak load: small in a quasi-static test.
     pub kinetic_ratio_at_peak: f64,

@@ -396,7 +396,7 @@ mod simd {
     /// Bars per chunk.
     pub(super) const CHUNK: usize = 64;
 
-    /// `(a[0], a[1], a[2], 0)`.
+    /// `(a\[0\], a\[1\], a\[2\], 0)`.
     #[inline]
     #[target_feature(enable = "avx2")]
     fn load3(a: &[f64; 3]) -> __m256d {

@@ -38,7 +38,7 @@ impl Family {
 /// A lattice: nodes and bars with the geometric data the material needs.
 #[derive(Clone, Debug, Default)]
 pub struct Lattice {
-    /// Reference position of every node [m].
+    /// Reference position of every node \[m\].
     pub positions: Vec<[f64; 3]>,
     /// Lumped mass of every node as a multiple of `rho L^3` (`docs/model.md` §3).
     pub mass_factor: Vec<f64>,
@@ -49,7 +49,7 @@ pub struct Lattice {
     /// Boundary factor of every bar (1, 1/2 or 1/4), applied to its `EA` and its fracture area
     /// (`docs/model.md` §2).
     pub boundary_factor: Vec<f64>,
-    /// The module size `L` [m].
+    /// The module size `L` \[m\].
     pub module_size: f64,
 }
 
@@ -90,12 +90,12 @@ pub fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
 }
 
-/// A box of `n[0] * n[1] * n[2]` cubic modules of side `module_size`, x the long axis.
+/// A box of `n\[0\] * n\[1\] * n\[2\]` cubic modules of side `module_size`, x the long axis.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BoxSpec {
     /// Modules along x, y, z.
     pub modules: [usize; 3],
-    /// Module side `L` [m].
+    /// Module side `L` \[m\].
     pub module_size: f64,
 }
 
@@ -144,7 +144,7 @@ impl BoxSpec {
         })
     }
 
-    /// Body dimensions `n L` along each axis [m].
+    /// Body dimensions `n L` along each axis \[m\].
     pub fn dimensions(&self) -> [f64; 3] {
         self.modules.map(|n| n as f64 * self.module_size)
     }

@@ -1,6 +1,6 @@
 //! The bilinear (Hillerborg-type) bar law with damage, `docs/model.md` §4.
 //!
-//! Per bar parameters: `ea` (axial stiffness EA [N]), `eps_p` (peak strain), `eps_r`
+//! Per bar parameters: `ea` (axial stiffness EA \[N\]), `eps_p` (peak strain), `eps_r`
 //! (`kr * eps_p`, the strain at which tension is lost). Per bar state: `secant` (the current
 //! tension stiffness, starts at `ea`) and `eps_max` (the largest strain reached, starts at
 //! `eps_p`). A bar is broken once `eps_max >= eps_r`.
@@ -56,7 +56,7 @@ impl Softening {
 /// Bar parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BarParams {
-    /// Undamaged axial stiffness `EA` [N].
+    /// Undamaged axial stiffness `EA` \[N\].
     pub ea: f64,
     /// Peak strain.
     pub eps_p: f64,
@@ -69,7 +69,7 @@ pub struct BarParams {
 /// Bar state.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BarState {
-    /// Current secant tension stiffness [N].
+    /// Current secant tension stiffness \[N\].
     pub secant: f64,
     /// Largest strain reached (starts at `eps_p`).
     pub eps_max: f64,
@@ -104,7 +104,7 @@ impl BarState {
     }
 }
 
-/// Evaluates the law at strain `eps`, updating the state; returns the force [N].
+/// Evaluates the law at strain `eps`, updating the state; returns the force \[N\].
 ///
 /// This is the plain reference form; the solver's kernel inlines the same operations in the
 /// same order (its fast path is `eps < eps_max`), and a test checks they agree bit for bit.
@@ -139,7 +139,7 @@ pub fn soften(p: &BarParams, s: &mut BarState, eps: f64) -> f64 {
     }
 }
 
-/// The bilinear softening envelope at `eps_p <= eps < eps_r` [N].
+/// The bilinear softening envelope at `eps_p <= eps < eps_r` \[N\].
 #[inline(never)]
 fn bilinear_envelope(p: &BarParams, knee_force: f64, knee_strain: f64, eps: f64) -> f64 {
     let fp = p.ea * p.eps_p;
@@ -160,7 +160,7 @@ fn knee(p: &BarParams, knee_force: f64, knee_strain: f64) -> (f64, f64) {
     )
 }
 
-/// Energy dissipated by a bar of reference length `l0` in its current state [J]:
+/// Energy dissipated by a bar of reference length `l0` in its current state \[J\]:
 /// `(l0 / 2) (EA eps_p^2 - s em^2 + (EA eps_p + s em)(em - eps_p))` (`docs/model.md` §4),
 /// the area under the envelope up to `em` less what unloading along the secant gives back.
 /// A broken bar has dissipated `EA eps_p eps_r l0 / 2 = Gf A_f`.
@@ -194,7 +194,7 @@ pub fn dissipated_linear(ea: f64, eps_p: f64, sec: f64, em: f64, l0: f64) -> f64
     0.5 * l0 * (ea * eps_p * eps_p - sec * em * em + (ea * eps_p + sec * em) * (em - eps_p))
 }
 
-/// Recoverable (elastic) energy of a bar at strain `eps` carrying force `f` [J]: `f eps l0 / 2`
+/// Recoverable (elastic) energy of a bar at strain `eps` carrying force `f` \[J\]: `f eps l0 / 2`
 /// (`docs/model.md` §7; the force is linear in the strain on the current branch).
 #[inline]
 pub fn elastic(f: f64, eps: f64, l0: f64) -> f64 {

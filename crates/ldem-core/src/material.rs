@@ -31,17 +31,17 @@ pub const BALANCED_DIAGONAL: f64 = 4.0 / 22.0;
 /// The homogeneous material of an LDEM body.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Material {
-    /// Young's modulus `E` [Pa].
+    /// Young's modulus `E` \[Pa\].
     pub young_modulus: f64,
-    /// Density `rho` [kg/m^3].
+    /// Density `rho` \[kg/m^3\].
     pub density: f64,
-    /// Poisson ratio `nu` [-].
+    /// Poisson ratio `nu` \[-\].
     pub poisson_ratio: f64,
-    /// Specific fracture energy `Gf` [N/m].
+    /// Specific fracture energy `Gf` \[N/m\].
     pub fracture_energy: f64,
-    /// Failure factor `Rf` [m^-1/2].
+    /// Failure factor `Rf` \[m^-1/2\].
     pub failure_factor: f64,
-    /// Mass-proportional damping factor `Df` [1/s].
+    /// Mass-proportional damping factor `Df` \[1/s\].
     pub damping: f64,
     /// Form of the peak strain.
     pub peak_strain: PeakStrain,
@@ -120,7 +120,7 @@ impl Material {
         }
     }
 
-    /// The P-wave-like bar speed `c = sqrt(E / rho)` [m/s].
+    /// The P-wave-like bar speed `c = sqrt(E / rho)` \[m/s\].
     pub fn wave_speed(&self) -> f64 {
         (self.young_modulus / self.density).sqrt()
     }

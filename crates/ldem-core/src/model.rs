@@ -9,25 +9,25 @@ use crate::material::Material;
 /// eps_p, eps_r) + 8 (fracture area) + 1 (family).
 #[derive(Clone, Debug)]
 pub struct Model {
-    /// Reference positions [m].
+    /// Reference positions \[m\].
     pub positions: Vec<[f64; 3]>,
-    /// Lumped masses [kg].
+    /// Lumped masses \[kg\].
     pub mass: Vec<f64>,
     /// Bar end nodes.
     pub ends: Vec<[u32; 2]>,
     /// Bar families.
     pub family: Vec<Family>,
-    /// Reference bar lengths [m].
+    /// Reference bar lengths \[m\].
     pub l0: Vec<f64>,
-    /// Undamaged axial stiffness `EA` [N].
+    /// Undamaged axial stiffness `EA` \[N\].
     pub ea: Vec<f64>,
     /// Peak strains.
     pub eps_p: Vec<f64>,
     /// Strains at which tension is lost, `kr eps_p`.
     pub eps_r: Vec<f64>,
-    /// Fracture areas `A_f` [m^2].
+    /// Fracture areas `A_f` \[m^2\].
     pub fracture_area: Vec<f64>,
-    /// Mass-proportional damping factor `Df` [1/s].
+    /// Mass-proportional damping factor `Df` \[1/s\].
     pub damping: f64,
     /// The softening branch of every bar.
     pub softening: crate::law::Softening,
@@ -36,9 +36,9 @@ pub struct Model {
 /// Per-bar material values that override the homogeneous material (random fields).
 #[derive(Clone, Debug, Default)]
 pub struct BarFields {
-    /// Young's modulus per bar [Pa], if it varies.
+    /// Young's modulus per bar \[Pa\], if it varies.
     pub young_modulus: Option<Vec<f64>>,
-    /// Fracture energy per bar [N/m], if it varies.
+    /// Fracture energy per bar \[N/m\], if it varies.
     pub fracture_energy: Option<Vec<f64>>,
 }
 
@@ -168,7 +168,7 @@ impl Model {
         (n, worst)
     }
 
-    /// Total mass [kg].
+    /// Total mass \[kg\].
     pub fn total_mass(&self) -> f64 {
         self.mass.iter().sum()
     }

@@ -38,12 +38,12 @@ const MAX_BARS: usize = 1 << 31;
 /// `s = t - t_r / 2` after), `s = 0` for `t <= 0`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Ramp {
-    /// Ramp time [s]; 0 means a step in velocity at `t = 0`.
+    /// Ramp time \[s\]; 0 means a step in velocity at `t = 0`.
     pub ramp_time: f64,
 }
 
 impl Ramp {
-    /// `s(t)` [s] (multiply by a velocity to get a displacement).
+    /// `s(t)` \[s\] (multiply by a velocity to get a displacement).
     pub fn s(&self, t: f64) -> f64 {
         if t <= 0.0 {
             0.0
@@ -63,7 +63,7 @@ pub struct Constraint {
     pub node: u32,
     /// Bit `a` set: axis `a` is prescribed.
     pub mask: u8,
-    /// Velocity amplitude per axis [m/s].
+    /// Velocity amplitude per axis \[m/s\].
     pub amplitude: [f64; 3],
 }
 
@@ -82,9 +82,9 @@ pub struct Loading {
 /// Sums over bars at a sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BarSums {
-    /// Recoverable elastic energy [J].
+    /// Recoverable elastic energy \[J\].
     pub elastic: f64,
-    /// Energy dissipated by fracture [J].
+    /// Energy dissipated by fracture \[J\].
     pub fracture: f64,
     /// Bars that have reached their peak strain.
     pub damaged: usize,
@@ -95,15 +95,15 @@ pub struct BarSums {
 /// What one step reports.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct StepReport {
-    /// Time `t_n` of the state the forces were computed on [s].
+    /// Time `t_n` of the state the forces were computed on \[s\].
     pub time: f64,
-    /// Sum of bar forces on each reaction group's nodes at `t_n` [N].
+    /// Sum of bar forces on each reaction group's nodes at `t_n` \[N\].
     pub reactions: Vec<[f64; 3]>,
-    /// Kinetic energy at `t_n` (free degrees of freedom) [J].
+    /// Kinetic energy at `t_n` (free degrees of freedom) \[J\].
     pub kinetic: f64,
-    /// External work up to `t_n` [J].
+    /// External work up to `t_n` \[J\].
     pub work: f64,
-    /// Energy dissipated by damping up to `t_n` [J].
+    /// Energy dissipated by damping up to `t_n` \[J\].
     pub damping: f64,
     /// Bars that reached their peak strain during this step.
     pub newly_damaged: usize,
@@ -114,15 +114,15 @@ pub struct StepReport {
 /// Energies at a sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Energies {
-    /// Kinetic [J].
+    /// Kinetic \[J\].
     pub kinetic: f64,
-    /// Elastic [J].
+    /// Elastic \[J\].
     pub elastic: f64,
-    /// Dissipated by fracture [J].
+    /// Dissipated by fracture \[J\].
     pub fracture: f64,
-    /// Dissipated by damping [J].
+    /// Dissipated by damping \[J\].
     pub damping: f64,
-    /// Work of the prescribed motions [J].
+    /// Work of the prescribed motions \[J\].
     pub work: f64,
 }
 
@@ -195,7 +195,7 @@ pub struct Solver {
     f: Vec<[f64; 3]>,
     dt_over_m: Vec<f64>,
     node_constraint: Vec<u32>,
-    /// `bar_start[i]..bar_start[i+1]`: the bars whose first end is node `i`.
+    /// `bar_start[i]..bar_start\[i+1\]`: the bars whose first end is node `i`.
     bar_start: Vec<u32>,
     secant: Vec<f64>,
     eps_max: Vec<f64>,
@@ -335,7 +335,7 @@ impl Solver {
     pub fn loading(&self) -> &Loading {
         &self.loading
     }
-    /// The time step [s].
+    /// The time step \[s\].
     pub fn dt(&self) -> f64 {
         self.dt
     }
@@ -343,7 +343,7 @@ impl Solver {
     pub fn steps(&self) -> u64 {
         self.step
     }
-    /// Current time `t_n = n dt` [s].
+    /// Current time `t_n = n dt` \[s\].
     pub fn time(&self) -> f64 {
         self.step as f64 * self.dt
     }
@@ -374,7 +374,7 @@ impl Solver {
         let l = crate::lattice::distance(self.x[i as usize], self.x[j as usize]);
         (l - self.model.l0[b]) / self.model.l0[b]
     }
-    /// Force of bar `b` at the current positions without changing its state [N].
+    /// Force of bar `b` at the current positions without changing its state \[N\].
     pub fn bar_force(&self, b: usize) -> f64 {
         let mut s = self.bar_state(b);
         law::force(&self.model.params(b), &mut s, self.bar_strain(b))

@@ -29,7 +29,7 @@ fn bar_axis(model: &Model, b: usize) -> ([f64; 3], f64) {
     ([d[0] / l, d[1] / l, d[2] / l], model.ea[b] / model.l0[b])
 }
 
-/// A rigorous upper bound of `omega_max` [rad/s] (Gershgorin, see the module docs).
+/// A rigorous upper bound of `omega_max` \[rad/s\] (Gershgorin, see the module docs).
 pub fn gershgorin(model: &Model) -> f64 {
     let nn = model.node_count();
     // Per node and row: sum over bars of k |n_a| (|n_x| + |n_y| + |n_z|), which appears once in
@@ -84,7 +84,7 @@ fn apply(model: &Model, axes: &[([f64; 3], f64)], x: &[[f64; 3]], y: &mut [[f64;
     }
 }
 
-/// An estimate of `omega_max` [rad/s] from below: the square root of the Rayleigh quotient
+/// An estimate of `omega_max` \[rad/s\] from below: the square root of the Rayleigh quotient
 /// after `iterations` power iterations from a fixed alternating start vector (deterministic).
 pub fn power_iteration(model: &Model, iterations: usize) -> f64 {
     let nn = model.node_count();

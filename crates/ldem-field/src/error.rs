@@ -7,7 +7,7 @@ pub enum FieldError {
     /// A scalar parameter is out of its admissible range.
     #[error("`{field}` = {value} is not admissible: expected {admissible}")]
     InvalidParameter {
-        /// Name of the parameter, as in [`crate::FieldSpec`] (e.g. `correlation_length[1]`).
+        /// Name of the parameter, as in [`crate::FieldSpec`] (e.g. `correlation_length\[1\]`).
         field: &'static str,
         /// The value given.
         value: f64,

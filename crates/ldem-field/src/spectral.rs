@@ -401,7 +401,7 @@ mod tests {
     /// Per realization `r` in `0..reals` (seed 2024, realization streams): the node
     /// covariance estimate `C(0) = mean z^2` and the sample correlations
     /// `C(L) / C(0)`, `C(L) = mean z(p) z(p + L e_a)` over box nodes and the three axes, for
-    /// the node lags `lags[1..]` (`lags[0]` must be 0). Also the largest clipped fraction.
+    /// the node lags `lags\[1..\]` (`lags\[0\]` must be 0). Also the largest clipped fraction.
     fn lag_estimates(corr: Correlation, lags: &[usize], reals: u32) -> (Vec<Vec<f64>>, f64) {
         let m = 16 * POINTS_PER_CORRELATION_LENGTH; // box of 16 lc: m + 1 nodes per axis
         let bounds = ([0.0; 3], [16.0; 3]);

@@ -70,7 +70,7 @@ impl Series {
     }
 }
 
-/// Title, axis labels (with units, e.g. `"strain ε [-]"`), size and axis scales of a plot.
+/// Title, axis labels (with units, e.g. `"strain ε \[-\]"`), size and axis scales of a plot.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinePlot {
     /// Title above the plot; empty for none.

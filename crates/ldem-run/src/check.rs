@@ -21,15 +21,15 @@ pub struct Check {
     /// Lines on the random fields and clipped bars.
     pub fields: Vec<String>,
     pub modules: [u64; 3],
-    /// Module size L [m].
+    /// Module size L \[m\].
     pub module_size: f64,
-    /// The box of modules [m].
+    /// The box of modules \[m\].
     pub dimensions: [f64; 3],
     /// The shape, when the body is not the full box.
     pub shape: Option<ShapeFigures>,
     pub nodes: usize,
     pub bars: usize,
-    /// The lattice's mass and rho times the body's volume [kg].
+    /// The lattice's mass and rho times the body's volume \[kg\].
     pub total_mass: f64,
     pub nominal_mass: f64,
     pub test: TestFigures,
@@ -43,7 +43,7 @@ pub struct Check {
     pub bilinear: Option<Bilinear>,
     /// The calibration to `material.tensile_strength`, when given.
     pub calibration: Option<Calibrated>,
-    /// Tension strength of a representative prism of this lattice [Pa] and over `E eps_p`,
+    /// Tension strength of a representative prism of this lattice \[Pa\] and over `E eps_p`,
     /// or why it was not measured.
     pub lattice_strength: Option<f64>,
     pub lattice_strength_ratio: Option<f64>,
@@ -53,25 +53,25 @@ pub struct Check {
     pub crack_energy: Option<CrackFigures>,
     pub crack_energy_error: Option<String>,
     pub families: Vec<FamilyFigures>,
-    /// The largest module size with kr >= 1 [m].
+    /// The largest module size with kr >= 1 \[m\].
     pub largest_stable_module: f64,
-    /// Bounds on the highest angular frequency [rad/s].
+    /// Bounds on the highest angular frequency \[rad/s\].
     pub omega_gershgorin: f64,
     pub omega_power_iteration: f64,
-    /// The time step [s], over L/c, and where it came from.
+    /// The time step \[s\], over L/c, and where it came from.
     pub dt: f64,
     pub dt_over_transit: f64,
     pub dt_source: String,
-    /// The fixed rule 0.6 L/c [s].
+    /// The fixed rule 0.6 L/c \[s\].
     pub dt_fixed_rule: f64,
     pub planned: Planned,
     /// Steps between history rows at the start, and the row budget.
     pub sample_every: u64,
     pub max_rows: u64,
-    /// 1/Rf^2 and Gf/E [m].
+    /// 1/Rf^2 and Gf/E \[m\].
     pub length_rf: f64,
     pub length_gf_e: f64,
-    /// Rf^2 sqrt(E/rho) and Df [1/s].
+    /// Rf^2 sqrt(E/rho) and Df \[1/s\].
     pub rate_rf: f64,
     pub rate_damping: f64,
     /// Estimated peak bytes of the run.
@@ -122,7 +122,7 @@ pub struct GaugeFigures {
 /// How quasi-static the loading is.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct QuasiStatic {
-    /// Time for the nominal strain to reach eps_p [s].
+    /// Time for the nominal strain to reach eps_p \[s\].
     pub time_to_peak_strain: f64,
     /// That time in wave transits of the longest side.
     pub transits: f64,
@@ -182,7 +182,7 @@ pub struct Planned {
     /// The strain limit of a run to failure, and in eps_p.
     pub strain_limit: f64,
     pub strain_limit_over_eps_p: f64,
-    /// The planned duration [s] and steps of a run with an end.
+    /// The planned duration \[s\] and steps of a run with an end.
     pub duration: f64,
     pub steps: f64,
 }

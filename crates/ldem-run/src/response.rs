@@ -8,17 +8,17 @@ use ldem_core::experiment::Responses;
 /// What a response measures, for the scale law's dimensionless form.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kind {
-    /// A stress [Pa]: over `E eps_p`.
+    /// A stress \[Pa\]: over `E eps_p`.
     Stress,
-    /// A strain [-]: over `eps_p`.
+    /// A strain \[-\]: over `eps_p`.
     Strain,
-    /// An energy [J]: over `E eps_p^2 V`.
+    /// An energy \[J\]: over `E eps_p^2 V`.
     Energy,
-    /// A force [N].
+    /// A force \[N\].
     Force,
-    /// A length [m].
+    /// A length \[m\].
     Length,
-    /// A ratio [-].
+    /// A ratio \[-\].
     Ratio,
     /// A number of bars.
     Count,

@@ -38,7 +38,7 @@ pub struct Resume {
 pub struct RunInfo {
     /// Names of the test's extra history columns (CMOD, lateral strain, ...).
     pub extra_columns: Vec<String>,
-    /// The time step [s].
+    /// The time step \[s\].
     pub dt: f64,
     /// How the history is sampled.
     pub sampling: Sampling,
@@ -187,7 +187,7 @@ pub struct RunResult {
     pub test: TestKind,
     /// How the nominal stress of the test is computed.
     pub stress_formula: String,
-    /// The specimen's characteristic size D [m].
+    /// The specimen's characteristic size D \[m\].
     pub characteristic_size: f64,
     /// Names of the test's extra history columns.
     pub extra_columns: Vec<String>,
@@ -205,13 +205,13 @@ pub struct RunResult {
     pub solver: Solver,
     /// The material's peak strain.
     pub eps_p: f64,
-    /// Time step [s] and the bound on the highest frequency it came from [rad/s].
+    /// Time step \[s\] and the bound on the highest frequency it came from \[rad/s\].
     pub dt: f64,
     pub omega_bound: f64,
     pub nodes: usize,
     pub bars: usize,
     pub threads: usize,
-    /// Wall time of the steps [s].
+    /// Wall time of the steps \[s\].
     pub wall_seconds: f64,
 }
 
@@ -286,9 +286,9 @@ pub struct Summary {
     pub commit: String,
     pub stop_reason: StopReason,
     pub test: String,
-    /// Nominal stress when the first bar reached its peak strain [Pa].
+    /// Nominal stress when the first bar reached its peak strain \[Pa\].
     pub sigma_f: Option<f64>,
-    /// Peak nominal stress [Pa].
+    /// Peak nominal stress \[Pa\].
     pub sigma_r: Option<f64>,
     /// The specimen's nominal strain at the peak stress.
     pub eps_r: Option<f64>,

@@ -325,7 +325,7 @@ impl LdemInputs {
 }
 
 /// The paper's eq. 18: `Y2i = (Y1i / Y1a) Y2a` for every response `y1[i]` of material 1
-/// (`y1[0]` is `Y1a`, the reference size), given the response `y2a` of material 2 at the
+/// (`y1\[0\]` is `Y1a`, the reference size), given the response `y2a` of material 2 at the
 /// reference size. The result has one entry per `y1` (its first is `y2a`).
 ///
 /// Valid only when the two materials' groups agree at every size (eq. 19).
