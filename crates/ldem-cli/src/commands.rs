@@ -2,13 +2,10 @@
 
 use crate::error::CliError;
 use ldem_case::case::Case;
-use ldem_case::prepare;
 use ldem_case::{load_case, resolve_seed};
 use ldem_core::experiment::Sample;
-use ldem_core::solver::Solver;
 use ldem_io::RunDir;
 use ldem_io::output;
-use ldem_run::thread_pool;
 use ldem_run::{Observer, RunInfo, RunOptions, Step, StopReason};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -576,32 +573,18 @@ fn peak_rss_bytes() -> Option<u64> {
     Some(kb * 1024)
 }
 
-/// `ldem bench`: the peer benchmark's lattice and loading (shared bench deck: E = 30 GPa,
-/// rho = 2400 kg/m^3, nu = 0.25, L = 0.01 m, Df = 2000 1/s, one end pulled at 0.03 m/s),
-/// timed over the stepping loop alone.
+/// `ldem bench`: `ldem_run::bench` on a box of `--modules`, per thread count, with the
+/// process's peak resident size; medians per thread count.
 pub fn bench(a: BenchArgs) -> Result<(), CliError> {
-    let [nx, ny, nz] = match a.modules[..] {
-        [x, y, z] if x > 0 && y > 0 && z > 0 => [x, y, z],
+    let modules = match a.modules[..] {
+        [x, y, z] => [x, y, z],
         _ => {
             return Err(CliError::Usage(
                 "--modules takes three positive counts, e.g. 20,20,40".into(),
             ));
         }
     };
-    let mut case = Case {
-        name: "bench".into(),
-        ..Case::default()
-    };
-    // The long axis is x here (z in the LAMMPS deck): 40 x 20 x 20 modules.
-    case.geometry.modules = [nz as u64, nx as u64, ny as u64];
-    case.geometry.module_size = 0.01;
-    case.material.young_modulus = 30e9;
-    case.material.density = 2400.0;
-    case.material.damping = 2000.0;
-    case.material.fracture_energy = 100.0;
-    case.material.failure_factor = 5.0;
-    case.loading.strain_rate = 0.03 / (nz as f64 * 0.01);
-    case.validate()?;
+    let case = ldem_run::bench::bench_case(modules)?;
     let kernel: ldem_core::Kernel = a.kernel.parse().map_err(|e| {
         CliError::Usage(format!(
             "--kernel {}: {e}; this CPU runs {}",
@@ -621,28 +604,17 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     println!("ldem,threads,run,loop_seconds,bar_steps_per_second,peak_rss_bytes,bytes_per_bar");
     let mut medians = Vec::new();
     for &t in &a.threads {
-        let pool = thread_pool(t)?;
         let mut rates = Vec::new();
         for run in 1..=a.repeat.max(1) {
-            let p = prepare(&case)?;
-            let bars = p.model.bar_count();
-            let (secs, rss) = pool.install(|| {
-                let mut s = Solver::new(p.model, p.setup.loading.clone(), p.dt)
-                    .map_err(|e| CliError::Case(e.to_string()))?;
-                s.set_kernel(kernel)
-                    .map_err(|e| CliError::Usage(format!("--kernel {}: {e}", a.kernel)))?;
-                drop(p.lattice);
-                let t0 = Instant::now();
-                for n in 0..a.steps {
-                    std::hint::black_box(s.step(n % 500 == 0));
-                }
-                Ok::<_, CliError>((t0.elapsed().as_secs_f64(), peak_rss_bytes().unwrap_or(0)))
+            let (m, rss) = ldem_run::bench::measure(&case, kernel, t, run, a.steps, |_| {
+                peak_rss_bytes().unwrap_or(0)
             })?;
-            let rate = bars as f64 * a.steps as f64 / secs;
-            rates.push(rate);
+            rates.push(m.rate());
             println!(
-                "ldem,{t},{run},{secs:.5},{rate:.0},{rss},{:.1}",
-                rss as f64 / bars as f64
+                "ldem,{t},{run},{:.5},{:.0},{rss},{:.1}",
+                m.loop_seconds,
+                m.rate(),
+                rss as f64 / m.bars as f64
             );
         }
         rates.sort_by(f64::total_cmp);

@@ -12,6 +12,7 @@
 //! assert!(s.sigma_r.unwrap() > 0.0 && s.broken_bars > 0);
 //! ```
 
+pub mod bench;
 pub mod check;
 pub mod response;
 pub mod run;
