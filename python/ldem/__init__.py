@@ -142,11 +142,14 @@ class Run:
 def check(case: Case) -> Dict[str, Any]:
     """The figures that follow from a case without running it, as ``ldem check`` prints them.
 
-    Keys include ``nodes``, ``bars``, ``mass``, ``dt``, ``dt_source``, ``omega_max_bound``
-    (Gershgorin), ``omega_max_estimate`` (power iteration), ``eps_p``, ``families`` (per bar
-    family: ``bars``, ``ea``, ``kr``, ``fracture_area``), ``largest_stable_module``,
-    ``length_rf`` (1/Rf^2), ``length_gf_e`` (Gf/E), ``memory_bytes``, ``final_vtu_bytes``,
-    ``warnings`` and ``report`` (lines on the random fields).
+    The same library call as the command (``ldem_run::check``), as a dict: ``nodes``,
+    ``bars``, ``total_mass``, ``test`` (a dict), ``eps_p``, ``families`` (a list of dicts with
+    ``family``, ``bars``, ``ea``, ``kr``, ``fracture_area``), ``largest_stable_module``,
+    ``omega_gershgorin`` (bound), ``omega_power_iteration`` (estimate), ``dt``, ``dt_source``,
+    ``length_rf`` (1/Rf^2), ``length_gf_e`` (Gf/E), ``memory_bytes``, ``warnings``,
+    ``fields`` (lines on the random fields), ``lattice_strength``, ``crack_energy``, and the
+    output sizes ``final_vtu_bytes`` and ``frames_bytes``; None where a figure was not
+    computed. ``python/README.md`` lists every key.
 
     Raises CaseError when the case cannot be prepared (kr < 1, a lattice too large for this
     machine's memory).

@@ -2,12 +2,7 @@
 //! TOML), their derived figures, and runs, on the `ldem` libraries. The pure-Python package
 //! `ldem` wraps the raw results in numpy arrays.
 
-// The figures of `check` are one `serde_json::json!` literal.
-#![recursion_limit = "256"]
-
-use ldem_case::{Case, Error, load_case, prepare, resolve_seed, sampling, seed_of};
-use ldem_core::lattice::Family;
-use ldem_core::timestep;
+use ldem_case::{Case, Error, load_case, prepare, resolve_seed};
 use ldem_io::RunDir;
 use ldem_run::{Observer, RunInfo, RunOptions, RunResult, Step, StopReason};
 use pyo3::exceptions::{PyKeyError, PyKeyboardInterrupt, PyOSError, PyTypeError};
@@ -368,98 +363,28 @@ impl PyCase {
     }
 }
 
-/// The figures that follow from a case, as `ldem check` prints them.
+/// The figures that follow from a case, as `ldem check` prints them ([`ldem_run::check`]),
+/// with the sizes of the VTK output.
 #[pyfunction]
 fn check<'py>(py: Python<'py>, case: PyRef<'_, PyCase>) -> PyResult<Bound<'py, PyAny>> {
     let case = &case.case;
     case.check_memory(ldem_io::available_memory())
         .map_err(|e| py_err(py, e))?;
-    let p = py.detach(|| prepare(case)).map_err(|e| py_err(py, e))?;
-    let power = py.detach(|| timestep::power_iteration(&p.model, 200));
-    let mat = case.material();
-    let m = &p.model;
-    let l = case.geometry.module_size;
-    let c = mat.wave_speed();
-    let spec = case.box_spec();
-    let dims = spec.dimensions();
-    let present = p.body.present_count();
-    let t = &p.setup;
-    let longest = dims.iter().cloned().fold(0.0, f64::max);
-    let transit = longest / c;
-    let rate = ldem_case::specimen::nominal_strain_rate(case);
-    let to_peak = mat.eps_p() / rate + 0.5 * case.loading.ramp_time;
-    let k = mat.constants();
-    let mut families = serde_json::Map::new();
-    for f in Family::ALL {
-        let bars: Vec<usize> = (0..m.bar_count()).filter(|&b| m.family[b] == f).collect();
-        if bars.is_empty() {
-            continue;
-        }
-        families.insert(
-            f.name().to_string(),
-            serde_json::json!({
-                "bars": bars.len(),
-                "ea": bars.iter().map(|&b| m.ea[b]).fold(0.0, f64::max),
-                "kr": m.kr(bars[0]),
-                "fracture_area": bars.iter().map(|&b| m.fracture_area[b]).fold(0.0, f64::max),
-            }),
-        );
+    let k = py
+        .detach(|| ldem_run::check(case))
+        .map_err(|e| py_err(py, e))?;
+    let mut v = serde_json::to_value(&k).map_err(|e| PyTypeError::new_err(e.to_string()))?;
+    if let Some(o) = v.as_object_mut() {
+        let frame = ldem_io::output::vtu_bytes(k.nodes, k.bars);
+        o.insert("final_vtu_bytes".into(), frame.into());
+        o.insert("frames".into(), case.output.frames.into());
+        let n = if case.output.frames > 0 {
+            case.output.frames + 1
+        } else {
+            0
+        };
+        o.insert("frames_bytes".into(), (n * frame).into());
     }
-    let s = sampling(case, p.dt);
-    let planned = case.run.end_time.is_some() || case.end_strain().is_some();
-    let frame = ldem_io::output::vtu_bytes(m.node_count(), m.bar_count());
-    let memory = ldem_case::memory_estimate(m.node_count(), m.bar_count());
-    let v = serde_json::json!({
-        "name": case.name,
-        "seed": case.random.is_random().then(|| seed_of(case)),
-        "warnings": case.warnings(),
-        "report": p.report,
-        "modules": spec.modules,
-        "module_size": l,
-        "dimensions": dims,
-        "present_modules": present,
-        "modules_total": p.body.mask().len(),
-        "nodes": m.node_count(),
-        "bars": m.bar_count(),
-        "mass": m.total_mass(),
-        "mass_rho_volume": mat.density * present as f64 * l * l * l,
-        "test": t.kind.name(),
-        "characteristic_size": t.characteristic_size,
-        "stress_formula": t.stress_formula,
-        "gauge_length": t.gauge_length,
-        "loading_velocity": t.velocity,
-        "node_sets": t.sets.iter().map(|s| serde_json::json!({
-            "name": s.name, "nodes": s.nodes.len(), "velocity": s.velocity, "reported": s.report,
-        })).collect::<Vec<_>>(),
-        "wave_speed": c,
-        "time_to_peak_strain": to_peak,
-        "wave_transits_to_peak_strain": to_peak / transit,
-        "delta": k.delta,
-        "phi": k.phi,
-        "eps_p": mat.eps_p(),
-        "families": families,
-        "largest_stable_module": mat.largest_stable_module(),
-        "omega_max_bound": timestep::gershgorin(m),
-        "omega_max_estimate": power,
-        "omega_bound_used": p.omega_bound,
-        "dt": p.dt,
-        "dt_over_l_c": p.dt * c / l,
-        "dt_source": p.dt_source,
-        "dt_fixed_rule": 0.6 * l / c,
-        "planned_duration": planned.then(|| case.planned_duration()),
-        "planned_steps": planned.then(|| (case.planned_duration() / p.dt).round()),
-        "strain_limit": (!planned).then(|| case.run.strain_limit * mat.eps_p()),
-        "history_every": s.every,
-        "history_max_rows": s.max_rows,
-        "length_rf": 1.0 / (mat.failure_factor * mat.failure_factor),
-        "length_gf_e": mat.fracture_energy / mat.young_modulus,
-        "strain_rate_rf": mat.failure_factor * mat.failure_factor * c,
-        "strain_rate_damping": mat.damping,
-        "final_vtu_bytes": frame,
-        "frames": case.output.frames,
-        "memory_bytes": memory,
-        "memory_bytes_per_bar": memory as f64 / m.bar_count() as f64,
-    });
     from_json(py, &v)
 }
 
@@ -736,7 +661,16 @@ fn run<'py>(
         }
     };
     if progress {
-        print_progress(py, &figures, start);
+        let line = format!(
+            "ldem: {} after {} steps (t = {:.4e} s) in {:.1} s\n",
+            result.stop_reason.describe(),
+            result.responses.steps,
+            result.solver.time(),
+            result.wall_seconds
+        );
+        if let Ok(e) = py.import("sys").and_then(|s| s.getattr("stderr")) {
+            e.call_method1("write", (line,))?;
+        }
     }
     if let Some(d) = &mut dir {
         if let Some(e) = d.take_error() {

@@ -136,8 +136,10 @@ def test_check_gives_the_figures_of_the_command(ldem_bin: Path) -> None:
     assert int(lines["bars"]) == c["bars"]
     assert float(lines["eps_p"]) == pytest.approx(c["eps_p"], rel=1e-6)
     assert float(lines["time step"].split(" s")[0]) == pytest.approx(c["dt"], rel=1e-6)
-    assert sum(f["bars"] for f in c["families"].values()) == c["bars"]
-    assert all(f["kr"] >= 1 for f in c["families"].values())
-    assert c["dt"] < 2 / c["omega_max_bound"]
-    assert c["omega_max_estimate"] <= c["omega_max_bound"]
+    assert sum(f["bars"] for f in c["families"]) == c["bars"]
+    assert [f["family"] for f in c["families"]] == ["corner-normal", "centre-normal", "diagonal"]
+    assert all(f["kr"] >= 1 for f in c["families"])
+    assert c["dt"] < 2 / c["omega_gershgorin"]
+    assert c["omega_power_iteration"] <= c["omega_gershgorin"]
+    assert c["total_mass"] > 0 and c["planned"]["to_failure"] is True
     assert c["memory_bytes"] > 0 and c["largest_stable_module"] > case.get("geometry.module_size")

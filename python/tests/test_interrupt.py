@@ -19,8 +19,9 @@ def tasks():
 
 out = sys.argv[1]
 case = ldem.Case.default()
-# Large enough to run for minutes on two cores.
-case.set("geometry.modules", [60, 12, 12])
+# A slow loading: the run to failure takes minutes.
+case.set("geometry.modules", [30, 6, 6])
+case.set("loading.strain_rate", 0.001)
 before = tasks()
 try:
     ldem.run(case, threads=2, out=out, progress=True)
@@ -42,6 +43,7 @@ def test_sigint_stops_the_run_and_raises_keyboard_interrupt(tmp_path: Path) -> N
     try:
         # The first progress line (after two seconds) says the run is under way.
         line = p.stderr.readline()
+        assert " steps/s" in line, line + p.stderr.read()
         assert line.startswith("ldem: step"), line + p.stderr.read()
         sent = time.monotonic()
         p.send_signal(signal.SIGINT)
@@ -56,6 +58,8 @@ def test_sigint_stops_the_run_and_raises_keyboard_interrupt(tmp_path: Path) -> N
     # No thread of the run is left: as many as before it.
     assert int(words[2]) == int(words[1]), stdout
     assert took < 60
+    # The run ended at the signal, long before its end.
+    assert "interrupted after" in stderr, stderr
     status = json.loads((out / "status.json").read_text())
     assert status["status"] == "interrupted"
     assert (out / "checkpoint.bin").is_file()

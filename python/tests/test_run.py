@@ -147,7 +147,7 @@ def test_a_numerical_failure_raises_with_the_run(tmp_path: Path) -> None:
     case = small_case()
     c = ldem.check(case)
     # Ten times the stability limit 2 / omega_max.
-    case.set("run.time_step", 20.0 / c["omega_max_bound"])
+    case.set("run.time_step", 20.0 / c["omega_gershgorin"])
     with pytest.raises(ldem.NumericalError) as e:
         ldem.run(case, out=tmp_path / "failed")
     assert isinstance(e.value, RuntimeError)
