@@ -676,6 +676,14 @@ impl Case {
                 ));
             }
         }
+        if let Some(seed) = self.random.seed
+            && seed > ldem_field::MAX_SEED
+        {
+            errs.push(format!(
+                "random.seed = {seed}: must be at most 2^53 - 1 = {}, the largest integer every reader of case, CSV and JSON files keeps exactly",
+                ldem_field::MAX_SEED
+            ));
+        }
         if !errs.is_empty() {
             return Err(Error::Case(errs.join("\n")));
         }

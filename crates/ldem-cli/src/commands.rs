@@ -77,6 +77,7 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
     let mut case = load_case(a.case.as_deref(), &a.set)?;
     if let Some(s) = a.seed {
         case.random.seed = Some(s);
+        case.validate()?;
     }
     resolve_seed(&mut case);
     let out = a
@@ -321,6 +322,7 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
     let mut case = load_case(a.case.as_deref(), &a.set)?;
     if let Some(s) = a.seed {
         case.random.seed = Some(s);
+        case.validate()?;
     }
     case.check_memory(ldem_io::available_memory())?;
     let k = ldem_run::check(&case)?;

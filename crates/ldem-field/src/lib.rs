@@ -76,7 +76,7 @@ pub use poles::PolesField;
 pub use spec::{Bounds, Correlation, FieldSpec, Generator, MAX_GRID_CELLS, validate_bounds};
 pub use spectral::SpectralField;
 pub use stats::FieldStats;
-pub use streams::{FieldRng, Purpose, Streams};
+pub use streams::{FieldRng, MAX_SEED, Purpose, Streams};
 pub use weibull::{MAX_CV, MIN_CV, Weibull, shape_from_cv, standard_normal_cdf};
 
 use rand::Rng;

@@ -85,10 +85,11 @@ impl Streams {
         rng
     }
 
-    /// The seed of Monte Carlo realization `k`: the first `u64` of the
-    /// [`Purpose::Realization(k)`](Purpose::Realization) stream.
+    /// The seed of Monte Carlo realization `k`: the high 53 bits of the first `u64` of the
+    /// [`Purpose::Realization(k)`](Purpose::Realization) stream, so that it is at most
+    /// [`MAX_SEED`] and every reader of a case, CSV or JSON file keeps it exactly.
     pub fn realization_seed(&self, k: u32) -> u64 {
-        self.stream(Purpose::Realization(k)).next_u64()
+        self.stream(Purpose::Realization(k)).next_u64() >> 11
     }
 
     /// The streams of Monte Carlo realization `k`: `Streams::new(self.realization_seed(k))`.
@@ -96,6 +97,10 @@ impl Streams {
         Streams::new(self.realization_seed(k))
     }
 }
+
+/// The largest seed: 2^53 - 1, the largest integer that a double (JSON readers, spreadsheets)
+/// and a TOML integer both hold exactly.
+pub const MAX_SEED: u64 = (1 << 53) - 1;
 
 fn splitmix64(state: &mut u64) -> u64 {
     *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -194,6 +199,13 @@ mod tests {
     fn realization_seeds_distinct_and_reproducible() {
         let s = Streams::new(1);
         let seeds: Vec<u64> = (0..100).map(|k| s.realization_seed(k)).collect();
+        assert!(
+            seeds.iter().all(|&x| x <= MAX_SEED),
+            "every seed fits in 53 bits"
+        );
+        // Drawn from the whole range: the largest of 100 uniform 53-bit draws lies above
+        // 2^52 but with probability 2^-100.
+        assert!(seeds.iter().any(|&x| x > MAX_SEED / 2));
         let mut sorted = seeds.clone();
         sorted.sort_unstable();
         sorted.dedup();
