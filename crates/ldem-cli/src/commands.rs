@@ -105,8 +105,6 @@ pub struct RunOutcome {
     pub status: String,
     /// The history rows.
     pub rows: Vec<Sample>,
-    /// The summary as written to `summary.json`.
-    pub summary: serde_json::Value,
 }
 
 /// Runs a case into `out` (created; refused if not empty unless `force`) on `threads`
@@ -174,13 +172,22 @@ fn run_with(
         &mut (&mut progress, &mut *dir),
     );
     progress.finish();
-    let result = match result {
-        Ok(r) => r,
-        Err(e) => {
-            dir.write_error(&e);
-            return Err(e);
-        }
-    };
+    let result = result.inspect_err(|e| dir.write_error(e))?;
+    conclude(&result, dir, quiet)?;
+    Ok(RunOutcome {
+        responses: result.responses,
+        status: result.stop_reason.name().to_string(),
+        rows: result.rows,
+    })
+}
+
+/// Ends a run into its run directory: writes what the run leaves, reports the end on standard
+/// error, and returns the run as an error when it was interrupted or failed numerically.
+pub(crate) fn conclude(
+    result: &ldem_run::RunResult,
+    dir: &mut RunDir,
+    quiet: bool,
+) -> Result<(), CliError> {
     if let Some(e) = dir.take_error() {
         dir.write_error(&e);
         return Err(e);
@@ -188,7 +195,7 @@ fn run_with(
     if result.stop_reason == StopReason::Interrupted {
         dir.set_message(format!("signal {}", crate::signals::received()));
     }
-    dir.finish(&result).inspect_err(|e| dir.write_error(e))?;
+    dir.finish(result).inspect_err(|e| dir.write_error(e))?;
     let out = dir.dir();
     let r = &result.responses;
     if !quiet {
@@ -230,17 +237,12 @@ fn run_with(
             result.failure.as_deref().unwrap_or(""),
             out.display()
         ))),
-        _ => Ok(RunOutcome {
-            responses: result.responses,
-            status: result.stop_reason.name().to_string(),
-            summary: serde_json::to_value(result.summary()).unwrap_or_default(),
-            rows: result.rows,
-        }),
+        _ => Ok(()),
     }
 }
 
 /// A progress bar on a terminal, periodic lines otherwise.
-struct Progress {
+pub(crate) struct Progress {
     bar: Option<indicatif::ProgressBar>,
     quiet: bool,
     last: Instant,
@@ -249,7 +251,7 @@ struct Progress {
 }
 
 impl Progress {
-    fn new(quiet: bool) -> Progress {
+    pub(crate) fn new(quiet: bool) -> Progress {
         Progress {
             bar: None,
             quiet,
@@ -259,7 +261,7 @@ impl Progress {
         }
     }
 
-    fn finish(&self) {
+    pub(crate) fn finish(&self) {
         if let Some(b) = &self.bar {
             b.finish_and_clear();
         }

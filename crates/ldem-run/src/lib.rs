@@ -14,6 +14,7 @@
 
 pub mod response;
 pub mod run;
+pub mod scale;
 
 pub use ldem_case::{Case, Error, Prepared, prepare};
 pub use response::Response;
