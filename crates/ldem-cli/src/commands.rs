@@ -77,6 +77,7 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
     let mut case = load_case(a.case.as_deref(), &a.set)?;
     if let Some(s) = a.seed {
         case.random.seed = Some(s);
+        case.validate()?;
     }
     resolve_seed(&mut case);
     let out = a
@@ -100,8 +101,6 @@ pub struct RunOutcome {
     pub status: String,
     /// The history rows.
     pub rows: Vec<Sample>,
-    /// The summary as written to `summary.json`.
-    pub summary: serde_json::Value,
 }
 
 /// Runs a case into `out` (created; refused if not empty unless `force`) on `threads`
@@ -169,13 +168,22 @@ fn run_with(
         &mut (&mut progress, &mut *dir),
     );
     progress.finish();
-    let result = match result {
-        Ok(r) => r,
-        Err(e) => {
-            dir.write_error(&e);
-            return Err(e);
-        }
-    };
+    let result = result.inspect_err(|e| dir.write_error(e))?;
+    conclude(&result, dir, quiet)?;
+    Ok(RunOutcome {
+        responses: result.responses,
+        status: result.stop_reason.name().to_string(),
+        rows: result.rows,
+    })
+}
+
+/// Ends a run into its run directory: writes what the run leaves, reports the end on standard
+/// error, and returns the run as an error when it was interrupted or failed numerically.
+pub(crate) fn conclude(
+    result: &ldem_run::RunResult,
+    dir: &mut RunDir,
+    quiet: bool,
+) -> Result<(), CliError> {
     if let Some(e) = dir.take_error() {
         dir.write_error(&e);
         return Err(e);
@@ -183,7 +191,7 @@ fn run_with(
     if result.stop_reason == StopReason::Interrupted {
         dir.set_message(format!("signal {}", crate::signals::received()));
     }
-    dir.finish(&result).inspect_err(|e| dir.write_error(e))?;
+    dir.finish(result).inspect_err(|e| dir.write_error(e))?;
     let out = dir.dir();
     let r = &result.responses;
     if !quiet {
@@ -225,17 +233,12 @@ fn run_with(
             result.failure.as_deref().unwrap_or(""),
             out.display()
         ))),
-        _ => Ok(RunOutcome {
-            responses: result.responses,
-            status: result.stop_reason.name().to_string(),
-            summary: serde_json::to_value(result.summary()).unwrap_or_default(),
-            rows: result.rows,
-        }),
+        _ => Ok(()),
     }
 }
 
 /// A progress bar on a terminal, periodic lines otherwise.
-struct Progress {
+pub(crate) struct Progress {
     bar: Option<indicatif::ProgressBar>,
     quiet: bool,
     last: Instant,
@@ -244,7 +247,7 @@ struct Progress {
 }
 
 impl Progress {
-    fn new(quiet: bool) -> Progress {
+    pub(crate) fn new(quiet: bool) -> Progress {
         Progress {
             bar: None,
             quiet,
@@ -254,7 +257,7 @@ impl Progress {
         }
     }
 
-    fn finish(&self) {
+    pub(crate) fn finish(&self) {
         if let Some(b) = &self.bar {
             b.finish_and_clear();
         }
@@ -321,6 +324,7 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
     let mut case = load_case(a.case.as_deref(), &a.set)?;
     if let Some(s) = a.seed {
         case.random.seed = Some(s);
+        case.validate()?;
     }
     case.check_memory(ldem_io::available_memory())?;
     let k = ldem_run::check(&case)?;

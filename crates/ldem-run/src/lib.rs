@@ -16,6 +16,7 @@ pub mod bench;
 pub mod check;
 pub mod response;
 pub mod run;
+pub mod scale;
 
 pub use check::{Check, check};
 pub use ldem_case::{Case, Error, Prepared, prepare};
