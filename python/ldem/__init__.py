@@ -18,7 +18,7 @@ from typing import Any, Dict, List, Optional, Union
 
 import numpy as np
 
-from . import _ldem
+from . import _ldem, scale
 from ._errors import CaseError, NumericalError
 from ._ldem import HISTORY_COLUMNS, Case, version
 
@@ -33,6 +33,7 @@ __all__ = [
     "Run",
     "check",
     "run",
+    "scale",
     "version",
 ]
 

@@ -81,3 +81,12 @@ def run(
 
 def version() -> str:
     """The version and the commit, as ``ldem --version`` prints them."""
+
+def scale_groups(case: Case) -> Dict[str, Any]:
+    """The dimensionless groups of a case (see ``ldem.scale.groups``)."""
+
+def scale_compare(a: Case, b: Case, tolerance: float = 1e-9) -> Dict[str, Any]:
+    """Two cases compared by their groups and settings (see ``ldem.scale.compare``)."""
+
+def scale_make_similar(case: Case, length: float = 1.0, time: float = 1.0, mass: float = 1.0) -> Case:
+    """The case exactly similar to ``case`` (see ``ldem.scale.make_similar``)."""

@@ -29,9 +29,7 @@ fn ldem_exception(py: Python<'_>, class: &str, message: String, key: Option<&str
 /// or argument, `OSError` for a file, `NumericalError` (a `RuntimeError`), `KeyboardInterrupt`.
 fn py_err(py: Python<'_>, e: Error) -> PyErr {
     match &e {
-        Error::Case(_) | Error::Usage(_) => {
-            ldem_exception(py, "CaseError", e.to_string(), e.key())
-        }
+        Error::Case(_) | Error::Usage(_) => ldem_exception(py, "CaseError", e.to_string(), e.key()),
         Error::Io { .. } => PyOSError::new_err(e.to_string()),
         Error::Numerical(_) => ldem_exception(py, "NumericalError", e.to_string(), None),
         Error::Interrupted { .. } => PyKeyboardInterrupt::new_err(e.to_string()),
@@ -202,7 +200,9 @@ impl PyCase {
             }
         } else {
             Some(source.extract::<PathBuf>().map_err(|_| {
-                PyTypeError::new_err("Case.from_toml takes a path (str or os.PathLike) or TOML text")
+                PyTypeError::new_err(
+                    "Case.from_toml takes a path (str or os.PathLike) or TOML text",
+                )
             })?)
         };
         match path {
@@ -412,7 +412,9 @@ impl Observer for Watch<'_> {
         }
     }
     fn step(&mut self, s: &Step<'_>) -> bool {
-        self.progress.step.store(s.solver.steps(), Ordering::Relaxed);
+        self.progress
+            .step
+            .store(s.solver.steps(), Ordering::Relaxed);
         self.progress
             .time
             .store(s.solver.time().to_bits(), Ordering::Relaxed);
@@ -488,7 +490,8 @@ fn result_dict<'py>(
             "f8",
             f64_bytes(
                 py,
-                rows.iter().map(|s| s.extra.get(k).copied().unwrap_or(f64::NAN)),
+                rows.iter()
+                    .map(|s| s.extra.get(k).copied().unwrap_or(f64::NAN)),
             ),
         ))?;
     }
@@ -537,7 +540,9 @@ fn result_dict<'py>(
         (nb, 2),
         i64_bytes(
             py,
-            m.ends.iter().flat_map(|e| [i64::from(e[0]), i64::from(e[1])]),
+            m.ends
+                .iter()
+                .flat_map(|e| [i64::from(e[0]), i64::from(e[1])]),
         ),
     ))?;
     fin.append((
@@ -694,6 +699,75 @@ fn run<'py>(
     result_dict(py, &result, dir.as_ref().map(|d| d.dir()))
 }
 
+fn groups_json(gs: &[ldem_run::scale::Group]) -> serde_json::Value {
+    gs.iter()
+        .map(|g| serde_json::json!({"name": g.name, "value": g.value, "expression": g.expression}))
+        .collect()
+}
+
+/// The dimensionless groups of a case ([`ldem_run::scale::groups`]).
+#[pyfunction]
+fn scale_groups<'py>(py: Python<'py>, case: PyRef<'_, PyCase>) -> PyResult<Bound<'py, PyAny>> {
+    let g = ldem_run::scale::groups(&case.case).map_err(|e| py_err(py, e))?;
+    let v = serde_json::json!({
+        "pi": groups_json(&g.pi),
+        "paper": groups_json(&g.paper),
+        "characteristic": groups_json(&g.characteristic),
+        "module_over_length": g.module_over_length,
+        "eps_p": g.eps_p,
+    });
+    from_json(py, &v)
+}
+
+/// Two cases compared by their groups and settings ([`ldem_run::scale::compare`]).
+#[pyfunction]
+#[pyo3(signature = (a, b, tolerance=ldem_scale::DEFAULT_TOLERANCE))]
+fn scale_compare<'py>(
+    py: Python<'py>,
+    a: PyRef<'_, PyCase>,
+    b: PyRef<'_, PyCase>,
+    tolerance: f64,
+) -> PyResult<Bound<'py, PyAny>> {
+    let c = ldem_run::scale::compare(&a.case, &b.case, tolerance).map_err(|e| py_err(py, e))?;
+    let v = serde_json::json!({
+        "similar": c.is_similar(),
+        "tolerance": c.groups.tolerance,
+        "groups": c.groups.groups.iter().map(|g| serde_json::json!({
+            "group": g.group.to_string(),
+            "a": g.value_a,
+            "b": g.value_b,
+            "relative_difference": g.relative_difference,
+            "agrees": g.agrees(tolerance),
+            "restore": g.restore.as_ref().map(|r| serde_json::json!({
+                "variable": r.variable, "current": r.current, "restoring": r.restoring,
+            })),
+        })).collect::<Vec<_>>(),
+        "single_input_fixes": c.groups.single_input_fixes.iter().map(|r| serde_json::json!({
+            "variable": r.variable, "current": r.current, "restoring": r.restoring,
+        })).collect::<Vec<_>>(),
+        "settings": c.settings.iter().map(|(k, x, y)| serde_json::json!({"key": k, "a": x, "b": y})).collect::<Vec<_>>(),
+    });
+    from_json(py, &v)
+}
+
+/// The case exactly similar to `case` ([`ldem_run::scale::make_similar`]).
+#[pyfunction]
+#[pyo3(signature = (case, length=1.0, time=1.0, mass=1.0))]
+fn scale_make_similar(
+    py: Python<'_>,
+    case: PyRef<'_, PyCase>,
+    length: f64,
+    time: f64,
+    mass: f64,
+) -> PyResult<PyCase> {
+    let c =
+        ldem_run::scale::make_similar(&case.case, length, time, mass).map_err(|e| py_err(py, e))?;
+    Ok(PyCase {
+        case: c,
+        base: case.base.clone(),
+    })
+}
+
 /// The version and the commit, as `ldem --version` prints them.
 #[pyfunction]
 fn version() -> &'static str {
@@ -706,10 +780,10 @@ fn _ldem(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(check, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;
+    m.add_function(wrap_pyfunction!(scale_groups, m)?)?;
+    m.add_function(wrap_pyfunction!(scale_compare, m)?)?;
+    m.add_function(wrap_pyfunction!(scale_make_similar, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add(
-        "HISTORY_COLUMNS",
-        ldem_io::output::HISTORY_COLUMNS.to_vec(),
-    )?;
+    m.add("HISTORY_COLUMNS", ldem_io::output::HISTORY_COLUMNS.to_vec())?;
     Ok(())
 }
