@@ -3,7 +3,7 @@
     python3 -m venv .venv && .venv/bin/pip install ./python matplotlib
     .venv/bin/python examples/python/run_and_plot.py [OUT.png]
 
-The default case on a 20 x 4 x 4 bar: the nominal stress against the nominal strain, the
+The default case on a 20 x 4 x 4 bar at a strain rate of 0.05 /s: the nominal stress against the nominal strain, the
 peak (sigma_r, eps_r) marked, and the broken bars on a second axis.
 """
 
@@ -24,6 +24,8 @@ def main() -> None:
     case = ldem.Case.default()
     case.set("name", "python-example")
     case.set("geometry.modules", [20, 4, 4])
+    # Slower than the default 1 /s, so that the test is close to quasi-static.
+    case.set("loading.strain_rate", 0.05)
     figures = ldem.check(case)
     print(f"{figures['nodes']} nodes, {figures['bars']} bars, dt = {figures['dt']:.3e} s")
 
@@ -43,7 +45,7 @@ def main() -> None:
     ax2.plot(h["strain"], h["broken_bars"], color="tab:gray", ls="--", label="broken bars")
     ax2.set_ylabel("broken bars")
     lines = ax.get_legend_handles_labels()[0] + ax2.get_legend_handles_labels()[0]
-    ax.legend(lines, [ln.get_label() for ln in lines], loc="upper right")
+    ax.legend(lines, [ln.get_label() for ln in lines], loc="upper left")
     fig.tight_layout()
     fig.savefig(out)
     print(f"saved {out}")

@@ -61,6 +61,8 @@ def test_summary_equals_summary_json(py_run: ldem.Run, cli_run: Path) -> None:
     assert list(py_run.summary) == list(on_disk)
     for k, v in on_disk.items():
         if k not in TIMING:
+            # "commit" differs when the command and the package were built from different
+            # commits: rebuild the older one.
             assert py_run.summary[k] == v, k
     assert py_run.stop_reason == on_disk["stop_reason"] == "specimen-failed"
     assert py_run.summary["sigma_r"] > 0 and py_run.summary["broken_bars"] > 0
