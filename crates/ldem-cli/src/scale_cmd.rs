@@ -167,27 +167,9 @@ pub fn read_case(path: &Path) -> Result<Case, CliError> {
     } else {
         path.to_path_buf()
     };
-    let meta = std::fs::metadata(&file).map_err(|e| CliError::io(&file, e))?;
-    if meta.len() > ldem_case::case::MAX_CASE_BYTES as u64 {
-        return Err(CliError::Case(format!(
-            "{}: the case file is {} bytes; a case file is at most {} bytes",
-            file.display(),
-            meta.len(),
-            ldem_case::case::MAX_CASE_BYTES
-        )));
-    }
-    let bytes = std::fs::read(&file).map_err(|e| CliError::io(&file, e))?;
-    let text = String::from_utf8(bytes).map_err(|e| {
-        CliError::Case(format!(
-            "{}: not UTF-8 text (invalid byte at offset {})",
-            file.display(),
-            e.utf8_error().valid_up_to()
-        ))
-    })?;
-    let origin = file.display().to_string();
     // Every check but whether the lattice fits this machine's memory (a case may be written
     // for a larger one).
-    Case::parse(&text, &origin, &[])
+    ldem_case::load_case(Some(&file), &[])
 }
 
 /// A number for the tables: seven significant digits.
