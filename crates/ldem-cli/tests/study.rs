@@ -547,3 +547,40 @@ fn bad_study_arguments() {
         "--force",
     );
 }
+
+/// `ldem mc` writes what the library's Monte Carlo study computes: the same seeds, stop
+/// reasons and responses (to the bit: the CSV numbers are shortest round-trip forms), counts
+/// as integers.
+#[test]
+fn mc_writes_the_library_study() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(dir.path());
+    let out = dir.path().join("mc");
+    let o = ldem()
+        .args(["mc", "-n", "2", "--quiet", "--threads", "2"])
+        .arg(&case)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let c = ldem_case::load_case(Some(&case), &[]).unwrap();
+    let options = ldem_run::StudyOptions {
+        threads: Some(1),
+        ..Default::default()
+    };
+    let mc = ldem_run::monte_carlo(&c, 2, &options).unwrap();
+    let rows = csv_rows(&out.join("realizations.csv"));
+    assert_eq!(rows.len(), 2);
+    for (row, d) in rows.iter().zip(mc.realizations()) {
+        assert_eq!(row["seed"], d.seed.to_string());
+        assert_eq!(row["stop_reason"], d.stop_reason.name());
+        for r in ldem_run::study::RESPONSES {
+            assert_eq!(f(row, r.key()), d.value(r), "{}", r.key());
+        }
+        assert_eq!(row["broken_bars"], d.responses.broken_bars.to_string());
+    }
+    let stats = csv_rows(&out.join("statistics.csv"));
+    let s = stats.iter().find(|r| r["response"] == "sigma_r").unwrap();
+    assert_eq!(f(s, "mean"), mc.stats(ldem_run::Response::SigmaR).mean);
+}

@@ -1,5 +1,6 @@
 //! Runs of the lattice discrete element method in memory: one run with its observers and a
-//! typed result, and the studies built on runs.
+//! typed result, and the studies built on runs ([`study`]: Monte Carlo, size and rate
+//! effects, with their statistics and fits from [`stats`]).
 //!
 //! ```
 //! use ldem_run::{Case, RunOptions, StopReason, run};
@@ -14,12 +15,19 @@
 
 pub mod response;
 pub mod run;
+pub mod stats;
+pub mod study;
 
 pub use ldem_case::{Case, Error, Prepared, prepare};
 pub use response::Response;
 pub use run::{
     Observer, Resume, RunInfo, RunOptions, RunResult, Step, StopReason, Summary, run, run_prepared,
     thread_pool,
+};
+pub use stats::Stats;
+pub use study::{
+    MonteCarlo, RateEffect, Realization, RealizationResult, Recorder, SizeEffect, StudyOptions,
+    monte_carlo, rate_effect, size_effect,
 };
 
 /// The commit this library was built from ("unknown" outside a git checkout).

@@ -1,0 +1,122 @@
+//! The studies through the library: independent of the thread count, seeded, and with
+//! statistics and fits that are those of their realizations. Tiny lattices (10 x 2 x 2
+//! modules of 0.02 m) with a random fracture energy (Weibull CV 0.3).
+
+use ldem_run::study::{self, StudyOptions};
+use ldem_run::{Case, Response, Stats, StopReason};
+
+fn case(seed: u64) -> Case {
+    Case::default_with(&[
+        "name=\"lib\"".into(),
+        "geometry.modules=[10,2,2]".into(),
+        format!("random.seed={seed}"),
+        "random.fracture_energy={cv=0.3, correlation_length=0.04}".into(),
+        "output.samples=100".into(),
+    ])
+    .unwrap()
+}
+
+fn on(threads: usize) -> StudyOptions {
+    StudyOptions {
+        threads: Some(threads),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn monte_carlo_is_the_same_on_one_and_two_threads_and_seeded() {
+    let a = study::monte_carlo(&case(5), 3, &on(1)).unwrap();
+    let b = study::monte_carlo(&case(5), 3, &on(2)).unwrap();
+    let c = study::monte_carlo(&case(6), 3, &on(2)).unwrap();
+    assert_eq!(a.seed, 5);
+    let key = |m: &study::MonteCarlo| -> Vec<(u64, Vec<f64>, usize)> {
+        m.realizations()
+            .iter()
+            .map(|d| {
+                let v = Response::ALL.iter().map(|&r| d.value(r)).collect();
+                (d.seed, v, d.rows.len())
+            })
+            .collect()
+    };
+    // Bit for bit: the same realizations in the same order.
+    assert_eq!(key(&a), key(&b));
+    assert_eq!(a.mean_curve, b.mean_curve);
+    assert_ne!(key(&a), key(&c), "another seed gives other realizations");
+    for (k, d) in a.realizations().iter().enumerate() {
+        assert_eq!(d.k, k);
+        assert_eq!(d.stop_reason, StopReason::SpecimenFailed);
+        // The seed derivation of the module documentation.
+        assert_eq!(
+            d.seed,
+            ldem_field::Streams::new(5).realization_seed(k as u32)
+        );
+    }
+    // The statistics are those of the per-realization values, response by response.
+    for r in Response::ALL {
+        let v: Vec<f64> = a.realizations().iter().map(|d| d.value(r)).collect();
+        assert_eq!(*a.stats(r), Stats::of(&v), "{}", r.key());
+    }
+    let s = a.stats(Response::SigmaR);
+    assert!(s.sd.unwrap() > 0.0, "the field makes the strengths differ");
+    assert!(s.ci_low.unwrap() < s.mean && s.mean < s.ci_high.unwrap());
+    assert_eq!(a.mean_curve.len(), study::MEAN_CURVE_POINTS);
+    assert_eq!(a.mean_curve[0].realizations, 3);
+}
+
+#[test]
+fn one_realization_has_no_spread() {
+    let m = study::monte_carlo(&case(5), 1, &on(1)).unwrap();
+    let s = m.stats(Response::SigmaR);
+    assert_eq!((s.n, s.sd, s.ci_low, s.ci_high), (1, None, None, None));
+    assert_eq!(s.mean, m.realizations()[0].value(Response::SigmaR));
+    assert!(study::monte_carlo(&case(5), 0, &on(1)).is_err());
+}
+
+#[test]
+fn size_effect_groups_draw_their_own_seeds_and_fit_their_realizations() {
+    let se = study::size_effect(&case(5), &[0.4, 0.2], false, 2, &on(2)).unwrap();
+    assert_eq!(se.sizes.len(), 2);
+    assert_eq!((se.sizes[0].d, se.sizes[1].d), (0.2, 0.4));
+    assert_eq!(se.sizes[1].modules, [20, 4, 4]);
+    let streams = ldem_field::Streams::new(5);
+    let mut lx = Vec::new();
+    let mut ly = Vec::new();
+    for (i, z) in se.sizes.iter().enumerate() {
+        for (k, d) in z.group.realizations.iter().enumerate() {
+            assert_eq!(
+                d.seed,
+                streams.realization(i as u32).realization_seed(k as u32)
+            );
+            lx.push(z.d / 0.2);
+            ly.push(d.value(Response::SigmaR));
+        }
+        let v = z.group.values(Response::SigmaR);
+        assert_eq!(*z.group.stats(Response::SigmaR), Stats::of(&v));
+    }
+    // The power law of sigma_r over every realization, lambda = D / D1.
+    let p = se.power_laws[0];
+    assert_eq!(p.key, "sigma_r");
+    assert_eq!(p.fit, ldem_run::stats::power_law_fit(&lx, &ly));
+    assert_eq!(p.fit.unwrap().n, 4);
+    // Bazant's law through the two means passes through both: no standard errors.
+    if let Some(b) = se.bazant {
+        assert_eq!((b.b_se, b.d0_se), (None, None));
+    }
+    let again = study::size_effect(&case(5), &[0.2, 0.4], false, 2, &on(1)).unwrap();
+    assert_eq!(
+        again.sizes[1].group.values(Response::SigmaR),
+        se.sizes[1].group.values(Response::SigmaR)
+    );
+}
+
+#[test]
+fn a_set_stop_flag_interrupts_the_study() {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let options = StudyOptions {
+        threads: Some(1),
+        stop: Some(stop),
+        ..Default::default()
+    };
+    let e = study::monte_carlo(&case(5), 2, &options).unwrap_err();
+    assert!(matches!(e, ldem_run::Error::Interrupted { .. }), "{e}");
+}
