@@ -1,5 +1,7 @@
 //! Runs of the lattice discrete element method in memory: one run with its observers and a
-//! typed result, and the studies built on runs.
+//! typed result, and the studies built on runs ([`study`]: Monte Carlo, size and rate
+//! effects, with their statistics and fits from [`stats`]) and the scale law's verification
+//! and prediction ([`scale`]).
 //!
 //! ```
 //! use ldem_run::{Case, RunOptions, StopReason, run};
@@ -17,6 +19,8 @@ pub mod check;
 pub mod response;
 pub mod run;
 pub mod scale;
+pub mod stats;
+pub mod study;
 
 pub use check::{Check, check};
 pub use ldem_case::{Case, Error, Prepared, prepare};
@@ -24,6 +28,11 @@ pub use response::Response;
 pub use run::{
     Observer, Resume, RunInfo, RunOptions, RunResult, Step, StopReason, Summary, run, run_prepared,
     thread_pool,
+};
+pub use stats::Stats;
+pub use study::{
+    MonteCarlo, RateEffect, Realization, RealizationResult, Recorder, SizeEffect, StudyOptions,
+    monte_carlo, rate_effect, size_effect,
 };
 
 /// The commit this library was built from ("unknown" outside a git checkout).
