@@ -3,7 +3,6 @@
 use crate::error::CliError;
 use ldem_case::case::Case;
 use ldem_case::{load_case, resolve_seed};
-use ldem_core::experiment::Sample;
 use ldem_io::RunDir;
 use ldem_io::output;
 use ldem_run::{Observer, RunInfo, RunOptions, Step, StopReason};
@@ -93,26 +92,16 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
     run_case(&case, &out, threads, a.quiet, a.force).map(|_| ())
 }
 
-/// What a run gives back to the commands that run cases (studies, the scale law).
-pub struct RunOutcome {
-    /// The paper's response measures.
-    pub responses: ldem_core::experiment::Responses,
-    /// How it stopped ([`StopReason::name`]).
-    pub status: String,
-    /// The history rows.
-    pub rows: Vec<Sample>,
-}
-
 /// Runs a case into `out` (created; refused if not empty unless `force`) on `threads`
 /// threads (0: one per core), writing every output. A numerical failure is an error (exit 4)
-/// after the outputs are written.
+/// after the outputs are written; the responses of a run that reached its end.
 pub fn run_case(
     case: &Case,
     out: &Path,
     threads: usize,
     quiet: bool,
     force: bool,
-) -> Result<RunOutcome, CliError> {
+) -> Result<ldem_core::experiment::Responses, CliError> {
     case.check_memory(ldem_io::available_memory())?;
     let mut dir = RunDir::create(out, case, force)?;
     run_with(
@@ -154,7 +143,7 @@ fn run_with(
     threads: usize,
     quiet: bool,
     resume: Option<ldem_run::Resume>,
-) -> Result<RunOutcome, CliError> {
+) -> Result<ldem_core::experiment::Responses, CliError> {
     let options = RunOptions {
         threads: Some(threads),
         stop: Some(crate::signals::install()),
@@ -170,11 +159,7 @@ fn run_with(
     progress.finish();
     let result = result.inspect_err(|e| dir.write_error(e))?;
     conclude(&result, dir, quiet)?;
-    Ok(RunOutcome {
-        responses: result.responses,
-        status: result.stop_reason.name().to_string(),
-        rows: result.rows,
-    })
+    Ok(result.responses)
 }
 
 /// Ends a run into its run directory: writes what the run leaves, reports the end on standard

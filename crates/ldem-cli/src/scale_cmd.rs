@@ -916,7 +916,7 @@ fn predict(p: PredictArgs) -> Result<(), CliError> {
             eprintln!("ldem: running {} into {}", c2.name, dir.display());
         }
         let run = commands::run_case(c2, &dir, t, p.quiet, p.force)?;
-        let measured = table5_values(&run.responses);
+        let measured = table5_values(&run);
         let errors = scale::prediction_errors(&measured, &s.responses);
         let worst = errors.iter().copied().fold(0.0, f64::max);
         row.push(format!("{worst:.3e}"));
