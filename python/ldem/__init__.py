@@ -20,6 +20,7 @@ import numpy as np
 
 from . import _ldem, scale
 from ._errors import CaseError, NumericalError
+from ._study import mc, rate_effect, size_effect
 from ._ldem import HISTORY_COLUMNS, Case, version
 
 __version__: str = _ldem.__version__
@@ -32,8 +33,11 @@ __all__ = [
     "NumericalError",
     "Run",
     "check",
+    "mc",
+    "rate_effect",
     "run",
     "scale",
+    "size_effect",
     "version",
 ]
 

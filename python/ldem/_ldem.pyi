@@ -90,3 +90,14 @@ def scale_compare(a: Case, b: Case, tolerance: float = 1e-9) -> Dict[str, Any]:
 
 def scale_make_similar(case: Case, length: float = 1.0, time: float = 1.0, mass: float = 1.0) -> Case:
     """The case exactly similar to ``case`` (see ``ldem.scale.make_similar``)."""
+
+def study_mc(case: Case, n: int, threads: Optional[int] = None) -> Dict[str, Any]:
+    """A Monte Carlo study as plain lists and dicts (see ``ldem.mc``)."""
+
+def study_size_effect(
+    case: Case, sizes: List[float], n: int, round: bool = True, threads: Optional[int] = None
+) -> Dict[str, Any]:
+    """A size-effect study as plain lists and dicts (see ``ldem.size_effect``)."""
+
+def study_rate_effect(case: Case, rates: List[float], n: int, threads: Optional[int] = None) -> Dict[str, Any]:
+    """A rate-effect study as plain lists and dicts (see ``ldem.rate_effect``)."""

@@ -768,6 +768,179 @@ fn scale_make_similar(
     })
 }
 
+/// Runs `f` on a scoped thread with the GIL released, polling Python's signals every 50 ms
+/// on the calling thread; a pending signal sets `stop`, and its exception is returned once
+/// `f` has returned.
+fn polling<T: Send>(
+    py: Python<'_>,
+    stop: &AtomicBool,
+    f: impl FnOnce() -> T + Send,
+) -> (T, Option<PyErr>) {
+    let done = AtomicBool::new(false);
+    let mut pending = None;
+    let value = std::thread::scope(|scope| {
+        let worker = scope.spawn(|| {
+            let v = f();
+            done.store(true, Ordering::Release);
+            v
+        });
+        while !done.load(Ordering::Acquire) {
+            py.detach(|| {
+                let until = Instant::now() + Duration::from_millis(50);
+                while !done.load(Ordering::Acquire) && Instant::now() < until {
+                    std::thread::sleep(Duration::from_millis(2));
+                }
+            });
+            if pending.is_none()
+                && let Err(e) = py.check_signals()
+            {
+                stop.store(true, Ordering::Relaxed);
+                pending = Some(e);
+            }
+        }
+        match worker.join() {
+            Ok(v) => v,
+            Err(p) => std::panic::resume_unwind(p),
+        }
+    });
+    (value, pending)
+}
+
+/// Runs a study with Ctrl-C stopping it; its result as JSON.
+fn study<'py, T: Send>(
+    py: Python<'py>,
+    threads: Option<usize>,
+    go: impl FnOnce(&ldem_run::study::StudyOptions) -> Result<T, Error> + Send,
+    json: impl FnOnce(&T) -> serde_json::Value,
+) -> PyResult<Bound<'py, PyAny>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let options = ldem_run::study::StudyOptions {
+        threads,
+        stop: Some(stop.clone()),
+        recorder: None,
+    };
+    let (r, pending) = polling(py, &stop, || go(&options));
+    if let Some(e) = pending {
+        return Err(e);
+    }
+    let r = r.map_err(|e| py_err(py, e))?;
+    from_json(py, &json(&r))
+}
+
+fn group_json(g: &ldem_run::study::Group) -> serde_json::Value {
+    use ldem_run::study::RESPONSES;
+    let r = &g.realizations;
+    let values: serde_json::Map<String, serde_json::Value> = RESPONSES
+        .iter()
+        .map(|&x| (x.key().to_string(), serde_json::json!(g.values(x))))
+        .collect();
+    let stats: serde_json::Map<String, serde_json::Value> = RESPONSES
+        .iter()
+        .map(|&x| (x.key().to_string(), serde_json::json!(g.stats(x))))
+        .collect();
+    serde_json::json!({
+        "name": g.name,
+        "seeds": r.iter().map(|d| d.seed).collect::<Vec<_>>(),
+        "stop_reasons": r.iter().map(|d| d.stop_reason.name()).collect::<Vec<_>>(),
+        "values": values,
+        "stats": stats,
+    })
+}
+
+/// A Monte Carlo study ([`ldem_run::study::monte_carlo`]).
+#[pyfunction]
+#[pyo3(signature = (case, n, threads=None))]
+fn study_mc<'py>(
+    py: Python<'py>,
+    case: PyRef<'_, PyCase>,
+    n: usize,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let case = case.case.clone();
+    study(
+        py,
+        threads,
+        |o| ldem_run::study::monte_carlo(&case, n, o),
+        |m| {
+            serde_json::json!({
+                "seed": m.seed,
+                "n": n,
+                "group": group_json(&m.group),
+                "mean_curve": m.mean_curve,
+            })
+        },
+    )
+}
+
+/// A size-effect study ([`ldem_run::study::size_effect`]).
+#[pyfunction]
+#[pyo3(signature = (case, sizes, n, round=true, threads=None))]
+fn study_size_effect<'py>(
+    py: Python<'py>,
+    case: PyRef<'_, PyCase>,
+    sizes: Vec<f64>,
+    n: usize,
+    round: bool,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let case = case.case.clone();
+    study(
+        py,
+        threads,
+        |o| ldem_run::study::size_effect(&case, &sizes, round, n, o),
+        |s| {
+            serde_json::json!({
+                "seed": s.seed,
+                "n": s.n,
+                "notes": s.notes,
+                "ft": s.ft,
+                "bazant": s.bazant,
+                "power_laws": s.power_laws.iter().map(|p| (p.key.to_string(), serde_json::json!(p.fit))).collect::<serde_json::Map<_, _>>(),
+                "sizes": s.sizes.iter().map(|z| serde_json::json!({
+                    "d": z.d,
+                    "lambda": z.lambda,
+                    "modules": z.modules,
+                    "section_area": z.section_area,
+                    "strength_ratio": z.strength_ratio,
+                    "energy_per_area": z.energy_per_area,
+                    "group": group_json(&z.group),
+                })).collect::<Vec<_>>(),
+            })
+        },
+    )
+}
+
+/// A rate-effect study ([`ldem_run::study::rate_effect`]).
+#[pyfunction]
+#[pyo3(signature = (case, rates, n, threads=None))]
+fn study_rate_effect<'py>(
+    py: Python<'py>,
+    case: PyRef<'_, PyCase>,
+    rates: Vec<f64>,
+    n: usize,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let case = case.case.clone();
+    study(
+        py,
+        threads,
+        |o| ldem_run::study::rate_effect(&case, &rates, n, o),
+        |s| {
+            serde_json::json!({
+                "seed": s.seed,
+                "n": s.n,
+                "power_laws": s.power_laws.iter().map(|p| (p.key.to_string(), serde_json::json!(p.fit))).collect::<serde_json::Map<_, _>>(),
+                "rates": s.rates.iter().map(|z| serde_json::json!({
+                    "rate": z.rate,
+                    "theta": z.theta,
+                    "dif": z.dif,
+                    "group": group_json(&z.group),
+                })).collect::<Vec<_>>(),
+            })
+        },
+    )
+}
+
 /// The version and the commit, as `ldem --version` prints them.
 #[pyfunction]
 fn version() -> &'static str {
@@ -781,6 +954,9 @@ fn _ldem(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;
     m.add_function(wrap_pyfunction!(scale_groups, m)?)?;
+    m.add_function(wrap_pyfunction!(study_mc, m)?)?;
+    m.add_function(wrap_pyfunction!(study_size_effect, m)?)?;
+    m.add_function(wrap_pyfunction!(study_rate_effect, m)?)?;
     m.add_function(wrap_pyfunction!(scale_compare, m)?)?;
     m.add_function(wrap_pyfunction!(scale_make_similar, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
