@@ -95,7 +95,7 @@ def study_mc(case: Case, n: int, threads: Optional[int] = None) -> Dict[str, Any
     """A Monte Carlo study as plain lists and dicts (see ``ldem.mc``)."""
 
 def study_size_effect(
-    case: Case, sizes: List[float], n: int, round: bool = True, threads: Optional[int] = None
+    case: Case, sizes: List[float], n: int, round: bool = False, threads: Optional[int] = None
 ) -> Dict[str, Any]:
     """A size-effect study as plain lists and dicts (see ``ldem.size_effect``)."""
 

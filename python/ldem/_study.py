@@ -51,13 +51,14 @@ def size_effect(
     case: Case,
     sizes: Sequence[float],
     n: int,
-    round: bool = True,
+    round: bool = False,
     threads: Optional[int] = None,
 ) -> Dict[str, Any]:
     """A size-effect study: geometrically similar specimens of the characteristic sizes
     ``sizes`` [m] at the case's module size, ``n`` realizations each (``ldem size-effect``).
 
-    ``round``: sizes that are not whole module counts are rounded (``notes`` says how).
+    ``round``: sizes that are not whole module counts are rounded to them (``notes`` says
+    how), as ``--round`` does; else such sizes are refused.
     Returns a dict: ``seed``, ``n``, ``notes``, ``ft``, ``bazant`` (Bažant's law through the
     mean strengths, or None), ``power_laws`` (per response, the fit of Y = Ya lambda^r or
     None), ``sizes`` (per size, smallest first: ``d``, ``lambda``, ``modules``,

@@ -874,7 +874,7 @@ fn study_mc<'py>(
 
 /// A size-effect study ([`ldem_run::study::size_effect`]).
 #[pyfunction]
-#[pyo3(signature = (case, sizes, n, round=true, threads=None))]
+#[pyo3(signature = (case, sizes, n, round=false, threads=None))]
 fn study_size_effect<'py>(
     py: Python<'py>,
     case: PyRef<'_, PyCase>,
