@@ -109,6 +109,7 @@ fn load_study_case(
     let mut case = ldem_case::load_case(Some(path), set)?;
     if let Some(s) = seed {
         case.random.seed = Some(s);
+        case.validate()?;
     }
     let had_seed = case.random.seed.is_some();
     ldem_case::resolve_seed(&mut case);
