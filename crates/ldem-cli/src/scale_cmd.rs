@@ -72,13 +72,13 @@ pub struct MakeArgs {
     #[arg(long)]
     pub mass: f64,
     /// Where to write the new case (standard output if not given).
-    #[arg(long)]
+    #[arg(short = 'o', long)]
     pub out: Option<PathBuf>,
     /// The new case's name (default: the case's name with "-similar" appended).
     #[arg(long)]
     pub name: Option<String>,
     /// Overwrite OUT if it exists.
-    #[arg(long)]
+    #[arg(short = 'f', long)]
     pub force: bool,
 }
 
@@ -88,13 +88,13 @@ pub struct VerifyArgs {
     pub dir: PathBuf,
     /// Output folder (default: runs/verify-NAME, NAME the folder's name); the runs go into
     /// its sub-folders 1, 1a, 2, 2a and 1-perturbed.
-    #[arg(long)]
+    #[arg(short = 'o', long)]
     pub out: Option<PathBuf>,
     /// Worker threads (0: one per core; default: each case's run.threads).
-    #[arg(long)]
+    #[arg(short = 'j', long)]
     pub threads: Option<usize>,
     /// Write into an output folder that is not empty.
-    #[arg(long)]
+    #[arg(short = 'f', long)]
     pub force: bool,
     /// Run even if a similarity condition fails.
     #[arg(long)]
@@ -106,7 +106,7 @@ pub struct VerifyArgs {
     #[arg(long, default_value_t = 1e-12)]
     pub perturbation: f64,
     /// Print only the results.
-    #[arg(long)]
+    #[arg(short = 'q', long)]
     pub quiet: bool,
 }
 
@@ -124,19 +124,19 @@ pub struct PredictArgs {
     pub check: bool,
     /// Output folder for the table and, with --check, the runs (default with --check:
     /// runs/predict-NAME, NAME the name of material 2's case at a).
-    #[arg(long)]
+    #[arg(short = 'o', long)]
     pub out: Option<PathBuf>,
     /// Worker threads for --check (0: one per core).
-    #[arg(long)]
+    #[arg(short = 'j', long)]
     pub threads: Option<usize>,
     /// Write into an output folder that is not empty.
-    #[arg(long)]
+    #[arg(short = 'f', long)]
     pub force: bool,
     /// Relative difference under which two group values agree.
     #[arg(long, default_value_t = DEFAULT_TOLERANCE)]
     pub tolerance: f64,
     /// Print only the results.
-    #[arg(long)]
+    #[arg(short = 'q', long)]
     pub quiet: bool,
 }
 

@@ -31,19 +31,19 @@ pub struct StudyArgs {
     #[arg(short = 'n', long = "realizations", value_name = "N")]
     pub n: usize,
     /// Output directory (default: runs/NAME-mc, runs/NAME-size-effect, runs/NAME-rate-effect).
-    #[arg(long)]
+    #[arg(short = 'o', long)]
     pub out: Option<PathBuf>,
     /// Override a case value, as for `ldem run`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Worker threads, realizations running in parallel (overrides run.threads; 0: one per core).
-    #[arg(long)]
+    #[arg(short = 'j', long)]
     pub threads: Option<usize>,
     /// Print nothing but errors.
-    #[arg(long)]
+    #[arg(short = 'q', long)]
     pub quiet: bool,
     /// Write into an output directory that is not empty.
-    #[arg(long)]
+    #[arg(short = 'f', long)]
     pub force: bool,
     /// Seed the realizations' seeds derive from (overrides random.seed).
     #[arg(long)]
