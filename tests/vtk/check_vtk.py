@@ -12,7 +12,10 @@ RUN_DIR/summary.json, RUN_DIR/history.csv and RUN_DIR/case.toml:
 - the arrays are there with the right shapes; damage lies in [0, 1]; broken bars have damage 1;
 - the broken-bar count of each frame equals history.csv's broken_bars at that frame's step, and
   that of final.vtu equals the last row's and summary.json's broken_bars;
-- each frame's mean end-face displacement matches the prescribed motion (the history's strain).
+- each frame's mean end-face displacement matches the prescribed motion (the history's strain);
+- the files are zlib-compressed VTK XML (compressor="vtkZLibDataCompressor", header_type="UInt64",
+  raw appended data);
+- if pyvista is installed, VTK's own reader gives the same points, cells and arrays as meshio.
 Exits 1 with a message on the first mismatch.
 """
 
@@ -26,14 +29,46 @@ from pathlib import Path
 import meshio
 import numpy as np
 
+VTK_CHECKED = False
+
 
 def fail(msg):
     print(f"check_vtk: FAIL: {msg}")
     sys.exit(1)
 
 
+def check_with_vtk(path, m):
+    """The same grid through VTK's own reader (pyvista), if installed."""
+    try:
+        import pyvista
+    except ImportError:
+        return False
+    g = pyvista.read(path)
+    if not np.array_equal(g.points, m.points):
+        fail(f"{path}: VTK and meshio read different points")
+    conn = np.concatenate([c.data for c in m.cells]).ravel()
+    if not np.array_equal(g.cell_connectivity, conn) or not np.all(g.celltypes == 3):
+        fail(f"{path}: VTK and meshio read different cells")
+    for k, v in m.cell_data.items():
+        a = np.asarray(g.cell_data[k]).reshape(len(conn) // 2, -1)
+        if not np.array_equal(a, np.concatenate(v).reshape(a.shape)):
+            fail(f"{path}: VTK and meshio read different values of {k}")
+    for k, v in m.point_data.items():
+        if not np.array_equal(np.asarray(g.point_data[k]), v):
+            fail(f"{path}: VTK and meshio read different values of {k}")
+    return True
+
+
 def check_grid(path, summary, row, length):
+    head = Path(path).read_bytes()[:400].decode("latin-1")
+    for attr in ('compressor="vtkZLibDataCompressor"', 'header_type="UInt64"'):
+        if attr not in head:
+            fail(f"{path}: not {attr}")
+    if b'<AppendedData encoding="raw">' not in Path(path).read_bytes():
+        fail(f"{path}: no raw appended data")
     m = meshio.read(path)
+    global VTK_CHECKED
+    VTK_CHECKED = check_with_vtk(path, m) or VTK_CHECKED
     if len(m.points) != summary["nodes"]:
         fail(f"{path}: {len(m.points)} points, expected {summary['nodes']}")
     lines = [c for c in m.cells if c.type == "line"]
@@ -141,7 +176,8 @@ def main():
                 fail(f"{f}: fewer broken bars than the frame before")
             last = nb
             frames += 1
-    print(f"check_vtk: ok: final.vtu and {frames} frames (output.frames = {asked}) agree with history.csv and summary.json")
+    also = ", and VTK's reader (pyvista) reads what meshio reads" if VTK_CHECKED else ""
+    print(f"check_vtk: ok: final.vtu and {frames} frames (output.frames = {asked}) agree with history.csv and summary.json{also}")
 
 
 if __name__ == "__main__":

@@ -21,19 +21,19 @@ pub struct RunArgs {
     /// The case file (TOML); the embedded default case if not given.
     pub case: Option<PathBuf>,
     /// Output directory (default: runs/NAME, NAME the case's name).
-    #[arg(long)]
+    #[arg(short, long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Override a case value: a dotted key and a TOML value, e.g. geometry.modules=[40,8,8].
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Worker threads (overrides run.threads; 0: one per core).
-    #[arg(long)]
+    #[arg(short = 'j', long, value_name = "N")]
     pub threads: Option<usize>,
     /// Print nothing but errors.
-    #[arg(long)]
+    #[arg(short, long)]
     pub quiet: bool,
     /// Write into an output directory that is not empty.
-    #[arg(long)]
+    #[arg(short, long)]
     pub force: bool,
     /// Seed of every random draw (overrides random.seed).
     #[arg(long)]
@@ -58,7 +58,7 @@ pub struct CheckArgs {
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
     /// Thread counts to measure, comma separated.
-    #[arg(long, default_value = "1,2", value_delimiter = ',')]
+    #[arg(short = 'j', long, default_value = "1,2", value_delimiter = ',')]
     pub threads: Vec<usize>,
     /// Steps per measurement.
     #[arg(long, default_value_t = 2000)]

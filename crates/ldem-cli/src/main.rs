@@ -2,6 +2,8 @@
 
 mod commands;
 mod error;
+mod export_cmd;
+mod man;
 mod plot_cmd;
 mod report;
 mod scale_cmd;
@@ -10,7 +12,7 @@ mod study_cmd;
 
 use error::ExitCode as _;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::path::PathBuf;
 
 /// Lattice discrete element method (LDEM) simulations of fracture in quasi-brittle solids.
@@ -32,7 +34,7 @@ enum Command {
         /// Where to write it; standard output if not given.
         file: Option<PathBuf>,
         /// Overwrite FILE if it exists.
-        #[arg(long)]
+        #[arg(short, long)]
         force: bool,
     },
     /// Measure bar-steps per second and bytes per bar on a 20 x 20 x 40 box.
@@ -47,6 +49,28 @@ enum Command {
     SizeEffect(study_cmd::SizeEffectArgs),
     /// The rate effect: one specimen at several strain rates, N realizations each.
     RateEffect(study_cmd::RateEffectArgs),
+    /// Write the final state of a finished run in another format (a LAMMPS data file).
+    Export(export_cmd::ExportArgs),
+    /// Print the completion script of a shell (bash, zsh, fish, elvish, powershell).
+    Completions(man::CompletionsArgs),
+    /// Print the manual page (or write one per subcommand into --out DIR).
+    Man(man::ManArgs),
+}
+
+/// The command line, with the exit codes in the help of every command and subcommand.
+fn command() -> clap::Command {
+    fn with_codes(c: clap::Command) -> clap::Command {
+        let names: Vec<String> = c
+            .get_subcommands()
+            .map(|s| s.get_name().to_string())
+            .collect();
+        names
+            .into_iter()
+            .fold(c.after_help(error::EXIT_CODES), |c, n| {
+                c.mut_subcommand(n, with_codes)
+            })
+    }
+    with_codes(Cli::command())
 }
 
 fn main() {
@@ -59,7 +83,10 @@ fn main() {
         // A file-size limit makes writes fail with an error (exit 74) instead of killing us.
         libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
-    let cli = match Cli::try_parse() {
+    let cli = match command()
+        .try_get_matches()
+        .and_then(|m| Cli::from_arg_matches(&m))
+    {
         Ok(c) => c,
         Err(e) => {
             let _ = e.print();
@@ -76,6 +103,9 @@ fn main() {
         Command::Mc(a) => study_cmd::mc(a),
         Command::SizeEffect(a) => study_cmd::size_effect(a),
         Command::RateEffect(a) => study_cmd::rate_effect(a),
+        Command::Export(a) => export_cmd::export(a),
+        Command::Completions(a) => man::completions(a, command()),
+        Command::Man(a) => man::man(a, command()),
     };
     if let Err(e) = result {
         eprintln!("ldem: {e}");

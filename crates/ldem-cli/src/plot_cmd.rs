@@ -10,7 +10,7 @@ pub struct PlotArgs {
     #[arg(required = true)]
     pub runs: Vec<PathBuf>,
     /// Output file, .png or .svg (both are written, the other beside it).
-    #[arg(long, default_value = "plot.png")]
+    #[arg(short, long, default_value = "plot.png")]
     pub out: PathBuf,
     /// Column of history.csv on the x axis.
     #[arg(long, default_value = "strain")]

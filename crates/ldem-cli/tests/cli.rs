@@ -762,53 +762,20 @@ fn summary_of(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
-/// Decodes standard base64 (with `=` padding).
-fn base64_decode(text: &str) -> Vec<u8> {
-    let val = |c: u8| match c {
-        b'A'..=b'Z' => c - b'A',
-        b'a'..=b'z' => c - b'a' + 26,
-        b'0'..=b'9' => c - b'0' + 52,
-        b'+' => 62,
-        b'/' => 63,
-        _ => panic!("not base64: {c}"),
-    };
-    let mut out = Vec::new();
-    for chunk in text.trim().as_bytes().chunks(4) {
-        let pad = chunk.iter().filter(|&&c| c == b'=').count();
-        let n = chunk
-            .iter()
-            .map(|&c| if c == b'=' { 0 } else { u32::from(val(c)) })
-            .fold(0u32, |acc, v| (acc << 6) | v);
-        out.extend_from_slice(&n.to_be_bytes()[1..4 - pad]);
-    }
-    out
-}
-
-/// The values of the binary `DataArray` called `name` of a VTU file written by ldem (base64 of
-/// a u64 byte count, then the little-endian values), as f64 (Float64 and Int32 arrays).
-fn vtu_array(vtu: &str, name: &str) -> Vec<f64> {
-    let tag = vtu
-        .split("<DataArray ")
-        .find(|t| t.contains(&format!("Name=\"{name}\"")))
-        .unwrap_or_else(|| panic!("no array {name}"));
-    let (attrs, rest) = tag.split_once('>').unwrap();
-    let bytes = base64_decode(rest.split('<').next().unwrap());
-    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
-    let data = &bytes[8..8 + n];
-    if attrs.contains("type=\"Float64\"") {
-        data.chunks(8)
-            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-            .collect()
-    } else if attrs.contains("type=\"Int32\"") {
-        data.chunks(4)
-            .map(|c| f64::from(i32::from_le_bytes(c.try_into().unwrap())))
-            .collect()
-    } else if attrs.contains("type=\"Int64\"") {
-        data.chunks(8)
-            .map(|c| i64::from_le_bytes(c.try_into().unwrap()) as f64)
-            .collect()
-    } else {
-        panic!("{name}: type not read here: {attrs}")
+/// The values of a named array of a VTU file (zlib-compressed, appended), as f64.
+fn vtu_array(vtu: &[u8], name: &str) -> Vec<f64> {
+    let a = ldem_io::output::read_vtu(vtu).unwrap();
+    let ty = &a.arrays.iter().find(|x| x.0 == name).expect(name).1;
+    match ty.as_str() {
+        "Float64" => a.f64s(name).unwrap(),
+        "Int32" => a.i32s(name).unwrap().into_iter().map(f64::from).collect(),
+        "Int64" => a
+            .i64s(name)
+            .unwrap()
+            .into_iter()
+            .map(|v| v as f64)
+            .collect(),
+        t => panic!("{name}: type not read here: {t}"),
     }
 }
 
@@ -915,7 +882,7 @@ fn clipped_unstable_bars_run_and_break_at_their_peak_strain() {
     // 2 Gf c / (k E eps_p^2 l0) with the boundary factor cancelled (docs/model.md §4):
     // c = 3/22, k = phi = 0.4 for normal bars; c = 4/22, k = (2 delta / sqrt 3) phi with
     // delta = 1.125 for diagonals (nu = 0.25; E = 2e11 Pa, Gf = 100 N/m).
-    let vtu = std::fs::read_to_string(out.join("final.vtu")).unwrap();
+    let vtu = std::fs::read(out.join("final.vtu")).unwrap();
     let (ea, peak, gf_af) = (
         vtu_array(&vtu, "stiffness_ea"),
         vtu_array(&vtu, "peak_strain"),

@@ -1,6 +1,6 @@
 //! The files of the lattice discrete element method: run directories (written by an
 //! observer of the run), the history as CSV, the summary as JSON, the state as VTK, the
-//! checkpoint codec, and the pictures of a run.
+//! checkpoint codec, the pictures of a run, and exports of its final state (LAMMPS data).
 //!
 //! ```
 //! use ldem_io::RunDir;
@@ -19,6 +19,7 @@
 //! ```
 
 pub mod checkpoint;
+pub mod export;
 pub mod output;
 pub mod pictures;
 pub mod rundir;

@@ -73,23 +73,6 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
-fn base64(bytes: &[u8]) -> String {
-    const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
-    for c in bytes.chunks(3) {
-        let b = [c[0], *c.get(1).unwrap_or(&0), *c.get(2).unwrap_or(&0)];
-        let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
-        for k in 0..4 {
-            if k <= c.len() {
-                out.push(T[((n >> (18 - 6 * k)) & 63) as usize] as char);
-            } else {
-                out.push('=');
-            }
-        }
-    }
-    out
-}
-
 /// Numbers that VTK arrays hold, written little-endian.
 pub trait LeBytes: Copy {
     /// Appends the value's little-endian bytes.
@@ -104,36 +87,87 @@ macro_rules! le_bytes {
 }
 le_bytes!(f64, i32, i64, u8);
 
-/// A VTK XML `DataArray` in binary (base64) encoding with a 64-bit header.
-fn data_array<T: LeBytes>(name: &str, ty: &str, components: usize, values: &[T]) -> String {
-    let n = std::mem::size_of_val(values);
-    let mut bytes = Vec::with_capacity(8 + n);
-    bytes.extend_from_slice(&(n as u64).to_le_bytes());
-    for &v in values {
-        v.put(&mut bytes);
+/// Uncompressed bytes per block of a compressed VTK array (VTK's own default).
+pub const VTK_BLOCK: usize = 32 * 1024;
+
+/// An array's bytes in VTK's zlib block format with a 64-bit header: `[nblocks, blocksize,
+/// lastblocksize, compressed size of each block]` (little-endian `u64`s; `lastblocksize`
+/// is the uncompressed size of a last partial block, 0 when every block is full), then the
+/// zlib streams of the blocks, each of [`VTK_BLOCK`] uncompressed bytes but the last.
+pub fn zlib_blocks(bytes: &[u8]) -> Vec<u8> {
+    use flate2::Compression;
+    use flate2::write::ZlibEncoder;
+    use std::io::Write;
+    let blocks: Vec<Vec<u8>> = bytes
+        .chunks(VTK_BLOCK)
+        .map(|c| {
+            let mut z = ZlibEncoder::new(Vec::with_capacity(c.len() / 2), Compression::default());
+            // Writing into a Vec cannot fail.
+            z.write_all(c).expect("compressing into memory");
+            z.finish().expect("compressing into memory")
+        })
+        .collect();
+    let mut out =
+        Vec::with_capacity(8 * (3 + blocks.len()) + blocks.iter().map(Vec::len).sum::<usize>());
+    for v in [blocks.len(), VTK_BLOCK, bytes.len() % VTK_BLOCK] {
+        out.extend_from_slice(&(v as u64).to_le_bytes());
     }
-    format!(
-        "<DataArray type=\"{ty}\" Name=\"{name}\" NumberOfComponents=\"{components}\" format=\"binary\">{}</DataArray>\n",
-        base64(&bytes)
-    )
+    for b in &blocks {
+        out.extend_from_slice(&(b.len() as u64).to_le_bytes());
+    }
+    for b in &blocks {
+        out.extend_from_slice(b);
+    }
+    out
 }
 
-/// Size in bytes of a VTU file written by [`vtu`] (base64 of 72 bytes per node and 81 per
-/// bar, plus the XML around it).
+/// A VTK XML file whose arrays are appended, zlib-compressed, as raw binary after the XML:
+/// `<DataArray ... format="appended" offset="K"/>` tags, then `<AppendedData encoding="raw">`,
+/// an underscore and each array's [`zlib_blocks`] at its offset.
+struct Appended {
+    xml: String,
+    data: Vec<u8>,
+}
+
+impl Appended {
+    fn array<T: LeBytes>(&mut self, name: &str, ty: &str, components: usize, values: &[T]) {
+        let mut bytes = Vec::with_capacity(std::mem::size_of_val(values));
+        for &v in values {
+            v.put(&mut bytes);
+        }
+        let _ = writeln!(
+            self.xml,
+            "<DataArray type=\"{ty}\" Name=\"{name}\" NumberOfComponents=\"{components}\" format=\"appended\" offset=\"{}\"/>",
+            self.data.len()
+        );
+        self.data.extend_from_slice(&zlib_blocks(&bytes));
+    }
+}
+
+/// An upper bound of the size in bytes of a VTU file written by [`vtu`]: its 14 arrays
+/// uncompressed (72 bytes per node and 81 per bar), plus per block of [`VTK_BLOCK`] bytes
+/// deflate's worst case on data that does not compress (zlib's `deflateBound`: 23 bytes,
+/// counted as 32) and its size word, plus the array headers and the XML around them.
+/// Compression makes the file four to five times smaller than this on a broken specimen
+/// (more on an intact one); by how much depends on the state.
 pub fn vtu_bytes(nodes: usize, bars: usize) -> u64 {
-    (nodes as u64 * 72 + bars as u64 * 81).div_ceil(3) * 4 + 2048
+    let raw = nodes as u64 * 72 + bars as u64 * 81;
+    let blocks = raw.div_ceil(VTK_BLOCK as u64) + 14;
+    raw + blocks * (32 + 8) + 14 * 24 + 4096
 }
 
 /// The state of a solver as a VTK XML unstructured grid: points at the current positions,
 /// one line cell per bar; per bar `damage`, `strain`, `force`, `broken`, `family` and the
 /// bar's parameters `stiffness_ea`, `peak_strain`, `fracture_energy_gf_af` (which carry the
 /// random fields); per node
-/// `displacement` and `velocity`.
+/// `displacement` and `velocity`. The arrays are zlib-compressed (VTK's
+/// `vtkZLibDataCompressor`, 64-bit headers) and appended as raw binary; [`read_vtu`] reads
+/// them back.
 ///
 /// The state is that of the solver's last step: its positions `x_n` (the positions that step's
 /// forces were computed from), the bar states after that step, and the velocities
 /// `v_{n+1/2}`: exactly the state of the history row of that step.
-pub fn vtu(solver: &Solver) -> String {
+pub fn vtu(solver: &Solver) -> Vec<u8> {
     let m = solver.model();
     let nn = m.node_count();
     let nb = m.bar_count();
@@ -169,45 +203,294 @@ pub fn vtu(solver: &Solver) -> String {
     let broken: Vec<i32> = solver.broken().iter().map(|&b| i32::from(b)).collect();
     let family: Vec<i32> = m.family.iter().map(|&f| f as i32).collect();
     let fracture: Vec<f64> = (0..nb).map(|b| m.fracture_energy_of(b)).collect();
-    let mut s = String::new();
-    s.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n<UnstructuredGrid>\n");
-    let _ = writeln!(s, "<Piece NumberOfPoints=\"{nn}\" NumberOfCells=\"{nb}\">");
-    s.push_str("<PointData Vectors=\"displacement\">\n");
-    s.push_str(&data_array("displacement", "Float64", 3, &disp));
-    s.push_str(&data_array("velocity", "Float64", 3, &vel));
-    s.push_str("</PointData>\n<CellData Scalars=\"damage\">\n");
-    s.push_str(&data_array("damage", "Float64", 1, &damage));
-    s.push_str(&data_array("strain", "Float64", 1, &strain));
-    s.push_str(&data_array("force", "Float64", 1, &force));
-    s.push_str(&data_array("broken", "Int32", 1, &broken));
-    s.push_str(&data_array("family", "Int32", 1, &family));
-    s.push_str(&data_array("stiffness_ea", "Float64", 1, &m.ea));
-    s.push_str(&data_array("peak_strain", "Float64", 1, &m.eps_p));
-    s.push_str(&data_array(
-        "fracture_energy_gf_af",
-        "Float64",
-        1,
-        &fracture,
-    ));
-    s.push_str("</CellData>\n<Points>\n");
-    s.push_str(&data_array("Points", "Float64", 3, &points));
-    s.push_str("</Points>\n<Cells>\n");
-    s.push_str(&data_array("connectivity", "Int64", 1, &conn));
-    s.push_str(&data_array("offsets", "Int64", 1, &offsets));
-    s.push_str(&data_array("types", "UInt8", 1, &types));
-    s.push_str("</Cells>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n");
-    s
+    let mut f = Appended {
+        xml: String::new(),
+        data: Vec::new(),
+    };
+    f.xml.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n<UnstructuredGrid>\n");
+    let _ = writeln!(
+        f.xml,
+        "<Piece NumberOfPoints=\"{nn}\" NumberOfCells=\"{nb}\">"
+    );
+    f.xml.push_str("<PointData Vectors=\"displacement\">\n");
+    f.array("displacement", "Float64", 3, &disp);
+    f.array("velocity", "Float64", 3, &vel);
+    f.xml
+        .push_str("</PointData>\n<CellData Scalars=\"damage\">\n");
+    f.array("damage", "Float64", 1, &damage);
+    f.array("strain", "Float64", 1, &strain);
+    f.array("force", "Float64", 1, &force);
+    f.array("broken", "Int32", 1, &broken);
+    f.array("family", "Int32", 1, &family);
+    f.array("stiffness_ea", "Float64", 1, &m.ea);
+    f.array("peak_strain", "Float64", 1, &m.eps_p);
+    f.array("fracture_energy_gf_af", "Float64", 1, &fracture);
+    f.xml.push_str("</CellData>\n<Points>\n");
+    f.array("Points", "Float64", 3, &points);
+    f.xml.push_str("</Points>\n<Cells>\n");
+    f.array("connectivity", "Int64", 1, &conn);
+    f.array("offsets", "Int64", 1, &offsets);
+    f.array("types", "UInt8", 1, &types);
+    f.xml
+        .push_str("</Cells>\n</Piece>\n</UnstructuredGrid>\n<AppendedData encoding=\"raw\">\n_");
+    let mut out = f.xml.into_bytes();
+    out.extend_from_slice(&f.data);
+    out.extend_from_slice(b"\n</AppendedData>\n</VTKFile>\n");
+    out
+}
+
+/// The arrays of a VTU file written by [`vtu`], read back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VtuArrays {
+    /// `NumberOfPoints` of the piece.
+    pub points: usize,
+    /// `NumberOfCells` of the piece.
+    pub cells: usize,
+    /// Each array: name, VTK type (`Float64`, `Int32`, `Int64`, `UInt8`), components and its
+    /// little-endian bytes, uncompressed.
+    pub arrays: Vec<(String, String, usize, Vec<u8>)>,
+}
+
+impl VtuArrays {
+    fn bytes_of(&self, name: &str, ty: &str) -> Result<&[u8], String> {
+        let (_, t, _, b) = self
+            .arrays
+            .iter()
+            .find(|a| a.0 == name)
+            .ok_or_else(|| format!("no array {name}"))?;
+        if t != ty {
+            return Err(format!("array {name} is {t}, not {ty}"));
+        }
+        Ok(b)
+    }
+
+    /// The values of a `Float64` array.
+    pub fn f64s(&self, name: &str) -> Result<Vec<f64>, String> {
+        let b = self.bytes_of(name, "Float64")?;
+        Ok(b.chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
+            .collect())
+    }
+
+    /// The values of an `Int32` array.
+    pub fn i32s(&self, name: &str) -> Result<Vec<i32>, String> {
+        let b = self.bytes_of(name, "Int32")?;
+        Ok(b.chunks_exact(4)
+            .map(|c| i32::from_le_bytes(c.try_into().unwrap_or([0; 4])))
+            .collect())
+    }
+
+    /// The values of an `Int64` array.
+    pub fn i64s(&self, name: &str) -> Result<Vec<i64>, String> {
+        let b = self.bytes_of(name, "Int64")?;
+        Ok(b.chunks_exact(8)
+            .map(|c| i64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
+            .collect())
+    }
+}
+
+/// The value of attribute `name` in an XML tag's text.
+fn attribute<'a>(tag: &'a str, name: &str) -> Option<&'a str> {
+    let key = format!(" {name}=\"");
+    let at = tag.find(&key)? + key.len();
+    let len = tag[at..].find('"')?;
+    Some(&tag[at..at + len])
+}
+
+/// Inflates one array in VTK's zlib block format (see [`zlib_blocks`]) starting at `data[0]`.
+fn inflate_blocks(data: &[u8]) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let word = |k: usize| -> Result<u64, String> {
+        let b = data
+            .get(8 * k..8 * k + 8)
+            .ok_or("the appended data is truncated")?;
+        Ok(u64::from_le_bytes(b.try_into().map_err(|_| "bad header")?))
+    };
+    let n = word(0)? as usize;
+    let (block, last) = (word(1)? as usize, word(2)? as usize);
+    if n > data.len() / 8 {
+        return Err("a block header is corrupt".into());
+    }
+    let mut at = 8 * (3 + n);
+    let mut out = Vec::with_capacity(n.saturating_mul(block));
+    for k in 0..n {
+        let size = word(3 + k)? as usize;
+        let end = at
+            .checked_add(size)
+            .filter(|&e| e <= data.len())
+            .ok_or("the appended data is truncated")?;
+        let before = out.len();
+        flate2::read::ZlibDecoder::new(&data[at..end])
+            .read_to_end(&mut out)
+            .map_err(|e| format!("a compressed block does not inflate: {e}"))?;
+        let want = if k + 1 == n && last != 0 { last } else { block };
+        if out.len() - before != want {
+            return Err(format!(
+                "a block inflates to {} bytes, its header says {want}",
+                out.len() - before
+            ));
+        }
+        at = end;
+    }
+    Ok(out)
+}
+
+/// Reads a VTU file written by [`vtu`] (raw appended arrays, zlib-compressed, 64-bit
+/// headers). Files in other encodings, as other programs write them, are refused with the
+/// reason.
+pub fn read_vtu(bytes: &[u8]) -> Result<VtuArrays, String> {
+    const MARK: &[u8] = b"<AppendedData encoding=\"raw\">";
+    let at = bytes
+        .windows(MARK.len())
+        .position(|w| w == MARK)
+        .ok_or("no raw appended data (not a VTU file written by ldem 0.1 or later)")?;
+    let xml = std::str::from_utf8(&bytes[..at]).map_err(|_| "the XML header is not UTF-8")?;
+    let under = bytes[at + MARK.len()..]
+        .iter()
+        .position(|&b| b == b'_')
+        .ok_or("the appended data has no leading underscore")?;
+    let data = &bytes[at + MARK.len() + under + 1..];
+    let root = xml
+        .find("<VTKFile ")
+        .map(|k| &xml[k..k + xml[k..].find('>').unwrap_or(0)])
+        .ok_or("no VTKFile element")?;
+    if attribute(root, "compressor") != Some("vtkZLibDataCompressor")
+        || attribute(root, "header_type") != Some("UInt64")
+        || attribute(root, "byte_order") != Some("LittleEndian")
+    {
+        return Err("not zlib-compressed with 64-bit little-endian headers".into());
+    }
+    let piece = xml
+        .find("<Piece ")
+        .map(|k| &xml[k..k + xml[k..].find('>').unwrap_or(0)])
+        .ok_or("no Piece element")?;
+    let count = |name: &str| -> Result<usize, String> {
+        attribute(piece, name)
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| format!("the Piece has no {name}"))
+    };
+    let (points, cells) = (count("NumberOfPoints")?, count("NumberOfCells")?);
+    let mut arrays = Vec::new();
+    for tag in xml.split("<DataArray ").skip(1) {
+        let tag = format!(" {}", &tag[..tag.find('>').unwrap_or(tag.len())]);
+        let tag = tag.as_str();
+        let get = |k: &str| attribute(tag, k).ok_or_else(|| format!("a DataArray has no {k}"));
+        let name = get("Name")?.to_string();
+        if get("format")? != "appended" {
+            return Err(format!("array {name} is not appended"));
+        }
+        let offset: usize = get("offset")?
+            .parse()
+            .map_err(|_| format!("array {name}: bad offset"))?;
+        let components: usize = get("NumberOfComponents")?
+            .parse()
+            .map_err(|_| format!("array {name}: bad NumberOfComponents"))?;
+        let values = inflate_blocks(data.get(offset..).ok_or("an offset is past the end")?)
+            .map_err(|e| format!("array {name}: {e}"))?;
+        arrays.push((name, get("type")?.to_string(), components, values));
+    }
+    Ok(VtuArrays {
+        points,
+        cells,
+        arrays,
+    })
 }
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
     #[test]
-    fn base64_known_values() {
-        // RFC 4648 test vectors.
-        assert_eq!(super::base64(b""), "");
-        assert_eq!(super::base64(b"f"), "Zg==");
-        assert_eq!(super::base64(b"fo"), "Zm8=");
-        assert_eq!(super::base64(b"foo"), "Zm9v");
-        assert_eq!(super::base64(b"foobar"), "Zm9vYmFy");
+    fn zlib_blocks_header_and_round_trip() {
+        // Three full blocks and a partial one, of data that compresses and data that does not.
+        let n = 3 * VTK_BLOCK + 1000;
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let bytes: Vec<u8> = (0..n)
+            .map(|k| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                if k < VTK_BLOCK { 7 } else { x as u8 }
+            })
+            .collect();
+        let z = zlib_blocks(&bytes);
+        let word = |k: usize| u64::from_le_bytes(z[8 * k..8 * k + 8].try_into().unwrap());
+        assert_eq!(word(0), 4);
+        assert_eq!(word(1), VTK_BLOCK as u64);
+        assert_eq!(word(2), 1000);
+        let sizes: u64 = (0..4).map(|k| word(3 + k)).sum();
+        assert_eq!(z.len() as u64, 8 * 7 + sizes);
+        // The constant block compresses to almost nothing, the random ones do not.
+        assert!(word(3) < 200 && word(4) > VTK_BLOCK as u64 / 2);
+        assert_eq!(inflate_blocks(&z).unwrap(), bytes);
+        // A full last block has lastblocksize 0; no data, no blocks.
+        assert_eq!(
+            u64::from_le_bytes(zlib_blocks(&bytes[..VTK_BLOCK])[16..24].try_into().unwrap()),
+            0
+        );
+        let empty = zlib_blocks(&[]);
+        assert_eq!(empty.len(), 24);
+        assert_eq!(inflate_blocks(&empty).unwrap(), Vec::<u8>::new());
+        // A corrupt block is an error, not garbage.
+        let mut bad = z.clone();
+        let last = bad.len() - 3;
+        bad[last] ^= 0xff;
+        assert!(inflate_blocks(&bad).is_err());
+    }
+
+    #[test]
+    fn vtu_reads_back_and_is_bounded() {
+        let case = ldem_case::Case::default_with(&[
+            "geometry.modules=[6,2,2]".into(),
+            "output.plots=false".into(),
+        ])
+        .unwrap();
+        let r = ldem_run::run(&case, &ldem_run::RunOptions::default(), &mut ()).unwrap();
+        let bytes = vtu(&r.solver);
+        let m = r.solver.model();
+        let (nn, nb) = (m.node_count(), m.bar_count());
+        assert!((bytes.len() as u64) < vtu_bytes(nn, nb));
+        let text = String::from_utf8_lossy(&bytes);
+        assert!(text.contains("compressor=\"vtkZLibDataCompressor\""));
+        assert!(text.contains("header_type=\"UInt64\""));
+        let a = read_vtu(&bytes).unwrap();
+        assert_eq!((a.points, a.cells), (nn, nb));
+        let names: Vec<&str> = a.arrays.iter().map(|x| x.0.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "displacement",
+                "velocity",
+                "damage",
+                "strain",
+                "force",
+                "broken",
+                "family",
+                "stiffness_ea",
+                "peak_strain",
+                "fracture_energy_gf_af",
+                "Points",
+                "connectivity",
+                "offsets",
+                "types"
+            ]
+        );
+        let p = a.f64s("Points").unwrap();
+        let x: Vec<f64> = r
+            .solver
+            .previous_positions()
+            .iter()
+            .flatten()
+            .copied()
+            .collect();
+        assert_eq!(p, x);
+        let conn = a.i64s("connectivity").unwrap();
+        assert_eq!(conn.len(), 2 * nb);
+        assert_eq!([conn[2] as u32, conn[3] as u32], m.ends[1]);
+        let broken = a.i32s("broken").unwrap();
+        let want: Vec<i32> = r.solver.broken().iter().map(|&b| i32::from(b)).collect();
+        assert_eq!(broken, want);
+        assert!(a.i32s("Points").is_err());
+        assert!(read_vtu(&bytes[..bytes.len() / 2]).is_err());
     }
 }

@@ -166,10 +166,7 @@ impl Frames {
         }
         let d = dir.join("frames");
         std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
-        write_atomic(
-            &dir.join(Self::file(step)),
-            crate::output::vtu(solver).as_bytes(),
-        )?;
+        write_atomic(&dir.join(Self::file(step)), &crate::output::vtu(solver))?;
         self.written.push((step, step as f64 * solver.dt()));
         Ok(())
     }

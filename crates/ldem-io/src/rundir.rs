@@ -193,10 +193,7 @@ impl RunDir {
         write_atomic(&dir.join("summary.json"), summary.as_bytes())?;
         let case = &self.case;
         if case.output.vtk {
-            write_atomic(
-                &dir.join("final.vtu"),
-                output::vtu(&result.solver).as_bytes(),
-            )?;
+            write_atomic(&dir.join("final.vtu"), &output::vtu(&result.solver))?;
         }
         if let Some(frames) = &mut self.frames {
             frames.write(&dir, &result.solver)?;
