@@ -524,7 +524,7 @@ fn check_text(k: &ldem_run::Check, case: &Case) -> String {
     let frame = output::vtu_bytes(k.nodes, k.bars);
     let mib = |b: f64| b / (1 << 20) as f64;
     out!(
-        "output: final.vtu about {:.1} MiB; {} frames of the ParaView series (output.frames), about {:.1} MiB each, {:.1} MiB in all",
+        "output: final.vtu at most {:.1} MiB (compressed, typically 4 to 5 times less); {} frames of the ParaView series (output.frames), at most {:.1} MiB each, {:.1} MiB in all",
         mib(frame as f64),
         case.output.frames,
         mib(frame as f64),

@@ -25,7 +25,7 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Run a case: a tension test to failure, with history, summary and final state.
+    /// Run a case (its specimen and test) to its end, with history, summary and final state.
     Run(commands::RunArgs),
     /// Validate a case and print what follows from it (lattice, bars, time step, memory).
     Check(commands::CheckArgs),
