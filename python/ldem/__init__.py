@@ -153,7 +153,8 @@ def check(case: Case) -> Dict[str, Any]:
     ``omega_gershgorin`` (bound), ``omega_power_iteration`` (estimate), ``dt``, ``dt_source``,
     ``length_rf`` (1/Rf^2), ``length_gf_e`` (Gf/E), ``memory_bytes``, ``warnings``,
     ``fields`` (lines on the random fields), ``lattice_strength``, ``crack_energy``, and the
-    output sizes ``final_vtu_bytes`` and ``frames_bytes``; None where a figure was not
+    output sizes ``final_vtu_bytes`` and ``frames_bytes`` (upper bounds: the VTK files are
+    compressed); None where a figure was not
     computed. ``python/README.md`` lists every key.
 
     Raises CaseError when the case cannot be prepared (kr < 1, a lattice too large for this
