@@ -3,8 +3,8 @@
 use crate::error::CliError;
 use ldem_case::case::Case;
 use ldem_case::{load_case, resolve_seed};
-use ldem_io::RunDir;
 use ldem_io::output;
+use ldem_io::{ResumeState, RunDir};
 use ldem_run::{Observer, RunInfo, RunOptions, Step, StopReason};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -118,17 +118,42 @@ fn dir_prepare(case: &Case, dir: &RunDir) -> Result<ldem_case::Prepared, CliErro
     ldem_case::prepare(case).inspect_err(|e| dir.write_error(e))
 }
 
-/// `ldem run --resume DIR`: continues a run from its checkpoint, refusing one of another case
-/// or version.
+/// `ldem run --resume DIR`: continues a run from its checkpoint, and says what it does: a
+/// finished run has nothing to resume (exit 0, with the message); a run stopped before its
+/// first checkpoint can only be run again (exit 65); a directory that is not a run directory
+/// is an I/O error (exit 74); a checkpoint that is truncated, corrupted, foreign or of another
+/// case is refused (exit 65) and nothing in the directory is changed; one held by a live
+/// process is refused (exit 74).
 fn resume(dir: &Path, threads: Option<usize>, quiet: bool) -> Result<(), CliError> {
-    let (case, resume, mut writer) = RunDir::resume(dir)?;
+    let (step, case, ck) = match RunDir::resume_state(dir)? {
+        ResumeState::Finished { step } => {
+            if !quiet {
+                eprintln!(
+                    "ldem: {}: finished at step {step}: nothing to resume",
+                    dir.display()
+                );
+            }
+            return Ok(());
+        }
+        ResumeState::NoCheckpoint { checkpoint_every } => {
+            return Err(CliError::Case(format!(
+                "{}: stopped before its first checkpoint (run.checkpoint_every = {checkpoint_every}): run it again (`ldem run {}/case.toml --out {} --force`)",
+                dir.display(),
+                dir.display(),
+                dir.display()
+            )));
+        }
+        ResumeState::Interrupted {
+            step,
+            case,
+            checkpoint,
+        } => (step, *case, *checkpoint),
+    };
     let threads = threads.unwrap_or(case.run.threads as usize);
     let n = ldem_run::thread_pool(threads)?.current_num_threads();
+    let (case, resume, mut writer) = RunDir::resume_from(dir, case, ck)?;
     if !quiet {
-        eprintln!(
-            "ldem: resuming at step {} on {n} threads",
-            resume.solver.step
-        );
+        eprintln!("ldem: interrupted at step {step}: resuming on {n} threads");
     }
     let prepared = dir_prepare(&case, &writer)?;
     run_with(&case, prepared, &mut writer, threads, quiet, Some(resume)).map(|_| ())

@@ -28,8 +28,13 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 #[derive(clap::Args, Debug)]
 pub struct StudyArgs {
     /// Realizations (per size or rate in the size and rate studies).
-    #[arg(short = 'n', long = "realizations", value_name = "N")]
-    pub n: usize,
+    #[arg(
+        short = 'n',
+        long = "realizations",
+        value_name = "N",
+        required_unless_present = "resume"
+    )]
+    pub n: Option<usize>,
     /// Output directory (default: runs/NAME-mc, runs/NAME-size-effect, runs/NAME-rate-effect).
     #[arg(short = 'o', long)]
     pub out: Option<PathBuf>,
@@ -48,12 +53,22 @@ pub struct StudyArgs {
     /// Seed the realizations' seeds derive from (overrides random.seed).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Continue the study in DIR (killed or interrupted): its case and arguments are read
+    /// from DIR, only the realizations not yet finished are run (no CASE, -n, --out, --set,
+    /// --seed).
+    #[arg(
+        long,
+        value_name = "DIR",
+        conflicts_with_all = ["case", "n", "out", "set", "seed", "force"]
+    )]
+    pub resume: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]
 pub struct McArgs {
     /// The case file (TOML), with its `[random]` fields.
-    pub case: PathBuf,
+    #[arg(required_unless_present = "resume")]
+    pub case: Option<PathBuf>,
     #[command(flatten)]
     pub study: StudyArgs,
 }
@@ -61,14 +76,21 @@ pub struct McArgs {
 #[derive(clap::Args, Debug)]
 pub struct SizeEffectArgs {
     /// The case file (TOML): its specimen's shape, material, loading and random fields.
-    pub case: PathBuf,
+    #[arg(required_unless_present = "resume")]
+    pub case: Option<PathBuf>,
     /// Specimen lengths D along x [m], comma separated; the module size is held fixed, so
     /// each D must give whole module counts (see --round).
-    #[arg(long, value_delimiter = ',', required = true, value_name = "D1,D2,...")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required_unless_present = "resume",
+        conflicts_with = "resume",
+        value_name = "D1,D2,..."
+    )]
     pub sizes: Vec<f64>,
     /// Round module counts that are not whole to the nearest whole number (and say so)
     /// instead of refusing the size.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub round: bool,
     #[command(flatten)]
     pub study: StudyArgs,
@@ -77,9 +99,16 @@ pub struct SizeEffectArgs {
 #[derive(clap::Args, Debug)]
 pub struct RateEffectArgs {
     /// The case file (TOML).
-    pub case: PathBuf,
+    #[arg(required_unless_present = "resume")]
+    pub case: Option<PathBuf>,
     /// Overall strain rates [1/s], comma separated.
-    #[arg(long, value_delimiter = ',', required = true, value_name = "R1,R2,...")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required_unless_present = "resume",
+        conflicts_with = "resume",
+        value_name = "R1,R2,..."
+    )]
     pub rates: Vec<f64>,
     #[command(flatten)]
     pub study: StudyArgs,
@@ -303,6 +332,10 @@ struct RealizationDir {
     dir: RunDir,
     label: String,
     seed: u64,
+    group: usize,
+    k: usize,
+    rel: PathBuf,
+    journal: Arc<Journal>,
     quiet: bool,
     done: Arc<AtomicUsize>,
     total: usize,
@@ -336,6 +369,17 @@ impl Recorder for RealizationDir {
         self.dir
             .finish(result)
             .inspect_err(|e| self.dir.write_error(e))?;
+        if result.stop_reason.is_complete() {
+            // After its run directory is complete: a journaled realization is never run again.
+            self.journal.record(
+                self.group,
+                self.k,
+                self.seed,
+                &self.rel,
+                result.stop_reason,
+                &result.responses,
+            )?;
+        }
         if !self.quiet && result.stop_reason.is_complete() {
             let m = self.done.fetch_add(1, Ordering::Relaxed) + 1;
             let r = &result.responses;
@@ -358,11 +402,13 @@ impl Recorder for RealizationDir {
     }
 }
 
-/// The study's options: each realization's run directory under `out`, the signals to the
-/// stop flag.
-fn options(a: &StudyArgs, out: &Path, total: usize) -> study::StudyOptions {
-    let (out, force, quiet) = (out.to_path_buf(), a.force, a.quiet);
-    let done = Arc::new(AtomicUsize::new(0));
+/// The study's options: each realization's run directory under `out` (written into when
+/// `force`), recorded in the study's journal when it ends; the realizations already done;
+/// the signals to the stop flag.
+fn options(a: &StudyArgs, sd: &StudyDir, total: usize) -> study::StudyOptions {
+    let (out, force, quiet) = (sd.out.clone(), a.force || sd.resumed, a.quiet);
+    let done = Arc::new(AtomicUsize::new(sd.done.len()));
+    let journal = sd.journal.clone();
     let recorder: Arc<RecorderFactory> = Arc::new(move |r: &Realization| {
         r.case.check_memory(ldem_io::available_memory())?;
         let dir = RunDir::create(&out.join(&r.dir), &r.case, force)?;
@@ -370,6 +416,10 @@ fn options(a: &StudyArgs, out: &Path, total: usize) -> study::StudyOptions {
             dir,
             label: r.label.clone(),
             seed: r.seed,
+            group: r.group,
+            k: r.k,
+            rel: r.dir.clone(),
+            journal: journal.clone(),
             quiet,
             done: done.clone(),
             total,
@@ -379,6 +429,276 @@ fn options(a: &StudyArgs, out: &Path, total: usize) -> study::StudyOptions {
         threads: a.threads,
         stop: Some(crate::signals::install()),
         recorder: Some(recorder),
+        done: sd.done.clone(),
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The study directory: lock, saved arguments, journal
+// ---------------------------------------------------------------------------------------
+
+/// File of the study's arguments in its directory.
+const STUDY_FILE: &str = "study.toml";
+/// File of the journal of finished realizations in a study directory.
+const JOURNAL_FILE: &str = "journal.csv";
+
+/// The columns of `journal.csv`: a realization's place, seed, stop reason and directory,
+/// then its responses (f64 as the 16 hex digits of their bits, counts as integers).
+const JOURNAL_COLUMNS: &str = "group,k,seed,stop_reason,dir,stress_first_damage,peak_stress,strain_at_peak,strain_at_end,energy_elastic_max,energy_kinetic_max,energy_fracture_max,energy_fracture_final,energy_residual_max,peak_load,displacement_at_peak,kinetic_ratio_at_peak,steps,damaged_bars,broken_bars";
+
+/// The journal of a study directory: one line per finished realization, appended and
+/// flushed to the disk as it ends.
+struct Journal {
+    path: PathBuf,
+    lock: std::sync::Mutex<()>,
+}
+
+fn hex(v: f64) -> String {
+    format!("{:016x}", v.to_bits())
+}
+
+impl Journal {
+    fn record(
+        &self,
+        group: usize,
+        k: usize,
+        seed: u64,
+        dir: &Path,
+        stop: StopReason,
+        r: &ldem_core::experiment::Responses,
+    ) -> Result<(), CliError> {
+        let mut line = format!(
+            "{group},{k},{seed},{},{}",
+            stop.name(),
+            dir.to_string_lossy()
+        );
+        for v in [
+            r.stress_first_damage,
+            r.peak_stress,
+            r.strain_at_peak,
+            r.strain_at_end,
+            r.energy_elastic_max,
+            r.energy_kinetic_max,
+            r.energy_fracture_max,
+            r.energy_fracture_final,
+            r.energy_residual_max,
+            r.peak_load,
+            r.displacement_at_peak,
+            r.kinetic_ratio_at_peak,
+        ] {
+            line.push(',');
+            line.push_str(&hex(v));
+        }
+        let _ = write!(line, ",{},{},{}", r.steps, r.damaged_bars, r.broken_bars);
+        let _guard = self.lock.lock().unwrap_or_else(|e| e.into_inner());
+        ldem_io::append_line(&self.path, &line)
+    }
+}
+
+/// One line of the journal: the group and the realization (its rows read from its
+/// `history.csv`), or `None` for a line that is not complete.
+fn journal_line(line: &str, out: &Path) -> Option<(usize, RealizationResult)> {
+    let c: Vec<&str> = line.split(',').collect();
+    if c.len() != JOURNAL_COLUMNS.split(',').count() {
+        return None;
+    }
+    let f = |i: usize| u64::from_str_radix(c[i], 16).ok().map(f64::from_bits);
+    let stop_reason = [
+        StopReason::SpecimenFailed,
+        StopReason::EndTime,
+        StopReason::EndStrain,
+    ]
+    .into_iter()
+    .find(|r| r.name() == c[3])?;
+    let responses = ldem_core::experiment::Responses {
+        stress_first_damage: f(5)?,
+        peak_stress: f(6)?,
+        strain_at_peak: f(7)?,
+        strain_at_end: f(8)?,
+        energy_elastic_max: f(9)?,
+        energy_kinetic_max: f(10)?,
+        energy_fracture_max: f(11)?,
+        energy_fracture_final: f(12)?,
+        energy_residual_max: f(13)?,
+        peak_load: f(14)?,
+        displacement_at_peak: f(15)?,
+        kinetic_ratio_at_peak: f(16)?,
+        steps: c[17].parse().ok()?,
+        damaged_bars: c[18].parse().ok()?,
+        broken_bars: c[19].parse().ok()?,
+    };
+    let history = std::fs::read_to_string(out.join(c[4]).join("history.csv")).ok()?;
+    let (rows, _) = ldem_io::output::parse_history_csv(&history).ok()?;
+    Some((
+        c[0].parse().ok()?,
+        RealizationResult {
+            k: c[1].parse().ok()?,
+            seed: c[2].parse().ok()?,
+            stop_reason,
+            responses,
+            rows,
+        },
+    ))
+}
+
+/// A study directory being written: its lock (held while the study runs), its journal, and
+/// the realizations a resumed study finished before.
+struct StudyDir {
+    out: PathBuf,
+    _lock: ldem_io::DirLock,
+    journal: Arc<Journal>,
+    done: Vec<(usize, RealizationResult)>,
+    resumed: bool,
+}
+
+impl StudyDir {
+    /// A new study directory: prepared (refused if not empty unless `force`), locked, with
+    /// its case, its arguments and an empty journal.
+    fn create(out: &Path, force: bool, case: &Case, saved: &str) -> Result<StudyDir, CliError> {
+        ldem_io::prepare_out(out, force)?;
+        let lock = ldem_io::DirLock::acquire(out)?;
+        write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
+        write_atomic(&out.join(STUDY_FILE), saved.as_bytes())?;
+        let path = out.join(JOURNAL_FILE);
+        write_atomic(&path, format!("{JOURNAL_COLUMNS}\n").as_bytes())?;
+        Ok(StudyDir {
+            out: out.to_path_buf(),
+            _lock: lock,
+            journal: Arc::new(Journal {
+                path,
+                lock: Default::default(),
+            }),
+            done: Vec::new(),
+            resumed: false,
+        })
+    }
+
+    /// An existing study directory to continue: locked, its journal read (a line cut by a
+    /// kill is dropped), the realizations it lists taken as done.
+    fn resume(out: &Path, quiet: bool) -> Result<StudyDir, CliError> {
+        let lock = ldem_io::DirLock::acquire(out)?;
+        let path = out.join(JOURNAL_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| CliError::io(&path, e))?;
+        let complete = match text.rfind('\n') {
+            Some(i) => &text[..=i],
+            None => "",
+        };
+        if complete.lines().next() != Some(JOURNAL_COLUMNS) {
+            return Err(CliError::io(
+                &path,
+                "not the journal of an ldem study (its header differs); start the study again",
+            ));
+        }
+        if complete.len() != text.len() {
+            write_atomic(&path, complete.as_bytes())?;
+        }
+        let mut done: Vec<(usize, RealizationResult)> = Vec::new();
+        for line in complete.lines().skip(1) {
+            match journal_line(line, out) {
+                Some((g, d)) => {
+                    if !done.iter().any(|(h, e)| *h == g && e.k == d.k) {
+                        done.push((g, d));
+                    }
+                }
+                None => {
+                    if !quiet {
+                        eprintln!(
+                            "ldem: warning: {}: a line whose realization cannot be read back is run again: {line}",
+                            path.display()
+                        );
+                    }
+                }
+            }
+        }
+        Ok(StudyDir {
+            out: out.to_path_buf(),
+            _lock: lock,
+            journal: Arc::new(Journal {
+                path,
+                lock: Default::default(),
+            }),
+            done,
+            resumed: true,
+        })
+    }
+}
+
+/// The arguments of a study as `study.toml` keeps them (floats as text of their shortest
+/// round-trip form).
+fn saved_args(command: &str, n: usize, values: &[(&str, &[f64])], round: bool) -> String {
+    let mut s = format!(
+        "# The arguments of this study, for `ldem {command} --resume`; its case is case.toml.\ncommand = \"{command}\"\nrealizations = {n}\nround = {round}\n"
+    );
+    for (key, v) in values {
+        let items: Vec<String> = v.iter().map(|x| format!("\"{x:e}\"")).collect();
+        let _ = writeln!(s, "{key} = [{}]", items.join(", "));
+    }
+    s
+}
+
+/// The arguments a study directory keeps: the realizations, the values of `key` (sizes or
+/// rates, empty for none) and `round`; refused if it is not a study of `command`.
+fn read_saved(dir: &Path, command: &str, key: &str) -> Result<(usize, Vec<f64>, bool), CliError> {
+    let p = dir.join(STUDY_FILE);
+    if !dir.is_dir() {
+        return Err(CliError::io(
+            dir,
+            "no such study directory; give one that `ldem {command}` wrote",
+        ));
+    }
+    let text = std::fs::read_to_string(&p).map_err(|_| {
+        CliError::io(
+            dir,
+            format!(
+                "not a study directory (it has no {STUDY_FILE}); give one that `ldem {command}` wrote (a run directory is resumed by `ldem run --resume`)"
+            ),
+        )
+    })?;
+    let bad = |what: &str| CliError::Case(format!("{}: {what}", p.display()));
+    let t: toml::Table = text.parse().map_err(|e| bad(&format!("{e}")))?;
+    let c = t.get("command").and_then(|v| v.as_str()).unwrap_or("");
+    if c != command {
+        return Err(CliError::Usage(format!(
+            "{} is a study of `ldem {c}`: resume it with `ldem {c} --resume {}`",
+            dir.display(),
+            dir.display()
+        )));
+    }
+    let n = t
+        .get("realizations")
+        .and_then(|v| v.as_integer())
+        .and_then(|n| usize::try_from(n).ok())
+        .ok_or_else(|| bad("no realizations"))?;
+    let round = t.get("round").and_then(|v| v.as_bool()).unwrap_or(false);
+    let values = match t.get(key) {
+        None => Vec::new(),
+        Some(v) => v
+            .as_array()
+            .ok_or_else(|| bad(key))?
+            .iter()
+            .map(|x| x.as_str().and_then(|s| s.parse::<f64>().ok()))
+            .collect::<Option<Vec<f64>>>()
+            .ok_or_else(|| bad(key))?,
+    };
+    Ok((n, values, round))
+}
+
+/// The arguments of a `--resume DIR` study: the case from DIR, the output DIR.
+fn resumed_args(a: &mut StudyArgs, dir: &Path, n: usize) -> PathBuf {
+    a.n = Some(n);
+    a.out = Some(dir.to_path_buf());
+    dir.join("case.toml")
+}
+
+/// Says, for a resumed study, how many realizations are done and how many are left.
+fn announce(sd: &StudyDir, total: usize, quiet: bool) {
+    if sd.resumed && !quiet {
+        let done = sd.done.len().min(total);
+        eprintln!(
+            "ldem: {}: {done} of {total} realizations finished before; running the {} left",
+            sd.out.display(),
+            total - done
+        );
     }
 }
 
@@ -387,7 +707,9 @@ fn with_signal(e: CliError) -> CliError {
     match e {
         CliError::Interrupted { signal: 0, message } => CliError::Interrupted {
             signal: crate::signals::received(),
-            message,
+            message: format!(
+                "{message}; the finished ones are kept, and `--resume DIR` continues the study"
+            ),
         },
         e => e,
     }
@@ -447,23 +769,28 @@ fn unfailed(realizations: &[RealizationResult]) -> usize {
 }
 
 /// `ldem mc`.
-pub fn mc(a: McArgs) -> Result<(), CliError> {
-    let case = load_study_case(
-        &a.case,
-        &a.study.set,
-        a.study.seed,
-        a.study.n,
-        a.study.quiet,
-    )?;
+pub fn mc(mut a: McArgs) -> Result<(), CliError> {
+    let resume = a.study.resume.clone();
+    let case_path = match &resume {
+        Some(dir) => {
+            let (n, _, _) = read_saved(dir, "mc", "")?;
+            resumed_args(&mut a.study, dir, n)
+        }
+        None => a.case.clone().unwrap_or_default(),
+    };
+    let n = a.study.n.unwrap_or(0);
+    let case = load_study_case(&case_path, &a.study.set, a.study.seed, n, a.study.quiet)?;
     let out = a
         .study
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-mc", case.name)));
-    ldem_io::prepare_out(&out, a.study.force)?;
-    write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
-    let mc = study::monte_carlo(&case, a.study.n, &options(&a.study, &out, a.study.n))
-        .map_err(with_signal)?;
+    let sd = match &resume {
+        Some(dir) => StudyDir::resume(dir, a.study.quiet)?,
+        None => StudyDir::create(&out, a.study.force, &case, &saved_args("mc", n, &[], false))?,
+    };
+    announce(&sd, n, a.study.quiet);
+    let mc = study::monte_carlo(&case, n, &options(&a.study, &sd, n)).map_err(with_signal)?;
     let done = mc.realizations();
 
     write_atomic(
@@ -513,7 +840,7 @@ pub fn mc(a: McArgs) -> Result<(), CliError> {
         .collect();
     let unfailed = unfailed(done);
     let mut md = format!("# Monte Carlo: {}\n\n", case.name);
-    let _ = writeln!(md, "{}\n", seeds_line(&mc.case, a.study.n));
+    let _ = writeln!(md, "{}\n", seeds_line(&mc.case, n));
     md.push_str("Random input:\n\n");
     for l in random_description(&case) {
         let _ = writeln!(md, "- {l}");
@@ -669,14 +996,19 @@ fn material_lengths(case: &Case) -> (f64, f64) {
 // ---------------------------------------------------------------------------------------
 
 /// `ldem size-effect`.
-pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
-    let case = load_study_case(
-        &a.case,
-        &a.study.set,
-        a.study.seed,
-        a.study.n,
-        a.study.quiet,
-    )?;
+pub fn size_effect(mut a: SizeEffectArgs) -> Result<(), CliError> {
+    let resume = a.study.resume.clone();
+    let case_path = match &resume {
+        Some(dir) => {
+            let (n, sizes, round) = read_saved(dir, "size-effect", "sizes")?;
+            a.sizes = sizes;
+            a.round = round;
+            resumed_args(&mut a.study, dir, n)
+        }
+        None => a.case.clone().unwrap_or_default(),
+    };
+    let n = a.study.n.unwrap_or(0);
+    let case = load_study_case(&case_path, &a.study.set, a.study.seed, n, a.study.quiet)?;
     let cases = study::size_cases(&case, &a.sizes, a.round)?;
     if !a.study.quiet {
         for n in cases.iter().filter_map(|c| c.note.as_ref()) {
@@ -688,17 +1020,19 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-size-effect", case.name)));
-    ldem_io::prepare_out(&out, a.study.force)?;
-    write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
-    let total = cases.len() * a.study.n;
-    let se = study::size_effect(
-        &case,
-        &a.sizes,
-        a.round,
-        a.study.n,
-        &options(&a.study, &out, total),
-    )
-    .map_err(with_signal)?;
+    let sd = match &resume {
+        Some(dir) => StudyDir::resume(dir, a.study.quiet)?,
+        None => StudyDir::create(
+            &out,
+            a.study.force,
+            &case,
+            &saved_args("size-effect", n, &[("sizes", &a.sizes)], a.round),
+        )?,
+    };
+    let total = cases.len() * n;
+    announce(&sd, total, a.study.quiet);
+    let se = study::size_effect(&case, &a.sizes, a.round, n, &options(&a.study, &sd, total))
+        .map_err(with_signal)?;
     let sizes = &se.sizes;
     let groups: Vec<(Option<f64>, &Group)> = sizes.iter().map(|s| (Some(s.d), &s.group)).collect();
     write_atomic(
@@ -789,8 +1123,8 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
         md,
         "Geometrically similar specimens with the module size held fixed (L = {} m): the module counts scale with D / D_case, D the length along x. {} realizations per size. {}\n",
         case.geometry.module_size,
-        a.study.n,
-        seeds_line(&case, a.study.n)
+        n,
+        seeds_line(&case, n)
     );
     md.push_str("Random input:\n\n");
     for l in random_description(&case) {
@@ -913,7 +1247,7 @@ pub fn size_effect(a: SizeEffectArgs) -> Result<(), CliError> {
     let mut plot = LinePlot::new(
         format!(
             "{}: nominal strength against size ({} realizations per size)",
-            case.name, a.study.n
+            case.name, n
         ),
         "specimen length D [m]",
         "nominal strength σ_r [Pa]",
@@ -1041,24 +1375,36 @@ fn d0_comment(
 // ---------------------------------------------------------------------------------------
 
 /// `ldem rate-effect`.
-pub fn rate_effect(a: RateEffectArgs) -> Result<(), CliError> {
-    let case = load_study_case(
-        &a.case,
-        &a.study.set,
-        a.study.seed,
-        a.study.n,
-        a.study.quiet,
-    )?;
+pub fn rate_effect(mut a: RateEffectArgs) -> Result<(), CliError> {
+    let resume = a.study.resume.clone();
+    let case_path = match &resume {
+        Some(dir) => {
+            let (n, rates, _) = read_saved(dir, "rate-effect", "rates")?;
+            a.rates = rates;
+            resumed_args(&mut a.study, dir, n)
+        }
+        None => a.case.clone().unwrap_or_default(),
+    };
+    let n = a.study.n.unwrap_or(0);
+    let case = load_study_case(&case_path, &a.study.set, a.study.seed, n, a.study.quiet)?;
     let cases = study::rate_cases(&case, &a.rates)?;
     let out = a
         .study
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-rate-effect", case.name)));
-    ldem_io::prepare_out(&out, a.study.force)?;
-    write_atomic(&out.join("case.toml"), case.to_toml().as_bytes())?;
-    let total = cases.len() * a.study.n;
-    let re = study::rate_effect(&case, &a.rates, a.study.n, &options(&a.study, &out, total))
+    let sd = match &resume {
+        Some(dir) => StudyDir::resume(dir, a.study.quiet)?,
+        None => StudyDir::create(
+            &out,
+            a.study.force,
+            &case,
+            &saved_args("rate-effect", n, &[("rates", &a.rates)], false),
+        )?,
+    };
+    let total = cases.len() * n;
+    announce(&sd, total, a.study.quiet);
+    let re = study::rate_effect(&case, &a.rates, n, &options(&a.study, &sd, total))
         .map_err(with_signal)?;
     let rates = &re.rates;
     let groups: Vec<(Option<f64>, &Group)> =
@@ -1124,8 +1470,8 @@ pub fn rate_effect(a: RateEffectArgs) -> Result<(), CliError> {
         case.geometry.modules[1],
         case.geometry.modules[2],
         case.geometry.module_size,
-        a.study.n,
-        seeds_line(&case, a.study.n)
+        n,
+        seeds_line(&case, n)
     );
     md.push_str("Random input:\n\n");
     for l in random_description(&case) {
@@ -1218,7 +1564,7 @@ pub fn rate_effect(a: RateEffectArgs) -> Result<(), CliError> {
     let mut plot = LinePlot::new(
         format!(
             "{}: dynamic increase factor of the strength ({} realizations per rate)",
-            case.name, a.study.n
+            case.name, n
         ),
         "overall strain rate [1/s]",
         "DIF = σ_r / σ_r(lowest rate) [-]",

@@ -418,9 +418,10 @@ fn summary_without_timing(dir: &Path) -> String {
         .join("\n")
 }
 
-/// The checkpoint's bytes from `LDEMCKP3` to its step, read from the file's layout
-/// (ldem-io's checkpoint.rs: the magic, the version, the commit and the case text, each a u64
-/// length and bytes, then the step, all little-endian): the offset just past the step and the
+/// The checkpoint's bytes from `LDEMCKP4` to its step, read from the file's layout
+/// (ldem-io's checkpoint.rs: the magic, the file's length and its complement, the version,
+/// the commit and the case text, each a u64 length and bytes, then the step, all
+/// little-endian; an 8-byte checksum ends the file): the offset just past the step and the
 /// step.
 fn checkpoint_header(b: &[u8]) -> Option<(usize, u64)> {
     let u64_at = |at: usize| -> Option<u64> {
@@ -428,10 +429,10 @@ fn checkpoint_header(b: &[u8]) -> Option<(usize, u64)> {
             b.get(at..at.checked_add(8)?)?.try_into().ok()?,
         ))
     };
-    if b.get(..8)? != b"LDEMCKP3" {
+    if b.get(..8)? != b"LDEMCKP4" {
         return None;
     }
-    let mut at: usize = 8;
+    let mut at: usize = 24;
     for _ in 0..3 {
         at = at
             .checked_add(8)?
@@ -513,10 +514,10 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
     // The resume running now: the checkpoint step it started from, its thread count and the
     // file its stderr goes to.
     let mut resumed: Option<(u64, usize, std::path::PathBuf)> = None;
-    // Its stderr holds "resuming at step S on T threads", S the checkpoint's step read just
+    // Its stderr holds "interrupted at step S: resuming on T threads", S the checkpoint's step read just
     // before it started (exact: both are the same integer).
     let says_resumed = |r: &(u64, usize, std::path::PathBuf)| {
-        let needle = format!("resuming at step {} on {} threads", r.0, r.1);
+        let needle = format!("interrupted at step {}: resuming on {} threads", r.0, r.1);
         std::fs::read_to_string(&r.2).is_ok_and(|e| e.contains(&needle))
     };
     let mut kills = 0;
@@ -551,7 +552,7 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
             }
             assert!(
                 says_resumed(r),
-                "no \"resuming at step {} on {} threads\" in: {}",
+                "no \"interrupted at step {}: resuming on {} threads\" in: {}",
                 r.0,
                 r.1,
                 std::fs::read_to_string(&r.2).unwrap()
@@ -583,7 +584,7 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
     let last = resumed.unwrap();
     assert!(
         says_resumed(&last),
-        "no \"resuming at step {} on {} threads\" in: {}",
+        "no \"interrupted at step {}: resuming on {} threads\" in: {}",
         last.0,
         last.1,
         std::fs::read_to_string(&last.2).unwrap()
@@ -711,13 +712,25 @@ fn checkpoints_of_another_case_or_garbage_are_refused() {
         &["another case"],
     );
     std::fs::write(out.join("case.toml"), case).unwrap();
-    std::fs::write(
-        out.join("checkpoint.bin"),
-        b"LDEMCKP3\x05\0\0\0\0\0\0\09.9.9",
-    )
-    .unwrap();
-    expect_error(&["run", "--resume", out.to_str().unwrap()], 65, &["9.9.9"]);
-    std::fs::write(out.join("checkpoint.bin"), b"LDEMCKP1").unwrap();
+    // A checkpoint of another version, intact: its length and complement, the version, and
+    // the FNV-1a 64 hash of what comes before.
+    let mut other = b"LDEMCKP4".to_vec();
+    let n = 8 + 16 + 8 + 5 + 8;
+    other.extend_from_slice(&(n as u64).to_le_bytes());
+    other.extend_from_slice(&(!(n as u64)).to_le_bytes());
+    other.extend_from_slice(&5u64.to_le_bytes());
+    other.extend_from_slice(b"9.9.9");
+    let h = other.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    });
+    other.extend_from_slice(&h.to_le_bytes());
+    std::fs::write(out.join("checkpoint.bin"), other).unwrap();
+    expect_error(
+        &["run", "--resume", out.to_str().unwrap()],
+        65,
+        &["9.9.9", "foreign"],
+    );
+    std::fs::write(out.join("checkpoint.bin"), b"LDEMCKP3").unwrap();
     expect_error(
         &["run", "--resume", out.to_str().unwrap()],
         65,

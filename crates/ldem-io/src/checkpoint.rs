@@ -1,14 +1,42 @@
 //! Checkpoints: the full state of a run (solver, run bookkeeping, history so far, frames
 //! written, and the case it belongs to), written atomically so that a kill at any moment
-//! leaves the last complete checkpoint readable. Little-endian binary:
-//! `LDEMCKP3`, the program version, the commit it was built from, the case (TOML text), then the numbers.
+//! leaves the last complete checkpoint readable.
+//!
+//! Layout (little-endian): `LDEMCKP4`; the file's length in bytes `n` and its complement
+//! `!n` (two u64: a flipped byte in either makes them disagree); the program version, the
+//! commit it was built from and the case (TOML text), each a u64 length and its bytes; the
+//! numbers; and a trailer of 8 bytes, the FNV-1a 64 hash of every byte before it.
+//!
+//! FNV-1a because it provably detects every change of a single byte, wherever it is: each
+//! step `h = (h ^ b) * p` is a bijection of the 64-bit state for a fixed byte (`p` is odd,
+//! so multiplying by it is invertible modulo 2^64), so two inputs that differ in one byte
+//! differ in the state after that byte and in every state after it. (A change in the
+//! trailer itself is a mismatch with the hash of the unchanged content.) It is not a
+//! cryptographic hash: it guards against a damaged file, not a forged one.
+//!
+//! A checkpoint is refused with a message that says why: it is truncated (shorter than its
+//! recorded length), corrupted (its hash or its length fields do not match its content), or
+//! foreign (not an ldem checkpoint, an earlier format, or another version of ldem).
 
 use ldem_case::Error;
 use ldem_core::solver::{BarSums, Energies, SolverState};
 use ldem_core::tension::{Responses, RunState, Sample};
 use std::path::Path;
 
-const MAGIC: &[u8; 8] = b"LDEMCKP3";
+const MAGIC: &[u8; 8] = b"LDEMCKP4";
+
+/// Bytes before the version: the magic and the two length fields.
+const HEAD: usize = 24;
+
+/// The FNV-1a 64 hash of `bytes`.
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
 
 /// File name of the checkpoint in a run directory.
 pub const FILE: &str = "checkpoint.bin";
@@ -55,7 +83,7 @@ struct R<'a> {
 impl R<'_> {
     fn take(&mut self, n: usize) -> Result<&[u8], String> {
         let end = self.at.checked_add(n).filter(|&e| e <= self.b.len());
-        let end = end.ok_or("the checkpoint is truncated")?;
+        let end = end.ok_or("corrupted: a field runs past its end")?;
         let s = &self.b[self.at..end];
         self.at = end;
         Ok(s)
@@ -71,7 +99,7 @@ impl R<'_> {
     fn len(&mut self, each: usize) -> Result<usize, String> {
         let n = self.u64()? as usize;
         if n.saturating_mul(each) > self.b.len() {
-            return Err("the checkpoint is truncated".into());
+            return Err("corrupted: a length runs past its end".into());
         }
         Ok(n)
     }
@@ -138,6 +166,9 @@ impl Checkpoint {
     pub fn encode(&self) -> Vec<u8> {
         let mut w = W(Vec::new());
         w.0.extend_from_slice(MAGIC);
+        // The length fields, filled in at the end.
+        w.u64(0);
+        w.u64(0);
         w.bytes(env!("CARGO_PKG_VERSION").as_bytes());
         w.bytes(ldem_run::COMMIT.as_bytes());
         w.bytes(self.case_text.as_bytes());
@@ -179,25 +210,80 @@ impl Checkpoint {
             w.f64(t);
         }
         w.u64(self.frame_every);
+        let n = w.0.len() as u64 + 8;
+        w.0[8..16].copy_from_slice(&n.to_le_bytes());
+        w.0[16..24].copy_from_slice(&(!n).to_le_bytes());
+        let h = fnv1a64(&w.0);
+        w.u64(h);
         w.0
     }
 
-    /// Decodes a checkpoint, refusing one of another version.
-    pub fn decode(bytes: &[u8]) -> Result<Checkpoint, String> {
-        let mut r = R { b: bytes, at: 0 };
-        let magic = r.take(8)?;
-        if magic == b"LDEMCKP1" || magic == b"LDEMCKP2" {
-            return Err(
-                "the checkpoint is of an earlier format of ldem: run the case again".into(),
-            );
+    /// Checks the integrity of a checkpoint's bytes (magic, length, hash) and gives its
+    /// content without the trailer.
+    fn verify(bytes: &[u8]) -> Result<&[u8], String> {
+        let foreign = "foreign: not an ldem checkpoint";
+        if bytes.len() < 8 {
+            if !bytes.is_empty() && MAGIC.starts_with(bytes) {
+                return Err(format!(
+                    "truncated: {} bytes, less than its header",
+                    bytes.len()
+                ));
+            }
+            return Err(foreign.into());
         }
+        let magic = &bytes[..8];
         if magic != MAGIC {
-            return Err("not an ldem checkpoint".into());
+            if magic.starts_with(b"LDEMCKP") {
+                return Err(format!(
+                    "foreign: a checkpoint of an earlier format of ldem ({}), which this ldem cannot read: run the case again",
+                    String::from_utf8_lossy(magic)
+                ));
+            }
+            return Err(foreign.into());
         }
+        if bytes.len() < HEAD {
+            return Err(format!(
+                "truncated: {} bytes, less than its header",
+                bytes.len()
+            ));
+        }
+        let n = u64::from_le_bytes(bytes[8..16].try_into().unwrap_or_default());
+        let not_n = u64::from_le_bytes(bytes[16..24].try_into().unwrap_or_default());
+        if n != !not_n {
+            return Err("corrupted: its length fields disagree".into());
+        }
+        if (bytes.len() as u64) < n {
+            return Err(format!("truncated: {} of its {n} bytes", bytes.len()));
+        }
+        if bytes.len() as u64 > n || n < HEAD as u64 + 8 {
+            return Err(format!(
+                "corrupted: {} bytes where its header records {n}",
+                bytes.len()
+            ));
+        }
+        let (content, trailer) = bytes.split_at(bytes.len() - 8);
+        let stored = u64::from_le_bytes(trailer.try_into().unwrap_or_default());
+        let h = fnv1a64(content);
+        if h != stored {
+            return Err(format!(
+                "corrupted: its checksum (FNV-1a 64) {stored:016x} does not match its content's {h:016x}"
+            ));
+        }
+        Ok(content)
+    }
+
+    /// Decodes a checkpoint, refusing a truncated, corrupted or foreign one (the message
+    /// starts with `truncated`, `corrupted` or `foreign`).
+    pub fn decode(bytes: &[u8]) -> Result<Checkpoint, String> {
+        let content = Checkpoint::verify(bytes)?;
+        let mut r = R {
+            b: content,
+            at: HEAD,
+        };
         let version = String::from_utf8_lossy(&r.bytes()?).into_owned();
         if version != env!("CARGO_PKG_VERSION") {
             return Err(format!(
-                "the checkpoint was written by ldem {version}, this is ldem {}: resume it with that version",
+                "foreign: the checkpoint was written by ldem {version}, this is ldem {}: resume it with that version",
                 env!("CARGO_PKG_VERSION")
             ));
         }
@@ -257,6 +343,9 @@ impl Checkpoint {
             frames.push((r.u64()?, r.f64()?));
         }
         let frame_every = r.u64()?;
+        if r.at != content.len() {
+            return Err("corrupted: bytes left after its content".into());
+        }
         Ok(Checkpoint {
             case_text,
             solver,
@@ -267,11 +356,19 @@ impl Checkpoint {
         })
     }
 
-    /// Reads the checkpoint of a run directory.
+    /// Reads the checkpoint of a run directory. A checkpoint that cannot be used is a case
+    /// error (exit 65) that names the file and says whether it is truncated, corrupted or
+    /// foreign.
     pub fn read(dir: &Path) -> Result<Checkpoint, Error> {
         let p = dir.join(FILE);
         let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
-        Checkpoint::decode(&bytes).map_err(|e| Error::Case(format!("{}: {e}", p.display())))
+        Checkpoint::decode(&bytes).map_err(|e| {
+            Error::Case(format!(
+                "{}: the checkpoint is {e}; nothing was changed in {} (run the case again, or restore a good checkpoint.bin)",
+                p.display(),
+                dir.display()
+            ))
+        })
     }
 }
 
@@ -385,28 +482,87 @@ mod tests {
     #[test]
     fn truncated_or_corrupt_checkpoints_are_refused() {
         let bytes = sample(0).encode();
+        assert_eq!(&bytes[..8], MAGIC);
         // Every proper prefix, the empty one included, is an error, never a checkpoint.
         for n in 0..bytes.len() {
             match Checkpoint::decode(&bytes[..n]) {
                 Err(e) => assert!(
-                    e.contains("truncated") || e.contains("not an ldem checkpoint"),
+                    if n >= HEAD {
+                        e.starts_with("truncated")
+                    } else {
+                        e.starts_with("truncated") || e.starts_with("foreign")
+                    },
                     "prefix of {n} bytes: {e}"
                 ),
                 Ok(_) => panic!("a prefix of {n} of {} bytes decoded", bytes.len()),
             }
         }
-        // A length field past the end of the file (that of the case text, after the magic
-        // and the version) is refused before anything of that length is allocated.
+        // Every single-byte change anywhere, to every other value at a sample of positions
+        // and to one other value everywhere, is refused as corrupted (or foreign, in the magic).
+        for at in 0..bytes.len() {
+            let values: Vec<u8> = if at % 97 == 0 {
+                (0..=255).collect()
+            } else {
+                vec![bytes[at] ^ 0x10]
+            };
+            for v in values.into_iter().filter(|&v| v != bytes[at]) {
+                let mut bad = bytes.clone();
+                bad[at] = v;
+                let e = Checkpoint::decode(&bad).unwrap_err();
+                let ok = if at < 8 {
+                    e.starts_with("foreign")
+                } else {
+                    // A larger length is read as a truncation, a smaller one as corruption,
+                    // unless the complement disagrees first.
+                    e.starts_with("corrupted") || (at < HEAD && e.starts_with("truncated"))
+                };
+                assert!(ok, "byte {at} set to {v}: {e}");
+            }
+        }
+        // A length field inside the content past its end (that of the case text, after the
+        // version), with the hash made to match, is refused before anything of that length
+        // is allocated.
         let mut bad = bytes.clone();
-        let at = 8 + 8 + env!("CARGO_PKG_VERSION").len();
+        let at = HEAD + 8 + env!("CARGO_PKG_VERSION").len();
+        let at = at + 8 + ldem_run::COMMIT.len();
         bad[at..at + 8].copy_from_slice(&u64::MAX.to_le_bytes());
-        assert!(Checkpoint::decode(&bad).unwrap_err().contains("truncated"));
-        let mut other = bytes;
-        other[0] = b'X';
+        let end = bad.len() - 8;
+        let h = fnv1a64(&bad[..end]);
+        bad[end..].copy_from_slice(&h.to_le_bytes());
         assert!(
-            Checkpoint::decode(&other)
+            Checkpoint::decode(&bad)
                 .unwrap_err()
-                .contains("not an ldem checkpoint")
+                .starts_with("corrupted")
         );
+        for (magic, needle) in [
+            (&b"LDEMCKP3"[..], "earlier format"),
+            (b"XDEMCKP4", "not an ldem checkpoint"),
+        ] {
+            let mut other = bytes.clone();
+            other[..8].copy_from_slice(magic);
+            let e = Checkpoint::decode(&other).unwrap_err();
+            assert!(e.starts_with("foreign") && e.contains(needle), "{e}");
+        }
+        // Another version, with a valid hash: foreign.
+        let mut c = W(Vec::new());
+        c.0.extend_from_slice(MAGIC);
+        c.u64(0);
+        c.u64(0);
+        c.bytes(b"9.9.9");
+        let n = c.0.len() as u64 + 8;
+        c.0[8..16].copy_from_slice(&n.to_le_bytes());
+        c.0[16..24].copy_from_slice(&(!n).to_le_bytes());
+        let h = fnv1a64(&c.0);
+        c.u64(h);
+        let e = Checkpoint::decode(&c.0).unwrap_err();
+        assert!(e.starts_with("foreign") && e.contains("9.9.9"), "{e}");
+    }
+
+    #[test]
+    fn fnv1a64_is_the_reference_hash() {
+        // The published test vectors of FNV-1a 64.
+        assert_eq!(fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fnv1a64(b"foobar"), 0x8594_4171_f739_67e8);
     }
 }

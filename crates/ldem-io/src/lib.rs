@@ -19,13 +19,15 @@
 //! ```
 
 pub mod checkpoint;
+pub mod lock;
 pub mod output;
 pub mod pictures;
 pub mod rundir;
 
 pub use checkpoint::Checkpoint;
-pub use output::{history_csv, write_atomic};
-pub use rundir::{RunDir, State, prepare_out, write_status};
+pub use lock::DirLock;
+pub use output::{append_line, history_csv, write_atomic};
+pub use rundir::{ResumeState, RunDir, State, prepare_out, write_status};
 
 /// Available memory of this machine from /proc/meminfo, if known.
 pub fn available_memory() -> Option<u64> {

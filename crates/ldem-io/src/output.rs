@@ -57,20 +57,130 @@ pub fn history_csv(rows: &[Sample], extra: &[String]) -> String {
     s
 }
 
-/// Writes a file atomically: a temporary file in the same folder, flushed, then renamed.
+/// Reads the rows of a `history.csv` written by [`history_csv`] back, exactly (the numbers
+/// are in the shortest form that round-trips, so every f64 comes back with its bits), with
+/// the names of the test's own columns. The bar sums that `history.csv` does not hold
+/// (`bars.elastic`, `bars.fracture`) are the elastic and fracture energies of the row.
+pub fn parse_history_csv(text: &str) -> Result<(Vec<Sample>, Vec<String>), String> {
+    use ldem_core::solver::{BarSums, Energies};
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().ok_or("empty")?.split(',').collect();
+    if header.len() < HISTORY_COLUMNS.len() || header[..HISTORY_COLUMNS.len()] != HISTORY_COLUMNS {
+        return Err("not a history.csv of ldem (its columns differ)".into());
+    }
+    let extra: Vec<String> = header[HISTORY_COLUMNS.len()..]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    if !text.ends_with('\n') {
+        return Err("its last line is not complete".into());
+    }
+    let mut rows = Vec::new();
+    for (i, line) in lines.enumerate() {
+        let bad = |what: &str| format!("line {}: {what}", i + 2);
+        let cells: Vec<&str> = line.split(',').collect();
+        if cells.len() != header.len() {
+            return Err(bad("a row of another width than the header"));
+        }
+        let f = |k: usize| cells[k].parse::<f64>().map_err(|_| bad(cells[k]));
+        let u = |k: usize| cells[k].parse::<u64>().map_err(|_| bad(cells[k]));
+        let energies = Energies {
+            kinetic: f(3)?,
+            elastic: f(4)?,
+            fracture: f(5)?,
+            damping: f(6)?,
+            work: f(7)?,
+        };
+        rows.push(Sample {
+            step: u(11)?,
+            time: f(0)?,
+            strain: f(1)?,
+            stress: f(2)?,
+            bars: BarSums {
+                elastic: energies.elastic,
+                fracture: energies.fracture,
+                damaged: u(9)? as usize,
+                broken: u(10)? as usize,
+            },
+            energies,
+            extra: (HISTORY_COLUMNS.len()..cells.len())
+                .map(f)
+                .collect::<Result<_, _>>()?,
+        });
+    }
+    Ok((rows, extra))
+}
+
+/// Writes a file atomically: the bytes go to a temporary file of a name no other writer uses
+/// (`.NAME.PID.COUNTER.tmp`) in the target's folder, which is flushed to the disk (fsync),
+/// renamed onto the target, and the folder flushed so that the rename is durable. A kill at
+/// any moment leaves either the old file or the new one, never a mix; when any step fails
+/// the temporary file is removed and the target is untouched.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
     use std::io::Write;
-    let dir = path.parent().unwrap_or(Path::new("."));
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp"));
-    let mut f = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
-    f.write_all(bytes).map_err(|e| Error::io(&tmp, e))?;
-    f.sync_all().map_err(|e| Error::io(&tmp, e))?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    let tmp = dir.join(format!(
+        ".{name}.{}.{}.tmp",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    ));
+    let written = (|| {
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)
+            .map_err(|e| Error::io(&tmp, e))?;
+        f.write_all(bytes).map_err(|e| Error::io(&tmp, e))?;
+        f.sync_all().map_err(|e| Error::io(&tmp, e))?;
+        drop(f);
+        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+        return written;
+    }
+    sync_dir(dir)
+}
+
+/// Flushes a folder's entries to the disk (a rename or a new file in it becomes durable).
+pub fn sync_dir(dir: &Path) -> Result<(), Error> {
+    #[cfg(unix)]
+    {
+        let d = std::fs::File::open(dir).map_err(|e| Error::io(dir, e))?;
+        d.sync_all().map_err(|e| Error::io(dir, e))?;
+    }
+    Ok(())
+}
+
+/// Appends a line to a file (created if missing) and flushes it to the disk: a journal.
+/// The line is written with one `write` of a file opened for appending, so that lines of
+/// several writers do not interleave.
+pub fn append_line(path: &Path, line: &str) -> Result<(), Error> {
+    use std::io::Write;
+    let new = !path.exists();
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(path)
+        .map_err(|e| Error::io(path, e))?;
+    let mut text = line.trim_end_matches('\n').to_string();
+    text.push('\n');
+    f.write_all(text.as_bytes())
+        .map_err(|e| Error::io(path, e))?;
+    f.sync_all().map_err(|e| Error::io(path, e))?;
+    if new && let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        sync_dir(dir)?;
+    }
+    Ok(())
 }
 
 fn base64(bytes: &[u8]) -> String {
@@ -201,6 +311,80 @@ pub fn vtu(solver: &Solver) -> String {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn history_csv_reads_back_bit_for_bit() {
+        use ldem_core::solver::{BarSums, Energies};
+        // Awkward values: shortest forms of every length, subnormal, negative zero, huge.
+        let vals = [
+            0.1,
+            -0.0,
+            1.0 / 3.0,
+            5e-324,
+            1.7976931348623157e308,
+            -2.5e-7,
+            123_456_789.123_456_78,
+            std::f64::consts::PI,
+        ];
+        let rows: Vec<_> = (0..8)
+            .map(|i| {
+                let v = |j: usize| vals[(i + j) % vals.len()];
+                ldem_core::tension::Sample {
+                    step: 10 * i as u64,
+                    time: v(0),
+                    strain: v(1),
+                    stress: v(2),
+                    energies: Energies {
+                        kinetic: v(3),
+                        elastic: v(4),
+                        fracture: v(5),
+                        damping: v(6),
+                        work: v(7),
+                    },
+                    bars: BarSums {
+                        elastic: v(4),
+                        fracture: v(5),
+                        damaged: i,
+                        broken: i / 2,
+                    },
+                    extra: vec![v(1), v(6)],
+                }
+            })
+            .collect();
+        let extra = vec!["a".to_string(), "b".to_string()];
+        let text = super::history_csv(&rows, &extra);
+        let (back, names) = super::parse_history_csv(&text).unwrap();
+        assert_eq!(names, extra);
+        assert_eq!(back.len(), rows.len());
+        for (a, b) in rows.iter().zip(&back) {
+            assert_eq!(a.strain.to_bits(), b.strain.to_bits());
+            assert_eq!(a.stress.to_bits(), b.stress.to_bits());
+            assert_eq!(a.time.to_bits(), b.time.to_bits());
+            assert_eq!(a.extra[0].to_bits(), b.extra[0].to_bits());
+        }
+        assert_eq!(back, rows);
+        assert!(super::parse_history_csv(&text[..text.len() - 3]).is_err());
+    }
+
+    #[test]
+    fn write_atomic_leaves_no_temporary() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("x.txt");
+        super::write_atomic(&p, b"one").unwrap();
+        super::write_atomic(&p, b"two").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"two");
+        // A target that is a directory: the rename fails, the temporary is removed.
+        std::fs::create_dir(d.path().join("sub")).unwrap();
+        std::fs::write(d.path().join("sub").join("f"), b"").unwrap();
+        assert!(super::write_atomic(&d.path().join("sub"), b"three").is_err());
+        let names: Vec<String> = std::fs::read_dir(d.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+            .collect();
+        let mut names = names;
+        names.sort();
+        assert_eq!(names, ["sub", "x.txt"]);
+    }
+
     #[test]
     fn base64_known_values() {
         // RFC 4648 test vectors.

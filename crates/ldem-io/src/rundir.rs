@@ -1,9 +1,12 @@
 //! A run directory: `case.toml`, `status.json`, `history.csv` (rewritten every
 //! [`FLUSH_SECONDS`] during the run), `checkpoint.bin`, `frames/` with `lattice.pvd`, and at
 //! the end `summary.json`, `final.vtu` and the pictures. [`RunDir`] is the [`Observer`] that
-//! writes them; [`RunDir::finish`] writes what a run leaves.
+//! writes them; [`RunDir::finish`] writes what a run leaves. A [`RunDir`] holds the
+//! directory's lock ([`DirLock`]) for as long as it lives: one process writes a run
+//! directory at a time.
 
 use crate::checkpoint::{self, Checkpoint};
+use crate::lock::DirLock;
 use crate::output::{self, write_atomic};
 use crate::pictures::{self, Frames};
 use ldem_case::case::Interval;
@@ -95,10 +98,32 @@ pub struct RunDir {
     extra_columns: Vec<String>,
     error: Option<Error>,
     message: Option<String>,
+    _lock: DirLock,
+}
+
+/// What `ldem run --resume` finds in a directory ([`RunDir::resume_state`]).
+#[derive(Debug)]
+pub enum ResumeState {
+    /// The run reached its end at `step` (its status is `finished`, or its summary has a
+    /// complete stop reason and no checkpoint is newer): nothing to resume.
+    Finished { step: u64 },
+    /// The run stopped before it wrote a checkpoint: it can only be run again.
+    NoCheckpoint { checkpoint_every: String },
+    /// The run stopped (a signal, a kill, an error) after its checkpoint at `step`, which
+    /// belongs to its case: it can be resumed.
+    Interrupted {
+        step: u64,
+        case: Box<Case>,
+        checkpoint: Box<Checkpoint>,
+    },
+}
+
+fn json_of(path: &Path) -> Option<serde_json::Value> {
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
 }
 
 impl RunDir {
-    fn new(dir: &Path, case: &Case) -> Result<RunDir, Error> {
+    fn new(dir: &Path, case: &Case, lock: DirLock) -> Result<RunDir, Error> {
         Ok(RunDir {
             dir: dir.to_path_buf(),
             case: case.clone(),
@@ -111,32 +136,138 @@ impl RunDir {
             extra_columns: Vec::new(),
             error: None,
             message: None,
+            _lock: lock,
         })
     }
 
-    /// A new run directory for `case` (created; refused if not empty unless `force`), with
-    /// its `case.toml` and a `running` status.
+    /// A new run directory for `case` (created; refused if not empty unless `force`, and
+    /// refused while another process holds its lock, `force` or not), with its `case.toml`
+    /// and a `running` status.
     pub fn create(dir: &Path, case: &Case, force: bool) -> Result<RunDir, Error> {
         prepare_out(dir, force)?;
+        let lock = DirLock::acquire(dir)?;
         write_atomic(&dir.join("case.toml"), case.to_toml().as_bytes())?;
         write_status(dir, State::Running, None, None, 0, 0.0)?;
-        RunDir::new(dir, case)
+        RunDir::new(dir, case, lock)
     }
 
-    /// Opens an interrupted run directory: its case, where to resume, and the writer. Frames
-    /// written after the checkpoint are removed (they are written again).
-    pub fn resume(dir: &Path) -> Result<(Case, Resume, RunDir), Error> {
+    /// What a directory holds for a resume, read without changing anything: its case, and
+    /// whether the run finished, stopped before its first checkpoint or can be resumed from
+    /// its checkpoint. A directory without `case.toml` is not a run directory (I/O error); a
+    /// checkpoint that is truncated, corrupted, foreign or of another case is refused (case
+    /// error).
+    pub fn resume_state(dir: &Path) -> Result<ResumeState, Error> {
+        if !dir.is_dir() {
+            return Err(Error::io(
+                dir,
+                "not a run directory (no such directory); give one that `ldem run` wrote",
+            ));
+        }
         let cp = dir.join("case.toml");
+        if !cp.is_file() {
+            return Err(Error::io(
+                dir,
+                "not a run directory (it has no case.toml); give one that `ldem run` wrote (a study directory is resumed by its own command, e.g. `ldem mc --resume DIR`)",
+            ));
+        }
+        if dir.join("study.toml").is_file() {
+            return Err(Error::io(
+                dir,
+                "a study directory, not a run directory: resume it with the command of its study (`ldem mc --resume DIR`, `ldem size-effect --resume DIR` or `ldem rate-effect --resume DIR`, as its study.toml says)",
+            ));
+        }
+        if ["status.json", "summary.json", checkpoint::FILE]
+            .iter()
+            .all(|f| !dir.join(f).exists())
+        {
+            return Err(Error::io(
+                dir,
+                "not a run directory (it has no status.json, summary.json or checkpoint.bin); give one that `ldem run` wrote",
+            ));
+        }
         let text = std::fs::read_to_string(&cp).map_err(|e| Error::io(&cp, e))?;
         let case = Case::parse(&text, &cp.display().to_string(), &[])?;
+        let status = json_of(&dir.join("status.json"));
+        let summary = json_of(&dir.join("summary.json"));
+        let finished_step = status
+            .as_ref()
+            .filter(|s| s["status"] == State::Finished.name())
+            .and_then(|s| s["step"].as_u64());
+        let summary_end = summary
+            .as_ref()
+            .filter(|s| {
+                s["stop_reason"].as_str().is_some_and(|r| {
+                    [
+                        StopReason::SpecimenFailed,
+                        StopReason::EndTime,
+                        StopReason::EndStrain,
+                    ]
+                    .iter()
+                    .any(|x| x.name() == r)
+                })
+            })
+            .and_then(|s| s["steps"].as_u64());
+        if !dir.join(checkpoint::FILE).exists() {
+            if let Some(step) = finished_step.or(summary_end) {
+                return Ok(ResumeState::Finished { step });
+            }
+            return Ok(ResumeState::NoCheckpoint {
+                checkpoint_every: match &case.run.checkpoint_every {
+                    ldem_case::case::CheckpointEvery::Seconds(v) => format!("{v} (wall seconds)"),
+                    ldem_case::case::CheckpointEvery::Text(t) => format!("{t:?}"),
+                },
+            });
+        }
         let ck = Checkpoint::read(dir)?;
         if ck.case_text != case.to_toml() {
             return Err(Error::Case(format!(
-                "{}: the checkpoint belongs to another case than {}; start a new run instead",
+                "{}: the checkpoint belongs to another case than {}; start a new run instead (nothing was changed)",
                 dir.join(checkpoint::FILE).display(),
                 cp.display()
             )));
         }
+        let step = ck.solver.step;
+        if let Some(step) = finished_step {
+            return Ok(ResumeState::Finished { step });
+        }
+        // A summary of a complete run and no checkpoint newer than its end.
+        if let Some(end) = summary_end.filter(|&end| end > step) {
+            return Ok(ResumeState::Finished { step: end });
+        }
+        Ok(ResumeState::Interrupted {
+            step,
+            case: Box::new(case),
+            checkpoint: Box::new(ck),
+        })
+    }
+
+    /// Opens an interrupted run directory: its case, where to resume, and the writer (which
+    /// holds the directory's lock). Frames written after the checkpoint are removed (they are
+    /// written again). Nothing is changed in the directory unless the checkpoint can be
+    /// resumed and the lock is taken; a finished run or one without a checkpoint is refused.
+    pub fn resume(dir: &Path) -> Result<(Case, Resume, RunDir), Error> {
+        match RunDir::resume_state(dir)? {
+            ResumeState::Interrupted {
+                case, checkpoint, ..
+            } => RunDir::resume_from(dir, *case, *checkpoint),
+            ResumeState::Finished { step } => Err(Error::Case(format!(
+                "{}: finished at step {step}: nothing to resume",
+                dir.display()
+            ))),
+            ResumeState::NoCheckpoint { checkpoint_every } => Err(Error::Case(format!(
+                "{}: stopped before its first checkpoint (run.checkpoint_every = {checkpoint_every}): run it again",
+                dir.display()
+            ))),
+        }
+    }
+
+    /// Opens a run directory to resume from a checkpoint [`RunDir::resume_state`] accepted.
+    pub fn resume_from(
+        dir: &Path,
+        case: Case,
+        ck: Checkpoint,
+    ) -> Result<(Case, Resume, RunDir), Error> {
+        let lock = DirLock::acquire(dir)?;
         let step = ck.solver.step;
         if let Ok(entries) = std::fs::read_dir(dir.join("frames")) {
             for e in entries.flatten() {
@@ -150,7 +281,7 @@ impl RunDir {
                 }
             }
         }
-        let mut w = RunDir::new(dir, &case)?;
+        let mut w = RunDir::new(dir, &case, lock)?;
         w.resumed_frames = Some((ck.frame_every, ck.frames));
         write_status(dir, State::Running, None, Some("resumed"), step, 0.0)?;
         let resume = Resume {

@@ -16,6 +16,11 @@
 //! directory) gives a [`RecorderFactory`]: it makes a [`Recorder`] (an [`Observer`] with a
 //! `finish`) for each realization, which sees the run and its result.
 //!
+//! A study can be continued: realizations it finished before (recorded by the caller, e.g.
+//! in a journal of the study's directory) are given in [`StudyOptions::done`] and are taken
+//! as they are instead of being run again, so a study resumed after an interruption gives
+//! the same results as one never interrupted.
+//!
 //! A study whose stop flag is set starts no new realization; the running ones stop at their
 //! next step (their recorders finish them as interrupted), and the study returns
 //! [`Error::Interrupted`] (signal 0): an interrupted study has no statistics.
@@ -93,6 +98,11 @@ pub struct StudyOptions {
     pub stop: Option<Arc<AtomicBool>>,
     /// Makes each realization's recorder; `None`: nothing is recorded.
     pub recorder: Option<Arc<RecorderFactory>>,
+    /// Realizations finished before, as `(group, result)`: a realization whose group, `k`
+    /// and seed match one of them is not run (and gets no recorder); its result is taken
+    /// as it is. Only complete runs belong here (a stop reason for which
+    /// [`StopReason::is_complete`] holds); others are run again.
+    pub done: Vec<(usize, RealizationResult)>,
 }
 
 /// What a realization gave.
@@ -418,6 +428,11 @@ fn stopped(options: &StudyOptions) -> bool {
 }
 
 fn run_realization(j: &Realization, options: &StudyOptions) -> Result<RealizationResult, Error> {
+    if let Some((_, d)) = options.done.iter().find(|(g, d)| {
+        *g == j.group && d.k == j.k && d.seed == j.seed && d.stop_reason.is_complete()
+    }) {
+        return Ok(d.clone());
+    }
     let ctx = format!("{} (seed {})", j.label, j.seed);
     let mut recorder = match &options.recorder {
         Some(f) => Some(f(j).map_err(|e| with_context(e, &ctx))?),
