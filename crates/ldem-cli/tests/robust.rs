@@ -499,6 +499,18 @@ fn sigint_stops_a_rate_study_that_resumes_to_the_same_outputs() {
     while journaled(&cut) < 1 && Instant::now() < until {
         std::thread::sleep(Duration::from_millis(5));
     }
+    // The study holds its directory: a second one on it is refused, naming it.
+    let o = ldem()
+        .args(["rate-effect", "--resume"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(74), "{}", stderr_of(&o));
+    assert!(
+        stderr_of(&o).contains(&format!("process {}", child.id())),
+        "{}",
+        stderr_of(&o)
+    );
     std::process::Command::new("kill")
         .args(["-s", "INT", &child.id().to_string()])
         .status()

@@ -922,6 +922,56 @@ pub fn rate_effect(
 mod tests {
     use super::*;
 
+    struct Counting;
+    impl Observer for Counting {}
+    impl Recorder for Counting {}
+
+    #[test]
+    fn done_realizations_are_taken_and_not_run_again() {
+        let case = Case::default_with(&[
+            "geometry.modules=[10,2,2]".into(),
+            "random.seed=3".into(),
+            "random.fracture_energy={cv=0.3, correlation_length=0.04}".into(),
+        ])
+        .unwrap();
+        let whole = monte_carlo(&case, 3, &StudyOptions::default()).unwrap();
+        let made = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let m = made.clone();
+        let recorder: Arc<RecorderFactory> = Arc::new(move |r: &Realization| {
+            m.lock().unwrap().push(r.k);
+            Ok(Box::new(Counting) as Box<dyn Recorder>)
+        });
+        // Realizations 0 and 2 done before, with a marker in their responses; 1 with the
+        // wrong seed (another study's), so it runs.
+        let mut done: Vec<(usize, RealizationResult)> = [0, 1, 2]
+            .iter()
+            .map(|&k| (0, whole.realizations()[k].clone()))
+            .collect();
+        done[0].1.responses.steps = 1;
+        done[1].1.seed ^= 1;
+        done[2].1.responses.steps = 2;
+        let options = StudyOptions {
+            threads: Some(1),
+            recorder: Some(recorder),
+            done,
+            ..Default::default()
+        };
+        let again = monte_carlo(&case, 3, &options).unwrap();
+        assert_eq!(*made.lock().unwrap(), [1]);
+        let steps: Vec<u64> = again
+            .realizations()
+            .iter()
+            .map(|d| d.responses.steps)
+            .collect();
+        assert_eq!(steps[0], 1);
+        assert_eq!(steps[2], 2);
+        assert_eq!(steps[1], whole.realizations()[1].responses.steps);
+        assert_eq!(
+            again.realizations()[1].value(Response::SigmaR).to_bits(),
+            whole.realizations()[1].value(Response::SigmaR).to_bits()
+        );
+    }
+
     #[test]
     fn whole_module_counts() {
         let mut case = Case::default();
