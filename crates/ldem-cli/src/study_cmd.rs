@@ -438,7 +438,7 @@ fn options(a: &StudyArgs, sd: &StudyDir, total: usize) -> study::StudyOptions {
 // ---------------------------------------------------------------------------------------
 
 /// File of the study's arguments in its directory.
-const STUDY_FILE: &str = "study.toml";
+pub(crate) const STUDY_FILE: &str = "study.toml";
 /// File of the journal of finished realizations in a study directory.
 const JOURNAL_FILE: &str = "journal.csv";
 
@@ -457,6 +457,87 @@ fn hex(v: f64) -> String {
     format!("{:016x}", v.to_bits())
 }
 
+/// The journal's cells of a run's responses: the f64 as the hex digits of their bits, the
+/// counts as integers (15 cells, in the order of [`JOURNAL_COLUMNS`]).
+pub(crate) fn responses_cells(r: &ldem_core::experiment::Responses) -> String {
+    let mut line = String::new();
+    for v in [
+        r.stress_first_damage,
+        r.peak_stress,
+        r.strain_at_peak,
+        r.strain_at_end,
+        r.energy_elastic_max,
+        r.energy_kinetic_max,
+        r.energy_fracture_max,
+        r.energy_fracture_final,
+        r.energy_residual_max,
+        r.peak_load,
+        r.displacement_at_peak,
+        r.kinetic_ratio_at_peak,
+    ] {
+        line.push_str(&hex(v));
+        line.push(',');
+    }
+    let _ = write!(line, "{},{},{}", r.steps, r.damaged_bars, r.broken_bars);
+    line
+}
+
+/// The responses of 15 journal cells ([`responses_cells`]), exactly.
+pub(crate) fn responses_of(c: &[&str]) -> Option<ldem_core::experiment::Responses> {
+    if c.len() != 15 {
+        return None;
+    }
+    let f = |i: usize| u64::from_str_radix(c[i], 16).ok().map(f64::from_bits);
+    Some(ldem_core::experiment::Responses {
+        stress_first_damage: f(0)?,
+        peak_stress: f(1)?,
+        strain_at_peak: f(2)?,
+        strain_at_end: f(3)?,
+        energy_elastic_max: f(4)?,
+        energy_kinetic_max: f(5)?,
+        energy_fracture_max: f(6)?,
+        energy_fracture_final: f(7)?,
+        energy_residual_max: f(8)?,
+        peak_load: f(9)?,
+        displacement_at_peak: f(10)?,
+        kinetic_ratio_at_peak: f(11)?,
+        steps: c[12].parse().ok()?,
+        damaged_bars: c[13].parse().ok()?,
+        broken_bars: c[14].parse().ok()?,
+    })
+}
+
+/// A complete stop reason from its name.
+pub(crate) fn complete_stop(name: &str) -> Option<StopReason> {
+    [
+        StopReason::SpecimenFailed,
+        StopReason::EndTime,
+        StopReason::EndStrain,
+    ]
+    .into_iter()
+    .find(|r| r.name() == name)
+}
+
+/// Reads a complete journal: the lines after `header` that end with a newline (a line cut
+/// by a kill is dropped from the file). Refused if the header is not `header`.
+pub(crate) fn read_journal(path: &Path, header: &str) -> Result<Vec<String>, CliError> {
+    let text = std::fs::read_to_string(path).map_err(|e| CliError::io(path, e))?;
+    let complete = match text.rfind('\n') {
+        Some(i) => &text[..=i],
+        None => "",
+    };
+    if complete.lines().next() != Some(header) {
+        return Err(CliError::io(
+            path,
+            "not the journal of an ldem study (its header differs); start the study again",
+        ));
+    }
+    if complete.len() != text.len() {
+        write_atomic(path, complete.as_bytes())?;
+    }
+    Ok(complete.lines().skip(1).map(str::to_string).collect())
+}
+
 impl Journal {
     fn record(
         &self,
@@ -467,29 +548,12 @@ impl Journal {
         stop: StopReason,
         r: &ldem_core::experiment::Responses,
     ) -> Result<(), CliError> {
-        let mut line = format!(
-            "{group},{k},{seed},{},{}",
+        let line = format!(
+            "{group},{k},{seed},{},{},{}",
             stop.name(),
-            dir.to_string_lossy()
+            dir.to_string_lossy(),
+            responses_cells(r)
         );
-        for v in [
-            r.stress_first_damage,
-            r.peak_stress,
-            r.strain_at_peak,
-            r.strain_at_end,
-            r.energy_elastic_max,
-            r.energy_kinetic_max,
-            r.energy_fracture_max,
-            r.energy_fracture_final,
-            r.energy_residual_max,
-            r.peak_load,
-            r.displacement_at_peak,
-            r.kinetic_ratio_at_peak,
-        ] {
-            line.push(',');
-            line.push_str(&hex(v));
-        }
-        let _ = write!(line, ",{},{},{}", r.steps, r.damaged_bars, r.broken_bars);
         let _guard = self.lock.lock().unwrap_or_else(|e| e.into_inner());
         ldem_io::append_line(&self.path, &line)
     }
@@ -502,31 +566,8 @@ fn journal_line(line: &str, out: &Path) -> Option<(usize, RealizationResult)> {
     if c.len() != JOURNAL_COLUMNS.split(',').count() {
         return None;
     }
-    let f = |i: usize| u64::from_str_radix(c[i], 16).ok().map(f64::from_bits);
-    let stop_reason = [
-        StopReason::SpecimenFailed,
-        StopReason::EndTime,
-        StopReason::EndStrain,
-    ]
-    .into_iter()
-    .find(|r| r.name() == c[3])?;
-    let responses = ldem_core::experiment::Responses {
-        stress_first_damage: f(5)?,
-        peak_stress: f(6)?,
-        strain_at_peak: f(7)?,
-        strain_at_end: f(8)?,
-        energy_elastic_max: f(9)?,
-        energy_kinetic_max: f(10)?,
-        energy_fracture_max: f(11)?,
-        energy_fracture_final: f(12)?,
-        energy_residual_max: f(13)?,
-        peak_load: f(14)?,
-        displacement_at_peak: f(15)?,
-        kinetic_ratio_at_peak: f(16)?,
-        steps: c[17].parse().ok()?,
-        damaged_bars: c[18].parse().ok()?,
-        broken_bars: c[19].parse().ok()?,
-    };
+    let stop_reason = complete_stop(c[3])?;
+    let responses = responses_of(&c[5..])?;
     let history = std::fs::read_to_string(out.join(c[4]).join("history.csv")).ok()?;
     let (rows, _) = ldem_io::output::parse_history_csv(&history).ok()?;
     Some((
@@ -578,22 +619,9 @@ impl StudyDir {
     fn resume(out: &Path, quiet: bool) -> Result<StudyDir, CliError> {
         let lock = ldem_io::DirLock::acquire(out)?;
         let path = out.join(JOURNAL_FILE);
-        let text = std::fs::read_to_string(&path).map_err(|e| CliError::io(&path, e))?;
-        let complete = match text.rfind('\n') {
-            Some(i) => &text[..=i],
-            None => "",
-        };
-        if complete.lines().next() != Some(JOURNAL_COLUMNS) {
-            return Err(CliError::io(
-                &path,
-                "not the journal of an ldem study (its header differs); start the study again",
-            ));
-        }
-        if complete.len() != text.len() {
-            write_atomic(&path, complete.as_bytes())?;
-        }
+        let lines = read_journal(&path, JOURNAL_COLUMNS)?;
         let mut done: Vec<(usize, RealizationResult)> = Vec::new();
-        for line in complete.lines().skip(1) {
+        for line in &lines {
             match journal_line(line, out) {
                 Some((g, d)) => {
                     if !done.iter().any(|(h, e)| *h == g && e.k == d.k) {
@@ -639,11 +667,36 @@ fn saved_args(command: &str, n: usize, values: &[(&str, &[f64])], round: bool) -
 /// The arguments a study directory keeps: the realizations, the values of `key` (sizes or
 /// rates, empty for none) and `round`; refused if it is not a study of `command`.
 fn read_saved(dir: &Path, command: &str, key: &str) -> Result<(usize, Vec<f64>, bool), CliError> {
+    let t = read_study_file(dir, command)?;
+    let p = dir.join(STUDY_FILE);
+    let bad = |what: &str| CliError::Case(format!("{}: {what}", p.display()));
+    let n = t
+        .get("realizations")
+        .and_then(|v| v.as_integer())
+        .and_then(|n| usize::try_from(n).ok())
+        .ok_or_else(|| bad("no realizations"))?;
+    let round = t.get("round").and_then(|v| v.as_bool()).unwrap_or(false);
+    let values = match t.get(key) {
+        None => Vec::new(),
+        Some(v) => v
+            .as_array()
+            .ok_or_else(|| bad(key))?
+            .iter()
+            .map(|x| x.as_str().and_then(|s| s.parse::<f64>().ok()))
+            .collect::<Option<Vec<f64>>>()
+            .ok_or_else(|| bad(key))?,
+    };
+    Ok((n, values, round))
+}
+
+/// The `study.toml` of a study directory of `command`, refused if there is none or it is
+/// another command's.
+pub(crate) fn read_study_file(dir: &Path, command: &str) -> Result<toml::Table, CliError> {
     let p = dir.join(STUDY_FILE);
     if !dir.is_dir() {
         return Err(CliError::io(
             dir,
-            "no such study directory; give one that `ldem {command}` wrote",
+            format!("no such study directory; give one that `ldem {command}` wrote"),
         ));
     }
     let text = std::fs::read_to_string(&p).map_err(|_| {
@@ -664,23 +717,7 @@ fn read_saved(dir: &Path, command: &str, key: &str) -> Result<(usize, Vec<f64>, 
             dir.display()
         )));
     }
-    let n = t
-        .get("realizations")
-        .and_then(|v| v.as_integer())
-        .and_then(|n| usize::try_from(n).ok())
-        .ok_or_else(|| bad("no realizations"))?;
-    let round = t.get("round").and_then(|v| v.as_bool()).unwrap_or(false);
-    let values = match t.get(key) {
-        None => Vec::new(),
-        Some(v) => v
-            .as_array()
-            .ok_or_else(|| bad(key))?
-            .iter()
-            .map(|x| x.as_str().and_then(|s| s.parse::<f64>().ok()))
-            .collect::<Option<Vec<f64>>>()
-            .ok_or_else(|| bad(key))?,
-    };
-    Ok((n, values, round))
+    Ok(t)
 }
 
 /// The arguments of a `--resume DIR` study: the case from DIR, the output DIR.
