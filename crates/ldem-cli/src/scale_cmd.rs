@@ -85,7 +85,17 @@ pub struct MakeArgs {
 #[derive(clap::Args, Debug)]
 pub struct VerifyArgs {
     /// The folder with 1.toml, 1a.toml (material 1), 2.toml, 2a.toml (material 2).
-    pub dir: PathBuf,
+    #[arg(required_unless_present = "resume")]
+    pub dir: Option<PathBuf>,
+    /// Continue the verification in OUT (killed or interrupted): the folder of the cases and
+    /// the options are read from OUT, the runs that finished are taken as they are, the
+    /// others run again (no DIR, --out, --force, --run-anyway, --tolerance, --perturbation).
+    #[arg(
+        long,
+        value_name = "OUT",
+        conflicts_with_all = ["dir", "out", "force", "run_anyway", "tolerance", "perturbation"]
+    )]
+    pub resume: Option<PathBuf>,
     /// Output folder (default: runs/verify-NAME, NAME the folder's name); the runs go into
     /// its sub-folders 1, 1a, 2, 2a and 1-perturbed.
     #[arg(short = 'o', long)]
@@ -459,7 +469,31 @@ fn make(m: MakeArgs) -> Result<(), CliError> {
 // ---------------------------------------------------------------------------------------
 // ldem scale verify
 
-fn verify(v: VerifyArgs) -> Result<(), CliError> {
+fn verify(mut v: VerifyArgs) -> Result<(), CliError> {
+    if let Some(out) = &v.resume {
+        let t = crate::study_cmd::read_study_file(out, "scale verify")?;
+        let p = out.join(crate::study_cmd::STUDY_FILE);
+        let bad = |what: &str| CliError::Case(format!("{}: {what}", p.display()));
+        let f = |key: &str| -> Result<f64, CliError> {
+            t.get(key)
+                .and_then(|x| x.as_str())
+                .and_then(|x| x.parse().ok())
+                .ok_or_else(|| bad(key))
+        };
+        v.tolerance = f("tolerance")?;
+        v.perturbation = f("perturbation")?;
+        v.run_anyway = t
+            .get("run_anyway")
+            .and_then(|x| x.as_bool())
+            .unwrap_or(false);
+        v.dir = Some(PathBuf::from(
+            t.get("cases")
+                .and_then(|x| x.as_str())
+                .ok_or_else(|| bad("cases"))?,
+        ));
+        v.out = Some(out.clone());
+    }
+    let dir = v.dir.clone().unwrap_or_default();
     if !(v.tolerance.is_finite() && v.tolerance >= 0.0) {
         return Err(CliError::Usage(format!(
             "--tolerance {}: must be a finite number >= 0",
@@ -472,15 +506,15 @@ fn verify(v: VerifyArgs) -> Result<(), CliError> {
             v.perturbation
         )));
     }
-    if !v.dir.is_dir() {
+    if !dir.is_dir() {
         return Err(CliError::io(
-            &v.dir,
+            &dir,
             "is not a folder; give the folder that holds 1.toml, 1a.toml, 2.toml and 2a.toml",
         ));
     }
     let paths: Vec<PathBuf> = scale::VERIFY_RUNS[..4]
         .iter()
-        .map(|n| v.dir.join(format!("{n}.toml")))
+        .map(|n| dir.join(format!("{n}.toml")))
         .collect();
     let missing: Vec<String> = paths
         .iter()
@@ -489,7 +523,7 @@ fn verify(v: VerifyArgs) -> Result<(), CliError> {
         .collect();
     if !missing.is_empty() {
         return Err(CliError::Io {
-            path: v.dir.display().to_string(),
+            path: dir.display().to_string(),
             message: format!(
                 "missing {}; the verification needs the four cases of the paper's section 5 as 1.toml, 1a.toml (material 1) and 2.toml, 2a.toml (material 2)",
                 missing.join(", ")
@@ -525,7 +559,7 @@ fn verify(v: VerifyArgs) -> Result<(), CliError> {
     if !failed.is_empty() && !v.run_anyway {
         return Err(CliError::Case(format!(
             "the cases in {} are not similar as the paper's section 5 requires: {}. Fix the cases (`ldem scale compare` names the inputs that restore each group, `ldem scale make` writes an exactly similar case), or pass --run-anyway",
-            v.dir.display(),
+            dir.display(),
             failed
                 .iter()
                 .map(|c| c.text.split(' ').next().unwrap_or(""))
@@ -538,15 +572,48 @@ fn verify(v: VerifyArgs) -> Result<(), CliError> {
     }
 
     let out = v.out.clone().unwrap_or_else(|| {
-        let base = v
-            .dir
+        let base = dir
             .canonicalize()
             .ok()
             .and_then(|d| d.file_name().map(|n| n.to_string_lossy().to_string()))
             .unwrap_or_else(|| "cases".into());
         PathBuf::from("runs").join(format!("verify-{base}"))
     });
-    ldem_io::prepare_out(&out, v.force)?;
+    let resumed = v.resume.is_some();
+    let (lock, done) = if resumed {
+        let lock = ldem_io::DirLock::acquire(&out)?;
+        let lines = crate::study_cmd::read_journal(&out.join(VERIFY_JOURNAL), VERIFY_COLUMNS)?;
+        let done: Vec<Journaled> = lines
+            .iter()
+            .filter_map(|l| Journaled::parse(l, &out))
+            .collect();
+        if !v.quiet {
+            eprintln!(
+                "ldem: {}: {} of {} runs finished before; running the others",
+                out.display(),
+                done.len(),
+                scale::VERIFY_RUNS.len()
+            );
+        }
+        (lock, done)
+    } else {
+        ldem_io::prepare_out(&out, v.force)?;
+        let lock = ldem_io::DirLock::acquire(&out)?;
+        let cases_dir = dir.canonicalize().map_err(|e| CliError::io(&dir, e))?;
+        let saved = format!(
+            "# The arguments of this verification, for `ldem scale verify --resume`.\ncommand = \"scale verify\"\ncases = {}\ntolerance = \"{:e}\"\nperturbation = \"{:e}\"\nrun_anyway = {}\n",
+            toml::Value::String(cases_dir.to_string_lossy().to_string()),
+            v.tolerance,
+            v.perturbation,
+            v.run_anyway
+        );
+        output::write_atomic(&out.join(crate::study_cmd::STUDY_FILE), saved.as_bytes())?;
+        output::write_atomic(
+            &out.join(VERIFY_JOURNAL),
+            format!("{VERIFY_COLUMNS}\n").as_bytes(),
+        )?;
+        (lock, Vec::new())
+    };
 
     let options = VerifyOptions {
         tolerance: v.tolerance,
@@ -561,10 +628,12 @@ fn verify(v: VerifyArgs) -> Result<(), CliError> {
     let mut hook = DirHook {
         out: &out,
         quiet: v.quiet,
-        force: v.force,
+        force: v.force || resumed,
+        done,
     };
     let ver = scale::verify(&cases, &options, &run_options, &mut hook)?;
-    write_verification(&ver, &v.dir, &out)
+    drop(lock);
+    write_verification(&ver, &dir, &out)
 }
 
 /// The runs of the verification into sub-folders of `out`, as `ldem run` writes them: the
@@ -573,10 +642,68 @@ struct DirHook<'a> {
     out: &'a Path,
     quiet: bool,
     force: bool,
+    done: Vec<Journaled>,
+}
+
+/// The journal of a verification: one line per run that finished.
+const VERIFY_JOURNAL: &str = "journal.csv";
+/// Its columns: the run, its stop reason, its time step (the hex digits of the f64's bits),
+/// and its responses as in a study's journal.
+const VERIFY_COLUMNS: &str = "name,stop_reason,dt,stress_first_damage,peak_stress,strain_at_peak,strain_at_end,energy_elastic_max,energy_kinetic_max,energy_fracture_max,energy_fracture_final,energy_residual_max,peak_load,displacement_at_peak,kinetic_ratio_at_peak,steps,damaged_bars,broken_bars";
+
+/// A run of the verification read back from the journal and its `history.csv`.
+struct Journaled {
+    name: String,
+    stop_reason: StopReason,
+    dt: f64,
+    responses: ldem_core::experiment::Responses,
+    rows: Vec<ldem_core::experiment::Sample>,
+    case_text: String,
+}
+
+impl Journaled {
+    fn parse(line: &str, out: &Path) -> Option<Journaled> {
+        let c: Vec<&str> = line.split(',').collect();
+        if c.len() != VERIFY_COLUMNS.split(',').count() {
+            return None;
+        }
+        let dir = out.join(c[0]);
+        let history = std::fs::read_to_string(dir.join("history.csv")).ok()?;
+        Some(Journaled {
+            name: c[0].to_string(),
+            stop_reason: crate::study_cmd::complete_stop(c[1])?,
+            dt: f64::from_bits(u64::from_str_radix(c[2], 16).ok()?),
+            responses: crate::study_cmd::responses_of(&c[3..])?,
+            rows: ldem_io::output::parse_history_csv(&history).ok()?.0,
+            case_text: std::fs::read_to_string(dir.join("case.toml")).ok()?,
+        })
+    }
 }
 
 impl RunHook for DirHook<'_> {
     type Observer = (Progress, RunDir);
+
+    fn done(&mut self, name: &str, case: &Case) -> Option<scale::VerifyRun> {
+        let j = self
+            .done
+            .iter()
+            .find(|j| j.name == name && j.case_text == case.to_toml())?;
+        if !self.quiet {
+            eprintln!(
+                "ldem: {name} finished before: taken from {}",
+                self.out.join(name).display()
+            );
+        }
+        Some(scale::VerifyRun {
+            name: scale::VERIFY_RUNS[0],
+            case: case.clone(),
+            responses: j.responses,
+            stop_reason: j.stop_reason,
+            history: scale::dimensionless(case, &j.rows),
+            dt_tau: j.dt * case.loading.strain_rate,
+            steps: j.rows.iter().map(|r| r.step).collect(),
+        })
+    }
 
     fn start(&mut self, name: &str, case: &Case) -> Result<Self::Observer, CliError> {
         let dir = self.out.join(name);
@@ -613,6 +740,17 @@ impl RunHook for DirHook<'_> {
             }
         };
         commands::conclude(r, &mut dir, self.quiet)?;
+        if r.stop_reason.is_complete() {
+            ldem_io::append_line(
+                &self.out.join(VERIFY_JOURNAL),
+                &format!(
+                    "{name},{},{:016x},{}",
+                    r.stop_reason.name(),
+                    r.dt.to_bits(),
+                    crate::study_cmd::responses_cells(&r.responses)
+                ),
+            )?;
+        }
         if r.stop_reason != StopReason::SpecimenFailed {
             eprintln!(
                 "ldem: warning: {name} stopped ({}) before the specimen failed; its responses are those of the run so far",

@@ -545,3 +545,88 @@ fn sigint_stops_a_rate_study_that_resumes_to_the_same_outputs() {
         assert!(b[name] == *bytes, "{} differs", name.display());
     }
 }
+
+/// Material 1 of the paper on a small bar (as tests/scale.rs makes it).
+fn small_case(name: &str, nx: u64, rate: f64) -> String {
+    format!(
+        "name = \"{name}\"\n[geometry]\nmodules = [{nx}, {w}, {w}]\nmodule_size = 0.02\n\
+         [material]\nyoung_modulus = 2e11\ndensity = 1e3\nfracture_energy = 1e2\n\
+         failure_factor = 5.0\ndamping = 10.0\n[loading]\nstrain_rate = {rate:e}\n\
+         ramp_time = {ramp:e}\n[output]\nsamples = 100\nvtk = false\n",
+        w = nx / 5,
+        ramp = 5e-4 / rate
+    )
+}
+
+#[test]
+fn a_killed_verification_resumes_to_the_same_tables() {
+    let t = tempfile::tempdir().unwrap();
+    let cases = t.path().join("cases");
+    std::fs::create_dir_all(&cases).unwrap();
+    std::fs::write(cases.join("1.toml"), small_case("1", 20, 1.0)).unwrap();
+    std::fs::write(cases.join("1a.toml"), small_case("1a", 30, 10.0)).unwrap();
+    for (from, to) in [("1", "2"), ("1a", "2a")] {
+        let o = ldem()
+            .args(["scale", "make"])
+            .arg(cases.join(format!("{from}.toml")))
+            .args([
+                "--length", "0.25", "--time", "0.01", "--mass", "1", "--name", to,
+            ])
+            .arg("--out")
+            .arg(cases.join(format!("{to}.toml")))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr_of(&o));
+    }
+    let whole = t.path().join("whole");
+    let o = ldem()
+        .args(["scale", "verify", "-j", "1", "-q", "--out"])
+        .arg(&whole)
+        .arg(&cases)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let cut = t.path().join("cut");
+    let mut child = std::process::Command::new(ldem_path())
+        .args(["scale", "verify", "-j", "1", "-q", "--out"])
+        .arg(&cut)
+        .arg(&cases)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let until = Instant::now() + Duration::from_secs(60);
+    while journaled(&cut) < 2 && child.try_wait().unwrap().is_none() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the verification ended first"
+    );
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let kept = journaled(&cut);
+    assert!((2..5).contains(&kept), "{kept} runs journaled");
+    assert!(!cut.join("table5.csv").exists());
+    let o = ldem()
+        .args(["scale", "verify", "-j", "1", "--resume"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let e = stderr_of(&o);
+    assert!(
+        e.contains(&format!("{kept} of 5 runs finished before")),
+        "{e}"
+    );
+    assert_eq!(
+        e.matches("finished before: taken from").count(),
+        kept,
+        "{e}"
+    );
+    for f in ["table5.csv", "table5.md", "exactness.csv"] {
+        assert!(
+            std::fs::read(whole.join(f)).unwrap() == std::fs::read(cut.join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+}

@@ -782,6 +782,12 @@ pub trait RunHook {
         observer: Self::Observer,
         result: Result<&RunResult, &Error>,
     ) -> Result<(), Error>;
+    /// The run `name` of `case` if it finished before (an earlier verification into the same
+    /// place, interrupted after it): taken as it is, not run again (no `start`, no `finish`).
+    /// `None`, the default: it is run.
+    fn done(&mut self, _name: &str, _case: &Case) -> Option<VerifyRun> {
+        None
+    }
 }
 
 /// No hook.
@@ -1002,6 +1008,11 @@ pub fn verify<H: RunHook>(
     perturbed.name = format!("{}-perturbed", cases[0].name);
     let mut runs = Vec::new();
     for (name, c) in VERIFY_RUNS.iter().zip(cases.iter().chain([&perturbed])) {
+        if let Some(mut r) = hook.done(name, c) {
+            r.name = name;
+            runs.push(r);
+            continue;
+        }
         let result = run_with_hook(name, c, run_options, hook)?;
         runs.push(VerifyRun::new(name, c, &result));
     }
