@@ -280,6 +280,22 @@ fn resume_says_what_it_finds() {
     while !early.join("status.json").exists() {
         std::thread::sleep(Duration::from_millis(5));
     }
+    // While it runs, a resume is refused as in use (not as without a checkpoint).
+    let o = ldem()
+        .args(["run", "--resume"])
+        .arg(&early)
+        .output()
+        .unwrap();
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended too soon"
+    );
+    assert_eq!(o.status.code(), Some(74), "{}", stderr_of(&o));
+    assert!(
+        stderr_of(&o).contains(&format!("in use by process {}", child.id())),
+        "{}",
+        stderr_of(&o)
+    );
     child.kill().unwrap();
     child.wait().unwrap();
     let o = ldem()

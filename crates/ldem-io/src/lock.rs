@@ -50,6 +50,18 @@ fn holder(path: &Path) -> String {
     }
 }
 
+/// The error of a directory in use.
+fn in_use(dir: &Path, path: &Path) -> Error {
+    Error::io(
+        dir,
+        format!(
+            "in use by {} (its lock {}); wait for it to end or stop it: a directory is written by one process at a time, and --force does not take a directory from a live process",
+            holder(path),
+            path.display()
+        ),
+    )
+}
+
 impl DirLock {
     /// Takes the lock of `dir` (which must exist), or refuses with an I/O error (exit 74)
     /// that names the holder.
@@ -67,14 +79,7 @@ impl DirLock {
                 .open(&path)
                 .map_err(|e| Error::io(&path, e))?;
             if !try_lock(&file).map_err(|e| Error::io(&path, e))? {
-                return Err(Error::io(
-                    dir,
-                    format!(
-                        "in use by {} (its lock {}); wait for it to end or stop it: a directory is written by one process at a time, and --force does not take a directory from a live process",
-                        holder(&path),
-                        path.display()
-                    ),
-                ));
+                return Err(in_use(dir, &path));
             }
             if same_file(&file, &path) {
                 let mut lock = DirLock { path, file };
@@ -86,6 +91,21 @@ impl DirLock {
             &path,
             "the lock file keeps being replaced by another process",
         ))
+    }
+
+    /// Refuses, as [`DirLock::acquire`] would, a directory whose lock a live process holds,
+    /// without taking the lock or changing anything (a lock file that no process holds, or
+    /// none, passes).
+    pub fn check_free(dir: &Path) -> Result<(), Error> {
+        let path = dir.join(FILE);
+        let Ok(file) = File::open(&path) else {
+            return Ok(());
+        };
+        match try_lock(&file) {
+            Ok(false) => Err(in_use(dir, &path)),
+            // Taken for a moment: released when `file` closes here.
+            _ => Ok(()),
+        }
     }
 
     fn write_holder(&mut self) -> Result<(), Error> {

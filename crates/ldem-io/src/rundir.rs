@@ -163,6 +163,8 @@ impl RunDir {
                 "not a run directory (no such directory); give one that `ldem run` wrote",
             ));
         }
+        // A directory a live process writes is neither finished nor resumable.
+        DirLock::check_free(dir)?;
         let cp = dir.join("case.toml");
         if !cp.is_file() {
             return Err(Error::io(
