@@ -646,3 +646,68 @@ fn a_killed_verification_resumes_to_the_same_tables() {
         );
     }
 }
+
+#[test]
+fn a_killed_size_study_resumes_to_the_same_fits() {
+    let t = tempfile::tempdir().unwrap();
+    let case = t.path().join("c.toml");
+    std::fs::write(&case, ldem_case::DEFAULT_CASE).unwrap();
+    let args = |out: &Path| {
+        let mut v: Vec<String> = [
+            "size-effect",
+            "-n",
+            "3",
+            "-j",
+            "2",
+            "-q",
+            "--sizes",
+            "0.2,0.3",
+            "-o",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        v.push(out.display().to_string());
+        v.push(case.display().to_string());
+        v.extend(study_args());
+        v
+    };
+    let whole = t.path().join("whole");
+    let o = ldem().args(args(&whole)).output().unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let cut = t.path().join("cut");
+    let mut child = std::process::Command::new(ldem_path())
+        .args(args(&cut))
+        .spawn()
+        .unwrap();
+    let until = Instant::now() + Duration::from_secs(60);
+    while journaled(&cut) < 2 && child.try_wait().unwrap().is_none() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(child.try_wait().unwrap().is_none(), "the study ended first");
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let kept = journaled(&cut);
+    assert!((2..6).contains(&kept), "{kept} journaled");
+    let o = ldem()
+        .args(["size-effect", "-j", "2", "--resume"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    assert!(
+        stderr_of(&o).contains(&format!("{kept} of 6 realizations finished before")),
+        "{}",
+        stderr_of(&o)
+    );
+    let (a, b) = (study_outputs(&whole), study_outputs(&cut));
+    assert!(
+        a.contains_key(Path::new("size_effect.csv")),
+        "{:?}",
+        a.keys()
+    );
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    for (name, bytes) in &a {
+        assert!(b[name] == *bytes, "{} differs", name.display());
+    }
+}
