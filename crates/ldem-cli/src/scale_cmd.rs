@@ -582,6 +582,7 @@ fn verify(mut v: VerifyArgs) -> Result<(), CliError> {
     let resumed = v.resume.is_some();
     let (lock, done) = if resumed {
         let lock = ldem_io::DirLock::acquire(&out)?;
+        output::remove_stale_temporaries(&out);
         let lines = crate::study_cmd::read_journal(&out.join(VERIFY_JOURNAL), VERIFY_COLUMNS)?;
         let done: Vec<Journaled> = lines
             .iter()

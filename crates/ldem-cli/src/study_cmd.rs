@@ -614,10 +614,12 @@ impl StudyDir {
         })
     }
 
-    /// An existing study directory to continue: locked, its journal read (a line cut by a
-    /// kill is dropped), the realizations it lists taken as done.
+    /// An existing study directory to continue: locked, the temporary files of a killed
+    /// write removed, its journal read (a line cut by a kill is dropped), the realizations it
+    /// lists taken as done.
     fn resume(out: &Path, quiet: bool) -> Result<StudyDir, CliError> {
         let lock = ldem_io::DirLock::acquire(out)?;
+        ldem_io::output::remove_stale_temporaries(out);
         let path = out.join(JOURNAL_FILE);
         let lines = read_journal(&path, JOURNAL_COLUMNS)?;
         let mut done: Vec<(usize, RealizationResult)> = Vec::new();

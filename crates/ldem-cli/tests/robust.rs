@@ -446,6 +446,12 @@ fn a_study_killed_and_resumed_equals_the_uninterrupted_study() {
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
         kills.push(journaled(&cut));
+        // What a kill in the middle of an atomic write leaves: the resume removes it.
+        std::fs::write(
+            cut.join(format!(".statistics.csv.{}.0.tmp", child.id())),
+            b"x",
+        )
+        .unwrap();
         child = std::process::Command::new(ldem_path())
             .args(["mc", "-j", "2", "-q", "--resume"])
             .arg(&cut)

@@ -151,6 +151,30 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
     sync_dir(dir)
 }
 
+/// Removes the temporary files [`write_atomic`] leaves in `dir` when its process is killed
+/// in the middle of a write (`.NAME.PID.COUNTER.tmp`). Only for a directory whose lock the
+/// caller holds: no other process writes there, so every such file is stale.
+pub fn remove_stale_temporaries(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let Some(inner) = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) else {
+            continue;
+        };
+        // NAME.PID.COUNTER: the last two parts are numbers.
+        let mut parts = inner.rsplitn(3, '.');
+        let (counter, pid, base) = (parts.next(), parts.next(), parts.next());
+        let numeric = |p: Option<&str>| {
+            p.is_some_and(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()))
+        };
+        if numeric(counter) && numeric(pid) && base.is_some_and(|b| !b.is_empty()) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 /// Flushes a folder's entries to the disk (a rename or a new file in it becomes durable).
 pub fn sync_dir(dir: &Path) -> Result<(), Error> {
     #[cfg(unix)]
@@ -383,6 +407,22 @@ mod tests {
         let mut names = names;
         names.sort();
         assert_eq!(names, ["sub", "x.txt"]);
+        // Temporaries of a killed writer are removed; other dot files are not.
+        for n in [
+            ".x.txt.123.4.tmp",
+            ".a.b.9.0.tmp",
+            ".keep.tmp",
+            ".x.txt.12a.4.tmp",
+        ] {
+            std::fs::write(d.path().join(n), b"").unwrap();
+        }
+        super::remove_stale_temporaries(d.path());
+        let mut names: Vec<String> = std::fs::read_dir(d.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+            .collect();
+        names.sort();
+        assert_eq!(names, [".keep.tmp", ".x.txt.12a.4.tmp", "sub", "x.txt"]);
     }
 
     #[test]

@@ -104,8 +104,9 @@ pub struct RunDir {
 /// What `ldem run --resume` finds in a directory ([`RunDir::resume_state`]).
 #[derive(Debug)]
 pub enum ResumeState {
-    /// The run reached its end at `step` (its status is `finished`, or its summary has a
-    /// complete stop reason and no checkpoint is newer): nothing to resume.
+    /// The run reached its end at `step` (its status is `finished`; or, for a run without
+    /// a checkpoint, its summary has a complete stop reason: the summary is written after
+    /// every other output): nothing to resume.
     Finished { step: u64 },
     /// The run stopped before it wrote a checkpoint: it can only be run again.
     NoCheckpoint { checkpoint_every: String },
@@ -146,6 +147,8 @@ impl RunDir {
     pub fn create(dir: &Path, case: &Case, force: bool) -> Result<RunDir, Error> {
         prepare_out(dir, force)?;
         let lock = DirLock::acquire(dir)?;
+        output::remove_stale_temporaries(dir);
+        output::remove_stale_temporaries(&dir.join("frames"));
         write_atomic(&dir.join("case.toml"), case.to_toml().as_bytes())?;
         write_status(dir, State::Running, None, None, 0, 0.0)?;
         RunDir::new(dir, case, lock)
@@ -232,10 +235,9 @@ impl RunDir {
         if let Some(step) = finished_step {
             return Ok(ResumeState::Finished { step });
         }
-        // A summary of a complete run and no checkpoint newer than its end.
-        if let Some(end) = summary_end.filter(|&end| end > step) {
-            return Ok(ResumeState::Finished { step: end });
-        }
+        // A summary of a complete run but no `finished` status: the process was killed
+        // while it ended. Resuming from the checkpoint writes the same outputs again, so it
+        // is resumed rather than taken as finished.
         Ok(ResumeState::Interrupted {
             step,
             case: Box::new(case),
@@ -270,6 +272,8 @@ impl RunDir {
         ck: Checkpoint,
     ) -> Result<(Case, Resume, RunDir), Error> {
         let lock = DirLock::acquire(dir)?;
+        output::remove_stale_temporaries(dir);
+        output::remove_stale_temporaries(&dir.join("frames"));
         let step = ck.solver.step;
         if let Ok(entries) = std::fs::read_dir(dir.join("frames")) {
             for e in entries.flatten() {
@@ -314,16 +318,14 @@ impl RunDir {
         let _ = write_status(&self.dir, State::Error, None, Some(&e.to_string()), 0, 0.0);
     }
 
-    /// Writes what a run leaves: `history.csv`, `summary.json`, `final.vtu`, the last frame
-    /// and `lattice.pvd`, the pictures, and the status.
+    /// Writes what a run leaves: `history.csv`, `final.vtu`, the last frame and
+    /// `lattice.pvd`, the pictures, `summary.json`, and the status.
     pub fn finish(&mut self, result: &RunResult) -> Result<(), Error> {
         let dir = self.dir.clone();
         write_atomic(
             &dir.join("history.csv"),
             output::history_csv(&result.rows, &result.extra_columns).as_bytes(),
         )?;
-        let summary = serde_json::to_string_pretty(&result.summary()).unwrap_or_default() + "\n";
-        write_atomic(&dir.join("summary.json"), summary.as_bytes())?;
         let case = &self.case;
         if case.output.vtk {
             write_atomic(
@@ -339,6 +341,9 @@ impl RunDir {
             pictures::curves(&dir, &case.name, &result.rows, &result.extra_columns)?;
             pictures::lattice(&dir, &case.name, &result.solver)?;
         }
+        // After every other output: a summary means they are all written.
+        let summary = serde_json::to_string_pretty(&result.summary()).unwrap_or_default() + "\n";
+        write_atomic(&dir.join("summary.json"), summary.as_bytes())?;
         let (steps, time) = (result.responses.steps, result.solver.time());
         match result.stop_reason {
             StopReason::NumericalFailure => write_status(
