@@ -16,6 +16,11 @@
 //! directory) gives a [`RecorderFactory`]: it makes a [`Recorder`] (an [`Observer`] with a
 //! `finish`) for each realization, which sees the run and its result.
 //!
+//! A study can be continued: realizations it finished before (recorded by the caller, e.g.
+//! in a journal of the study's directory) are given in [`StudyOptions::done`] and are taken
+//! as they are instead of being run again, so a study resumed after an interruption gives
+//! the same results as one never interrupted.
+//!
 //! A study whose stop flag is set starts no new realization; the running ones stop at their
 //! next step (their recorders finish them as interrupted), and the study returns
 //! [`Error::Interrupted`] (signal 0): an interrupted study has no statistics.
@@ -93,6 +98,11 @@ pub struct StudyOptions {
     pub stop: Option<Arc<AtomicBool>>,
     /// Makes each realization's recorder; `None`: nothing is recorded.
     pub recorder: Option<Arc<RecorderFactory>>,
+    /// Realizations finished before, as `(group, result)`: a realization whose group, `k`
+    /// and seed match one of them is not run (and gets no recorder); its result is taken
+    /// as it is. Only complete runs belong here (a stop reason for which
+    /// [`StopReason::is_complete`] holds); others are run again.
+    pub done: Vec<(usize, RealizationResult)>,
 }
 
 /// What a realization gave.
@@ -418,6 +428,11 @@ fn stopped(options: &StudyOptions) -> bool {
 }
 
 fn run_realization(j: &Realization, options: &StudyOptions) -> Result<RealizationResult, Error> {
+    if let Some((_, d)) = options.done.iter().find(|(g, d)| {
+        *g == j.group && d.k == j.k && d.seed == j.seed && d.stop_reason.is_complete()
+    }) {
+        return Ok(d.clone());
+    }
     let ctx = format!("{} (seed {})", j.label, j.seed);
     let mut recorder = match &options.recorder {
         Some(f) => Some(f(j).map_err(|e| with_context(e, &ctx))?),
@@ -906,6 +921,56 @@ pub fn rate_effect(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    struct Counting;
+    impl Observer for Counting {}
+    impl Recorder for Counting {}
+
+    #[test]
+    fn done_realizations_are_taken_and_not_run_again() {
+        let case = Case::default_with(&[
+            "geometry.modules=[10,2,2]".into(),
+            "random.seed=3".into(),
+            "random.fracture_energy={cv=0.3, correlation_length=0.04}".into(),
+        ])
+        .unwrap();
+        let whole = monte_carlo(&case, 3, &StudyOptions::default()).unwrap();
+        let made = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let m = made.clone();
+        let recorder: Arc<RecorderFactory> = Arc::new(move |r: &Realization| {
+            m.lock().unwrap().push(r.k);
+            Ok(Box::new(Counting) as Box<dyn Recorder>)
+        });
+        // Realizations 0 and 2 done before, with a marker in their responses; 1 with the
+        // wrong seed (another study's), so it runs.
+        let mut done: Vec<(usize, RealizationResult)> = [0, 1, 2]
+            .iter()
+            .map(|&k| (0, whole.realizations()[k].clone()))
+            .collect();
+        done[0].1.responses.steps = 1;
+        done[1].1.seed ^= 1;
+        done[2].1.responses.steps = 2;
+        let options = StudyOptions {
+            threads: Some(1),
+            recorder: Some(recorder),
+            done,
+            ..Default::default()
+        };
+        let again = monte_carlo(&case, 3, &options).unwrap();
+        assert_eq!(*made.lock().unwrap(), [1]);
+        let steps: Vec<u64> = again
+            .realizations()
+            .iter()
+            .map(|d| d.responses.steps)
+            .collect();
+        assert_eq!(steps[0], 1);
+        assert_eq!(steps[2], 2);
+        assert_eq!(steps[1], whole.realizations()[1].responses.steps);
+        assert_eq!(
+            again.realizations()[1].value(Response::SigmaR).to_bits(),
+            whole.realizations()[1].value(Response::SigmaR).to_bits()
+        );
+    }
 
     #[test]
     fn whole_module_counts() {
