@@ -17,7 +17,7 @@ pub struct RunArgs {
     /// Output directory (default: runs/NAME, NAME the case's name).
     #[arg(short, long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Override a case value: a dotted key and a TOML value, e.g. geometry.modules=[40,8,8].
+    /// Override a case value: a dotted key and a TOML value, e.g. geometry.modules=\[40,8,8\].
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Worker threads (overrides run.threads; 0: one per core).

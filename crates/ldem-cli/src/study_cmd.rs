@@ -78,7 +78,7 @@ pub struct SizeEffectArgs {
     /// The case file (TOML): its specimen's shape, material, loading and random fields.
     #[arg(required_unless_present = "resume")]
     pub case: Option<PathBuf>,
-    /// Specimen lengths D along x [m], comma separated; the module size is held fixed, so
+    /// Specimen lengths D along x \[m\], comma separated; the module size is held fixed, so
     /// each D must give whole module counts (see --round).
     #[arg(
         long,
@@ -101,7 +101,7 @@ pub struct RateEffectArgs {
     /// The case file (TOML).
     #[arg(required_unless_present = "resume")]
     pub case: Option<PathBuf>,
-    /// Overall strain rates [1/s], comma separated.
+    /// Overall strain rates \[1/s\], comma separated.
     #[arg(
         long,
         value_delimiter = ',',
@@ -279,7 +279,7 @@ fn random_description(case: &Case) -> Vec<String> {
     v
 }
 
-/// The correlation lengths of the case's random fields [m].
+/// The correlation lengths of the case's random fields \[m\].
 fn correlation_lengths(case: &Case) -> Vec<(&'static str, [f64; 3])> {
     let mut v = Vec::new();
     if let Some(f) = &case.random.fracture_energy

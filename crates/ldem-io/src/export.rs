@@ -20,18 +20,18 @@ use std::path::Path;
 pub struct FinalState {
     /// The case's name.
     pub name: String,
-    /// Steps of the run and the time reached [s] (from `summary.json`).
+    /// Steps of the run and the time reached \[s\] (from `summary.json`).
     pub steps: u64,
     pub time: f64,
-    /// Node positions at the last step [m].
+    /// Node positions at the last step \[m\].
     pub positions: Vec<[f64; 3]>,
-    /// Lumped node masses [kg].
+    /// Lumped node masses \[kg\].
     pub masses: Vec<f64>,
     /// Bar ends (node indices), family and broken flag, per bar.
     pub ends: Vec<[u32; 2]>,
     pub family: Vec<Family>,
     pub broken: Vec<bool>,
-    /// The module side [m].
+    /// The module side \[m\].
     pub module_size: f64,
 }
 
@@ -209,8 +209,8 @@ pub fn fragments(nodes: usize, ends: &[[u32; 2]], broken: &[bool]) -> Vec<usize>
 /// - one atom per node, `id mol type x y z`: `id` the node index + 1; `mol` the fragment
 ///   (the connected part of the lattice through unbroken bars, see [`fragments`]), so that
 ///   coloring by molecule shows the pieces the specimen broke into; `type` one per distinct
-///   nodal mass ([`mass_types`]), each type's mass in the `Masses` section [kg]; positions
-///   those of the last step [m], in Rust's shortest round-trip form (read back exactly);
+///   nodal mass ([`mass_types`]), each type's mass in the `Masses` section \[kg\]; positions
+///   those of the last step \[m\], in Rust's shortest round-trip form (read back exactly);
 /// - one bond per unbroken bar (broken bars carry no force and are left out), `id type atom1
 ///   atom2`, its type the bar family: 1 corner-lattice normal, 2 centre-lattice normal,
 ///   3 diagonal;

@@ -431,7 +431,7 @@ fn attribute<'a>(tag: &'a str, name: &str) -> Option<&'a str> {
     Some(&tag[at..at + len])
 }
 
-/// Inflates one array in VTK's zlib block format (see [`zlib_blocks`]) starting at `data[0]`.
+/// Inflates one array in VTK's zlib block format (see [`zlib_blocks`]) starting at `data\[0\]`.
 fn inflate_blocks(data: &[u8]) -> Result<Vec<u8>, String> {
     use std::io::Read;
     let word = |k: usize| -> Result<u64, String> {

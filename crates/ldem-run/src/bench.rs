@@ -41,7 +41,7 @@ pub struct Measurement {
     pub repetition: usize,
     pub bars: usize,
     pub steps: u64,
-    /// Wall time of the steps [s].
+    /// Wall time of the steps \[s\].
     pub loop_seconds: f64,
 }
 

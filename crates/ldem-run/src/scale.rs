@@ -5,8 +5,8 @@
 //! section 5 and Table 5 ([`verify`]) and its eq. 18 ([`predict`]).
 //!
 //! The inputs of a case that enter the groups ([`inputs`]): `E, rho, Gf, Rf, Df, nu`, the bar
-//! length `d = modules[0] * module_size`, the strain rate `epsdot`, the module size `L` (as
-//! `L/d`), the aspect ratios `Wy/d = modules[1]/modules[0]` and `Wz/d = modules[2]/modules[0]`,
+//! length `d = modules\[0\] * module_size`, the strain rate `epsdot`, the module size `L` (as
+//! `L/d`), the aspect ratios `Wy/d = modules\[1\]/modules\[0\]` and `Wz/d = modules\[2\]/modules\[0\]`,
 //! the velocity ramp `t_ramp` and, when set, the end time `t_end` and the fixed time step
 //! `dt_fixed`. The choices and the dimensionless numerical settings of a case (peak-strain and
 //! fracture-area rules, lateral condition, stop rule, time-step safety and bound, history
@@ -23,9 +23,9 @@ use ldem_scale::{
     paper_named_groups, relative_difference,
 };
 
-/// Name of the extra input `modules[1] / modules[0]`.
+/// Name of the extra input `modules\[1\] / modules\[0\]`.
 pub const V_WY: &str = "Wy/d";
-/// Name of the extra input `modules[2] / modules[0]`.
+/// Name of the extra input `modules\[2\] / modules\[0\]`.
 pub const V_WZ: &str = "Wz/d";
 /// Name of the extra input `loading.ramp_time`.
 pub const V_RAMP: &str = "t_ramp";
@@ -34,12 +34,12 @@ pub const V_END: &str = "t_end";
 /// Name of the extra input `run.time_step`.
 pub const V_DT: &str = "dt_fixed";
 
-/// Bar length `d = modules[0] * module_size` [m].
+/// Bar length `d = modules\[0\] * module_size` \[m\].
 pub fn bar_length(case: &Case) -> f64 {
     case.geometry.modules[0] as f64 * case.geometry.module_size
 }
 
-/// Specimen volume [m^3].
+/// Specimen volume \[m^3\].
 pub fn volume(case: &Case) -> f64 {
     let [x, y, z] = case.geometry.modules.map(|n| n as f64);
     x * y * z * case.geometry.module_size.powi(3)
@@ -358,7 +358,7 @@ pub struct Groups {
     pub module_over_length: f64,
     /// The material's peak strain `eps_p` (derived from the inputs).
     pub eps_p: f64,
-    /// The characteristic lengths [m] and strain rates [1/s] of the paper's Table 3: `d_c1`,
+    /// The characteristic lengths \[m\] and strain rates \[1/s\] of the paper's Table 3: `d_c1`,
     /// `d_c2`, `epsdot_c1`, `epsdot_c2`.
     pub characteristic: Vec<Group>,
 }
@@ -1081,7 +1081,7 @@ pub struct Prediction {
     pub sizes: Vec<PredictedSize>,
 }
 
-/// Eq. 18: the responses of material 2 at the sizes of `material1[1..]` from the runs of
+/// Eq. 18: the responses of material 2 at the sizes of `material1\[1..\]` from the runs of
 /// material 1 (the first at the reference size a) and one run of material 2 at size a.
 /// Errors: the runs of material 1 are not of one material, material 2 at a is not similar to
 /// material 1 at a (eq. 19), or a response of material 1 at a is zero.

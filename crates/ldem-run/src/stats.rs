@@ -294,11 +294,11 @@ pub struct Bazant {
     pub b: f64,
     /// Standard error of B (`None` with two sizes, through which the law passes exactly).
     pub b_se: Option<f64>,
-    /// Transitional size [m]; infinite when the strength does not fall with size.
+    /// Transitional size \[m\]; infinite when the strength does not fall with size.
     pub d0: f64,
     /// Standard error of D0 (`None` with two sizes, or when D0 is infinite).
     pub d0_se: Option<f64>,
-    /// The tensile strength used, E eps_p [Pa].
+    /// The tensile strength used, E eps_p \[Pa\].
     pub ft: f64,
     /// The regression it comes from.
     pub line: LinearFit,

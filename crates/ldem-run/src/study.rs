@@ -126,7 +126,7 @@ impl RealizationResult {
         r.of(&self.responses)
     }
 
-    /// The stress-strain curve: (nominal strain, nominal stress [Pa]) of the history rows.
+    /// The stress-strain curve: (nominal strain, nominal stress \[Pa\]) of the history rows.
     pub fn curve(&self) -> Vec<(f64, f64)> {
         self.rows.iter().map(|s| (s.strain, s.stress)).collect()
     }
@@ -137,7 +137,7 @@ impl RealizationResult {
 pub struct CurvePoint {
     /// Nominal strain.
     pub strain: f64,
-    /// Mean nominal stress [Pa] of the realizations there (`None` if none is).
+    /// Mean nominal stress \[Pa\] of the realizations there (`None` if none is).
     pub mean: Option<f64>,
     /// Its sample standard deviation (`None` with fewer than two realizations there).
     pub sd: Option<f64>,
@@ -190,7 +190,7 @@ impl Group {
             .1
     }
 
-    /// The cross-section of the specimen normal to x [m^2] (modules along y and z).
+    /// The cross-section of the specimen normal to x \[m^2\] (modules along y and z).
     pub fn section_area(&self) -> f64 {
         let g = &self.case.geometry;
         g.modules[1] as f64 * g.modules[2] as f64 * g.module_size * g.module_size
@@ -280,17 +280,17 @@ pub struct PowerFit {
 /// One size of a size-effect study.
 #[derive(Clone, Debug)]
 pub struct Size {
-    /// The specimen's characteristic size D [m].
+    /// The specimen's characteristic size D \[m\].
     pub d: f64,
     /// D over the smallest size D₁.
     pub lambda: f64,
     /// Its module counts.
     pub modules: [u64; 3],
-    /// Its cross-section normal to x [m^2].
+    /// Its cross-section normal to x \[m^2\].
     pub section_area: f64,
     /// Its realizations and their statistics.
     pub group: Group,
-    /// The statistics of the final fracture energy per cross-section area [J/m^2].
+    /// The statistics of the final fracture energy per cross-section area \[J/m^2\].
     pub energy_per_area: Stats,
     /// Its mean strength over that of the smallest size.
     pub strength_ratio: f64,
@@ -315,7 +315,7 @@ pub struct SizeEffect {
     /// Bažant's law through the mean strengths of the sizes (its linear form magnifies the
     /// weakest realizations, which would pull a fit over every realization below the means).
     pub bazant: Option<Bazant>,
-    /// The tensile strength of Bažant's law, E eps_p of the case's mean material [Pa].
+    /// The tensile strength of Bažant's law, E eps_p of the case's mean material \[Pa\].
     pub ft: f64,
 }
 
@@ -332,7 +332,7 @@ pub struct Dif {
 /// One rate of a rate-effect study.
 #[derive(Clone, Debug)]
 pub struct Rate {
-    /// The overall strain rate [1/s].
+    /// The overall strain rate \[1/s\].
     pub rate: f64,
     /// The rate over the lowest rate.
     pub theta: f64,
@@ -361,7 +361,7 @@ pub struct RateEffect {
 /// The case of one size of a size-effect study.
 #[derive(Clone, Debug)]
 pub struct SizeCase {
-    /// Its characteristic size D [m] (after rounding).
+    /// Its characteristic size D \[m\] (after rounding).
     pub d: f64,
     pub case: Case,
     /// The directory of its realizations (`size_D0.24m`).
@@ -734,7 +734,7 @@ fn similar_modules(case: &Case, d: f64, round: bool) -> Result<([u64; 3], Option
     }
 }
 
-/// The cases of a size-effect study: for each size D [m] (at least two, distinct,
+/// The cases of a size-effect study: for each size D \[m\] (at least two, distinct,
 /// positive), the case's specimen scaled to the length D along x with the module size held
 /// fixed, smallest first. Sizes that do not give whole module counts are refused, or with
 /// `round` rounded to the nearest (with a note). Errors name the command's arguments
@@ -765,7 +765,7 @@ pub fn size_cases(case: &Case, sizes: &[f64], round: bool) -> Result<Vec<SizeCas
     Ok(cases)
 }
 
-/// The cases of a rate-effect study: for each overall strain rate [1/s] (at least two,
+/// The cases of a rate-effect study: for each overall strain rate \[1/s\] (at least two,
 /// distinct, positive), the case at that rate with its velocity ramp held at the same strain
 /// (its time scaled by the case's rate over the rate), lowest first.
 pub fn rate_cases(case: &Case, rates: &[f64]) -> Result<Vec<RateCase>, Error> {
