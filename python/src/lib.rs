@@ -505,19 +505,7 @@ fn result_dict<'py>(
     let m = s.model();
     let (nn, nb) = (m.node_count(), m.bar_count());
     let x = s.previous_positions();
-    let strain: Vec<f64> = (0..nb)
-        .map(|b| {
-            let [i, j] = m.ends[b];
-            let l = ldem_core::lattice::distance(x[i as usize], x[j as usize]);
-            (l - m.l0[b]) / m.l0[b]
-        })
-        .collect();
-    let force: Vec<f64> = (0..nb)
-        .map(|b| {
-            let mut st = s.bar_state(b);
-            ldem_core::law::force(&m.params(b), &mut st, strain[b])
-        })
-        .collect();
+    let (strain, force) = ldem_io::output::final_bars(s);
     let fin = PyList::empty(py);
     let vec3 = |v: &[[f64; 3]]| f64_bytes(py, v.iter().flatten().copied());
     fin.append(("positions", "f8", (nn, 3), vec3(x)))?;
@@ -817,7 +805,7 @@ fn study<'py, T: Send>(
     let options = ldem_run::study::StudyOptions {
         threads,
         stop: Some(stop.clone()),
-        recorder: None,
+        ..Default::default()
     };
     let (r, pending) = polling(py, &stop, || go(&options));
     if let Some(e) = pending {

@@ -461,20 +461,7 @@ fn hex(v: f64) -> String {
 /// counts as integers (15 cells, in the order of [`JOURNAL_COLUMNS`]).
 pub(crate) fn responses_cells(r: &ldem_core::experiment::Responses) -> String {
     let mut line = String::new();
-    for v in [
-        r.stress_first_damage,
-        r.peak_stress,
-        r.strain_at_peak,
-        r.strain_at_end,
-        r.energy_elastic_max,
-        r.energy_kinetic_max,
-        r.energy_fracture_max,
-        r.energy_fracture_final,
-        r.energy_residual_max,
-        r.peak_load,
-        r.displacement_at_peak,
-        r.kinetic_ratio_at_peak,
-    ] {
+    for v in r.floats() {
         line.push_str(&hex(v));
         line.push(',');
     }

@@ -1073,6 +1073,26 @@ pub struct Responses {
     pub kinetic_ratio_at_peak: f64,
 }
 
+impl Responses {
+    /// The real-valued responses in a fixed order (that of the fields), for codecs.
+    pub fn floats(&self) -> [f64; 12] {
+        [
+            self.stress_first_damage,
+            self.peak_stress,
+            self.strain_at_peak,
+            self.strain_at_end,
+            self.energy_elastic_max,
+            self.energy_kinetic_max,
+            self.energy_fracture_max,
+            self.energy_fracture_final,
+            self.energy_residual_max,
+            self.peak_load,
+            self.displacement_at_peak,
+            self.kinetic_ratio_at_peak,
+        ]
+    }
+}
+
 /// Events a run reports to its observer.
 pub enum Event<'a> {
     /// A history row.

@@ -120,20 +120,7 @@ impl R<'_> {
 }
 
 fn responses_w(w: &mut W, r: &Responses) {
-    for v in [
-        r.stress_first_damage,
-        r.peak_stress,
-        r.strain_at_peak,
-        r.strain_at_end,
-        r.energy_elastic_max,
-        r.energy_kinetic_max,
-        r.energy_fracture_max,
-        r.energy_fracture_final,
-        r.energy_residual_max,
-        r.peak_load,
-        r.displacement_at_peak,
-        r.kinetic_ratio_at_peak,
-    ] {
+    for v in r.floats() {
         w.f64(v);
     }
     w.u64(r.steps);

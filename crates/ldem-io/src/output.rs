@@ -290,6 +290,27 @@ pub fn vtu_bytes(nodes: usize, bars: usize) -> u64 {
     raw + blocks * (32 + 8) + 14 * 24 + 4096
 }
 
+/// The strain and the force of every bar in the state of the solver's last step (its
+/// positions `x_n` and the bar states after that step), as `final.vtu` holds them.
+pub fn final_bars(solver: &Solver) -> (Vec<f64>, Vec<f64>) {
+    let m = solver.model();
+    let x = solver.previous_positions();
+    let strain: Vec<f64> = (0..m.bar_count())
+        .map(|b| {
+            let [i, j] = m.ends[b];
+            let l = ldem_core::lattice::distance(x[i as usize], x[j as usize]);
+            (l - m.l0[b]) / m.l0[b]
+        })
+        .collect();
+    let force: Vec<f64> = (0..m.bar_count())
+        .map(|b| {
+            let mut st = solver.bar_state(b);
+            ldem_core::law::force(&m.params(b), &mut st, strain[b])
+        })
+        .collect();
+    (strain, force)
+}
+
 /// The state of a solver as a VTK XML unstructured grid: points at the current positions,
 /// one line cell per bar; per bar `damage`, `strain`, `force`, `broken`, `family` and the
 /// bar's parameters `stiffness_ea`, `peak_strain`, `fracture_energy_gf_af` (which carry the
@@ -306,19 +327,7 @@ pub fn vtu(solver: &Solver) -> Vec<u8> {
     let nn = m.node_count();
     let nb = m.bar_count();
     let x = solver.previous_positions();
-    let strain: Vec<f64> = (0..nb)
-        .map(|b| {
-            let [i, j] = m.ends[b];
-            let l = ldem_core::lattice::distance(x[i as usize], x[j as usize]);
-            (l - m.l0[b]) / m.l0[b]
-        })
-        .collect();
-    let force: Vec<f64> = (0..nb)
-        .map(|b| {
-            let mut st = solver.bar_state(b);
-            ldem_core::law::force(&m.params(b), &mut st, strain[b])
-        })
-        .collect();
+    let (strain, force) = final_bars(solver);
     let points: Vec<f64> = x.iter().flatten().copied().collect();
     let disp: Vec<f64> = x
         .iter()
