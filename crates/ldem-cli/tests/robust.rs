@@ -717,3 +717,46 @@ fn a_killed_size_study_resumes_to_the_same_fits() {
         assert!(b[name] == *bytes, "{} differs", name.display());
     }
 }
+
+/// A run written over another with `--force` leaves no checkpoint or summary of the other
+/// case behind: `--resume` then speaks of the new run, not of a checkpoint of another case.
+#[test]
+fn a_forced_run_does_not_keep_the_previous_runs_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r");
+    let o = ldem()
+        .args(["run", "-q", "-o"])
+        .arg(&out)
+        .args(RUN)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    assert!(
+        out.join("checkpoint.bin").is_file(),
+        "the first run checkpoints"
+    );
+    // Another case into the same directory, without checkpoints.
+    let o = ldem()
+        .args(["run", "-q", "-f", "-o"])
+        .arg(&out)
+        .args([
+            "--set",
+            "geometry.modules=[8,2,2]",
+            "--set",
+            "output.plots=false",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    assert!(
+        !out.join("checkpoint.bin").exists(),
+        "the old checkpoint is gone"
+    );
+    let o = ldem().args(["run", "--resume"]).arg(&out).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr_of(&o));
+    assert!(
+        stderr_of(&o).contains("nothing to resume"),
+        "{}",
+        stderr_of(&o)
+    );
+}

@@ -149,6 +149,14 @@ impl RunDir {
         let lock = DirLock::acquire(dir)?;
         output::remove_stale_temporaries(dir);
         output::remove_stale_temporaries(&dir.join("frames"));
+        // A run written over another (--force) does not keep its checkpoint, which would
+        // belong to the other case, nor its summary, which would claim a finished run.
+        for stale in [checkpoint::FILE, "summary.json"] {
+            let p = dir.join(stale);
+            if p.exists() {
+                std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
+            }
+        }
         write_atomic(&dir.join("case.toml"), case.to_toml().as_bytes())?;
         write_status(dir, State::Running, None, None, 0, 0.0)?;
         RunDir::new(dir, case, lock)
