@@ -4,7 +4,7 @@
 
 use ldem_case::{Case, Error, load_case, prepare, resolve_seed};
 use ldem_io::RunDir;
-use ldem_run::{Observer, RunInfo, RunOptions, RunResult, Step, StopReason};
+use ldem_run::{Observer, RunInfo, RunOptions, RunResult, Step};
 use pyo3::exceptions::{PyKeyError, PyKeyboardInterrupt, PyOSError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
@@ -666,20 +666,11 @@ fn run<'py>(
         }
     }
     if let Some(d) = &mut dir {
-        if let Some(e) = d.take_error() {
-            d.write_error(&e);
-            return Err(py_err(py, e));
-        }
-        if result.stop_reason == StopReason::Interrupted {
-            d.set_message(match &pending {
-                Some(e) => format!("{} in Python", e.get_type(py).name()?),
-                None => "stopped".to_string(),
-            });
-        }
-        if let Err(e) = d.finish(&result) {
-            d.write_error(&e);
-            return Err(py_err(py, e));
-        }
+        let by = match &pending {
+            Some(e) => format!("{} in Python", e.get_type(py).name()?),
+            None => "stopped".to_string(),
+        };
+        d.conclude(&result, || by).map_err(|e| py_err(py, e))?;
     }
     if let Some(e) = pending {
         return Err(e);

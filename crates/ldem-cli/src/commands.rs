@@ -194,14 +194,7 @@ pub(crate) fn conclude(
     dir: &mut RunDir,
     quiet: bool,
 ) -> Result<(), CliError> {
-    if let Some(e) = dir.take_error() {
-        dir.write_error(&e);
-        return Err(e);
-    }
-    if result.stop_reason == StopReason::Interrupted {
-        dir.set_message(format!("signal {}", crate::signals::received()));
-    }
-    dir.finish(result).inspect_err(|e| dir.write_error(e))?;
+    dir.conclude(result, || format!("signal {}", crate::signals::received()))?;
     let out = dir.dir();
     let r = &result.responses;
     if !quiet {

@@ -358,17 +358,8 @@ impl Observer for RealizationDir {
 
 impl Recorder for RealizationDir {
     fn finish(&mut self, result: &RunResult) -> Result<(), CliError> {
-        if let Some(e) = self.dir.take_error() {
-            self.dir.write_error(&e);
-            return Err(e);
-        }
-        if result.stop_reason == StopReason::Interrupted {
-            self.dir
-                .set_message(format!("signal {}", crate::signals::received()));
-        }
         self.dir
-            .finish(result)
-            .inspect_err(|e| self.dir.write_error(e))?;
+            .conclude(result, || format!("signal {}", crate::signals::received()))?;
         if result.stop_reason.is_complete() {
             // After its run directory is complete: a journaled realization is never run again.
             self.journal.record(

@@ -326,6 +326,25 @@ impl RunDir {
         let _ = write_status(&self.dir, State::Error, None, Some(&e.to_string()), 0, 0.0);
     }
 
+    /// Ends a run into its directory, the one way every caller does it: an error met while
+    /// writing during the run is recorded and returned; otherwise what the run leaves is
+    /// written ([`RunDir::finish`]), with `interrupted_by` (the signal or what stopped it) in
+    /// the status of an interrupted run; a failure to write is recorded in the status too.
+    pub fn conclude(
+        &mut self,
+        result: &RunResult,
+        interrupted_by: impl FnOnce() -> String,
+    ) -> Result<(), Error> {
+        if let Some(e) = self.take_error() {
+            self.write_error(&e);
+            return Err(e);
+        }
+        if result.stop_reason == StopReason::Interrupted {
+            self.set_message(interrupted_by());
+        }
+        self.finish(result).inspect_err(|e| self.write_error(e))
+    }
+
     /// Writes what a run leaves: `history.csv`, `final.vtu`, the last frame and
     /// `lattice.pvd`, the pictures, `summary.json`, and the status.
     pub fn finish(&mut self, result: &RunResult) -> Result<(), Error> {
