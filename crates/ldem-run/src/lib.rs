@@ -14,6 +14,7 @@
 //! assert!(s.sigma_r.unwrap() > 0.0 && s.broken_bars > 0);
 //! ```
 
+pub mod ae;
 pub mod bench;
 pub mod check;
 pub mod response;

@@ -1,0 +1,355 @@
+//! Acoustic emission from bar ruptures: ruptures grouped into events as a sensor network sees
+//! them, their magnitudes, and the Gutenberg-Richter b-value by Aki's maximum-likelihood
+//! estimator above a completeness magnitude.
+//!
+//! - **Events.** Ruptures are taken in time order (ties by bar index). A rupture joins the
+//!   latest open event when it comes at most `window` seconds after that event's last rupture
+//!   and lies within `radius` metres of one of its ruptures (single linkage); otherwise it
+//!   opens an event. An event's time is that of its first rupture, its centroid the
+//!   energy-weighted mean of its ruptures' positions (the plain mean when every energy is
+//!   zero), its energy the sum of theirs.
+//! - **Magnitude.** `M = log10(E / E_ref)` with `E_ref = 1 J` by default: the energy
+//!   magnitude of AE practice, `M` of an event of 1 J is 0.
+//! - **b-value.** For magnitudes continuous above the completeness magnitude `Mc`, Aki's (1965)
+//!   maximum-likelihood estimate is `b = log10(e) / (mean(M) - Mc)`, with the standard error
+//!   `b / sqrt(n)` (Aki 1965); Shi and Bolt's (1982) standard error,
+//!   `2.30 b^2 sqrt(sum (M_i - mean M)^2 / (n (n - 1)))`, is given beside it.
+//! - **Completeness.** `Mc` is chosen from the data by the maximum-curvature method (Wiemer and
+//!   Wyss 2000): the centre of the most populated magnitude bin (bins of 0.1), plus 0.2
+//!   (Woessner and Wiemer 2005's correction for its known underestimate).
+
+/// One bar rupture.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rupture {
+    /// Time \[s\].
+    pub time: f64,
+    /// The bar.
+    pub bar: u32,
+    /// The bar's midpoint \[m\].
+    pub position: [f64; 3],
+    /// The energy it released \[J\].
+    pub energy: f64,
+}
+
+/// An acoustic-emission event: ruptures close in time and space.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Event {
+    /// The time of its first rupture \[s\].
+    pub time: f64,
+    /// The energy-weighted centroid of its ruptures \[m\].
+    pub centroid: [f64; 3],
+    /// Its ruptures.
+    pub bars: usize,
+    /// The sum of their energies \[J\].
+    pub energy: f64,
+}
+
+impl Event {
+    /// `log10(energy / reference)`; `None` for an event without energy.
+    pub fn magnitude(&self, reference: f64) -> Option<f64> {
+        (self.energy > 0.0 && reference > 0.0).then(|| (self.energy / reference).log10())
+    }
+}
+
+/// How ruptures are grouped into events.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Grouping {
+    /// The longest time between a rupture and the previous one of its event \[s\].
+    pub window: f64,
+    /// The largest distance from a rupture to the nearest other rupture of its event \[m\].
+    pub radius: f64,
+}
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+}
+
+/// Groups ruptures into events (see the module's documentation); the events in time order.
+pub fn group(ruptures: &[Rupture], g: Grouping) -> Vec<Event> {
+    let mut sorted: Vec<&Rupture> = ruptures.iter().collect();
+    sorted.sort_by(|a, b| a.time.total_cmp(&b.time).then(a.bar.cmp(&b.bar)));
+    // Events still open: their ruptures, and the time of their last one.
+    let mut members: Vec<Vec<&Rupture>> = Vec::new();
+    for r in sorted {
+        let joins = members.iter().rposition(|m| {
+            let last = m.last().map_or(f64::NEG_INFINITY, |x| x.time);
+            r.time - last <= g.window
+                && m.iter()
+                    .any(|x| distance(x.position, r.position) <= g.radius)
+        });
+        match joins {
+            Some(k) => members[k].push(r),
+            None => members.push(vec![r]),
+        }
+    }
+    let mut events: Vec<Event> = members
+        .iter()
+        .map(|m| {
+            let energy: f64 = m.iter().map(|r| r.energy).sum();
+            let weights: Vec<f64> = if energy > 0.0 {
+                m.iter().map(|r| r.energy / energy).collect()
+            } else {
+                vec![1.0 / m.len() as f64; m.len()]
+            };
+            let mut c = [0.0; 3];
+            for (r, w) in m.iter().zip(&weights) {
+                for (ca, pa) in c.iter_mut().zip(r.position) {
+                    *ca += w * pa;
+                }
+            }
+            Event {
+                time: m[0].time,
+                centroid: c,
+                bars: m.len(),
+                energy,
+            }
+        })
+        .collect();
+    events.sort_by(|a, b| a.time.total_cmp(&b.time));
+    events
+}
+
+/// The width of the magnitude bins of the maximum-curvature method.
+pub const BIN: f64 = 0.1;
+
+/// The completeness magnitude of a sample by maximum curvature plus 0.2 (see the module's
+/// documentation); `None` for an empty sample.
+pub fn completeness_magnitude(magnitudes: &[f64]) -> Option<f64> {
+    let finite: Vec<f64> = magnitudes
+        .iter()
+        .copied()
+        .filter(|m| m.is_finite())
+        .collect();
+    let lo = finite.iter().copied().fold(f64::INFINITY, f64::min);
+    if !lo.is_finite() {
+        return None;
+    }
+    let base = (lo / BIN).floor();
+    let mut counts: Vec<usize> = Vec::new();
+    for m in &finite {
+        let k = ((m / BIN).floor() - base) as usize;
+        if counts.len() <= k {
+            counts.resize(k + 1, 0);
+        }
+        counts[k] += 1;
+    }
+    // The first of the most populated bins.
+    let (k, _) = counts.iter().enumerate().fold(
+        (0, 0),
+        |best, (k, &c)| if c > best.1 { (k, c) } else { best },
+    );
+    Some((base + k as f64 + 0.5) * BIN + 0.2)
+}
+
+/// A b-value estimate.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct BValue {
+    /// Aki's maximum-likelihood b.
+    pub b: f64,
+    /// Aki's standard error `b / sqrt(n)`.
+    pub se_aki: f64,
+    /// Shi and Bolt's standard error.
+    pub se_shi_bolt: f64,
+    /// The completeness magnitude used.
+    pub mc: f64,
+    /// Magnitudes at or above it.
+    pub n: usize,
+}
+
+/// Aki's b-value of the magnitudes at or above `mc`; `None` with fewer than two of them or
+/// when they do not rise above `mc` on average.
+pub fn b_value(magnitudes: &[f64], mc: f64) -> Option<BValue> {
+    let above: Vec<f64> = magnitudes.iter().copied().filter(|&m| m >= mc).collect();
+    let n = above.len();
+    if n < 2 {
+        return None;
+    }
+    let mean = above.iter().sum::<f64>() / n as f64;
+    if mean.partial_cmp(&mc) != Some(std::cmp::Ordering::Greater) {
+        return None;
+    }
+    let b = std::f64::consts::LOG10_E / (mean - mc);
+    let ss: f64 = above.iter().map(|m| (m - mean) * (m - mean)).sum();
+    Some(BValue {
+        b,
+        se_aki: b / (n as f64).sqrt(),
+        se_shi_bolt: 2.30 * b * b * (ss / (n as f64 * (n as f64 - 1.0))).sqrt(),
+        mc,
+        n,
+    })
+}
+
+/// The b-value in sliding windows of `size` consecutive events (each with its own
+/// completeness magnitude), stepping by `step`: the time of each window's last event and its
+/// estimate (`None` where it has none).
+pub fn windowed_b_values(
+    events: &[Event],
+    reference: f64,
+    size: usize,
+    step: usize,
+) -> Vec<(f64, Option<BValue>)> {
+    let with_m: Vec<(f64, f64)> = events
+        .iter()
+        .filter_map(|e| e.magnitude(reference).map(|m| (e.time, m)))
+        .collect();
+    if size < 2 || step == 0 || with_m.len() < size {
+        return Vec::new();
+    }
+    (0..=with_m.len() - size)
+        .step_by(step)
+        .map(|i| {
+            let w = &with_m[i..i + size];
+            let m: Vec<f64> = w.iter().map(|x| x.1).collect();
+            let b = completeness_magnitude(&m).and_then(|mc| b_value(&m, mc));
+            (w[size - 1].0, b)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    /// A Gutenberg-Richter sample of `n` continuous magnitudes above `mc` with slope `b`:
+    /// `M - mc` is exponential with rate `b ln 10`.
+    fn gutenberg_richter(n: usize, b: f64, mc: f64, seed: u64) -> Vec<f64> {
+        let mut rng = rand_chacha::ChaCha20Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| {
+                let u: f64 = rng.random();
+                mc - (1.0 - u).ln() / (b * std::f64::consts::LN_10)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn aki_recovers_a_known_b_within_its_standard_error() {
+        for (b, seed) in [(0.8, 1), (1.0, 2), (1.5, 3)] {
+            let m = gutenberg_richter(4000, b, 1.0, seed);
+            let e = b_value(&m, 1.0).unwrap();
+            // Within two standard errors (a 95 % statement; fixed seeds).
+            assert!((e.b - b).abs() < 2.0 * e.se_aki, "{e:?} for b = {b}");
+            // Both standard errors agree for an exponential sample to within a few per cent.
+            assert!((e.se_shi_bolt / e.se_aki - 1.0).abs() < 0.05, "{e:?}");
+        }
+    }
+
+    #[test]
+    fn the_standard_error_is_the_spread_of_the_estimates() {
+        // 400 samples of 200: the standard deviation of the estimates equals b / sqrt(n)
+        // within 10 % (its own sampling error is about 1 / sqrt(2 * 400) = 3.5 %).
+        let (b, n) = (1.2, 200);
+        let est: Vec<f64> = (0..400)
+            .map(|k| {
+                b_value(&gutenberg_richter(n, b, 0.0, 100 + k), 0.0)
+                    .unwrap()
+                    .b
+            })
+            .collect();
+        let mean = est.iter().sum::<f64>() / est.len() as f64;
+        let sd =
+            (est.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (est.len() - 1) as f64).sqrt();
+        let se = b / (n as f64).sqrt();
+        assert!((sd / se - 1.0).abs() < 0.10, "sd {sd}, b/sqrt(n) {se}");
+        // The estimator's known bias n / (n - 1) is within the spread of the mean.
+        assert!((mean - b * n as f64 / (n as f64 - 1.0)).abs() < 3.0 * sd / 20.0);
+    }
+
+    #[test]
+    fn completeness_is_found_above_a_roll_off() {
+        // Complete above 2.0, seen with a probability falling linearly to 0 at 1.7 below it,
+        // as a network misses small events. (Over a wider roll-off the maximum curvature lies
+        // lower and the method underestimates Mc more, as Woessner and Wiemer report.)
+        let full = gutenberg_richter(20000, 1.0, 1.0, 7);
+        let mut rng = rand_chacha::ChaCha20Rng::seed_from_u64(8);
+        let seen: Vec<f64> = full
+            .into_iter()
+            .filter(|&m| m >= 2.0 || rng.random::<f64>() < (m - 1.7) / 0.3)
+            .collect();
+        let mc = completeness_magnitude(&seen).unwrap();
+        assert!((1.9..=2.4).contains(&mc), "{mc}");
+        let e = b_value(&seen, mc).unwrap();
+        assert!((e.b - 1.0).abs() < 3.0 * e.se_aki, "{e:?}");
+        assert_eq!(completeness_magnitude(&[]), None);
+    }
+
+    fn rupture(time: f64, bar: u32, x: f64, energy: f64) -> Rupture {
+        Rupture {
+            time,
+            bar,
+            position: [x, 0.0, 0.0],
+            energy,
+        }
+    }
+
+    #[test]
+    fn grouping_of_hand_built_catalogues() {
+        let g = Grouping {
+            window: 1e-6,
+            radius: 0.02,
+        };
+        // Two bars at the same time far apart: two events.
+        let e = group(&[rupture(1e-3, 0, 0.0, 1.0), rupture(1e-3, 1, 1.0, 2.0)], g);
+        assert_eq!(e.len(), 2);
+        assert_eq!((e[0].bars, e[1].bars), (1, 1));
+        // Two neighbours a window apart: one event; just beyond it: two.
+        let e = group(&[rupture(0.0, 0, 0.0, 1.0), rupture(1e-6, 1, 0.01, 3.0)], g);
+        assert_eq!(e.len(), 1);
+        assert_eq!(e[0].bars, 2);
+        assert_eq!(e[0].energy, 4.0);
+        // Energy-weighted centroid: (1 * 0 + 3 * 0.01) / 4.
+        assert!((e[0].centroid[0] - 0.0075).abs() < 1e-15);
+        let e = group(
+            &[rupture(0.0, 0, 0.0, 1.0), rupture(1.5e-6, 1, 0.01, 3.0)],
+            g,
+        );
+        assert_eq!(e.len(), 2);
+        // A chain: each rupture near the previous one, within the window of the previous one.
+        let chain: Vec<Rupture> = (0..5)
+            .map(|k| rupture(k as f64 * 0.9e-6, k, k as f64 * 0.015, 1.0))
+            .collect();
+        let e = group(&chain, g);
+        assert_eq!(e.len(), 1);
+        assert_eq!(e[0].bars, 5);
+        // The input order does not matter.
+        let mut rev = chain.clone();
+        rev.reverse();
+        assert_eq!(group(&rev, g), e);
+        // Magnitude: log10(E / 1 J).
+        assert!((e[0].magnitude(1.0).unwrap() - 5f64.log10()).abs() < 1e-15);
+        assert_eq!(
+            Event {
+                energy: 0.0,
+                ..e[0].clone()
+            }
+            .magnitude(1.0),
+            None
+        );
+    }
+
+    #[test]
+    fn windows_slide_over_events() {
+        let m = gutenberg_richter(300, 1.0, 0.0, 11);
+        let events: Vec<Event> = m
+            .iter()
+            .enumerate()
+            .map(|(k, m)| Event {
+                time: k as f64,
+                centroid: [0.0; 3],
+                bars: 1,
+                energy: 10f64.powf(*m),
+            })
+            .collect();
+        let w = windowed_b_values(&events, 1.0, 100, 50);
+        assert_eq!(w.len(), 5);
+        assert_eq!(w[0].0, 99.0);
+        assert_eq!(w[4].0, 299.0);
+        for (_, b) in &w {
+            let b = b.unwrap();
+            assert!((b.b - 1.0).abs() < 4.0 * b.se_aki, "{b:?}");
+        }
+        assert!(windowed_b_values(&events, 1.0, 1000, 50).is_empty());
+    }
+}
