@@ -522,6 +522,7 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
     };
     let mut kills = 0;
     let mut starts = Vec::new();
+    let mut finished_before_kill = false;
     for round in 0..40 {
         // Sleep, and meanwhile watch the checkpoint: a resume from step S writes its first
         // checkpoint at the next multiple of 10 after S, never one before S, as a run from
@@ -564,6 +565,13 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
         kills += 1;
+        if std::fs::read_to_string(cut.join("status.json"))
+            .is_ok_and(|s| s.contains("\"finished\""))
+        {
+            // It finished between the last look and the kill: nothing is left to resume.
+            finished_before_kill = true;
+            break;
+        }
         let step = checkpoint_step(&cut).expect("a readable checkpoint after the kill");
         assert!(step > 0);
         starts.push(step);
@@ -577,10 +585,15 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
             .unwrap();
         resumed = Some((step, threads, log));
     }
-    let status = child.wait().unwrap();
-    assert!(status.success());
+    if !finished_before_kill {
+        let status = child.wait().unwrap();
+        assert!(status.success());
+    }
     eprintln!("killed {kills} times, resumed at steps {starts:?}");
-    assert!(kills >= 1, "the run finished before it could be killed");
+    assert!(
+        kills >= 2 || (kills == 1 && !finished_before_kill),
+        "the run finished before it could be killed"
+    );
     let last = resumed.unwrap();
     assert!(
         says_resumed(&last),
