@@ -874,7 +874,7 @@ fn study_size_effect<'py>(
                 "notes": s.notes,
                 "ft": s.ft,
                 "bazant": s.bazant,
-                "power_laws": s.power_laws.iter().map(|p| (p.key.to_string(), serde_json::json!(p.fit))).collect::<serde_json::Map<_, _>>(),
+                "power_laws": power_laws_json(&s.power_laws),
                 "sizes": s.sizes.iter().map(|z| serde_json::json!({
                     "d": z.d,
                     "lambda": z.lambda,
@@ -887,6 +887,14 @@ fn study_size_effect<'py>(
             })
         },
     )
+}
+
+/// The power-law fits of a study, keyed by response.
+fn power_laws_json(fits: &[ldem_run::study::PowerFit]) -> serde_json::Value {
+    fits.iter()
+        .map(|p| (p.key.to_string(), serde_json::json!(p.fit)))
+        .collect::<serde_json::Map<_, _>>()
+        .into()
 }
 
 /// A rate-effect study ([`ldem_run::study::rate_effect`]).
@@ -908,7 +916,7 @@ fn study_rate_effect<'py>(
             serde_json::json!({
                 "seed": s.seed,
                 "n": s.n,
-                "power_laws": s.power_laws.iter().map(|p| (p.key.to_string(), serde_json::json!(p.fit))).collect::<serde_json::Map<_, _>>(),
+                "power_laws": power_laws_json(&s.power_laws),
                 "rates": s.rates.iter().map(|z| serde_json::json!({
                     "rate": z.rate,
                     "theta": z.theta,

@@ -782,6 +782,17 @@ fn a_full_disk_is_an_io_error_that_keeps_what_was_there() {
     assert!(out.join("history.csv").is_file());
     let st = std::fs::read_to_string(out.join("status.json")).unwrap();
     assert!(st.contains("\"error\""), "{st}");
+    // The failed atomic write left no temporary behind, and no partial final.vtu.
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    assert!(
+        !names
+            .iter()
+            .any(|n| n.ends_with(".tmp") || n == "final.vtu"),
+        "{names:?}"
+    );
 }
 
 fn summary_of(dir: &Path) -> serde_json::Value {

@@ -344,35 +344,6 @@ fn resume_says_what_it_finds() {
     }
 }
 
-#[test]
-fn a_failed_atomic_write_leaves_no_temporary() {
-    // A file-size limit of 64 KiB: final.vtu cannot be written.
-    let t = tempfile::tempdir().unwrap();
-    let out = t.path().join("full");
-    let cmd = format!(
-        "ulimit -f 64; exec {} run --quiet --out {} --set geometry.modules=[20,4,4] --set output.plots=false",
-        ldem_path().display(),
-        out.display()
-    );
-    let o = std::process::Command::new("bash")
-        .args(["-c", &cmd])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(74), "{}", stderr_of(&o));
-    assert!(stderr_of(&o).contains(".tmp") || stderr_of(&o).contains("final.vtu"));
-    let names: Vec<String> = snapshot(&out)
-        .keys()
-        .map(|p| p.to_string_lossy().to_string())
-        .collect();
-    assert!(names.iter().any(|n| n == "history.csv"), "{names:?}");
-    assert!(
-        !names
-            .iter()
-            .any(|n| n.ends_with(".tmp") || n == "final.vtu"),
-        "{names:?}"
-    );
-}
-
 /// Small random realizations of about 0.3 s each.
 fn study_args() -> Vec<String> {
     [
