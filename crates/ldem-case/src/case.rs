@@ -25,6 +25,66 @@ pub struct Case {
     pub output: OutputSpec,
     pub random: RandomSpec,
     pub test: TestSpec,
+    /// How the bar events of `events.csv` are read as acoustic emission.
+    pub ae: AeSpec,
+}
+
+/// The energy of a rupture in acoustic-emission statistics.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AeEnergy {
+    /// The fracture energy the broken bar dissipated (`events.csv`'s `dissipated`).
+    Dissipated,
+    /// The elastic energy it held at its peak and released (`events.csv`'s `released`).
+    Released,
+}
+
+/// Acoustic emission from the bar events (`docs/model.md` §11).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AeSpec {
+    /// The longest time between two ruptures of one event \[s\]; absent: the time a
+    /// longitudinal wave takes to cross `radius`, `radius / sqrt(E / rho)`.
+    pub window: Option<f64>,
+    /// The largest distance between a rupture and its nearest neighbour in an event \[m\];
+    /// absent: two module sizes.
+    pub radius: Option<f64>,
+    /// Which energy of a rupture counts.
+    pub energy: AeEnergy,
+    /// `E_ref` of the magnitude `M = log10(E / E_ref)` \[J\].
+    pub reference_energy: f64,
+    /// Events per window of the sliding b-value.
+    pub b_window: u64,
+    /// Events between the starts of two windows.
+    pub b_step: u64,
+}
+
+impl Default for AeSpec {
+    fn default() -> Self {
+        AeSpec {
+            window: None,
+            radius: None,
+            energy: AeEnergy::Dissipated,
+            reference_energy: 1.0,
+            b_window: 50,
+            b_step: 10,
+        }
+    }
+}
+
+impl Case {
+    /// The grouping radius \[m\] (`ae.radius`, or two module sizes).
+    pub fn ae_radius(&self) -> f64 {
+        self.ae.radius.unwrap_or(2.0 * self.geometry.module_size)
+    }
+
+    /// The grouping window \[s\] (`ae.window`, or the radius over the longitudinal wave
+    /// speed `sqrt(E / rho)`).
+    pub fn ae_window(&self) -> f64 {
+        self.ae.window.unwrap_or_else(|| {
+            self.ae_radius() / (self.material.young_modulus / self.material.density).sqrt()
+        })
+    }
 }
 
 /// One correlation length for every axis, or one per axis \[m\].
@@ -338,6 +398,8 @@ pub struct OutputSpec {
     pub plots: bool,
     /// Frames of the ParaView time series `lattice.pvd` (0: none).
     pub frames: u64,
+    /// Record every bar that reaches its peak or breaks in `events.csv`.
+    pub events: bool,
 }
 
 impl Default for Case {
@@ -351,6 +413,7 @@ impl Default for Case {
             output: OutputSpec::default(),
             random: RandomSpec::default(),
             test: TestSpec::default(),
+            ae: AeSpec::default(),
         }
     }
 }
@@ -430,6 +493,7 @@ impl Default for OutputSpec {
             vtk: true,
             plots: true,
             frames: 0,
+            events: false,
         }
     }
 }
@@ -658,6 +722,31 @@ impl Case {
                 "output.frames = {}: at most 10000 frames",
                 self.output.frames
             ));
+        }
+        for (key, v) in [("ae.window", self.ae.window), ("ae.radius", self.ae.radius)] {
+            if let Some(v) = v
+                && !(v.is_finite() && v >= 0.0)
+            {
+                errs.push(format!(
+                    "{key} = {v}: must be a finite number >= 0 [{}] (or leave it out for the default)",
+                    if key == "ae.window" { "s" } else { "m" }
+                ));
+            }
+        }
+        let er = self.ae.reference_energy;
+        if !(er.is_finite() && er > 0.0) {
+            errs.push(format!(
+                "ae.reference_energy = {er}: must be a positive energy [J] (1 J is usual)"
+            ));
+        }
+        if self.ae.b_window < 10 {
+            errs.push(format!(
+                "ae.b_window = {}: at least 10 events per window (50 to 200 is usual)",
+                self.ae.b_window
+            ));
+        }
+        if self.ae.b_step == 0 {
+            errs.push("ae.b_step = 0: must be at least 1 event".into());
         }
         if self.output.samples == 0 {
             errs.push("output.samples = 0: must be at least 1".into());

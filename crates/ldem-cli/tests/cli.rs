@@ -418,7 +418,7 @@ fn summary_without_timing(dir: &Path) -> String {
         .join("\n")
 }
 
-/// The checkpoint's bytes from `LDEMCKP4` to its step, read from the file's layout
+/// The checkpoint's bytes from `LDEMCKP5` to its step, read from the file's layout
 /// (ldem-io's checkpoint.rs: the magic, the file's length and its complement, the version,
 /// the commit and the case text, each a u64 length and bytes, then the step, all
 /// little-endian; an 8-byte checksum ends the file): the offset just past the step and the
@@ -429,7 +429,7 @@ fn checkpoint_header(b: &[u8]) -> Option<(usize, u64)> {
             b.get(at..at.checked_add(8)?)?.try_into().ok()?,
         ))
     };
-    if b.get(..8)? != b"LDEMCKP4" {
+    if b.get(..8)? != b"LDEMCKP5" {
         return None;
     }
     let mut at: usize = 24;
@@ -493,6 +493,8 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
         "output.frames=4",
         "--set",
         "run.checkpoint_every=\"10 steps\"",
+        "--set",
+        "output.events=true",
     ];
     let whole = dir.path().join("whole");
     let o = ldem()
@@ -602,12 +604,24 @@ fn killed_and_resumed_runs_equal_the_uninterrupted_run() {
         last.1,
         std::fs::read_to_string(&last.2).unwrap()
     );
-    for f in ["history.csv", "final.vtu", "lattice.pvd"] {
+    for f in ["history.csv", "final.vtu", "lattice.pvd", "events.csv"] {
         assert!(
             std::fs::read(whole.join(f)).unwrap() == std::fs::read(cut.join(f)).unwrap(),
             "{f} differs after {kills} kills"
         );
     }
+    // The catalogue is not trivially equal: the run broke bars, each recorded once.
+    let events = std::fs::read_to_string(whole.join("events.csv")).unwrap();
+    let breaks = events.lines().filter(|l| l.contains(",break,")).count();
+    let whole_summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(whole.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        Some(breaks as u64),
+        whole_summary["broken_bars"].as_u64(),
+        "{breaks} break lines"
+    );
+    assert!(breaks > 10, "{breaks} breaks");
     assert_eq!(summary_without_timing(&whole), summary_without_timing(&cut));
     // The last resume ran on the threads it was given, not the original run's 2.
     let summary: serde_json::Value =
@@ -727,7 +741,7 @@ fn checkpoints_of_another_case_or_garbage_are_refused() {
     std::fs::write(out.join("case.toml"), case).unwrap();
     // A checkpoint of another version, intact: its length and complement, the version, and
     // the FNV-1a 64 hash of what comes before.
-    let mut other = b"LDEMCKP4".to_vec();
+    let mut other = b"LDEMCKP5".to_vec();
     let n = 8 + 16 + 8 + 5 + 8;
     other.extend_from_slice(&(n as u64).to_le_bytes());
     other.extend_from_slice(&(!(n as u64)).to_le_bytes());

@@ -40,7 +40,7 @@ fn checkpoint_step(dir: &Path) -> Option<u64> {
             b.get(at..at.checked_add(8)?)?.try_into().ok()?,
         ))
     };
-    if b.get(..8)? != b"LDEMCKP4" {
+    if b.get(..8)? != b"LDEMCKP5" {
         return None;
     }
     let mut at: usize = 24;

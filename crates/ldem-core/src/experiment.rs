@@ -18,7 +18,7 @@
 
 use crate::body::{Axis, Body};
 use crate::lattice::Lattice;
-use crate::solver::{BarSums, Constraint, Energies, Loading, Ramp, Solver, StepReport};
+use crate::solver::{BarEvent, BarSums, Constraint, Energies, Loading, Ramp, Solver, StepReport};
 use NumericalError::{NonFinite, Runaway};
 
 /// The kind of a test.
@@ -1203,6 +1203,9 @@ pub trait Monitor {
     fn keep_going(&mut self, solver: &Solver, state: &RunState) -> bool;
     /// A history row, or a thinning of the rows.
     fn event(&mut self, event: Event<'_>);
+    /// The bars that reached their peak or broke in the step from `t_n` (step `step`, time
+    /// `time`), in bar order; `solver` is after the step (the bars' new states).
+    fn bar_events(&mut self, _step: u64, _time: f64, _events: &[BarEvent], _solver: &Solver) {}
 }
 
 struct Closures<K, O>(K, O);
@@ -1283,6 +1286,9 @@ pub fn run_monitored(
         };
         let sample = n.is_multiple_of(sample_every) || reason.is_some();
         let report = solver.step(sample);
+        if !report.events.is_empty() {
+            monitor.bar_events(n, t, &report.events, solver);
+        }
         let load = test.load(&report);
         let stress = load / test.stress_divisor;
         r.steps = solver.steps();

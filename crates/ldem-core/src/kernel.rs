@@ -10,7 +10,7 @@
 
 use crate::law::{self, BarParams, BarState};
 use crate::model::Model;
-use crate::solver::{Constraint, NODE_BLOCK, NONE, RangeOut};
+use crate::solver::{BarEvent, BarEventKind, Constraint, NODE_BLOCK, NONE, RangeOut};
 
 /// Which implementation of the fused kernel a [`crate::solver::Solver`] runs. All of them give
 /// the same bits (the same IEEE operations in the same order); they differ in speed only.
@@ -116,6 +116,8 @@ impl std::str::FromStr for Kernel {
     }
 }
 
+/// The law's softening branch (`eps >= eps_max`) for bar `bar`, with its state updated in
+/// place; a bar that reaches its peak or breaks in this evaluation is added to `events`.
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn eval_slow(
@@ -125,7 +127,8 @@ pub(crate) fn eval_slow(
     eps_p: f64,
     eps_r: f64,
     eps: f64,
-    first_damage: &mut usize,
+    bar: usize,
+    events: &mut Vec<BarEvent>,
     softening: law::Softening,
 ) -> f64 {
     let p = BarParams {
@@ -138,11 +141,24 @@ pub(crate) fn eval_slow(
         secant: *se,
         eps_max: *em,
     };
-    let first = s.eps_max == p.eps_p;
+    let intact = s.eps_max == p.eps_p;
+    let unbroken = s.eps_max < p.eps_r;
     let f = law::soften(&p, &mut s, eps);
     *se = s.secant;
     *em = s.eps_max;
-    *first_damage += usize::from(first && s.eps_max > p.eps_p);
+    // The same tests as `BarState::is_damaged` and `BarState::is_broken`, before and after.
+    if intact && s.eps_max > p.eps_p {
+        events.push(BarEvent {
+            bar: bar as u32,
+            kind: BarEventKind::Peak,
+        });
+    }
+    if unbroken && s.eps_max >= p.eps_r {
+        events.push(BarEvent {
+            bar: bar as u32,
+            kind: BarEventKind::Break,
+        });
+    }
     f
 }
 
@@ -211,7 +227,7 @@ fn range_kernel(ctx: &Ctx, p: &mut Piece) -> RangeOut {
     let (lo, hi) = (p.lo, p.hi);
     let mut out = RangeOut {
         kinetic: vec![0.0; (hi - lo).div_ceil(NODE_BLOCK)],
-        newly_damaged: 0,
+        events: Vec::new(),
     };
     let b_lo = ctx.bar_start[lo] as usize;
     let b_hi = ctx.bar_start[hi] as usize;
@@ -276,7 +292,8 @@ fn range_kernel(ctx: &Ctx, p: &mut Piece) -> RangeOut {
                         eps_p[kb],
                         eps_r[kb],
                         e,
-                        &mut out.newly_damaged,
+                        b_lo + kb,
+                        &mut out.events,
                         m.softening,
                     )
                 };
@@ -387,7 +404,7 @@ fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: [f64; 3], out: &mut RangeOut)
 /// the node sums take as one vector addition (three lane-wise IEEE additions).
 #[cfg(target_arch = "x86_64")]
 mod simd {
-    use super::{Ctx, Piece, advance, eval_slow};
+    use super::{BarEvent, Ctx, Piece, advance, eval_slow};
     use crate::solver::{NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
 
@@ -518,7 +535,8 @@ mod simd {
         em: &mut f64,
         eps_p: f64,
         eps_r: f64,
-        first_damage: &mut usize,
+        bar: usize,
+        events: &mut Vec<BarEvent>,
         softening: crate::law::Softening,
     ) -> __m256d {
         let d = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
@@ -528,7 +546,7 @@ mod simd {
             let k = if eps < 0.0 { ea } else { *se };
             k * eps
         } else {
-            eval_slow(ea, se, em, eps_p, eps_r, eps, first_damage, softening)
+            eval_slow(ea, se, em, eps_p, eps_r, eps, bar, events, softening)
         };
         let t = f / l;
         _mm256_set_pd(0.0, t * d[2], t * d[1], t * d[0])
@@ -645,7 +663,8 @@ mod simd {
                 &mut p.em[r],
                 m.eps_p[g],
                 m.eps_r[g],
-                &mut out.newly_damaged,
+                g,
+                &mut out.events,
                 m.softening,
             );
         }
@@ -684,7 +703,8 @@ mod simd {
                     m.eps_p[g + q],
                     m.eps_r[g + q],
                     ea[q],
-                    &mut out.newly_damaged,
+                    g + q,
+                    &mut out.events,
                     m.softening,
                 );
             }
@@ -725,7 +745,7 @@ mod simd {
                 let (lo, hi) = (p.lo, p.hi);
                 let mut out = RangeOut {
                     kinetic: vec![0.0; (hi - lo).div_ceil(NODE_BLOCK)],
-                    newly_damaged: 0,
+                    events: Vec::new(),
                 };
                 let b_lo = ctx.bar_start[lo] as usize;
                 let nbars = ctx.bar_start[hi] as usize - b_lo;

@@ -107,8 +107,38 @@ pub struct StepReport {
     pub damping: f64,
     /// Bars that reached their peak strain during this step.
     pub newly_damaged: usize,
+    /// The bars that reached their peak or broke during this step, in increasing bar order
+    /// (a bar that does both in one step: its peak first).
+    pub events: Vec<BarEvent>,
     /// Bar sums at `t_n`, when the step was asked for them.
     pub bars: Option<BarSums>,
+}
+
+/// What happened to a bar.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum BarEventKind {
+    /// It reached its peak strain: softening begins (`BarState::is_damaged` became true).
+    Peak,
+    /// It reached its ultimate strain: broken in tension for good (`BarState::is_broken`).
+    Break,
+}
+
+impl BarEventKind {
+    /// The word in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            BarEventKind::Peak => "peak",
+            BarEventKind::Break => "break",
+        }
+    }
+}
+
+/// A bar that reached its peak or broke during a step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct BarEvent {
+    /// The bar's index in the model.
+    pub bar: u32,
+    pub kind: BarEventKind,
 }
 
 /// Energies at a sample.
@@ -218,7 +248,8 @@ pub const NODE_BLOCK: usize = 1024;
 pub(crate) struct RangeOut {
     /// `sum m |v_n|^2` per node block of the range, in block order.
     pub(crate) kinetic: Vec<f64>,
-    pub(crate) newly_damaged: usize,
+    /// The range's bar events, in bar order.
+    pub(crate) events: Vec<BarEvent>,
 }
 
 impl Solver {
@@ -442,14 +473,19 @@ impl Solver {
             );
         }
         let outs = self.fused_pass(s0, s1);
-        let mut newly_damaged = 0;
         let mut kinetic2 = 0.0;
-        for o in &outs {
-            newly_damaged += o.newly_damaged;
+        // Ranges are in bar order: their lists one after the other are too.
+        let mut events = Vec::new();
+        for o in outs {
+            events.extend(o.events);
             for k in &o.kinetic {
                 kinetic2 += k;
             }
         }
+        let newly_damaged = events
+            .iter()
+            .filter(|e| e.kind == BarEventKind::Peak)
+            .count();
         let bars = sample.then(|| self.bar_sums());
         let (reactions, dwork) = self.reactions();
         std::mem::swap(&mut self.x, &mut self.x_next);
@@ -462,6 +498,7 @@ impl Solver {
             work: self.work + 0.5 * dwork,
             damping: self.damping + 0.5 * self.model.damping * self.dt * kinetic2,
             newly_damaged,
+            events,
             bars,
         };
         self.work += dwork;
@@ -483,7 +520,8 @@ impl Solver {
         em: &mut f64,
         eps_p: &f64,
         eps_r: &f64,
-        first_damage: &mut usize,
+        bar: usize,
+        events: &mut Vec<BarEvent>,
         softening: law::Softening,
     ) -> [f64; 3] {
         let d = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
@@ -493,7 +531,7 @@ impl Solver {
             let k = if eps < 0.0 { ea } else { *se };
             k * eps
         } else {
-            crate::kernel::eval_slow(ea, se, em, *eps_p, *eps_r, eps, first_damage, softening)
+            crate::kernel::eval_slow(ea, se, em, *eps_p, *eps_r, eps, bar, events, softening)
         };
         let t = f / l;
         [t * d[0], t * d[1], t * d[2]]
@@ -562,7 +600,8 @@ impl Solver {
                 // The forces of earlier ranges' bars on this range's nodes, in bar order,
                 // from the states those bars had before the step.
                 let m = ctx.m;
-                let mut unused = 0usize;
+                // Their events belong to the range that owns them.
+                let mut unused = Vec::new();
                 for (list, snap) in crossing_bars[..k].iter().zip(&crossing_state[..k]) {
                     for (&b, &(se0, em0)) in list.iter().zip(snap) {
                         let b = b as usize;
@@ -579,6 +618,7 @@ impl Solver {
                                 &mut em,
                                 &m.eps_p[b],
                                 &m.eps_r[b],
+                                b,
                                 &mut unused,
                                 m.softening,
                             );

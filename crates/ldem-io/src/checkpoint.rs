@@ -2,7 +2,7 @@
 //! written, and the case it belongs to), written atomically so that a kill at any moment
 //! leaves the last complete checkpoint readable.
 //!
-//! Layout (little-endian): `LDEMCKP4`; the file's length in bytes `n` and its complement
+//! Layout (little-endian): `LDEMCKP5`; the file's length in bytes `n` and its complement
 //! `!n` (two u64: a flipped byte in either makes them disagree); the program version, the
 //! commit it was built from and the case (TOML text), each a u64 length and its bytes; the
 //! numbers; and a trailer of 8 bytes, the FNV-1a 64 hash of every byte before it.
@@ -23,7 +23,7 @@ use ldem_core::solver::{BarSums, Energies, SolverState};
 use ldem_core::tension::{Responses, RunState, Sample};
 use std::path::Path;
 
-const MAGIC: &[u8; 8] = b"LDEMCKP4";
+const MAGIC: &[u8; 8] = b"LDEMCKP5";
 
 /// Bytes before the version: the magic and the two length fields.
 const HEAD: usize = 24;
@@ -50,6 +50,9 @@ pub struct Checkpoint {
     pub rows: Vec<Sample>,
     pub frames: Vec<(u64, f64)>,
     pub frame_every: u64,
+    /// The length of `events.csv` when the checkpoint was taken (0 without one): a resumed
+    /// run cuts the file there and appends from it.
+    pub events_bytes: u64,
 }
 
 struct W(Vec<u8>);
@@ -197,6 +200,7 @@ impl Checkpoint {
             w.f64(t);
         }
         w.u64(self.frame_every);
+        w.u64(self.events_bytes);
         let n = w.0.len() as u64 + 8;
         w.0[8..16].copy_from_slice(&n.to_le_bytes());
         w.0[16..24].copy_from_slice(&(!n).to_le_bytes());
@@ -330,6 +334,7 @@ impl Checkpoint {
             frames.push((r.u64()?, r.f64()?));
         }
         let frame_every = r.u64()?;
+        let events_bytes = r.u64()?;
         if r.at != content.len() {
             return Err("corrupted: bytes left after its content".into());
         }
@@ -340,6 +345,7 @@ impl Checkpoint {
             rows,
             frames,
             frame_every,
+            events_bytes,
         })
     }
 
@@ -448,6 +454,7 @@ mod tests {
             rows,
             frames: vec![(0, 0.0), (200 + k, val()), (400 + k, val())],
             frame_every: 200 + k,
+            events_bytes: 3000 + k,
         }
     }
 

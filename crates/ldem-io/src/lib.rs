@@ -19,6 +19,7 @@
 //! ```
 
 pub mod checkpoint;
+pub mod events;
 pub mod export;
 pub mod lock;
 pub mod output;

@@ -6,12 +6,13 @@
 //! directory at a time.
 
 use crate::checkpoint::{self, Checkpoint};
+use crate::events::EventsWriter;
 use crate::lock::DirLock;
 use crate::output::{self, write_atomic};
 use crate::pictures::{self, Frames};
 use ldem_case::case::Interval;
 use ldem_case::{Case, Error};
-use ldem_run::{Observer, Resume, RunInfo, RunResult, Step, StopReason};
+use ldem_run::{BarEvents, Observer, Resume, RunInfo, RunResult, Step, StopReason};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -96,6 +97,8 @@ pub struct RunDir {
     frames: Option<Frames>,
     resumed_frames: Option<(u64, Vec<(u64, f64)>)>,
     extra_columns: Vec<String>,
+    /// `events.csv`, with `output.events`.
+    events: Option<EventsWriter>,
     error: Option<Error>,
     message: Option<String>,
     _lock: DirLock,
@@ -135,6 +138,7 @@ impl RunDir {
             frames: None,
             resumed_frames: None,
             extra_columns: Vec::new(),
+            events: None,
             error: None,
             message: None,
             _lock: lock,
@@ -151,7 +155,7 @@ impl RunDir {
         output::remove_stale_temporaries(&dir.join("frames"));
         // A run written over another (--force) does not keep its checkpoint, which would
         // belong to the other case, nor its summary, which would claim a finished run.
-        for stale in [checkpoint::FILE, "summary.json"] {
+        for stale in [checkpoint::FILE, "summary.json", crate::events::FILE] {
             let p = dir.join(stale);
             if p.exists() {
                 std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
@@ -159,7 +163,11 @@ impl RunDir {
         }
         write_atomic(&dir.join("case.toml"), case.to_toml().as_bytes())?;
         write_status(dir, State::Running, None, None, 0, 0.0)?;
-        RunDir::new(dir, case, lock)
+        let mut w = RunDir::new(dir, case, lock)?;
+        if case.output.events {
+            w.events = Some(EventsWriter::create(dir)?);
+        }
+        Ok(w)
     }
 
     /// What a directory holds for a resume, read without changing anything: its case, and
@@ -296,6 +304,9 @@ impl RunDir {
             }
         }
         let mut w = RunDir::new(dir, &case, lock)?;
+        if case.output.events {
+            w.events = Some(EventsWriter::resume(dir, ck.events_bytes)?);
+        }
         w.resumed_frames = Some((ck.frame_every, ck.frames));
         write_status(dir, State::Running, None, Some("resumed"), step, 0.0)?;
         let resume = Resume {
@@ -349,6 +360,9 @@ impl RunDir {
     /// `lattice.pvd`, the pictures, `summary.json`, and the status.
     pub fn finish(&mut self, result: &RunResult) -> Result<(), Error> {
         let dir = self.dir.clone();
+        if let Some(ev) = &mut self.events {
+            ev.flush(true)?;
+        }
         write_atomic(
             &dir.join("history.csv"),
             output::history_csv(&result.rows, &result.extra_columns).as_bytes(),
@@ -398,6 +412,18 @@ impl RunDir {
             Some(f) => (f.written().to_vec(), f.every),
             None => (Vec::new(), 1),
         };
+        // The catalogue on the disk up to the checkpoint's step before the checkpoint that
+        // records its length.
+        let events_bytes = match &mut self.events {
+            Some(ev) => match ev.flush(true) {
+                Ok(()) => ev.bytes(),
+                Err(e) => {
+                    self.error = Some(e);
+                    return;
+                }
+            },
+            None => 0,
+        };
         let ck = Checkpoint {
             case_text: self.case_text.clone(),
             solver: s.solver.state(),
@@ -405,6 +431,7 @@ impl RunDir {
             rows: s.rows.to_vec(),
             frames,
             frame_every,
+            events_bytes,
         };
         if let Err(e) = write_atomic(&self.dir.join(checkpoint::FILE), &ck.encode()) {
             self.error = Some(e);
@@ -458,8 +485,22 @@ impl Observer for RunDir {
             if let Err(e) = write_atomic(&self.dir.join("history.csv"), text.as_bytes()) {
                 self.error = Some(e);
             }
+            if let Some(ev) = &mut self.events
+                && let Err(e) = ev.flush(false)
+            {
+                self.error = Some(e);
+            }
         }
         self.error.is_none()
+    }
+
+    fn bar_events(&mut self, events: &BarEvents<'_>) {
+        if let Some(ev) = &mut self.events
+            && self.error.is_none()
+            && let Err(e) = ev.write(ldem_run::catalogue::records(events))
+        {
+            self.error = Some(e);
+        }
     }
 
     fn decimate(&mut self, every: u64) {

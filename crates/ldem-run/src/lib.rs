@@ -16,6 +16,7 @@
 
 pub mod ae;
 pub mod bench;
+pub mod catalogue;
 pub mod check;
 pub mod response;
 pub mod run;
@@ -27,8 +28,8 @@ pub use check::{Check, check};
 pub use ldem_case::{Case, Error, Prepared, prepare};
 pub use response::Response;
 pub use run::{
-    Observer, Resume, RunInfo, RunOptions, RunResult, Step, StopReason, Summary, run, run_prepared,
-    thread_pool,
+    BarEvents, Observer, Resume, RunInfo, RunOptions, RunResult, Step, StopReason, Summary, run,
+    run_prepared, thread_pool,
 };
 pub use stats::Stats;
 pub use study::{

@@ -7,7 +7,7 @@ use ldem_case::{Case, Error, Prepared, prepare, sampling};
 use ldem_core::experiment::{
     self, Event, Monitor, Responses, RunState, Sample, Sampling, StopReason as LoopStop, TestKind,
 };
-use ldem_core::solver::{Solver, SolverState};
+use ldem_core::solver::{BarEvent, Solver, SolverState};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -77,6 +77,20 @@ pub trait Observer {
     fn sample(&mut self, _row: &Sample) {}
     /// The history was thinned: only rows whose step is a multiple of `every` remain.
     fn decimate(&mut self, _every: u64) {}
+    /// Bars reached their peak or broke during a step.
+    fn bar_events(&mut self, _events: &BarEvents<'_>) {}
+}
+
+/// The bars that reached their peak or broke during one step.
+pub struct BarEvents<'a> {
+    /// The step (from `t_n` to `t_n + dt`).
+    pub step: u64,
+    /// `t_n` \[s\].
+    pub time: f64,
+    /// The bars, in increasing bar order.
+    pub events: &'a [BarEvent],
+    /// The solver after the step (the bars' new states).
+    pub solver: &'a Solver,
 }
 
 /// No observer.
@@ -94,6 +108,9 @@ impl<O: Observer + ?Sized> Observer for &mut O {
     }
     fn decimate(&mut self, every: u64) {
         (**self).decimate(every)
+    }
+    fn bar_events(&mut self, events: &BarEvents<'_>) {
+        (**self).bar_events(events)
     }
 }
 
@@ -116,6 +133,10 @@ impl<A: Observer, B: Observer> Observer for (A, B) {
     fn decimate(&mut self, every: u64) {
         self.0.decimate(every);
         self.1.decimate(every);
+    }
+    fn bar_events(&mut self, events: &BarEvents<'_>) {
+        self.0.bar_events(events);
+        self.1.bar_events(events);
     }
 }
 
@@ -370,6 +391,15 @@ impl<O: Observer> Monitor for Loop<'_, O> {
                 self.observer.decimate(k);
             }
         }
+    }
+
+    fn bar_events(&mut self, step: u64, time: f64, events: &[BarEvent], solver: &Solver) {
+        self.observer.bar_events(&BarEvents {
+            step,
+            time,
+            events,
+            solver,
+        });
     }
 }
 
