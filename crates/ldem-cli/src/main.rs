@@ -2,6 +2,7 @@
 
 mod commands;
 mod error;
+mod events_cmd;
 mod export_cmd;
 mod man;
 mod plot_cmd;
@@ -49,6 +50,8 @@ enum Command {
     SizeEffect(study_cmd::SizeEffectArgs),
     /// The rate effect: one specimen at several strain rates, N realizations each.
     RateEffect(study_cmd::RateEffectArgs),
+    /// Acoustic emission of a run recorded with output.events: events, b-values, pictures.
+    Events(events_cmd::EventsArgs),
     /// Write the final state of a finished run in another format (a LAMMPS data file).
     Export(export_cmd::ExportArgs),
     /// Print the completion script of a shell (bash, zsh, fish, elvish, powershell).
@@ -103,6 +106,7 @@ fn main() {
         Command::Mc(a) => study_cmd::mc(a),
         Command::SizeEffect(a) => study_cmd::size_effect(a),
         Command::RateEffect(a) => study_cmd::rate_effect(a),
+        Command::Events(a) => events_cmd::events(a),
         Command::Export(a) => export_cmd::export(a),
         Command::Completions(a) => man::completions(a, command()),
         Command::Man(a) => man::man(a, command()),

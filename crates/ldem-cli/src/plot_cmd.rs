@@ -12,12 +12,19 @@ pub struct PlotArgs {
     /// Output file, .png or .svg (both are written, the other beside it).
     #[arg(short, long, default_value = "plot.png")]
     pub out: PathBuf,
-    /// Column of history.csv on the x axis.
+    /// The table of each run to plot from: history.csv, or one that `ldem events` writes
+    /// (ae_events.csv, b_value.csv).
+    #[arg(long, default_value = "history.csv", value_name = "FILE")]
+    pub table: String,
+    /// Column of the table on the x axis.
     #[arg(long, default_value = "strain")]
     pub x: String,
-    /// Column of history.csv on the y axis.
+    /// Column of the table on the y axis.
     #[arg(long, default_value = "stress")]
     pub y: String,
+    /// Logarithmic y axis.
+    #[arg(long)]
+    pub log_y: bool,
     /// Dimensionless axes: stress / (E eps_p) and strain / eps_p (other columns as they are).
     #[arg(long)]
     pub dimensionless: bool,
@@ -25,21 +32,32 @@ pub struct PlotArgs {
 
 /// A history table: header and rows of numbers.
 pub struct History {
+    pub file: String,
     pub header: Vec<String>,
     pub rows: Vec<Vec<f64>>,
 }
 
 impl History {
-    /// Reads `history.csv` of a run directory.
-    pub fn read(dir: &Path) -> Result<History, CliError> {
+    /// Reads the table `file` (a CSV of numbers; an empty field is a missing value, NaN) of
+    /// a run directory.
+    pub fn read(dir: &Path, file: &str) -> Result<History, CliError> {
         if !dir.is_dir() {
             return Err(CliError::io(
                 dir,
                 "is not a run directory (it does not exist or is not a directory)",
             ));
         }
-        let p = dir.join("history.csv");
-        let text = std::fs::read_to_string(&p).map_err(|e| CliError::io(&p, e))?;
+        let p = dir.join(file);
+        let text = std::fs::read_to_string(&p).map_err(|e| {
+            if e.kind() == std::io::ErrorKind::NotFound && file != "history.csv" {
+                CliError::io(
+                    &p,
+                    "no such file: `ldem events RUN_DIR` writes ae_events.csv and b_value.csv of a run with output.events = true",
+                )
+            } else {
+                CliError::io(&p, e)
+            }
+        })?;
         let mut lines = text.lines();
         let header: Vec<String> = lines
             .next()
@@ -49,7 +67,13 @@ impl History {
             .collect();
         let mut rows = Vec::new();
         for (k, l) in lines.enumerate() {
-            let row: Result<Vec<f64>, _> = l.split(',').map(|v| v.trim().parse::<f64>()).collect();
+            let row: Result<Vec<f64>, _> = l
+                .split(',')
+                .map(|v| match v.trim() {
+                    "" => Ok(f64::NAN),
+                    v => v.parse::<f64>(),
+                })
+                .collect();
             let row = row.map_err(|e| CliError::io(&p, format!("line {}: {e}", k + 2)))?;
             if row.len() != header.len() {
                 return Err(CliError::io(
@@ -64,15 +88,20 @@ impl History {
             }
             rows.push(row);
         }
-        Ok(History { header, rows })
+        Ok(History {
+            file: file.to_string(),
+            header,
+            rows,
+        })
     }
 
     /// The values of a column, or an error naming the columns there are.
     pub fn column(&self, name: &str, dir: &Path) -> Result<Vec<f64>, CliError> {
         let k = self.header.iter().position(|h| h == name).ok_or_else(|| {
             CliError::Usage(format!(
-                "{}: history.csv has no column `{name}`; its columns are {}",
+                "{}: {} has no column `{name}`; its columns are {}",
                 dir.display(),
+                self.file,
                 self.header.join(", ")
             ))
         })?;
@@ -85,7 +114,15 @@ fn unit(col: &str) -> &'static str {
         "time" => "[s]",
         "strain" => "[-]",
         "stress" => "[Pa]",
-        c if c.starts_with("energy") || c.starts_with("work") => "[J]",
+        "x" | "y" | "z" => "[m]",
+        c if c.starts_with("energy")
+            || c.starts_with("work")
+            || c == "cumulative_energy"
+            || c == "dissipated"
+            || c == "released" =>
+        {
+            "[J]"
+        }
         _ => "",
     }
 }
@@ -106,7 +143,7 @@ fn scales(dir: &Path) -> Result<(String, f64, f64), CliError> {
 pub fn plot(a: PlotArgs) -> Result<(), CliError> {
     let mut series = Vec::new();
     for dir in &a.runs {
-        let h = History::read(dir)?;
+        let h = History::read(dir, &a.table)?;
         let (name, e, eps_p) = scales(dir)?;
         let mut x = h.column(&a.x, dir)?;
         let mut y = h.column(&a.y, dir)?;
@@ -142,7 +179,8 @@ pub fn plot(a: PlotArgs) -> Result<(), CliError> {
             format!("{col} {}", unit(col))
         }
     };
-    let plot = LinePlot::new(format!("{} against {}", a.y, a.x), label(&a.x), label(&a.y));
+    let mut plot = LinePlot::new(format!("{} against {}", a.y, a.x), label(&a.x), label(&a.y));
+    plot.log_y = a.log_y;
     let svg =
         line_plot_svg(&plot, &series).map_err(|e| CliError::Usage(format!("cannot plot: {e}")))?;
     let (svg_path, png_path) = match a.out.extension().and_then(|e| e.to_str()) {

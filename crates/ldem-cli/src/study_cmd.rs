@@ -357,19 +357,17 @@ impl Observer for RealizationDir {
 }
 
 impl Recorder for RealizationDir {
-    fn finish(&mut self, result: &RunResult) -> Result<(), CliError> {
+    fn finish(
+        &mut self,
+        result: &RunResult,
+        b: Option<&ldem_run::ae::BValue>,
+    ) -> Result<(), CliError> {
         self.dir
             .conclude(result, || format!("signal {}", crate::signals::received()))?;
         if result.stop_reason.is_complete() {
             // After its run directory is complete: a journaled realization is never run again.
-            self.journal.record(
-                self.group,
-                self.k,
-                self.seed,
-                &self.rel,
-                result.stop_reason,
-                &result.responses,
-            )?;
+            self.journal
+                .record(self.group, self.k, self.seed, &self.rel, result, b)?;
         }
         if !self.quiet && result.stop_reason.is_complete() {
             let m = self.done.fetch_add(1, Ordering::Relaxed) + 1;
@@ -434,8 +432,9 @@ pub(crate) const STUDY_FILE: &str = "study.toml";
 const JOURNAL_FILE: &str = "journal.csv";
 
 /// The columns of `journal.csv`: a realization's place, seed, stop reason and directory,
-/// then its responses (f64 as the 16 hex digits of their bits, counts as integers).
-const JOURNAL_COLUMNS: &str = "group,k,seed,stop_reason,dir,stress_first_damage,peak_stress,strain_at_peak,strain_at_end,energy_elastic_max,energy_kinetic_max,energy_fracture_max,energy_fracture_final,energy_residual_max,peak_load,displacement_at_peak,kinetic_ratio_at_peak,steps,damaged_bars,broken_bars";
+/// then its responses (f64 as the 16 hex digits of their bits, counts as integers), then
+/// its b-value (empty cells without one).
+const JOURNAL_COLUMNS: &str = "group,k,seed,stop_reason,dir,stress_first_damage,peak_stress,strain_at_peak,strain_at_end,energy_elastic_max,energy_kinetic_max,energy_fracture_max,energy_fracture_final,energy_residual_max,peak_load,displacement_at_peak,kinetic_ratio_at_peak,steps,damaged_bars,broken_bars,b_value,b_se_aki,b_se_shi_bolt,b_mc,b_n";
 
 /// The journal of a study directory: one line per finished realization, appended and
 /// flushed to the disk as it ends.
@@ -458,6 +457,40 @@ pub(crate) fn responses_cells(r: &ldem_core::experiment::Responses) -> String {
     }
     let _ = write!(line, "{},{},{}", r.steps, r.damaged_bars, r.broken_bars);
     line
+}
+
+/// The journal's cells of a b-value (5 cells, empty without one).
+fn b_cells(b: Option<&ldem_run::ae::BValue>) -> String {
+    match b {
+        Some(b) => format!(
+            "{},{},{},{},{}",
+            hex(b.b),
+            hex(b.se_aki),
+            hex(b.se_shi_bolt),
+            hex(b.mc),
+            b.n
+        ),
+        None => ",,,,".into(),
+    }
+}
+
+/// The b-value of 5 journal cells ([`b_cells`]), exactly: `Some(None)` for empty cells,
+/// `None` for cells that are not a b-value.
+fn b_of(c: &[&str]) -> Option<Option<ldem_run::ae::BValue>> {
+    if c.len() != 5 {
+        return None;
+    }
+    if c.iter().all(|x| x.is_empty()) {
+        return Some(None);
+    }
+    let f = |i: usize| u64::from_str_radix(c[i], 16).ok().map(f64::from_bits);
+    Some(Some(ldem_run::ae::BValue {
+        b: f(0)?,
+        se_aki: f(1)?,
+        se_shi_bolt: f(2)?,
+        mc: f(3)?,
+        n: c[4].parse().ok()?,
+    }))
 }
 
 /// The responses of 15 journal cells ([`responses_cells`]), exactly.
@@ -523,14 +556,15 @@ impl Journal {
         k: usize,
         seed: u64,
         dir: &Path,
-        stop: StopReason,
-        r: &ldem_core::experiment::Responses,
+        result: &RunResult,
+        b: Option<&ldem_run::ae::BValue>,
     ) -> Result<(), CliError> {
         let line = format!(
-            "{group},{k},{seed},{},{},{}",
-            stop.name(),
+            "{group},{k},{seed},{},{},{},{}",
+            result.stop_reason.name(),
             dir.to_string_lossy(),
-            responses_cells(r)
+            responses_cells(&result.responses),
+            b_cells(b)
         );
         let _guard = self.lock.lock().unwrap_or_else(|e| e.into_inner());
         ldem_io::append_line(&self.path, &line)
@@ -545,7 +579,8 @@ fn journal_line(line: &str, out: &Path) -> Option<(usize, RealizationResult)> {
         return None;
     }
     let stop_reason = complete_stop(c[3])?;
-    let responses = responses_of(&c[5..])?;
+    let responses = responses_of(&c[5..20])?;
+    let b_value = b_of(&c[20..])?;
     let history = std::fs::read_to_string(out.join(c[4]).join("history.csv")).ok()?;
     let (rows, _) = ldem_io::output::parse_history_csv(&history).ok()?;
     Some((
@@ -556,6 +591,7 @@ fn journal_line(line: &str, out: &Path) -> Option<(usize, RealizationResult)> {
             stop_reason,
             responses,
             rows,
+            b_value,
         },
     ))
 }
@@ -755,6 +791,7 @@ fn realizations_csv(
     if per_area {
         csv.push_str(",energy_fracture_final_per_area");
     }
+    csv.push_str(",b_value,b_value_se");
     csv.push('\n');
     for (x, g) in groups {
         for d in &g.realizations {
@@ -771,6 +808,12 @@ fn realizations_csv(
                 csv.push_str(&num(
                     d.value(Response::EnergyFractureFinal) / g.section_area()
                 ));
+            }
+            match d.b_value {
+                Some(b) => {
+                    let _ = write!(csv, ",{},{}", num(b.b), num(b.se_aki));
+                }
+                None => csv.push_str(",,"),
             }
             csv.push('\n');
         }
@@ -837,8 +880,25 @@ pub fn mc(mut a: McArgs) -> Result<(), CliError> {
             value_cell(r, s.max),
         ]));
     }
+    let bs = mc.group.b_value_stats();
+    csv.push_str(&csv_line(&[
+        "b_value".to_string(),
+        "-".to_string(),
+        bs.n.to_string(),
+        num(bs.mean),
+        num(opt(bs.sd)),
+        num(opt(bs.cv)),
+        num(opt(bs.se)),
+        num(opt(bs.t)),
+        num(opt(bs.ci_low)),
+        num(opt(bs.ci_high)),
+        num(bs.q025),
+        num(bs.q975),
+        num(bs.min),
+        num(bs.max),
+    ]));
     write_atomic(&out.join("statistics.csv"), csv.as_bytes())?;
-    let rows: Vec<Vec<String>> = RESPONSES
+    let mut rows: Vec<Vec<String>> = RESPONSES
         .iter()
         .map(|&r| {
             let s = mc.stats(r);
@@ -855,6 +915,17 @@ pub fn mc(mut a: McArgs) -> Result<(), CliError> {
             ]
         })
         .collect();
+    rows.push(vec![
+        format!("`b_value` ({} of {n})", bs.n),
+        "-".to_string(),
+        sci(bs.mean),
+        sci(opt(bs.sd)),
+        dec4(bs.cv),
+        format!("[{}, {}]", sci(opt(bs.ci_low)), sci(opt(bs.ci_high))),
+        format!("[{}, {}]", sci(bs.q025), sci(bs.q975)),
+        sci(bs.min),
+        sci(bs.max),
+    ]);
     let unfailed = unfailed(done);
     let mut md = format!("# Monte Carlo: {}\n\n", case.name);
     let _ = writeln!(md, "{}\n", seeds_line(&mc.case, n));
@@ -1061,11 +1132,12 @@ pub fn size_effect(mut a: SizeEffectArgs) -> Result<(), CliError> {
 
     // size_effect.csv
     let mut csv = format!(
-        "D,lambda,modules_x,modules_y,modules_z,section_area,n,{},strength_ratio,{},{},{}\n",
+        "D,lambda,modules_x,modules_y,modules_z,section_area,n,{},strength_ratio,{},{},{},b_value_n,{}\n",
         stats_columns("sigma_r"),
         stats_columns("eps_r"),
         stats_columns("energy_fracture_final"),
-        stats_columns("energy_fracture_final_per_area")
+        stats_columns("energy_fracture_final_per_area"),
+        stats_columns("b_value")
     );
     let mut rows = Vec::new();
     for z in sizes {
@@ -1077,9 +1149,10 @@ pub fn size_effect(mut a: SizeEffectArgs) -> Result<(), CliError> {
             g.stats(Response::EnergyFractureFinal),
         );
         let (area, wa) = (z.section_area, &z.energy_per_area);
+        let bs = g.b_value_stats();
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             num(z.d),
             num(z.lambda),
             m[0],
@@ -1091,7 +1164,9 @@ pub fn size_effect(mut a: SizeEffectArgs) -> Result<(), CliError> {
             num(z.strength_ratio),
             stats_cells(e),
             stats_cells(w),
-            stats_cells(wa)
+            stats_cells(wa),
+            bs.n,
+            stats_cells(&bs)
         );
         rows.push(vec![
             format!("{}", z.d),
@@ -1103,6 +1178,11 @@ pub fn size_effect(mut a: SizeEffectArgs) -> Result<(), CliError> {
             mean_ci(e),
             mean_ci(w),
             mean_ci(wa),
+            if bs.n > 0 {
+                format!("{} ({})", mean_ci(&bs), bs.n)
+            } else {
+                "—".into()
+            },
         ]);
     }
     write_atomic(&out.join("size_effect.csv"), csv.as_bytes())?;
@@ -1162,6 +1242,7 @@ pub fn size_effect(mut a: SizeEffectArgs) -> Result<(), CliError> {
             "ε_r [-]",
             "fracture energy [J]",
             "per section area [J/m²]",
+            "AE b-value (realizations with one)",
         ],
         &rows,
     ));

@@ -18,6 +18,7 @@
 //! assert_eq!(history.lines().count(), result.rows.len() + 1);
 //! ```
 
+pub mod acoustic;
 pub mod checkpoint;
 pub mod events;
 pub mod export;

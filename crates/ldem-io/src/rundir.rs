@@ -379,6 +379,9 @@ impl RunDir {
             pictures::curves(&dir, &case.name, &result.rows, &result.extra_columns)?;
             pictures::lattice(&dir, &case.name, &result.solver)?;
         }
+        if case.output.events {
+            crate::acoustic::write(&dir, case, case.output.plots)?;
+        }
         // After every other output: a summary means they are all written.
         let summary = serde_json::to_string_pretty(&result.summary()).unwrap_or_default() + "\n";
         write_atomic(&dir.join("summary.json"), summary.as_bytes())?;

@@ -54,6 +54,7 @@
 //! Lattices with more than [`LatticeView::max_bars`] bars (default [`DEFAULT_MAX_BARS`])
 //! show the bounding box and only their damaged bars, and say so in the caption.
 
+pub mod compose;
 pub mod error;
 pub mod lattice;
 pub mod line;
@@ -61,6 +62,7 @@ pub mod png;
 pub mod style;
 mod ticks;
 
+pub use compose::stack_svgs;
 pub use error::PlotError;
 pub use lattice::{DEFAULT_MAX_BARS, LatticePicture, LatticeView, lattice_picture, lattice_svg};
 pub use line::{

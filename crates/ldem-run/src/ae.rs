@@ -18,6 +18,12 @@
 //!   Wyss 2000): the centre of the most populated magnitude bin (bins of 0.1), plus 0.2
 //!   (Woessner and Wiemer 2005's correction for its known underestimate).
 
+use crate::catalogue::BarRecord;
+use ldem_case::Case;
+pub use ldem_case::case::AeEnergy;
+use ldem_core::experiment::Sample;
+use ldem_core::solver::BarEventKind;
+
 /// One bar rupture.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Rupture {
@@ -66,21 +72,30 @@ fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
 }
 
 /// Groups ruptures into events (see the module's documentation); the events in time order.
+/// An event whose last rupture is more than `window` before the current one can take no
+/// more ruptures and is not looked at again.
 pub fn group(ruptures: &[Rupture], g: Grouping) -> Vec<Event> {
     let mut sorted: Vec<&Rupture> = ruptures.iter().collect();
     sorted.sort_by(|a, b| a.time.total_cmp(&b.time).then(a.bar.cmp(&b.bar)));
-    // Events still open: their ruptures, and the time of their last one.
     let mut members: Vec<Vec<&Rupture>> = Vec::new();
+    // The events still open, oldest first.
+    let mut open: Vec<usize> = Vec::new();
     for r in sorted {
-        let joins = members.iter().rposition(|m| {
-            let last = m.last().map_or(f64::NEG_INFINITY, |x| x.time);
+        open.retain(|&k| {
+            let last = members[k].last().map_or(f64::NEG_INFINITY, |x| x.time);
             r.time - last <= g.window
-                && m.iter()
-                    .any(|x| distance(x.position, r.position) <= g.radius)
+        });
+        let joins = open.iter().rposition(|&k| {
+            members[k]
+                .iter()
+                .any(|x| distance(x.position, r.position) <= g.radius)
         });
         match joins {
-            Some(k) => members[k].push(r),
-            None => members.push(vec![r]),
+            Some(i) => members[open[i]].push(r),
+            None => {
+                open.push(members.len());
+                members.push(vec![r]);
+            }
         }
     }
     let mut events: Vec<Event> = members
@@ -205,6 +220,192 @@ pub fn windowed_b_values(
             (w[size - 1].0, b)
         })
         .collect()
+}
+
+/// How a run's bar events are read as acoustic emission (the case's `[ae]` keys).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AeOptions {
+    pub grouping: Grouping,
+    /// Which energy of a broken bar is its rupture's.
+    pub energy: AeEnergy,
+    /// `E_ref` of the magnitudes \[J\].
+    pub reference: f64,
+    /// Events per window of the sliding b-value, and events between window starts.
+    pub b_window: usize,
+    pub b_step: usize,
+}
+
+impl AeOptions {
+    /// The options of a case: its `[ae]` keys with their defaults.
+    pub fn of(case: &Case) -> AeOptions {
+        AeOptions {
+            grouping: Grouping {
+                window: case.ae_window(),
+                radius: case.ae_radius(),
+            },
+            energy: case.ae.energy,
+            reference: case.ae.reference_energy,
+            b_window: case.ae.b_window as usize,
+            b_step: case.ae.b_step.max(1) as usize,
+        }
+    }
+}
+
+/// The ruptures of a catalogue: its break records, with the chosen energy.
+pub fn ruptures(records: &[BarRecord], energy: AeEnergy) -> Vec<Rupture> {
+    records
+        .iter()
+        .filter(|r| r.kind == BarEventKind::Break)
+        .map(|r| Rupture {
+            time: r.time,
+            bar: r.bar,
+            position: r.position,
+            energy: match energy {
+                AeEnergy::Dissipated => r.dissipated,
+                AeEnergy::Released => r.released,
+            },
+        })
+        .collect()
+}
+
+/// A window of the sliding b-value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Window {
+    /// The time of the window's last event \[s\].
+    pub time: f64,
+    /// Its estimate, if it has one.
+    pub b: Option<BValue>,
+}
+
+/// The acoustic emission of a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Analysis {
+    /// Ruptures (broken bars).
+    pub ruptures: usize,
+    /// The events, in time order.
+    pub events: Vec<Event>,
+    /// Their magnitudes (`None` for an event without energy).
+    pub magnitudes: Vec<Option<f64>>,
+    /// The b-value of the whole run above its completeness magnitude.
+    pub b: Option<BValue>,
+    /// The sliding b-values.
+    pub windows: Vec<Window>,
+}
+
+/// The acoustic emission of a catalogue.
+pub fn analyse(records: &[BarRecord], o: &AeOptions) -> Analysis {
+    let r = ruptures(records, o.energy);
+    let events = group(&r, o.grouping);
+    let magnitudes: Vec<Option<f64>> = events.iter().map(|e| e.magnitude(o.reference)).collect();
+    let m: Vec<f64> = magnitudes.iter().flatten().copied().collect();
+    let b = completeness_magnitude(&m).and_then(|mc| b_value(&m, mc));
+    let windows = windowed_b_values(&events, o.reference, o.b_window, o.b_step)
+        .into_iter()
+        .map(|(time, b)| Window { time, b })
+        .collect();
+    Analysis {
+        ruptures: r.len(),
+        events,
+        magnitudes,
+        b,
+        windows,
+    }
+}
+
+/// The figures of a run's acoustic emission (`ae_summary.json`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Summary {
+    /// Broken bars.
+    pub ruptures: usize,
+    /// AE events.
+    pub events: usize,
+    /// The grouping window \[s\] and radius \[m\].
+    pub window: f64,
+    pub radius: f64,
+    /// `dissipated` or `released`.
+    pub energy: AeEnergy,
+    /// `E_ref` \[J\].
+    pub reference_energy: f64,
+    /// The sum of the events' energies \[J\].
+    pub energy_total: f64,
+    /// The smallest and largest magnitudes.
+    pub magnitude_min: Option<f64>,
+    pub magnitude_max: Option<f64>,
+    /// The b-value of the whole run.
+    pub b: Option<BValue>,
+    /// Sliding windows, and those with an estimate.
+    pub windows: usize,
+    pub windows_with_b: usize,
+    /// The time of the peak stress of the history \[s\].
+    pub time_at_peak: Option<f64>,
+    /// The b-value of the last window that ends at or before the peak stress.
+    pub b_before_peak: Option<BValue>,
+    /// The smallest windowed b-value, and when its window ended \[s\].
+    pub b_min: Option<BValue>,
+    pub time_at_b_min: Option<f64>,
+}
+
+impl Analysis {
+    /// The figures of the analysis, with the history `rows` for the peak.
+    pub fn summary(&self, o: &AeOptions, rows: &[Sample]) -> Summary {
+        let m: Vec<f64> = self.magnitudes.iter().flatten().copied().collect();
+        let time_at_peak = rows
+            .iter()
+            .fold(None::<&Sample>, |best, r| match best {
+                Some(b) if b.stress >= r.stress => Some(b),
+                _ => Some(r),
+            })
+            .map(|r| r.time);
+        let with_b: Vec<(f64, BValue)> = self
+            .windows
+            .iter()
+            .filter_map(|w| w.b.map(|b| (w.time, b)))
+            .collect();
+        let b_before_peak = time_at_peak
+            .and_then(|tp| with_b.iter().rev().find(|(t, _)| *t <= tp).map(|(_, b)| *b));
+        let min = with_b
+            .iter()
+            .fold(None::<&(f64, BValue)>, |best, w| match best {
+                Some(b) if b.1.b <= w.1.b => Some(b),
+                _ => Some(w),
+            });
+        Summary {
+            ruptures: self.ruptures,
+            events: self.events.len(),
+            window: o.grouping.window,
+            radius: o.grouping.radius,
+            energy: o.energy,
+            reference_energy: o.reference,
+            energy_total: self.events.iter().map(|e| e.energy).sum(),
+            magnitude_min: m.iter().copied().reduce(f64::min),
+            magnitude_max: m.iter().copied().reduce(f64::max),
+            b: self.b,
+            windows: self.windows.len(),
+            windows_with_b: with_b.len(),
+            time_at_peak,
+            b_before_peak,
+            b_min: min.map(|w| w.1),
+            time_at_b_min: min.map(|w| w.0),
+        }
+    }
+}
+
+/// The specimen's nominal strain and stress at time `t`, interpolated linearly between the
+/// history rows around it (the first or last row outside them); `None` without rows.
+pub fn load_at(rows: &[Sample], t: f64) -> Option<(f64, f64)> {
+    let k = rows.partition_point(|r| r.time <= t);
+    match (k.checked_sub(1).and_then(|i| rows.get(i)), rows.get(k)) {
+        (Some(a), Some(b)) if b.time > a.time => {
+            let w = (t - a.time) / (b.time - a.time);
+            Some((
+                a.strain + w * (b.strain - a.strain),
+                a.stress + w * (b.stress - a.stress),
+            ))
+        }
+        (Some(a), _) => Some((a.strain, a.stress)),
+        (None, Some(b)) => Some((b.strain, b.stress)),
+        (None, None) => None,
+    }
 }
 
 #[cfg(test)]
@@ -351,5 +552,65 @@ mod tests {
             assert!((b.b - 1.0).abs() < 4.0 * b.se_aki, "{b:?}");
         }
         assert!(windowed_b_values(&events, 1.0, 1000, 50).is_empty());
+    }
+
+    #[test]
+    fn the_load_at_a_time_is_interpolated_between_rows() {
+        let row = |time: f64, strain: f64, stress: f64| Sample {
+            step: 0,
+            time,
+            strain,
+            stress,
+            energies: Default::default(),
+            bars: Default::default(),
+            extra: Vec::new(),
+        };
+        let rows = [row(0.0, 0.0, 0.0), row(2.0, 0.2, 10.0), row(4.0, 0.4, 6.0)];
+        assert_eq!(load_at(&rows, 1.0), Some((0.1, 5.0)));
+        assert_eq!(load_at(&rows, 3.0), Some((0.30000000000000004, 8.0)));
+        assert_eq!(load_at(&rows, 2.0), Some((0.2, 10.0)));
+        assert_eq!(load_at(&rows, 9.0), Some((0.4, 6.0)));
+        assert_eq!(load_at(&rows, -1.0), Some((0.0, 0.0)));
+        assert_eq!(load_at(&[], 1.0), None);
+    }
+
+    #[test]
+    fn closing_old_events_changes_nothing() {
+        // Against grouping with every event kept open (the definition), on a random
+        // catalogue of ruptures on a line.
+        let mut rng = rand_chacha::ChaCha20Rng::seed_from_u64(5);
+        let r: Vec<Rupture> = (0..400)
+            .map(|k| {
+                let t: f64 = rng.random::<f64>() * 1e-4;
+                let x: f64 = rng.random::<f64>();
+                rupture(t, k, x, 1.0 + k as f64)
+            })
+            .collect();
+        let g = Grouping {
+            window: 2e-6,
+            radius: 0.05,
+        };
+        let mut sorted: Vec<&Rupture> = r.iter().collect();
+        sorted.sort_by(|a, b| a.time.total_cmp(&b.time).then(a.bar.cmp(&b.bar)));
+        let mut members: Vec<Vec<&Rupture>> = Vec::new();
+        for x in sorted {
+            let joins = members.iter().rposition(|m| {
+                x.time - m.last().unwrap().time <= g.window
+                    && m.iter()
+                        .any(|y| distance(y.position, x.position) <= g.radius)
+            });
+            match joins {
+                Some(k) => members[k].push(x),
+                None => members.push(vec![x]),
+            }
+        }
+        let e = group(&r, g);
+        assert_eq!(e.len(), members.len());
+        assert!(e.len() > 100 && e.len() < 400, "{}", e.len());
+        let mut sizes: Vec<usize> = members.iter().map(|m| m.len()).collect();
+        let mut got: Vec<usize> = e.iter().map(|x| x.bars).collect();
+        sizes.sort();
+        got.sort();
+        assert_eq!(sizes, got);
     }
 }

@@ -77,8 +77,12 @@ pub struct Realization {
 /// Sees one realization's run ([`Observer`]) and its result.
 pub trait Recorder: Observer + Send {
     /// After the run (finished, interrupted or failed numerically), before the study judges
-    /// it; an error ends the study.
-    fn finish(&mut self, _result: &RunResult) -> Result<(), Error> {
+    /// it, with the b-value of its acoustic emission; an error ends the study.
+    fn finish(
+        &mut self,
+        _result: &RunResult,
+        _b_value: Option<&crate::ae::BValue>,
+    ) -> Result<(), Error> {
         Ok(())
     }
     /// The run could not be prepared or started.
@@ -118,6 +122,9 @@ pub struct RealizationResult {
     pub responses: Responses,
     /// Its history rows.
     pub rows: Vec<Sample>,
+    /// The b-value of its acoustic emission over the whole run (its bar ruptures read with
+    /// the case's `[ae]` keys, [`crate::ae::analyse`]); `None` with too few events.
+    pub b_value: Option<crate::ae::BValue>,
 }
 
 impl RealizationResult {
@@ -173,6 +180,19 @@ impl Group {
             realizations,
             stats,
         }
+    }
+
+    /// The b-values of the realizations that have one.
+    pub fn b_values(&self) -> Vec<f64> {
+        self.realizations
+            .iter()
+            .filter_map(|d| d.b_value.map(|b| b.b))
+            .collect()
+    }
+
+    /// The statistics of the b-values (over the realizations that have one).
+    pub fn b_value_stats(&self) -> Stats {
+        Stats::of(&self.b_values())
     }
 
     /// The values of a response, realization by realization.
@@ -442,12 +462,14 @@ fn run_realization(j: &Realization, options: &StudyOptions) -> Result<Realizatio
         threads: Some(1),
         stop: options.stop.clone(),
     };
+    // The catalogue of bar events in memory, for the b-value.
+    let mut catalogue = crate::catalogue::Catalogue::default();
     let result = prepare(&j.case).and_then(|p| match recorder.as_deref_mut() {
         Some(r) => {
-            let mut r: &mut dyn Recorder = r;
-            run_prepared(&j.case, p, &run_options, None, &mut r)
+            let r: &mut dyn Recorder = r;
+            run_prepared(&j.case, p, &run_options, None, &mut (&mut catalogue, r))
         }
-        None => run_prepared(&j.case, p, &run_options, None, &mut ()),
+        None => run_prepared(&j.case, p, &run_options, None, &mut catalogue),
     });
     let result = match result {
         Ok(r) => r,
@@ -458,8 +480,10 @@ fn run_realization(j: &Realization, options: &StudyOptions) -> Result<Realizatio
             return Err(with_context(e, &ctx));
         }
     };
+    let ae = crate::ae::analyse(&catalogue.records, &crate::ae::AeOptions::of(&j.case));
     if let Some(r) = &mut recorder {
-        r.finish(&result).map_err(|e| with_context(e, &ctx))?;
+        r.finish(&result, ae.b.as_ref())
+            .map_err(|e| with_context(e, &ctx))?;
     }
     if let Some(e) = result.error() {
         return Err(with_context(e, &ctx));
@@ -470,6 +494,7 @@ fn run_realization(j: &Realization, options: &StudyOptions) -> Result<Realizatio
         stop_reason: result.stop_reason,
         responses: result.responses,
         rows: result.rows,
+        b_value: ae.b,
     })
 }
 
