@@ -53,7 +53,7 @@ pub struct AeSpec {
     pub energy: AeEnergy,
     /// `E_ref` of the magnitude `M = log10(E / E_ref)` \[J\].
     pub reference_energy: f64,
-    /// Events per window of the sliding b-value.
+    /// Events above the completeness magnitude per window of the sliding b-value.
     pub b_window: u64,
     /// Events between the starts of two windows.
     pub b_step: u64,

@@ -218,9 +218,19 @@ pub fn ae_svg(title: &str, a: &Analysis, rows: &[Sample]) -> Result<Option<Strin
             "b-value [-]",
         );
         plot.y2_label = Some("nominal stress [Pa]".into());
+        // The stress over the windows' span (AE comes late in a test: the whole history
+        // would squeeze the windows to the right).
+        let (t0, t1) = (bt[0], bt[bt.len() - 1]);
+        let margin = 0.05 * (t1 - t0);
+        let (ts, ss): (Vec<f64>, Vec<f64>) = t
+            .iter()
+            .zip(&stress)
+            .filter(|(x, _)| (t0 - margin..=t1 + margin).contains(*x))
+            .map(|(x, y)| (*x, *y))
+            .unzip();
         let s = [
             Series::new("b-value", bt, bv).with_style(LineStyle::Points),
-            Series::new("stress", t, stress)
+            Series::new("stress", ts, ss)
                 .with_style(LineStyle::Dashed)
                 .on_right(),
         ];

@@ -195,18 +195,21 @@ pub fn b_value(magnitudes: &[f64], mc: f64) -> Option<BValue> {
     })
 }
 
-/// The b-value in sliding windows of `size` consecutive events (each with its own
-/// completeness magnitude), stepping by `step`: the time of each window's last event and its
-/// estimate (`None` where it has none).
+/// The b-value in sliding windows of `size` consecutive events of magnitude at least `mc`
+/// (the whole run's completeness magnitude: every window has `size` events above it, and
+/// its estimate the standard error of `size` magnitudes), stepping by `step` such events:
+/// the time of each window's last event and its estimate (`None` where it has none).
 pub fn windowed_b_values(
     events: &[Event],
     reference: f64,
+    mc: f64,
     size: usize,
     step: usize,
 ) -> Vec<(f64, Option<BValue>)> {
     let with_m: Vec<(f64, f64)> = events
         .iter()
         .filter_map(|e| e.magnitude(reference).map(|m| (e.time, m)))
+        .filter(|&(_, m)| m >= mc)
         .collect();
     if size < 2 || step == 0 || with_m.len() < size {
         return Vec::new();
@@ -216,8 +219,7 @@ pub fn windowed_b_values(
         .map(|i| {
             let w = &with_m[i..i + size];
             let m: Vec<f64> = w.iter().map(|x| x.1).collect();
-            let b = completeness_magnitude(&m).and_then(|mc| b_value(&m, mc));
-            (w[size - 1].0, b)
+            (w[size - 1].0, b_value(&m, mc))
         })
         .collect()
 }
@@ -298,11 +300,15 @@ pub fn analyse(records: &[BarRecord], o: &AeOptions) -> Analysis {
     let events = group(&r, o.grouping);
     let magnitudes: Vec<Option<f64>> = events.iter().map(|e| e.magnitude(o.reference)).collect();
     let m: Vec<f64> = magnitudes.iter().flatten().copied().collect();
-    let b = completeness_magnitude(&m).and_then(|mc| b_value(&m, mc));
-    let windows = windowed_b_values(&events, o.reference, o.b_window, o.b_step)
-        .into_iter()
-        .map(|(time, b)| Window { time, b })
-        .collect();
+    let mc = completeness_magnitude(&m);
+    let b = mc.and_then(|mc| b_value(&m, mc));
+    let windows = match mc {
+        Some(mc) => windowed_b_values(&events, o.reference, mc, o.b_window, o.b_step)
+            .into_iter()
+            .map(|(time, b)| Window { time, b })
+            .collect(),
+        None => Vec::new(),
+    };
     Analysis {
         ruptures: r.len(),
         events,
@@ -543,15 +549,24 @@ mod tests {
                 energy: 10f64.powf(*m),
             })
             .collect();
-        let w = windowed_b_values(&events, 1.0, 100, 50);
+        let w = windowed_b_values(&events, 1.0, 0.0, 100, 50);
         assert_eq!(w.len(), 5);
         assert_eq!(w[0].0, 99.0);
         assert_eq!(w[4].0, 299.0);
         for (_, b) in &w {
             let b = b.unwrap();
+            assert_eq!(b.n, 100);
             assert!((b.b - 1.0).abs() < 4.0 * b.se_aki, "{b:?}");
         }
-        assert!(windowed_b_values(&events, 1.0, 1000, 50).is_empty());
+        assert!(windowed_b_values(&events, 1.0, 0.0, 1000, 50).is_empty());
+        // Above a higher threshold only the events above it fill the windows.
+        let above = m.iter().filter(|&&x| x >= 0.5).count();
+        let w = windowed_b_values(&events, 1.0, 0.5, 20, 20);
+        assert_eq!(w.len(), (above - 20) / 20 + 1);
+        assert!(
+            w.iter()
+                .all(|(_, b)| b.unwrap().n == 20 && b.unwrap().mc == 0.5)
+        );
     }
 
     #[test]
