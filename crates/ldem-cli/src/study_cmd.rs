@@ -821,6 +821,41 @@ fn realizations_csv(
     csv
 }
 
+/// A line of `statistics.csv`; `cell` formats the minimum and the maximum.
+fn statistics_line(key: &str, unit: &str, s: &Stats, cell: impl Fn(f64) -> String) -> String {
+    csv_line(&[
+        key.to_string(),
+        unit.to_string(),
+        s.n.to_string(),
+        num(s.mean),
+        num(opt(s.sd)),
+        num(opt(s.cv)),
+        num(opt(s.se)),
+        num(opt(s.t)),
+        num(opt(s.ci_low)),
+        num(opt(s.ci_high)),
+        num(s.q025),
+        num(s.q975),
+        cell(s.min),
+        cell(s.max),
+    ])
+}
+
+/// A row of the table of `statistics.md`.
+fn statistics_row(name: String, unit: &str, s: &Stats) -> Vec<String> {
+    vec![
+        name,
+        unit.to_string(),
+        sci(s.mean),
+        sci(opt(s.sd)),
+        dec4(s.cv),
+        format!("[{}, {}]", sci(opt(s.ci_low)), sci(opt(s.ci_high))),
+        format!("[{}, {}]", sci(s.q025), sci(s.q975)),
+        sci(s.min),
+        sci(s.max),
+    ]
+}
+
 fn unfailed(realizations: &[RealizationResult]) -> usize {
     realizations
         .iter()
@@ -862,70 +897,22 @@ pub fn mc(mut a: McArgs) -> Result<(), CliError> {
     let mut csv =
         String::from("response,unit,n,mean,sd,cv,se,t975,ci95_low,ci95_high,q025,q975,min,max\n");
     for r in RESPONSES {
-        let s = mc.stats(r);
-        csv.push_str(&csv_line(&[
-            r.key().to_string(),
-            r.unit().to_string(),
-            s.n.to_string(),
-            num(s.mean),
-            num(opt(s.sd)),
-            num(opt(s.cv)),
-            num(opt(s.se)),
-            num(opt(s.t)),
-            num(opt(s.ci_low)),
-            num(opt(s.ci_high)),
-            num(s.q025),
-            num(s.q975),
-            value_cell(r, s.min),
-            value_cell(r, s.max),
-        ]));
+        csv.push_str(&statistics_line(r.key(), r.unit(), mc.stats(r), |v| {
+            value_cell(r, v)
+        }));
     }
     let bs = mc.group.b_value_stats();
-    csv.push_str(&csv_line(&[
-        "b_value".to_string(),
-        "-".to_string(),
-        bs.n.to_string(),
-        num(bs.mean),
-        num(opt(bs.sd)),
-        num(opt(bs.cv)),
-        num(opt(bs.se)),
-        num(opt(bs.t)),
-        num(opt(bs.ci_low)),
-        num(opt(bs.ci_high)),
-        num(bs.q025),
-        num(bs.q975),
-        num(bs.min),
-        num(bs.max),
-    ]));
+    csv.push_str(&statistics_line("b_value", "-", &bs, num));
     write_atomic(&out.join("statistics.csv"), csv.as_bytes())?;
     let mut rows: Vec<Vec<String>> = RESPONSES
         .iter()
-        .map(|&r| {
-            let s = mc.stats(r);
-            vec![
-                format!("`{}`", r.key()),
-                r.unit().to_string(),
-                sci(s.mean),
-                sci(opt(s.sd)),
-                dec4(s.cv),
-                format!("[{}, {}]", sci(opt(s.ci_low)), sci(opt(s.ci_high))),
-                format!("[{}, {}]", sci(s.q025), sci(s.q975)),
-                sci(s.min),
-                sci(s.max),
-            ]
-        })
+        .map(|&r| statistics_row(format!("`{}`", r.key()), r.unit(), mc.stats(r)))
         .collect();
-    rows.push(vec![
+    rows.push(statistics_row(
         format!("`b_value` ({} of {n})", bs.n),
-        "-".to_string(),
-        sci(bs.mean),
-        sci(opt(bs.sd)),
-        dec4(bs.cv),
-        format!("[{}, {}]", sci(opt(bs.ci_low)), sci(opt(bs.ci_high))),
-        format!("[{}, {}]", sci(bs.q025), sci(bs.q975)),
-        sci(bs.min),
-        sci(bs.max),
-    ]);
+        "-",
+        &bs,
+    ));
     let unfailed = unfailed(done);
     let mut md = format!("# Monte Carlo: {}\n\n", case.name);
     let _ = writeln!(md, "{}\n", seeds_line(&mc.case, n));

@@ -120,3 +120,33 @@ fn a_set_stop_flag_interrupts_the_study() {
     let e = study::monte_carlo(&case(5), 2, &options).unwrap_err();
     assert!(matches!(e, ldem_run::Error::Interrupted { .. }), "{e}");
 }
+
+#[test]
+fn each_realization_carries_the_b_value_of_its_own_run() {
+    // A larger bar than the others, so that its realizations have enough AE events.
+    let case = Case::default_with(&[
+        "name=\"ae\"".into(),
+        "geometry.modules=[40,8,8]".into(),
+        "random.seed=9".into(),
+        "random.fracture_energy={cv=0.4, correlation_length=0.03}".into(),
+        "ae.b_window=10".into(),
+    ])
+    .unwrap();
+    let m = study::monte_carlo(&case, 2, &on(2)).unwrap();
+    let mut with_b = 0;
+    for d in m.realizations() {
+        // The realization's case run on its own, its catalogue read as AE.
+        let mut one = case.clone();
+        one.random.seed = Some(d.seed);
+        let mut cat = ldem_run::catalogue::Catalogue::default();
+        ldem_run::run(&one, &ldem_run::RunOptions::default(), &mut cat).unwrap();
+        let ae = ldem_run::ae::analyse(&cat.records, &ldem_run::ae::AeOptions::of(&one));
+        assert_eq!(ae.ruptures, d.responses.broken_bars);
+        assert_eq!(d.b_value, ae.b, "realization {}", d.k);
+        with_b += usize::from(d.b_value.is_some());
+    }
+    assert!(with_b > 0, "no realization has a b-value: the test would prove nothing");
+    let b = m.group.b_value_stats();
+    assert_eq!(b.n, with_b);
+    assert_eq!(b, Stats::of(&m.group.b_values()));
+}
