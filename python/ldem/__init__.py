@@ -150,7 +150,8 @@ def check(case: Case) -> Dict[str, Any]:
     The same library call as the command (``ldem_run::check``), as a dict: ``nodes``,
     ``bars``, ``total_mass``, ``test`` (a dict), ``eps_p``, ``families`` (a list of dicts with
     ``family``, ``bars``, ``ea``, ``kr``, ``fracture_area``), ``largest_stable_module``,
-    ``omega_gershgorin`` (bound), ``omega_power_iteration`` (estimate), ``dt``, ``dt_source``,
+    ``omega_gershgorin`` and ``omega_bar_space`` (bounds), ``omega_estimate`` (from below),
+    ``dt``, ``dt_source``,
     ``length_rf`` (1/Rf^2), ``length_gf_e`` (Gf/E), ``memory_bytes``, ``warnings``,
     ``fields`` (lines on the random fields), ``lattice_strength``, ``crack_energy``, and the
     output sizes ``final_vtu_bytes`` and ``frames_bytes`` (upper bounds: the VTK files are

@@ -140,6 +140,6 @@ def test_check_gives_the_figures_of_the_command(ldem_bin: Path) -> None:
     assert [f["family"] for f in c["families"]] == ["corner-normal", "centre-normal", "diagonal"]
     assert all(f["kr"] >= 1 for f in c["families"])
     assert c["dt"] < 2 / c["omega_gershgorin"]
-    assert c["omega_power_iteration"] <= c["omega_gershgorin"]
+    assert c["omega_estimate"] <= c["omega_bar_space"] <= c["omega_gershgorin"]
     assert c["total_mass"] > 0 and c["planned"]["to_failure"] is True
     assert c["memory_bytes"] > 0 and c["largest_stable_module"] > case.get("geometry.module_size")

@@ -173,7 +173,12 @@ pub enum LateralChoice {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TimeStepBound {
+    /// Gershgorin's bound of `M^-1 K` (`docs/model.md` §5).
     Gershgorin,
+    /// Gershgorin's bound of the bar-space form, scaled (`docs/model.md` §5): rigorous and
+    /// tighter.
+    BarSpace,
+    /// A power-iteration estimate times 1.05 (not a bound).
     Power,
 }
 
@@ -415,7 +420,7 @@ impl Default for RunSpec {
             failure_fraction: 0.01,
             strain_limit: 100.0,
             time_step_safety: 0.9,
-            time_step_bound: TimeStepBound::Gershgorin,
+            time_step_bound: TimeStepBound::BarSpace,
             time_step: None,
             threads: 0,
             checkpoint_every: CheckpointEvery::Seconds(300.0),

@@ -238,6 +238,10 @@ pub fn prepare(case: &Case) -> Result<Prepared, Error> {
     model.set_softening(case.softening());
     let (omega_bound, label) = match case.run.time_step_bound {
         TimeStepBound::Gershgorin => (timestep::gershgorin(&model), "Gershgorin bound"),
+        TimeStepBound::BarSpace => (
+            timestep::bar_gershgorin(&model, timestep::BAR_ITERATIONS),
+            "bar-space Gershgorin bound",
+        ),
         TimeStepBound::Power => (
             timestep::power_iteration(&model, 200) * 1.05,
             "power-iteration estimate x 1.05",

@@ -504,9 +504,12 @@ fn check_text(k: &ldem_run::Check, case: &Case) -> String {
         k.largest_stable_module
     );
     out!(
-        "omega_max: bound {:.6e} rad/s (Gershgorin), estimate {:.6e} rad/s (power iteration, from below)",
+        "omega_max: bounds {:.6e} rad/s (Gershgorin), {:.6e} rad/s (bar-space Gershgorin); estimate {:.6e} rad/s (Lanczos, {} steps, Ritz residual {:.1e}, from below)",
         k.omega_gershgorin,
-        k.omega_power_iteration
+        k.omega_bar_space,
+        k.omega_estimate,
+        k.estimate_steps,
+        k.estimate_residual
     );
     out!(
         "time step: {:.6e} s = {:.4} L/c, {}; the fixed rule 0.6 L/c would be {:.6e} s",

@@ -4,21 +4,26 @@
 //! eigenvalue of `M^-1 K`; mass-proportional damping does not change the limit. With the
 //! undamaged stiffness (damage only lowers it), `K` is the sum over bars of
 //! `k_b [n n^T, -n n^T; -n n^T, n n^T]`, `k_b = EA / l0`, `n` the bar's unit direction.
+//! Constrained degrees of freedom only remove rows and columns, which cannot raise the
+//! largest eigenvalue (interlacing), so a bound of the free lattice holds for any loading.
 //!
-//! - [`gershgorin`]: a rigorous upper bound of `omega_max^2`, the smaller of the Gershgorin
+//! - [`bar_gershgorin`]: a rigorous upper bound of `omega_max^2`, Gershgorin's bound of the
+//!   bar-space form `C^1/2 B M^-1 B^T C^1/2` (same nonzero eigenvalues), scaled by a positive
+//!   vector from a few power iterations on its absolute values ("The bar-space bound").
+//! - [`gershgorin`]: a rigorous, looser upper bound, the smaller of the Gershgorin
 //!   bounds of `M^-1 K` (row sums `sum_j |K_ij| / m_i`) and of the symmetric
 //!   `M^-1/2 K M^-1/2` (`sum_j |K_ij| / sqrt(m_i m_j)`); both have the eigenvalues of `M^-1 K`.
-//!   Constrained degrees of freedom only remove rows and columns, which cannot raise the
-//!   largest eigenvalue (interlacing), so the bound of the free lattice holds for any loading.
-//! - [`power_iteration`]: an estimate of `omega_max^2` from below (the Rayleigh quotient of a
-//!   power iteration on `M^-1/2 K M^-1/2`), for reporting how conservative the bound is.
+//! - [`lanczos`] and [`power_iteration`]: estimates of `omega_max^2` from below (a Ritz value,
+//!   a Rayleigh quotient of `M^-1/2 K M^-1/2`), for reporting how conservative a bound is.
 //!
 //! For the infinite lattice at `nu = 0.25` the Gershgorin bound is `omega^2 <= 22.4 c^2 / L^2`
 //! (a corner node: 4 k_n from its axial normal bars + 16 k_d from its diagonals per row, with
-//! `k_n = 0.4 E L`, `k_d = 0.6 E L`, `m = rho L^3 / 2`), i.e. `dt <= 0.4226 L / c`, against the
-//! exact `0.6455 L / c`.
+//! `k_n = 0.4 E L`, `k_d = 0.6 E L`, `m = rho L^3 / 2`), i.e. `dt <= 0.4226 L / c`; the
+//! bar-space bound tends to `14.87 c^2 / L^2`, `dt <= 0.5187 L / c`; the exact limit is
+//! `0.6455 L / c` (`0.557 L / c` on a free body's corners).
 
 use crate::model::Model;
+use rayon::prelude::*;
 
 /// Unit direction and stiffness `EA / l0` of a bar in the reference configuration.
 fn bar_axis(model: &Model, b: usize) -> ([f64; 3], f64) {
@@ -65,6 +70,171 @@ pub fn gershgorin(model: &Model) -> f64 {
         }
     }
     left.min(symmetric).sqrt()
+}
+
+/// Scaling iterations of [`bar_gershgorin`] the case preparation uses.
+pub const BAR_ITERATIONS: usize = 4;
+
+/// The start vector's weight on light nodes, see [`bar_gershgorin`].
+const START_EXPONENT: f64 = 0.4;
+
+/// The nodes' bars as compressed rows: the bars of node `i` are
+/// `bars[start[i]..start[i + 1]]`, in increasing bar order (deterministic).
+struct Incidence {
+    start: Vec<usize>,
+    bars: Vec<u32>,
+    /// The places of each bar's two ends in `bars`.
+    slot: Vec<[u32; 2]>,
+}
+
+impl Incidence {
+    fn new(model: &Model) -> Incidence {
+        let nn = model.node_count();
+        let mut start = vec![0usize; nn + 1];
+        for e in &model.ends {
+            start[e[0] as usize + 1] += 1;
+            start[e[1] as usize + 1] += 1;
+        }
+        for i in 0..nn {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut bars = vec![0u32; start[nn]];
+        let mut slot = vec![[0u32; 2]; model.bar_count()];
+        for (b, e) in model.ends.iter().enumerate() {
+            for (end, &i) in e.iter().enumerate() {
+                bars[fill[i as usize]] = b as u32;
+                slot[b][end] = fill[i as usize] as u32;
+                fill[i as usize] += 1;
+            }
+        }
+        Incidence { start, bars, slot }
+    }
+
+    /// Node blocks of about `BLOCK` nodes, each with the slice of `out` (one value per
+    /// incidence) its nodes own: the unit of parallel work. Every value depends only on its
+    /// node, so the result is the same for any number of threads.
+    fn blocks<'a>(&self, out: &'a mut [f64]) -> Vec<(usize, usize, &'a mut [f64])> {
+        const BLOCK: usize = 2048;
+        let nn = self.start.len() - 1;
+        let mut parts = Vec::with_capacity(nn / BLOCK + 1);
+        let mut rest = out;
+        let mut first = 0;
+        while first < nn {
+            let last = (first + BLOCK).min(nn);
+            let (head, tail) = rest.split_at_mut(self.start[last] - self.start[first]);
+            parts.push((first, last, head));
+            rest = tail;
+            first = last;
+        }
+        parts
+    }
+}
+
+/// A rigorous upper bound of `omega_max` \[rad/s\], tighter than [`gershgorin`]: the
+/// Gershgorin bound of the bar-space form of the same eigenproblem, scaled by a positive
+/// vector from `iterations` steps of a power iteration on its absolute values
+/// (`docs/model.md` §5, "The bar-space bound").
+///
+/// With `K = B^T C B` (`B` the bars' elongations per displacement, `C = diag(EA / l0)`),
+/// `M^-1 K` has the nonzero eigenvalues of `G = C^1/2 B M^-1 B^T C^1/2`, whose entries are
+/// `G_ab = sqrt(k_a k_b) sum_(i shared) (+-) (n_a . n_b) / m_i`. For every positive `u`,
+/// `lambda_max <= rho(|G|) <= max_a (|G| u)_a / u_a` (Gershgorin on `D^-1 G D`, `D = diag(u)`);
+/// starting from `u_a = sqrt(k_a) (m_i m_j)^-0.4`, each `u <- |G| u` can only lower that
+/// maximum. The smallest maximum met is returned, raised by `1e-12` relative for round-off.
+/// Every node's bars are summed in a fixed order: the same bytes on any number of threads.
+pub fn bar_gershgorin(model: &Model, iterations: usize) -> f64 {
+    let nb = model.bar_count();
+    if nb == 0 {
+        return 0.0;
+    }
+    let sqrt_k: Vec<f64> = (0..nb)
+        .into_par_iter()
+        .map(|b| (model.ea[b] / model.l0[b]).sqrt())
+        .collect();
+    for e in &model.ends {
+        if e.iter().any(|&i| model.mass[i as usize] <= 0.0) {
+            // A bar on a node without mass: no step is stable.
+            return f64::INFINITY;
+        }
+    }
+    let inc = Incidence::new(model);
+    // The reference unit directions (the sign does not matter: only |n_a . n_b| enters).
+    let axes: Vec<[f64; 3]> = (0..nb)
+        .into_par_iter()
+        .map(|b| bar_axis(model, b).0)
+        .collect();
+    let slot = &inc.slot;
+    // The start: u_a = sqrt(k_a) (m_i m_j)^-0.4, heavier on bars between light nodes (the
+    // body's edges and corners, where the highest modes live); any positive u is rigorous.
+    let mut u: Vec<f64> = (0..nb)
+        .into_par_iter()
+        .map(|b| {
+            let [i, j] = model.ends[b];
+            sqrt_k[b] * (model.mass[i as usize] * model.mass[j as usize]).powf(-START_EXPONENT)
+        })
+        .collect();
+    let mut v = vec![0.0f64; nb];
+    let mut part = vec![0.0f64; inc.bars.len()];
+    let mut best = f64::INFINITY;
+    for it in 0..=iterations {
+        // v_b = sqrt(k_b) u_b; per incidence (node i, bar a): sum_b |n_a . n_b| v_b / m_i.
+        v.par_iter_mut()
+            .zip(u.par_iter().zip(sqrt_k.par_iter()))
+            .for_each(|(v, (u, s))| *v = u * s);
+        inc.blocks(&mut part)
+            .into_par_iter()
+            .for_each(|(first, last, out)| {
+                let base = inc.start[first];
+                // The node's bars side by side (directions and v), so that the inner loop
+                // runs over contiguous arrays.
+                let (mut nx, mut ny, mut nz, mut vb) =
+                    (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+                for i in first..last {
+                    let bars = &inc.bars[inc.start[i]..inc.start[i + 1]];
+                    nx.clear();
+                    ny.clear();
+                    nz.clear();
+                    vb.clear();
+                    for &b in bars {
+                        let n = axes[b as usize];
+                        nx.push(n[0]);
+                        ny.push(n[1]);
+                        nz.push(n[2]);
+                        vb.push(v[b as usize]);
+                    }
+                    let row = &mut out[inc.start[i] - base..inc.start[i + 1] - base];
+                    row.iter_mut().for_each(|r| *r = 0.0);
+                    for q in 0..bars.len() {
+                        let (x, y, z, w) = (nx[q], ny[q], nz[q], vb[q]);
+                        for (p, r) in row.iter_mut().enumerate() {
+                            *r += (nx[p] * x + ny[p] * y + nz[p] * z).abs() * w;
+                        }
+                    }
+                    let inv_m = 1.0 / model.mass[i];
+                    row.iter_mut().for_each(|r| *r *= inv_m);
+                }
+            });
+        // (|G| u)_a = sqrt(k_a) (both ends' sums); the bound is the largest ratio to u_a.
+        let ratio = (0..nb)
+            .into_par_iter()
+            .map(|a| {
+                let w = sqrt_k[a] * (part[slot[a][0] as usize] + part[slot[a][1] as usize]);
+                w / u[a]
+            })
+            .reduce(|| 0.0, f64::max);
+        best = best.min(ratio);
+        if it == iterations {
+            break;
+        }
+        // u <- |G| u, scaled to a largest entry of 1 (ratios do not change).
+        u.par_iter_mut().enumerate().for_each(|(a, u)| {
+            *u = sqrt_k[a] * (part[slot[a][0] as usize] + part[slot[a][1] as usize]);
+        });
+        let top = u.par_iter().cloned().reduce(|| 0.0, f64::max);
+        u.par_iter_mut().for_each(|x| *x /= top);
+    }
+    (best * (1.0 + 1e-12)).sqrt()
 }
 
 /// `y = M^-1/2 K M^-1/2 x` for the undamaged reference stiffness.
@@ -118,4 +288,229 @@ pub fn power_iteration(model: &Model, iterations: usize) -> f64 {
         std::mem::swap(&mut x, &mut y);
     }
     rq.max(0.0).sqrt()
+}
+
+/// The bars of `M^-1/2 K M^-1/2` as a node-by-node product, for the Krylov estimate.
+struct Operator<'a> {
+    model: &'a Model,
+    inc: Incidence,
+    /// Unit direction times `sqrt(k)` per bar: `k n n^T = a a^T`.
+    scaled: Vec<[f64; 3]>,
+    inv_sqrt_m: Vec<f64>,
+}
+
+impl<'a> Operator<'a> {
+    fn new(model: &'a Model) -> Operator<'a> {
+        let scaled = (0..model.bar_count())
+            .map(|b| {
+                let (n, k) = bar_axis(model, b);
+                let s = k.sqrt();
+                [n[0] * s, n[1] * s, n[2] * s]
+            })
+            .collect();
+        Operator {
+            model,
+            inc: Incidence::new(model),
+            scaled,
+            inv_sqrt_m: model
+                .mass
+                .iter()
+                .map(|&m| if m > 0.0 { 1.0 / m.sqrt() } else { 0.0 })
+                .collect(),
+        }
+    }
+
+    /// `y = M^-1/2 K M^-1/2 x`, `x` and `y` flat (3 per node). Each node gathers its bars
+    /// in a fixed order: the same bytes on any number of threads.
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        const BLOCK: usize = 2048;
+        y.par_chunks_mut(3 * BLOCK)
+            .enumerate()
+            .for_each(|(c, out)| {
+                let first = c * BLOCK;
+                for (r, yi) in out.chunks_exact_mut(3).enumerate() {
+                    let i = first + r;
+                    let si = self.inv_sqrt_m[i];
+                    let xi = [x[3 * i] * si, x[3 * i + 1] * si, x[3 * i + 2] * si];
+                    let mut acc = [0.0f64; 3];
+                    for &b in &self.inc.bars[self.inc.start[i]..self.inc.start[i + 1]] {
+                        let [e0, e1] = self.model.ends[b as usize];
+                        let o = (if e0 as usize == i { e1 } else { e0 }) as usize;
+                        let so = self.inv_sqrt_m[o];
+                        let a = self.scaled[b as usize];
+                        let du = a[0] * (xi[0] - x[3 * o] * so)
+                            + a[1] * (xi[1] - x[3 * o + 1] * so)
+                            + a[2] * (xi[2] - x[3 * o + 2] * so);
+                        acc[0] += a[0] * du;
+                        acc[1] += a[1] * du;
+                        acc[2] += a[2] * du;
+                    }
+                    yi[0] = acc[0] * si;
+                    yi[1] = acc[1] * si;
+                    yi[2] = acc[2] * si;
+                }
+            });
+    }
+}
+
+/// `x . y` summed in fixed chunks, the chunks' sums added in order (deterministic).
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    const CHUNK: usize = 8192;
+    let parts: Vec<f64> = x
+        .par_chunks(CHUNK)
+        .zip(y.par_chunks(CHUNK))
+        .map(|(a, b)| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>())
+        .collect();
+    parts.iter().sum()
+}
+
+/// The largest eigenvalue of the symmetric tridiagonal matrix with diagonal `d` and
+/// off-diagonal `e` (Sturm-count bisection to 1e-14 relative).
+fn tridiagonal_top(d: &[f64], e: &[f64]) -> f64 {
+    let n = d.len();
+    let radius = |i: usize| {
+        (if i > 0 { e[i - 1].abs() } else { 0.0 }) + (if i + 1 < n { e[i].abs() } else { 0.0 })
+    };
+    let mut lo = (0..n)
+        .map(|i| d[i] - radius(i))
+        .fold(f64::INFINITY, f64::min);
+    let mut hi = (0..n)
+        .map(|i| d[i] + radius(i))
+        .fold(f64::NEG_INFINITY, f64::max);
+    // Eigenvalues below x: the negative pivots of T - x I.
+    let below = |x: f64| {
+        let mut count = 0;
+        let mut q = 1.0;
+        for i in 0..n {
+            q = d[i] - x - if i == 0 { 0.0 } else { e[i - 1] * e[i - 1] / q };
+            if q == 0.0 {
+                q = -1e-300;
+            }
+            if q < 0.0 {
+                count += 1;
+            }
+        }
+        count
+    };
+    while hi - lo > 1e-14 * hi.abs().max(lo.abs()) {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if below(mid) == n {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    lo
+}
+
+/// The last component of the unit eigenvector of the tridiagonal `(d, e)` for its eigenvalue
+/// `theta` (two steps of inverse iteration with `T - sigma I`, `sigma` just above `theta`,
+/// which is negative definite when `theta` is the largest eigenvalue).
+fn last_component(d: &[f64], e: &[f64], theta: f64) -> f64 {
+    let n = d.len();
+    let sigma = theta + 1e-10 * theta.abs().max(f64::MIN_POSITIVE);
+    let mut z = vec![1.0f64; n];
+    for _ in 0..2 {
+        // Thomas algorithm on (T - sigma I) y = z.
+        let mut c = vec![0.0f64; n];
+        let mut g = vec![0.0f64; n];
+        let mut piv = d[0] - sigma;
+        c[0] = if n > 1 { e[0] / piv } else { 0.0 };
+        g[0] = z[0] / piv;
+        for i in 1..n {
+            piv = d[i] - sigma - e[i - 1] * c[i - 1];
+            c[i] = if i + 1 < n { e[i] / piv } else { 0.0 };
+            g[i] = (z[i] - e[i - 1] * g[i - 1]) / piv;
+        }
+        for i in (0..n.saturating_sub(1)).rev() {
+            g[i] -= c[i] * g[i + 1];
+        }
+        let norm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if norm.is_nan() || norm <= 0.0 || norm.is_infinite() {
+            return 1.0;
+        }
+        z = g.iter().map(|v| v / norm).collect();
+    }
+    z[n - 1].abs()
+}
+
+/// A Krylov estimate of `omega_max` (see [`lanczos`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    /// `omega` \[rad/s\]: the square root of the largest Ritz value, from below.
+    pub omega: f64,
+    /// Lanczos steps taken.
+    pub steps: usize,
+    /// The Ritz pair's residual `||A y - theta y||` over `theta`: some eigenvalue of
+    /// `M^-1 K` lies within this fraction of `theta`.
+    pub residual: f64,
+}
+
+/// Lanczos steps [`lanczos`] stops after at the latest, as `ldem check` uses.
+pub const LANCZOS_STEPS: usize = 60;
+
+/// The relative Ritz residual at which [`lanczos`] stops.
+pub const LANCZOS_TOLERANCE: f64 = 1e-3;
+
+/// An estimate of `omega_max` from below: the square root of the largest Ritz value of at
+/// most `steps` Lanczos steps on `M^-1/2 K M^-1/2` from the fixed start vector of
+/// [`power_iteration`] (`docs/model.md` §5). Ritz values lie inside the spectrum, so the
+/// estimate is never above `omega_max` (up to round-off); the Krylov space of `k` steps holds
+/// the power iterate of `k - 1` steps, so it is never below [`power_iteration`] with `k`
+/// iterations either. It stops once the Ritz residual is below `tolerance` times the Ritz
+/// value (it is then that close to an eigenvalue), or when the Krylov space is exhausted.
+pub fn lanczos(model: &Model, steps: usize, tolerance: f64) -> Estimate {
+    let nn = model.node_count();
+    let mut est = Estimate {
+        omega: 0.0,
+        steps: 0,
+        residual: 0.0,
+    };
+    if nn == 0 || model.bar_count() == 0 {
+        return est;
+    }
+    let op = Operator::new(model);
+    let mut v: Vec<f64> = (0..nn)
+        .flat_map(|i| {
+            let s = if i % 2 == 0 { 1.0 } else { -1.0 };
+            [s, -s * 0.9, s * 0.8 + 1e-3 * (i % 7) as f64]
+        })
+        .collect();
+    let norm = dot(&v, &v).sqrt();
+    v.par_iter_mut().for_each(|x| *x /= norm);
+    let mut prev = vec![0.0f64; 3 * nn];
+    let mut w = vec![0.0f64; 3 * nn];
+    let (mut alpha, mut beta) = (Vec::new(), Vec::new());
+    for k in 0..steps.max(1) {
+        op.apply(&v, &mut w);
+        let a = dot(&w, &v);
+        let b_prev = beta.last().copied().unwrap_or(0.0);
+        w.par_iter_mut()
+            .zip(v.par_iter().zip(prev.par_iter()))
+            .for_each(|(w, (v, p))| *w -= a * v + b_prev * p);
+        alpha.push(a);
+        let top = tridiagonal_top(&alpha, &beta);
+        let b = dot(&w, &w).sqrt();
+        est = Estimate {
+            omega: top.max(0.0).sqrt(),
+            steps: k + 1,
+            residual: if top > 0.0 {
+                b * last_component(&alpha, &beta, top) / top
+            } else {
+                f64::INFINITY
+            },
+        };
+        if est.residual <= tolerance || b.is_nan() || b <= 1e-12 * top.abs() {
+            break;
+        }
+        beta.push(b);
+        std::mem::swap(&mut prev, &mut v);
+        v.par_iter_mut()
+            .zip(w.par_iter())
+            .for_each(|(v, w)| *v = w / b);
+    }
+    est
 }

@@ -14,6 +14,9 @@ use ldem_core::timestep;
 /// exact value on every case here; 20 are not enough, 1.9 % low on the random case).
 const ITERATIONS: usize = 200;
 
+/// Scaling iterations of the bar-space bound, as the case preparation uses.
+const BAR_ITERATIONS: usize = timestep::BAR_ITERATIONS;
+
 /// The dense symmetric `M^-1/2 K M^-1/2` of the degrees of freedom with `free[3 i + a]`, with
 /// `K` assembled from the bars: `k_b [n n^T, -n n^T; -n n^T, n n^T]`, `k_b = EA / l0`, `n` the
 /// unit direction in the reference configuration (`docs/model.md` §5). Row-major, `n x n`.
@@ -178,9 +181,16 @@ fn the_dense_eigenvalue_routine_finds_known_eigenvalues() {
 /// The figures of one case: Gershgorin bound, exact values, power estimate, in units of c / L.
 struct Figures {
     bound: f64,
+    bar_bound: f64,
+    lanczos: timestep::Estimate,
     exact_free: f64,
     exact_constrained: f64,
     power: f64,
+}
+
+/// The exact `omega_max` of `M^-1 K` of a model with every degree of freedom free.
+fn exact_free(model: &Model) -> f64 {
+    exact_omega(model, &vec![true; 3 * model.node_count()])
 }
 
 /// Checks the time-step functions on a model whose degrees of freedom `free` are not
@@ -193,19 +203,23 @@ fn check(what: &str, model: &Model, free: &[bool], unit: f64) -> Figures {
     let all = vec![true; free.len()];
     let f = Figures {
         bound: timestep::gershgorin(model) / unit,
+        bar_bound: timestep::bar_gershgorin(model, BAR_ITERATIONS) / unit,
         exact_free: exact_omega(model, &all) / unit,
         exact_constrained: exact_omega(model, free) / unit,
         power: timestep::power_iteration(model, ITERATIONS) / unit,
+        lanczos: timestep::lanczos(model, timestep::LANCZOS_STEPS, timestep::LANCZOS_TOLERANCE),
     };
     eprintln!(
-        "{what}: omega L/c: Gershgorin {:.5}, exact {:.5} (free) {:.5} (constrained), power {:.5} \
-         ({:+.3e} of exact); 2/omega: {:.4} {:.4} {:.4} L/c",
+        "{what}: omega L/c: Gershgorin {:.5}, bar space {:.5}, exact {:.5} (free) {:.5} (constrained), power {:.5} \
+         ({:+.3e} of exact); 2/omega: {:.4} {:.4} {:.4} {:.4} L/c",
         f.bound,
+        f.bar_bound,
         f.exact_free,
         f.exact_constrained,
         f.power,
         f.power / f.exact_free - 1.0,
         2.0 / f.bound,
+        2.0 / f.bar_bound,
         2.0 / f.exact_free,
         2.0 / f.exact_constrained,
     );
@@ -221,6 +235,38 @@ fn check(what: &str, model: &Model, free: &[bool], unit: f64) -> Figures {
         "{what}: constrained {} above free {}",
         f.exact_constrained,
         f.exact_free
+    );
+    // The bar-space bound is rigorous too (round-off 1e-12), and tighter than Gershgorin's.
+    assert!(
+        f.bar_bound >= f.exact_free * (1.0 - 1e-12),
+        "{what}: bar-space bound {} below exact {}",
+        f.bar_bound,
+        f.exact_free
+    );
+    assert!(f.bar_bound < f.bound, "{what}: bar-space bound not tighter");
+    // The Lanczos estimate: a Ritz value, never above the largest eigenvalue (round-off
+    // 1e-12); its Krylov space holds the power iterates, so it is at least the power estimate
+    // of as many steps; and it stopped on its residual rule.
+    let lz = f.lanczos.omega / unit;
+    eprintln!(
+        "  Lanczos {lz:.6} ({:+.3e} of exact) in {} steps, residual {:.1e}",
+        lz / f.exact_free - 1.0,
+        f.lanczos.steps,
+        f.lanczos.residual
+    );
+    assert!(
+        lz <= f.exact_free * (1.0 + 1e-12),
+        "{what}: Lanczos {lz} above exact"
+    );
+    let power_k = timestep::power_iteration(model, f.lanczos.steps) / unit;
+    assert!(
+        lz >= power_k * (1.0 - 1e-12),
+        "{what}: Lanczos {lz} below power {power_k}"
+    );
+    assert!(f.lanczos.residual <= timestep::LANCZOS_TOLERANCE, "{what}");
+    assert!(
+        lz >= 0.99 * f.exact_free,
+        "{what}: Lanczos {lz} more than 1 % below exact"
     );
     // The Rayleigh quotient is never above the largest eigenvalue (round-off 1e-12), and the
     // README promises within 1 % of it.
@@ -394,4 +440,169 @@ fn body_with_bars_removed_and_uneven_masses_exact_omega() {
         &free,
         unit,
     );
+}
+
+/// A body with `remove` modules taken out of a `modules` box (module centres given in
+/// metres) and `notches` cut, with E per bar drawn in `[0.5, 1.5] E` and nodes moved by up to
+/// `jitter * L` when `random = Some((seed, jitter))`.
+fn body_model(
+    modules: [usize; 3],
+    remove: impl FnMut([f64; 3]) -> bool,
+    notches: &[ldem_core::body::Notch],
+    random: Option<(u64, f64)>,
+) -> (Model, f64) {
+    let m = material_1();
+    let l = 0.01;
+    let mut body = ldem_core::body::Body::full(modules, l).unwrap();
+    body.remove_where(remove);
+    body.cut(notches, &[]);
+    let mut lat = body.generate();
+    let mut fields = BarFields::default();
+    if let Some((seed, jitter)) = random {
+        for (i, p) in lat.positions.iter_mut().enumerate() {
+            for a in 0..3 {
+                p[a] += 2.0 * jitter * l * (uniform(seed, (3 * i + a) as u64) - 0.5);
+            }
+        }
+        fields.young_modulus = Some(
+            (0..lat.bar_count())
+                .map(|b| m.young_modulus * (0.5 + uniform(seed + 1, b as u64)))
+                .collect(),
+        );
+    }
+    (Model::new(&lat, &m, &fields), m.wave_speed() / l)
+}
+
+/// A slot one module wide at mid-length of a 9-module beam, 2 modules deep from the bottom.
+fn mid_notch(l: f64) -> ldem_core::body::Notch {
+    use ldem_core::body::{Axis, Notch};
+    Notch {
+        normal: Axis::X,
+        position: 4.5 * l,
+        from_axis: Axis::Z,
+        from_high: false,
+        depth: 2.0 * l,
+        width: l,
+        extent: None,
+    }
+}
+
+#[test]
+fn notched_beam_and_a_body_with_a_re_entrant_corner_exact_omega() {
+    let l = 0.01;
+    // An L: a 6 x 3 x 4 box without the modules at x > 3 L and z > 2 L.
+    let ell = |p: [f64; 3]| p[0] > 3.0 * l && p[2] > 2.0 * l;
+    for (what, random) in [
+        ("", None),
+        (", random E, nodes moved by 0.05 L", Some((31, 0.05))),
+    ] {
+        let (model, unit) = body_model([9, 3, 3], |_| false, &[mid_notch(l)], random);
+        let (full, _) = body_model([9, 3, 3], |_| false, &[], None);
+        assert!(
+            model.bar_count() < full.bar_count(),
+            "the notch removes bars"
+        );
+        let free = vec![true; 3 * model.node_count()];
+        check(&format!("notched 9x3x3 beam{what}"), &model, &free, unit);
+        let (model, unit) = body_model([6, 3, 4], ell, &[], random);
+        let free = vec![true; 3 * model.node_count()];
+        check(&format!("L-shaped 6x3x4 body{what}"), &model, &free, unit);
+    }
+}
+
+/// The energy of a free, undamped, elastic model after `steps` steps of `dt` from a small
+/// displacement of alternate nodes in opposite directions, over the initial energy.
+fn energy_growth(model: &Model, dt: f64, steps: usize) -> f64 {
+    use ldem_core::solver::{Loading, Ramp, Solver};
+    let loading = Loading {
+        constraints: vec![],
+        ramp: Ramp { ramp_time: 0.0 },
+        groups: vec![],
+    };
+    let x: Vec<[f64; 3]> = model
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let d = if i % 2 == 0 { 1e-9 } else { -1e-9 };
+            [p[0] + d, p[1] - d, p[2] + d]
+        })
+        .collect();
+    let mut s = Solver::new(model.clone(), loading, dt).unwrap();
+    s.set_positions(x);
+    let e0: f64 = (0..s.model().bar_count())
+        .map(|b| 0.5 * s.bar_force(b) * s.bar_strain(b) * s.model().l0[b])
+        .sum();
+    let mut last = 0.0;
+    for n in 0..steps {
+        let r = s.step(n + 1 == steps);
+        if let Some(bars) = r.bars {
+            last = bars.elastic + r.kinetic;
+        }
+    }
+    last / e0
+}
+
+#[test]
+fn the_bar_space_step_is_stable_and_a_step_just_above_the_exact_limit_is_not() {
+    // Elastic (Gf huge) and undamped: a stable step keeps the energy, an unstable one makes it
+    // grow geometrically. The free 4x4x4 cube and the notched beam, whose highest modes sit
+    // on the body's corners.
+    let mut m = material_1();
+    m.damping = 0.0;
+    m.fracture_energy = 1e12;
+    let l = 0.01;
+    let unit = m.wave_speed() / l;
+    let cube = Model::new(&lattice([4, 4, 4], l), &m, &BarFields::default());
+    let mut body = ldem_core::body::Body::full([9, 3, 3], l).unwrap();
+    body.cut(&[mid_notch(l)], &[]);
+    let beam = Model::new(&body.generate(), &m, &BarFields::default());
+    for (what, model) in [("cube", &cube), ("notched beam", &beam)] {
+        let exact = exact_free(model);
+        let bound = timestep::bar_gershgorin(model, timestep::BAR_ITERATIONS);
+        eprintln!(
+            "{what}: 2/omega: bar-space {:.4} L/c, exact {:.4} L/c",
+            2.0 / bound * unit,
+            2.0 / exact * unit
+        );
+        // At the bound's own limit (safety 1) and at the default 0.9 of it, bounded: a stable
+        // step keeps a modified energy within a few per cent of the true one here; 2 leaves
+        // room and is far below the growth of an unstable step.
+        for safety in [1.0, 0.9] {
+            let g = energy_growth(model, safety * 2.0 / bound, 3000);
+            assert!(g < 2.0, "{what}: safety {safety}: energy ratio {g}");
+        }
+        // 5 % above the exact limit: omega dt = 2.1, the highest mode grows by a factor of
+        // 1.88 per step, so the energy ratio passes 1e6 well within 3000 steps.
+        let g = energy_growth(model, 1.05 * 2.0 / exact, 3000);
+        assert!(
+            g > 1e6,
+            "{what}: 1.05 x the exact limit: energy ratio {g:e}"
+        );
+    }
+}
+
+#[test]
+fn the_bar_space_bound_and_the_estimate_are_the_same_on_any_number_of_threads() {
+    let l = 0.01;
+    let (model, _) = body_model(
+        [6, 3, 4],
+        |p| p[0] > 3.0 * l && p[2] > 2.0 * l,
+        &[],
+        Some((41, 0.05)),
+    );
+    let on = |n: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+            .install(|| {
+                (
+                    timestep::bar_gershgorin(&model, timestep::BAR_ITERATIONS).to_bits(),
+                    timestep::lanczos(&model, 40, 1e-6).omega.to_bits(),
+                )
+            })
+    };
+    assert_eq!(on(1), on(2));
+    assert_eq!(on(1), on(3));
 }

@@ -3,6 +3,7 @@
 //! rates, the strength and crack energy of this lattice, the memory. `ldem check` prints it;
 //! the Python package returns it as a dict.
 
+use ldem_case::case::TimeStepBound;
 use ldem_case::{Case, Error, prepare, sampling, seed_of};
 use ldem_core::lattice::Family;
 use ldem_core::timestep;
@@ -55,9 +56,15 @@ pub struct Check {
     pub families: Vec<FamilyFigures>,
     /// The largest module size with kr >= 1 \[m\].
     pub largest_stable_module: f64,
-    /// Bounds on the highest angular frequency \[rad/s\].
+    /// Rigorous upper bounds of the highest angular frequency \[rad/s\]: Gershgorin's of
+    /// `M^-1 K` and the scaled one of the bar-space form (`docs/model.md` §5).
     pub omega_gershgorin: f64,
-    pub omega_power_iteration: f64,
+    pub omega_bar_space: f64,
+    /// An estimate of it from below \[rad/s\] (Lanczos), its steps and its relative Ritz
+    /// residual.
+    pub omega_estimate: f64,
+    pub estimate_steps: usize,
+    pub estimate_residual: f64,
     /// The time step \[s\], over L/c, and where it came from.
     pub dt: f64,
     pub dt_over_transit: f64,
@@ -228,6 +235,7 @@ pub fn check(case: &Case) -> Result<Check, Error> {
         })
         .collect();
     let s = sampling(case, p.dt);
+    let estimate = timestep::lanczos(m, timestep::LANCZOS_STEPS, timestep::LANCZOS_TOLERANCE);
     Ok(Check {
         name: case.name.clone(),
         warnings: case.warnings(),
@@ -322,7 +330,15 @@ pub fn check(case: &Case) -> Result<Check, Error> {
         families,
         largest_stable_module: mat.largest_stable_module(),
         omega_gershgorin: timestep::gershgorin(m),
-        omega_power_iteration: timestep::power_iteration(m, 200),
+        // The case's own bound when it is this one (the same computation).
+        omega_bar_space: if case.run.time_step_bound == TimeStepBound::BarSpace {
+            p.omega_bound
+        } else {
+            timestep::bar_gershgorin(m, timestep::BAR_ITERATIONS)
+        },
+        omega_estimate: estimate.omega,
+        estimate_steps: estimate.steps,
+        estimate_residual: estimate.residual,
         dt: p.dt,
         dt_over_transit: p.dt * c / l,
         dt_source: p.dt_source.clone(),

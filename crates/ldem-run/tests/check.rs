@@ -15,9 +15,14 @@ fn check_figures_of_a_box_match_closed_forms() {
     assert_eq!(diagonals.bars, 8 * 12 * 3 * 2);
     // The mass of a full box is rho times its volume (relative 1e-12: a sum of 1e2 terms).
     assert!((k.total_mass / k.nominal_mass - 1.0).abs() < 1e-12);
-    // The time step is below the stability limit of the Gershgorin bound.
-    assert!(k.dt > 0.0 && k.dt < 2.0 / k.omega_gershgorin);
-    assert!(k.omega_power_iteration <= k.omega_gershgorin * (1.0 + 1e-12));
+    // The time step is below the stability limit of the bar-space bound, which is tighter
+    // than Gershgorin's; the estimate from below is under both (round-off: 1e-12).
+    assert!(k.dt > 0.0 && k.dt < 2.0 / k.omega_bar_space);
+    assert!(k.omega_bar_space < k.omega_gershgorin);
+    assert!(k.omega_estimate <= k.omega_bar_space * (1.0 + 1e-12));
+    // The Lanczos estimate stopped on its residual rule, within its step budget.
+    assert!(k.estimate_residual <= ldem_core::timestep::LANCZOS_TOLERANCE);
+    assert!(k.estimate_steps < ldem_core::timestep::LANCZOS_STEPS);
     // The tension test pulls one end and holds the other.
     assert_eq!(k.test.kind, "tension");
     assert!(k.shape.is_none() && k.seed.is_none());
