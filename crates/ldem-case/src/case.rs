@@ -483,7 +483,7 @@ impl Default for RunSpec {
             failure_fraction: 0.01,
             strain_limit: 100.0,
             time_step_safety: 0.9,
-            time_step_bound: TimeStepBound::BarSpace,
+            time_step_bound: TimeStepBound::Gershgorin,
             time_step: None,
             threads: 0,
             checkpoint_every: CheckpointEvery::Seconds(300.0),
