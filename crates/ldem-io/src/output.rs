@@ -221,94 +221,189 @@ macro_rules! le_bytes {
 }
 le_bytes!(f64, i32, i64, u8);
 
-/// Uncompressed bytes per block of a compressed VTK array (VTK's own default).
-pub const VTK_BLOCK: usize = 32 * 1024;
+/// Uncompressed bytes per block of a compressed VTK array. VTK writes blocks of 32 KiB by
+/// default and reads any size the header gives; larger blocks deflate a little smaller and
+/// faster (each block starts a new zlib stream, with its own tables).
+pub const VTK_BLOCK: usize = 256 * 1024;
 
-/// An array's bytes in VTK's zlib block format with a 64-bit header: `[nblocks, blocksize,
-/// lastblocksize, compressed size of each block]` (little-endian `u64`s; `lastblocksize`
-/// is the uncompressed size of a last partial block, 0 when every block is full), then the
-/// zlib streams of the blocks, each of [`VTK_BLOCK`] uncompressed bytes but the last.
-pub fn zlib_blocks(bytes: &[u8]) -> Vec<u8> {
+/// The zlib level of the VTK arrays. Level 3 of the zlib-rs backend deflates the arrays of a
+/// 4.5 M-bar state in a quarter of the time of its level 6 and a twelfth of that of
+/// miniz_oxide's level 6, for files 4 % (broken specimen) to 6 % (intact) larger than the
+/// latter's (docs/performance.md).
+pub const VTK_LEVEL: u32 = 3;
+
+/// One block deflated as a zlib stream at [`VTK_LEVEL`], appended to `out`.
+fn deflate_block(block: &[u8], out: &mut Vec<u8>) {
     use flate2::Compression;
     use flate2::write::ZlibEncoder;
     use std::io::Write;
-    let blocks: Vec<Vec<u8>> = bytes
-        .chunks(VTK_BLOCK)
-        .map(|c| {
-            let mut z = ZlibEncoder::new(Vec::with_capacity(c.len() / 2), Compression::default());
-            // Writing into a Vec cannot fail.
-            z.write_all(c).expect("compressing into memory");
-            z.finish().expect("compressing into memory")
-        })
-        .collect();
-    let mut out =
-        Vec::with_capacity(8 * (3 + blocks.len()) + blocks.iter().map(Vec::len).sum::<usize>());
-    for v in [blocks.len(), VTK_BLOCK, bytes.len() % VTK_BLOCK] {
-        out.extend_from_slice(&(v as u64).to_le_bytes());
-    }
-    for b in &blocks {
-        out.extend_from_slice(&(b.len() as u64).to_le_bytes());
-    }
-    for b in &blocks {
-        out.extend_from_slice(b);
-    }
-    out
+    let mut z = ZlibEncoder::new(out, Compression::new(VTK_LEVEL));
+    // Writing into a Vec cannot fail.
+    z.write_all(block).expect("compressing into memory");
+    z.finish().expect("compressing into memory");
 }
 
-/// A VTK XML file whose arrays are appended, zlib-compressed, as raw binary after the XML:
-/// `<DataArray ... format="appended" offset="K"/>` tags, then `<AppendedData encoding="raw">`,
-/// an underscore and each array's [`zlib_blocks`] at its offset.
-struct Appended {
-    xml: String,
-    data: Vec<u8>,
+/// An array of a VTK file, not yet laid out: `values` numbers of one type, each given by
+/// `value(k)` and written little-endian, so that any block of the array's bytes can be
+/// made (and compressed) on its own, without the whole array in memory.
+pub struct VtkArray<'a> {
+    /// `Name` of the `DataArray`.
+    pub name: &'a str,
+    /// VTK type (`Float64`, `Int32`, `Int64`, `UInt8`).
+    pub ty: &'a str,
+    /// `NumberOfComponents` (the values are the components, flattened).
+    pub components: usize,
+    values: usize,
+    size: usize,
+    fill: Box<Fill<'a>>,
 }
 
-impl Appended {
-    fn array<T: LeBytes>(&mut self, name: &str, ty: &str, components: usize, values: &[T]) {
-        let mut bytes = Vec::with_capacity(std::mem::size_of_val(values));
-        for &v in values {
-            v.put(&mut bytes);
+/// Appends the little-endian bytes of a range of an array's values.
+type Fill<'a> = dyn Fn(std::ops::Range<usize>, &mut Vec<u8>) + Sync + 'a;
+
+impl<'a> VtkArray<'a> {
+    /// The array of `values` numbers `value(0)`, `value(1)`, ... (the components of a
+    /// vector array flattened, node by node).
+    pub fn new<T: LeBytes>(
+        name: &'a str,
+        ty: &'a str,
+        components: usize,
+        values: usize,
+        value: impl Fn(usize) -> T + Sync + 'a,
+    ) -> VtkArray<'a> {
+        let size = std::mem::size_of::<T>();
+        assert!(VTK_BLOCK.is_multiple_of(size), "a block holds whole values");
+        VtkArray {
+            name,
+            ty,
+            components,
+            values,
+            size,
+            fill: Box::new(move |r, out| {
+                for k in r {
+                    value(k).put(out);
+                }
+            }),
         }
-        let _ = writeln!(
-            self.xml,
-            "<DataArray type=\"{ty}\" Name=\"{name}\" NumberOfComponents=\"{components}\" format=\"appended\" offset=\"{}\"/>",
-            self.data.len()
-        );
-        self.data.extend_from_slice(&zlib_blocks(&bytes));
     }
+
+    /// The array of the values of a slice.
+    pub fn of<T: LeBytes + Sync>(
+        name: &'a str,
+        ty: &'a str,
+        components: usize,
+        values: &'a [T],
+    ) -> VtkArray<'a> {
+        VtkArray::new(name, ty, components, values.len(), move |k| values[k])
+    }
+
+    /// Uncompressed bytes.
+    pub fn bytes(&self) -> usize {
+        self.values * self.size
+    }
+
+    fn blocks(&self, block: usize) -> usize {
+        self.bytes().div_ceil(block)
+    }
+
+    /// The uncompressed bytes of block `k` of `block` bytes, appended to `out`.
+    fn block(&self, k: usize, block: usize, out: &mut Vec<u8>) {
+        let per = block / self.size;
+        (self.fill)(k * per..((k + 1) * per).min(self.values), out);
+    }
+}
+
+/// Arrays in VTK's zlib block format with a 64-bit header, each `[nblocks, blocksize,
+/// lastblocksize, compressed size of each block]` (little-endian `u64`s; `lastblocksize` is
+/// the uncompressed size of a last partial block, 0 when every block is full), then the zlib
+/// streams of its blocks, each of [`VTK_BLOCK`] uncompressed bytes but the last.
+///
+/// The blocks of all the arrays are made and deflated in parallel (on the current rayon
+/// pool), each on its own: the bytes are the same on any number of threads. Returns each
+/// array's compressed form, as its header and its blocks.
+pub fn zlib_arrays(arrays: &[VtkArray<'_>]) -> Vec<Vec<Vec<u8>>> {
+    zlib_arrays_in(arrays, VTK_BLOCK)
+}
+
+/// [`zlib_arrays`] in blocks of `block` bytes (a multiple of every value's size).
+fn zlib_arrays_in(arrays: &[VtkArray<'_>], block: usize) -> Vec<Vec<Vec<u8>>> {
+    use rayon::prelude::*;
+    assert!(arrays.iter().all(|a| block.is_multiple_of(a.size)));
+    let tasks: Vec<(usize, usize)> = arrays
+        .iter()
+        .enumerate()
+        .flat_map(|(a, x)| (0..x.blocks(block)).map(move |k| (a, k)))
+        .collect();
+    let mut deflated: Vec<Vec<u8>> = tasks
+        .par_iter()
+        .map_init(
+            || Vec::with_capacity(VTK_BLOCK),
+            |raw, &(a, k)| {
+                raw.clear();
+                arrays[a].block(k, block, raw);
+                let mut z = Vec::with_capacity(raw.len() / 4 + 64);
+                deflate_block(raw, &mut z);
+                z
+            },
+        )
+        .collect();
+    let mut rest = deflated.drain(..);
+    arrays
+        .iter()
+        .map(|x| {
+            let n = x.blocks(block);
+            let mut head = Vec::with_capacity(8 * (3 + n));
+            let blocks: Vec<Vec<u8>> = rest.by_ref().take(n).collect();
+            for v in [n, block, x.bytes() % block] {
+                head.extend_from_slice(&(v as u64).to_le_bytes());
+            }
+            for b in &blocks {
+                head.extend_from_slice(&(b.len() as u64).to_le_bytes());
+            }
+            std::iter::once(head).chain(blocks).collect()
+        })
+        .collect()
+}
+
+/// An array's bytes in VTK's zlib block format (see [`zlib_arrays`]), deflated in parallel.
+pub fn zlib_blocks(bytes: &[u8]) -> Vec<u8> {
+    zlib_arrays(&[VtkArray::of("", "UInt8", 1, bytes)])
+        .concat()
+        .concat()
 }
 
 /// An upper bound of the size in bytes of a VTU file written by [`vtu`]: its 14 arrays
 /// uncompressed (72 bytes per node and 81 per bar), plus per block of [`VTK_BLOCK`] bytes
-/// deflate's worst case on data that does not compress (zlib's `deflateBound`: 23 bytes,
-/// counted as 32) and its size word, plus the array headers and the XML around them.
+/// deflate's worst case on data that does not compress (zlib's `deflateBound`: `n/4096 +
+/// n/16384 + 19` bytes for `n` bytes, the 19 counted as 32) and its size word, plus the array
+/// headers and the XML around them.
 /// Compression makes the file four to five times smaller than this on a broken specimen
 /// (more on an intact one); by how much depends on the state.
 pub fn vtu_bytes(nodes: usize, bars: usize) -> u64 {
     let raw = nodes as u64 * 72 + bars as u64 * 81;
     let blocks = raw.div_ceil(VTK_BLOCK as u64) + 14;
-    raw + blocks * (32 + 8) + 14 * 24 + 4096
+    let worst = (VTK_BLOCK as u64 >> 12) + (VTK_BLOCK as u64 >> 14) + 32;
+    raw + blocks * (worst + 8) + 14 * 24 + 4096
+}
+
+/// The strain and the force of bar `b` in the state of the solver's last step (its
+/// positions `x_n` and the bar state after that step).
+fn bar_strain_force(solver: &Solver, b: usize) -> (f64, f64) {
+    let m = solver.model();
+    let x = solver.previous_positions();
+    let [i, j] = m.ends[b];
+    let l = ldem_core::lattice::distance(x[i as usize], x[j as usize]);
+    let strain = (l - m.l0[b]) / m.l0[b];
+    let mut st = solver.bar_state(b);
+    (strain, ldem_core::law::force(&m.params(b), &mut st, strain))
 }
 
 /// The strain and the force of every bar in the state of the solver's last step (its
 /// positions `x_n` and the bar states after that step), as `final.vtu` holds them.
 pub fn final_bars(solver: &Solver) -> (Vec<f64>, Vec<f64>) {
-    let m = solver.model();
-    let x = solver.previous_positions();
-    let strain: Vec<f64> = (0..m.bar_count())
-        .map(|b| {
-            let [i, j] = m.ends[b];
-            let l = ldem_core::lattice::distance(x[i as usize], x[j as usize]);
-            (l - m.l0[b]) / m.l0[b]
-        })
-        .collect();
-    let force: Vec<f64> = (0..m.bar_count())
-        .map(|b| {
-            let mut st = solver.bar_state(b);
-            ldem_core::law::force(&m.params(b), &mut st, strain[b])
-        })
-        .collect();
-    (strain, force)
+    (0..solver.model().bar_count())
+        .map(|b| bar_strain_force(solver, b))
+        .unzip()
 }
 
 /// The state of a solver as a VTK XML unstructured grid: points at the current positions,
@@ -322,63 +417,80 @@ pub fn final_bars(solver: &Solver) -> (Vec<f64>, Vec<f64>) {
 /// The state is that of the solver's last step: its positions `x_n` (the positions that step's
 /// forces were computed from), the bar states after that step, and the velocities
 /// `v_{n+1/2}`: exactly the state of the history row of that step.
+///
+/// Every value is computed where its block is compressed, in parallel (no array is gathered
+/// first); the bytes do not depend on the number of threads.
 pub fn vtu(solver: &Solver) -> Vec<u8> {
+    vtu_in(solver, VTK_BLOCK)
+}
+
+/// [`vtu`] with its arrays in blocks of `block` bytes.
+fn vtu_in(solver: &Solver, block: usize) -> Vec<u8> {
     let m = solver.model();
     let nn = m.node_count();
     let nb = m.bar_count();
     let x = solver.previous_positions();
-    let (strain, force) = final_bars(solver);
-    let points: Vec<f64> = x.iter().flatten().copied().collect();
-    let disp: Vec<f64> = x
-        .iter()
-        .zip(&m.positions)
-        .flat_map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]])
-        .collect();
-    let vel: Vec<f64> = solver.velocities().iter().flatten().copied().collect();
-    let conn: Vec<i64> = m
-        .ends
-        .iter()
-        .flat_map(|e| [e[0] as i64, e[1] as i64])
-        .collect();
-    let offsets: Vec<i64> = (1..=nb as i64).map(|k| 2 * k).collect();
-    let types: Vec<u8> = vec![3u8; nb];
-    let damage = solver.damage();
-    let broken: Vec<i32> = solver.broken().iter().map(|&b| i32::from(b)).collect();
-    let family: Vec<i32> = m.family.iter().map(|&f| f as i32).collect();
-    let fracture: Vec<f64> = (0..nb).map(|b| m.fracture_energy_of(b)).collect();
-    let mut f = Appended {
-        xml: String::new(),
-        data: Vec::new(),
-    };
-    f.xml.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n<UnstructuredGrid>\n");
+    let v = solver.velocities();
+    let (p0, ends) = (&m.positions, &m.ends);
+    let arrays = [
+        VtkArray::new("displacement", "Float64", 3, 3 * nn, |k| {
+            x[k / 3][k % 3] - p0[k / 3][k % 3]
+        }),
+        VtkArray::new("velocity", "Float64", 3, 3 * nn, |k| v[k / 3][k % 3]),
+        VtkArray::new("damage", "Float64", 1, nb, |b| {
+            solver.bar_state(b).damage(&m.params(b))
+        }),
+        VtkArray::new("strain", "Float64", 1, nb, |b| {
+            bar_strain_force(solver, b).0
+        }),
+        VtkArray::new("force", "Float64", 1, nb, |b| bar_strain_force(solver, b).1),
+        VtkArray::new("broken", "Int32", 1, nb, |b| {
+            i32::from(solver.bar_state(b).eps_max >= m.eps_r[b])
+        }),
+        VtkArray::new("family", "Int32", 1, nb, |b| m.family[b] as i32),
+        VtkArray::of("stiffness_ea", "Float64", 1, &m.ea),
+        VtkArray::of("peak_strain", "Float64", 1, &m.eps_p),
+        VtkArray::new("fracture_energy_gf_af", "Float64", 1, nb, |b| {
+            m.fracture_energy_of(b)
+        }),
+        VtkArray::new("Points", "Float64", 3, 3 * nn, |k| x[k / 3][k % 3]),
+        VtkArray::new("connectivity", "Int64", 1, 2 * nb, |k| {
+            ends[k / 2][k % 2] as i64
+        }),
+        VtkArray::new("offsets", "Int64", 1, nb, |b| 2 * (b as i64 + 1)),
+        VtkArray::new("types", "UInt8", 1, nb, |_| 3u8),
+    ];
+    let compressed = zlib_arrays_in(&arrays, block);
+    let mut xml = String::new();
+    xml.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n<UnstructuredGrid>\n");
     let _ = writeln!(
-        f.xml,
+        xml,
         "<Piece NumberOfPoints=\"{nn}\" NumberOfCells=\"{nb}\">"
     );
-    f.xml.push_str("<PointData Vectors=\"displacement\">\n");
-    f.array("displacement", "Float64", 3, &disp);
-    f.array("velocity", "Float64", 3, &vel);
-    f.xml
-        .push_str("</PointData>\n<CellData Scalars=\"damage\">\n");
-    f.array("damage", "Float64", 1, &damage);
-    f.array("strain", "Float64", 1, &strain);
-    f.array("force", "Float64", 1, &force);
-    f.array("broken", "Int32", 1, &broken);
-    f.array("family", "Int32", 1, &family);
-    f.array("stiffness_ea", "Float64", 1, &m.ea);
-    f.array("peak_strain", "Float64", 1, &m.eps_p);
-    f.array("fracture_energy_gf_af", "Float64", 1, &fracture);
-    f.xml.push_str("</CellData>\n<Points>\n");
-    f.array("Points", "Float64", 3, &points);
-    f.xml.push_str("</Points>\n<Cells>\n");
-    f.array("connectivity", "Int64", 1, &conn);
-    f.array("offsets", "Int64", 1, &offsets);
-    f.array("types", "UInt8", 1, &types);
-    f.xml
-        .push_str("</Cells>\n</Piece>\n</UnstructuredGrid>\n<AppendedData encoding=\"raw\">\n_");
-    let mut out = f.xml.into_bytes();
-    out.extend_from_slice(&f.data);
-    out.extend_from_slice(b"\n</AppendedData>\n</VTKFile>\n");
+    let mut offset = 0;
+    for (k, (a, c)) in arrays.iter().zip(&compressed).enumerate() {
+        match k {
+            0 => xml.push_str("<PointData Vectors=\"displacement\">\n"),
+            2 => xml.push_str("</PointData>\n<CellData Scalars=\"damage\">\n"),
+            10 => xml.push_str("</CellData>\n<Points>\n"),
+            11 => xml.push_str("</Points>\n<Cells>\n"),
+            _ => {}
+        }
+        let _ = writeln!(
+            xml,
+            "<DataArray type=\"{}\" Name=\"{}\" NumberOfComponents=\"{}\" format=\"appended\" offset=\"{offset}\"/>",
+            a.ty, a.name, a.components
+        );
+        offset += c.iter().map(Vec::len).sum::<usize>();
+    }
+    xml.push_str("</Cells>\n</Piece>\n</UnstructuredGrid>\n<AppendedData encoding=\"raw\">\n_");
+    const TAIL: &[u8] = b"\n</AppendedData>\n</VTKFile>\n";
+    let mut out = Vec::with_capacity(xml.len() + offset + TAIL.len());
+    out.extend_from_slice(xml.as_bytes());
+    for b in compressed.iter().flatten() {
+        out.extend_from_slice(b);
+    }
+    out.extend_from_slice(TAIL);
     out
 }
 
@@ -563,8 +675,19 @@ mod tests {
         assert_eq!(word(2), 1000);
         let sizes: u64 = (0..4).map(|k| word(3 + k)).sum();
         assert_eq!(z.len() as u64, 8 * 7 + sizes);
+        // The worst case vtu_bytes counts per block holds for data that does not compress.
+        let worst = (VTK_BLOCK >> 12) + (VTK_BLOCK >> 14) + 32;
+        assert!(
+            z.len() <= n + 4 * (worst + 8) + 24,
+            "{} > {n} + bound",
+            z.len()
+        );
+        assert!(
+            word(5) as usize > VTK_BLOCK - VTK_BLOCK / 100,
+            "a random block barely shrinks"
+        );
         // The constant block compresses to almost nothing, the random ones do not.
-        assert!(word(3) < 200 && word(4) > VTK_BLOCK as u64 / 2);
+        assert!(word(3) < VTK_BLOCK as u64 / 200 && word(4) > VTK_BLOCK as u64 / 2);
         assert_eq!(inflate_blocks(&z).unwrap(), bytes);
         // A full last block has lastblocksize 0; no data, no blocks.
         assert_eq!(
@@ -635,6 +758,65 @@ mod tests {
         assert_eq!(broken, want);
         assert!(a.i32s("Points").is_err());
         assert!(read_vtu(&bytes[..bytes.len() / 2]).is_err());
+    }
+
+    #[test]
+    fn vtu_is_the_same_on_any_thread_count_and_holds_the_state() {
+        let case = ldem_case::Case::default_with(&[
+            // Enough bars for many blocks per bar array, loaded until bars soften and break.
+            "geometry.modules=[40,8,8]".into(),
+            "output.plots=false".into(),
+            "run.end_strain=2.5e-4".into(),
+        ])
+        .unwrap();
+        let r = ldem_run::run(&case, &ldem_run::RunOptions::default(), &mut ()).unwrap();
+        let s = &r.solver;
+        let on = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| (vtu(s), vtu_in(s, 4096)))
+        };
+        let (one, small) = on(1);
+        assert_eq!((&one, &small), (&on(2).0, &on(2).1), "1 and 2 threads");
+        assert_eq!((&one, &small), (&on(5).0, &on(5).1), "1 and 5 threads");
+        let m = s.model();
+        let nb = m.bar_count();
+        assert!(
+            8 * nb > 8 * 4096,
+            "each Float64 bar array spans several small blocks"
+        );
+        // Small blocks hold the same arrays.
+        assert_eq!(read_vtu(&small).unwrap(), read_vtu(&one).unwrap());
+        let a = read_vtu(&one).unwrap();
+        let broken = a.i32s("broken").unwrap();
+        assert!(broken.contains(&1), "some bars broke");
+        let (strain, force) = final_bars(s);
+        // The values computed block by block are those of the serial functions, bit for bit.
+        assert_eq!(a.f64s("strain").unwrap(), strain);
+        assert_eq!(a.f64s("force").unwrap(), force);
+        assert_eq!(a.f64s("damage").unwrap(), s.damage());
+        let want: Vec<i32> = s.broken().iter().map(|&b| i32::from(b)).collect();
+        assert_eq!(broken, want);
+        assert_eq!(a.f64s("stiffness_ea").unwrap(), m.ea);
+        let gf: Vec<f64> = (0..nb).map(|b| m.fracture_energy_of(b)).collect();
+        assert_eq!(a.f64s("fracture_energy_gf_af").unwrap(), gf);
+        let fam: Vec<i32> = m.family.iter().map(|&f| f as i32).collect();
+        assert_eq!(a.i32s("family").unwrap(), fam);
+        let x = s.previous_positions();
+        let disp: Vec<f64> = x
+            .iter()
+            .zip(&m.positions)
+            .flat_map(|(p, q)| [p[0] - q[0], p[1] - q[1], p[2] - q[2]])
+            .collect();
+        assert_eq!(a.f64s("displacement").unwrap(), disp);
+        let vel: Vec<f64> = s.velocities().iter().flatten().copied().collect();
+        assert_eq!(a.f64s("velocity").unwrap(), vel);
+        let offsets = a.i64s("offsets").unwrap();
+        assert_eq!((offsets[0], offsets[nb - 1]), (2, 2 * nb as i64));
+        let types = a.arrays.iter().find(|x| x.0 == "types").unwrap();
+        assert!(types.3.len() == nb && types.3.iter().all(|&t| t == 3));
     }
 
     #[test]

@@ -13,11 +13,14 @@ fn plot_err(what: &str, e: impl std::fmt::Display) -> Error {
     Error::Numerical(format!("cannot draw {what}: {e}"))
 }
 
-/// Writes `NAME.svg` and `NAME.png`.
+/// Writes `NAME.svg` and `NAME.png` (rendered while the SVG is written).
 pub fn write_svg_png(dir: &Path, name: &str, svg: &str) -> Result<(), Error> {
-    write_atomic(&dir.join(format!("{name}.svg")), svg.as_bytes())?;
-    let png = svg_to_png(svg).map_err(|e| plot_err(name, e))?;
-    write_atomic(&dir.join(format!("{name}.png")), &png)
+    let (svg_written, png) = rayon::join(
+        || write_atomic(&dir.join(format!("{name}.svg")), svg.as_bytes()),
+        || svg_to_png(svg).map_err(|e| plot_err(name, e)),
+    );
+    svg_written?;
+    write_atomic(&dir.join(format!("{name}.png")), &png?)
 }
 
 /// The curves of a history: the stress-strain curve of a tension test, or the
@@ -34,6 +37,20 @@ pub fn curves(dir: &Path, title: &str, rows: &[Sample], columns: &[String]) -> R
             .position(|c| c == name)
             .map(|k| rows.iter().map(|r| r.extra[k]).collect::<Vec<f64>>())
     };
+    let (response, energies) = rayon::join(
+        || response_curves(dir, title, &col, &extra),
+        || energy_curves(dir, title, &col),
+    );
+    response.and(energies)
+}
+
+/// The stress-strain or load curves of [`curves`].
+fn response_curves(
+    dir: &Path,
+    title: &str,
+    col: &(dyn Fn(fn(&Sample) -> f64) -> Vec<f64> + Sync),
+    extra: &(dyn Fn(&str) -> Option<Vec<f64>> + Sync),
+) -> Result<(), Error> {
     match (extra("load"), extra("displacement")) {
         (Some(load), Some(disp)) => {
             let plot = LinePlot::new(
@@ -66,6 +83,15 @@ pub fn curves(dir: &Path, title: &str, rows: &[Sample], columns: &[String]) -> R
             write_svg_png(dir, "stress_strain", &svg)?;
         }
     }
+    Ok(())
+}
+
+/// The energies of [`curves`].
+fn energy_curves(
+    dir: &Path,
+    title: &str,
+    col: &(dyn Fn(fn(&Sample) -> f64) -> Vec<f64> + Sync),
+) -> Result<(), Error> {
     let mut plot = LinePlot::new(format!("{title}: energies"), "time [s]", "energy [J]");
     plot.y2_label = Some("balance residual W - (K+U+F+D) [J]".into());
     let t = col(|r| r.time);
@@ -86,18 +112,29 @@ pub fn curves(dir: &Path, title: &str, rows: &[Sample], columns: &[String]) -> R
 
 /// The cracked lattice at the solver's current state.
 pub fn lattice(dir: &Path, title: &str, solver: &Solver) -> Result<(), Error> {
+    use rayon::prelude::*;
     let m = solver.model();
-    let damage = solver.damage();
-    let broken = solver.broken();
+    let nb = m.bar_count();
+    // As Solver::damage and Solver::broken, bar by bar in parallel.
+    let damage: Vec<f64> = (0..nb)
+        .into_par_iter()
+        .map(|b| solver.bar_state(b).damage(&m.params(b)))
+        .collect();
+    let broken: Vec<bool> = (0..nb)
+        .into_par_iter()
+        .map(|b| solver.bar_state(b).eps_max >= m.eps_r[b])
+        .collect();
     // The body's edges: the corner-lattice normal bars that carry a quarter or three
     // quarters of the interior's share (1 or 3 of their 4 modules exist: convex and re-entrant
     // edges of the shape, of notches and holes). The share is the fracture area over the
     // family's largest, which no random field changes.
-    let full = (0..m.bar_count())
+    let full = (0..nb)
+        .into_par_iter()
         .filter(|&b| m.family[b] == Family::CornerNormal)
         .map(|b| m.fracture_area[b])
-        .fold(0.0, f64::max);
-    let edges: Vec<[u32; 2]> = (0..m.bar_count())
+        .reduce(|| 0.0, f64::max);
+    let edges: Vec<[u32; 2]> = (0..nb)
+        .into_par_iter()
         .filter(|&b| {
             let share = m.fracture_area[b] / full;
             m.family[b] == Family::CornerNormal
