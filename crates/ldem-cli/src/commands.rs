@@ -66,6 +66,13 @@ pub struct BenchArgs {
     /// The bar kernel: auto (the fastest this CPU runs), scalar, avx2 or avx512.
     #[arg(long, default_value = "auto")]
     pub kernel: String,
+    /// MiB of each of the three arrays of the memory-bandwidth triad (default: four times
+    /// the largest cache, 64 to 1024 MiB).
+    #[arg(long)]
+    pub triad_mib: Option<usize>,
+    /// Repetitions of the triad per thread count (the fastest is kept).
+    #[arg(long, default_value_t = 5)]
+    pub triad_repeat: usize,
 }
 
 /// `ldem run`.
@@ -581,7 +588,9 @@ fn peak_rss_bytes() -> Option<u64> {
 }
 
 /// `ldem bench`: `ldem_run::bench` on a box of `--modules`, per thread count, with the
-/// process's peak resident size; medians per thread count.
+/// process's peak resident size; medians per thread count; then per thread count the triad's
+/// memory bandwidth (after the measurements, so that its arrays are not in their peak
+/// resident size) and the fraction of it the median rate moves (docs/performance.md).
 pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     let modules = match a.modules[..] {
         [x, y, z] => [x, y, z],
@@ -610,6 +619,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     );
     println!("ldem,threads,run,loop_seconds,bar_steps_per_second,peak_rss_bytes,bytes_per_bar");
     let mut medians = Vec::new();
+    let mut budget = 0.0;
     for &t in &a.threads {
         let mut rates = Vec::new();
         for run in 1..=a.repeat.max(1) {
@@ -617,6 +627,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
                 peak_rss_bytes().unwrap_or(0)
             })?;
             rates.push(m.rate());
+            budget = m.bytes_per_bar_step();
             println!(
                 "ldem,{t},{run},{:.5},{:.0},{rss},{:.1}",
                 m.loop_seconds,
@@ -628,8 +639,34 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
         medians.push((t, rates[rates.len() / 2]));
     }
     println!("ldem,threads,median_bar_steps_per_second");
-    for (t, m) in medians {
+    for &(t, m) in &medians {
         println!("ldem,{t},{m:.0}");
+    }
+    let elements = a
+        .triad_mib
+        .map_or_else(ldem_run::bench::default_triad_bytes, |m| m << 20)
+        / 8;
+    println!("triad,threads,array_mib,best_seconds,bytes_per_second");
+    let mut triads = Vec::new();
+    for &(t, _) in &medians {
+        let tr = ldem_run::bench::triad(t, elements, a.triad_repeat)?;
+        println!(
+            "triad,{t},{:.1},{:.6},{:.4e}",
+            (tr.elements * 8) as f64 / (1 << 20) as f64,
+            tr.best_seconds,
+            tr.bandwidth()
+        );
+        triads.push(tr.bandwidth());
+    }
+    println!(
+        "roofline,threads,bytes_per_bar_step,median_bar_steps_per_second,bytes_per_second,triad_bytes_per_second,fraction"
+    );
+    for (&(t, m), bw) in medians.iter().zip(triads) {
+        println!(
+            "roofline,{t},{budget:.2},{m:.0},{:.4e},{bw:.4e},{:.3}",
+            m * budget,
+            m * budget / bw
+        );
     }
     Ok(())
 }

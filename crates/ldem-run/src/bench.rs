@@ -40,6 +40,7 @@ pub struct Measurement {
     /// Which repetition (from 1).
     pub repetition: usize,
     pub bars: usize,
+    pub nodes: usize,
     pub steps: u64,
     /// Wall time of the steps \[s\].
     pub loop_seconds: f64,
@@ -49,6 +50,11 @@ impl Measurement {
     /// Bar-steps per second.
     pub fn rate(&self) -> f64 {
         self.bars as f64 * self.steps as f64 / self.loop_seconds
+    }
+
+    /// Bytes per bar-step of the lattice ([`bytes_per_bar_step`]).
+    pub fn bytes_per_bar_step(&self) -> f64 {
+        bytes_per_bar_step(self.bars, self.nodes)
     }
 }
 
@@ -66,6 +72,7 @@ pub fn measure<T: Send>(
     let pool = crate::thread_pool(threads)?;
     let p = prepare(case)?;
     let bars = p.model.bar_count();
+    let nodes = p.model.node_count();
     pool.install(|| {
         let mut s = Solver::new(p.model, p.setup.loading.clone(), p.dt)
             .map_err(|e| Error::Case(e.to_string()))?;
@@ -80,10 +87,269 @@ pub fn measure<T: Send>(
             threads: pool.current_num_threads(),
             repetition,
             bars,
+            nodes,
             steps,
             loop_seconds: t0.elapsed().as_secs_f64(),
         };
         let t = after(&m);
         Ok((m, t))
     })
+}
+
+/// What an array of the step is indexed by.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Per {
+    Bar,
+    Node,
+}
+
+/// One array that a step of the solver streams through memory: the size of one element and
+/// how many times per step it is read from and written to memory (docs/performance.md).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stream {
+    /// The array (the solver's or the model's field).
+    pub array: &'static str,
+    pub per: Per,
+    /// Bytes of one element.
+    pub element: usize,
+    /// Reads of the element from memory per step.
+    pub reads: usize,
+    /// Writes of the element to memory per step.
+    pub writes: usize,
+}
+
+impl Stream {
+    /// Bytes moved per element and step.
+    pub const fn bytes(&self) -> usize {
+        self.element * (self.reads + self.writes)
+    }
+}
+
+const fn stream(
+    array: &'static str,
+    per: Per,
+    element: usize,
+    reads: usize,
+    writes: usize,
+) -> Stream {
+    Stream {
+        array,
+        per,
+        element,
+        reads,
+        writes,
+    }
+}
+
+/// The arrays one step streams, in the elastic regime (every bar on the law's fast path,
+/// `eps < eps_max`), counting each read and each write of an element once, as STREAM counts
+/// its arrays (no write-allocate reads). `eps_p` and `eps_r` are read only by a bar on its
+/// softening branch, which is also the only one that writes `secant` and `eps_max`: they are
+/// listed with no traffic. `x` is read through both ends of every bar, but the lattice's
+/// neighbours of a node lie within a few planes of nodes, which stay in cache: once per node.
+/// `f` is zeroed at the start of each range, summed into while the bars sweep by (first
+/// read, still in cache afterwards) and written with its total: one read, two writes.
+pub const STEP_STREAMS: [Stream; 14] = [
+    stream("ends", Per::Bar, 8, 1, 0),
+    stream("l0", Per::Bar, 8, 1, 0),
+    stream("ea", Per::Bar, 8, 1, 0),
+    stream("secant", Per::Bar, 8, 1, 0),
+    stream("eps_max", Per::Bar, 8, 1, 0),
+    stream("eps_p", Per::Bar, 8, 0, 0),
+    stream("eps_r", Per::Bar, 8, 0, 0),
+    stream("x", Per::Node, 24, 1, 0),
+    stream("x_next", Per::Node, 24, 0, 1),
+    stream("v", Per::Node, 24, 1, 1),
+    stream("f", Per::Node, 24, 1, 2),
+    stream("dt_over_m", Per::Node, 8, 1, 0),
+    stream("node_constraint", Per::Node, 4, 1, 0),
+    stream("mass", Per::Node, 8, 1, 0),
+];
+
+/// Bytes one step moves per bar or per node ([`STEP_STREAMS`] summed).
+pub const fn step_bytes(per: Per) -> usize {
+    let mut sum = 0;
+    let mut k = 0;
+    while k < STEP_STREAMS.len() {
+        let s = &STEP_STREAMS[k];
+        if matches!((s.per, per), (Per::Bar, Per::Bar) | (Per::Node, Per::Node)) {
+            sum += s.bytes();
+        }
+        k += 1;
+    }
+    sum
+}
+
+/// Bytes per bar and step of a lattice of `bars` bars and `nodes` nodes: the bar arrays'
+/// bytes and the node arrays' bytes shared among the bars.
+pub fn bytes_per_bar_step(bars: usize, nodes: usize) -> f64 {
+    step_bytes(Per::Bar) as f64 + step_bytes(Per::Node) as f64 * nodes as f64 / bars.max(1) as f64
+}
+
+/// A STREAM-like triad measurement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Triad {
+    pub threads: usize,
+    /// Elements of each of the three `f64` arrays.
+    pub elements: usize,
+    /// The fastest repetition \[s\].
+    pub best_seconds: f64,
+}
+
+impl Triad {
+    /// Bytes per second, counted as STREAM counts them: two arrays read and one written,
+    /// 24 bytes per element.
+    pub fn bandwidth(&self) -> f64 {
+        24.0 * self.elements as f64 / self.best_seconds
+    }
+}
+
+/// The size of the largest cache of the CPU (Linux's sysfs), if known.
+pub fn last_level_cache_bytes() -> Option<u64> {
+    let mut best: Option<(u32, u64)> = None;
+    for k in 0..16 {
+        let d = format!("/sys/devices/system/cpu/cpu0/cache/index{k}");
+        let Ok(level) = std::fs::read_to_string(format!("{d}/level")) else {
+            continue;
+        };
+        let Ok(size) = std::fs::read_to_string(format!("{d}/size")) else {
+            continue;
+        };
+        let (Ok(level), size) = (level.trim().parse::<u32>(), size.trim()) else {
+            continue;
+        };
+        let bytes = match size.strip_suffix('K') {
+            Some(k) => k.parse::<u64>().ok().map(|k| k * 1024),
+            None => match size.strip_suffix('M') {
+                Some(m) => m.parse::<u64>().ok().map(|m| m << 20),
+                None => size.parse().ok(),
+            },
+        };
+        if let Some(b) = bytes
+            && best.is_none_or(|(l, _)| level > l)
+        {
+            best = Some((level, b));
+        }
+    }
+    best.map(|b| b.1)
+}
+
+/// The default size of each triad array: four times the largest cache (STREAM's rule), at
+/// least 64 MiB, at most 1 GiB (3 GiB for the three).
+pub fn default_triad_bytes() -> usize {
+    let llc = last_level_cache_bytes().unwrap_or(32 << 20) as usize;
+    (4 * llc).clamp(64 << 20, 1 << 30)
+}
+
+/// The triad `a[i] = b[i] + s * c[i]` over three arrays of `elements` `f64`s, on a pool of
+/// `threads` threads (each taking one contiguous share, touched first by the thread that
+/// works on it), `repetitions` times; the fastest is kept. The product and the sum are two
+/// roundings (Rust does not contract them into a fused multiply-add); every result is
+/// checked.
+pub fn triad(threads: usize, elements: usize, repetitions: usize) -> Result<Triad, Error> {
+    use rayon::prelude::*;
+    let pool = crate::thread_pool(threads)?;
+    let n = elements.max(1);
+    pool.install(|| {
+        let t = rayon::current_num_threads();
+        let share = n.div_ceil(t);
+        let mut a = vec![0.0f64; n];
+        let mut b = vec![0.0f64; n];
+        let mut c = vec![0.0f64; n];
+        a.par_chunks_mut(share)
+            .zip(b.par_chunks_mut(share))
+            .zip(c.par_chunks_mut(share))
+            .for_each(|((a, b), c)| {
+                a.fill(0.0);
+                b.fill(1.0);
+                c.fill(2.0);
+            });
+        let s = std::hint::black_box(3.0f64);
+        let mut best = f64::INFINITY;
+        for _ in 0..repetitions.max(1) {
+            let t0 = Instant::now();
+            a.par_chunks_mut(share)
+                .zip(b.par_chunks(share))
+                .zip(c.par_chunks(share))
+                .for_each(|((a, b), c)| {
+                    for ((a, &b), &c) in a.iter_mut().zip(b).zip(c) {
+                        let p = s * c;
+                        *a = b + p;
+                    }
+                });
+            std::hint::black_box(&mut a);
+            best = best.min(t0.elapsed().as_secs_f64());
+        }
+        if let Some(k) = a.iter().position(|&v| v != 7.0) {
+            return Err(Error::Numerical(format!(
+                "the triad computed {} at {k}, not 7",
+                a[k]
+            )));
+        }
+        Ok(Triad {
+            threads: t,
+            elements: n,
+            best_seconds: best.max(f64::MIN_POSITIVE),
+        })
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::size_of_val;
+
+    #[test]
+    fn byte_budget_is_the_sum_of_the_arrays_element_sizes() {
+        let p = prepare(&bench_case([2, 2, 3]).unwrap()).unwrap();
+        let (m, nn, nb) = (&p.model, p.model.node_count(), p.model.bar_count());
+        let s = Solver::new(p.model.clone(), p.setup.loading.clone(), p.dt).unwrap();
+        let st = s.bar_state(0);
+        // The element size of each array, from the types the model and the solver hold
+        // (`f`, `dt_over_m` and `node_constraint` are the solver's own: [f64; 3], f64, u32).
+        let size = |name: &str| match name {
+            "ends" => size_of_val(&m.ends[0]),
+            "l0" => size_of_val(&m.l0[0]),
+            "ea" => size_of_val(&m.ea[0]),
+            "eps_p" => size_of_val(&m.eps_p[0]),
+            "eps_r" => size_of_val(&m.eps_r[0]),
+            "secant" => size_of_val(&st.secant),
+            "eps_max" => size_of_val(&st.eps_max),
+            "x" | "x_next" => size_of_val(&s.previous_positions()[0]),
+            "v" => size_of_val(&s.velocities()[0]),
+            "f" => size_of_val(&[0.0f64; 3]),
+            "dt_over_m" => size_of_val(&0.0f64),
+            "node_constraint" => size_of_val(&0u32),
+            "mass" => size_of_val(&m.mass[0]),
+            other => panic!("no array {other}"),
+        };
+        let mut sum = [0usize; 2];
+        for a in &STEP_STREAMS {
+            assert_eq!(a.element, size(a.array), "{}", a.array);
+            assert!(a.reads + a.writes <= 3, "{}", a.array);
+            sum[usize::from(a.per == Per::Node)] += size(a.array) * (a.reads + a.writes);
+        }
+        // The budget docs/performance.md tabulates.
+        assert_eq!(sum, [40, 188]);
+        assert_eq!(sum, [step_bytes(Per::Bar), step_bytes(Per::Node)]);
+        let want = 40.0 + 188.0 * nn as f64 / nb as f64;
+        assert!((bytes_per_bar_step(nb, nn) - want).abs() < 1e-12 * want);
+        // Every array the step touches is listed once.
+        let mut names: Vec<&str> = STEP_STREAMS.iter().map(|a| a.array).collect();
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), STEP_STREAMS.len());
+    }
+
+    #[test]
+    fn triad_bandwidth_is_positive_and_finite() {
+        for threads in [1, 2] {
+            let t = triad(threads, 1 << 20, 3).unwrap();
+            assert_eq!((t.threads, t.elements), (threads, 1 << 20));
+            let bw = t.bandwidth();
+            // More than 10 MB/s and less than 100 TB/s on any machine that runs the tests.
+            assert!(bw.is_finite() && bw > 1e7 && bw < 1e14, "{bw} B/s");
+        }
+        assert!(default_triad_bytes() >= 64 << 20 && default_triad_bytes() <= 1 << 30);
+    }
 }
