@@ -210,8 +210,16 @@ fn short_flags_run_a_small_case() {
         "1",
         "--modules",
         "2,2,2",
+        "--triad-mib",
+        "8",
     ]);
-    assert!(!bench.is_empty());
+    // The roofline line: the fraction of the triad's bandwidth, a positive number.
+    let roofline = bench
+        .lines()
+        .find(|l| l.starts_with("roofline,"))
+        .unwrap_or_else(|| panic!("no roofline line in {bench}"));
+    let fraction: f64 = roofline.rsplit(',').next().unwrap().parse().unwrap();
+    assert!(fraction.is_finite() && fraction > 0.0, "{roofline}");
 }
 
 #[test]

@@ -145,7 +145,10 @@ fn each_realization_carries_the_b_value_of_its_own_run() {
         assert_eq!(d.b_value, ae.b, "realization {}", d.k);
         with_b += usize::from(d.b_value.is_some());
     }
-    assert!(with_b > 0, "no realization has a b-value: the test would prove nothing");
+    assert!(
+        with_b > 0,
+        "no realization has a b-value: the test would prove nothing"
+    );
     let b = m.group.b_value_stats();
     assert_eq!(b.n, with_b);
     assert_eq!(b, Stats::of(&m.group.b_values()));
