@@ -216,8 +216,7 @@ fn short_flags_run_a_small_case() {
     // The roofline line: the fraction of the triad's bandwidth, a positive number.
     let roofline = bench
         .lines()
-        .filter(|l| l.starts_with("roofline,"))
-        .last()
+        .rfind(|l| l.starts_with("roofline,"))
         .unwrap_or_else(|| panic!("no roofline line in {bench}"));
     let fraction: f64 = roofline.rsplit(',').next().unwrap().parse().unwrap();
     assert!(fraction.is_finite() && fraction > 0.0, "{roofline}");
