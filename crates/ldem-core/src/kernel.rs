@@ -162,6 +162,77 @@ pub(crate) fn eval_slow(
     f
 }
 
+/// A bar's terms of the sample sums ([`crate::solver::BarSums`]): its elastic and fracture
+/// energy and whether it is damaged and broken, from its force `f` at the strain `eps` and its
+/// state after the evaluation (`secant`, `eps_max`). The law gives the same force again from
+/// the same strain and the new state, so these are the values a second evaluation at `x_n`
+/// would give ([`crate::solver::Solver::bar_sums_plain`]).
+#[inline(always)]
+pub(crate) fn bar_terms(
+    m: &Model,
+    b: usize,
+    secant: f64,
+    eps_max: f64,
+    f: f64,
+    eps: f64,
+) -> (f64, f64, bool, bool) {
+    let p = m.params(b);
+    let s = BarState { secant, eps_max };
+    let l0 = m.l0[b];
+    (
+        law::elastic(f, eps, l0),
+        law::dissipated(&p, &s, l0),
+        s.is_damaged(&p),
+        s.is_broken(&p),
+    )
+}
+
+/// The energy sums of the node block being walked on a sampled step: the bars whose first end
+/// is in the block, in bar order, from 0. Ranges are whole node blocks, so these sums, and so
+/// the step's totals (the blocks in order), are the same on any thread count.
+pub(crate) struct BlockEnergy {
+    lo: usize,
+    block: usize,
+    end: usize,
+    elastic: f64,
+    fracture: f64,
+}
+
+impl BlockEnergy {
+    /// Before the first bar of the range of nodes from `lo`.
+    #[inline(always)]
+    pub(crate) fn new(lo: usize) -> Self {
+        BlockEnergy {
+            lo,
+            block: 0,
+            end: lo,
+            elastic: 0.0,
+            fracture: 0.0,
+        }
+    }
+
+    /// Adds the terms of a bar whose first end is `i` (bars come in increasing order).
+    #[inline(always)]
+    pub(crate) fn add(&mut self, sums: &mut [[f64; 2]], i: usize, elastic: f64, fracture: f64) {
+        if i >= self.end {
+            sums[self.block] = [self.elastic, self.fracture];
+            self.block = (i - self.lo) / NODE_BLOCK;
+            self.end = self.lo + (self.block + 1) * NODE_BLOCK;
+            [self.elastic, self.fracture] = sums[self.block];
+        }
+        self.elastic += elastic;
+        self.fracture += fracture;
+    }
+
+    /// Stores the last block's sums.
+    #[inline(always)]
+    pub(crate) fn finish(&self, sums: &mut [[f64; 2]]) {
+        if let Some(s) = sums.get_mut(self.block) {
+            *s = [self.elastic, self.fracture];
+        }
+    }
+}
+
 /// Read-only data of a fused pass.
 pub(crate) struct Ctx<'a> {
     pub(crate) kernel: Kernel,
@@ -195,22 +266,28 @@ pub(crate) struct Piece<'a> {
 const BATCH: usize = 8;
 
 /// Runs the kernel `ctx.kernel` (resolved: `Auto` is the fastest the CPU supports) on one
-/// range. A kernel the CPU lacks cannot be chosen ([`crate::solver::Solver::set_kernel`]
-/// refuses it); should one get here, the support is checked again and it panics.
-pub(crate) fn range_kernel_dispatch(ctx: &Ctx, p: &mut Piece) -> RangeOut {
+/// range, into `out` (emptied first); `SAMPLE`: with the bar sums. A kernel the CPU lacks
+/// cannot be chosen ([`crate::solver::Solver::set_kernel`] refuses it); should one get here,
+/// the support is checked again and it panics.
+pub(crate) fn range_kernel_dispatch<const SAMPLE: bool>(
+    ctx: &Ctx,
+    p: &mut Piece,
+    out: &mut RangeOut,
+) {
+    out.reset((p.hi - p.lo).div_ceil(NODE_BLOCK), SAMPLE);
     match ctx.kernel.resolve() {
-        Kernel::Auto | Kernel::Scalar => range_kernel(ctx, p),
+        Kernel::Auto | Kernel::Scalar => range_kernel::<SAMPLE>(ctx, p, out),
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx512 => {
             assert!(Kernel::Avx512.is_supported(), "AVX-512 kernel on this CPU");
             // SAFETY: the CPU supports AVX2, AVX-512F and AVX-512VL, checked just above.
-            unsafe { simd::range_kernel_avx512(ctx, p) }
+            unsafe { simd::range_kernel_avx512::<SAMPLE>(ctx, p, out) }
         }
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx2 => {
             assert!(Kernel::Avx2.is_supported(), "AVX2 kernel on this CPU");
             // SAFETY: the CPU supports AVX2, checked just above.
-            unsafe { simd::range_kernel_avx2(ctx, p) }
+            unsafe { simd::range_kernel_avx2::<SAMPLE>(ctx, p, out) }
         }
         #[cfg(not(target_arch = "x86_64"))]
         k @ (Kernel::Avx2 | Kernel::Avx512) => {
@@ -220,15 +297,13 @@ pub(crate) fn range_kernel_dispatch(ctx: &Ctx, p: &mut Piece) -> RangeOut {
 }
 
 /// Evaluates the bars of a range in batches, adding their forces to both ends in bar order,
-/// and advances every node as soon as its last bar is in.
+/// and advances every node as soon as its last bar is in; `SAMPLE`: sums each bar's terms of
+/// the bar sums ([`bar_terms`]) per node block, in bar order.
 #[inline(always)]
-fn range_kernel(ctx: &Ctx, p: &mut Piece) -> RangeOut {
+fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut) {
     let m = ctx.m;
     let (lo, hi) = (p.lo, p.hi);
-    let mut out = RangeOut {
-        kinetic: vec![0.0; (hi - lo).div_ceil(NODE_BLOCK)],
-        events: Vec::new(),
-    };
+    let mut energy = BlockEnergy::new(lo);
     let b_lo = ctx.bar_start[lo] as usize;
     let b_hi = ctx.bar_start[hi] as usize;
     let ends = &m.ends[b_lo..b_hi];
@@ -299,6 +374,19 @@ fn range_kernel(ctx: &Ctx, p: &mut Piece) -> RangeOut {
                 };
             }
         }
+        let mut el = [0.0f64; BATCH];
+        let mut fr = [0.0f64; BATCH];
+        if SAMPLE {
+            for k in 0..n {
+                let kb = k0 + k;
+                let (e, d, damaged, broken) =
+                    bar_terms(m, b_lo + kb, p.se[kb], p.em[kb], force[k], eps[k]);
+                el[k] = e;
+                fr[k] = d;
+                out.damaged += usize::from(damaged);
+                out.broken += usize::from(broken);
+            }
+        }
         let mut t = [0.0f64; BATCH];
         for k in 0..BATCH {
             t[k] = force[k] / l[k];
@@ -312,16 +400,19 @@ fn range_kernel(ctx: &Ctx, p: &mut Piece) -> RangeOut {
                 // have no bars of their own left (their forces are complete).
                 if cur != usize::MAX {
                     p.f[cur - lo] = acc;
-                    advance(ctx, p, cur, acc, &mut out);
+                    advance(ctx, p, cur, acc, out);
                     next_node = cur + 1;
                 }
                 while next_node < i {
                     let fi = p.f[next_node - lo];
-                    advance(ctx, p, next_node, fi, &mut out);
+                    advance(ctx, p, next_node, fi, out);
                     next_node += 1;
                 }
                 cur = i;
                 acc = p.f[i - lo];
+            }
+            if SAMPLE {
+                energy.add(&mut out.energy, i, el[k], fr[k]);
             }
             acc[0] += fb[0];
             acc[1] += fb[1];
@@ -337,18 +428,20 @@ fn range_kernel(ctx: &Ctx, p: &mut Piece) -> RangeOut {
         if k0 >= nbars {
             if cur != usize::MAX {
                 p.f[cur - lo] = acc;
-                advance(ctx, p, cur, acc, &mut out);
+                advance(ctx, p, cur, acc, out);
                 next_node = cur + 1;
                 cur = usize::MAX;
             }
             while next_node < hi {
                 let fi = p.f[next_node - lo];
-                advance(ctx, p, next_node, fi, &mut out);
+                advance(ctx, p, next_node, fi, out);
                 next_node += 1;
             }
         }
     }
-    out
+    if SAMPLE {
+        energy.finish(&mut out.energy);
+    }
 }
 
 /// Advances node `i` (all of its bar forces are in `p.f`).
@@ -404,7 +497,7 @@ fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: [f64; 3], out: &mut RangeOut)
 /// the node sums take as one vector addition (three lane-wise IEEE additions).
 #[cfg(target_arch = "x86_64")]
 mod simd {
-    use super::{BarEvent, Ctx, Piece, advance, eval_slow};
+    use super::{BarEvent, BlockEnergy, Ctx, Piece, advance, bar_terms, eval_slow};
     use crate::solver::{NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
 
@@ -522,7 +615,8 @@ mod simd {
         }
     }
 
-    /// One bar in scalar arithmetic (a chunk's last bars), as `(fx, fy, fz, 0)`.
+    /// One bar in scalar arithmetic (a chunk's last bars), as `(fx, fy, fz, 0)`, with its
+    /// force and strain.
     #[inline]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
@@ -538,7 +632,7 @@ mod simd {
         bar: usize,
         events: &mut Vec<BarEvent>,
         softening: crate::law::Softening,
-    ) -> __m256d {
+    ) -> (__m256d, f64, f64) {
         let d = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
         let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         let eps = (l - l0) / l0;
@@ -549,14 +643,75 @@ mod simd {
             eval_slow(ea, se, em, eps_p, eps_r, eps, bar, events, softening)
         };
         let t = f / l;
-        _mm256_set_pd(0.0, t * d[2], t * d[1], t * d[0])
+        (_mm256_set_pd(0.0, t * d[2], t * d[1], t * d[0]), f, eps)
+    }
+
+    /// The bar-sum terms of bars `g..g + 4` of the model (`r..r + 4` of the range) from
+    /// their forces and strains: [`bar_terms`] lane by lane (the linear law in vector
+    /// registers, the same operations as `law::elastic` and `law::dissipated_linear`), the
+    /// energies into `el` and `fr`, the counts into `out`.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    fn terms4(
+        ctx: &Ctx,
+        p: &Piece,
+        out: &mut RangeOut,
+        g: usize,
+        r: usize,
+        force: __m256d,
+        eps: __m256d,
+        el: &mut [f64],
+        fr: &mut [f64],
+    ) {
+        let m = ctx.m;
+        let el: &mut [f64; B4] = el.try_into().unwrap();
+        let fr: &mut [f64; B4] = fr.try_into().unwrap();
+        let half = _mm256_set1_pd(0.5);
+        let l0 = load4(&m.l0[g..g + B4]);
+        // 0.5 f eps l0, from the left.
+        let e = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(half, force), eps), l0);
+        // SAFETY: `el` is 32 writable bytes.
+        unsafe { _mm256_storeu_pd(el.as_mut_ptr(), e) };
+        let sec = load4(&p.se[r..r + B4]);
+        let em = load4(&p.em[r..r + B4]);
+        let ep = load4(&m.eps_p[g..g + B4]);
+        let er = load4(&m.eps_r[g..g + B4]);
+        if m.softening == crate::law::Softening::Linear {
+            // 0.5 l0 (ea ep ep - sec em em + (ea ep + sec em) (em - ep)).
+            let ea = load4(&m.ea[g..g + B4]);
+            let aep = _mm256_mul_pd(ea, ep);
+            let sem = _mm256_mul_pd(sec, em);
+            let a = _mm256_sub_pd(_mm256_mul_pd(aep, ep), _mm256_mul_pd(sem, em));
+            let c = _mm256_mul_pd(_mm256_add_pd(aep, sem), _mm256_sub_pd(em, ep));
+            let d = _mm256_mul_pd(_mm256_mul_pd(half, l0), _mm256_add_pd(a, c));
+            // SAFETY: `fr` is 32 writable bytes.
+            unsafe { _mm256_storeu_pd(fr.as_mut_ptr(), d) };
+        } else {
+            let mut f4 = [0.0; B4];
+            let mut e4 = [0.0; B4];
+            // SAFETY: both arrays are 32 writable bytes.
+            unsafe {
+                _mm256_storeu_pd(f4.as_mut_ptr(), force);
+                _mm256_storeu_pd(e4.as_mut_ptr(), eps);
+            }
+            for q in 0..B4 {
+                fr[q] = bar_terms(m, g + q, p.se[r + q], p.em[r + q], f4[q], e4[q]).1;
+            }
+        }
+        let damaged = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(em, ep));
+        let broken = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(em, er));
+        out.damaged += damaged.count_ones() as usize;
+        out.broken += broken.count_ones() as usize;
     }
 
     /// Phase A for bars `b0..b0 + n` of the range (`n <= CHUNK`): their force vectors in
-    /// `fb[..n]`, states updated.
+    /// `fb[..n]`, states updated; `SAMPLE`: their energy terms in `el[..n]` and `fr[..n]`, the
+    /// counts in `out`.
     #[inline]
     #[target_feature(enable = "avx2")]
-    fn forces(
+    #[allow(clippy::too_many_arguments)]
+    fn forces<const SAMPLE: bool>(
         ctx: &Ctx,
         p: &mut Piece,
         out: &mut RangeOut,
@@ -564,6 +719,8 @@ mod simd {
         b0: usize,
         n: usize,
         fb: &mut [__m256d; CHUNK],
+        el: &mut [f64; CHUNK],
+        fr: &mut [f64; CHUNK],
     ) {
         let m = ctx.m;
         let flat = ctx.x.as_flattened();
@@ -644,6 +801,19 @@ mod simd {
             if slow != 0 {
                 force = soften_lanes(ctx, p, out, g, r, slow, eps, force);
             }
+            if SAMPLE {
+                terms4(
+                    ctx,
+                    p,
+                    out,
+                    g,
+                    r,
+                    force,
+                    eps,
+                    &mut el[k..k + B4],
+                    &mut fr[k..k + B4],
+                );
+            }
             let t = _mm256_div_pd(force, l);
             let f4: &mut [__m256d; B4] = (&mut fb[k..k + B4]).try_into().unwrap();
             f4[0] = _mm256_mul_pd(_mm256_permute4x64_pd::<0x00>(t), f4[0]);
@@ -654,7 +824,7 @@ mod simd {
         for (k, f) in fb.iter_mut().enumerate().take(n).skip(nv) {
             let (g, r) = (g0 + k, b0 + k);
             let [i, j] = m.ends[g];
-            *f = bar_scalar(
+            let (fv, force, eps) = bar_scalar(
                 ctx.x[i as usize],
                 ctx.x[j as usize],
                 m.l0[g],
@@ -667,6 +837,14 @@ mod simd {
                 &mut out.events,
                 m.softening,
             );
+            *f = fv;
+            if SAMPLE {
+                let (e, d, damaged, broken) = bar_terms(m, g, p.se[r], p.em[r], force, eps);
+                el[k] = e;
+                fr[k] = d;
+                out.damaged += usize::from(damaged);
+                out.broken += usize::from(broken);
+            }
         }
     }
 
@@ -714,20 +892,35 @@ mod simd {
 
     /// Phase B: the force vectors `fb` of bars `b0..b0 + fb.len()` of the range added to
     /// their first ends and subtracted from their second ends (within the range), in bar
-    /// order; returns the first end of the last bar.
+    /// order; `SAMPLE`: their energy terms `el` and `fr` added to the node blocks' sums, in bar
+    /// order. Returns the first end of the last bar.
     #[inline]
     #[target_feature(enable = "avx2")]
-    fn sums(ctx: &Ctx, p: &mut Piece, b_lo: usize, b0: usize, fb: &[__m256d]) -> usize {
+    #[allow(clippy::too_many_arguments)]
+    fn sums<const SAMPLE: bool>(
+        ctx: &Ctx,
+        p: &mut Piece,
+        b_lo: usize,
+        b0: usize,
+        fb: &[__m256d],
+        el: &[f64; CHUNK],
+        fr: &[f64; CHUNK],
+        energy: &mut BlockEnergy,
+        block_sums: &mut [[f64; 2]],
+    ) -> usize {
         let (lo, hi) = (p.lo, p.hi);
         let ends = &ctx.m.ends[b_lo + b0..b_lo + b0 + fb.len()];
         let mut cur = ends[0][0] as usize;
         let mut acc = load3(&p.f[cur - lo]);
-        for (&[i, j], &f) in ends.iter().zip(fb) {
+        for (k, (&[i, j], &f)) in ends.iter().zip(fb).enumerate() {
             let (i, j) = (i as usize, j as usize);
             if i != cur {
                 store3(&mut p.f[cur - lo], acc);
                 cur = i;
                 acc = load3(&p.f[i - lo]);
+            }
+            if SAMPLE {
+                energy.add(block_sums, i, el[k], fr[k]);
             }
             acc = _mm256_add_pd(acc, f);
             if j < hi {
@@ -741,31 +934,42 @@ mod simd {
     macro_rules! kernel {
         ($name:ident, $features:literal) => {
             #[target_feature(enable = $features)]
-            pub(crate) fn $name(ctx: &Ctx, p: &mut Piece) -> RangeOut {
+            pub(crate) fn $name<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut) {
                 let (lo, hi) = (p.lo, p.hi);
-                let mut out = RangeOut {
-                    kinetic: vec![0.0; (hi - lo).div_ceil(NODE_BLOCK)],
-                    events: Vec::new(),
-                };
                 let b_lo = ctx.bar_start[lo] as usize;
                 let nbars = ctx.bar_start[hi] as usize - b_lo;
                 let mut fb = [_mm256_setzero_pd(); CHUNK];
+                let mut el = [0.0f64; CHUNK];
+                let mut fr = [0.0f64; CHUNK];
+                let mut energy = BlockEnergy::new(lo);
                 // Every node before `next_node` has been advanced.
                 let mut next_node = lo;
                 let mut b0 = 0;
                 while b0 < nbars {
                     let n = CHUNK.min(nbars - b0);
-                    forces(ctx, p, &mut out, b_lo, b0, n, &mut fb);
-                    let cur = sums(ctx, p, b_lo, b0, &fb[..n]);
+                    forces::<SAMPLE>(ctx, p, out, b_lo, b0, n, &mut fb, &mut el, &mut fr);
+                    let cur = sums::<SAMPLE>(
+                        ctx,
+                        p,
+                        b_lo,
+                        b0,
+                        &fb[..n],
+                        &el,
+                        &fr,
+                        &mut energy,
+                        &mut out.energy,
+                    );
                     b0 += n;
                     // The nodes before `cur` are complete (`cur` may have bars in the next
                     // chunk); after the last chunk, all of them.
                     let done = if b0 < nbars { cur } else { hi };
-                    advance_range(ctx, p, &mut out, next_node, done);
+                    advance_range(ctx, p, out, next_node, done);
                     next_node = done;
                 }
-                advance_range(ctx, p, &mut out, next_node, hi);
-                out
+                advance_range(ctx, p, out, next_node, hi);
+                if SAMPLE {
+                    energy.finish(&mut out.energy);
+                }
             }
         };
     }

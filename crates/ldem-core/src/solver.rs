@@ -14,8 +14,9 @@
 //! prescribed displacement `x = x0 + amplitude * s(t)` exactly (no accumulated round-off).
 //!
 //! Determinism: bar forces are computed per bar into a buffer, and each node gathers the
-//! forces of its bars in increasing bar order; energies are summed per fixed-size chunk and the
-//! chunk sums added in chunk order. The result does not depend on the number of threads.
+//! forces of its bars in increasing bar order; energies are summed per fixed block of
+//! [`NODE_BLOCK`] nodes (the bar energies per block of the bars' first ends, in bar order) and
+//! the block sums added in block order. The result does not depend on the number of threads.
 //!
 //! Bytes (see [`Solver::bytes`]): per node 144 (x_n, x_{n+1}, v, the force sum, the reference
 //! position, dt/m, mass, constraint index, first-bar index); per bar 65 (ends, l0, EA, eps_p,
@@ -28,8 +29,6 @@ use crate::law::{self, BarState};
 use crate::model::Model;
 use rayon::prelude::*;
 
-/// Bars per chunk of the energy sums (fixed, so sums do not depend on the thread count).
-pub const BAR_CHUNK: usize = 4096;
 pub(crate) const NONE: u32 = u32::MAX;
 const MAX_BARS: usize = 1 << 31;
 
@@ -236,6 +235,8 @@ pub struct Solver {
     crossing_bars: Vec<Vec<u32>>,
     /// Their (secant, largest strain) before the current step.
     crossing_state: Vec<Vec<(f64, f64)>>,
+    /// Per range, the output of the last fused pass (kept to reuse its buffers).
+    outs: Vec<RangeOut>,
     /// The kernel of [`Solver::step`].
     kernel: Kernel,
 }
@@ -250,6 +251,27 @@ pub(crate) struct RangeOut {
     pub(crate) kinetic: Vec<f64>,
     /// The range's bar events, in bar order.
     pub(crate) events: Vec<BarEvent>,
+    /// On a sampled step, per node block of the range in block order: the elastic and the
+    /// fracture energy of the bars whose first end is in the block, each summed in bar order.
+    pub(crate) energy: Vec<[f64; 2]>,
+    /// On a sampled step, the range's damaged and broken bars.
+    pub(crate) damaged: usize,
+    pub(crate) broken: usize,
+}
+
+impl RangeOut {
+    /// Empty, for a range of `blocks` node blocks.
+    pub(crate) fn reset(&mut self, blocks: usize, sample: bool) {
+        self.kinetic.clear();
+        self.kinetic.resize(blocks, 0.0);
+        self.events.clear();
+        self.energy.clear();
+        if sample {
+            self.energy.resize(blocks, [0.0; 2]);
+        }
+        self.damaged = 0;
+        self.broken = 0;
+    }
 }
 
 impl Solver {
@@ -330,6 +352,7 @@ impl Solver {
             partition: Vec::new(),
             crossing_bars: Vec::new(),
             crossing_state: Vec::new(),
+            outs: Vec::new(),
             kernel: Kernel::Auto,
         })
     }
@@ -472,21 +495,35 @@ impl Solver {
                     .map(|&b| (self.secant[b as usize], self.eps_max[b as usize])),
             );
         }
-        let outs = self.fused_pass(s0, s1);
+        if sample {
+            self.fused_pass::<true>(s0, s1);
+        } else {
+            self.fused_pass::<false>(s0, s1);
+        }
         let mut kinetic2 = 0.0;
-        // Ranges are in bar order: their lists one after the other are too.
+        // Ranges are in bar order: their lists one after the other are too; and their node
+        // blocks one after the other are the blocks in order.
         let mut events = Vec::new();
-        for o in outs {
-            events.extend(o.events);
+        let mut sums = BarSums::default();
+        for o in &mut self.outs {
+            events.append(&mut o.events);
             for k in &o.kinetic {
                 kinetic2 += k;
+            }
+            if sample {
+                for &[e, f] in &o.energy {
+                    sums.elastic += e;
+                    sums.fracture += f;
+                }
+                sums.damaged += o.damaged;
+                sums.broken += o.broken;
             }
         }
         let newly_damaged = events
             .iter()
             .filter(|e| e.kind == BarEventKind::Peak)
             .count();
-        let bars = sample.then(|| self.bar_sums());
+        let bars = sample.then_some(sums);
         let (reactions, dwork) = self.reactions();
         std::mem::swap(&mut self.x, &mut self.x_next);
         let report = StepReport {
@@ -537,8 +574,9 @@ impl Solver {
         [t * d[0], t * d[1], t * d[2]]
     }
 
-    /// Second pass: every range evaluates its own bars and advances its nodes.
-    fn fused_pass(&mut self, s0: f64, s1: f64) -> Vec<RangeOut> {
+    /// Second pass: every range evaluates its own bars and advances its nodes, into
+    /// `self.outs`; `SAMPLE`: with the bar sums at `x_n`.
+    fn fused_pass<const SAMPLE: bool>(&mut self, s0: f64, s1: f64) {
         let crossing_bars = &self.crossing_bars;
         let crossing_state = &self.crossing_state;
         let parts = self.partition.clone();
@@ -558,6 +596,8 @@ impl Solver {
             constraints: &self.loading.constraints,
         };
         let bar_start = &self.bar_start;
+        let mut outs = std::mem::take(&mut self.outs);
+        outs.resize_with(parts.len(), RangeOut::default);
         // Disjoint mutable pieces per range.
         let mut pieces = Vec::with_capacity(parts.len());
         {
@@ -591,11 +631,11 @@ impl Solver {
             }
         }
         let ctx = &ctx;
-        parts
-            .par_iter()
+        pieces
+            .into_par_iter()
+            .zip(outs.par_iter_mut())
             .enumerate()
-            .zip(pieces.into_par_iter())
-            .map(|((k, _), mut piece)| {
+            .for_each(|(k, (mut piece, out))| {
                 piece.f.iter_mut().for_each(|v| *v = [0.0; 3]);
                 // The forces of earlier ranges' bars on this range's nodes, in bar order,
                 // from the states those bars had before the step.
@@ -629,71 +669,31 @@ impl Solver {
                         }
                     }
                 }
-                crate::kernel::range_kernel_dispatch(ctx, &mut piece)
-            })
-            .collect()
+                crate::kernel::range_kernel_dispatch::<SAMPLE>(ctx, &mut piece, out)
+            });
+        self.outs = outs;
     }
 
-    /// Elastic and fracture energy and bar counts at `x_n` with the states after this step's
-    /// evaluation (the law gives the same force again), summed per fixed chunk of bars.
-    fn bar_sums(&self) -> BarSums {
+    /// The bar sums by a plain second pass over the bars in bar order: elastic and fracture
+    /// energy and the bar counts at the positions `x` with the current bar states (the law
+    /// evaluated again on a copy of each state). After [`Solver::step`] with `sample`,
+    /// `bar_sums_plain(previous_positions())` is what its report's sums add up to, in another
+    /// order: kept as the reference the fused sums are tested against.
+    pub fn bar_sums_plain(&self, x: &[[f64; 3]]) -> BarSums {
         let m = &self.model;
-        let parts: Vec<BarSums> = (0..m.bar_count().div_ceil(BAR_CHUNK))
-            .into_par_iter()
-            .map(|c| {
-                let bars = c * BAR_CHUNK..((c + 1) * BAR_CHUNK).min(m.bar_count());
-                // The linear law's loop on its own: the same operations as `law::force` and
-                // `law::dissipated`, without the choice of law per bar.
-                if m.softening == law::Softening::Linear {
-                    self.chunk_sums::<true>(bars)
-                } else {
-                    self.chunk_sums::<false>(bars)
-                }
-            })
-            .collect();
-        let mut total = BarSums::default();
-        for p in parts {
-            total.elastic += p.elastic;
-            total.fracture += p.fracture;
-            total.damaged += p.damaged;
-            total.broken += p.broken;
-        }
-        total
-    }
-
-    /// [`Solver::bar_sums`] of the bars `bars`, at the positions `x_n`; `LINEAR`: the model's
-    /// law is the linear one.
-    #[inline(always)]
-    fn chunk_sums<const LINEAR: bool>(&self, bars: std::ops::Range<usize>) -> BarSums {
-        let m = &self.model;
-        let x = &self.x;
+        assert_eq!(x.len(), m.node_count(), "one position per node");
         let mut s = BarSums::default();
-        for b in bars {
+        for b in 0..m.bar_count() {
             let [i, j] = m.ends[b];
             let l = crate::lattice::distance(x[i as usize], x[j as usize]);
             let eps = (l - m.l0[b]) / m.l0[b];
-            let mut st = BarState {
-                secant: self.secant[b],
-                eps_max: self.eps_max[b],
-            };
-            let (f, dissipated) = if LINEAR {
-                let f = if eps < st.eps_max {
-                    let k = if eps < 0.0 { m.ea[b] } else { st.secant };
-                    k * eps
-                } else {
-                    law::soften(&m.params(b), &mut st, eps)
-                };
-                let d = law::dissipated_linear(m.ea[b], m.eps_p[b], st.secant, st.eps_max, m.l0[b]);
-                (f, d)
-            } else {
-                let p = m.params(b);
-                let f = law::force(&p, &mut st, eps);
-                (f, law::dissipated(&p, &st, m.l0[b]))
-            };
+            let p = m.params(b);
+            let mut st = self.bar_state(b);
+            let f = law::force(&p, &mut st, eps);
             s.elastic += law::elastic(f, eps, m.l0[b]);
-            s.fracture += dissipated;
-            s.damaged += usize::from(st.eps_max > m.eps_p[b]);
-            s.broken += usize::from(st.eps_max >= m.eps_r[b]);
+            s.fracture += law::dissipated(&p, &st, m.l0[b]);
+            s.damaged += usize::from(st.is_damaged(&p));
+            s.broken += usize::from(st.is_broken(&p));
         }
         s
     }

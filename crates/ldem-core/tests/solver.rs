@@ -503,3 +503,134 @@ fn every_kernel_equals_plain_kernel_with_bilinear_softening() {
         }
     }
 }
+
+#[test]
+fn sampled_sums_of_the_fused_pass_equal_a_plain_second_pass_on_every_kernel_and_thread_count() {
+    // A perforated 24 x 8 x 8 box (a hole through its thickness at mid-length) with E and Gf
+    // varying per bar and perturbed coordinates, pulled apart until bars break, under the
+    // linear and the bilinear law. Every step is sampled: the elastic and fracture energies and
+    // the bar counts that the fused pass sums must be those of a plain second pass over the
+    // bars (`Solver::bar_sums_plain` at the positions the forces were computed on): the counts
+    // exactly, the energies to 1e-13 relative (the same terms per bar, summed in another order:
+    // per node block instead of all bars in one sum; some 2e4 positive terms each rounded to
+    // half an ulp give far less). Every kernel on 1, 2 and 3 threads gives the same bits.
+    let m = material_1();
+    let l = 0.02;
+    let modules = [24, 8, 8];
+    let mut body = ldem_core::body::Body::full(modules, l).unwrap();
+    let (xc, yc) = (12.0 * l, 4.0 * l);
+    body.remove_where(|c| (c[0] - xc).powi(2) + (c[1] - yc).powi(2) < (2.2 * l).powi(2));
+    assert!(!body.is_full());
+    let mut lattice = body.generate();
+    let nn = lattice.node_count();
+    assert!(nn > 3 * NODE_BLOCK, "{nn} nodes");
+    let setup = TensionSetup::new(&lattice, 4.0, 0.0, Lateral::Free);
+    for (i, p) in lattice.positions.iter_mut().enumerate() {
+        for a in 0..3 {
+            p[a] += 0.05 * l * (uniform(11, (3 * i + a) as u64) - 0.5) * 2.0;
+        }
+    }
+    let nb = lattice.bar_count();
+    let fields = BarFields {
+        young_modulus: Some(
+            (0..nb)
+                .map(|b| m.young_modulus * (1.0 + 0.6 * (uniform(12, b as u64) - 0.5)))
+                .collect(),
+        ),
+        fracture_energy: Some(
+            (0..nb)
+                .map(|b| m.fracture_energy * (1.0 + 0.8 * (uniform(13, b as u64) - 0.5)))
+                .collect(),
+        ),
+    };
+    let pools: Vec<rayon::ThreadPool> = (1..=3)
+        .map(|t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+        })
+        .collect();
+    let laws = [
+        ldem_core::law::Softening::Linear,
+        ldem_core::law::Softening::Bilinear {
+            knee_force: 1.0 / 3.0,
+            knee_strain: 0.15,
+        },
+    ];
+    for law in laws {
+        let mut model = Model::new(&lattice, &m, &fields);
+        model.set_softening(law);
+        let dt = 0.9 * 2.0 / timestep::gershgorin(&model);
+        let mut runs: Vec<(Kernel, usize, Solver)> = Vec::new();
+        for k in Kernel::supported() {
+            for t in 0..pools.len() {
+                let mut s = Solver::new(model.clone(), setup.loading.clone(), dt).unwrap();
+                s.set_kernel(k).unwrap();
+                runs.push((k, t, s));
+            }
+        }
+        let (mut worst_elastic, mut worst_fracture) = (0.0f64, 0.0f64);
+        let mut last = ldem_core::solver::BarSums::default();
+        let mut checked = 0;
+        for n in 0..1200 {
+            let sums: Vec<_> = runs
+                .iter_mut()
+                .map(|(_, t, s)| pools[*t].install(|| s.step(true)).bars.unwrap())
+                .collect();
+            let bits = |b: &ldem_core::solver::BarSums| {
+                (
+                    b.elastic.to_bits(),
+                    b.fracture.to_bits(),
+                    b.damaged,
+                    b.broken,
+                )
+            };
+            for ((k, t, _), b) in runs.iter().zip(&sums) {
+                assert_eq!(
+                    bits(b),
+                    bits(&sums[0]),
+                    "{law:?}, step {n}: {k} on {} threads {b:?} against {:?} on {} threads {:?}",
+                    t + 1,
+                    runs[0].0,
+                    runs[0].1 + 1,
+                    sums[0]
+                );
+            }
+            if n % 8 == 0 || n >= 1190 {
+                let s = &runs[0].2;
+                let plain = s.bar_sums_plain(s.previous_positions());
+                let fused = sums[0];
+                assert_eq!(
+                    (fused.damaged, fused.broken),
+                    (plain.damaged, plain.broken),
+                    "{law:?}, step {n}"
+                );
+                let rel = |a: f64, b: f64| {
+                    if a == b { 0.0 } else { (a - b).abs() / b.abs() }
+                };
+                let (re, rf) = (
+                    rel(fused.elastic, plain.elastic),
+                    rel(fused.fracture, plain.fracture),
+                );
+                assert!(
+                    re <= 1e-13 && rf <= 1e-13,
+                    "{law:?}, step {n}: fused {fused:?}, plain {plain:?}"
+                );
+                worst_elastic = worst_elastic.max(re);
+                worst_fracture = worst_fracture.max(rf);
+                checked += 1;
+            }
+            last = sums[0];
+        }
+        eprintln!(
+            "{law:?}: {checked} samples, worst relative differences {worst_elastic:e} (elastic), \
+             {worst_fracture:e} (fracture); at the end {last:?}"
+        );
+        assert!(
+            last.broken > 0 && last.damaged > last.broken && last.fracture > 0.0,
+            "{law:?}: the run must soften and break bars: {last:?}"
+        );
+        assert!(last.elastic > 0.0);
+    }
+}
