@@ -190,6 +190,7 @@ pub(crate) fn bar_terms(
 /// The energy sums of the node block being walked on a sampled step: the bars whose first end
 /// is in the block, in bar order, from 0. Ranges are whole node blocks, so these sums, and so
 /// the step's totals (the blocks in order), are the same on any thread count.
+#[derive(Clone, Copy)]
 pub(crate) struct BlockEnergy {
     lo: usize,
     block: usize,
@@ -211,15 +212,21 @@ impl BlockEnergy {
         }
     }
 
-    /// Adds the terms of a bar whose first end is `i` (bars come in increasing order).
+    /// Moves to the block of node `i` (nodes come in increasing order), storing the sums of
+    /// the block left.
     #[inline(always)]
-    pub(crate) fn add(&mut self, sums: &mut [[f64; 2]], i: usize, elastic: f64, fracture: f64) {
+    pub(crate) fn enter(&mut self, sums: &mut [[f64; 2]], i: usize) {
         if i >= self.end {
             sums[self.block] = [self.elastic, self.fracture];
             self.block = (i - self.lo) / NODE_BLOCK;
             self.end = self.lo + (self.block + 1) * NODE_BLOCK;
             [self.elastic, self.fracture] = sums[self.block];
         }
+    }
+
+    /// Adds the terms of a bar whose first end is in the block entered last.
+    #[inline(always)]
+    pub(crate) fn add(&mut self, elastic: f64, fracture: f64) {
         self.elastic += elastic;
         self.fracture += fracture;
     }
@@ -412,7 +419,8 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
                 acc = p.f[i - lo];
             }
             if SAMPLE {
-                energy.add(&mut out.energy, i, el[k], fr[k]);
+                energy.enter(&mut out.energy, i);
+                energy.add(el[k], fr[k]);
             }
             acc[0] += fb[0];
             acc[1] += fb[1];
@@ -649,20 +657,22 @@ mod simd {
     /// The bar-sum terms of bars `g..g + 4` of the model (`r..r + 4` of the range) from
     /// their forces and strains: [`bar_terms`] lane by lane (the linear law in vector
     /// registers, the same operations as `law::elastic` and `law::dissipated_linear`), the
-    /// energies into `el` and `fr`, the counts into `out`.
+    /// energies into `el` and `fr`; the damaged and broken lanes counted in `counts` (one
+    /// 64-bit count per lane, of each).
     #[inline]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
     fn terms4(
         ctx: &Ctx,
         p: &Piece,
-        out: &mut RangeOut,
         g: usize,
         r: usize,
         force: __m256d,
         eps: __m256d,
+        linear: bool,
         el: &mut [f64],
         fr: &mut [f64],
+        counts: &mut [__m256i; 2],
     ) {
         let m = ctx.m;
         let el: &mut [f64; B4] = el.try_into().unwrap();
@@ -677,7 +687,7 @@ mod simd {
         let em = load4(&p.em[r..r + B4]);
         let ep = load4(&m.eps_p[g..g + B4]);
         let er = load4(&m.eps_r[g..g + B4]);
-        if m.softening == crate::law::Softening::Linear {
+        if linear {
             // 0.5 l0 (ea ep ep - sec em em + (ea ep + sec em) (em - ep)).
             let ea = load4(&m.ea[g..g + B4]);
             let aep = _mm256_mul_pd(ea, ep);
@@ -699,10 +709,11 @@ mod simd {
                 fr[q] = bar_terms(m, g + q, p.se[r + q], p.em[r + q], f4[q], e4[q]).1;
             }
         }
-        let damaged = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(em, ep));
-        let broken = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(em, er));
-        out.damaged += damaged.count_ones() as usize;
-        out.broken += broken.count_ones() as usize;
+        // A true comparison is all ones, -1 as an integer.
+        let damaged = _mm256_castpd_si256(_mm256_cmp_pd::<_CMP_GT_OQ>(em, ep));
+        let broken = _mm256_castpd_si256(_mm256_cmp_pd::<_CMP_GE_OQ>(em, er));
+        counts[0] = _mm256_sub_epi64(counts[0], damaged);
+        counts[1] = _mm256_sub_epi64(counts[1], broken);
     }
 
     /// Phase A for bars `b0..b0 + n` of the range (`n <= CHUNK`): their force vectors in
@@ -781,6 +792,8 @@ mod simd {
         }
         // A2: strain, law, t = F / l and t d.
         let g0 = b_lo + b0;
+        let linear = m.softening == crate::law::Softening::Linear;
+        let mut counts = [_mm256_setzero_si256(); 2];
         for q in 0..nv / B4 {
             let k = q * B4;
             let g = g0 + k;
@@ -805,13 +818,14 @@ mod simd {
                 terms4(
                     ctx,
                     p,
-                    out,
                     g,
                     r,
                     force,
                     eps,
+                    linear,
                     &mut el[k..k + B4],
                     &mut fr[k..k + B4],
+                    &mut counts,
                 );
             }
             let t = _mm256_div_pd(force, l);
@@ -821,6 +835,16 @@ mod simd {
             f4[2] = _mm256_mul_pd(_mm256_permute4x64_pd::<0xAA>(t), f4[2]);
             f4[3] = _mm256_mul_pd(_mm256_permute4x64_pd::<0xFF>(t), f4[3]);
         }
+        let mut lanes = [[0u64; B4]; 2];
+        if SAMPLE {
+            // SAFETY: each array is 32 writable bytes.
+            unsafe {
+                _mm256_storeu_si256(lanes[0].as_mut_ptr().cast(), counts[0]);
+                _mm256_storeu_si256(lanes[1].as_mut_ptr().cast(), counts[1]);
+            }
+        }
+        let mut damaged: u64 = lanes[0].iter().sum();
+        let mut broken: u64 = lanes[1].iter().sum();
         for (k, f) in fb.iter_mut().enumerate().take(n).skip(nv) {
             let (g, r) = (g0 + k, b0 + k);
             let [i, j] = m.ends[g];
@@ -839,12 +863,16 @@ mod simd {
             );
             *f = fv;
             if SAMPLE {
-                let (e, d, damaged, broken) = bar_terms(m, g, p.se[r], p.em[r], force, eps);
+                let (e, d, dam, brk) = bar_terms(m, g, p.se[r], p.em[r], force, eps);
                 el[k] = e;
                 fr[k] = d;
-                out.damaged += usize::from(damaged);
-                out.broken += usize::from(broken);
+                damaged += u64::from(dam);
+                broken += u64::from(brk);
             }
+        }
+        if SAMPLE {
+            out.damaged += damaged as usize;
+            out.broken += broken as usize;
         }
     }
 
@@ -912,15 +940,23 @@ mod simd {
         let ends = &ctx.m.ends[b_lo + b0..b_lo + b0 + fb.len()];
         let mut cur = ends[0][0] as usize;
         let mut acc = load3(&p.f[cur - lo]);
+        // In registers: the block changes only with the node.
+        let mut en = *energy;
+        if SAMPLE {
+            en.enter(block_sums, cur);
+        }
         for (k, (&[i, j], &f)) in ends.iter().zip(fb).enumerate() {
             let (i, j) = (i as usize, j as usize);
             if i != cur {
                 store3(&mut p.f[cur - lo], acc);
                 cur = i;
                 acc = load3(&p.f[i - lo]);
+                if SAMPLE {
+                    en.enter(block_sums, i);
+                }
             }
             if SAMPLE {
-                energy.add(block_sums, i, el[k], fr[k]);
+                en.add(el[k], fr[k]);
             }
             acc = _mm256_add_pd(acc, f);
             if j < hi {
@@ -928,6 +964,7 @@ mod simd {
             }
         }
         store3(&mut p.f[cur - lo], acc);
+        *energy = en;
         cur
     }
 

@@ -22,7 +22,9 @@
 //! position, dt/m, mass, constraint index, first-bar index); per bar 65 (ends, l0, EA, eps_p,
 //! eps_r, fracture area, family, secant stiffness, largest strain). A step streams, per bar,
 //! only the ends, l0, EA, the secant and the largest strain (40 bytes): eps_p and eps_r are read
-//! on the softening branch alone, and no per-bar force is stored.
+//! on the softening branch alone, and no per-bar force is stored. A sampled step reads eps_p
+//! and eps_r of every bar too (56 bytes), for the fracture energy and the bar counts, in the
+//! same pass.
 
 use crate::kernel::{Kernel, KernelError};
 use crate::law::{self, BarState};
@@ -480,6 +482,10 @@ impl Solver {
     /// a copy of its state taken before the step (the law gives the same force from the same
     /// strain and state). So a step is one parallel region, and every node sums its bar forces
     /// in increasing bar order whatever the split, exactly as [`Solver::step_plain`] does.
+    ///
+    /// With `sample`, the same pass also takes each bar's elastic and fracture energy and its
+    /// damaged and broken flags from the force, strain and new state it has just computed
+    /// (a crossing bar by its own range only): no second pass over the bars.
     pub fn step(&mut self, sample: bool) -> StepReport {
         self.partition_for(rayon::current_num_threads());
         let t = self.time();
