@@ -591,7 +591,10 @@ fn run<'py>(
         Some(o) => Some(RunDir::create(o, &case, force).map_err(|e| py_err(py, e))?),
         None => None,
     };
-    let prepared = py.detach(|| prepare(&case));
+    // On a pool of the run's threads, dropped after: no thread outlives the call.
+    let pool_threads = threads.unwrap_or(case.run.threads as usize);
+    let prepared = py
+        .detach(|| ldem_run::thread_pool(pool_threads).and_then(|p| p.install(|| prepare(&case))));
     let prepared = match prepared {
         Ok(p) => p,
         Err(e) => {

@@ -357,8 +357,14 @@ impl RunDir {
     }
 
     /// Writes what a run leaves: `history.csv`, `final.vtu`, the last frame and
-    /// `lattice.pvd`, the pictures, `summary.json`, and the status.
+    /// `lattice.pvd`, the pictures, `summary.json`, and the status. The parallel parts run on
+    /// a pool of the run's thread count made for them and dropped after: no thread outlives
+    /// the call (a library caller's process keeps the threads it had).
     pub fn finish(&mut self, result: &RunResult) -> Result<(), Error> {
+        ldem_run::thread_pool(result.threads)?.install(|| self.write_end(result))
+    }
+
+    fn write_end(&mut self, result: &RunResult) -> Result<(), Error> {
         let dir = self.dir.clone();
         if let Some(ev) = &mut self.events {
             ev.flush(true)?;

@@ -347,8 +347,15 @@ pub fn run(
     options: &RunOptions,
     observer: &mut (impl Observer + Send),
 ) -> Result<RunResult, Error> {
-    let prepared = prepare(case)?;
-    run_prepared(case, prepared, options, None, observer)
+    // The preparation's parallel parts (the time-step bound) on the run's pool too: no
+    // thread outlives the run.
+    let threads = options.threads.unwrap_or(case.run.threads as usize);
+    let pool = thread_pool(threads)?;
+    let threads = pool.current_num_threads();
+    pool.install(|| {
+        let prepared = prepare(case)?;
+        run_in_pool(case, prepared, options, None, threads, observer)
+    })
 }
 
 /// A thread pool of `n` threads (0: one per core).
