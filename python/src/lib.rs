@@ -610,43 +610,25 @@ fn run<'py>(
         stop: Some(stop.clone()),
     };
     let figures = Progress::default();
-    let done = AtomicBool::new(false);
-    let mut pending: Option<PyErr> = None;
     let start = Instant::now();
     let mut last_print = Instant::now();
-    let result = std::thread::scope(|scope| {
-        let worker = scope.spawn(|| {
+    let (result, pending) = polling(
+        py,
+        &stop,
+        || {
             let mut watch = Watch {
                 progress: &figures,
                 dir: dir.as_mut(),
             };
-            let r = ldem_run::run_prepared(&case, prepared, &options, None, &mut watch);
-            done.store(true, Ordering::Release);
-            r
-        });
-        while !done.load(Ordering::Acquire) {
-            py.detach(|| {
-                let until = Instant::now() + Duration::from_millis(50);
-                while !done.load(Ordering::Acquire) && Instant::now() < until {
-                    std::thread::sleep(Duration::from_millis(2));
-                }
-            });
-            if pending.is_none()
-                && let Err(e) = py.check_signals()
-            {
-                stop.store(true, Ordering::Relaxed);
-                pending = Some(e);
-            }
+            ldem_run::run_prepared(&case, prepared, &options, None, &mut watch)
+        },
+        |py| {
             if progress && last_print.elapsed() >= Duration::from_secs(2) {
                 last_print = Instant::now();
                 print_progress(py, &figures, start);
             }
-        }
-        match worker.join() {
-            Ok(r) => r,
-            Err(p) => std::panic::resume_unwind(p),
-        }
-    });
+        },
+    );
     let result = match result {
         Ok(r) => r,
         Err(e) => {
@@ -751,12 +733,13 @@ fn scale_make_similar(
 }
 
 /// Runs `f` on a scoped thread with the GIL released, polling Python's signals every 50 ms
-/// on the calling thread; a pending signal sets `stop`, and its exception is returned once
-/// `f` has returned.
-fn polling<T: Send>(
-    py: Python<'_>,
+/// on the calling thread (and calling `tick` there, with the GIL); a pending signal sets
+/// `stop`, and its exception is returned once `f` has returned.
+fn polling<'py, T: Send>(
+    py: Python<'py>,
     stop: &AtomicBool,
     f: impl FnOnce() -> T + Send,
+    mut tick: impl FnMut(Python<'py>),
 ) -> (T, Option<PyErr>) {
     let done = AtomicBool::new(false);
     let mut pending = None;
@@ -779,6 +762,7 @@ fn polling<T: Send>(
                 stop.store(true, Ordering::Relaxed);
                 pending = Some(e);
             }
+            tick(py);
         }
         match worker.join() {
             Ok(v) => v,
@@ -801,7 +785,7 @@ fn study<'py, T: Send>(
         stop: Some(stop.clone()),
         ..Default::default()
     };
-    let (r, pending) = polling(py, &stop, || go(&options));
+    let (r, pending) = polling(py, &stop, || go(&options), |_| {});
     if let Some(e) = pending {
         return Err(e);
     }

@@ -1,11 +1,9 @@
 //! The `ldem` command as a user runs it: outputs, error paths and exit codes.
 
-use assert_cmd::Command;
-use std::path::Path;
+mod common;
+use common::{checkpoint_header, checkpoint_step, ldem, ldem_path, stderr_of};
 
-fn ldem() -> Command {
-    Command::cargo_bin("ldem").unwrap()
-}
+use std::path::Path;
 
 /// A small, fast version of the default case.
 const SMALL: [&str; 4] = [
@@ -14,10 +12,6 @@ const SMALL: [&str; 4] = [
     "--set",
     "output.samples=50",
 ];
-
-fn stderr_of(out: &std::process::Output) -> String {
-    String::from_utf8_lossy(&out.stderr).to_string()
-}
 
 #[test]
 fn run_writes_every_output() {
@@ -403,10 +397,6 @@ fn plot_command_and_its_errors() {
     expect_error(&["plot", "/nonexistent/run"], 74, &["/nonexistent/run"]);
 }
 
-fn ldem_path() -> std::path::PathBuf {
-    assert_cmd::cargo::cargo_bin("ldem")
-}
-
 fn summary_without_timing(dir: &Path) -> String {
     std::fs::read_to_string(dir.join("summary.json"))
         .unwrap()
@@ -416,42 +406,6 @@ fn summary_without_timing(dir: &Path) -> String {
         })
         .collect::<Vec<_>>()
         .join("\n")
-}
-
-/// The checkpoint's bytes from `LDEMCKP5` to its step, read from the file's layout
-/// (ldem-io's checkpoint.rs: the magic, the file's length and its complement, the version,
-/// the commit and the case text, each a u64 length and bytes, then the step, all
-/// little-endian; an 8-byte checksum ends the file): the offset just past the step and the
-/// step.
-fn checkpoint_header(b: &[u8]) -> Option<(usize, u64)> {
-    let u64_at = |at: usize| -> Option<u64> {
-        Some(u64::from_le_bytes(
-            b.get(at..at.checked_add(8)?)?.try_into().ok()?,
-        ))
-    };
-    if b.get(..8)? != b"LDEMCKP5" {
-        return None;
-    }
-    let mut at: usize = 24;
-    for _ in 0..3 {
-        at = at
-            .checked_add(8)?
-            .checked_add(usize::try_from(u64_at(at)?).ok()?)?;
-    }
-    Some((at + 8, u64_at(at)?))
-}
-
-/// The step of the checkpoint in a run directory, from its first 64 KiB; `None` if there is
-/// none or it cannot be read.
-fn checkpoint_step(dir: &Path) -> Option<u64> {
-    use std::io::Read;
-    let mut b = Vec::new();
-    std::fs::File::open(dir.join("checkpoint.bin"))
-        .ok()?
-        .take(1 << 16)
-        .read_to_end(&mut b)
-        .ok()?;
-    checkpoint_header(&b).map(|h| h.1)
 }
 
 /// The step and the per-bar (secant stiffness, largest strain) of the checkpoint in a run

@@ -1,12 +1,11 @@
 //! What users expect of a command-line tool: completions, a manual page, short flags, the
 //! version with its commit, exit codes in every help, and an export of the final state.
 
+mod common;
 use assert_cmd::Command;
-use std::path::Path;
+use common::ldem;
 
-fn ldem() -> Command {
-    Command::cargo_bin("ldem").unwrap()
-}
+use std::path::Path;
 
 fn stdout(args: &[&str]) -> String {
     let out = ldem().args(args).output().unwrap();

@@ -1,16 +1,10 @@
 //! Acoustic emission from the command: `output.events` records the bar events, `ldem events`
 //! reads them as AE events and b-values, `ldem plot --table` draws their columns.
 
-use assert_cmd::Command;
+mod common;
+use common::{ldem, stderr_of};
+
 use std::path::Path;
-
-fn ldem() -> Command {
-    Command::cargo_bin("ldem").unwrap()
-}
-
-fn stderr_of(out: &std::process::Output) -> String {
-    String::from_utf8_lossy(&out.stderr).to_string()
-}
 
 fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()

@@ -1,22 +1,12 @@
 //! Run and study directories that cannot be corrupted: checksummed checkpoints, a lock per
 //! directory, resume messages, atomic writes, and studies that survive a kill.
 
-use assert_cmd::Command;
+mod common;
+use common::{checkpoint_step, ldem, ldem_path, stderr_of};
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-
-fn ldem() -> Command {
-    Command::cargo_bin("ldem").unwrap()
-}
-
-fn ldem_path() -> PathBuf {
-    assert_cmd::cargo::cargo_bin("ldem")
-}
-
-fn stderr_of(out: &std::process::Output) -> String {
-    String::from_utf8_lossy(&out.stderr).to_string()
-}
 
 /// A run of a few seconds with a checkpoint every 10 steps, no VTK, no pictures.
 const RUN: [&str; 8] = [
@@ -29,28 +19,6 @@ const RUN: [&str; 8] = [
     "--set",
     "run.checkpoint_every=\"10 steps\"",
 ];
-
-/// The step of a run directory's checkpoint, from its header (the magic, the length and its
-/// complement, then the version, the commit and the case text, each a u64 length and its
-/// bytes, then the step); `None` if there is none or it is not complete.
-fn checkpoint_step(dir: &Path) -> Option<u64> {
-    let b = std::fs::read(dir.join("checkpoint.bin")).ok()?;
-    let u64_at = |at: usize| -> Option<u64> {
-        Some(u64::from_le_bytes(
-            b.get(at..at.checked_add(8)?)?.try_into().ok()?,
-        ))
-    };
-    if b.get(..8)? != b"LDEMCKP5" {
-        return None;
-    }
-    let mut at: usize = 24;
-    for _ in 0..3 {
-        at = at
-            .checked_add(8)?
-            .checked_add(usize::try_from(u64_at(at)?).ok()?)?;
-    }
-    u64_at(at)
-}
 
 /// Every file under `dir` (relative path) with its bytes.
 fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {

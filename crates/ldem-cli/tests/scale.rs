@@ -1,12 +1,10 @@
 //! `ldem scale` as a user runs it: groups, compare, make, verify and predict, on the paper's
 //! example cases and on small lattices (20 x 4 x 4 modules) that run in a second.
 
-use assert_cmd::Command;
-use std::path::{Path, PathBuf};
+mod common;
+use common::ldem;
 
-fn ldem() -> Command {
-    Command::cargo_bin("ldem").unwrap()
-}
+use std::path::{Path, PathBuf};
 
 fn examples() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper")

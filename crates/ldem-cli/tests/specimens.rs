@@ -1,16 +1,10 @@
 //! Specimens and tests from case files: shapes, notches, voxel files, the test kinds' columns
 //! and summary keys, and the errors of bad specimen input.
 
-use assert_cmd::Command;
+mod common;
+use common::{ldem, stderr_of};
+
 use std::path::Path;
-
-fn ldem() -> Command {
-    Command::cargo_bin("ldem").unwrap()
-}
-
-fn stderr_of(out: &std::process::Output) -> String {
-    String::from_utf8_lossy(&out.stderr).to_string()
-}
 
 /// Writes an `.npy` file of `u1` values in C order (NumPy's version-1 format).
 fn write_npy(path: &Path, shape: &[usize], data: &[u8], descr: &str) {

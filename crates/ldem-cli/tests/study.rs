@@ -5,13 +5,11 @@
 //! (strain rate 0.2 1/s, peak after about 600 steps), damped (Df = 2000 1/s) and ramped, so
 //! that the tension test is quasi-static.
 
-use assert_cmd::Command;
+mod common;
+use common::{ldem, stderr_of};
+
 use std::collections::HashMap;
 use std::path::Path;
-
-fn ldem() -> Command {
-    Command::cargo_bin("ldem").unwrap()
-}
 
 const CASE: &str = r#"
 name = "tiny"
@@ -37,10 +35,6 @@ fn write_case(dir: &Path) -> std::path::PathBuf {
     let p = dir.join("case.toml");
     std::fs::write(&p, CASE).unwrap();
     p
-}
-
-fn stderr_of(o: &std::process::Output) -> String {
-    String::from_utf8_lossy(&o.stderr).to_string()
 }
 
 fn read(p: &Path) -> String {
