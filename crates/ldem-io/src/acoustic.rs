@@ -27,6 +27,12 @@ fn opt(v: Option<f64>) -> String {
     v.map(|x| format!("{x:e}")).unwrap_or_default()
 }
 
+/// The strain and stress cells at time `t` (empty without a history).
+fn load_cells(rows: &[Sample], t: f64) -> (String, String) {
+    let l = load_at(rows, t);
+    (opt(l.map(|l| l.0)), opt(l.map(|l| l.1)))
+}
+
 /// `ae_events.csv`.
 pub fn ae_events_csv(a: &Analysis, rows: &[Sample]) -> String {
     let mut s = String::from(
@@ -35,14 +41,13 @@ pub fn ae_events_csv(a: &Analysis, rows: &[Sample]) -> String {
     let mut total = 0.0;
     for (k, (e, m)) in a.events.iter().zip(&a.magnitudes).enumerate() {
         total += e.energy;
-        let (strain, stress) =
-            load_at(rows, e.time).map_or((None, None), |(a, b)| (Some(a), Some(b)));
+        let (strain, stress) = load_cells(rows, e.time);
         let _ = writeln!(
             s,
             "{:e},{},{},{:e},{:e},{:e},{},{:e},{},{},{:e}",
             e.time,
-            opt(strain),
-            opt(stress),
+            strain,
+            stress,
             e.centroid[0],
             e.centroid[1],
             e.centroid[2],
@@ -61,9 +66,8 @@ pub fn ae_events_csv(a: &Analysis, rows: &[Sample]) -> String {
 pub fn b_value_csv(a: &Analysis, rows: &[Sample]) -> String {
     let mut s = String::from("time,strain,stress,b,se_aki,se_shi_bolt,mc,n\n");
     for w in &a.windows {
-        let (strain, stress) =
-            load_at(rows, w.time).map_or((None, None), |(a, b)| (Some(a), Some(b)));
-        let _ = write!(s, "{:e},{},{},", w.time, opt(strain), opt(stress));
+        let (strain, stress) = load_cells(rows, w.time);
+        let _ = write!(s, "{:e},{},{},", w.time, strain, stress);
         match w.b {
             Some(b) => {
                 let _ = writeln!(
