@@ -537,7 +537,7 @@ fn result_dict<'py>(
         "bar_family",
         "i8",
         (nb,),
-        i64_bytes(py, m.family.iter().map(|&f| f as i64)),
+        i64_bytes(py, (0..nb).map(|b| m.family(b) as i64)),
     ))?;
     fin.append(("bar_damage", "f8", (nb,), f64_bytes(py, s.damage())))?;
     fin.append(("bar_strain", "f8", (nb,), f64_bytes(py, strain)))?;

@@ -210,11 +210,12 @@ pub fn prepare(case: &Case) -> Result<Prepared, Error> {
     if let Some(w) = worst {
         match case.random.unstable_bars {
             crate::case::UnstablePolicy::Clip if case.random.is_random() => {
-                for b in 0..model.bar_count() {
-                    if model.eps_r[b] < model.eps_p[b] {
-                        model.eps_r[b] = model.eps_p[b];
-                    }
-                }
+                model.update_bars(|_, mut k| {
+                    (k.eps_r < k.eps_p).then(|| {
+                        k.eps_r = k.eps_p;
+                        k
+                    })
+                });
                 report.push(format!(
                     "{n} bars had kr < 1 (worst {:.4}, bar {}): clipped to kr = 1 (random.unstable_bars = \"clip\"); they dissipate EA eps_p^2 l0 / 2, more than their Gf A_f",
                     w.kr, w.bar

@@ -321,7 +321,7 @@ pub fn crack_energy(
     // The nominal strain at which the ligament has opened by the largest rupture strain of
     // its bars over a module, twice over: past any complete separation.
     let kr_max = (0..model.bar_count())
-        .map(|b| model.eps_r[b] / model.eps_p[b])
+        .map(|b| model.eps_r(b) / model.eps_p(b))
         .fold(1.0, f64::max);
     let time_to_eps_p = TRANSITS_TO_FT * transit;
     let ramp_time = 0.5 * time_to_eps_p;
@@ -366,14 +366,16 @@ pub fn crack_energy(
 /// module of a loaded face get [`END_FACTOR`] times their `eps_p` and `eps_r` (`kr` unchanged).
 fn strengthen_ends(model: &mut Model, length: f64, module_size: f64) {
     let tol = 1e-9 * module_size;
-    for b in 0..model.bar_count() {
-        let [i, j] = model.ends[b];
-        let x = 0.5 * (model.positions[i as usize][0] + model.positions[j as usize][0]);
-        if x <= module_size + tol || x >= length - module_size - tol {
-            model.eps_p[b] *= END_FACTOR;
-            model.eps_r[b] *= END_FACTOR;
-        }
-    }
+    let (ends, positions) = (model.ends.clone(), model.positions.clone());
+    model.update_bars(|b, mut k| {
+        let [i, j] = ends[b];
+        let x = 0.5 * (positions[i as usize][0] + positions[j as usize][0]);
+        (x <= module_size + tol || x >= length - module_size - tol).then(|| {
+            k.eps_p *= END_FACTOR;
+            k.eps_r *= END_FACTOR;
+            k
+        })
+    });
 }
 
 /// Checks the inputs of a calibration.
@@ -553,14 +555,16 @@ mod tests {
         let transit = length / mat.wave_speed();
         mat.damping = 0.1 / transit;
         let mut model = Model::new(&lattice, &mat, &BarFields::default());
-        for b in 0..model.bar_count() {
-            let [i, j] = model.ends[b];
-            let x = 0.5 * (model.positions[i as usize][0] + model.positions[j as usize][0]);
-            if x < 1.0001 * l || x > length - 1.0001 * l {
-                model.eps_p[b] *= 2.0;
-                model.eps_r[b] *= 2.0;
-            }
-        }
+        let (ends, positions) = (model.ends.clone(), model.positions.clone());
+        model.update_bars(|b, mut k| {
+            let [i, j] = ends[b];
+            let x = 0.5 * (positions[i as usize][0] + positions[j as usize][0]);
+            (x < 1.0001 * l || x > length - 1.0001 * l).then(|| {
+                k.eps_p *= 2.0;
+                k.eps_r *= 2.0;
+                k
+            })
+        });
         model.sort_bars();
         // ft / E reached after 30 transits (the definition: 20), velocity ramped over 10.
         let ramp = 10.0 * transit;

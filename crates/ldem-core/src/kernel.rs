@@ -178,7 +178,7 @@ pub(crate) fn bar_terms(
 ) -> (f64, f64, bool, bool) {
     let p = m.params(b);
     let s = BarState { secant, eps_max };
-    let l0 = m.l0[b];
+    let l0 = m.l0(b);
     (
         law::elastic(f, eps, l0),
         law::dissipated(&p, &s, l0),
@@ -314,10 +314,8 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
     let b_lo = ctx.bar_start[lo] as usize;
     let b_hi = ctx.bar_start[hi] as usize;
     let ends = &m.ends[b_lo..b_hi];
-    let l0 = &m.l0[b_lo..b_hi];
-    let ea = &m.ea[b_lo..b_hi];
-    let eps_p = &m.eps_p[b_lo..b_hi];
-    let eps_r = &m.eps_r[b_lo..b_hi];
+    let cls = &m.class[b_lo..b_hi];
+    let table = &m.table;
     let x = ctx.x;
     let mut next_node = lo;
     let mut cur = usize::MAX;
@@ -334,7 +332,7 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
             let (xi, xj) = (x[i as usize], x[j as usize]);
             d[k] = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
             l2[k] = d[k][0] * d[k][0] + d[k][1] * d[k][1] + d[k][2] * d[k][2];
-            l0b[k] = l0[k0 + k];
+            l0b[k] = table.l0[cls[k0 + k] as usize];
         }
         let mut l = [0.0f64; BATCH];
         let mut eps = [0.0f64; BATCH];
@@ -349,10 +347,14 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
         if n == BATCH {
             let se = &p.se[k0..k0 + BATCH];
             let em = &p.em[k0..k0 + BATCH];
-            let ea = &ea[k0..k0 + BATCH];
+            let cls = &cls[k0..k0 + BATCH];
             for k in 0..BATCH {
                 let e = eps[k];
-                let kk = if e < 0.0 { ea[k] } else { se[k] };
+                let kk = if e < 0.0 {
+                    table.ea[cls[k] as usize]
+                } else {
+                    se[k]
+                };
                 force[k] = kk * e;
                 slow |= e >= em[k];
             }
@@ -363,16 +365,17 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
             for k in 0..n {
                 let kb = k0 + k;
                 let e = eps[k];
+                let c = cls[kb] as usize;
                 force[k] = if e < p.em[kb] {
-                    let kk = if e < 0.0 { ea[kb] } else { p.se[kb] };
+                    let kk = if e < 0.0 { table.ea[c] } else { p.se[kb] };
                     kk * e
                 } else {
                     eval_slow(
-                        ea[kb],
+                        table.ea[c],
                         &mut p.se[kb],
                         &mut p.em[kb],
-                        eps_p[kb],
-                        eps_r[kb],
+                        table.eps_p[c],
+                        table.eps_r[c],
                         e,
                         b_lo + kb,
                         &mut out.events,
@@ -560,6 +563,20 @@ mod simd {
         unsafe { _mm256_loadu_pd(a.as_ptr()) }
     }
 
+    /// `(table[c[0]], .., table[c[3]])` for the classes `c` of four bars.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn gather4(table: &[f64], c: &[u32]) -> __m256d {
+        let c: &[u32; B4] = c.try_into().unwrap();
+        debug_assert!(c.iter().all(|&k| (k as usize) < table.len()));
+        // SAFETY: `c` is 16 readable bytes; every class indexes the table (a model's classes
+        // are entries of its table, `Model::classes`), so the four loads are in bounds.
+        unsafe {
+            let idx = _mm_loadu_si128(c.as_ptr().cast());
+            _mm256_i32gather_pd::<8>(table.as_ptr(), idx)
+        }
+    }
+
     /// Position of node `n` as `(x, y, z, *)` from the flattened positions: one 32-byte load
     /// reaching into the next node where there is one (lane 3 is never used), else three.
     #[inline]
@@ -678,18 +695,19 @@ mod simd {
         let el: &mut [f64; B4] = el.try_into().unwrap();
         let fr: &mut [f64; B4] = fr.try_into().unwrap();
         let half = _mm256_set1_pd(0.5);
-        let l0 = load4(&m.l0[g..g + B4]);
+        let cls = &m.class[g..g + B4];
+        let l0 = gather4(&m.table.l0, cls);
         // 0.5 f eps l0, from the left.
         let e = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(half, force), eps), l0);
         // SAFETY: `el` is 32 writable bytes.
         unsafe { _mm256_storeu_pd(el.as_mut_ptr(), e) };
         let sec = load4(&p.se[r..r + B4]);
         let em = load4(&p.em[r..r + B4]);
-        let ep = load4(&m.eps_p[g..g + B4]);
-        let er = load4(&m.eps_r[g..g + B4]);
+        let ep = gather4(&m.table.eps_p, cls);
+        let er = gather4(&m.table.eps_r, cls);
         if linear {
             // 0.5 l0 (ea ep ep - sec em em + (ea ep + sec em) (em - ep)).
-            let ea = load4(&m.ea[g..g + B4]);
+            let ea = gather4(&m.table.ea, cls);
             let aep = _mm256_mul_pd(ea, ep);
             let sem = _mm256_mul_pd(sec, em);
             let a = _mm256_sub_pd(_mm256_mul_pd(aep, ep), _mm256_mul_pd(sem, em));
@@ -798,7 +816,8 @@ mod simd {
             let k = q * B4;
             let g = g0 + k;
             let l = load4(&len[k..k + B4]);
-            let l0 = load4(&m.l0[g..g + B4]);
+            let cls = &m.class[g..g + B4];
+            let l0 = gather4(&m.table.l0, cls);
             let eps = _mm256_div_pd(_mm256_sub_pd(l, l0), l0);
             let r = b0 + k;
             // Fast path `eps < eps_max`: (eps < 0 ? EA : secant) * eps; every other lane (NaN
@@ -807,7 +826,7 @@ mod simd {
                 _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, load4(&p.em[r..r + B4])));
             let kk = _mm256_blendv_pd(
                 load4(&p.se[r..r + B4]),
-                load4(&m.ea[g..g + B4]),
+                gather4(&m.table.ea, cls),
                 _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero),
             );
             let mut force = _mm256_mul_pd(kk, eps);
@@ -848,15 +867,16 @@ mod simd {
         for (k, f) in fb.iter_mut().enumerate().take(n).skip(nv) {
             let (g, r) = (g0 + k, b0 + k);
             let [i, j] = m.ends[g];
+            let c = m.class[g] as usize;
             let (fv, force, eps) = bar_scalar(
                 ctx.x[i as usize],
                 ctx.x[j as usize],
-                m.l0[g],
-                m.ea[g],
+                m.table.l0[c],
+                m.table.ea[c],
                 &mut p.se[r],
                 &mut p.em[r],
-                m.eps_p[g],
-                m.eps_r[g],
+                m.table.eps_p[c],
+                m.table.eps_r[c],
                 g,
                 &mut out.events,
                 m.softening,
@@ -902,12 +922,13 @@ mod simd {
         }
         for q in 0..B4 {
             if slow & (1 << q) != 0 {
+                let c = m.class[g + q] as usize;
                 fa[q] = eval_slow(
-                    m.ea[g + q],
+                    m.table.ea[c],
                     &mut p.se[r + q],
                     &mut p.em[r + q],
-                    m.eps_p[g + q],
-                    m.eps_r[g + q],
+                    m.table.eps_p[c],
+                    m.table.eps_r[c],
                     ea[q],
                     g + q,
                     &mut out.events,

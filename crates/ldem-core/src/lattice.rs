@@ -270,12 +270,20 @@ impl BoxSpec {
 }
 
 /// Sorts bars by (first node, second node), keeping the per-bar arrays aligned.
+/// The permutation is held as 32-bit indices and each array replaced in turn, so that the
+/// sort's extra memory stays at 4 bytes per bar plus the largest array (callers check that
+/// the counts fit 32-bit indices).
 pub(crate) fn sort_bars(lat: &mut Lattice) {
-    let mut order: Vec<usize> = (0..lat.ends.len()).collect();
-    order.sort_by_key(|&b| lat.ends[b]);
-    lat.ends = order.iter().map(|&b| lat.ends[b]).collect();
-    lat.family = order.iter().map(|&b| lat.family[b]).collect();
-    lat.boundary_factor = order.iter().map(|&b| lat.boundary_factor[b]).collect();
+    let n = u32::try_from(lat.ends.len()).expect("bar count fits 32-bit indices");
+    let mut order: Vec<u32> = (0..n).collect();
+    // Bars have distinct ends, so the unstable sort gives the one order.
+    order.sort_unstable_by_key(|&b| lat.ends[b as usize]);
+    fn permute<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
+        *v = order.iter().map(|&b| v[b as usize]).collect();
+    }
+    permute(&mut lat.ends, &order);
+    permute(&mut lat.family, &order);
+    permute(&mut lat.boundary_factor, &order);
 }
 
 #[cfg(test)]

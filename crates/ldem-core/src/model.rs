@@ -1,12 +1,159 @@
 //! A model: a lattice with per-bar and per-node parameters, ready for the solver.
+//!
+//! The constants of a bar (family, reference length, `EA`, peak and ultimate strain, fracture
+//! area) are stored once per distinct value: every bar holds a 4-byte index into a table of
+//! the distinct constants ([`BarTable`]), so a lattice whose bars share a few values (a
+//! homogeneous material on the regular lattice: a few dozen distinct tuples, the lengths
+//! differing only in round-off) stores 4 bytes per bar instead of 41. Two bars share an entry
+//! only if every constant has the same bits, so every value the solver reads is the one it
+//! would read from per-bar arrays (`docs/performance.md`). With random fields or perturbed
+//! coordinates almost every bar has its own entry (45 bytes per bar).
 
 use crate::lattice::{Family, Lattice};
 use crate::material::Material;
+use std::collections::HashMap;
+
+/// The constants of one bar.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BarConstants {
+    /// The bar's family.
+    pub family: Family,
+    /// Reference length \[m\].
+    pub l0: f64,
+    /// Undamaged axial stiffness `EA` \[N\].
+    pub ea: f64,
+    /// Peak strain.
+    pub eps_p: f64,
+    /// Strain at which tension is lost, `kr eps_p` for the linear law.
+    pub eps_r: f64,
+    /// Fracture area `A_f` \[m^2\].
+    pub fracture_area: f64,
+}
+
+impl BarConstants {
+    /// The bits that decide whether two bars share a table entry.
+    fn key(&self) -> (u8, [u64; 5]) {
+        (
+            self.family as u8,
+            [
+                self.l0.to_bits(),
+                self.ea.to_bits(),
+                self.eps_p.to_bits(),
+                self.eps_r.to_bits(),
+                self.fracture_area.to_bits(),
+            ],
+        )
+    }
+}
+
+/// The distinct bar constants of a model, one array per field (entry `c` of each array is
+/// class `c`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BarTable {
+    /// Families.
+    pub family: Vec<Family>,
+    /// Reference lengths \[m\].
+    pub l0: Vec<f64>,
+    /// Undamaged axial stiffnesses `EA` \[N\].
+    pub ea: Vec<f64>,
+    /// Peak strains.
+    pub eps_p: Vec<f64>,
+    /// Strains at which tension is lost.
+    pub eps_r: Vec<f64>,
+    /// Fracture areas `A_f` \[m^2\].
+    pub fracture_area: Vec<f64>,
+}
+
+impl BarTable {
+    /// Number of entries.
+    pub fn len(&self) -> usize {
+        self.l0.len()
+    }
+    /// Whether there is no entry.
+    pub fn is_empty(&self) -> bool {
+        self.l0.is_empty()
+    }
+    /// Entry `c`.
+    pub fn get(&self, c: usize) -> BarConstants {
+        BarConstants {
+            family: self.family[c],
+            l0: self.l0[c],
+            ea: self.ea[c],
+            eps_p: self.eps_p[c],
+            eps_r: self.eps_r[c],
+            fracture_area: self.fracture_area[c],
+        }
+    }
+    fn push(&mut self, k: BarConstants) {
+        self.family.push(k.family);
+        self.l0.push(k.l0);
+        self.ea.push(k.ea);
+        self.eps_p.push(k.eps_p);
+        self.eps_r.push(k.eps_r);
+        self.fracture_area.push(k.fracture_area);
+    }
+    fn set(&mut self, c: usize, k: BarConstants) {
+        self.family[c] = k.family;
+        self.l0[c] = k.l0;
+        self.ea[c] = k.ea;
+        self.eps_p[c] = k.eps_p;
+        self.eps_r[c] = k.eps_r;
+        self.fracture_area[c] = k.fracture_area;
+    }
+}
+
+/// A multiplicative hash of the bits of a key (FxHash's step): the keys are few, fixed-size
+/// and not adversarial, and the default SipHash would cost more than the model's arithmetic.
+#[derive(Default, Clone, Copy)]
+struct BitsHasher(u64);
+
+impl std::hash::Hasher for BitsHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+    fn write_u8(&mut self, v: u8) {
+        self.write_u64(u64::from(v));
+    }
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+type Index = HashMap<(u8, [u64; 5]), u32, std::hash::BuildHasherDefault<BitsHasher>>;
+
+/// Adds distinct constants to a table, reusing the entry of constants seen before.
+struct Interner {
+    index: Index,
+}
+
+impl Interner {
+    fn of(table: &BarTable) -> Interner {
+        let mut index = Index::default();
+        for c in 0..table.len() {
+            index.entry(table.get(c).key()).or_insert(c as u32);
+        }
+        Interner { index }
+    }
+    fn class(&mut self, table: &mut BarTable, k: BarConstants) -> u32 {
+        *self.index.entry(k.key()).or_insert_with(|| {
+            table.push(k);
+            (table.len() - 1) as u32
+        })
+    }
+}
 
 /// Nodes and bars with everything the solver needs, one array per field.
 ///
-/// Bytes: per node 8 (mass) + 24 (reference position); per bar 8 (ends) + 4 * 8 (l0, ea,
-/// eps_p, eps_r) + 8 (fracture area) + 1 (family).
+/// Bytes: per node 8 (mass) + 24 (reference position); per bar 8 (ends) + 4 (class), and 41
+/// per distinct set of bar constants.
 #[derive(Clone, Debug)]
 pub struct Model {
     /// Reference positions \[m\].
@@ -15,18 +162,10 @@ pub struct Model {
     pub mass: Vec<f64>,
     /// Bar end nodes.
     pub ends: Vec<[u32; 2]>,
-    /// Bar families.
-    pub family: Vec<Family>,
-    /// Reference bar lengths \[m\].
-    pub l0: Vec<f64>,
-    /// Undamaged axial stiffness `EA` \[N\].
-    pub ea: Vec<f64>,
-    /// Peak strains.
-    pub eps_p: Vec<f64>,
-    /// Strains at which tension is lost, `kr eps_p`.
-    pub eps_r: Vec<f64>,
-    /// Fracture areas `A_f` \[m^2\].
-    pub fracture_area: Vec<f64>,
+    /// The entry of every bar in `table`.
+    pub(crate) class: Vec<u32>,
+    /// The distinct bar constants.
+    pub(crate) table: BarTable,
     /// Mass-proportional damping factor `Df` \[1/s\].
     pub damping: f64,
     /// The softening branch of every bar.
@@ -61,25 +200,12 @@ impl Model {
         let c = material.constants();
         let l = lattice.module_size;
         let nb = lattice.bar_count();
-        let mut m = Model {
-            positions: lattice.positions.clone(),
-            mass: lattice
-                .mass_factor
-                .iter()
-                .map(|f| f * material.density * l * l * l)
-                .collect(),
-            ends: lattice.ends.clone(),
-            family: lattice.family.clone(),
-            l0: Vec::with_capacity(nb),
-            ea: Vec::with_capacity(nb),
-            eps_p: Vec::with_capacity(nb),
-            eps_r: Vec::with_capacity(nb),
-            fracture_area: Vec::with_capacity(nb),
-            damping: material.damping,
-            softening: crate::law::Softening::Linear,
-        };
+        let mut table = BarTable::default();
+        let mut interner = Interner::of(&table);
+        let mut class = Vec::with_capacity(nb);
         for b in 0..nb {
-            let diag = lattice.family[b].is_diagonal();
+            let family = lattice.family[b];
+            let diag = family.is_diagonal();
             let e = fields
                 .young_modulus
                 .as_ref()
@@ -99,13 +225,29 @@ impl Model {
             let af = factor * material.fracture_area_coefficient(diag) * l * l;
             let eps_p = material.peak_strain_of(e, gf);
             let kr = 2.0 * gf * af / (ea * eps_p * eps_p * l0);
-            m.l0.push(l0);
-            m.ea.push(ea);
-            m.eps_p.push(eps_p);
-            m.eps_r.push(kr * eps_p);
-            m.fracture_area.push(af);
+            let k = BarConstants {
+                family,
+                l0,
+                ea,
+                eps_p,
+                eps_r: kr * eps_p,
+                fracture_area: af,
+            };
+            class.push(interner.class(&mut table, k));
         }
-        m
+        Model {
+            positions: lattice.positions.clone(),
+            mass: lattice
+                .mass_factor
+                .iter()
+                .map(|f| f * material.density * l * l * l)
+                .collect(),
+            ends: lattice.ends.clone(),
+            class,
+            table,
+            damping: material.damping,
+            softening: crate::law::Softening::Linear,
+        }
     }
 
     /// Puts every bar's ends in increasing order and sorts the bars by (first, second) end,
@@ -122,12 +264,7 @@ impl Model {
             *v = order.iter().map(|&b| v[b]).collect();
         }
         permute(&mut self.ends, &order);
-        permute(&mut self.family, &order);
-        permute(&mut self.l0, &order);
-        permute(&mut self.ea, &order);
-        permute(&mut self.eps_p, &order);
-        permute(&mut self.eps_r, &order);
-        permute(&mut self.fracture_area, &order);
+        permute(&mut self.class, &order);
         order
     }
 
@@ -141,14 +278,103 @@ impl Model {
         self.ends.len()
     }
 
+    /// The table entry of every bar.
+    pub fn classes(&self) -> &[u32] {
+        &self.class
+    }
+
+    /// The distinct bar constants ([`Model::classes`] index it).
+    pub fn table(&self) -> &BarTable {
+        &self.table
+    }
+
+    /// The constants of bar `b`.
+    pub fn constants(&self, b: usize) -> BarConstants {
+        self.table.get(self.class[b] as usize)
+    }
+
+    /// The family of bar `b`.
+    #[inline]
+    pub fn family(&self, b: usize) -> Family {
+        self.table.family[self.class[b] as usize]
+    }
+
+    /// The reference length of bar `b` \[m\].
+    #[inline]
+    pub fn l0(&self, b: usize) -> f64 {
+        self.table.l0[self.class[b] as usize]
+    }
+
+    /// The undamaged axial stiffness `EA` of bar `b` \[N\].
+    #[inline]
+    pub fn ea(&self, b: usize) -> f64 {
+        self.table.ea[self.class[b] as usize]
+    }
+
+    /// The peak strain of bar `b`.
+    #[inline]
+    pub fn eps_p(&self, b: usize) -> f64 {
+        self.table.eps_p[self.class[b] as usize]
+    }
+
+    /// The strain at which bar `b` loses tension.
+    #[inline]
+    pub fn eps_r(&self, b: usize) -> f64 {
+        self.table.eps_r[self.class[b] as usize]
+    }
+
+    /// The fracture area `A_f` of bar `b` \[m^2\].
+    #[inline]
+    pub fn fracture_area(&self, b: usize) -> f64 {
+        self.table.fracture_area[self.class[b] as usize]
+    }
+
+    /// Changes the constants of some bars: `change(b, constants)` returns the new constants of
+    /// bar `b`, or `None` to leave it as it is. Bars given equal constants share an entry.
+    pub fn update_bars(
+        &mut self,
+        mut change: impl FnMut(usize, BarConstants) -> Option<BarConstants>,
+    ) {
+        let mut interner = Interner::of(&self.table);
+        for b in 0..self.bar_count() {
+            if let Some(k) = change(b, self.constants(b)) {
+                self.class[b] = interner.class(&mut self.table, k);
+            }
+        }
+        self.compact();
+    }
+
+    /// Drops the table entries no bar uses any more, keeping the others in their order.
+    fn compact(&mut self) {
+        let mut used = vec![u32::MAX; self.table.len()];
+        for &c in &self.class {
+            used[c as usize] = 0;
+        }
+        let mut table = BarTable::default();
+        for (c, u) in used.iter_mut().enumerate() {
+            if *u == 0 {
+                *u = table.len() as u32;
+                table.push(self.table.get(c));
+            }
+        }
+        if table.len() == self.table.len() {
+            return;
+        }
+        for c in self.class.iter_mut() {
+            *c = used[*c as usize];
+        }
+        self.table = table;
+    }
+
     /// `kr` of bar `b`: `eps_r / eps_p` of the linear law that dissipates the same energy.
     pub fn kr(&self, b: usize) -> f64 {
+        let (eps_p, eps_r) = (self.eps_p(b), self.eps_r(b));
         match self.softening {
-            crate::law::Softening::Linear => self.eps_r[b] / self.eps_p[b],
+            crate::law::Softening::Linear => eps_r / eps_p,
             crate::law::Softening::Bilinear {
                 knee_force,
                 knee_strain,
-            } => 1.0 + (self.eps_r[b] / self.eps_p[b] - 1.0) * (knee_force + knee_strain),
+            } => 1.0 + (eps_r / eps_p - 1.0) * (knee_force + knee_strain),
         }
     }
 
@@ -178,7 +404,7 @@ impl Model {
     pub fn fracture_energy_of(&self, b: usize) -> f64 {
         match self.softening {
             crate::law::Softening::Linear => {
-                0.5 * self.ea[b] * self.eps_p[b] * self.eps_r[b] * self.l0[b]
+                0.5 * self.ea(b) * self.eps_p(b) * self.eps_r(b) * self.l0(b)
             }
             _ => {
                 let p = self.params(b);
@@ -186,7 +412,7 @@ impl Model {
                     secant: 0.0,
                     eps_max: p.eps_r,
                 };
-                crate::law::dissipated(&p, &broken, self.l0[b])
+                crate::law::dissipated(&p, &broken, self.l0(b))
             }
         }
     }
@@ -200,19 +426,170 @@ impl Model {
         if self.softening != crate::law::Softening::Linear {
             return;
         }
-        for b in 0..self.bar_count() {
-            self.eps_r[b] = softening.ultimate_strain(self.eps_p[b], self.eps_r[b]);
+        for c in 0..self.table.len() {
+            let mut k = self.table.get(c);
+            k.eps_r = softening.ultimate_strain(k.eps_p, k.eps_r);
+            self.table.set(c, k);
         }
         self.softening = softening;
     }
 
     /// The law parameters of bar `b`.
     pub fn params(&self, b: usize) -> crate::law::BarParams {
+        let c = self.class[b] as usize;
         crate::law::BarParams {
-            ea: self.ea[b],
-            eps_p: self.eps_p[b],
-            eps_r: self.eps_r[b],
+            ea: self.table.ea[c],
+            eps_p: self.table.eps_p[c],
+            eps_r: self.table.eps_r[c],
             softening: self.softening,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lattice::BoxSpec;
+    use crate::material::{FractureArea, PeakStrain};
+
+    fn material() -> Material {
+        Material {
+            young_modulus: 30e9,
+            poisson_ratio: 0.25,
+            density: 2400.0,
+            fracture_energy: 100.0,
+            failure_factor: 5.0,
+            damping: 1000.0,
+            fracture_area: FractureArea::Balanced,
+            peak_strain: PeakStrain::Classic,
+        }
+    }
+
+    /// Every bar's constants, computed one bar at a time as the per-bar arrays held them.
+    fn per_bar(lattice: &Lattice, m: &Material, fields: &BarFields) -> Vec<BarConstants> {
+        let c = m.constants();
+        let l = lattice.module_size;
+        (0..lattice.bar_count())
+            .map(|b| {
+                let family = lattice.family[b];
+                let diag = family.is_diagonal();
+                let e = fields
+                    .young_modulus
+                    .as_ref()
+                    .map_or(m.young_modulus, |v| v[b]);
+                let gf = fields
+                    .fracture_energy
+                    .as_ref()
+                    .map_or(m.fracture_energy, |v| v[b]);
+                let f = lattice.boundary_factor[b];
+                let k = if diag {
+                    c.diagonal_stiffness_factor()
+                } else {
+                    c.normal_stiffness_factor()
+                };
+                let l0 = lattice.bar_length(b);
+                let ea = f * k * e * l * l;
+                let af = f * m.fracture_area_coefficient(diag) * l * l;
+                let eps_p = m.peak_strain_of(e, gf);
+                let kr = 2.0 * gf * af / (ea * eps_p * eps_p * l0);
+                BarConstants {
+                    family,
+                    l0,
+                    ea,
+                    eps_p,
+                    eps_r: kr * eps_p,
+                    fracture_area: af,
+                }
+            })
+            .collect()
+    }
+
+    fn bits(k: &BarConstants) -> (u8, [u64; 5]) {
+        k.key()
+    }
+
+    #[test]
+    fn a_homogeneous_box_shares_few_entries_and_keeps_every_bit() {
+        let lattice = BoxSpec {
+            modules: [30, 7, 5],
+            module_size: 0.01,
+        }
+        .generate();
+        let m = material();
+        let fields = BarFields::default();
+        let model = Model::new(&lattice, &m, &fields);
+        let want = per_bar(&lattice, &m, &fields);
+        for (b, w) in want.iter().enumerate() {
+            assert_eq!(bits(&model.constants(b)), bits(w), "bar {b}");
+        }
+        // Families x boundary factors (1, 1/2, 1/4) x the round-off variants of the lengths:
+        // a few dozen, far fewer than the bars.
+        let n = model.table().len();
+        assert!((3..=200).contains(&n), "{n} entries");
+        assert!(
+            n * 50 < model.bar_count(),
+            "{n} entries for {} bars",
+            model.bar_count()
+        );
+        // No two entries alike.
+        let mut keys: Vec<_> = (0..n).map(|c| bits(&model.table().get(c))).collect();
+        keys.sort_unstable();
+        keys.dedup();
+        assert_eq!(keys.len(), n);
+    }
+
+    #[test]
+    fn random_fields_give_every_bar_its_own_values() {
+        let lattice = BoxSpec {
+            modules: [6, 3, 3],
+            module_size: 0.01,
+        }
+        .generate();
+        let m = material();
+        let nb = lattice.bar_count();
+        let fields = BarFields {
+            young_modulus: Some((0..nb).map(|b| 30e9 * (1.0 + 1e-3 * b as f64)).collect()),
+            fracture_energy: None,
+        };
+        let model = Model::new(&lattice, &m, &fields);
+        assert_eq!(model.table().len(), nb);
+        for (b, w) in per_bar(&lattice, &m, &fields).iter().enumerate() {
+            assert_eq!(bits(&model.constants(b)), bits(w), "bar {b}");
+        }
+    }
+
+    #[test]
+    fn updating_bars_interns_and_drops_unused_entries() {
+        let lattice = BoxSpec {
+            modules: [8, 3, 3],
+            module_size: 0.01,
+        }
+        .generate();
+        let mut model = Model::new(&lattice, &material(), &BarFields::default());
+        let before: Vec<BarConstants> =
+            (0..model.bar_count()).map(|b| model.constants(b)).collect();
+        let n0 = model.table().len();
+        // Double eps_p of the even bars: at most twice the entries, the odd bars unchanged.
+        model.update_bars(|b, mut k| {
+            (b % 2 == 0).then(|| {
+                k.eps_p *= 2.0;
+                k
+            })
+        });
+        for (b, k) in before.iter().enumerate() {
+            let now = model.constants(b);
+            let want = if b % 2 == 0 { 2.0 * k.eps_p } else { k.eps_p };
+            assert_eq!(now.eps_p.to_bits(), want.to_bits(), "bar {b}");
+            assert_eq!(now.l0.to_bits(), k.l0.to_bits(), "bar {b}");
+        }
+        assert!(model.table().len() <= 2 * n0);
+        // Every bar back to its first values: the entries of the doubled strains are unused
+        // and dropped.
+        model.update_bars(|b, _| Some(before[b]));
+        assert_eq!(model.table().len(), n0);
+        assert!(model.classes().iter().all(|&c| (c as usize) < n0));
+        for (b, k) in before.iter().enumerate() {
+            assert_eq!(bits(&model.constants(b)), bits(k), "bar {b}");
         }
     }
 }

@@ -19,12 +19,15 @@
 //! the block sums added in block order. The result does not depend on the number of threads.
 //!
 //! Bytes (see [`Solver::bytes`]): per node 144 (x_n, x_{n+1}, v, the force sum, the reference
-//! position, dt/m, mass, constraint index, first-bar index); per bar 65 (ends, l0, EA, eps_p,
-//! eps_r, fracture area, family, secant stiffness, largest strain). A step streams, per bar,
-//! only the ends, l0, EA, the secant and the largest strain (40 bytes): eps_p and eps_r are read
-//! on the softening branch alone, and no per-bar force is stored. A sampled step reads eps_p
-//! and eps_r of every bar too (56 bytes), for the fracture energy and the bar counts, in the
-//! same pass.
+//! position, dt/m, mass, constraint index, first-bar index); per bar 28 (ends, the index of its
+//! constants in the model's table, secant stiffness, largest strain); per entry of the table
+//! 41 (l0, EA, eps_p, eps_r, fracture area, family; a homogeneous material has a few dozen
+//! entries, random fields or perturbed coordinates about one per bar). A step streams, per
+//! bar, the ends, the class, the secant and the largest strain (28 bytes), and `l0` and `EA`
+//! of the bar's entry (in cache when the table is small): eps_p and eps_r are read on the
+//! softening branch alone, and no per-bar force is stored. A sampled step reads eps_p and
+//! eps_r of every bar's entry too, for the fracture energy and the bar counts, in the same
+//! pass.
 
 use crate::kernel::{Kernel, KernelError};
 use crate::law::{self, BarState};
@@ -343,8 +346,8 @@ impl Solver {
             dt_over_m,
             node_constraint,
             bar_start,
-            secant: model.ea.clone(),
-            eps_max: model.eps_p.clone(),
+            secant: (0..nb).map(|b| model.ea(b)).collect(),
+            eps_max: (0..nb).map(|b| model.eps_p(b)).collect(),
             work: 0.0,
             damping: 0.0,
             step: 0,
@@ -359,14 +362,15 @@ impl Solver {
         })
     }
 
-    /// Bytes held by the solver's state and its model, per node and per bar (excluding the
-    /// loading): the figures of the byte budget in the module docs.
-    pub fn bytes(&self) -> (usize, usize) {
+    /// Bytes held by the solver's state and its model, per node, per bar and per entry of the
+    /// table of distinct bar constants (excluding the loading): the figures of the byte budget
+    /// in the module docs.
+    pub fn bytes(&self) -> (usize, usize, usize) {
         // Node: x, x_next, v, f (4 x 24), dt/m and mass (2 x 8), constraint index and bar
         // start (2 x 4), reference position (24).
-        // Bar: ends (8), l0, ea, eps_p, eps_r, fracture area (5 x 8), family (1), secant and
-        // eps_max (2 x 8).
-        (4 * 24 + 2 * 8 + 2 * 4 + 24, 8 + 5 * 8 + 1 + 2 * 8)
+        // Bar: ends (8), class (4), secant and eps_max (2 x 8).
+        // Entry: l0, ea, eps_p, eps_r, fracture area (5 x 8), family (1).
+        (4 * 24 + 2 * 8 + 2 * 4 + 24, 8 + 4 + 2 * 8, 5 * 8 + 1)
     }
 
     /// Chooses the kernel of [`Solver::step`] (the default is [`Kernel::Auto`]); refuses one
@@ -428,7 +432,7 @@ impl Solver {
     pub fn bar_strain(&self, b: usize) -> f64 {
         let [i, j] = self.model.ends[b];
         let l = crate::lattice::distance(self.x[i as usize], self.x[j as usize]);
-        (l - self.model.l0[b]) / self.model.l0[b]
+        (l - self.model.l0(b)) / self.model.l0(b)
     }
     /// Force of bar `b` at the current positions without changing its state \[N\].
     pub fn bar_force(&self, b: usize) -> f64 {
@@ -658,12 +662,12 @@ impl Solver {
                             let fb = Self::eval_bar(
                                 ctx.x[i as usize],
                                 ctx.x[j],
-                                m.l0[b],
-                                m.ea[b],
+                                m.l0(b),
+                                m.ea(b),
                                 &mut se,
                                 &mut em,
-                                &m.eps_p[b],
-                                &m.eps_r[b],
+                                &m.eps_p(b),
+                                &m.eps_r(b),
                                 b,
                                 &mut unused,
                                 m.softening,
@@ -692,12 +696,12 @@ impl Solver {
         for b in 0..m.bar_count() {
             let [i, j] = m.ends[b];
             let l = crate::lattice::distance(x[i as usize], x[j as usize]);
-            let eps = (l - m.l0[b]) / m.l0[b];
+            let eps = (l - m.l0(b)) / m.l0(b);
             let p = m.params(b);
             let mut st = self.bar_state(b);
             let f = law::force(&p, &mut st, eps);
-            s.elastic += law::elastic(f, eps, m.l0[b]);
-            s.fracture += law::dissipated(&p, &st, m.l0[b]);
+            s.elastic += law::elastic(f, eps, m.l0(b));
+            s.fracture += law::dissipated(&p, &st, m.l0(b));
             s.damaged += usize::from(st.is_damaged(&p));
             s.broken += usize::from(st.is_broken(&p));
         }
@@ -753,7 +757,7 @@ impl Solver {
                 self.x[j][2] - self.x[i][2],
             ];
             let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            let eps = (l - m.l0[b]) / m.l0[b];
+            let eps = (l - m.l0(b)) / m.l0(b);
             let p = m.params(b);
             let mut s = BarState {
                 secant: self.secant[b],
@@ -821,7 +825,7 @@ impl Solver {
     /// Per-bar broken flags.
     pub fn broken(&self) -> Vec<bool> {
         (0..self.model.bar_count())
-            .map(|b| self.eps_max[b] >= self.model.eps_r[b])
+            .map(|b| self.eps_max[b] >= self.model.eps_r(b))
             .collect()
     }
 

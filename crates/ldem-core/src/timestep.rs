@@ -31,7 +31,7 @@ fn bar_axis(model: &Model, b: usize) -> ([f64; 3], f64) {
     let (pi, pj) = (model.positions[i as usize], model.positions[j as usize]);
     let d = [pj[0] - pi[0], pj[1] - pi[1], pj[2] - pi[2]];
     let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-    ([d[0] / l, d[1] / l, d[2] / l], model.ea[b] / model.l0[b])
+    ([d[0] / l, d[1] / l, d[2] / l], model.ea(b) / model.l0(b))
 }
 
 /// A rigorous upper bound of `omega_max` \[rad/s\] (Gershgorin, see the module docs).
@@ -150,7 +150,7 @@ pub fn bar_gershgorin(model: &Model, iterations: usize) -> f64 {
     }
     let sqrt_k: Vec<f64> = (0..nb)
         .into_par_iter()
-        .map(|b| (model.ea[b] / model.l0[b]).sqrt())
+        .map(|b| (model.ea(b) / model.l0(b)).sqrt())
         .collect();
     for e in &model.ends {
         if e.iter().any(|&i| model.mass[i as usize] <= 0.0) {

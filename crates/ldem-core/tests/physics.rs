@@ -57,7 +57,7 @@ impl Prism {
                 let (pi, pj) = (model.positions[i], model.positions[j]);
                 let d = [pj[0] - pi[0], pj[1] - pi[1], pj[2] - pi[2]];
                 let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                (d.map(|v| v / len), model.ea[b] / model.l0[b])
+                (d.map(|v| v / len), model.ea(b) / model.l0(b))
             })
             .collect();
         Prism {
@@ -174,7 +174,7 @@ impl Prism {
         (0..3)
             .map(|a| nv[a] * (u[3 * j + a] - u[3 * i + a]))
             .sum::<f64>()
-            / self.model.l0[b]
+            / self.model.l0(b)
     }
 
     /// The first bar to reach its peak strain along `u(s) = s u1 + u_d`: `(s, bar)`, the
@@ -183,7 +183,7 @@ impl Prism {
         (0..self.model.bar_count())
             .filter_map(|b| {
                 let (e1, ed) = (self.bar_strain(u1, b), self.bar_strain(ud, b));
-                (e1 > 0.0).then(|| ((self.model.eps_p[b] - ed) / e1, b))
+                (e1 > 0.0).then(|| ((self.model.eps_p(b) - ed) / e1, b))
             })
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .unwrap()
@@ -577,11 +577,11 @@ fn weakened_plane_ratio_with(
     let broken = r.solver.broken();
     let damage = r.solver.damage();
     for b in 0..model.bar_count() {
-        let weak = model.eps_p[b] < 0.5 * m.eps_p();
+        let weak = model.eps_p(b) < 0.5 * m.eps_p();
         assert!(
             broken[b] == weak && (weak || damage[b] == 0.0),
             "bar {b} of {:?}: weakened {weak}, broken {}, damage {}",
-            model.family[b],
+            model.family(b),
             broken[b],
             damage[b]
         );
@@ -628,7 +628,7 @@ fn the_first_bar_peaks_in_an_end_module_at_the_quasi_static_stress() {
         let pos = |b: usize| p.model.ends[b].map(|e| p.model.positions[e as usize]);
         let is_end_corner_x_bar = |b: usize| {
             let [a, z] = pos(b);
-            p.model.family[b] == ldem_core::lattice::Family::CornerNormal
+            p.model.family(b) == ldem_core::lattice::Family::CornerNormal
                 && (z[0] - a[0] - l).abs() < 1e-12
                 && (a[0].abs() < 1e-12 || (z[0] - len).abs() < 1e-12)
         };
@@ -772,10 +772,10 @@ fn a_weakened_plane_peaks_between_its_first_and_last_x_bar_peaks() {
     let ramp = 20.0 * transit;
     let p = Prism::build([nx, ny, nz], &m, &fields, rate, ramp);
     let (u1, ud) = p.quasi_static(m.damping);
-    let peak_s = |b: usize| (p.model.eps_p[b] - p.bar_strain(&ud, b)) / p.bar_strain(&u1, b);
+    let peak_s = |b: usize| (p.model.eps_p(b) - p.bar_strain(&ud, b)) / p.bar_strain(&u1, b);
     let (s_first, first) = p.first_peak(&u1, &ud);
     let weak_x: Vec<usize> = (0..p.model.bar_count())
-        .filter(|&b| crosses(b) && !p.model.family[b].is_diagonal())
+        .filter(|&b| crosses(b) && !p.model.family(b).is_diagonal())
         .collect();
     assert!(weak_x.contains(&first));
     let s_last = weak_x.iter().map(|&b| peak_s(b)).fold(f64::MIN, f64::max);

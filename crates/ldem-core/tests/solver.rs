@@ -330,7 +330,7 @@ fn free_cube_energy_growth_at(nu: f64, dt_factor_of_l_over_c: Option<f64>, steps
     let e0 = {
         let mut e = 0.0;
         for b in 0..s.model().bar_count() {
-            e += 0.5 * s.bar_force(b) * s.bar_strain(b) * s.model().l0[b];
+            e += 0.5 * s.bar_force(b) * s.bar_strain(b) * s.model().l0(b);
         }
         e
     };

@@ -90,7 +90,7 @@ fn elastic_bar(model: &Model, x: &[[f64; 3]], b: usize) -> (f64, [f64; 3]) {
     let (p, q) = (x[i as usize], x[j as usize]);
     let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
     let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-    let f = model.ea[b] * (l - model.l0[b]) / model.l0[b];
+    let f = model.ea(b) * (l - model.l0(b)) / model.l0(b);
     (f, [d[0] / l, d[1] / l, d[2] / l])
 }
 

@@ -36,7 +36,7 @@ fn dense_matrix(model: &Model, free: &[bool]) -> (Vec<f64>, usize) {
         let d = [pj[0] - pi[0], pj[1] - pi[1], pj[2] - pi[2]];
         let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         let u = d.map(|x| x / l);
-        let k = model.ea[b] / model.l0[b];
+        let k = model.ea(b) / model.l0(b);
         let nodes = [i, j];
         for (p, &ni) in nodes.iter().enumerate() {
             for (q, &nj) in nodes.iter().enumerate() {
@@ -531,7 +531,7 @@ fn energy_growth(model: &Model, dt: f64, steps: usize) -> f64 {
     let mut s = Solver::new(model.clone(), loading, dt).unwrap();
     s.set_positions(x);
     let e0: f64 = (0..s.model().bar_count())
-        .map(|b| 0.5 * s.bar_force(b) * s.bar_strain(b) * s.model().l0[b])
+        .map(|b| 0.5 * s.bar_force(b) * s.bar_strain(b) * s.model().l0(b))
         .sum();
     let mut last = 0.0;
     for n in 0..steps {

@@ -393,7 +393,7 @@ fn bar_strain_force(solver: &Solver, b: usize) -> (f64, f64) {
     let x = solver.previous_positions();
     let [i, j] = m.ends[b];
     let l = ldem_core::lattice::distance(x[i as usize], x[j as usize]);
-    let strain = (l - m.l0[b]) / m.l0[b];
+    let strain = (l - m.l0(b)) / m.l0(b);
     let mut st = solver.bar_state(b);
     (strain, ldem_core::law::force(&m.params(b), &mut st, strain))
 }
@@ -445,11 +445,11 @@ fn vtu_in(solver: &Solver, block: usize) -> Vec<u8> {
         }),
         VtkArray::new("force", "Float64", 1, nb, |b| bar_strain_force(solver, b).1),
         VtkArray::new("broken", "Int32", 1, nb, |b| {
-            i32::from(solver.bar_state(b).eps_max >= m.eps_r[b])
+            i32::from(solver.bar_state(b).eps_max >= m.eps_r(b))
         }),
-        VtkArray::new("family", "Int32", 1, nb, |b| m.family[b] as i32),
-        VtkArray::of("stiffness_ea", "Float64", 1, &m.ea),
-        VtkArray::of("peak_strain", "Float64", 1, &m.eps_p),
+        VtkArray::new("family", "Int32", 1, nb, |b| m.family(b) as i32),
+        VtkArray::new("stiffness_ea", "Float64", 1, nb, |b| m.ea(b)),
+        VtkArray::new("peak_strain", "Float64", 1, nb, |b| m.eps_p(b)),
         VtkArray::new("fracture_energy_gf_af", "Float64", 1, nb, |b| {
             m.fracture_energy_of(b)
         }),
@@ -799,10 +799,11 @@ mod tests {
         assert_eq!(a.f64s("damage").unwrap(), s.damage());
         let want: Vec<i32> = s.broken().iter().map(|&b| i32::from(b)).collect();
         assert_eq!(broken, want);
-        assert_eq!(a.f64s("stiffness_ea").unwrap(), m.ea);
+        let ea: Vec<f64> = (0..m.bar_count()).map(|b| m.ea(b)).collect();
+        assert_eq!(a.f64s("stiffness_ea").unwrap(), ea);
         let gf: Vec<f64> = (0..nb).map(|b| m.fracture_energy_of(b)).collect();
         assert_eq!(a.f64s("fracture_energy_gf_af").unwrap(), gf);
-        let fam: Vec<i32> = m.family.iter().map(|&f| f as i32).collect();
+        let fam: Vec<i32> = (0..m.bar_count()).map(|b| m.family(b) as i32).collect();
         assert_eq!(a.i32s("family").unwrap(), fam);
         let x = s.previous_positions();
         let disp: Vec<f64> = x

@@ -122,7 +122,7 @@ pub fn lattice(dir: &Path, title: &str, solver: &Solver) -> Result<(), Error> {
         .collect();
     let broken: Vec<bool> = (0..nb)
         .into_par_iter()
-        .map(|b| solver.bar_state(b).eps_max >= m.eps_r[b])
+        .map(|b| solver.bar_state(b).eps_max >= m.eps_r(b))
         .collect();
     // The body's edges: the corner-lattice normal bars that carry a quarter or three
     // quarters of the interior's share (1 or 3 of their 4 modules exist: convex and re-entrant
@@ -130,14 +130,14 @@ pub fn lattice(dir: &Path, title: &str, solver: &Solver) -> Result<(), Error> {
     // family's largest, which no random field changes.
     let full = (0..nb)
         .into_par_iter()
-        .filter(|&b| m.family[b] == Family::CornerNormal)
-        .map(|b| m.fracture_area[b])
+        .filter(|&b| m.family(b) == Family::CornerNormal)
+        .map(|b| m.fracture_area(b))
         .reduce(|| 0.0, f64::max);
     let edges: Vec<[u32; 2]> = (0..nb)
         .into_par_iter()
         .filter(|&b| {
-            let share = m.fracture_area[b] / full;
-            m.family[b] == Family::CornerNormal
+            let share = m.fracture_area(b) / full;
+            m.family(b) == Family::CornerNormal
                 && ((share - 0.25).abs() < 1e-9 || (share - 0.75).abs() < 1e-9)
         })
         .map(|b| m.ends[b])

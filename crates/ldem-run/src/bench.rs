@@ -41,6 +41,8 @@ pub struct Measurement {
     pub repetition: usize,
     pub bars: usize,
     pub nodes: usize,
+    /// Entries of the model's table of distinct bar constants.
+    pub classes: usize,
     pub steps: u64,
     /// Wall time of the steps \[s\].
     pub loop_seconds: f64,
@@ -54,7 +56,7 @@ impl Measurement {
 
     /// Bytes per bar-step of the lattice ([`bytes_per_bar_step`]).
     pub fn bytes_per_bar_step(&self) -> f64 {
-        bytes_per_bar_step(self.bars, self.nodes)
+        bytes_per_bar_step(self.bars, self.nodes, self.classes)
     }
 }
 
@@ -73,12 +75,15 @@ pub fn measure<T: Send>(
     let p = prepare(case)?;
     let bars = p.model.bar_count();
     let nodes = p.model.node_count();
+    let classes = p.model.table().len();
     pool.install(|| {
+        // The lattice is not needed by the solver: dropped first, as a run does, so that the
+        // peak resident size is the run's.
+        drop(p.lattice);
         let mut s = Solver::new(p.model, p.setup.loading.clone(), p.dt)
             .map_err(|e| Error::Case(e.to_string()))?;
         s.set_kernel(kernel)
             .map_err(|e| Error::Usage(format!("--kernel {}: {e}", kernel.name())))?;
-        drop(p.lattice);
         let t0 = Instant::now();
         for n in 0..steps {
             std::hint::black_box(s.step(n % 500 == 0));
@@ -88,6 +93,7 @@ pub fn measure<T: Send>(
             repetition,
             bars,
             nodes,
+            classes,
             steps,
             loop_seconds: t0.elapsed().as_secs_f64(),
         };
@@ -101,6 +107,8 @@ pub fn measure<T: Send>(
 pub enum Per {
     Bar,
     Node,
+    /// An entry of the model's table of distinct bar constants (`Model::table`).
+    Entry,
 }
 
 /// One array that a step of the solver streams through memory: the size of one element and
@@ -143,20 +151,23 @@ const fn stream(
 
 /// The arrays one step streams, in the elastic regime (every bar on the law's fast path,
 /// `eps < eps_max`), counting each read and each write of an element once, as STREAM counts
-/// its arrays (no write-allocate reads). `eps_p` and `eps_r` are read only by a bar on its
-/// softening branch, which is also the only one that writes `secant` and `eps_max`: they are
-/// listed with no traffic. `x` is read through both ends of every bar, but the lattice's
+/// its arrays (no write-allocate reads). A bar's constants are read through its class from
+/// the table of distinct constants: `l0` and `ea` once per entry (a small table stays in
+/// cache; with random fields there is about one entry per bar). `eps_p` and `eps_r` are read
+/// only by a bar on its softening branch, which is also the only one that writes `secant` and
+/// `eps_max`: they are listed with no traffic. `x` is read through both ends of every bar, but the lattice's
 /// neighbours of a node lie within a few planes of nodes, which stay in cache: once per node.
 /// `f` is zeroed at the start of each range, summed into while the bars sweep by (first
 /// read, still in cache afterwards) and written with its total: one read, two writes.
-pub const STEP_STREAMS: [Stream; 14] = [
+pub const STEP_STREAMS: [Stream; 15] = [
     stream("ends", Per::Bar, 8, 1, 0),
-    stream("l0", Per::Bar, 8, 1, 0),
-    stream("ea", Per::Bar, 8, 1, 0),
+    stream("class", Per::Bar, 4, 1, 0),
     stream("secant", Per::Bar, 8, 1, 0),
     stream("eps_max", Per::Bar, 8, 1, 0),
-    stream("eps_p", Per::Bar, 8, 0, 0),
-    stream("eps_r", Per::Bar, 8, 0, 0),
+    stream("l0", Per::Entry, 8, 1, 0),
+    stream("ea", Per::Entry, 8, 1, 0),
+    stream("eps_p", Per::Entry, 8, 0, 0),
+    stream("eps_r", Per::Entry, 8, 0, 0),
     stream("x", Per::Node, 24, 1, 0),
     stream("x_next", Per::Node, 24, 0, 1),
     stream("v", Per::Node, 24, 1, 1),
@@ -172,7 +183,10 @@ pub const fn step_bytes(per: Per) -> usize {
     let mut k = 0;
     while k < STEP_STREAMS.len() {
         let s = &STEP_STREAMS[k];
-        if matches!((s.per, per), (Per::Bar, Per::Bar) | (Per::Node, Per::Node)) {
+        if matches!(
+            (s.per, per),
+            (Per::Bar, Per::Bar) | (Per::Node, Per::Node) | (Per::Entry, Per::Entry)
+        ) {
             sum += s.bytes();
         }
         k += 1;
@@ -180,10 +194,14 @@ pub const fn step_bytes(per: Per) -> usize {
     sum
 }
 
-/// Bytes per bar and step of a lattice of `bars` bars and `nodes` nodes: the bar arrays'
-/// bytes and the node arrays' bytes shared among the bars.
-pub fn bytes_per_bar_step(bars: usize, nodes: usize) -> f64 {
-    step_bytes(Per::Bar) as f64 + step_bytes(Per::Node) as f64 * nodes as f64 / bars.max(1) as f64
+/// Bytes per bar and step of a lattice of `bars` bars, `nodes` nodes and `classes` entries of
+/// distinct bar constants: the bar arrays' bytes, and the node arrays' and the entries' bytes
+/// shared among the bars.
+pub fn bytes_per_bar_step(bars: usize, nodes: usize, classes: usize) -> f64 {
+    let b = bars.max(1) as f64;
+    step_bytes(Per::Bar) as f64
+        + step_bytes(Per::Node) as f64 * nodes as f64 / b
+        + step_bytes(Per::Entry) as f64 * classes as f64 / b
 }
 
 /// A STREAM-like triad measurement.
@@ -309,10 +327,11 @@ mod tests {
         // (`f`, `dt_over_m` and `node_constraint` are the solver's own: [f64; 3], f64, u32).
         let size = |name: &str| match name {
             "ends" => size_of_val(&m.ends[0]),
-            "l0" => size_of_val(&m.l0[0]),
-            "ea" => size_of_val(&m.ea[0]),
-            "eps_p" => size_of_val(&m.eps_p[0]),
-            "eps_r" => size_of_val(&m.eps_r[0]),
+            "class" => size_of_val(&m.classes()[0]),
+            "l0" => size_of_val(&m.table().l0[0]),
+            "ea" => size_of_val(&m.table().ea[0]),
+            "eps_p" => size_of_val(&m.table().eps_p[0]),
+            "eps_r" => size_of_val(&m.table().eps_r[0]),
             "secant" => size_of_val(&st.secant),
             "eps_max" => size_of_val(&st.eps_max),
             "x" | "x_next" => size_of_val(&s.previous_positions()[0]),
@@ -323,17 +342,32 @@ mod tests {
             "mass" => size_of_val(&m.mass[0]),
             other => panic!("no array {other}"),
         };
-        let mut sum = [0usize; 2];
+        let mut sum = [0usize; 3];
         for a in &STEP_STREAMS {
             assert_eq!(a.element, size(a.array), "{}", a.array);
             assert!(a.reads + a.writes <= 3, "{}", a.array);
-            sum[usize::from(a.per == Per::Node)] += size(a.array) * (a.reads + a.writes);
+            let k = match a.per {
+                Per::Bar => 0,
+                Per::Node => 1,
+                Per::Entry => 2,
+            };
+            sum[k] += size(a.array) * (a.reads + a.writes);
         }
         // The budget docs/performance.md tabulates.
-        assert_eq!(sum, [40, 188]);
-        assert_eq!(sum, [step_bytes(Per::Bar), step_bytes(Per::Node)]);
-        let want = 40.0 + 188.0 * nn as f64 / nb as f64;
-        assert!((bytes_per_bar_step(nb, nn) - want).abs() < 1e-12 * want);
+        assert_eq!(sum, [28, 188, 16]);
+        assert_eq!(
+            sum,
+            [
+                step_bytes(Per::Bar),
+                step_bytes(Per::Node),
+                step_bytes(Per::Entry)
+            ]
+        );
+        let nc = m.table().len();
+        // A homogeneous box: a few entries, shared by many bars.
+        assert!(nc < nb / 10, "{nc} entries for {nb} bars");
+        let want = 28.0 + (188.0 * nn as f64 + 16.0 * nc as f64) / nb as f64;
+        assert!((bytes_per_bar_step(nb, nn, nc) - want).abs() < 1e-12 * want);
         // Every array the step touches is listed once.
         let mut names: Vec<&str> = STEP_STREAMS.iter().map(|a| a.array).collect();
         names.sort_unstable();

@@ -42,7 +42,7 @@ pub fn record(step: u64, time: f64, event: BarEvent, solver: &Solver) -> BarReco
     let p = m.params(b);
     let [i, j] = m.ends[b];
     let (xi, xj) = (m.positions[i as usize], m.positions[j as usize]);
-    let l0 = m.l0[b];
+    let l0 = m.l0(b);
     BarRecord {
         step,
         time,

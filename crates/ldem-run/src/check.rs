@@ -221,16 +221,28 @@ pub fn check(case: &Case) -> Result<Check, Error> {
         }
     };
     let crack = ldem_core::calibrate::crack_energy(&mat, l, case.softening());
+    // Bars per entry of the table of distinct constants; a family's figures from its entries.
+    let table = m.table();
+    let mut per_entry = vec![0usize; table.len()];
+    for &c in m.classes() {
+        per_entry[c as usize] += 1;
+    }
     let families = Family::ALL
         .into_iter()
         .filter_map(|f| {
-            let bars: Vec<usize> = (0..m.bar_count()).filter(|&b| m.family[b] == f).collect();
-            (!bars.is_empty()).then(|| FamilyFigures {
+            let entries: Vec<usize> = (0..table.len())
+                .filter(|&c| table.family[c] == f && per_entry[c] > 0)
+                .collect();
+            let first = (0..m.bar_count()).find(|&b| m.family(b) == f)?;
+            Some(FamilyFigures {
                 family: f.name().to_string(),
-                bars: bars.len(),
-                ea: bars.iter().map(|&b| m.ea[b]).fold(0.0, f64::max),
-                kr: m.kr(bars[0]),
-                fracture_area: bars.iter().map(|&b| m.fracture_area[b]).fold(0.0, f64::max),
+                bars: entries.iter().map(|&c| per_entry[c]).sum(),
+                ea: entries.iter().map(|&c| table.ea[c]).fold(0.0, f64::max),
+                kr: m.kr(first),
+                fracture_area: entries
+                    .iter()
+                    .map(|&c| table.fracture_area[c])
+                    .fold(0.0, f64::max),
             })
         })
         .collect();
@@ -300,9 +312,10 @@ pub fn check(case: &Case) -> Result<Check, Error> {
                 knee_force,
                 knee_strain,
                 end_over_eps_p: m
+                    .table()
                     .eps_r
                     .iter()
-                    .zip(&m.eps_p)
+                    .zip(&m.table().eps_p)
                     .map(|(r, p)| r / p)
                     .fold(0.0, f64::max),
             }),

@@ -71,7 +71,7 @@ fn check_complete(r: &ldem_run::RunResult, records: &[BarRecord]) {
             let (p, st) = (m.params(b), solver.bar_state(b));
             st.is_damaged(&p) && !st.is_broken(&p)
         })
-        .map(|b| law::dissipated(&m.params(b), &solver.bar_state(b), m.l0[b]))
+        .map(|b| law::dissipated(&m.params(b), &solver.bar_state(b), m.l0(b)))
         .sum();
     let at_breaks: f64 = breaks.iter().map(|b| b.dissipated).sum();
     let total = s.energy_fracture_final;
