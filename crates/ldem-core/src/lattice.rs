@@ -4,6 +4,8 @@
 //! The solver never sees a box: it works on a [`Lattice`] (reference positions, lumped mass
 //! factors, bar ends, bar family and boundary factor), which any generator may produce.
 
+use rayon::prelude::*;
+
 /// The three bar families of the cubic module.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 #[repr(u8)]
@@ -276,10 +278,11 @@ impl BoxSpec {
 pub(crate) fn sort_bars(lat: &mut Lattice) {
     let n = u32::try_from(lat.ends.len()).expect("bar count fits 32-bit indices");
     let mut order: Vec<u32> = (0..n).collect();
-    // Bars have distinct ends, so the unstable sort gives the one order.
-    order.sort_unstable_by_key(|&b| lat.ends[b as usize]);
-    fn permute<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
-        *v = order.iter().map(|&b| v[b as usize]).collect();
+    // Bars have distinct ends, so the unstable sort gives the one order (on any number of
+    // threads).
+    order.par_sort_unstable_by_key(|&b| lat.ends[b as usize]);
+    fn permute<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32]) {
+        *v = order.par_iter().map(|&b| v[b as usize]).collect();
     }
     permute(&mut lat.ends, &order);
     permute(&mut lat.family, &order);

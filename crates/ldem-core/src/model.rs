@@ -11,6 +11,7 @@
 
 use crate::lattice::{Family, Lattice};
 use crate::material::Material;
+use rayon::prelude::*;
 use std::collections::HashMap;
 
 /// The constants of one bar.
@@ -200,10 +201,7 @@ impl Model {
         let c = material.constants();
         let l = lattice.module_size;
         let nb = lattice.bar_count();
-        let mut table = BarTable::default();
-        let mut interner = Interner::of(&table);
-        let mut class = Vec::with_capacity(nb);
-        for b in 0..nb {
+        let constants = |b: usize| {
             let family = lattice.family[b];
             let diag = family.is_diagonal();
             let e = fields
@@ -225,15 +223,38 @@ impl Model {
             let af = factor * material.fracture_area_coefficient(diag) * l * l;
             let eps_p = material.peak_strain_of(e, gf);
             let kr = 2.0 * gf * af / (ea * eps_p * eps_p * l0);
-            let k = BarConstants {
+            BarConstants {
                 family,
                 l0,
                 ea,
                 eps_p,
                 eps_r: kr * eps_p,
                 fracture_area: af,
-            };
-            class.push(interner.class(&mut table, k));
+            }
+        };
+        // Chunks of bars interned in parallel, each into a table of its own; the chunks'
+        // tables then merged in chunk order. An entry's place is that of its first bar in bar
+        // order, as one pass over the bars would give: the same model on any thread count.
+        const CHUNK: usize = 1 << 16;
+        let parts: Vec<(BarTable, Vec<u32>)> = (0..nb.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|k| {
+                let mut table = BarTable::default();
+                let mut interner = Interner::of(&table);
+                let class = (k * CHUNK..nb.min((k + 1) * CHUNK))
+                    .map(|b| interner.class(&mut table, constants(b)))
+                    .collect();
+                (table, class)
+            })
+            .collect();
+        let mut table = BarTable::default();
+        let mut interner = Interner::of(&table);
+        let mut class = Vec::with_capacity(nb);
+        for (local, cls) in parts {
+            let to: Vec<u32> = (0..local.len())
+                .map(|e| interner.class(&mut table, local.get(e)))
+                .collect();
+            class.extend(cls.iter().map(|&e| to[e as usize]));
         }
         Model {
             positions: lattice.positions.clone(),

@@ -185,35 +185,7 @@ pub fn bar_gershgorin(model: &Model, iterations: usize) -> f64 {
         inc.blocks(&mut part)
             .into_par_iter()
             .for_each(|(first, last, out)| {
-                let base = inc.start[first];
-                // The node's bars side by side (directions and v), so that the inner loop
-                // runs over contiguous arrays.
-                let (mut nx, mut ny, mut nz, mut vb) =
-                    (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-                for i in first..last {
-                    let bars = &inc.bars[inc.start[i]..inc.start[i + 1]];
-                    nx.clear();
-                    ny.clear();
-                    nz.clear();
-                    vb.clear();
-                    for &b in bars {
-                        let n = axes[b as usize];
-                        nx.push(n[0]);
-                        ny.push(n[1]);
-                        nz.push(n[2]);
-                        vb.push(v[b as usize]);
-                    }
-                    let row = &mut out[inc.start[i] - base..inc.start[i + 1] - base];
-                    row.iter_mut().for_each(|r| *r = 0.0);
-                    for q in 0..bars.len() {
-                        let (x, y, z, w) = (nx[q], ny[q], nz[q], vb[q]);
-                        for (p, r) in row.iter_mut().enumerate() {
-                            *r += (nx[p] * x + ny[p] * y + nz[p] * z).abs() * w;
-                        }
-                    }
-                    let inv_m = 1.0 / model.mass[i];
-                    row.iter_mut().for_each(|r| *r *= inv_m);
-                }
+                incidence_rows_dispatch(model, &inc, &axes, &v, first, last, out)
             });
         // (|G| u)_a = sqrt(k_a) (both ends' sums); the bound is the largest ratio to u_a.
         let ratio = (0..nb)
@@ -235,6 +207,83 @@ pub fn bar_gershgorin(model: &Model, iterations: usize) -> f64 {
         u.par_iter_mut().for_each(|x| *x /= top);
     }
     (best * (1.0 + 1e-12)).sqrt()
+}
+
+/// For the nodes `first..last`: per incidence (node `i`, bar `a`),
+/// `sum_b |n_a . n_b| v_b / m_i` over the node's bars `b`, into `out` (the block's slice).
+/// The AVX2 build of the same loop where the CPU has it: each row's sum runs over `b` in the
+/// same order in every lane, with no fused multiply-add, so the bits are those of the plain
+/// build.
+fn incidence_rows_dispatch(
+    model: &Model,
+    inc: &Incidence,
+    axes: &[[f64; 3]],
+    v: &[f64],
+    first: usize,
+    last: usize,
+    out: &mut [f64],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        unsafe { incidence_rows_avx2(model, inc, axes, v, first, last, out) };
+        return;
+    }
+    incidence_rows(model, inc, axes, v, first, last, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn incidence_rows_avx2(
+    model: &Model,
+    inc: &Incidence,
+    axes: &[[f64; 3]],
+    v: &[f64],
+    first: usize,
+    last: usize,
+    out: &mut [f64],
+) {
+    incidence_rows(model, inc, axes, v, first, last, out)
+}
+
+#[inline(always)]
+fn incidence_rows(
+    model: &Model,
+    inc: &Incidence,
+    axes: &[[f64; 3]],
+    v: &[f64],
+    first: usize,
+    last: usize,
+    out: &mut [f64],
+) {
+    let base = inc.start[first];
+    // The node's bars side by side (directions and v), so that the inner loop runs over
+    // contiguous arrays.
+    let (mut nx, mut ny, mut nz, mut vb) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for i in first..last {
+        let bars = &inc.bars[inc.start[i]..inc.start[i + 1]];
+        nx.clear();
+        ny.clear();
+        nz.clear();
+        vb.clear();
+        for &b in bars {
+            let n = axes[b as usize];
+            nx.push(n[0]);
+            ny.push(n[1]);
+            nz.push(n[2]);
+            vb.push(v[b as usize]);
+        }
+        let row = &mut out[inc.start[i] - base..inc.start[i + 1] - base];
+        row.iter_mut().for_each(|r| *r = 0.0);
+        for q in 0..bars.len() {
+            let (x, y, z, w) = (nx[q], ny[q], nz[q], vb[q]);
+            for (p, r) in row.iter_mut().enumerate() {
+                *r += (nx[p] * x + ny[p] * y + nz[p] * z).abs() * w;
+            }
+        }
+        let inv_m = 1.0 / model.mass[i];
+        row.iter_mut().for_each(|r| *r *= inv_m);
+    }
 }
 
 /// `y = M^-1/2 K M^-1/2 x` for the undamaged reference stiffness.
