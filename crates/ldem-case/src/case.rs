@@ -809,10 +809,11 @@ impl Case {
             .map(|c| (c.nodes(), c.bars()))
     }
 
-    /// Estimated peak bytes of a run of this case ([`crate::memory_estimate`] of its box).
+    /// Estimated peak bytes of a run of this case ([`crate::memory_estimate`] of its box,
+    /// with an entry of bar constants per bar when the case is random).
     pub fn memory_needed(&self) -> u64 {
         self.lattice_counts()
-            .map(|(n, b)| crate::memory_estimate(n, b))
+            .map(|(n, b)| crate::memory_estimate(n, b, if self.random.is_random() { b } else { 0 }))
             .unwrap_or(u64::MAX)
     }
 

@@ -10,10 +10,15 @@ use ldem_core::model::{BarFields, Model};
 use ldem_core::timestep;
 use std::path::Path;
 
-/// Estimated peak bytes of a run with this many nodes and bars (solver state, model, the
-/// transient lattice and the final VTK output).
-pub fn memory_estimate(nodes: usize, bars: usize) -> u64 {
-    nodes as u64 * 200 + bars as u64 * 250
+/// Estimated peak bytes of a run with this many nodes, bars and entries of distinct bar
+/// constants (`Model::table`; about one per bar with random fields or perturbed coordinates,
+/// a few dozen otherwise): the solver and the model (144 bytes per node, 28 per bar, 41 per
+/// entry, `docs/performance.md`), the lattice while the model is made, and the end of the run
+/// (`final.vtu` and the pictures, about 40 bytes per bar). Measured on the default case at
+/// 200 x 40 x 40 modules (657,881 nodes, 4,497,880 bars, 100 entries): 436 MB of peak resident
+/// size, against this estimate's 446 MB.
+pub fn memory_estimate(nodes: usize, bars: usize, entries: usize) -> u64 {
+    nodes as u64 * 200 + bars as u64 * 70 + entries as u64 * 60
 }
 
 /// Reads and parses a case (the default one when no path is given).

@@ -560,9 +560,11 @@ fn check_text(k: &ldem_run::Check, case: &Case) -> String {
             * f64::from(u8::from(case.output.frames > 0))
     );
     out!(
-        "memory: about {:.1} MiB ({:.0} bytes per bar)",
+        "memory: about {:.1} MiB ({:.0} bytes per bar); {} distinct sets of bar constants for {} bars (docs/performance.md)",
         mib(k.memory_bytes as f64),
-        k.memory_bytes as f64 / k.bars as f64
+        k.memory_bytes as f64 / k.bars as f64,
+        k.bar_constants,
+        k.bars
     );
     o
 }

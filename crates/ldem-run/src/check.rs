@@ -81,6 +81,8 @@ pub struct Check {
     /// Rf^2 sqrt(E/rho) and Df \[1/s\].
     pub rate_rf: f64,
     pub rate_damping: f64,
+    /// Entries of the model's table of distinct bar constants.
+    pub bar_constants: usize,
     /// Estimated peak bytes of the run.
     pub memory_bytes: u64,
 }
@@ -374,6 +376,7 @@ pub fn check(case: &Case) -> Result<Check, Error> {
         length_gf_e: mat.fracture_energy / mat.young_modulus,
         rate_rf: mat.failure_factor * mat.failure_factor * c,
         rate_damping: mat.damping,
-        memory_bytes: ldem_case::memory_estimate(m.node_count(), m.bar_count()),
+        bar_constants: m.table().len(),
+        memory_bytes: ldem_case::memory_estimate(m.node_count(), m.bar_count(), m.table().len()),
     })
 }
