@@ -73,6 +73,10 @@ pub struct BenchArgs {
     /// Repetitions of the triad per thread count (the fastest is kept).
     #[arg(long, default_value_t = 5)]
     pub triad_repeat: usize,
+    /// Steps between sampled steps (energies and bar counts summed in the step's pass, as a
+    /// history row needs); 1 measures the sampled step alone.
+    #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..))]
+    pub sample_every: u64,
 }
 
 /// `ldem run`.
@@ -628,9 +632,10 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     for &t in &a.threads {
         let mut rates = Vec::new();
         for run in 1..=a.repeat.max(1) {
-            let (m, rss) = ldem_run::bench::measure(&case, kernel, t, run, a.steps, |_| {
-                peak_rss_bytes().unwrap_or(0)
-            })?;
+            let (m, rss) =
+                ldem_run::bench::measure(&case, kernel, t, run, a.steps, a.sample_every, |_| {
+                    peak_rss_bytes().unwrap_or(0)
+                })?;
             rates.push(m.rate());
             budget = m.bytes_per_bar_step();
             println!(

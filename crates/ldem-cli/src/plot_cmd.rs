@@ -7,8 +7,17 @@ use std::path::{Path, PathBuf};
 #[derive(clap::Args, Debug)]
 pub struct PlotArgs {
     /// Run directories (each with history.csv, case.toml and summary.json).
-    #[arg(required = true)]
+    #[arg(required_unless_present = "csv")]
     pub runs: Vec<PathBuf>,
+    /// Plot the columns of this CSV file instead of run directories' tables (any table with a
+    /// header line: a study's size_effect.csv, a benchmark's results); its values must be
+    /// numbers but in the `--by` column.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["runs", "dimensionless", "table"])]
+    pub csv: Option<PathBuf>,
+    /// With `--csv`: one line per distinct value of this column (in the order they first
+    /// appear), labelled by it.
+    #[arg(long, value_name = "COLUMN", requires = "csv")]
+    pub by: Option<String>,
     /// Output file, .png or .svg (both are written, the other beside it).
     #[arg(short, long, default_value = "plot.png")]
     pub out: PathBuf,
@@ -22,6 +31,9 @@ pub struct PlotArgs {
     /// Column of the table on the y axis.
     #[arg(long, default_value = "stress")]
     pub y: String,
+    /// Logarithmic x axis.
+    #[arg(long)]
+    pub log_x: bool,
     /// Logarithmic y axis.
     #[arg(long)]
     pub log_y: bool,
@@ -139,9 +151,79 @@ fn scales(dir: &Path) -> Result<(String, f64, f64), CliError> {
     ))
 }
 
+/// The lines of a CSV file: `x` against `y`, one line per value of the column `by` (all rows
+/// one line without it), in the order the values first appear.
+fn csv_series(path: &Path, x: &str, y: &str, by: Option<&str>) -> Result<Vec<Series>, CliError> {
+    let text = std::fs::read_to_string(path).map_err(|e| CliError::io(path, e))?;
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header: Vec<&str> = lines
+        .next()
+        .ok_or_else(|| CliError::io(path, "is empty"))?
+        .split(',')
+        .map(str::trim)
+        .collect();
+    let col = |name: &str| {
+        header.iter().position(|h| *h == name).ok_or_else(|| {
+            CliError::Usage(format!(
+                "{}: no column `{name}`; its columns are {}",
+                path.display(),
+                header.join(", ")
+            ))
+        })
+    };
+    let (kx, ky) = (col(x)?, col(y)?);
+    let kb = by.map(col).transpose()?;
+    let mut groups: Vec<(String, Vec<f64>, Vec<f64>)> = Vec::new();
+    for (k, l) in lines.enumerate() {
+        let v: Vec<&str> = l.split(',').map(str::trim).collect();
+        if v.len() != header.len() {
+            return Err(CliError::io(
+                path,
+                format!(
+                    "line {}: {} values for {} columns",
+                    k + 2,
+                    v.len(),
+                    header.len()
+                ),
+            ));
+        }
+        let num = |c: usize| match v[c] {
+            "" => Ok(f64::NAN),
+            s => s.parse::<f64>().map_err(|e| {
+                CliError::io(
+                    path,
+                    format!("line {}, column `{}`: {s:?}: {e}", k + 2, header[c]),
+                )
+            }),
+        };
+        let (xv, yv) = (num(kx)?, num(ky)?);
+        let key = kb.map_or(String::new(), |c| v[c].to_string());
+        match groups.iter_mut().find(|g| g.0 == key) {
+            Some(g) => {
+                g.1.push(xv);
+                g.2.push(yv);
+            }
+            None => groups.push((key, vec![xv], vec![yv])),
+        }
+    }
+    Ok(groups
+        .into_iter()
+        .map(|(key, xs, ys)| {
+            let label = match by {
+                Some(b) => format!("{b} = {key}"),
+                None => y.to_string(),
+            };
+            Series::new(&label, xs, ys)
+        })
+        .collect())
+}
+
 /// `ldem plot`.
 pub fn plot(a: PlotArgs) -> Result<(), CliError> {
     let mut series = Vec::new();
+    if let Some(csv) = &a.csv {
+        series = csv_series(csv, &a.x, &a.y, a.by.as_deref())?;
+    }
     for dir in &a.runs {
         let h = History::read(dir, &a.table)?;
         let (name, e, eps_p) = scales(dir)?;
@@ -180,6 +262,7 @@ pub fn plot(a: PlotArgs) -> Result<(), CliError> {
         }
     };
     let mut plot = LinePlot::new(format!("{} against {}", a.y, a.x), label(&a.x), label(&a.y));
+    plot.log_x = a.log_x;
     plot.log_y = a.log_y;
     let svg =
         line_plot_svg(&plot, &series).map_err(|e| CliError::Usage(format!("cannot plot: {e}")))?;

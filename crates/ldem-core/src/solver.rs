@@ -249,8 +249,12 @@ pub struct Solver {
 /// Nodes per block: the unit of the kinetic-energy sums and of the split between threads.
 pub const NODE_BLOCK: usize = 1024;
 
-/// Per-range output of the fused pass.
+/// Per-range output of the fused pass. Each range's thread writes its own (the counters of a
+/// sampled step every chunk of bars, the kinetic sums through the vectors' headers): aligned
+/// to two cache lines so that no two ranges' outputs share one (false sharing made a sampled
+/// step on two threads no faster than on one).
 #[derive(Default)]
+#[repr(align(128))]
 pub(crate) struct RangeOut {
     /// `sum m |v_n|^2` per node block of the range, in block order.
     pub(crate) kinetic: Vec<f64>,

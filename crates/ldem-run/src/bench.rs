@@ -60,15 +60,17 @@ impl Measurement {
     }
 }
 
-/// Times `steps` steps (energies every 500) of `case` with `kernel` on a pool of `threads`
-/// threads; `after` sees the measurement while the solver still holds its memory (for the
-/// process's peak resident size).
+/// Times `steps` steps (energies every `sample_every`) of `case` with `kernel` on a pool of
+/// `threads` threads; `after` sees the measurement while the solver still holds its memory
+/// (for the process's peak resident size).
+#[allow(clippy::too_many_arguments)]
 pub fn measure<T: Send>(
     case: &Case,
     kernel: Kernel,
     threads: usize,
     repetition: usize,
     steps: u64,
+    sample_every: u64,
     after: impl FnOnce(&Measurement) -> T + Send,
 ) -> Result<(Measurement, T), Error> {
     let pool = crate::thread_pool(threads)?;
@@ -86,7 +88,7 @@ pub fn measure<T: Send>(
             .map_err(|e| Error::Usage(format!("--kernel {}: {e}", kernel.name())))?;
         let t0 = Instant::now();
         for n in 0..steps {
-            std::hint::black_box(s.step(n % 500 == 0));
+            std::hint::black_box(s.step(n.is_multiple_of(sample_every.max(1))));
         }
         let m = Measurement {
             threads: pool.current_num_threads(),
