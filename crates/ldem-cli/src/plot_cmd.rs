@@ -16,7 +16,7 @@ pub struct PlotArgs {
     pub csv: Option<PathBuf>,
     /// With `--csv`: one line per distinct value of this column (in the order they first
     /// appear), labelled by it.
-    #[arg(long, value_name = "COLUMN", requires = "csv")]
+    #[arg(long, value_name = "COLUMN")]
     pub by: Option<String>,
     /// Output file, .png or .svg (both are written, the other beside it).
     #[arg(short, long, default_value = "plot.png")]
@@ -221,6 +221,11 @@ fn csv_series(path: &Path, x: &str, y: &str, by: Option<&str>) -> Result<Vec<Ser
 /// `ldem plot`.
 pub fn plot(a: PlotArgs) -> Result<(), CliError> {
     let mut series = Vec::new();
+    if a.by.is_some() && a.csv.is_none() {
+        return Err(CliError::Usage(
+            "--by groups the rows of a --csv file; run directories are one line each".into(),
+        ));
+    }
     if let Some(csv) = &a.csv {
         series = csv_series(csv, &a.x, &a.y, a.by.as_deref())?;
     }

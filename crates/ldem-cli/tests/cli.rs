@@ -397,6 +397,59 @@ fn plot_command_and_its_errors() {
     expect_error(&["plot", "/nonexistent/run"], 74, &["/nonexistent/run"]);
 }
 
+/// `ldem plot --csv`: any table, one line per value of `--by`, log axes; its errors.
+#[test]
+fn plot_of_a_csv_file_draws_one_line_per_group() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("speed.csv");
+    std::fs::write(
+        &csv,
+        "program,bars,rate\nldem,1e5,2e8\nLAMMPS,1e5,7e7\nldem,1e7,1.5e8\nLAMMPS,1e7,6e7\n",
+    )
+    .unwrap();
+    let png = dir.path().join("speed.png");
+    let o = ldem()
+        .args(["plot", "--csv"])
+        .arg(&csv)
+        .args([
+            "--x", "bars", "--y", "rate", "--by", "program", "--log-x", "--log-y",
+        ])
+        .arg("--out")
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    assert_eq!(png_size(&std::fs::read(&png).unwrap()), (800, 500));
+    let svg = std::fs::read_to_string(png.with_extension("svg")).unwrap();
+    // One legend entry per group, in the order the groups first appear; log ticks.
+    let (a, b) = (
+        svg.find("program = ldem").expect("ldem's line"),
+        svg.find("program = LAMMPS").expect("LAMMPS's line"),
+    );
+    assert!(a < b);
+    assert!(!svg.contains("program = program"));
+    assert!(svg.contains("1e7"), "a decade tick on the log x axis");
+    let f = csv.to_str().unwrap();
+    expect_error(
+        &["plot", "--csv", f, "--x", "bars", "--y", "speed"],
+        2,
+        &["no column `speed`", "program, bars, rate"],
+    );
+    // A text value where a number is needed: the line and the column named.
+    expect_error(
+        &["plot", "--csv", f, "--x", "program", "--y", "rate"],
+        74,
+        &["line 2", "`program`", "\"ldem\""],
+    );
+    // Run directories or a CSV file, not both; --by needs --csv.
+    expect_error(
+        &["plot", "--csv", f, "somedir"],
+        2,
+        &["cannot be used with"],
+    );
+    expect_error(&["plot", "somedir", "--by", "program"], 2, &["--csv"]);
+}
+
 fn summary_without_timing(dir: &Path) -> String {
     std::fs::read_to_string(dir.join("summary.json"))
         .unwrap()
