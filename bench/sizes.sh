@@ -36,7 +36,8 @@ for spec in "$@"; do
   ROUNDS=$rounds STEPS=$steps "$HERE/compare.sh" "$size" > "$log"
   awk -F, -v s="$nx,$ny,$nz,$bars,$steps,$rounds" '$1 ~ /^[12]$/ && NF == 9 {print s "," $0}' "$log" >> "$OUT/sizes.csv"
   awk -F, -v b="$bars" '$1 ~ /^[12]$/ && NF == 9 {
-      print "ldem run " $1 "," b "," $3; print "ldem bench " $1 "," b "," $2; print "LAMMPS " $1 "," b "," $4 }' "$log" >> "$OUT/speed.csv"
+      n = ($1 == 1) ? "(1 thread)" : "(2 threads)"; p = ($1 == 1) ? "(1 process)" : "(2 processes)"
+      print "ldem run " n "," b "," $3; print "ldem bench " n "," b "," $2; print "LAMMPS " p "," b "," $4 }' "$log" >> "$OUT/speed.csv"
 done
 "$LDEM" plot --csv "$OUT/speed.csv" --x bars --y bar_steps_per_second --by program \
   --log-x --log-y -o "$OUT/speed.png"

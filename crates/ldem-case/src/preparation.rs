@@ -15,8 +15,8 @@ use std::path::Path;
 /// a few dozen otherwise): the solver and the model (144 bytes per node, 28 per bar, 41 per
 /// entry, `docs/performance.md`), the lattice while the model is made, and the end of the run
 /// (`final.vtu` and the pictures, about 40 bytes per bar). Measured on the default case at
-/// 200 x 40 x 40 modules (657,881 nodes, 4,497,880 bars, 100 entries): 436 MB of peak resident
-/// size, against this estimate's 446 MB.
+/// 200 x 40 x 40 modules (657,881 nodes, 4,497,880 bars, 100 entries): 446 MB of peak resident
+/// size, and this estimate's 446 MB.
 pub fn memory_estimate(nodes: usize, bars: usize, entries: usize) -> u64 {
     nodes as u64 * 200 + bars as u64 * 70 + entries as u64 * 60
 }
