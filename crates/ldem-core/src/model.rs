@@ -191,47 +191,56 @@ pub struct UnstableBar {
     pub kr: f64,
 }
 
+/// The constants of bar `b` of a lattice with a material and optional per-bar fields
+/// (`docs/model.md` §2 to §4): `EA = factor * (phi or 2 delta/sqrt3 phi) * E L^2`,
+/// `A_f = factor * c * L^2`, `eps_p` from the material's peak-strain form with the bar's own
+/// `E` and `Gf`, `kr = 2 Gf A_f / (EA eps_p^2 l0)`, `eps_r = kr eps_p`.
+pub fn bar_constants(
+    lattice: &Lattice,
+    material: &Material,
+    fields: &BarFields,
+    b: usize,
+) -> BarConstants {
+    let c = material.constants();
+    let l = lattice.module_size;
+    let family = lattice.family[b];
+    let diag = family.is_diagonal();
+    let e = fields
+        .young_modulus
+        .as_ref()
+        .map_or(material.young_modulus, |v| v[b]);
+    let gf = fields
+        .fracture_energy
+        .as_ref()
+        .map_or(material.fracture_energy, |v| v[b]);
+    let factor = lattice.boundary_factor[b];
+    let ea_factor = if diag {
+        c.diagonal_stiffness_factor()
+    } else {
+        c.normal_stiffness_factor()
+    };
+    let l0 = lattice.bar_length(b);
+    let ea = factor * ea_factor * e * l * l;
+    let af = factor * material.fracture_area_coefficient(diag) * l * l;
+    let eps_p = material.peak_strain_of(e, gf);
+    let kr = 2.0 * gf * af / (ea * eps_p * eps_p * l0);
+    BarConstants {
+        family,
+        l0,
+        ea,
+        eps_p,
+        eps_r: kr * eps_p,
+        fracture_area: af,
+    }
+}
+
 impl Model {
-    /// Applies a material (and optional per-bar fields) to a lattice (`docs/model.md` §2 to §4).
-    ///
-    /// `EA = factor * (phi or 2 delta/sqrt3 phi) * E L^2`, `A_f = factor * c * L^2`,
-    /// `eps_p` from the material's peak-strain form with the bar's own `E` and `Gf`,
-    /// `kr = 2 Gf A_f / (EA eps_p^2 l0)`, `eps_r = kr eps_p`.
+    /// Applies a material (and optional per-bar fields) to a lattice (`docs/model.md` §2 to §4):
+    /// every bar's [`bar_constants`], stored once per distinct value.
     pub fn new(lattice: &Lattice, material: &Material, fields: &BarFields) -> Model {
-        let c = material.constants();
         let l = lattice.module_size;
         let nb = lattice.bar_count();
-        let constants = |b: usize| {
-            let family = lattice.family[b];
-            let diag = family.is_diagonal();
-            let e = fields
-                .young_modulus
-                .as_ref()
-                .map_or(material.young_modulus, |v| v[b]);
-            let gf = fields
-                .fracture_energy
-                .as_ref()
-                .map_or(material.fracture_energy, |v| v[b]);
-            let factor = lattice.boundary_factor[b];
-            let ea_factor = if diag {
-                c.diagonal_stiffness_factor()
-            } else {
-                c.normal_stiffness_factor()
-            };
-            let l0 = lattice.bar_length(b);
-            let ea = factor * ea_factor * e * l * l;
-            let af = factor * material.fracture_area_coefficient(diag) * l * l;
-            let eps_p = material.peak_strain_of(e, gf);
-            let kr = 2.0 * gf * af / (ea * eps_p * eps_p * l0);
-            BarConstants {
-                family,
-                l0,
-                ea,
-                eps_p,
-                eps_r: kr * eps_p,
-                fracture_area: af,
-            }
-        };
+        let constants = |b: usize| bar_constants(lattice, material, fields, b);
         // Chunks of bars interned in parallel, each into a table of its own; the chunks'
         // tables then merged in chunk order. An entry's place is that of its first bar in bar
         // order, as one pass over the bars would give: the same model on any thread count.
@@ -488,40 +497,8 @@ mod tests {
 
     /// Every bar's constants, computed one bar at a time as the per-bar arrays held them.
     fn per_bar(lattice: &Lattice, m: &Material, fields: &BarFields) -> Vec<BarConstants> {
-        let c = m.constants();
-        let l = lattice.module_size;
         (0..lattice.bar_count())
-            .map(|b| {
-                let family = lattice.family[b];
-                let diag = family.is_diagonal();
-                let e = fields
-                    .young_modulus
-                    .as_ref()
-                    .map_or(m.young_modulus, |v| v[b]);
-                let gf = fields
-                    .fracture_energy
-                    .as_ref()
-                    .map_or(m.fracture_energy, |v| v[b]);
-                let f = lattice.boundary_factor[b];
-                let k = if diag {
-                    c.diagonal_stiffness_factor()
-                } else {
-                    c.normal_stiffness_factor()
-                };
-                let l0 = lattice.bar_length(b);
-                let ea = f * k * e * l * l;
-                let af = f * m.fracture_area_coefficient(diag) * l * l;
-                let eps_p = m.peak_strain_of(e, gf);
-                let kr = 2.0 * gf * af / (ea * eps_p * eps_p * l0);
-                BarConstants {
-                    family,
-                    l0,
-                    ea,
-                    eps_p,
-                    eps_r: kr * eps_p,
-                    fracture_area: af,
-                }
-            })
+            .map(|b| bar_constants(lattice, m, fields, b))
             .collect()
     }
 
