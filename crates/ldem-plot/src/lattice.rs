@@ -16,6 +16,7 @@ pub const ELEVATION_DEG: f64 = 20.0;
 
 /// Number of colour classes for partly damaged bars.
 const DAMAGE_BINS: usize = 8;
+const _: () = assert!(DAMAGE_BINS <= u8::MAX as usize, "a damage bin fits a byte");
 
 /// What to draw: the lattice's nodes and bars with each bar's damage state.
 #[derive(Debug, Clone, PartialEq)]
@@ -98,11 +99,12 @@ pub fn lattice_svg(view: &LatticeView) -> Result<String, PlotError> {
     lattice_picture(view).map(|p| p.svg)
 }
 
-/// Bar class: intact, damage bin `0..DAMAGE_BINS`, or broken.
+/// Bar class: intact, damage bin `0..DAMAGE_BINS`, or broken. Two bytes: one is held per bar
+/// (a `usize` bin made it 16, 72 MB on 4.5 M bars).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 enum Class {
     Intact,
-    Damaged(usize),
+    Damaged(u8),
     Broken,
 }
 
@@ -151,7 +153,7 @@ pub fn lattice_picture(view: &LatticeView) -> Result<LatticePicture, PlotError> 
             if view.broken[i] || d >= 1.0 {
                 Class::Broken
             } else if d > 0.0 {
-                Class::Damaged(((d * DAMAGE_BINS as f64) as usize).min(DAMAGE_BINS - 1))
+                Class::Damaged(((d * DAMAGE_BINS as f64) as usize).min(DAMAGE_BINS - 1) as u8)
             } else {
                 Class::Intact
             }
@@ -247,7 +249,7 @@ pub fn lattice_picture(view: &LatticeView) -> Result<LatticePicture, PlotError> 
 
     // classes in drawing order: intact, damage bins ascending, broken on top
     let mut order: Vec<Class> = vec![Class::Intact];
-    order.extend((0..DAMAGE_BINS).map(Class::Damaged));
+    order.extend((0..DAMAGE_BINS as u8).map(Class::Damaged));
     order.push(Class::Broken);
 
     for ((v, ext), panel) in views.iter().zip(&extents).zip(&panels) {
