@@ -70,36 +70,16 @@ impl History {
                 CliError::io(&p, e)
             }
         })?;
-        let mut lines = text.lines();
-        let header: Vec<String> = lines
-            .next()
-            .ok_or_else(|| CliError::io(&p, "is empty"))?
-            .split(',')
-            .map(|s| s.trim().to_string())
-            .collect();
-        let mut rows = Vec::new();
-        for (k, l) in lines.enumerate() {
-            let row: Result<Vec<f64>, _> = l
-                .split(',')
-                .map(|v| match v.trim() {
-                    "" => Ok(f64::NAN),
-                    v => v.parse::<f64>(),
-                })
-                .collect();
-            let row = row.map_err(|e| CliError::io(&p, format!("line {}: {e}", k + 2)))?;
-            if row.len() != header.len() {
-                return Err(CliError::io(
-                    &p,
-                    format!(
-                        "line {}: {} values for {} columns",
-                        k + 2,
-                        row.len(),
-                        header.len()
-                    ),
-                ));
-            }
-            rows.push(row);
-        }
+        let (header, cells) = csv_cells(&p, &text)?;
+        let rows = cells
+            .iter()
+            .enumerate()
+            .map(|(k, row)| {
+                (0..row.len())
+                    .map(|c| number(&p, k, &header, row, c))
+                    .collect::<Result<Vec<f64>, _>>()
+            })
+            .collect::<Result<_, _>>()?;
         Ok(History {
             file: file.to_string(),
             header,
@@ -151,19 +131,60 @@ fn scales(dir: &Path) -> Result<(String, f64, f64), CliError> {
     ))
 }
 
+/// The header and the rows of a CSV table (fields trimmed), every row as long as the header.
+fn csv_cells<'t>(path: &Path, text: &'t str) -> Result<(Vec<String>, Vec<Vec<&'t str>>), CliError> {
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .ok_or_else(|| CliError::io(path, "is empty"))?
+        .split(',')
+        .map(|s| s.trim().to_string())
+        .collect();
+    let mut rows = Vec::new();
+    for (k, l) in lines.enumerate() {
+        let row: Vec<&str> = l.split(',').map(str::trim).collect();
+        if row.len() != header.len() {
+            return Err(CliError::io(
+                path,
+                format!(
+                    "line {}: {} values for {} columns",
+                    k + 2,
+                    row.len(),
+                    header.len()
+                ),
+            ));
+        }
+        rows.push(row);
+    }
+    Ok((header, rows))
+}
+
+/// Field `c` of row `k` (line `k + 2`) as a number; an empty field is a missing value, NaN.
+fn number(
+    path: &Path,
+    k: usize,
+    header: &[String],
+    row: &[&str],
+    c: usize,
+) -> Result<f64, CliError> {
+    match row[c] {
+        "" => Ok(f64::NAN),
+        s => s.parse::<f64>().map_err(|e| {
+            CliError::io(
+                path,
+                format!("line {}, column `{}`: {s:?}: {e}", k + 2, header[c]),
+            )
+        }),
+    }
+}
+
 /// The lines of a CSV file: `x` against `y`, one line per value of the column `by` (all rows
 /// one line without it), in the order the values first appear.
 fn csv_series(path: &Path, x: &str, y: &str, by: Option<&str>) -> Result<Vec<Series>, CliError> {
     let text = std::fs::read_to_string(path).map_err(|e| CliError::io(path, e))?;
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-    let header: Vec<&str> = lines
-        .next()
-        .ok_or_else(|| CliError::io(path, "is empty"))?
-        .split(',')
-        .map(str::trim)
-        .collect();
+    let (header, rows) = csv_cells(path, &text)?;
     let col = |name: &str| {
-        header.iter().position(|h| *h == name).ok_or_else(|| {
+        header.iter().position(|h| h == name).ok_or_else(|| {
             CliError::Usage(format!(
                 "{}: no column `{name}`; its columns are {}",
                 path.display(),
@@ -174,30 +195,12 @@ fn csv_series(path: &Path, x: &str, y: &str, by: Option<&str>) -> Result<Vec<Ser
     let (kx, ky) = (col(x)?, col(y)?);
     let kb = by.map(col).transpose()?;
     let mut groups: Vec<(String, Vec<f64>, Vec<f64>)> = Vec::new();
-    for (k, l) in lines.enumerate() {
-        let v: Vec<&str> = l.split(',').map(str::trim).collect();
-        if v.len() != header.len() {
-            return Err(CliError::io(
-                path,
-                format!(
-                    "line {}: {} values for {} columns",
-                    k + 2,
-                    v.len(),
-                    header.len()
-                ),
-            ));
-        }
-        let num = |c: usize| match v[c] {
-            "" => Ok(f64::NAN),
-            s => s.parse::<f64>().map_err(|e| {
-                CliError::io(
-                    path,
-                    format!("line {}, column `{}`: {s:?}: {e}", k + 2, header[c]),
-                )
-            }),
-        };
-        let (xv, yv) = (num(kx)?, num(ky)?);
-        let key = kb.map_or(String::new(), |c| v[c].to_string());
+    for (k, row) in rows.iter().enumerate() {
+        let (xv, yv) = (
+            number(path, k, &header, row, kx)?,
+            number(path, k, &header, row, ky)?,
+        );
+        let key = kb.map_or(String::new(), |c| row[c].to_string());
         match groups.iter_mut().find(|g| g.0 == key) {
             Some(g) => {
                 g.1.push(xv);

@@ -366,11 +366,16 @@ pub fn crack_energy(
 /// module of a loaded face get [`END_FACTOR`] times their `eps_p` and `eps_r` (`kr` unchanged).
 fn strengthen_ends(model: &mut Model, length: f64, module_size: f64) {
     let tol = 1e-9 * module_size;
-    let (ends, positions) = (model.ends.clone(), model.positions.clone());
+    let strong: Vec<bool> = model
+        .ends
+        .iter()
+        .map(|&[i, j]| {
+            let x = 0.5 * (model.positions[i as usize][0] + model.positions[j as usize][0]);
+            x <= module_size + tol || x >= length - module_size - tol
+        })
+        .collect();
     model.update_bars(|b, mut k| {
-        let [i, j] = ends[b];
-        let x = 0.5 * (positions[i as usize][0] + positions[j as usize][0]);
-        (x <= module_size + tol || x >= length - module_size - tol).then(|| {
+        strong[b].then(|| {
             k.eps_p *= END_FACTOR;
             k.eps_r *= END_FACTOR;
             k
@@ -555,11 +560,16 @@ mod tests {
         let transit = length / mat.wave_speed();
         mat.damping = 0.1 / transit;
         let mut model = Model::new(&lattice, &mat, &BarFields::default());
-        let (ends, positions) = (model.ends.clone(), model.positions.clone());
+        let strong: Vec<bool> = model
+            .ends
+            .iter()
+            .map(|&[i, j]| {
+                let x = 0.5 * (model.positions[i as usize][0] + model.positions[j as usize][0]);
+                x < 1.0001 * l || x > length - 1.0001 * l
+            })
+            .collect();
         model.update_bars(|b, mut k| {
-            let [i, j] = ends[b];
-            let x = 0.5 * (positions[i as usize][0] + positions[j as usize][0]);
-            (x < 1.0001 * l || x > length - 1.0001 * l).then(|| {
+            strong[b].then(|| {
                 k.eps_p *= 2.0;
                 k.eps_r *= 2.0;
                 k

@@ -672,10 +672,10 @@ mod simd {
     }
 
     /// The bar-sum terms of bars `g..g + 4` of the model (`r..r + 4` of the range) from
-    /// their forces and strains: [`bar_terms`] lane by lane (the linear law in vector
-    /// registers, the same operations as `law::elastic` and `law::dissipated_linear`), the
-    /// energies into `el` and `fr`; the damaged and broken lanes counted in `counts` (one
-    /// 64-bit count per lane, of each).
+    /// their forces, strains, lengths `l0` and stiffnesses `ea` (gathered by the caller):
+    /// [`bar_terms`] lane by lane (the linear law in vector registers, the same operations as
+    /// `law::elastic` and `law::dissipated_linear`), the energies into `el` and `fr`; the
+    /// damaged and broken lanes counted in `counts` (one 64-bit count per lane, of each).
     #[inline]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
@@ -684,8 +684,7 @@ mod simd {
         p: &Piece,
         g: usize,
         r: usize,
-        force: __m256d,
-        eps: __m256d,
+        (force, eps, l0, ea): (__m256d, __m256d, __m256d, __m256d),
         linear: bool,
         el: &mut [f64],
         fr: &mut [f64],
@@ -696,7 +695,6 @@ mod simd {
         let fr: &mut [f64; B4] = fr.try_into().unwrap();
         let half = _mm256_set1_pd(0.5);
         let cls = &m.class[g..g + B4];
-        let l0 = gather4(&m.table.l0, cls);
         // 0.5 f eps l0, from the left.
         let e = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(half, force), eps), l0);
         // SAFETY: `el` is 32 writable bytes.
@@ -707,7 +705,6 @@ mod simd {
         let er = gather4(&m.table.eps_r, cls);
         if linear {
             // 0.5 l0 (ea ep ep - sec em em + (ea ep + sec em) (em - ep)).
-            let ea = gather4(&m.table.ea, cls);
             let aep = _mm256_mul_pd(ea, ep);
             let sem = _mm256_mul_pd(sec, em);
             let a = _mm256_sub_pd(_mm256_mul_pd(aep, ep), _mm256_mul_pd(sem, em));
@@ -824,9 +821,10 @@ mod simd {
             // too, as in the law) takes the softening branch.
             let slow =
                 _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, load4(&p.em[r..r + B4])));
+            let ea = gather4(&m.table.ea, cls);
             let kk = _mm256_blendv_pd(
                 load4(&p.se[r..r + B4]),
-                gather4(&m.table.ea, cls),
+                ea,
                 _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero),
             );
             let mut force = _mm256_mul_pd(kk, eps);
@@ -839,8 +837,7 @@ mod simd {
                     p,
                     g,
                     r,
-                    force,
-                    eps,
+                    (force, eps, l0, ea),
                     linear,
                     &mut el[k..k + B4],
                     &mut fr[k..k + B4],

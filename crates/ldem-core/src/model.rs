@@ -136,6 +136,11 @@ struct Interner {
 }
 
 impl Interner {
+    fn new() -> Interner {
+        Interner {
+            index: Index::default(),
+        }
+    }
     fn of(table: &BarTable) -> Interner {
         let mut index = Index::default();
         for c in 0..table.len() {
@@ -201,7 +206,17 @@ pub fn bar_constants(
     fields: &BarFields,
     b: usize,
 ) -> BarConstants {
-    let c = material.constants();
+    constants_with(&material.constants(), lattice, material, fields, b)
+}
+
+/// [`bar_constants`] with the lattice constants of the material computed once.
+fn constants_with(
+    c: &crate::material::LatticeConstants,
+    lattice: &Lattice,
+    material: &Material,
+    fields: &BarFields,
+    b: usize,
+) -> BarConstants {
     let l = lattice.module_size;
     let family = lattice.family[b];
     let diag = family.is_diagonal();
@@ -240,7 +255,8 @@ impl Model {
     pub fn new(lattice: &Lattice, material: &Material, fields: &BarFields) -> Model {
         let l = lattice.module_size;
         let nb = lattice.bar_count();
-        let constants = |b: usize| bar_constants(lattice, material, fields, b);
+        let c = material.constants();
+        let constants = |b: usize| constants_with(&c, lattice, material, fields, b);
         // Chunks of bars interned in parallel, each into a table of its own; the chunks'
         // tables then merged in chunk order. An entry's place is that of its first bar in bar
         // order, as one pass over the bars would give: the same model on any thread count.
@@ -249,7 +265,7 @@ impl Model {
             .into_par_iter()
             .map(|k| {
                 let mut table = BarTable::default();
-                let mut interner = Interner::of(&table);
+                let mut interner = Interner::new();
                 let class = (k * CHUNK..nb.min((k + 1) * CHUNK))
                     .map(|b| interner.class(&mut table, constants(b)))
                     .collect();
@@ -257,7 +273,7 @@ impl Model {
             })
             .collect();
         let mut table = BarTable::default();
-        let mut interner = Interner::of(&table);
+        let mut interner = Interner::new();
         let mut class = Vec::with_capacity(nb);
         for (local, cls) in parts {
             let to: Vec<u32> = (0..local.len())

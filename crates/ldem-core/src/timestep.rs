@@ -182,11 +182,15 @@ pub fn bar_gershgorin(model: &Model, iterations: usize) -> f64 {
         v.par_iter_mut()
             .zip(u.par_iter().zip(sqrt_k.par_iter()))
             .for_each(|(v, (u, s))| *v = u * s);
+        let rows = Rows {
+            model,
+            inc: &inc,
+            axes: &axes,
+            v: &v,
+        };
         inc.blocks(&mut part)
             .into_par_iter()
-            .for_each(|(first, last, out)| {
-                incidence_rows_dispatch(model, &inc, &axes, &v, first, last, out)
-            });
+            .for_each(|(first, last, out)| incidence_rows_dispatch(&rows, first, last, out));
         // (|G| u)_a = sqrt(k_a) (both ends' sums); the bound is the largest ratio to u_a.
         let ratio = (0..nb)
             .into_par_iter()
@@ -209,53 +213,44 @@ pub fn bar_gershgorin(model: &Model, iterations: usize) -> f64 {
     (best * (1.0 + 1e-12)).sqrt()
 }
 
+/// What the rows of `|G| u` are made from: the model, its incidences, the bars' unit
+/// directions and `v_b = sqrt(k_b) u_b`.
+struct Rows<'a> {
+    model: &'a Model,
+    inc: &'a Incidence,
+    axes: &'a [[f64; 3]],
+    v: &'a [f64],
+}
+
 /// For the nodes `first..last`: per incidence (node `i`, bar `a`),
 /// `sum_b |n_a . n_b| v_b / m_i` over the node's bars `b`, into `out` (the block's slice).
 /// The AVX2 build of the same loop where the CPU has it: each row's sum runs over `b` in the
 /// same order in every lane, with no fused multiply-add, so the bits are those of the plain
 /// build.
-fn incidence_rows_dispatch(
-    model: &Model,
-    inc: &Incidence,
-    axes: &[[f64; 3]],
-    v: &[f64],
-    first: usize,
-    last: usize,
-    out: &mut [f64],
-) {
+fn incidence_rows_dispatch(r: &Rows, first: usize, last: usize, out: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        unsafe { incidence_rows_avx2(model, inc, axes, v, first, last, out) };
+        unsafe { incidence_rows_avx2(r, first, last, out) };
         return;
     }
-    incidence_rows(model, inc, axes, v, first, last, out)
+    incidence_rows(r, first, last, out)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn incidence_rows_avx2(
-    model: &Model,
-    inc: &Incidence,
-    axes: &[[f64; 3]],
-    v: &[f64],
-    first: usize,
-    last: usize,
-    out: &mut [f64],
-) {
-    incidence_rows(model, inc, axes, v, first, last, out)
+fn incidence_rows_avx2(r: &Rows, first: usize, last: usize, out: &mut [f64]) {
+    incidence_rows(r, first, last, out)
 }
 
 #[inline(always)]
-fn incidence_rows(
-    model: &Model,
-    inc: &Incidence,
-    axes: &[[f64; 3]],
-    v: &[f64],
-    first: usize,
-    last: usize,
-    out: &mut [f64],
-) {
+fn incidence_rows(r: &Rows, first: usize, last: usize, out: &mut [f64]) {
+    let Rows {
+        model,
+        inc,
+        axes,
+        v,
+    } = *r;
     let base = inc.start[first];
     // The node's bars side by side (directions and v), so that the inner loop runs over
     // contiguous arrays.
