@@ -569,8 +569,8 @@ impl Solver {
         ea: f64,
         se: &mut f64,
         em: &mut f64,
-        eps_p: &f64,
-        eps_r: &f64,
+        eps_p: f64,
+        eps_r: f64,
         bar: usize,
         events: &mut Vec<BarEvent>,
         softening: law::Softening,
@@ -582,7 +582,7 @@ impl Solver {
             let k = if eps < 0.0 { ea } else { *se };
             k * eps
         } else {
-            crate::kernel::eval_slow(ea, se, em, *eps_p, *eps_r, eps, bar, events, softening)
+            crate::kernel::eval_slow(ea, se, em, eps_p, eps_r, eps, bar, events, softening)
         };
         let t = f / l;
         [t * d[0], t * d[1], t * d[2]]
@@ -670,8 +670,8 @@ impl Solver {
                                 m.ea(b),
                                 &mut se,
                                 &mut em,
-                                &m.eps_p(b),
-                                &m.eps_r(b),
+                                m.eps_p(b),
+                                m.eps_r(b),
                                 b,
                                 &mut unused,
                                 m.softening,
