@@ -141,8 +141,8 @@ pub(crate) fn eval_slow(
         secant: *se,
         eps_max: *em,
     };
-    let intact = s.eps_max == p.eps_p;
-    let unbroken = s.eps_max < p.eps_r;
+    let intact = !s.is_damaged(&p);
+    let unbroken = !s.is_broken(&p);
     let f = law::soften(&p, &mut s, eps);
     *se = s.secant;
     *em = s.eps_max;
@@ -162,41 +162,30 @@ pub(crate) fn eval_slow(
     f
 }
 
-/// A bar's terms of the sample sums ([`crate::solver::BarSums`]): its elastic and fracture
-/// energy and whether it is damaged and broken, from its force `f` at the strain `eps` and its
-/// state after the evaluation (`secant`, `eps_max`). The law gives the same force again from
-/// the same strain and the new state, so these are the values a second evaluation at `x_n`
-/// would give ([`crate::solver::Solver::bar_sums_plain`]).
+/// Lanes of the sample's elastic energy: a node block's bar terms (`law::elastic` of each
+/// bar's force and strain, as the pass computes them) are summed in [`LANES`] partial sums,
+/// lane `r` taking the bars whose model index is `r` modulo [`LANES`], each in bar order, and
+/// the block's sum is `((s_0 + s_1) + s_2) + s_3`. The order depends on the bars' indices
+/// only, not on the thread count or on where a thread's range starts; the vector kernels keep
+/// the lanes in registers (no serial chain of additions through every bar).
+pub(crate) const LANES: usize = 4;
+
+/// `((s_0 + s_1) + s_2) + s_3` of the lanes of one sum.
 #[inline(always)]
-pub(crate) fn bar_terms(
-    m: &Model,
-    b: usize,
-    secant: f64,
-    eps_max: f64,
-    f: f64,
-    eps: f64,
-) -> (f64, f64, bool, bool) {
-    let p = m.params(b);
-    let s = BarState { secant, eps_max };
-    let l0 = m.l0(b);
-    (
-        law::elastic(f, eps, l0),
-        law::dissipated(&p, &s, l0),
-        s.is_damaged(&p),
-        s.is_broken(&p),
-    )
+pub(crate) fn lane_total(s: &[f64; LANES]) -> f64 {
+    ((s[0] + s[1]) + s[2]) + s[3]
 }
 
-/// The energy sums of the node block being walked on a sampled step: the bars whose first end
-/// is in the block, in bar order, from 0. Ranges are whole node blocks, so these sums, and so
-/// the step's totals (the blocks in order), are the same on any thread count.
+/// The elastic energy of the node block being walked on a sampled step: the bars whose first
+/// end is in the block, in the lanes of [`LANES`], from 0. Ranges are whole node blocks, so
+/// these sums, and so the step's total (the blocks in order), are the same on any thread
+/// count.
 #[derive(Clone, Copy)]
 pub(crate) struct BlockEnergy {
     lo: usize,
     block: usize,
     end: usize,
-    elastic: f64,
-    fracture: f64,
+    lanes: [f64; LANES],
 }
 
 impl BlockEnergy {
@@ -207,35 +196,33 @@ impl BlockEnergy {
             lo,
             block: 0,
             end: lo,
-            elastic: 0.0,
-            fracture: 0.0,
+            lanes: [0.0; LANES],
         }
     }
 
-    /// Moves to the block of node `i` (nodes come in increasing order), storing the sums of
+    /// Moves to the block of node `i` (nodes come in increasing order), storing the sum of
     /// the block left.
     #[inline(always)]
-    pub(crate) fn enter(&mut self, sums: &mut [[f64; 2]], i: usize) {
+    pub(crate) fn enter(&mut self, sums: &mut [f64], i: usize) {
         if i >= self.end {
-            sums[self.block] = [self.elastic, self.fracture];
+            sums[self.block] = lane_total(&self.lanes);
             self.block = (i - self.lo) / NODE_BLOCK;
             self.end = self.lo + (self.block + 1) * NODE_BLOCK;
-            [self.elastic, self.fracture] = sums[self.block];
+            self.lanes = [0.0; LANES];
         }
     }
 
-    /// Adds the terms of a bar whose first end is in the block entered last.
+    /// Adds the term of bar `b` of the model, whose first end is in the block entered last.
     #[inline(always)]
-    pub(crate) fn add(&mut self, elastic: f64, fracture: f64) {
-        self.elastic += elastic;
-        self.fracture += fracture;
+    pub(crate) fn add(&mut self, b: usize, elastic: f64) {
+        self.lanes[b % LANES] += elastic;
     }
 
-    /// Stores the last block's sums.
+    /// Stores the last block's sum.
     #[inline(always)]
-    pub(crate) fn finish(&self, sums: &mut [[f64; 2]]) {
+    pub(crate) fn finish(&self, sums: &mut [f64]) {
         if let Some(s) = sums.get_mut(self.block) {
-            *s = [self.elastic, self.fracture];
+            *s = lane_total(&self.lanes);
         }
     }
 }
@@ -304,8 +291,8 @@ pub(crate) fn range_kernel_dispatch<const SAMPLE: bool>(
 }
 
 /// Evaluates the bars of a range in batches, adding their forces to both ends in bar order,
-/// and advances every node as soon as its last bar is in; `SAMPLE`: sums each bar's terms of
-/// the bar sums ([`bar_terms`]) per node block, in bar order.
+/// and advances every node as soon as its last bar is in; `SAMPLE`: sums each bar's elastic
+/// energy per node block ([`BlockEnergy`]).
 #[inline(always)]
 fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut) {
     let m = ctx.m;
@@ -385,16 +372,9 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
             }
         }
         let mut el = [0.0f64; BATCH];
-        let mut fr = [0.0f64; BATCH];
         if SAMPLE {
             for k in 0..n {
-                let kb = k0 + k;
-                let (e, d, damaged, broken) =
-                    bar_terms(m, b_lo + kb, p.se[kb], p.em[kb], force[k], eps[k]);
-                el[k] = e;
-                fr[k] = d;
-                out.damaged += usize::from(damaged);
-                out.broken += usize::from(broken);
+                el[k] = law::elastic(force[k], eps[k], l0b[k]);
             }
         }
         let mut t = [0.0f64; BATCH];
@@ -423,7 +403,7 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
             }
             if SAMPLE {
                 energy.enter(&mut out.energy, i);
-                energy.add(el[k], fr[k]);
+                energy.add(b_lo + k0 + k, el[k]);
             }
             acc[0] += fb[0];
             acc[1] += fb[1];
@@ -455,7 +435,9 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
     }
 }
 
-/// Advances node `i` (all of its bar forces are in `p.f`).
+/// Advances node `i` (all of its bar forces are in `p.f`). A free node's force sum is reset
+/// to zero for the next step (a constrained node's is kept for the reactions, and zeroed at
+/// the start of the next step: `Solver::fused_pass`).
 #[inline(always)]
 fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: [f64; 3], out: &mut RangeOut) {
     let k = i - p.lo;
@@ -467,6 +449,7 @@ fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: [f64; 3], out: &mut RangeOut)
     let (ca, cb, dt) = (ctx.ca, ctx.cb, ctx.dt);
     let mut e = 0.0;
     if ci == NONE {
+        p.f[k] = [0.0; 3];
         for ax in 0..3 {
             let vo = vi[ax];
             let vn = (ca * vo + h * fi[ax]) * cb;
@@ -508,7 +491,7 @@ fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: [f64; 3], out: &mut RangeOut)
 /// the node sums take as one vector addition (three lane-wise IEEE additions).
 #[cfg(target_arch = "x86_64")]
 mod simd {
-    use super::{BarEvent, BlockEnergy, Ctx, Piece, advance, bar_terms, eval_slow};
+    use super::{BarEvent, Ctx, LANES, Piece, advance, eval_slow, lane_total};
     use crate::solver::{NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
 
@@ -616,6 +599,7 @@ mod simd {
                     continue;
                 }
                 let fi = load3(&p.f[k]);
+                store3(&mut p.f[k], _mm256_setzero_pd());
                 let xi = load3(&ctx.x[i]);
                 let h = _mm256_set1_pd(ctx.dt_over_m[i]);
                 let vo = load3(&p.v[k]);
@@ -671,69 +655,99 @@ mod simd {
         (_mm256_set_pd(0.0, t * d[2], t * d[1], t * d[0]), f, eps)
     }
 
-    /// The bar-sum terms of bars `g..g + 4` of the model (`r..r + 4` of the range) from
-    /// their forces, strains, lengths `l0` and stiffnesses `ea` (gathered by the caller):
-    /// [`bar_terms`] lane by lane (the linear law in vector registers, the same operations as
-    /// `law::elastic` and `law::dissipated_linear`), the energies into `el` and `fr`; the
-    /// damaged and broken lanes counted in `counts` (one 64-bit count per lane, of each).
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    #[allow(clippy::too_many_arguments)]
-    fn terms4(
-        ctx: &Ctx,
-        p: &Piece,
-        g: usize,
-        r: usize,
-        (force, eps, l0, ea): (__m256d, __m256d, __m256d, __m256d),
-        linear: bool,
-        el: &mut [f64],
-        fr: &mut [f64],
-        counts: &mut [__m256i; 2],
-    ) {
-        let m = ctx.m;
-        let el: &mut [f64; B4] = el.try_into().unwrap();
-        let fr: &mut [f64; B4] = fr.try_into().unwrap();
-        let half = _mm256_set1_pd(0.5);
-        let cls = &m.class[g..g + B4];
-        // 0.5 f eps l0, from the left.
-        let e = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(half, force), eps), l0);
-        // SAFETY: `el` is 32 writable bytes.
-        unsafe { _mm256_storeu_pd(el.as_mut_ptr(), e) };
-        let sec = load4(&p.se[r..r + B4]);
-        let em = load4(&p.em[r..r + B4]);
-        let ep = gather4(&m.table.eps_p, cls);
-        let er = gather4(&m.table.eps_r, cls);
-        if linear {
-            // 0.5 l0 (ea ep ep - sec em em + (ea ep + sec em) (em - ep)).
-            let aep = _mm256_mul_pd(ea, ep);
-            let sem = _mm256_mul_pd(sec, em);
-            let a = _mm256_sub_pd(_mm256_mul_pd(aep, ep), _mm256_mul_pd(sem, em));
-            let c = _mm256_mul_pd(_mm256_add_pd(aep, sem), _mm256_sub_pd(em, ep));
-            let d = _mm256_mul_pd(_mm256_mul_pd(half, l0), _mm256_add_pd(a, c));
-            // SAFETY: `fr` is 32 writable bytes.
-            unsafe { _mm256_storeu_pd(fr.as_mut_ptr(), d) };
-        } else {
-            let mut f4 = [0.0; B4];
-            let mut e4 = [0.0; B4];
-            // SAFETY: both arrays are 32 writable bytes.
-            unsafe {
-                _mm256_storeu_pd(f4.as_mut_ptr(), force);
-                _mm256_storeu_pd(e4.as_mut_ptr(), eps);
-            }
-            for q in 0..B4 {
-                fr[q] = bar_terms(m, g + q, p.se[r + q], p.em[r + q], f4[q], e4[q]).1;
+    /// The lanes of `super::BlockEnergy` in a register: lane `k` holds the bars `g` with
+    /// `g - b_lo = k` modulo 4 (`b_lo` the range's first bar, so the lanes of [`LANES`]
+    /// rotated by `b_lo % 4`); the block is known from the bar index and the block's last bar.
+    #[derive(Clone, Copy)]
+    pub(super) struct LaneEnergy {
+        lo: usize,
+        hi: usize,
+        b_lo: usize,
+        block: usize,
+        /// One past the last bar of `block`.
+        end: usize,
+        elastic: __m256d,
+    }
+
+    impl LaneEnergy {
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        pub(super) fn new(ctx: &Ctx, lo: usize, hi: usize) -> Self {
+            LaneEnergy {
+                lo,
+                hi,
+                b_lo: ctx.bar_start[lo] as usize,
+                block: 0,
+                end: ctx.bar_start[(lo + NODE_BLOCK).min(hi)] as usize,
+                elastic: _mm256_setzero_pd(),
             }
         }
-        // A true comparison is all ones, -1 as an integer.
-        let damaged = _mm256_castpd_si256(_mm256_cmp_pd::<_CMP_GT_OQ>(em, ep));
-        let broken = _mm256_castpd_si256(_mm256_cmp_pd::<_CMP_GE_OQ>(em, er));
-        counts[0] = _mm256_sub_epi64(counts[0], damaged);
-        counts[1] = _mm256_sub_epi64(counts[1], broken);
+
+        /// Adds the terms of bars `g..g + 4` (`g - b_lo` a multiple of 4).
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn add4(&mut self, ctx: &Ctx, g: usize, el: __m256d, sums: &mut [f64]) {
+            if g + B4 <= self.end {
+                self.elastic = _mm256_add_pd(self.elastic, el);
+            } else {
+                self.across(ctx, g, el, sums);
+            }
+        }
+
+        /// [`LaneEnergy::add4`] where the four bars reach into the next block.
+        #[cold]
+        #[inline(never)]
+        #[target_feature(enable = "avx2")]
+        fn across(&mut self, ctx: &Ctx, g: usize, el: __m256d, sums: &mut [f64]) {
+            let e = lanes(el);
+            for (k, &e) in e.iter().enumerate() {
+                self.add1(ctx, g + k, e, sums);
+            }
+        }
+
+        /// Adds the terms of bar `g`, moving to its block first.
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn add1(&mut self, ctx: &Ctx, g: usize, el: f64, sums: &mut [f64]) {
+            while g >= self.end {
+                self.store(sums);
+                self.block += 1;
+                self.end =
+                    ctx.bar_start[(self.lo + (self.block + 1) * NODE_BLOCK).min(self.hi)] as usize;
+                self.elastic = _mm256_setzero_pd();
+            }
+            let mut e = lanes(self.elastic);
+            e[(g - self.b_lo) % B4] += el;
+            self.elastic = load4(&e);
+        }
+
+        /// The block's sum into `sums`, the lanes in the order of [`LANES`].
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        pub(super) fn store(&self, sums: &mut [f64]) {
+            let e = lanes(self.elastic);
+            let mut r = [0.0; LANES];
+            for (k, &e) in e.iter().enumerate() {
+                r[(self.b_lo + k) % LANES] = e;
+            }
+            if let Some(s) = sums.get_mut(self.block) {
+                *s = lane_total(&r);
+            }
+        }
+    }
+
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn lanes(v: __m256d) -> [f64; B4] {
+        let mut a = [0.0; B4];
+        // SAFETY: `a` is 32 writable bytes.
+        unsafe { _mm256_storeu_pd(a.as_mut_ptr(), v) };
+        a
     }
 
     /// Phase A for bars `b0..b0 + n` of the range (`n <= CHUNK`): their force vectors in
-    /// `fb[..n]`, states updated; `SAMPLE`: their energy terms in `el[..n]` and `fr[..n]`, the
-    /// counts in `out`.
+    /// `fb[..n]`, states updated; `SAMPLE`: their elastic energies added to `energy` (the node
+    /// blocks' sums in `out`).
     #[inline]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
@@ -745,8 +759,7 @@ mod simd {
         b0: usize,
         n: usize,
         fb: &mut [__m256d; CHUNK],
-        el: &mut [f64; CHUNK],
-        fr: &mut [f64; CHUNK],
+        energy: &mut LaneEnergy,
     ) {
         let m = ctx.m;
         let flat = ctx.x.as_flattened();
@@ -807,8 +820,7 @@ mod simd {
         }
         // A2: strain, law, t = F / l and t d.
         let g0 = b_lo + b0;
-        let linear = m.softening == crate::law::Softening::Linear;
-        let mut counts = [_mm256_setzero_si256(); 2];
+        let half = _mm256_set1_pd(0.5);
         for q in 0..nv / B4 {
             let k = q * B4;
             let g = g0 + k;
@@ -832,17 +844,9 @@ mod simd {
                 force = soften_lanes(ctx, p, out, g, r, slow, eps, force);
             }
             if SAMPLE {
-                terms4(
-                    ctx,
-                    p,
-                    g,
-                    r,
-                    (force, eps, l0, ea),
-                    linear,
-                    &mut el[k..k + B4],
-                    &mut fr[k..k + B4],
-                    &mut counts,
-                );
+                // law::elastic: 0.5 f eps l0, from the left.
+                let e = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(half, force), eps), l0);
+                energy.add4(ctx, g, e, &mut out.energy);
             }
             let t = _mm256_div_pd(force, l);
             let f4: &mut [__m256d; B4] = (&mut fb[k..k + B4]).try_into().unwrap();
@@ -851,16 +855,6 @@ mod simd {
             f4[2] = _mm256_mul_pd(_mm256_permute4x64_pd::<0xAA>(t), f4[2]);
             f4[3] = _mm256_mul_pd(_mm256_permute4x64_pd::<0xFF>(t), f4[3]);
         }
-        let mut lanes = [[0u64; B4]; 2];
-        if SAMPLE {
-            // SAFETY: each array is 32 writable bytes.
-            unsafe {
-                _mm256_storeu_si256(lanes[0].as_mut_ptr().cast(), counts[0]);
-                _mm256_storeu_si256(lanes[1].as_mut_ptr().cast(), counts[1]);
-            }
-        }
-        let mut damaged: u64 = lanes[0].iter().sum();
-        let mut broken: u64 = lanes[1].iter().sum();
         for (k, f) in fb.iter_mut().enumerate().take(n).skip(nv) {
             let (g, r) = (g0 + k, b0 + k);
             let [i, j] = m.ends[g];
@@ -880,16 +874,13 @@ mod simd {
             );
             *f = fv;
             if SAMPLE {
-                let (e, d, dam, brk) = bar_terms(m, g, p.se[r], p.em[r], force, eps);
-                el[k] = e;
-                fr[k] = d;
-                damaged += u64::from(dam);
-                broken += u64::from(brk);
+                energy.add1(
+                    ctx,
+                    g,
+                    crate::law::elastic(force, eps, m.table.l0[c]),
+                    &mut out.energy,
+                );
             }
-        }
-        if SAMPLE {
-            out.damaged += damaged as usize;
-            out.broken += broken as usize;
         }
     }
 
@@ -938,43 +929,20 @@ mod simd {
 
     /// Phase B: the force vectors `fb` of bars `b0..b0 + fb.len()` of the range added to
     /// their first ends and subtracted from their second ends (within the range), in bar
-    /// order; `SAMPLE`: their energy terms `el` and `fr` added to the node blocks' sums, in bar
     /// order. Returns the first end of the last bar.
     #[inline]
     #[target_feature(enable = "avx2")]
-    #[allow(clippy::too_many_arguments)]
-    fn sums<const SAMPLE: bool>(
-        ctx: &Ctx,
-        p: &mut Piece,
-        b_lo: usize,
-        b0: usize,
-        fb: &[__m256d],
-        el: &[f64; CHUNK],
-        fr: &[f64; CHUNK],
-        energy: &mut BlockEnergy,
-        block_sums: &mut [[f64; 2]],
-    ) -> usize {
+    fn sums(ctx: &Ctx, p: &mut Piece, b_lo: usize, b0: usize, fb: &[__m256d]) -> usize {
         let (lo, hi) = (p.lo, p.hi);
         let ends = &ctx.m.ends[b_lo + b0..b_lo + b0 + fb.len()];
         let mut cur = ends[0][0] as usize;
         let mut acc = load3(&p.f[cur - lo]);
-        // In registers: the block changes only with the node.
-        let mut en = *energy;
-        if SAMPLE {
-            en.enter(block_sums, cur);
-        }
-        for (k, (&[i, j], &f)) in ends.iter().zip(fb).enumerate() {
+        for (&[i, j], &f) in ends.iter().zip(fb) {
             let (i, j) = (i as usize, j as usize);
             if i != cur {
                 store3(&mut p.f[cur - lo], acc);
                 cur = i;
                 acc = load3(&p.f[i - lo]);
-                if SAMPLE {
-                    en.enter(block_sums, i);
-                }
-            }
-            if SAMPLE {
-                en.add(el[k], fr[k]);
             }
             acc = _mm256_add_pd(acc, f);
             if j < hi {
@@ -982,7 +950,6 @@ mod simd {
             }
         }
         store3(&mut p.f[cur - lo], acc);
-        *energy = en;
         cur
     }
 
@@ -994,26 +961,14 @@ mod simd {
                 let b_lo = ctx.bar_start[lo] as usize;
                 let nbars = ctx.bar_start[hi] as usize - b_lo;
                 let mut fb = [_mm256_setzero_pd(); CHUNK];
-                let mut el = [0.0f64; CHUNK];
-                let mut fr = [0.0f64; CHUNK];
-                let mut energy = BlockEnergy::new(lo);
+                let mut energy = LaneEnergy::new(ctx, lo, hi);
                 // Every node before `next_node` has been advanced.
                 let mut next_node = lo;
                 let mut b0 = 0;
                 while b0 < nbars {
                     let n = CHUNK.min(nbars - b0);
-                    forces::<SAMPLE>(ctx, p, out, b_lo, b0, n, &mut fb, &mut el, &mut fr);
-                    let cur = sums::<SAMPLE>(
-                        ctx,
-                        p,
-                        b_lo,
-                        b0,
-                        &fb[..n],
-                        &el,
-                        &fr,
-                        &mut energy,
-                        &mut out.energy,
-                    );
+                    forces::<SAMPLE>(ctx, p, out, b_lo, b0, n, &mut fb, &mut energy);
+                    let cur = sums(ctx, p, b_lo, b0, &fb[..n]);
                     b0 += n;
                     // The nodes before `cur` are complete (`cur` may have bars in the next
                     // chunk); after the last chunk, all of them.
@@ -1023,7 +978,7 @@ mod simd {
                 }
                 advance_range(ctx, p, out, next_node, hi);
                 if SAMPLE {
-                    energy.finish(&mut out.energy);
+                    energy.store(&mut out.energy);
                 }
             }
         };

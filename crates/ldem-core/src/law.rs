@@ -169,6 +169,11 @@ fn knee(p: &BarParams, knee_force: f64, knee_strain: f64) -> (f64, f64) {
 /// `EA eps_p^2 / 2 + (EA eps_p + F_k)(eps_k - eps_p) / 2 + (F_k + s em)(em - eps_k) / 2`.
 #[inline]
 pub fn dissipated(p: &BarParams, s: &BarState, l0: f64) -> f64 {
+    if !s.is_damaged(p) {
+        // Nothing is dissipated before the peak (the formulas below give 0 there too, up to
+        // the rounding of their terms).
+        return 0.0;
+    }
     let em = s.eps_max;
     let sec = s.secant;
     match p.softening {

@@ -13,10 +13,12 @@
 //! the position form of `docs/model.md` §5. Constrained degrees of freedom follow their
 //! prescribed displacement `x = x0 + amplitude * s(t)` exactly (no accumulated round-off).
 //!
-//! Determinism: bar forces are computed per bar into a buffer, and each node gathers the
-//! forces of its bars in increasing bar order; energies are summed per fixed block of
-//! [`NODE_BLOCK`] nodes (the bar energies per block of the bars' first ends, in bar order) and
-//! the block sums added in block order. The result does not depend on the number of threads.
+//! Determinism: each node gathers the forces of its bars in increasing bar order; the kinetic
+//! and elastic energies are summed per fixed block of [`NODE_BLOCK`] nodes (the elastic energy
+//! per block of the bars' first ends, in four lanes by bar index: `kernel::LANES`) and the
+//! block sums added in block order; the fracture energy is summed over the damaged bars in bar
+//! order, in fixed chunks of [`DAMAGED_CHUNK`] added in order. The result does not depend on
+//! the number of threads.
 //!
 //! Bytes (see [`Solver::bytes`]): per node 144 (x_n, x_{n+1}, v, the force sum, the reference
 //! position, dt/m, mass, constraint index, first-bar index); per bar 28 (ends, the index of its
@@ -25,9 +27,11 @@
 //! entries, random fields or perturbed coordinates about one per bar). A step streams, per
 //! bar, the ends, the class, the secant and the largest strain (28 bytes), and `l0` and `EA`
 //! of the bar's entry (in cache when the table is small): eps_p and eps_r are read on the
-//! softening branch alone, and no per-bar force is stored. A sampled step reads eps_p and
-//! eps_r of every bar's entry too, for the fracture energy and the bar counts, in the same
-//! pass.
+//! softening branch alone, and no per-bar force is stored. A sampled step adds each bar's
+//! elastic energy from the force and strain of the same pass; the fracture energy comes from
+//! the damaged bars alone (an undamaged bar has dissipated nothing), kept in a sorted list
+//! from the bars' peak events (4 bytes per damaged bar), and the counts from that list and
+//! the break events: no second pass over the bars.
 
 use crate::kernel::{Kernel, KernelError};
 use crate::law::{self, BarState};
@@ -244,7 +248,18 @@ pub struct Solver {
     outs: Vec<RangeOut>,
     /// The kernel of [`Solver::step`].
     kernel: Kernel,
+    /// The damaged bars (`BarState::is_damaged`), in increasing order: kept up to date from
+    /// the peak events of every step.
+    damaged: Vec<u32>,
+    /// How many bars are broken (`BarState::is_broken`): kept from the break events.
+    broken: usize,
+    /// The constrained nodes, in increasing order.
+    constrained: Vec<u32>,
 }
+
+/// Damaged bars per chunk of the sampled fracture energy: each chunk summed in bar order (in
+/// parallel), the chunks' sums added in order.
+pub const DAMAGED_CHUNK: usize = 4096;
 
 /// Nodes per block: the unit of the kinetic-energy sums and of the split between threads.
 pub const NODE_BLOCK: usize = 1024;
@@ -260,12 +275,9 @@ pub(crate) struct RangeOut {
     pub(crate) kinetic: Vec<f64>,
     /// The range's bar events, in bar order.
     pub(crate) events: Vec<BarEvent>,
-    /// On a sampled step, per node block of the range in block order: the elastic and the
-    /// fracture energy of the bars whose first end is in the block, each summed in bar order.
-    pub(crate) energy: Vec<[f64; 2]>,
-    /// On a sampled step, the range's damaged and broken bars.
-    pub(crate) damaged: usize,
-    pub(crate) broken: usize,
+    /// On a sampled step, per node block of the range in block order: the elastic energy of
+    /// the bars whose first end is in the block (`kernel::BlockEnergy`).
+    pub(crate) energy: Vec<f64>,
 }
 
 impl RangeOut {
@@ -276,10 +288,8 @@ impl RangeOut {
         self.events.clear();
         self.energy.clear();
         if sample {
-            self.energy.resize(blocks, [0.0; 2]);
+            self.energy.resize(blocks, 0.0);
         }
-        self.damaged = 0;
-        self.broken = 0;
     }
 }
 
@@ -342,7 +352,12 @@ impl Solver {
             .iter()
             .map(|&m| if m > 0.0 { dt / m } else { 0.0 })
             .collect();
-        Ok(Solver {
+        let mut constrained: Vec<u32> = loading.constraints.iter().map(|c| c.node).collect();
+        constrained.sort_unstable();
+        let mut solver = Solver {
+            constrained,
+            damaged: Vec::new(),
+            broken: 0,
             x: model.positions.clone(),
             x_next: model.positions.clone(),
             v: vec![[0.0; 3]; nn],
@@ -363,7 +378,73 @@ impl Solver {
             crossing_state: Vec::new(),
             outs: Vec::new(),
             kernel: Kernel::Auto,
-        })
+        };
+        solver.recount();
+        Ok(solver)
+    }
+
+    /// The damaged bars and the broken count from the bar states (after they were set other
+    /// than by stepping).
+    fn recount(&mut self) {
+        let m = &self.model;
+        self.damaged = (0..self.secant.len())
+            .filter(|&b| self.eps_max[b] > m.eps_p(b))
+            .map(|b| b as u32)
+            .collect();
+        self.broken = (0..self.secant.len())
+            .filter(|&b| self.eps_max[b] >= m.eps_r(b))
+            .count();
+    }
+
+    /// The fracture energy of the damaged bars (`law::dissipated` with their current states)
+    /// in bar order, by chunks of [`DAMAGED_CHUNK`].
+    fn fracture_energy(&self) -> f64 {
+        let m = &self.model;
+        let chunk_sums: Vec<f64> = self
+            .damaged
+            .par_chunks(DAMAGED_CHUNK)
+            .map(|c| {
+                let mut s = 0.0;
+                for &b in c {
+                    let b = b as usize;
+                    s += law::dissipated(&m.params(b), &self.bar_state(b), m.l0(b));
+                }
+                s
+            })
+            .collect();
+        let mut s = 0.0;
+        for c in chunk_sums {
+            s += c;
+        }
+        s
+    }
+
+    /// Adds the bars that reached their peak in this step (`events`, in bar order) to the
+    /// sorted list of damaged bars, and counts the breaks.
+    fn note_events(&mut self, events: &[BarEvent]) {
+        let old = self.damaged.len();
+        for e in events {
+            match e.kind {
+                BarEventKind::Peak => self.damaged.push(e.bar),
+                BarEventKind::Break => self.broken += 1,
+            }
+        }
+        // Merge the new (sorted) tail into the old (sorted) list, from the back.
+        let new = self.damaged.len() - old;
+        if new > 0 && old > 0 && self.damaged[old - 1] > self.damaged[old] {
+            let tail: Vec<u32> = self.damaged[old..].to_vec();
+            let (mut i, mut j, mut k) = (old, new, old + new);
+            while j > 0 {
+                if i > 0 && self.damaged[i - 1] > tail[j - 1] {
+                    self.damaged[k - 1] = self.damaged[i - 1];
+                    i -= 1;
+                } else {
+                    self.damaged[k - 1] = tail[j - 1];
+                    j -= 1;
+                }
+                k -= 1;
+            }
+        }
     }
 
     /// Bytes held by the solver's state and its model, per node, per bar and per entry of the
@@ -525,13 +606,16 @@ impl Solver {
                 kinetic2 += k;
             }
             if sample {
-                for &[e, f] in &o.energy {
+                for e in &o.energy {
                     sums.elastic += e;
-                    sums.fracture += f;
                 }
-                sums.damaged += o.damaged;
-                sums.broken += o.broken;
             }
+        }
+        self.note_events(&events);
+        if sample {
+            sums.fracture = self.fracture_energy();
+            sums.damaged = self.damaged.len();
+            sums.broken = self.broken;
         }
         let newly_damaged = events
             .iter()
@@ -610,6 +694,7 @@ impl Solver {
             constraints: &self.loading.constraints,
         };
         let bar_start = &self.bar_start;
+        let constrained = &self.constrained;
         let mut outs = std::mem::take(&mut self.outs);
         outs.resize_with(parts.len(), RangeOut::default);
         // Disjoint mutable pieces per range.
@@ -650,7 +735,15 @@ impl Solver {
             .zip(outs.par_iter_mut())
             .enumerate()
             .for_each(|(k, (mut piece, out))| {
-                piece.f.iter_mut().for_each(|v| *v = [0.0; 3]);
+                // A free node's sum was reset when it advanced (`kernel::advance`); a
+                // constrained node's was kept for the reactions.
+                let (a, b) = (
+                    constrained.partition_point(|&i| (i as usize) < piece.lo),
+                    constrained.partition_point(|&i| (i as usize) < piece.hi),
+                );
+                for &i in &constrained[a..b] {
+                    piece.f[i as usize - piece.lo] = [0.0; 3];
+                }
                 // The forces of earlier ranges' bars on this range's nodes, in bar order,
                 // from the states those bars had before the step.
                 let m = ctx.m;
@@ -805,6 +898,7 @@ impl Solver {
             sum += m.mass[i] * e;
         }
         self.step += 1;
+        self.recount();
         sum
     }
 
@@ -865,6 +959,7 @@ impl Solver {
         self.eps_max = s.eps_max;
         self.work = s.work;
         self.damping = s.damping;
+        self.recount();
         Ok(())
     }
 
@@ -877,7 +972,22 @@ impl Solver {
     /// Overwrites the per-bar parameters' state: only for tests that need a given bar state.
     #[doc(hidden)]
     pub fn set_bar_state(&mut self, b: usize, s: BarState) {
+        let p = self.model.params(b);
+        let was = (
+            self.bar_state(b).is_damaged(&p),
+            self.bar_state(b).is_broken(&p),
+        );
         self.secant[b] = s.secant;
         self.eps_max[b] = s.eps_max;
+        let now = (s.is_damaged(&p), s.is_broken(&p));
+        if now.0 != was.0 {
+            let k = self.damaged.partition_point(|&d| (d as usize) < b);
+            if now.0 {
+                self.damaged.insert(k, b as u32);
+            } else {
+                self.damaged.remove(k);
+            }
+        }
+        self.broken = self.broken + usize::from(now.1) - usize::from(was.1);
     }
 }
