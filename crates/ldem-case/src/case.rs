@@ -233,10 +233,11 @@ pub enum LateralChoice {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TimeStepBound {
-    /// Gershgorin's bound of `M^-1 K` (`docs/model.md` §5).
+    /// Gershgorin's bound of `M^-1 K` (`docs/model.md` §5): rigorous, looser.
     Gershgorin,
-    /// Gershgorin's bound of the bar-space form, scaled (`docs/model.md` §5): rigorous and
-    /// tighter.
+    /// Gershgorin's bound of the bar-space form, scaled, its ratio to Gershgorin's rounded up
+    /// to 1/4096 (`docs/model.md` §5, `timestep::bar_space_bound`): rigorous and tighter (a
+    /// step about 1.22 times longer). The default.
     BarSpace,
     /// A power-iteration estimate times 1.05 (not a bound).
     Power,
@@ -483,7 +484,7 @@ impl Default for RunSpec {
             failure_fraction: 0.01,
             strain_limit: 100.0,
             time_step_safety: 0.9,
-            time_step_bound: TimeStepBound::Gershgorin,
+            time_step_bound: TimeStepBound::BarSpace,
             time_step: None,
             threads: 0,
             checkpoint_every: CheckpointEvery::Seconds(300.0),

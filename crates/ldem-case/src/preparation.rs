@@ -245,7 +245,7 @@ pub fn prepare(case: &Case) -> Result<Prepared, Error> {
     let (omega_bound, label) = match case.run.time_step_bound {
         TimeStepBound::Gershgorin => (timestep::gershgorin(&model), "Gershgorin bound"),
         TimeStepBound::BarSpace => (
-            timestep::bar_gershgorin(&model, timestep::BAR_ITERATIONS),
+            timestep::bar_space_bound(&model, timestep::BAR_ITERATIONS),
             "bar-space Gershgorin bound",
         ),
         TimeStepBound::Power => (

@@ -213,6 +213,29 @@ pub fn bar_gershgorin(model: &Model, iterations: usize) -> f64 {
     (best * (1.0 + 1e-12)).sqrt()
 }
 
+/// Steps of the grid of [`bar_space_bound`]'s ratio: 1/4096.
+pub const RATIO_GRID: f64 = 4096.0;
+
+/// The bar-space bound as the time-step bound of a case: [`gershgorin`] times the ratio
+/// [`bar_gershgorin`] / [`gershgorin`] rounded up to a multiple of `1 / RATIO_GRID` (and at
+/// most 1). It is rigorous (never below [`bar_gershgorin`], never above [`gershgorin`]) and
+/// loses at most 1/4096 of the step. The rounding makes it as exactly similar as Gershgorin's:
+/// the ratio is dimensionless, so two similar cases (the same lattice in other units) give it
+/// to round-off, hence the same rounded ratio (unless it falls within round-off of a grid
+/// point), and their bounds scale as [`gershgorin`]'s, which is a plain sum of `EA / (l0 m)`
+/// terms; [`bar_gershgorin`]'s square roots and powers do not scale exactly (`docs/model.md`
+/// §5).
+pub fn bar_space_bound(model: &Model, iterations: usize) -> f64 {
+    let g = gershgorin(model);
+    let b = bar_gershgorin(model, iterations);
+    if !(g.is_finite() && g > 0.0 && b.is_finite()) {
+        // No bars (0), or a bar on a node without mass (no step is stable).
+        return if b.is_finite() { g } else { f64::INFINITY };
+    }
+    let ratio = ((b / g) * RATIO_GRID).ceil() / RATIO_GRID;
+    g * ratio.min(1.0)
+}
+
 /// What the rows of `|G| u` are made from: the model, its incidences, the bars' unit
 /// directions and `v_b = sqrt(k_b) u_b`.
 struct Rows<'a> {

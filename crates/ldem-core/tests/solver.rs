@@ -309,7 +309,9 @@ fn free_cube_energy_growth_at(nu: f64, dt_factor_of_l_over_c: Option<f64>, steps
     let model = Model::new(&lattice, &m, &BarFields::default());
     let dt = match dt_factor_of_l_over_c {
         Some(f) => f * l / m.wave_speed(),
-        None => 0.9 * 2.0 / timestep::gershgorin(&model),
+        // The default step of a case: the bar-space bound at safety 0.9 (the Gershgorin step
+        // is shorter still, hence stable whenever this one is: both are below 2 / omega_max).
+        None => 0.9 * 2.0 / timestep::bar_space_bound(&model, timestep::BAR_ITERATIONS),
     };
     let loading = Loading {
         constraints: vec![],

@@ -606,3 +606,34 @@ fn the_bar_space_bound_and_the_estimate_are_the_same_on_any_number_of_threads() 
     assert_eq!(on(1), on(2));
     assert_eq!(on(1), on(3));
 }
+
+#[test]
+fn the_case_bar_space_bound_lies_between_the_two_bounds_on_its_grid_and_is_similar() {
+    // A free box and the same box in other units (E x 2.5, rho x 0.7, L x 3): the ratio of
+    // the bar-space bound to Gershgorin's is dimensionless, so after rounding up to 1/4096
+    // both give the same one, while each bound lies between bar_gershgorin and gershgorin.
+    let m1 = material_1();
+    let mut m2 = m1;
+    m2.young_modulus *= 2.5;
+    m2.density *= 0.7;
+    let a = Model::new(&lattice([5, 3, 4], 0.01), &m1, &BarFields::default());
+    let b = Model::new(&lattice([5, 3, 4], 0.03), &m2, &BarFields::default());
+    let grid = |m: &Model| {
+        let bound = timestep::bar_space_bound(m, timestep::BAR_ITERATIONS);
+        let raw = timestep::bar_gershgorin(m, timestep::BAR_ITERATIONS);
+        let g = timestep::gershgorin(m);
+        assert!(raw <= bound && bound <= g, "{raw} <= {bound} <= {g}");
+        // Within one step of the grid (Gershgorin's bound / 4096) above the raw bound, and on
+        // the grid to round-off (1e-9 of a step).
+        assert!(bound <= (raw + g / timestep::RATIO_GRID) * (1.0 + 1e-12));
+        let k = bound / g * timestep::RATIO_GRID;
+        assert!((k - k.round()).abs() < 1e-9, "{k}");
+        k.round()
+    };
+    let (ka, kb) = (grid(&a), grid(&b));
+    assert_eq!(ka, kb, "the rounded ratios of similar models");
+    assert!(
+        ka < timestep::RATIO_GRID,
+        "tighter than Gershgorin: {ka}/4096"
+    );
+}

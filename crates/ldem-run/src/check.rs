@@ -354,7 +354,7 @@ pub fn check(case: &Case) -> Result<Check, Error> {
         omega_bar_space: if case.run.time_step_bound == TimeStepBound::BarSpace {
             p.omega_bound
         } else {
-            timestep::bar_gershgorin(m, timestep::BAR_ITERATIONS)
+            timestep::bar_space_bound(m, timestep::BAR_ITERATIONS)
         },
         omega_estimate: estimate.omega,
         estimate_steps: estimate.steps,

@@ -114,8 +114,9 @@ fn verification_gives_the_exact_ratios() {
     c1a.loading.ramp_time = 2.5e-4;
     // The Gershgorin step, on which the round-off tolerances below were set: the similarity
     // holds for any step, but how far the round-off of the unit change grows at the peak,
-    // where bars start to break, depends on where the steps fall (with the bar-space step
-    // the peak stresses of 1 and 2 differ by 2.7e-8, the histories before it by 3e-11).
+    // where bars start to break, depends on where the steps fall (with the default
+    // bar-space step the peak stresses of 1 and 2 differ by 6e-8, the histories before it
+    // by 3e-11).
     for c in [&mut c1, &mut c1a] {
         c.run.time_step_bound = ldem_case::case::TimeStepBound::Gershgorin;
     }
