@@ -24,6 +24,7 @@
 
 use crate::model::Model;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU32, Ordering};
 
 /// Unit direction and stiffness `EA / l0` of a bar in the reference configuration.
 fn bar_axis(model: &Model, b: usize) -> ([f64; 3], f64) {
@@ -83,8 +84,6 @@ const START_EXPONENT: f64 = 0.4;
 struct Incidence {
     start: Vec<usize>,
     bars: Vec<u32>,
-    /// The places of each bar's two ends in `bars`.
-    slot: Vec<[u32; 2]>,
 }
 
 impl Incidence {
@@ -100,34 +99,13 @@ impl Incidence {
         }
         let mut fill = start.clone();
         let mut bars = vec![0u32; start[nn]];
-        let mut slot = vec![[0u32; 2]; model.bar_count()];
         for (b, e) in model.ends.iter().enumerate() {
-            for (end, &i) in e.iter().enumerate() {
+            for &i in e {
                 bars[fill[i as usize]] = b as u32;
-                slot[b][end] = fill[i as usize] as u32;
                 fill[i as usize] += 1;
             }
         }
-        Incidence { start, bars, slot }
-    }
-
-    /// Node blocks of about `BLOCK` nodes, each with the slice of `out` (one value per
-    /// incidence) its nodes own: the unit of parallel work. Every value depends only on its
-    /// node, so the result is the same for any number of threads.
-    fn blocks<'a>(&self, out: &'a mut [f64]) -> Vec<(usize, usize, &'a mut [f64])> {
-        const BLOCK: usize = 2048;
-        let nn = self.start.len() - 1;
-        let mut parts = Vec::with_capacity(nn / BLOCK + 1);
-        let mut rest = out;
-        let mut first = 0;
-        while first < nn {
-            let last = (first + BLOCK).min(nn);
-            let (head, tail) = rest.split_at_mut(self.start[last] - self.start[first]);
-            parts.push((first, last, head));
-            rest = tail;
-            first = last;
-        }
-        parts
+        Incidence { start, bars }
     }
 }
 
@@ -144,73 +122,92 @@ impl Incidence {
 /// maximum. The smallest maximum met is returned, raised by `1e-12` relative for round-off.
 /// Every node's bars are summed in a fixed order: the same bytes on any number of threads.
 pub fn bar_gershgorin(model: &Model, iterations: usize) -> f64 {
+    bar_gershgorin_with(model, iterations, gershgorin(model))
+}
+
+/// [`bar_gershgorin`] given the model's [`gershgorin`] bound `g`, whose square scales the rows
+/// (every stored value is then of order one, within the range of an f32 in any units).
+fn bar_gershgorin_with(model: &Model, iterations: usize, g: f64) -> f64 {
     let nb = model.bar_count();
     if nb == 0 {
         return 0.0;
     }
-    let sqrt_k: Vec<f64> = (0..nb)
-        .into_par_iter()
-        .map(|b| (model.ea(b) / model.l0(b)).sqrt())
-        .collect();
     for e in &model.ends {
         if e.iter().any(|&i| model.mass[i as usize] <= 0.0) {
             // A bar on a node without mass: no step is stable.
             return f64::INFINITY;
         }
     }
-    let inc = Incidence::new(model);
-    // The reference unit directions (the sign does not matter: only |n_a . n_b| enters).
-    let axes: Vec<[f64; 3]> = (0..nb)
-        .into_par_iter()
-        .map(|b| bar_axis(model, b).0)
-        .collect();
-    let slot = &inc.slot;
+    if !model.ends.windows(2).all(|w| w[0][0] <= w[1][0]) {
+        // The lean layout below wants the bars grouped by their first end, as
+        // `Model::sort_bars` leaves them (every prepared case is); the bound of the same
+        // matrix with its bars renumbered.
+        let mut sorted = model.clone();
+        sorted.sort_bars();
+        return bar_gershgorin_with(&sorted, iterations, g);
+    }
+    let scale = if g.is_finite() && g > 0.0 { g * g } else { 1.0 };
+    let ends = NodeEnds::new(model);
+    let t = model.table();
+    let sqrt_k: Vec<f64> = (0..t.len()).map(|c| (t.ea[c] / t.l0[c]).sqrt()).collect();
     // The start: u_a = sqrt(k_a) (m_i m_j)^-0.4, heavier on bars between light nodes (the
-    // body's edges and corners, where the highest modes live); any positive u is rigorous.
-    let mut u: Vec<f64> = (0..nb)
+    // body's edges and corners, where the highest modes live), scaled to a largest entry of
+    // 1 and stored as f32: any positive u is rigorous, and the rows are summed in f64 from
+    // the stored values (`docs/model.md` §5, "Its memory").
+    let start = |b: usize| {
+        let [i, j] = model.ends[b];
+        sqrt_k[model.class[b] as usize]
+            * (model.mass[i as usize] * model.mass[j as usize]).powf(-START_EXPONENT)
+    };
+    let top = (0..nb).into_par_iter().map(start).reduce(|| 0.0, f64::max);
+    let mut u: Vec<f32> = (0..nb)
         .into_par_iter()
-        .map(|b| {
-            let [i, j] = model.ends[b];
-            sqrt_k[b] * (model.mass[i as usize] * model.mass[j as usize]).powf(-START_EXPONENT)
-        })
+        .map(|b| to_positive_f32(start(b) / top))
         .collect();
-    let mut v = vec![0.0f64; nb];
-    let mut part = vec![0.0f64; inc.bars.len()];
+    // Per bar: the row sum of its first end (rounded up), then `(|G| u)_a` (rounded).
+    let w: Vec<AtomicU32> = (0..nb).map(|_| AtomicU32::new(0)).collect();
     let mut best = f64::INFINITY;
     for it in 0..=iterations {
-        // v_b = sqrt(k_b) u_b; per incidence (node i, bar a): sum_b |n_a . n_b| v_b / m_i.
-        v.par_iter_mut()
-            .zip(u.par_iter().zip(sqrt_k.par_iter()))
-            .for_each(|(v, (u, s))| *v = u * s);
         let rows = Rows {
             model,
-            inc: &inc,
-            axes: &axes,
-            v: &v,
+            ends: &ends,
+            u: &u,
+            w: &w,
+            inv_scale: 1.0 / scale,
+            sqrt_k: &sqrt_k,
         };
-        inc.blocks(&mut part)
-            .into_par_iter()
-            .for_each(|(first, last, out)| incidence_rows_dispatch(&rows, first, last, out));
+        ends.blocks().into_par_iter().for_each(|(first, last)| {
+            rows_dispatch::<true>(&rows, first, last);
+        });
         // (|G| u)_a = sqrt(k_a) (both ends' sums); the bound is the largest ratio to u_a.
-        let ratio = (0..nb)
+        let (ratio, top) = ends
+            .blocks()
             .into_par_iter()
-            .map(|a| {
-                let w = sqrt_k[a] * (part[slot[a][0] as usize] + part[slot[a][1] as usize]);
-                w / u[a]
-            })
-            .reduce(|| 0.0, f64::max);
+            .map(|(first, last)| rows_dispatch::<false>(&rows, first, last))
+            .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)));
         best = best.min(ratio);
         if it == iterations {
             break;
         }
         // u <- |G| u, scaled to a largest entry of 1 (ratios do not change).
-        u.par_iter_mut().enumerate().for_each(|(a, u)| {
-            *u = sqrt_k[a] * (part[slot[a][0] as usize] + part[slot[a][1] as usize]);
+        u.par_iter_mut().zip(w.par_iter()).for_each(|(u, w)| {
+            *u = to_positive_f32(f32::from_bits(w.load(Ordering::Relaxed)) as f64 / top);
         });
-        let top = u.par_iter().cloned().reduce(|| 0.0, f64::max);
-        u.par_iter_mut().for_each(|x| *x /= top);
     }
-    (best * (1.0 + 1e-12)).sqrt()
+    (best * scale * (1.0 + 1e-12)).sqrt()
+}
+
+/// `x > 0` to the nearest f32, kept positive (an entry of a scaling vector).
+#[inline]
+fn to_positive_f32(x: f64) -> f32 {
+    (x as f32).max(f32::MIN_POSITIVE)
+}
+
+/// `x >= 0` to an f32 at least `x` (a row sum kept as an upper bound).
+#[inline]
+fn up_f32(x: f64) -> f32 {
+    let y = x as f32;
+    if (y as f64) < x { y.next_up() } else { y }
 }
 
 /// Steps of the grid of [`bar_space_bound`]'s ratio: 1/4096.
@@ -227,7 +224,7 @@ pub const RATIO_GRID: f64 = 4096.0;
 /// §5).
 pub fn bar_space_bound(model: &Model, iterations: usize) -> f64 {
     let g = gershgorin(model);
-    let b = bar_gershgorin(model, iterations);
+    let b = bar_gershgorin_with(model, iterations, g);
     if !(g.is_finite() && g > 0.0 && b.is_finite()) {
         // No bars (0), or a bar on a node without mass (no step is stable).
         return if b.is_finite() { g } else { f64::INFINITY };
@@ -236,72 +233,173 @@ pub fn bar_space_bound(model: &Model, iterations: usize) -> f64 {
     g * ratio.min(1.0)
 }
 
-/// What the rows of `|G| u` are made from: the model, its incidences, the bars' unit
-/// directions and `v_b = sqrt(k_b) u_b`.
-struct Rows<'a> {
-    model: &'a Model,
-    inc: &'a Incidence,
-    axes: &'a [[f64; 3]],
-    v: &'a [f64],
+/// The bars at each node of a model whose bars are grouped by their first end: those whose
+/// first end is node `i` are `first[i]..first[i + 1]` (a range of bar numbers, no list), those
+/// whose second end it is `second_bars[second[i]..second[i + 1]]`, in increasing order.
+/// 4 bytes per bar and 8 per node (`docs/model.md` §5, "Its memory").
+struct NodeEnds {
+    first: Vec<u32>,
+    second: Vec<u32>,
+    second_bars: Vec<u32>,
 }
 
-/// For the nodes `first..last`: per incidence (node `i`, bar `a`),
-/// `sum_b |n_a . n_b| v_b / m_i` over the node's bars `b`, into `out` (the block's slice).
-/// The AVX2 build of the same loop where the CPU has it: each row's sum runs over `b` in the
-/// same order in every lane, with no fused multiply-add, so the bits are those of the plain
-/// build.
-fn incidence_rows_dispatch(r: &Rows, first: usize, last: usize, out: &mut [f64]) {
+impl NodeEnds {
+    fn new(model: &Model) -> NodeEnds {
+        let nn = model.node_count();
+        let mut first = vec![0u32; nn + 1];
+        let mut second = vec![0u32; nn + 1];
+        for e in &model.ends {
+            first[e[0] as usize + 1] += 1;
+            second[e[1] as usize + 1] += 1;
+        }
+        for i in 0..nn {
+            first[i + 1] += first[i];
+            second[i + 1] += second[i];
+        }
+        let mut fill = second.clone();
+        let mut second_bars = vec![0u32; model.bar_count()];
+        for (b, e) in model.ends.iter().enumerate() {
+            let f = &mut fill[e[1] as usize];
+            second_bars[*f as usize] = b as u32;
+            *f += 1;
+        }
+        NodeEnds {
+            first,
+            second,
+            second_bars,
+        }
+    }
+
+    /// Node ranges of `BLOCK` nodes: the unit of parallel work. Every value depends only on
+    /// its node, so the result is the same for any number of threads.
+    fn blocks(&self) -> Vec<(usize, usize)> {
+        const BLOCK: usize = 2048;
+        let nn = self.first.len() - 1;
+        (0..nn.div_ceil(BLOCK))
+            .map(|c| (c * BLOCK, ((c + 1) * BLOCK).min(nn)))
+            .collect()
+    }
+
+    /// The bars of node `i` in increasing order into `bars`, with `true` in `is_first` where
+    /// `i` is the bar's first end (a bar with both ends at `i` comes twice, as in the matrix).
+    fn node_bars(&self, i: usize, bars: &mut Vec<u32>, is_first: &mut Vec<bool>) {
+        bars.clear();
+        is_first.clear();
+        let mut f = self.first[i]..self.first[i + 1];
+        let sec = &self.second_bars[self.second[i] as usize..self.second[i + 1] as usize];
+        let mut s = sec.iter().copied().peekable();
+        loop {
+            let take_first = match (f.start < f.end, s.peek()) {
+                (true, Some(&b)) => f.start <= b,
+                (true, None) => true,
+                (false, Some(_)) => false,
+                (false, None) => break,
+            };
+            if take_first {
+                bars.push(f.start);
+                f.start += 1;
+            } else {
+                bars.push(s.next().unwrap());
+            }
+            is_first.push(take_first);
+        }
+    }
+}
+
+/// What the rows of `|G| u` are made from: the model, its bars at each node, the scaling
+/// vector `u` and, per bar, `w`: the row sum of its first end after the first pass (rounded
+/// up), `(|G| u)_a` after the second (f32 bits).
+struct Rows<'a> {
+    model: &'a Model,
+    ends: &'a NodeEnds,
+    u: &'a [f32],
+    w: &'a [AtomicU32],
+    /// `1 / gershgorin^2`: the rows of `|G| / gershgorin^2`, of order one.
+    inv_scale: f64,
+    /// `sqrt(EA / l0)` per entry of the model's table.
+    sqrt_k: &'a [f64],
+}
+
+/// One pass over the nodes `first..last` ([`rows`]); the AVX2 build of the same loop where the
+/// CPU has it: each row's sum runs over the node's bars in the same order in every lane, with
+/// no fused multiply-add, so the bits are those of the plain build.
+fn rows_dispatch<const FIRST: bool>(r: &Rows, first: usize, last: usize) -> (f64, f64) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        unsafe { incidence_rows_avx2(r, first, last, out) };
-        return;
+        return unsafe { rows_avx2::<FIRST>(r, first, last) };
     }
-    incidence_rows(r, first, last, out)
+    rows::<FIRST>(r, first, last)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn incidence_rows_avx2(r: &Rows, first: usize, last: usize, out: &mut [f64]) {
-    incidence_rows(r, first, last, out)
+fn rows_avx2<const FIRST: bool>(r: &Rows, first: usize, last: usize) -> (f64, f64) {
+    rows::<FIRST>(r, first, last)
 }
 
+/// For each node `i` of `first..last` and each bar `a` at it whose first end (`FIRST`) or
+/// second end (not `FIRST`) is `i`: the row `sum_b |n_a . n_b| v_b / m_i` over the node's bars
+/// `b` in increasing order, `v_b = sqrt(k_b) u_b`. `FIRST`: stored in `w[a]` rounded up.
+/// Otherwise `(|G| u)_a = sqrt(k_a) (w[a] + row)` is stored in `w[a]` (each bar has one second
+/// end, so one node writes it) and the largest `(|G| u)_a / u_a` and `(|G| u)_a` returned.
 #[inline(always)]
-fn incidence_rows(r: &Rows, first: usize, last: usize, out: &mut [f64]) {
+fn rows<const FIRST: bool>(r: &Rows, first: usize, last: usize) -> (f64, f64) {
     let Rows {
         model,
-        inc,
-        axes,
-        v,
+        ends,
+        u,
+        w,
+        inv_scale,
+        sqrt_k,
     } = *r;
-    let base = inc.start[first];
     // The node's bars side by side (directions and v), so that the inner loop runs over
     // contiguous arrays.
     let (mut nx, mut ny, mut nz, mut vb) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut bars, mut is_first) = (Vec::new(), Vec::new());
+    let (mut ratio, mut top) = (0.0f64, 0.0f64);
     for i in first..last {
-        let bars = &inc.bars[inc.start[i]..inc.start[i + 1]];
+        ends.node_bars(i, &mut bars, &mut is_first);
         nx.clear();
         ny.clear();
         nz.clear();
         vb.clear();
-        for &b in bars {
-            let n = axes[b as usize];
-            nx.push(n[0]);
-            ny.push(n[1]);
-            nz.push(n[2]);
-            vb.push(v[b as usize]);
+        for &b in &bars {
+            // The unit direction with one division (any rounding of n is far below the
+            // bound's 1e-12 margin).
+            let [e0, e1] = model.ends[b as usize];
+            let (p0, p1) = (model.positions[e0 as usize], model.positions[e1 as usize]);
+            let d = [p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]];
+            let inv = 1.0 / (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            nx.push(d[0] * inv);
+            ny.push(d[1] * inv);
+            nz.push(d[2] * inv);
+            vb.push(u[b as usize] as f64 * sqrt_k[model.class[b as usize] as usize]);
         }
-        let row = &mut out[inc.start[i] - base..inc.start[i + 1] - base];
-        row.iter_mut().for_each(|r| *r = 0.0);
-        for q in 0..bars.len() {
-            let (x, y, z, w) = (nx[q], ny[q], nz[q], vb[q]);
-            for (p, r) in row.iter_mut().enumerate() {
-                *r += (nx[p] * x + ny[p] * y + nz[p] * z).abs() * w;
+        let inv_m = inv_scale / model.mass[i];
+        for p in 0..bars.len() {
+            if is_first[p] != FIRST {
+                continue;
+            }
+            let (x, y, z) = (nx[p], ny[p], nz[p]);
+            let mut row = 0.0f64;
+            for q in 0..bars.len() {
+                row += (x * nx[q] + y * ny[q] + z * nz[q]).abs() * vb[q];
+            }
+            let row = row * inv_m;
+            let a = bars[p] as usize;
+            if FIRST {
+                w[a].store(up_f32(row).to_bits(), Ordering::Relaxed);
+            } else {
+                let w0 = f32::from_bits(w[a].load(Ordering::Relaxed)) as f64;
+                let g = sqrt_k[model.class[a] as usize] * (w0 + row);
+                ratio = ratio.max(g / u[a] as f64);
+                top = top.max(g);
+                w[a].store((g as f32).to_bits(), Ordering::Relaxed);
             }
         }
-        let inv_m = 1.0 / model.mass[i];
-        row.iter_mut().for_each(|r| *r *= inv_m);
     }
+    (ratio, top)
 }
 
 /// `y = M^-1/2 K M^-1/2 x` for the undamaged reference stiffness.

@@ -637,3 +637,55 @@ fn the_case_bar_space_bound_lies_between_the_two_bounds_on_its_grid_and_is_simil
         "tighter than Gershgorin: {ka}/4096"
     );
 }
+
+#[test]
+fn the_bar_space_bound_is_the_same_on_any_number_of_threads_over_several_node_blocks() {
+    // 20 x 10 x 10 modules: 4,541 nodes, three blocks of 2,048 of the bound's passes, so the
+    // first-end rows of one block feed the second-end rows of another.
+    let model = Model::new(
+        &lattice([20, 10, 10], 0.01),
+        &material_1(),
+        &BarFields::default(),
+    );
+    assert!(
+        model.node_count() > 2 * 2048,
+        "{} nodes",
+        model.node_count()
+    );
+    let on = |n: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+            .install(|| timestep::bar_gershgorin(&model, BAR_ITERATIONS).to_bits())
+    };
+    let one = on(1);
+    assert_eq!(one, on(2));
+    assert_eq!(one, on(3));
+    // Between the exact limit's neighbourhood and Gershgorin's: the interior value of the
+    // bound is 3.856 c / L, Gershgorin's 4.733 c / L (docs/model.md §5).
+    let c_over_l = material_1().wave_speed() / 0.01;
+    let b = f64::from_bits(one) / c_over_l;
+    assert!(b > 3.5 && b < 4.733, "bar-space bound {b} c/L");
+}
+
+#[test]
+fn bars_not_grouped_by_their_first_end_give_the_bound_of_the_sorted_model() {
+    // The bound's lean layout needs the bars grouped by their first end; a model with every
+    // bar's ends swapped (the same matrix) is sorted first, which restores the box's order,
+    // so the bound has the same bits.
+    let sorted = Model::new(
+        &lattice([8, 4, 4], 0.01),
+        &material_1(),
+        &BarFields::default(),
+    );
+    let mut swapped = sorted.clone();
+    swapped.ends.iter_mut().for_each(|e| e.swap(0, 1));
+    assert!(
+        !swapped.ends.windows(2).all(|w| w[0][0] <= w[1][0]),
+        "the swapped ends must not be grouped by their first end"
+    );
+    let a = timestep::bar_gershgorin(&sorted, BAR_ITERATIONS);
+    let b = timestep::bar_gershgorin(&swapped, BAR_ITERATIONS);
+    assert_eq!(a.to_bits(), b.to_bits(), "{a} vs {b}");
+}
