@@ -241,6 +241,9 @@ pub(crate) struct Ctx<'a> {
     pub(crate) dt_over_m: &'a [f64],
     pub(crate) node_constraint: &'a [u32],
     pub(crate) constraints: &'a [Constraint],
+    /// The smallest `eps_p` of the model's table: a strain below it is below every bar's
+    /// peak strain (`Solver::eps_p_min`).
+    pub(crate) eps_p_min: f64,
 }
 
 /// The mutable data of one node range.
@@ -252,6 +255,19 @@ pub(crate) struct Piece<'a> {
     pub(crate) f: &'a mut [[f64; 3]],
     pub(crate) se: &'a mut [f64],
     pub(crate) em: &'a mut [f64],
+    /// Per bar: 0 while its secant and largest strain are, bit for bit, its entry's undamaged
+    /// `EA` and `eps_p` (the vector kernels then take those from the table and do not read
+    /// `se` and `em`), 1 once they may differ (`Solver::own_state`).
+    pub(crate) own: &'a mut [u8],
+}
+
+/// Marks bar `r` of a piece as holding its own state once it differs from the undamaged one
+/// (`ea`, `eps_p`), after its law's softening branch ran.
+#[inline(always)]
+pub(crate) fn note_own_state(p: &mut Piece, r: usize, ea: f64, eps_p: f64) {
+    if p.se[r].to_bits() != ea.to_bits() || p.em[r].to_bits() != eps_p.to_bits() {
+        p.own[r] = 1;
+    }
 }
 
 /// Bars per batch of the fused kernel: the square roots and divisions of a batch are
@@ -331,7 +347,16 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
         // whole batch without branches; the softening branch only where it applies.
         let mut force = [0.0f64; BATCH];
         let mut slow = false;
-        if n == BATCH {
+        if n == BATCH && p.own[k0..k0 + BATCH].iter().all(|&o| o == 0) {
+            // Undamaged bars: the secant is EA and eps_max is eps_p, bit for bit.
+            let cls = &cls[k0..k0 + BATCH];
+            for k in 0..BATCH {
+                let e = eps[k];
+                let c = cls[k] as usize;
+                force[k] = table.ea[c] * e;
+                slow |= e >= table.eps_p[c];
+            }
+        } else if n == BATCH {
             let se = &p.se[k0..k0 + BATCH];
             let em = &p.em[k0..k0 + BATCH];
             let cls = &cls[k0..k0 + BATCH];
@@ -357,7 +382,7 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
                     let kk = if e < 0.0 { table.ea[c] } else { p.se[kb] };
                     kk * e
                 } else {
-                    eval_slow(
+                    let f = eval_slow(
                         table.ea[c],
                         &mut p.se[kb],
                         &mut p.em[kb],
@@ -367,7 +392,9 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
                         b_lo + kb,
                         &mut out.events,
                         m.softening,
-                    )
+                    );
+                    note_own_state(p, kb, table.ea[c], table.eps_p[c]);
+                    f
                 };
             }
         }
@@ -491,7 +518,7 @@ fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: [f64; 3], out: &mut RangeOut)
 /// the node sums take as one vector addition (three lane-wise IEEE additions).
 #[cfg(target_arch = "x86_64")]
 mod simd {
-    use super::{BarEvent, Ctx, LANES, Piece, advance, eval_slow, lane_total};
+    use super::{BarEvent, Ctx, LANES, Piece, advance, eval_slow, lane_total, note_own_state};
     use crate::solver::{NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
 
@@ -830,15 +857,30 @@ mod simd {
             let eps = _mm256_div_pd(_mm256_sub_pd(l, l0), l0);
             let r = b0 + k;
             // Fast path `eps < eps_max`: (eps < 0 ? EA : secant) * eps; every other lane (NaN
-            // too, as in the law) takes the softening branch.
-            let slow =
-                _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, load4(&p.em[r..r + B4])));
+            // too, as in the law) takes the softening branch. Four bars in their undamaged
+            // state (`own` all 0): eps_max is their entry's eps_p and the secant its EA, bit
+            // for bit, so neither is read.
             let ea = gather4(&m.table.ea, cls);
-            let kk = _mm256_blendv_pd(
-                load4(&p.se[r..r + B4]),
-                ea,
-                _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero),
-            );
+            let own: &[u8; B4] = (&p.own[r..r + B4]).try_into().unwrap();
+            let (em, kk) = if u32::from_ne_bytes(*own) == 0 {
+                // Every lane below the table's smallest eps_p is below its own: no gather.
+                let below = _mm256_cmp_pd::<_CMP_LT_OQ>(eps, _mm256_set1_pd(ctx.eps_p_min));
+                if _mm256_movemask_pd(below) == 0b1111 {
+                    (_mm256_set1_pd(ctx.eps_p_min), ea)
+                } else {
+                    (gather4(&m.table.eps_p, cls), ea)
+                }
+            } else {
+                (
+                    load4(&p.em[r..r + B4]),
+                    _mm256_blendv_pd(
+                        load4(&p.se[r..r + B4]),
+                        ea,
+                        _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero),
+                    ),
+                )
+            };
+            let slow = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em));
             let mut force = _mm256_mul_pd(kk, eps);
             if slow != 0 {
                 force = soften_lanes(ctx, p, out, g, r, slow, eps, force);
@@ -872,6 +914,7 @@ mod simd {
                 &mut out.events,
                 m.softening,
             );
+            note_own_state(p, r, m.table.ea[c], m.table.eps_p[c]);
             *f = fv;
             if SAMPLE {
                 energy.add1(
@@ -922,6 +965,7 @@ mod simd {
                     &mut out.events,
                     m.softening,
                 );
+                note_own_state(p, r + q, m.table.ea[c], m.table.eps_p[c]);
             }
         }
         load4(&fa)

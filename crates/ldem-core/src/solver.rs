@@ -21,13 +21,15 @@
 //! the number of threads.
 //!
 //! Bytes (see [`Solver::bytes`]): per node 144 (x_n, x_{n+1}, v, the force sum, the reference
-//! position, dt/m, mass, constraint index, first-bar index); per bar 28 (ends, the index of its
-//! constants in the model's table, secant stiffness, largest strain); per entry of the table
-//! 41 (l0, EA, eps_p, eps_r, fracture area, family; a homogeneous material has a few dozen
-//! entries, random fields or perturbed coordinates about one per bar). A step streams, per
-//! bar, the ends, the class, the secant and the largest strain (28 bytes), and `l0` and `EA`
-//! of the bar's entry (in cache when the table is small): eps_p and eps_r are read on the
-//! softening branch alone, and no per-bar force is stored. A sampled step adds each bar's
+//! position, dt/m, mass, constraint index, first-bar index); per bar 29 (ends, the index of its
+//! constants in the model's table, secant stiffness, largest strain, a one-byte flag of its own
+//! state); per entry of the table 41 (l0, EA, eps_p, eps_r, fracture area, family; a
+//! homogeneous material has a few dozen entries, random fields or perturbed coordinates about
+//! one per bar). A step streams, per bar, the ends, the class and the flag (13 bytes), and
+//! `l0`, `EA` and `eps_p` of the bar's entry (in cache when the table is small): an undamaged
+//! bar's secant and largest strain are its entry's `EA` and `eps_p` bit for bit, so they are
+//! read only for the bars whose flag is set (those that entered the softening branch), eps_r
+//! on the softening branch alone, and no per-bar force is stored. A sampled step adds each bar's
 //! elastic energy from the force and strain of the same pass; the fracture energy comes from
 //! the damaged bars alone (an undamaged bar has dissipated nothing), kept in a sorted list
 //! from the bars' peak events (4 bytes per damaged bar), and the counts from that list and
@@ -237,6 +239,13 @@ pub struct Solver {
     bar_start: Vec<u32>,
     secant: Vec<f64>,
     eps_max: Vec<f64>,
+    /// Per bar: 0 while `secant` and `eps_max` are, bit for bit, the undamaged `EA` and
+    /// `eps_p` of its entry, 1 once they may differ (a bar that entered its law's softening
+    /// branch): a step reads a bar's own state only where it is 1.
+    own_state: Vec<u8>,
+    /// The smallest `eps_p` of the model's table (infinite for a model without bars): the
+    /// vector kernels compare four undamaged bars' strains with it before gathering their own.
+    eps_p_min: f64,
     work: f64,
     damping: f64,
     partition: Vec<(usize, usize)>,
@@ -367,6 +376,16 @@ impl Solver {
             bar_start,
             secant: (0..nb).map(|b| model.ea(b)).collect(),
             eps_max: (0..nb).map(|b| model.eps_p(b)).collect(),
+            own_state: vec![0; nb],
+            // NaN if any entry's is (then no strain is below it and every bar is compared
+            // with its own, as the law does).
+            eps_p_min: model.table().eps_p.iter().fold(f64::INFINITY, |a, &b| {
+                if a.is_nan() || b.is_nan() {
+                    f64::NAN
+                } else {
+                    a.min(b)
+                }
+            }),
             work: 0.0,
             damping: 0.0,
             step: 0,
@@ -387,6 +406,9 @@ impl Solver {
     /// than by stepping).
     fn recount(&mut self) {
         let m = &self.model;
+        self.own_state = (0..self.secant.len())
+            .map(|b| u8::from(!self.has_undamaged_state(b)))
+            .collect();
         self.damaged = (0..self.secant.len())
             .filter(|&b| self.eps_max[b] > m.eps_p(b))
             .map(|b| b as u32)
@@ -394,6 +416,13 @@ impl Solver {
         self.broken = (0..self.secant.len())
             .filter(|&b| self.eps_max[b] >= m.eps_r(b))
             .count();
+    }
+
+    /// Whether bar `b`'s secant and largest strain are its entry's `EA` and `eps_p`, bit for
+    /// bit.
+    fn has_undamaged_state(&self, b: usize) -> bool {
+        self.secant[b].to_bits() == self.model.ea(b).to_bits()
+            && self.eps_max[b].to_bits() == self.model.eps_p(b).to_bits()
     }
 
     /// The fracture energy of the damaged bars (`law::dissipated` with their current states)
@@ -453,9 +482,9 @@ impl Solver {
     pub fn bytes(&self) -> (usize, usize, usize) {
         // Node: x, x_next, v, f (4 x 24), dt/m and mass (2 x 8), constraint index and bar
         // start (2 x 4), reference position (24).
-        // Bar: ends (8), class (4), secant and eps_max (2 x 8).
+        // Bar: ends (8), class (4), secant and eps_max (2 x 8), own-state flag (1).
         // Entry: l0, ea, eps_p, eps_r, fracture area (5 x 8), family (1).
-        (4 * 24 + 2 * 8 + 2 * 4 + 24, 8 + 4 + 2 * 8, 5 * 8 + 1)
+        (4 * 24 + 2 * 8 + 2 * 4 + 24, 8 + 4 + 2 * 8 + 1, 5 * 8 + 1)
     }
 
     /// Chooses the kernel of [`Solver::step`] (the default is [`Kernel::Auto`]); refuses one
@@ -692,6 +721,7 @@ impl Solver {
             dt_over_m: &self.dt_over_m,
             node_constraint: &self.node_constraint,
             constraints: &self.loading.constraints,
+            eps_p_min: self.eps_p_min,
         };
         let bar_start = &self.bar_start;
         let constrained = &self.constrained;
@@ -705,6 +735,7 @@ impl Solver {
             let mut f = &mut self.f[..];
             let mut se = &mut self.secant[..];
             let mut em = &mut self.eps_max[..];
+            let mut own = &mut self.own_state[..];
             for &(lo, hi) in &parts {
                 let nn = hi - lo;
                 let nb = (bar_start[hi] - bar_start[lo]) as usize;
@@ -718,6 +749,8 @@ impl Solver {
                 se = r;
                 let (e, r) = std::mem::take(&mut em).split_at_mut(nb);
                 em = r;
+                let (o, r) = std::mem::take(&mut own).split_at_mut(nb);
+                own = r;
                 pieces.push(crate::kernel::Piece {
                     lo,
                     hi,
@@ -726,6 +759,7 @@ impl Solver {
                     f: cc,
                     se: d,
                     em: e,
+                    own: o,
                 });
             }
         }
@@ -863,6 +897,9 @@ impl Solver {
             let force = law::force(&p, &mut s, eps);
             self.secant[b] = s.secant;
             self.eps_max[b] = s.eps_max;
+            if !self.has_undamaged_state(b) {
+                self.own_state[b] = 1;
+            }
             let t = force / l;
             for a in 0..3 {
                 f[i][a] += t * d[a];
@@ -979,6 +1016,7 @@ impl Solver {
         );
         self.secant[b] = s.secant;
         self.eps_max[b] = s.eps_max;
+        self.own_state[b] = u8::from(!self.has_undamaged_state(b));
         let now = (s.is_damaged(&p), s.is_broken(&p));
         if now.0 != was.0 {
             let k = self.damaged.partition_point(|&d| (d as usize) < b);

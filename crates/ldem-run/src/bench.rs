@@ -161,14 +161,16 @@ const fn stream(
 /// neighbours of a node lie within a few planes of nodes, which stay in cache: once per node.
 /// `f` is zeroed at the start of each range, summed into while the bars sweep by (first
 /// read, still in cache afterwards) and written with its total: one read, two writes.
-pub const STEP_STREAMS: [Stream; 15] = [
+pub const STEP_STREAMS: [Stream; 16] = [
     stream("ends", Per::Bar, 8, 1, 0),
     stream("class", Per::Bar, 4, 1, 0),
-    stream("secant", Per::Bar, 8, 1, 0),
-    stream("eps_max", Per::Bar, 8, 1, 0),
+    stream("own_state", Per::Bar, 1, 1, 0),
+    // Read only for the bars whose own state is set (damaged; none in the elastic regime).
+    stream("secant", Per::Bar, 8, 0, 0),
+    stream("eps_max", Per::Bar, 8, 0, 0),
     stream("l0", Per::Entry, 8, 1, 0),
     stream("ea", Per::Entry, 8, 1, 0),
-    stream("eps_p", Per::Entry, 8, 0, 0),
+    stream("eps_p", Per::Entry, 8, 1, 0),
     stream("eps_r", Per::Entry, 8, 0, 0),
     stream("x", Per::Node, 24, 1, 0),
     stream("x_next", Per::Node, 24, 0, 1),
@@ -334,6 +336,7 @@ mod tests {
             "ea" => size_of_val(&m.table().ea[0]),
             "eps_p" => size_of_val(&m.table().eps_p[0]),
             "eps_r" => size_of_val(&m.table().eps_r[0]),
+            "own_state" => size_of_val(&0u8),
             "secant" => size_of_val(&st.secant),
             "eps_max" => size_of_val(&st.eps_max),
             "x" | "x_next" => size_of_val(&s.previous_positions()[0]),
@@ -356,7 +359,7 @@ mod tests {
             sum[k] += size(a.array) * (a.reads + a.writes);
         }
         // The budget docs/performance.md tabulates.
-        assert_eq!(sum, [28, 188, 16]);
+        assert_eq!(sum, [13, 188, 24]);
         assert_eq!(
             sum,
             [
@@ -368,7 +371,7 @@ mod tests {
         let nc = m.table().len();
         // A homogeneous box: a few entries, shared by many bars.
         assert!(nc < nb / 10, "{nc} entries for {nb} bars");
-        let want = 28.0 + (188.0 * nn as f64 + 16.0 * nc as f64) / nb as f64;
+        let want = 13.0 + (188.0 * nn as f64 + 24.0 * nc as f64) / nb as f64;
         assert!((bytes_per_bar_step(nb, nn, nc) - want).abs() < 1e-12 * want);
         // Every array the step touches is listed once.
         let mut names: Vec<&str> = STEP_STREAMS.iter().map(|a| a.array).collect();
