@@ -139,7 +139,9 @@ def test_check_gives_the_figures_of_the_command(ldem_bin: Path) -> None:
     assert sum(f["bars"] for f in c["families"]) == c["bars"]
     assert [f["family"] for f in c["families"]] == ["corner-normal", "centre-normal", "diagonal"]
     assert all(f["kr"] >= 1 for f in c["families"])
-    assert c["dt"] < 2 / c["omega_gershgorin"]
+    # The default step: safety 0.9 on the bar-space bound, below its stability limit.
+    assert c["dt"] == pytest.approx(0.9 * 2 / c["omega_bar_space"], rel=1e-12)
+    assert c["dt"] < 2 / c["omega_bar_space"]
     assert c["omega_estimate"] <= c["omega_bar_space"] <= c["omega_gershgorin"]
     assert c["total_mass"] > 0 and c["planned"]["to_failure"] is True
     assert c["memory_bytes"] > 0 and c["largest_stable_module"] > case.get("geometry.module_size")

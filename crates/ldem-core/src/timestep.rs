@@ -79,6 +79,23 @@ pub const BAR_ITERATIONS: usize = 4;
 /// The start vector's weight on light nodes, see [`bar_gershgorin`].
 const START_EXPONENT: f64 = 0.4;
 
+/// The starts of compressed rows over `nn` nodes, one entry per node in `nodes`: row `i` is
+/// `start[i]..start[i + 1]`.
+fn row_starts<'a, T>(nn: usize, nodes: impl Iterator<Item = &'a u32>) -> Vec<T>
+where
+    T: Copy + Default + std::ops::AddAssign + From<u8>,
+{
+    let mut start = vec![T::default(); nn + 1];
+    for &i in nodes {
+        start[i as usize + 1] += T::from(1);
+    }
+    for i in 0..nn {
+        let s = start[i];
+        start[i + 1] += s;
+    }
+    start
+}
+
 /// The nodes' bars as compressed rows: the bars of node `i` are
 /// `bars[start[i]..start[i + 1]]`, in increasing bar order (deterministic).
 struct Incidence {
@@ -89,14 +106,7 @@ struct Incidence {
 impl Incidence {
     fn new(model: &Model) -> Incidence {
         let nn = model.node_count();
-        let mut start = vec![0usize; nn + 1];
-        for e in &model.ends {
-            start[e[0] as usize + 1] += 1;
-            start[e[1] as usize + 1] += 1;
-        }
-        for i in 0..nn {
-            start[i + 1] += start[i];
-        }
+        let start: Vec<usize> = row_starts(nn, model.ends.iter().flatten());
         let mut fill = start.clone();
         let mut bars = vec![0u32; start[nn]];
         for (b, e) in model.ends.iter().enumerate() {
@@ -246,16 +256,8 @@ struct NodeEnds {
 impl NodeEnds {
     fn new(model: &Model) -> NodeEnds {
         let nn = model.node_count();
-        let mut first = vec![0u32; nn + 1];
-        let mut second = vec![0u32; nn + 1];
-        for e in &model.ends {
-            first[e[0] as usize + 1] += 1;
-            second[e[1] as usize + 1] += 1;
-        }
-        for i in 0..nn {
-            first[i + 1] += first[i];
-            second[i + 1] += second[i];
-        }
+        let first: Vec<u32> = row_starts(nn, model.ends.iter().map(|e| &e[0]));
+        let second: Vec<u32> = row_starts(nn, model.ends.iter().map(|e| &e[1]));
         let mut fill = second.clone();
         let mut second_bars = vec![0u32; model.bar_count()];
         for (b, e) in model.ends.iter().enumerate() {

@@ -638,15 +638,20 @@ fn the_case_bar_space_bound_lies_between_the_two_bounds_on_its_grid_and_is_simil
     );
 }
 
+/// The homogeneous model of a box of `modules` of 0.01 m, material 1.
+fn box_model(modules: [usize; 3]) -> Model {
+    Model::new(
+        &lattice(modules, 0.01),
+        &material_1(),
+        &BarFields::default(),
+    )
+}
+
 #[test]
 fn the_bar_space_bound_is_the_same_on_any_number_of_threads_over_several_node_blocks() {
     // 20 x 10 x 10 modules: 4,541 nodes, three blocks of 2,048 of the bound's passes, so the
     // first-end rows of one block feed the second-end rows of another.
-    let model = Model::new(
-        &lattice([20, 10, 10], 0.01),
-        &material_1(),
-        &BarFields::default(),
-    );
+    let model = box_model([20, 10, 10]);
     assert!(
         model.node_count() > 2 * 2048,
         "{} nodes",
@@ -674,11 +679,7 @@ fn bars_not_grouped_by_their_first_end_give_the_bound_of_the_sorted_model() {
     // The bound's lean layout needs the bars grouped by their first end; a model with every
     // bar's ends swapped (the same matrix) is sorted first, which restores the box's order,
     // so the bound has the same bits.
-    let sorted = Model::new(
-        &lattice([8, 4, 4], 0.01),
-        &material_1(),
-        &BarFields::default(),
-    );
+    let sorted = box_model([8, 4, 4]);
     let mut swapped = sorted.clone();
     swapped.ends.iter_mut().for_each(|e| e.swap(0, 1));
     assert!(
