@@ -261,11 +261,18 @@ pub(crate) struct Piece<'a> {
     pub(crate) own: &'a mut [u8],
 }
 
+/// Whether a bar's secant `se` and largest strain `em` are, bit for bit, the undamaged state
+/// of its entry (`ea`, `eps_p`).
+#[inline(always)]
+pub(crate) fn is_undamaged_state(se: f64, em: f64, ea: f64, eps_p: f64) -> bool {
+    se.to_bits() == ea.to_bits() && em.to_bits() == eps_p.to_bits()
+}
+
 /// Marks bar `r` of a piece as holding its own state once it differs from the undamaged one
 /// (`ea`, `eps_p`), after its law's softening branch ran.
 #[inline(always)]
 pub(crate) fn note_own_state(p: &mut Piece, r: usize, ea: f64, eps_p: f64) {
-    if p.se[r].to_bits() != ea.to_bits() || p.em[r].to_bits() != eps_p.to_bits() {
+    if !is_undamaged_state(p.se[r], p.em[r], ea, eps_p) {
         p.own[r] = 1;
     }
 }
@@ -864,12 +871,14 @@ mod simd {
             let own: &[u8; B4] = (&p.own[r..r + B4]).try_into().unwrap();
             let (em, kk) = if u32::from_ne_bytes(*own) == 0 {
                 // Every lane below the table's smallest eps_p is below its own: no gather.
-                let below = _mm256_cmp_pd::<_CMP_LT_OQ>(eps, _mm256_set1_pd(ctx.eps_p_min));
-                if _mm256_movemask_pd(below) == 0b1111 {
-                    (_mm256_set1_pd(ctx.eps_p_min), ea)
+                let min = _mm256_set1_pd(ctx.eps_p_min);
+                let below = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(eps, min));
+                let em = if below == 0b1111 {
+                    min
                 } else {
-                    (gather4(&m.table.eps_p, cls), ea)
-                }
+                    gather4(&m.table.eps_p, cls)
+                };
+                (em, ea)
             } else {
                 (
                     load4(&p.em[r..r + B4]),

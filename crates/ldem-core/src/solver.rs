@@ -421,8 +421,12 @@ impl Solver {
     /// Whether bar `b`'s secant and largest strain are its entry's `EA` and `eps_p`, bit for
     /// bit.
     fn has_undamaged_state(&self, b: usize) -> bool {
-        self.secant[b].to_bits() == self.model.ea(b).to_bits()
-            && self.eps_max[b].to_bits() == self.model.eps_p(b).to_bits()
+        crate::kernel::is_undamaged_state(
+            self.secant[b],
+            self.eps_max[b],
+            self.model.ea(b),
+            self.model.eps_p(b),
+        )
     }
 
     /// The fracture energy of the damaged bars (`law::dissipated` with their current states)
@@ -897,9 +901,6 @@ impl Solver {
             let force = law::force(&p, &mut s, eps);
             self.secant[b] = s.secant;
             self.eps_max[b] = s.eps_max;
-            if !self.has_undamaged_state(b) {
-                self.own_state[b] = 1;
-            }
             let t = force / l;
             for a in 0..3 {
                 f[i][a] += t * d[a];

@@ -176,6 +176,7 @@ fn bar_gershgorin_with(model: &Model, iterations: usize, g: f64) -> f64 {
         .collect();
     // Per bar: the row sum of its first end (rounded up), then `(|G| u)_a` (rounded).
     let w: Vec<AtomicU32> = (0..nb).map(|_| AtomicU32::new(0)).collect();
+    let blocks = ends.blocks();
     let mut best = f64::INFINITY;
     for it in 0..=iterations {
         let rows = Rows {
@@ -186,14 +187,13 @@ fn bar_gershgorin_with(model: &Model, iterations: usize, g: f64) -> f64 {
             inv_scale: 1.0 / scale,
             sqrt_k: &sqrt_k,
         };
-        ends.blocks().into_par_iter().for_each(|(first, last)| {
+        blocks.par_iter().for_each(|&(first, last)| {
             rows_dispatch::<true>(&rows, first, last);
         });
         // (|G| u)_a = sqrt(k_a) (both ends' sums); the bound is the largest ratio to u_a.
-        let (ratio, top) = ends
-            .blocks()
-            .into_par_iter()
-            .map(|(first, last)| rows_dispatch::<false>(&rows, first, last))
+        let (ratio, top) = blocks
+            .par_iter()
+            .map(|&(first, last)| rows_dispatch::<false>(&rows, first, last))
             .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)));
         best = best.min(ratio);
         if it == iterations {

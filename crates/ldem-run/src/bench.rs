@@ -154,13 +154,15 @@ const fn stream(
 /// The arrays one step streams, in the elastic regime (every bar on the law's fast path,
 /// `eps < eps_max`), counting each read and each write of an element once, as STREAM counts
 /// its arrays (no write-allocate reads). A bar's constants are read through its class from
-/// the table of distinct constants: `l0` and `ea` once per entry (a small table stays in
-/// cache; with random fields there is about one entry per bar). `eps_p` and `eps_r` are read
-/// only by a bar on its softening branch, which is also the only one that writes `secant` and
-/// `eps_max`: they are listed with no traffic. `x` is read through both ends of every bar, but the lattice's
-/// neighbours of a node lie within a few planes of nodes, which stay in cache: once per node.
-/// `f` is zeroed at the start of each range, summed into while the bars sweep by (first
-/// read, still in cache afterwards) and written with its total: one read, two writes.
+/// the table of distinct constants: `l0`, `ea` and `eps_p` once per entry (a small table
+/// stays in cache; with random fields there is about one entry per bar). An undamaged bar's
+/// secant and largest strain are its entry's `ea` and `eps_p` (its `own_state` flag is 0), so
+/// `secant` and `eps_max` are read only for damaged bars and written only on the softening
+/// branch, where `eps_r` is read: they are listed with no traffic. `x` is read through both
+/// ends of every bar, but the lattice's neighbours of a node lie within a few planes of nodes,
+/// which stay in cache: once per node. `f` is summed into while the bars sweep by (first read,
+/// still in cache afterwards), written with its total and reset to zero as its node advances:
+/// one read, two writes.
 pub const STEP_STREAMS: [Stream; 16] = [
     stream("ends", Per::Bar, 8, 1, 0),
     stream("class", Per::Bar, 4, 1, 0),
