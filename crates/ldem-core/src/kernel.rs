@@ -10,7 +10,7 @@
 
 use crate::law::{self, BarParams, BarState};
 use crate::model::Model;
-use crate::solver::{BarEvent, BarEventKind, Constraint, NODE_BLOCK, NONE, RangeOut};
+use crate::solver::{BarEvent, BarEventKind, Constraint, ForceSum, NODE_BLOCK, NONE, RangeOut};
 
 /// Which implementation of the fused kernel a [`crate::solver::Solver`] runs. All of them give
 /// the same bits (the same IEEE operations in the same order); they differ in speed only.
@@ -252,7 +252,7 @@ pub(crate) struct Piece<'a> {
     pub(crate) hi: usize,
     pub(crate) xn: &'a mut [[f64; 3]],
     pub(crate) v: &'a mut [[f64; 3]],
-    pub(crate) f: &'a mut [[f64; 3]],
+    pub(crate) f: &'a mut [ForceSum],
     pub(crate) se: &'a mut [f64],
     pub(crate) em: &'a mut [f64],
     /// Per bar: 0 while its secant and largest strain are, bit for bit, its entry's undamaged
@@ -329,7 +329,7 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
     let x = ctx.x;
     let mut next_node = lo;
     let mut cur = usize::MAX;
-    let mut acc = [0.0f64; 3];
+    let mut acc: ForceSum = [0.0; 4];
     let nbars = b_hi - b_lo;
     let mut k0 = 0;
     while k0 < nbars || next_node < hi {
@@ -473,7 +473,7 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
 /// to zero for the next step (a constrained node's is kept for the reactions, and zeroed at
 /// the start of the next step: `Solver::fused_pass`).
 #[inline(always)]
-fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: [f64; 3], out: &mut RangeOut) {
+fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: ForceSum, out: &mut RangeOut) {
     let k = i - p.lo;
     let xi = ctx.x[i];
     let h = ctx.dt_over_m[i];
@@ -483,7 +483,7 @@ fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: [f64; 3], out: &mut RangeOut)
     let (ca, cb, dt) = (ctx.ca, ctx.cb, ctx.dt);
     let mut e = 0.0;
     if ci == NONE {
-        p.f[k] = [0.0; 3];
+        p.f[k] = [0.0; 4];
         for ax in 0..3 {
             let vo = vi[ax];
             let vn = (ca * vo + h * fi[ax]) * cb;
@@ -526,7 +526,7 @@ fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: [f64; 3], out: &mut RangeOut)
 #[cfg(target_arch = "x86_64")]
 mod simd {
     use super::{BarEvent, Ctx, LANES, Piece, advance, eval_slow, lane_total, note_own_state};
-    use crate::solver::{NODE_BLOCK, NONE, RangeOut};
+    use crate::solver::{ForceSum, NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
 
     /// Bars per batch (one 256-bit register of lengths).
@@ -546,7 +546,7 @@ mod simd {
         }
     }
 
-    /// Stores lanes 0..3 of `v` to `a` (as 16 + 8 bytes, like [`load3`] and [`sub3`], so
+    /// Stores lanes 0..3 of `v` to `a` (as 16 + 8 bytes, like [`load3`], so
     /// loads are forwarded from earlier stores).
     #[inline]
     #[target_feature(enable = "avx2")]
@@ -558,18 +558,19 @@ mod simd {
         }
     }
 
-    /// `a -= v` on lanes 0..3.
+    /// A node's force sum as one vector.
     #[inline]
     #[target_feature(enable = "avx2")]
-    fn sub3(a: &mut [f64; 3], v: __m256d) {
-        // SAFETY: `a` is 24 readable and writable bytes: 16 at `a[0]` and 8 at `a[2]`.
-        unsafe {
-            let p = a.as_mut_ptr();
-            let lo = _mm_sub_pd(_mm_loadu_pd(p), _mm256_castpd256_pd128(v));
-            _mm_storeu_pd(p, lo);
-            let hi = _mm_sub_sd(_mm_load_sd(p.add(2)), _mm256_extractf128_pd::<1>(v));
-            _mm_store_sd(p.add(2), hi);
-        }
+    fn load_sum(a: &ForceSum) -> __m256d {
+        // SAFETY: `a` is 32 readable bytes.
+        unsafe { _mm256_loadu_pd(a.as_ptr()) }
+    }
+
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn store_sum(a: &mut ForceSum, v: __m256d) {
+        // SAFETY: `a` is 32 writable bytes.
+        unsafe { _mm256_storeu_pd(a.as_mut_ptr(), v) }
     }
 
     #[inline]
@@ -588,9 +589,17 @@ mod simd {
         debug_assert!(c.iter().all(|&k| (k as usize) < table.len()));
         // SAFETY: `c` is 16 readable bytes; every class indexes the table (a model's classes
         // are entries of its table, `Model::classes`), so the four loads are in bounds.
+        // Four scalar loads rather than `vgatherdpd`: the same values, and on CPUs whose
+        // microcode slows the gather instruction (seen here: 25 cycles per four-element
+        // gather against 3 for the loads) much faster.
         unsafe {
-            let idx = _mm_loadu_si128(c.as_ptr().cast());
-            _mm256_i32gather_pd::<8>(table.as_ptr(), idx)
+            let t = table.as_ptr();
+            _mm256_set_pd(
+                *t.add(c[3] as usize),
+                *t.add(c[2] as usize),
+                *t.add(c[1] as usize),
+                *t.add(c[0] as usize),
+            )
         }
     }
 
@@ -623,20 +632,26 @@ mod simd {
             let block = (i - p.lo) / NODE_BLOCK;
             let end = to.min(p.lo + (block + 1) * NODE_BLOCK);
             let mut kin = out.kinetic[block];
-            for i in i..end {
-                let k = i - p.lo;
-                if ctx.node_constraint[i] != NONE {
+            let (k0, k1) = (i - p.lo, end - p.lo);
+            // One slice per array over the block's nodes, so that the loop has no bounds
+            // checks.
+            let cons = &ctx.node_constraint[i..end];
+            let (xs, hs, ms) = (&ctx.x[i..end], &ctx.dt_over_m[i..end], &ctx.m.mass[i..end]);
+            for q in 0..end - i {
+                let k = k0 + q;
+                if cons[q] != NONE {
                     out.kinetic[block] = kin;
                     let f = p.f[k];
-                    advance(ctx, p, i, f, out);
+                    advance(ctx, p, i + q, f, out);
                     kin = out.kinetic[block];
                     continue;
                 }
-                let fi = load3(&p.f[k]);
-                store3(&mut p.f[k], _mm256_setzero_pd());
-                let xi = load3(&ctx.x[i]);
-                let h = _mm256_set1_pd(ctx.dt_over_m[i]);
-                let vo = load3(&p.v[k]);
+                let (fs, vs) = (&mut p.f[k0..k1], &mut p.v[k0..k1]);
+                let fi = load_sum(&fs[q]);
+                store_sum(&mut fs[q], _mm256_setzero_pd());
+                let xi = load3(&xs[q]);
+                let h = _mm256_set1_pd(hs[q]);
+                let vo = load3(&vs[q]);
                 // vn = (ca * vo + h * f) * cb; vm = 0.5 * (vo + vn); x = xi + dt * vn.
                 let vn = _mm256_mul_pd(
                     _mm256_add_pd(_mm256_mul_pd(ca, vo), _mm256_mul_pd(h, fi)),
@@ -645,13 +660,13 @@ mod simd {
                 let vm = _mm256_mul_pd(half, _mm256_add_pd(vo, vn));
                 let sq = _mm256_mul_pd(vm, vm);
                 let xo = _mm256_add_pd(xi, _mm256_mul_pd(dt, vn));
-                store3(&mut p.v[k], vn);
-                store3(&mut p.xn[k], xo);
+                store3(&mut vs[q], vn);
+                store3(&mut p.xn[k0..k1][q], xo);
                 // e = ((0 + sq0) + sq1) + sq2, and 0 + sq0 = sq0 exactly (sq0 >= 0 or NaN).
                 let lo = _mm256_castpd256_pd128(sq);
                 let e01 = _mm_add_sd(lo, _mm_unpackhi_pd(lo, lo));
                 let e = _mm_cvtsd_f64(_mm_add_sd(e01, _mm256_extractf128_pd::<1>(sq)));
-                kin += ctx.m.mass[i] * e;
+                kin += ms[q] * e;
             }
             out.kinetic[block] = kin;
             i = end;
@@ -855,11 +870,15 @@ mod simd {
         // A2: strain, law, t = F / l and t d.
         let g0 = b_lo + b0;
         let half = _mm256_set1_pd(0.5);
-        for q in 0..nv / B4 {
+        // Slices of exactly `nv` bars walked four at a time: no bounds checks in the loop.
+        let batches = m.class[g0..g0 + nv]
+            .chunks_exact(B4)
+            .zip(len[..nv].chunks_exact(B4))
+            .zip(fb[..nv].chunks_exact_mut(B4));
+        for (q, ((cls, lq), f4)) in batches.enumerate() {
             let k = q * B4;
             let g = g0 + k;
-            let l = load4(&len[k..k + B4]);
-            let cls = &m.class[g..g + B4];
+            let l = load4(lq);
             let l0 = gather4(&m.table.l0, cls);
             let eps = _mm256_div_pd(_mm256_sub_pd(l, l0), l0);
             let r = b0 + k;
@@ -900,7 +919,6 @@ mod simd {
                 energy.add4(ctx, g, e, &mut out.energy);
             }
             let t = _mm256_div_pd(force, l);
-            let f4: &mut [__m256d; B4] = (&mut fb[k..k + B4]).try_into().unwrap();
             f4[0] = _mm256_mul_pd(_mm256_permute4x64_pd::<0x00>(t), f4[0]);
             f4[1] = _mm256_mul_pd(_mm256_permute4x64_pd::<0x55>(t), f4[1]);
             f4[2] = _mm256_mul_pd(_mm256_permute4x64_pd::<0xAA>(t), f4[2]);
@@ -986,23 +1004,27 @@ mod simd {
     #[inline]
     #[target_feature(enable = "avx2")]
     fn sums(ctx: &Ctx, p: &mut Piece, b_lo: usize, b0: usize, fb: &[__m256d]) -> usize {
-        let (lo, hi) = (p.lo, p.hi);
+        let lo = p.lo;
+        // `fs[k]` is node `lo + k`'s sum, `k < hi - lo`.
+        let fs = &mut p.f[..];
         let ends = &ctx.m.ends[b_lo + b0..b_lo + b0 + fb.len()];
         let mut cur = ends[0][0] as usize;
-        let mut acc = load3(&p.f[cur - lo]);
+        let mut acc = load_sum(&fs[cur - lo]);
         for (&[i, j], &f) in ends.iter().zip(fb) {
             let (i, j) = (i as usize, j as usize);
             if i != cur {
-                store3(&mut p.f[cur - lo], acc);
+                store_sum(&mut fs[cur - lo], acc);
                 cur = i;
-                acc = load3(&p.f[i - lo]);
+                acc = load_sum(&fs[i - lo]);
             }
             acc = _mm256_add_pd(acc, f);
-            if j < hi {
-                sub3(&mut p.f[j - lo], f);
+            // `j > i >= lo` (`Solver::new`), so `j - lo` does not wrap and this one test is
+            // `j < hi` and the bounds check at once.
+            if let Some(fj) = fs.get_mut(j.wrapping_sub(lo)) {
+                store_sum(fj, _mm256_sub_pd(load_sum(fj), f));
             }
         }
-        store3(&mut p.f[cur - lo], acc);
+        store_sum(&mut fs[cur - lo], acc);
         cur
     }
 

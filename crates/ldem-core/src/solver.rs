@@ -41,6 +41,11 @@ use crate::model::Model;
 use rayon::prelude::*;
 
 pub(crate) const NONE: u32 = u32::MAX;
+
+/// A node's bar-force sum during a step: `[fx, fy, fz, pad]`. The fourth lane pads the sum to
+/// 32 bytes so that the vector kernels add, subtract, load and store it in one instruction
+/// each; it is never read as a force (it may hold anything, NaN included).
+pub type ForceSum = [f64; 4];
 const MAX_BARS: usize = 1 << 31;
 
 /// The scalar history `s(t)` of prescribed displacements: unit final velocity, reached by a
@@ -231,8 +236,8 @@ pub struct Solver {
     x_next: Vec<[f64; 3]>,
     /// Velocities `v_{n-1/2}`.
     v: Vec<[f64; 3]>,
-    /// Bar forces summed on each node during a step.
-    f: Vec<[f64; 3]>,
+    /// Bar forces summed on each node during a step, padded to four lanes ([`ForceSum`]).
+    f: Vec<ForceSum>,
     dt_over_m: Vec<f64>,
     node_constraint: Vec<u32>,
     /// `bar_start[i]..bar_start\[i+1\]`: the bars whose first end is node `i`.
@@ -370,7 +375,7 @@ impl Solver {
             x: model.positions.clone(),
             x_next: model.positions.clone(),
             v: vec![[0.0; 3]; nn],
-            f: vec![[0.0; 3]; nn],
+            f: vec![[0.0; 4]; nn],
             dt_over_m,
             node_constraint,
             bar_start,
@@ -484,11 +489,15 @@ impl Solver {
     /// table of distinct bar constants (excluding the loading): the figures of the byte budget
     /// in the module docs.
     pub fn bytes(&self) -> (usize, usize, usize) {
-        // Node: x, x_next, v, f (4 x 24), dt/m and mass (2 x 8), constraint index and bar
-        // start (2 x 4), reference position (24).
+        // Node: x, x_next, v (3 x 24), f (32, padded), dt/m and mass (2 x 8), constraint
+        // index and bar start (2 x 4), reference position (24).
         // Bar: ends (8), class (4), secant and eps_max (2 x 8), own-state flag (1).
         // Entry: l0, ea, eps_p, eps_r, fracture area (5 x 8), family (1).
-        (4 * 24 + 2 * 8 + 2 * 4 + 24, 8 + 4 + 2 * 8 + 1, 5 * 8 + 1)
+        (
+            3 * 24 + 32 + 2 * 8 + 2 * 4 + 24,
+            8 + 4 + 2 * 8 + 1,
+            5 * 8 + 1,
+        )
     }
 
     /// Chooses the kernel of [`Solver::step`] (the default is [`Kernel::Auto`]); refuses one
@@ -780,7 +789,7 @@ impl Solver {
                     constrained.partition_point(|&i| (i as usize) < piece.hi),
                 );
                 for &i in &constrained[a..b] {
-                    piece.f[i as usize - piece.lo] = [0.0; 3];
+                    piece.f[i as usize - piece.lo] = [0.0; 4];
                 }
                 // The forces of earlier ranges' bars on this range's nodes, in bar order,
                 // from the states those bars had before the step.

@@ -177,7 +177,7 @@ pub const STEP_STREAMS: [Stream; 16] = [
     stream("x", Per::Node, 24, 1, 0),
     stream("x_next", Per::Node, 24, 0, 1),
     stream("v", Per::Node, 24, 1, 1),
-    stream("f", Per::Node, 24, 1, 2),
+    stream("f", Per::Node, 32, 1, 2),
     stream("dt_over_m", Per::Node, 8, 1, 0),
     stream("node_constraint", Per::Node, 4, 1, 0),
     stream("mass", Per::Node, 8, 1, 0),
@@ -343,7 +343,7 @@ mod tests {
             "eps_max" => size_of_val(&st.eps_max),
             "x" | "x_next" => size_of_val(&s.previous_positions()[0]),
             "v" => size_of_val(&s.velocities()[0]),
-            "f" => size_of_val(&[0.0f64; 3]),
+            "f" => size_of::<ldem_core::solver::ForceSum>(),
             "dt_over_m" => size_of_val(&0.0f64),
             "node_constraint" => size_of_val(&0u32),
             "mass" => size_of_val(&m.mass[0]),
@@ -361,7 +361,7 @@ mod tests {
             sum[k] += size(a.array) * (a.reads + a.writes);
         }
         // The budget docs/performance.md tabulates.
-        assert_eq!(sum, [13, 188, 24]);
+        assert_eq!(sum, [13, 212, 24]);
         assert_eq!(
             sum,
             [
@@ -373,7 +373,7 @@ mod tests {
         let nc = m.table().len();
         // A homogeneous box: a few entries, shared by many bars.
         assert!(nc < nb / 10, "{nc} entries for {nb} bars");
-        let want = 13.0 + (188.0 * nn as f64 + 24.0 * nc as f64) / nb as f64;
+        let want = 13.0 + (212.0 * nn as f64 + 24.0 * nc as f64) / nb as f64;
         assert!((bytes_per_bar_step(nb, nn, nc) - want).abs() < 1e-12 * want);
         // Every array the step touches is listed once.
         let mut names: Vec<&str> = STEP_STREAMS.iter().map(|a| a.array).collect();
