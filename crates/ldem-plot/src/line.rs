@@ -568,8 +568,11 @@ fn draw_chart(
         let mut first = true;
         for run in &s.runs {
             let run = decimate(run, |p| to_px(p, s.axis));
-            for &p in &run {
-                note(to_px(p, s.axis));
+            // The points and the segments between them (straight in pixels, log axes too): a
+            // line that crosses a corner where it has no point keeps the legend out of it.
+            let px: Vec<(f64, f64)> = run.iter().map(|&p| to_px(p, s.axis)).collect();
+            for q in line_samples(&px) {
+                note(q);
             }
             macro_rules! draw {
                 ($elems:expr) => {
@@ -639,6 +642,25 @@ fn decimate(run: &[(f64, f64)], to_px: impl Fn((f64, f64)) -> (f64, f64)) -> Vec
     out
 }
 
+/// Points taken along each segment of a line (for [`legend_corner`]).
+const SEGMENT_SAMPLES: usize = 16;
+
+/// The vertices of a polyline and [`SEGMENT_SAMPLES`]` - 1` points evenly spaced on each of
+/// its segments.
+fn line_samples(v: &[(f64, f64)]) -> impl Iterator<Item = (f64, f64)> + '_ {
+    v.iter().enumerate().flat_map(move |(k, &a)| {
+        let b = v.get(k + 1).copied();
+        let steps = if b.is_some() { SEGMENT_SAMPLES } else { 1 };
+        (0..steps).map(move |t| match b {
+            Some(b) => {
+                let t = t as f64 / SEGMENT_SAMPLES as f64;
+                (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1))
+            }
+            None => a,
+        })
+    })
+}
+
 /// The corner of the plotting area with the fewest data points, for the legend.
 /// `occupancy` holds points in unit coordinates (0,0 = top left).
 fn legend_corner(occupancy: &[(f64, f64)]) -> SeriesLabelPosition {
@@ -666,4 +688,29 @@ fn legend_corner(occupancy: &[(f64, f64)]) -> SeriesLabelPosition {
         }
     }
     best.1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_legend_avoids_a_corner_that_a_line_crosses_between_its_points() {
+        // Unit coordinates, (0, 0) top left. The segment from the top edge's middle to the
+        // right edge's middle crosses the upper-right corner, where neither end lies.
+        let line = [(0.5, 0.0), (1.0, 0.5)];
+        // Its vertices alone leave every corner empty (the first, upper right, would win).
+        assert!(matches!(
+            legend_corner(&line),
+            SeriesLabelPosition::UpperRight
+        ));
+        let samples: Vec<(f64, f64)> = line_samples(&line).collect();
+        assert_eq!(samples.len(), SEGMENT_SAMPLES + 1);
+        assert_eq!(samples.first(), Some(&(0.5, 0.0)));
+        assert_eq!(samples.last(), Some(&(1.0, 0.5)));
+        assert!(matches!(
+            legend_corner(&samples),
+            SeriesLabelPosition::UpperLeft
+        ));
+    }
 }
