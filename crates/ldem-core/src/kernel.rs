@@ -589,9 +589,9 @@ mod simd {
         debug_assert!(c.iter().all(|&k| (k as usize) < table.len()));
         // SAFETY: `c` is 16 readable bytes; every class indexes the table (a model's classes
         // are entries of its table, `Model::classes`), so the four loads are in bounds.
-        // Four scalar loads rather than `vgatherdpd`: the same values, and on CPUs whose
-        // microcode slows the gather instruction (seen here: 25 cycles per four-element
-        // gather against 3 for the loads) much faster.
+        // Four scalar loads rather than `vgatherdpd`: the same values, and much faster on
+        // CPUs where the gather instruction is slow (seen here: 25 cycles per four-element
+        // gather against 3 for the loads).
         unsafe {
             let t = table.as_ptr();
             _mm256_set_pd(
