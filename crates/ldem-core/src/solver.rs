@@ -41,12 +41,12 @@ use crate::model::Model;
 use rayon::prelude::*;
 
 pub(crate) const NONE: u32 = u32::MAX;
+const MAX_BARS: usize = 1 << 31;
 
 /// A node's bar-force sum during a step: `[fx, fy, fz, pad]`. The fourth lane pads the sum to
 /// 32 bytes so that the vector kernels add, subtract, load and store it in one instruction
 /// each; it is never read as a force (it may hold anything, NaN included).
 pub type ForceSum = [f64; 4];
-const MAX_BARS: usize = 1 << 31;
 
 /// The scalar history `s(t)` of prescribed displacements: unit final velocity, reached by a
 /// linear velocity ramp over `ramp_time` (`s = t^2 / (2 t_r)` for `t < t_r`,

@@ -646,19 +646,17 @@ fn decimate(run: &[(f64, f64)], to_px: impl Fn((f64, f64)) -> (f64, f64)) -> Vec
 const SEGMENT_SAMPLES: usize = 16;
 
 /// The vertices of a polyline and [`SEGMENT_SAMPLES`]` - 1` points evenly spaced on each of
-/// its segments.
+/// its segments, in order.
 fn line_samples(v: &[(f64, f64)]) -> impl Iterator<Item = (f64, f64)> + '_ {
-    v.iter().enumerate().flat_map(move |(k, &a)| {
-        let b = v.get(k + 1).copied();
-        let steps = if b.is_some() { SEGMENT_SAMPLES } else { 1 };
-        (0..steps).map(move |t| match b {
-            Some(b) => {
+    v.windows(2)
+        .flat_map(|w| {
+            let (a, b) = (w[0], w[1]);
+            (0..SEGMENT_SAMPLES).map(move |t| {
                 let t = t as f64 / SEGMENT_SAMPLES as f64;
                 (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1))
-            }
-            None => a,
+            })
         })
-    })
+        .chain(v.last().copied())
 }
 
 /// The corner of the plotting area with the fewest data points, for the legend.
