@@ -244,6 +244,8 @@ pub(crate) struct Ctx<'a> {
     /// The smallest `eps_p` of the model's table: a strain below it is below every bar's
     /// peak strain (`Solver::eps_p_min`).
     pub(crate) eps_p_min: f64,
+    /// The largest `j - i` of the model's bars (`Solver::reach`).
+    pub(crate) reach: usize,
 }
 
 /// The mutable data of one node range.
@@ -475,15 +477,29 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
 #[inline(always)]
 fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: ForceSum, out: &mut RangeOut) {
     let k = i - p.lo;
+    let (vi, xo, f) = (&mut p.v[k], &mut p.xn[k], &mut p.f[k]);
+    out.kinetic[k / NODE_BLOCK] += advance_node(ctx, i, fi, vi, xo, f);
+}
+
+/// [`advance`] of node `i` with velocity `vi`, new position `xo` and force sum `f` (`fi` its
+/// value): returns the term its block's kinetic-energy sum takes, `m_i ((vm_x^2 + vm_y^2) +
+/// vm_z^2)` over its free axes, `vm` the mean of the old and new velocities.
+#[inline(always)]
+fn advance_node(
+    ctx: &Ctx,
+    i: usize,
+    fi: ForceSum,
+    vi: &mut [f64; 3],
+    xo: &mut [f64; 3],
+    f: &mut ForceSum,
+) -> f64 {
     let xi = ctx.x[i];
     let h = ctx.dt_over_m[i];
     let ci = ctx.node_constraint[i];
-    let vi = &mut p.v[k];
-    let xo = &mut p.xn[k];
     let (ca, cb, dt) = (ctx.ca, ctx.cb, ctx.dt);
     let mut e = 0.0;
     if ci == NONE {
-        p.f[k] = [0.0; 4];
+        *f = [0.0; 4];
         for ax in 0..3 {
             let vo = vi[ax];
             let vn = (ca * vo + h * fi[ax]) * cb;
@@ -509,15 +525,21 @@ fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: ForceSum, out: &mut RangeOut)
             }
         }
     }
-    out.kinetic[k / NODE_BLOCK] += ctx.m.mass[i] * e;
+    ctx.m.mass[i] * e
 }
 
 /// The explicit AVX2 kernel: the same operations in the same order as [`range_kernel`].
 ///
-/// The bars are taken in chunks of [`simd::CHUNK`], each in three phases: (A) the force
-/// vectors of all the chunk's bars, four per batch in vector registers (no dependency between
-/// batches, so the square roots and divisions of several batches overlap); (B) the sums into
-/// both ends, in bar order; (C) the advance of the nodes whose forces are then complete.
+/// The bars are taken in chunks of [`simd::CHUNK`], four per batch in vector registers, each
+/// chunk in three loops over its batches and then the node update: (A1) the difference
+/// vectors and lengths, (A2) strain and law, (B) `t = F / l`, `t d` and the sums into both
+/// ends in bar order; (C) the advance of the nodes whose forces are then complete. No loop
+/// carries a dependency from one batch to the next except B's sum of the current first end,
+/// so the position loads, square roots and divisions of many batches overlap. (One loop doing
+/// all of a batch at once has fewer instructions but was slower at 1.8 M bars: its chain of
+/// square root and two divisions per batch leaves fewer loads in flight.) A chunk whose
+/// second ends are all in the range (its last first end more than the model's reach below
+/// the range's end) sums without a range test.
 ///
 /// A bar's difference vector `d` lives in one register as `(dx, dy, dz, 0)`; the four of a
 /// batch are transposed for the length, strain, law and `t = F / l` (lane-wise, exactly
@@ -525,7 +547,7 @@ fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: ForceSum, out: &mut RangeOut)
 /// the node sums take as one vector addition (three lane-wise IEEE additions).
 #[cfg(target_arch = "x86_64")]
 mod simd {
-    use super::{BarEvent, Ctx, LANES, Piece, advance, eval_slow, lane_total, note_own_state};
+    use super::{BarEvent, Ctx, LANES, Piece, eval_slow, lane_total, note_own_state};
     use crate::solver::{ForceSum, NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
 
@@ -633,25 +655,23 @@ mod simd {
             let end = to.min(p.lo + (block + 1) * NODE_BLOCK);
             let mut kin = out.kinetic[block];
             let (k0, k1) = (i - p.lo, end - p.lo);
-            // One slice per array over the block's nodes, so that the loop has no bounds
-            // checks.
-            let cons = &ctx.node_constraint[i..end];
-            let (xs, hs, ms) = (&ctx.x[i..end], &ctx.dt_over_m[i..end], &ctx.m.mass[i..end]);
-            for q in 0..end - i {
-                let k = k0 + q;
-                if cons[q] != NONE {
-                    out.kinetic[block] = kin;
-                    let f = p.f[k];
-                    advance(ctx, p, i + q, f, out);
-                    kin = out.kinetic[block];
+            // The block's nodes zipped over one slice per array: no bounds checks.
+            let nodes = ctx.node_constraint[i..end]
+                .iter()
+                .zip(&ctx.x[i..end])
+                .zip(ctx.dt_over_m[i..end].iter().zip(&ctx.m.mass[i..end]))
+                .zip(p.f[k0..k1].iter_mut())
+                .zip(p.v[k0..k1].iter_mut().zip(p.xn[k0..k1].iter_mut()));
+            for (q, ((((&c, x), (&h, &m)), f), (v, xn))) in nodes.enumerate() {
+                if c != NONE {
+                    kin += constrained(ctx, i + q, v, xn, f);
                     continue;
                 }
-                let (fs, vs) = (&mut p.f[k0..k1], &mut p.v[k0..k1]);
-                let fi = load_sum(&fs[q]);
-                store_sum(&mut fs[q], _mm256_setzero_pd());
-                let xi = load3(&xs[q]);
-                let h = _mm256_set1_pd(hs[q]);
-                let vo = load3(&vs[q]);
+                let fi = load_sum(f);
+                store_sum(f, _mm256_setzero_pd());
+                let xi = load3(x);
+                let h = _mm256_set1_pd(h);
+                let vo = load3(v);
                 // vn = (ca * vo + h * f) * cb; vm = 0.5 * (vo + vn); x = xi + dt * vn.
                 let vn = _mm256_mul_pd(
                     _mm256_add_pd(_mm256_mul_pd(ca, vo), _mm256_mul_pd(h, fi)),
@@ -660,17 +680,31 @@ mod simd {
                 let vm = _mm256_mul_pd(half, _mm256_add_pd(vo, vn));
                 let sq = _mm256_mul_pd(vm, vm);
                 let xo = _mm256_add_pd(xi, _mm256_mul_pd(dt, vn));
-                store3(&mut vs[q], vn);
-                store3(&mut p.xn[k0..k1][q], xo);
+                store3(v, vn);
+                store3(xn, xo);
                 // e = ((0 + sq0) + sq1) + sq2, and 0 + sq0 = sq0 exactly (sq0 >= 0 or NaN).
                 let lo = _mm256_castpd256_pd128(sq);
                 let e01 = _mm_add_sd(lo, _mm_unpackhi_pd(lo, lo));
                 let e = _mm_cvtsd_f64(_mm_add_sd(e01, _mm256_extractf128_pd::<1>(sq)));
-                kin += ms[q] * e;
+                kin += m * e;
             }
             out.kinetic[block] = kin;
             i = end;
         }
+    }
+
+    /// A constrained node's update ([`super::advance_node`]), out of the hot loop.
+    #[cold]
+    #[inline(never)]
+    fn constrained(
+        ctx: &Ctx,
+        i: usize,
+        v: &mut [f64; 3],
+        xn: &mut [f64; 3],
+        f: &mut ForceSum,
+    ) -> f64 {
+        let fi = *f;
+        super::advance_node(ctx, i, fi, v, xn, f)
     }
 
     /// One bar in scalar arithmetic (a chunk's last bars), as `(fx, fy, fz, 0)`, with its
@@ -794,9 +828,10 @@ mod simd {
         a
     }
 
-    /// Phase A for bars `b0..b0 + n` of the range (`n <= CHUNK`): their force vectors in
-    /// `fb[..n]`, states updated; `SAMPLE`: their elastic energies added to `energy` (the node
-    /// blocks' sums in `out`).
+    /// Bars `b0..b0 + n` of the range (`n <= CHUNK`): phase A (their forces, states
+    /// updated; `SAMPLE`: their elastic energies added to `energy`, the node blocks' sums in
+    /// `out`) and phase B (the sums into both ends), four bars per batch. Returns the first
+    /// end of the last bar.
     #[inline]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
@@ -807,28 +842,101 @@ mod simd {
         b_lo: usize,
         b0: usize,
         n: usize,
-        fb: &mut [__m256d; CHUNK],
         energy: &mut LaneEnergy,
+    ) -> usize {
+        let m = ctx.m;
+        let nv = n / B4 * B4;
+        let g0 = b_lo + b0;
+        let ends = &m.ends[g0..g0 + n];
+        let mut sum = EndSum::new(p, ends[0][0] as usize);
+        // Every second end is in the range when the last bar's first end is more than the
+        // model's reach below the range's end (`j <= i + reach`, `i` increasing).
+        let in_range = ends[n - 1][0] as usize + ctx.reach < p.hi;
+        if nv > 0 {
+            if in_range {
+                batches::<SAMPLE, true>(ctx, p, out, g0, b0, nv, energy, &mut sum);
+            } else {
+                batches::<SAMPLE, false>(ctx, p, out, g0, b0, nv, energy, &mut sum);
+            }
+        }
+        for k in nv..n {
+            let (g, r) = (g0 + k, b0 + k);
+            let [i, j] = m.ends[g];
+            let c = m.class[g] as usize;
+            let (fv, force, eps) = bar_scalar(
+                ctx.x[i as usize],
+                ctx.x[j as usize],
+                m.table.l0[c],
+                m.table.ea[c],
+                &mut p.se[r],
+                &mut p.em[r],
+                m.table.eps_p[c],
+                m.table.eps_r[c],
+                g,
+                &mut out.events,
+                m.softening,
+            );
+            note_own_state(p, r, m.table.ea[c], m.table.eps_p[c]);
+            if SAMPLE {
+                energy.add1(
+                    ctx,
+                    g,
+                    crate::law::elastic(force, eps, m.table.l0[c]),
+                    &mut out.energy,
+                );
+            }
+            sum.add::<false>(p, i as usize, j as usize, fv);
+        }
+        sum.finish(p)
+    }
+
+    /// Phases A and B for the `nv` bars (a multiple of 4) from bar `g0` of the model, `b0`
+    /// of the range; `IN_RANGE`: every second end is in the range. Three loops over the
+    /// batches, each without a dependency from one batch to the next (so that the CPU
+    /// overlaps the batches' loads, square roots and divisions): (A1) the difference vectors
+    /// and lengths, (A2) strain and law, (B) `t = F / l`, `t d` and the sums into the ends.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    fn batches<const SAMPLE: bool, const IN_RANGE: bool>(
+        ctx: &Ctx,
+        p: &mut Piece,
+        out: &mut RangeOut,
+        g0: usize,
+        b0: usize,
+        nv: usize,
+        energy: &mut LaneEnergy,
+        sum: &mut EndSum,
     ) {
         let m = ctx.m;
         let flat = ctx.x.as_flattened();
         let zero = _mm256_setzero_pd();
-        let nv = n / B4 * B4;
-        let ends = &m.ends[b_lo + b0..b_lo + b0 + n];
-        // A1: the difference vectors (kept in `fb`) and the lengths.
+        let half = _mm256_set1_pd(0.5);
+        let mut dvs = [zero; CHUNK];
         let mut len = [0.0f64; CHUNK];
-        // Nodes `n <= lim` have 4 elements from `3 n` on in `flat` (`3 n + 4 <= flat.len()`).
+        let mut frc = [0.0f64; CHUNK];
+        let dvs = &mut dvs[..nv];
+        let len = &mut len[..nv];
+        let frc = &mut frc[..nv];
+        let ends = &m.ends[g0..g0 + nv];
+        let cls = &m.class[g0..g0 + nv];
+        // A1. Nodes `n <= lim` have 4 elements from `3 n` on in `flat` (`3 n + 4 <=
+        // flat.len()`).
         let nodes = flat.len() / 3;
         let lim =
             _mm256_set1_epi32(u32::try_from(nodes.saturating_sub(2)).unwrap_or(u32::MAX) as i32);
         let any = nodes >= 2;
-        for (q, e4) in ends[..nv].chunks_exact(B4).enumerate() {
+        let a1 = ends
+            .chunks_exact(B4)
+            .zip(dvs.chunks_exact_mut(B4))
+            .zip(len.chunks_exact_mut(B4));
+        for ((e4, dv), lq) in a1 {
             let e4: &[[u32; 2]; B4] = e4.try_into().unwrap();
+            let dv: &mut [__m256d; B4] = dv.try_into().unwrap();
             // SAFETY: `e4` is 32 readable bytes.
             let ev = unsafe { _mm256_loadu_si256(e4.as_ptr().cast()) };
             // All eight ends `<= lim` (unsigned)?
             let inside = _mm256_movemask_epi8(_mm256_cmpeq_epi32(_mm256_min_epu32(ev, lim), ev));
-            let mut dv = [zero; B4];
             if any && inside == -1 {
                 let base = flat.as_ptr();
                 for (d, &[i, j]) in dv.iter_mut().zip(e4) {
@@ -861,27 +969,21 @@ mod simd {
                 _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
                 _mm256_mul_pd(dz, dz),
             );
-            let l = _mm256_sqrt_pd(l2);
-            let lq: &mut [f64; B4] = (&mut len[q * B4..q * B4 + B4]).try_into().unwrap();
+            let lq: &mut [f64; B4] = lq.try_into().unwrap();
             // SAFETY: `lq` is 32 writable bytes.
-            unsafe { _mm256_storeu_pd(lq.as_mut_ptr(), l) };
-            fb[q * B4..q * B4 + B4].copy_from_slice(&dv);
+            unsafe { _mm256_storeu_pd(lq.as_mut_ptr(), _mm256_sqrt_pd(l2)) };
         }
-        // A2: strain, law, t = F / l and t d.
-        let g0 = b_lo + b0;
-        let half = _mm256_set1_pd(0.5);
-        // Slices of exactly `nv` bars walked four at a time: no bounds checks in the loop.
-        let batches = m.class[g0..g0 + nv]
+        // A2: strain and law.
+        let a2 = cls
             .chunks_exact(B4)
-            .zip(len[..nv].chunks_exact(B4))
-            .zip(fb[..nv].chunks_exact_mut(B4));
-        for (q, ((cls, lq), f4)) in batches.enumerate() {
+            .zip(len.chunks_exact(B4))
+            .zip(frc.chunks_exact_mut(B4));
+        for (q, ((cls, lq), fq)) in a2.enumerate() {
             let k = q * B4;
-            let g = g0 + k;
+            let (g, r) = (g0 + k, b0 + k);
             let l = load4(lq);
             let l0 = gather4(&m.table.l0, cls);
             let eps = _mm256_div_pd(_mm256_sub_pd(l, l0), l0);
-            let r = b0 + k;
             // Fast path `eps < eps_max`: (eps < 0 ? EA : secant) * eps; every other lane (NaN
             // too, as in the law) takes the softening branch. Four bars in their undamaged
             // state (`own` all 0): eps_max is their entry's eps_p and the secant its EA, bit
@@ -918,39 +1020,79 @@ mod simd {
                 let e = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(half, force), eps), l0);
                 energy.add4(ctx, g, e, &mut out.energy);
             }
-            let t = _mm256_div_pd(force, l);
-            f4[0] = _mm256_mul_pd(_mm256_permute4x64_pd::<0x00>(t), f4[0]);
-            f4[1] = _mm256_mul_pd(_mm256_permute4x64_pd::<0x55>(t), f4[1]);
-            f4[2] = _mm256_mul_pd(_mm256_permute4x64_pd::<0xAA>(t), f4[2]);
-            f4[3] = _mm256_mul_pd(_mm256_permute4x64_pd::<0xFF>(t), f4[3]);
+            let fq: &mut [f64; B4] = fq.try_into().unwrap();
+            // SAFETY: `fq` is 32 writable bytes.
+            unsafe { _mm256_storeu_pd(fq.as_mut_ptr(), force) };
         }
-        for (k, f) in fb.iter_mut().enumerate().take(n).skip(nv) {
-            let (g, r) = (g0 + k, b0 + k);
-            let [i, j] = m.ends[g];
-            let c = m.class[g] as usize;
-            let (fv, force, eps) = bar_scalar(
-                ctx.x[i as usize],
-                ctx.x[j as usize],
-                m.table.l0[c],
-                m.table.ea[c],
-                &mut p.se[r],
-                &mut p.em[r],
-                m.table.eps_p[c],
-                m.table.eps_r[c],
-                g,
-                &mut out.events,
-                m.softening,
-            );
-            note_own_state(p, r, m.table.ea[c], m.table.eps_p[c]);
-            *f = fv;
-            if SAMPLE {
-                energy.add1(
-                    ctx,
-                    g,
-                    crate::law::elastic(force, eps, m.table.l0[c]),
-                    &mut out.energy,
-                );
+        // B: t = F / l, t d, and the sums into both ends.
+        let b = ends
+            .chunks_exact(B4)
+            .zip(dvs.chunks_exact(B4))
+            .zip(len.chunks_exact(B4).zip(frc.chunks_exact(B4)));
+        for ((e4, dv), (lq, fq)) in b {
+            let t = _mm256_div_pd(load4(fq), load4(lq));
+            let f = [
+                _mm256_mul_pd(_mm256_permute4x64_pd::<0x00>(t), dv[0]),
+                _mm256_mul_pd(_mm256_permute4x64_pd::<0x55>(t), dv[1]),
+                _mm256_mul_pd(_mm256_permute4x64_pd::<0xAA>(t), dv[2]),
+                _mm256_mul_pd(_mm256_permute4x64_pd::<0xFF>(t), dv[3]),
+            ];
+            for (&[i, j], f) in e4.iter().zip(f) {
+                sum.add::<IN_RANGE>(p, i as usize, j as usize, f);
             }
+        }
+    }
+
+    /// The sums into the ends of phase B: the force of each bar, in bar order, added to its
+    /// first end (held in a register while the bars of one first end follow one another) and
+    /// subtracted from its second end when that is in the range.
+    struct EndSum {
+        cur: usize,
+        acc: __m256d,
+    }
+
+    impl EndSum {
+        /// Before the chunk's first bar, whose first end is `i`.
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn new(p: &Piece, i: usize) -> Self {
+            EndSum {
+                cur: i,
+                acc: load_sum(&p.f[i - p.lo]),
+            }
+        }
+
+        /// Bar `(i, j)` with force vector `f`. `IN_RANGE`: the caller has checked that
+        /// `j < p.hi`.
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn add<const IN_RANGE: bool>(&mut self, p: &mut Piece, i: usize, j: usize, f: __m256d) {
+            let lo = p.lo;
+            if i != self.cur {
+                store_sum(&mut p.f[self.cur - lo], self.acc);
+                self.cur = i;
+                self.acc = load_sum(&p.f[i - lo]);
+            }
+            self.acc = _mm256_add_pd(self.acc, f);
+            // `j > i >= lo` (`Solver::new`), so `j - lo` does not wrap.
+            let k = j.wrapping_sub(lo);
+            if IN_RANGE {
+                debug_assert!(k < p.f.len());
+                // SAFETY: `j < hi` (checked by the caller), and `p.f` has `hi - lo` sums.
+                let fj = unsafe { p.f.get_unchecked_mut(k) };
+                store_sum(fj, _mm256_sub_pd(load_sum(fj), f));
+            } else if let Some(fj) = p.f.get_mut(k) {
+                // One test: `j < hi` and the bounds check at once.
+                store_sum(fj, _mm256_sub_pd(load_sum(fj), f));
+            }
+        }
+
+        /// Stores the sum held; returns the first end of the last bar.
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn finish(self, p: &mut Piece) -> usize {
+            store_sum(&mut p.f[self.cur - p.lo], self.acc);
+            self.cur
         }
     }
 
@@ -998,36 +1140,6 @@ mod simd {
         load4(&fa)
     }
 
-    /// Phase B: the force vectors `fb` of bars `b0..b0 + fb.len()` of the range added to
-    /// their first ends and subtracted from their second ends (within the range), in bar
-    /// order. Returns the first end of the last bar.
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    fn sums(ctx: &Ctx, p: &mut Piece, b_lo: usize, b0: usize, fb: &[__m256d]) -> usize {
-        let lo = p.lo;
-        // `fs[k]` is node `lo + k`'s sum, `k < hi - lo`.
-        let fs = &mut p.f[..];
-        let ends = &ctx.m.ends[b_lo + b0..b_lo + b0 + fb.len()];
-        let mut cur = ends[0][0] as usize;
-        let mut acc = load_sum(&fs[cur - lo]);
-        for (&[i, j], &f) in ends.iter().zip(fb) {
-            let (i, j) = (i as usize, j as usize);
-            if i != cur {
-                store_sum(&mut fs[cur - lo], acc);
-                cur = i;
-                acc = load_sum(&fs[i - lo]);
-            }
-            acc = _mm256_add_pd(acc, f);
-            // `j > i >= lo` (`Solver::new`), so `j - lo` does not wrap and this one test is
-            // `j < hi` and the bounds check at once.
-            if let Some(fj) = fs.get_mut(j.wrapping_sub(lo)) {
-                store_sum(fj, _mm256_sub_pd(load_sum(fj), f));
-            }
-        }
-        store_sum(&mut fs[cur - lo], acc);
-        cur
-    }
-
     macro_rules! kernel {
         ($name:ident, $features:literal) => {
             #[target_feature(enable = $features)]
@@ -1035,15 +1147,13 @@ mod simd {
                 let (lo, hi) = (p.lo, p.hi);
                 let b_lo = ctx.bar_start[lo] as usize;
                 let nbars = ctx.bar_start[hi] as usize - b_lo;
-                let mut fb = [_mm256_setzero_pd(); CHUNK];
                 let mut energy = LaneEnergy::new(ctx, lo, hi);
                 // Every node before `next_node` has been advanced.
                 let mut next_node = lo;
                 let mut b0 = 0;
                 while b0 < nbars {
                     let n = CHUNK.min(nbars - b0);
-                    forces::<SAMPLE>(ctx, p, out, b_lo, b0, n, &mut fb, &mut energy);
-                    let cur = sums(ctx, p, b_lo, b0, &fb[..n]);
+                    let cur = forces::<SAMPLE>(ctx, p, out, b_lo, b0, n, &mut energy);
                     b0 += n;
                     // The nodes before `cur` are complete (`cur` may have bars in the next
                     // chunk); after the last chunk, all of them.

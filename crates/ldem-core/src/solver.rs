@@ -251,6 +251,9 @@ pub struct Solver {
     /// The smallest `eps_p` of the model's table (infinite for a model without bars): the
     /// vector kernels compare four undamaged bars' strains with it before gathering their own.
     eps_p_min: f64,
+    /// The largest `j - i` of a bar `(i, j)` (0 without bars): a bar whose first end is more
+    /// than this below a range's end has its second end in the range.
+    reach: usize,
     work: f64,
     damping: f64,
     partition: Vec<(usize, usize)>,
@@ -391,6 +394,12 @@ impl Solver {
                     a.min(b)
                 }
             }),
+            reach: model
+                .ends
+                .iter()
+                .map(|&[i, j]| (j - i) as usize)
+                .max()
+                .unwrap_or(0),
             work: 0.0,
             damping: 0.0,
             step: 0,
@@ -735,6 +744,7 @@ impl Solver {
             node_constraint: &self.node_constraint,
             constraints: &self.loading.constraints,
             eps_p_min: self.eps_p_min,
+            reach: self.reach,
         };
         let bar_start = &self.bar_start;
         let constrained = &self.constrained;
