@@ -409,17 +409,43 @@ fn render(
     // a left axis that only mirrors right-hand data is linear, whatever log_y says
     let log_y_left = ya.log;
 
-    let mut svg = String::new();
-    let frame;
-    {
-        let root = SVGBackend::with_string(&mut svg, (plot.width, plot.height)).into_drawing_area();
-        root.fill(&WHITE).map_err(draw_err)?;
-        frame = draw_chart(
-            &root, plot, &xa, &ya, &y2a, has_right, log_y_left, &lines, &bars,
-        )?;
-        root.present().map_err(draw_err)?;
+    let draw = |legend: Legend| -> Result<(String, Frame, bool), PlotError> {
+        let mut svg = String::new();
+        let (frame, free) = {
+            let root =
+                SVGBackend::with_string(&mut svg, (plot.width, plot.height)).into_drawing_area();
+            root.fill(&WHITE).map_err(draw_err)?;
+            let r = draw_chart(
+                &root, plot, &xa, &ya, &y2a, has_right, log_y_left, &lines, &bars, legend,
+            )?;
+            root.present().map_err(draw_err)?;
+            r
+        };
+        Ok((svg, frame, free))
+    };
+    let (mut svg, mut frame, free) = draw(Legend::InCorner)?;
+    if !free {
+        // Every corner holds data under the legend: draw again with the legend in a margin
+        // right of the axes. Its box: the glyph (30 px), the text and the padding.
+        let chars = lines
+            .iter()
+            .map(|s| s.label.chars().count())
+            .chain(bars.iter().map(|g| g.label.chars().count()))
+            .max()
+            .unwrap_or(0);
+        let width = legend_text_width(chars) + 30 + 24;
+        (svg, frame, _) = draw(Legend::Right(width.min(plot.width / 2)))?;
     }
     Ok(Figure { svg, frame })
+}
+
+/// Where a plot's legend goes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Legend {
+    /// Inside the axes, in the corner with the fewest data points.
+    InCorner,
+    /// In a margin of this many pixels right of the axes (and of a right-hand axis).
+    Right(u32),
 }
 
 /// Rough width in pixels of a label of `chars` characters at SVG font size `px`.
@@ -438,7 +464,8 @@ fn draw_chart(
     log_y_left: bool,
     lines: &[Prepared],
     bars: &[PreparedBars],
-) -> Result<Frame, PlotError> {
+    legend: Legend,
+) -> Result<(Frame, bool), PlotError> {
     // plotters writes font-size = size / 1.24 into the SVG
     let tick_font = (FONT_FAMILY, 16).into_font().color(&colour(INK));
     let desc_font = (FONT_FAMILY, 18).into_font().color(&colour(INK));
@@ -452,7 +479,13 @@ fn draw_chart(
     let left_area = text_width(ya.max_label_chars(), tick_px) + 40;
     builder
         .margin(14)
-        .margin_right(if has_right { 16 } else { 28 })
+        .margin_right(
+            if has_right { 16 } else { 28 }
+                + match legend {
+                    Legend::InCorner => 0,
+                    Legend::Right(w) => w + 12,
+                },
+        )
         .x_label_area_size(52)
         .y_label_area_size(left_area);
     if has_right {
@@ -517,6 +550,8 @@ fn draw_chart(
     };
 
     let mut labelled = 0usize;
+    // The legend's entries, in order.
+    let mut entries: Vec<(&str, RGBColor, Glyph)> = Vec::new();
     let mut occupancy: Vec<(f64, f64)> = Vec::new();
     let mut note = |p: (f64, f64)| {
         occupancy.push((
@@ -549,6 +584,9 @@ fn draw_chart(
         let anno = chart.draw_series(marks).map_err(draw_err)?;
         if !g.label.is_empty() {
             labelled += 1;
+            entries.push((g.label, c, Glyph::ErrorBar));
+        }
+        if !g.label.is_empty() && legend == Legend::InCorner {
             anno.label(g.label).legend(move |(x, y)| {
                 EmptyElement::at((x + 10, y))
                     + PathElement::new(vec![(0, -7), (0, 7)], line)
@@ -588,9 +626,13 @@ fn draw_chart(
                 LineStyle::Dashed => draw!(DashedLineSeries::new(run, 9, 6, st)),
                 LineStyle::Points => draw!(run.iter().map(|&p| Circle::new(p, 3, c.filled()))),
             };
-            if first && !s.label.is_empty() {
+            let entry = first && !s.label.is_empty();
+            if entry {
                 first = false;
                 labelled += 1;
+                entries.push((s.label, c, Glyph::Line(s.style)));
+            }
+            if entry && legend == Legend::InCorner {
                 let anno = anno.label(s.label);
                 match s.style {
                     LineStyle::Points => {
@@ -611,10 +653,20 @@ fn draw_chart(
         }
     }
 
-    if labelled > 1 {
+    // The corner and whether it is free of data.
+    let (corner, n) = legend_corner(&occupancy);
+    let right_axis = if has_right {
+        text_width(y2a.max_label_chars(), tick_px) + 40
+    } else {
+        0
+    };
+    if labelled > 1 && legend != Legend::InCorner {
+        let (x0, y0) = (px.end + right_axis as i32 + 12, py.start);
+        draw_legend(root, (x0, y0), &entries, &tick_font)?;
+    } else if labelled > 1 {
         chart
             .configure_series_labels()
-            .position(legend_corner(&occupancy))
+            .position(corner)
             .margin(12)
             .legend_area_size(30)
             .label_font(tick_font)
@@ -623,7 +675,7 @@ fn draw_chart(
             .draw()
             .map_err(draw_err)?;
     }
-    Ok(frame)
+    Ok((frame, labelled <= 1 || n == 0))
 }
 
 /// Drops points that fall on the same pixel as the previously kept one (the last point is
@@ -640,6 +692,90 @@ fn decimate(run: &[(f64, f64)], to_px: impl Fn((f64, f64)) -> (f64, f64)) -> Vec
         }
     }
     out
+}
+
+/// The mark of one legend entry.
+#[derive(Clone, Copy)]
+enum Glyph {
+    Line(LineStyle),
+    ErrorBar,
+}
+
+/// Rough width in pixels of a legend's text of `chars` characters at the tick font (a
+/// proportional font's mean advance, narrower than [`text_width`]'s bound).
+fn legend_text_width(chars: usize) -> u32 {
+    (chars as f64 * 16.0 / 1.24 * 0.56).ceil() as u32
+}
+
+/// Height of one legend entry \[px\].
+const LEGEND_ROW: i32 = 22;
+
+/// A legend drawn on `root` with its upper left corner at `at`: a white box with the grid's
+/// border, one row per entry (its mark, then its text).
+fn draw_legend(
+    root: &DrawingArea<SVGBackend, Shift>,
+    at: (i32, i32),
+    entries: &[(&str, RGBColor, Glyph)],
+    font: &TextStyle,
+) -> Result<(), PlotError> {
+    let chars = entries
+        .iter()
+        .map(|e| e.0.chars().count())
+        .max()
+        .unwrap_or(0);
+    let w = legend_text_width(chars) as i32 + 30 + 24;
+    let h = LEGEND_ROW * entries.len() as i32 + 12;
+    let (x0, y0) = at;
+    root.draw(&Rectangle::new(
+        [(x0, y0), (x0 + w, y0 + h)],
+        WHITE.filled(),
+    ))
+    .map_err(draw_err)?;
+    root.draw(&Rectangle::new(
+        [(x0, y0), (x0 + w, y0 + h)],
+        colour(GRID).stroke_width(1),
+    ))
+    .map_err(draw_err)?;
+    for (k, &(label, c, glyph)) in entries.iter().enumerate() {
+        let y = y0 + 6 + LEGEND_ROW / 2 + LEGEND_ROW * k as i32;
+        let x = x0 + 10;
+        let st = c.stroke_width(2);
+        match glyph {
+            Glyph::Line(LineStyle::Solid) => {
+                root.draw(&PathElement::new(vec![(x, y), (x + 20, y)], st))
+                    .map_err(draw_err)?;
+            }
+            Glyph::Line(LineStyle::Dashed) => {
+                root.draw(&PathElement::new(vec![(x, y), (x + 8, y)], st))
+                    .map_err(draw_err)?;
+                root.draw(&PathElement::new(vec![(x + 13, y), (x + 20, y)], st))
+                    .map_err(draw_err)?;
+            }
+            Glyph::Line(LineStyle::Points) => {
+                root.draw(&Circle::new((x + 10, y), 3, c.filled()))
+                    .map_err(draw_err)?;
+            }
+            Glyph::ErrorBar => {
+                root.draw(&PathElement::new(
+                    vec![(x + 10, y - 7), (x + 10, y + 7)],
+                    st,
+                ))
+                .map_err(draw_err)?;
+                root.draw(&Circle::new((x + 10, y), 4, c.filled()))
+                    .map_err(draw_err)?;
+            }
+        }
+        root.draw(&Text::new(
+            label.to_string(),
+            (x + 30, y),
+            font.clone().pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Left,
+                plotters::style::text_anchor::VPos::Center,
+            )),
+        ))
+        .map_err(draw_err)?;
+    }
+    Ok(())
 }
 
 /// Points taken along each segment of a line (for [`legend_corner`]).
@@ -659,9 +795,9 @@ fn line_samples(v: &[(f64, f64)]) -> impl Iterator<Item = (f64, f64)> + '_ {
         .chain(v.last().copied())
 }
 
-/// The corner of the plotting area with the fewest data points, for the legend.
-/// `occupancy` holds points in unit coordinates (0,0 = top left).
-fn legend_corner(occupancy: &[(f64, f64)]) -> SeriesLabelPosition {
+/// The corner of the plotting area with the fewest data points, for the legend, and their
+/// number. `occupancy` holds points in unit coordinates (0,0 = top left).
+fn legend_corner(occupancy: &[(f64, f64)]) -> (SeriesLabelPosition, usize) {
     let corners = [
         (SeriesLabelPosition::UpperRight, true, true),
         (SeriesLabelPosition::UpperLeft, false, true),
@@ -685,7 +821,7 @@ fn legend_corner(occupancy: &[(f64, f64)]) -> SeriesLabelPosition {
             best = (n, pos);
         }
     }
-    best.1
+    (best.1, best.0)
 }
 
 #[cfg(test)]
@@ -700,7 +836,7 @@ mod tests {
         // Its vertices alone leave every corner empty (the first, upper right, would win).
         assert!(matches!(
             legend_corner(&line),
-            SeriesLabelPosition::UpperRight
+            (SeriesLabelPosition::UpperRight, 0)
         ));
         let samples: Vec<(f64, f64)> = line_samples(&line).collect();
         assert_eq!(samples.len(), SEGMENT_SAMPLES + 1);
@@ -708,7 +844,53 @@ mod tests {
         assert_eq!(samples.last(), Some(&(1.0, 0.5)));
         assert!(matches!(
             legend_corner(&samples),
-            SeriesLabelPosition::UpperLeft
+            (SeriesLabelPosition::UpperLeft, 0)
         ));
+    }
+
+    /// The x of the SVG `<text>` element whose content is `label`.
+    fn text_x(svg: &str, label: &str) -> Option<f64> {
+        svg.split("<text").skip(1).find_map(|t| {
+            let (tag, rest) = t.split_once('>')?;
+            if rest.split("</text>").next()?.trim() != label {
+                return None;
+            }
+            let x = tag.find(" x=\"")? + 4;
+            tag[x..].split('"').next()?.parse().ok()
+        })
+    }
+
+    #[test]
+    fn the_legend_moves_right_of_the_axes_when_every_corner_holds_data() {
+        let plot = LinePlot::new("", "x", "y");
+        // Two diagonals: each corner of the axes holds the end of one.
+        let series = [
+            Series::new("rising", vec![0.0, 1.0], vec![0.0, 1.0]),
+            Series::new("falling", vec![0.0, 1.0], vec![1.0, 0.0]),
+        ];
+        let fig = line_plot(&plot, &series).unwrap();
+        let x = text_x(&fig.svg, "rising").expect("the legend's text");
+        assert!(
+            x > fig.frame.right,
+            "legend text at x = {x}, axes end at {}",
+            fig.frame.right
+        );
+        assert!(
+            f64::from(plot.width) > x,
+            "legend text at x = {x} inside the figure"
+        );
+        // One diagonal leaves two corners free: the legend stays inside.
+        let one = [
+            Series::new("rising", vec![0.0, 1.0], vec![0.0, 1.0]),
+            Series::new("flat", vec![0.0, 1.0], vec![0.0, 0.0]),
+        ];
+        let fig = line_plot(&plot, &one).unwrap();
+        let x = text_x(&fig.svg, "rising").expect("the legend's text");
+        assert!(
+            x < fig.frame.right && x > fig.frame.left,
+            "legend text at x = {x}, axes {}..{}",
+            fig.frame.left,
+            fig.frame.right
+        );
     }
 }
