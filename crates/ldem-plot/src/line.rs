@@ -879,7 +879,8 @@ mod tests {
             f64::from(plot.width) > x,
             "legend text at x = {x} inside the figure"
         );
-        // One diagonal leaves two corners free: the legend stays inside.
+        // A diagonal and a line along the bottom leave the upper left corner free: the legend
+        // goes there, inside the axes.
         let one = [
             Series::new("rising", vec![0.0, 1.0], vec![0.0, 1.0]),
             Series::new("flat", vec![0.0, 1.0], vec![0.0, 0.0]),
@@ -887,7 +888,7 @@ mod tests {
         let fig = line_plot(&plot, &one).unwrap();
         let x = text_x(&fig.svg, "rising").expect("the legend's text");
         assert!(
-            x < fig.frame.right && x > fig.frame.left,
+            x < 0.5 * (fig.frame.left + fig.frame.right) && x > fig.frame.left,
             "legend text at x = {x}, axes {}..{}",
             fig.frame.left,
             fig.frame.right
