@@ -1076,13 +1076,15 @@ mod simd {
             self.acc = _mm256_add_pd(self.acc, f);
             // `j > i >= lo` (`Solver::new`), so `j - lo` does not wrap.
             let k = j.wrapping_sub(lo);
-            if IN_RANGE {
+            let fj = if IN_RANGE {
                 debug_assert!(k < p.f.len());
                 // SAFETY: `j < hi` (checked by the caller), and `p.f` has `hi - lo` sums.
-                let fj = unsafe { p.f.get_unchecked_mut(k) };
-                store_sum(fj, _mm256_sub_pd(load_sum(fj), f));
-            } else if let Some(fj) = p.f.get_mut(k) {
+                Some(unsafe { p.f.get_unchecked_mut(k) })
+            } else {
                 // One test: `j < hi` and the bounds check at once.
+                p.f.get_mut(k)
+            };
+            if let Some(fj) = fj {
                 store_sum(fj, _mm256_sub_pd(load_sum(fj), f));
             }
         }

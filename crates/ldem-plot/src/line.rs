@@ -426,14 +426,12 @@ fn render(
     let (mut svg, mut frame, free) = draw(Legend::InCorner)?;
     if !free {
         // Every corner holds data under the legend: draw again with the legend in a margin
-        // right of the axes. Its box: the glyph (30 px), the text and the padding.
-        let chars = lines
+        // right of the axes.
+        let labels = lines
             .iter()
-            .map(|s| s.label.chars().count())
-            .chain(bars.iter().map(|g| g.label.chars().count()))
-            .max()
-            .unwrap_or(0);
-        let width = legend_text_width(chars) + 30 + 24;
+            .map(|s| s.label)
+            .chain(bars.iter().map(|g| g.label));
+        let width = legend_width(labels);
         (svg, frame, _) = draw(Legend::Right(width.min(plot.width / 2)))?;
     }
     Ok(Figure { svg, frame })
@@ -470,13 +468,13 @@ fn draw_chart(
     let tick_font = (FONT_FAMILY, 16).into_font().color(&colour(INK));
     let desc_font = (FONT_FAMILY, 18).into_font().color(&colour(INK));
     let title_font = (FONT_FAMILY, 24).into_font().color(&colour(INK));
-    let tick_px = 16.0 / 1.24;
 
     let mut builder = ChartBuilder::on(root);
     if !plot.title.trim().is_empty() {
         builder.caption(&plot.title, title_font);
     }
-    let left_area = text_width(ya.max_label_chars(), tick_px) + 40;
+    let left_area = text_width(ya.max_label_chars(), TICK_PX) + 40;
+    let right_area = text_width(y2a.max_label_chars(), TICK_PX) + 40;
     builder
         .margin(14)
         .margin_right(
@@ -489,7 +487,7 @@ fn draw_chart(
         .x_label_area_size(52)
         .y_label_area_size(left_area);
     if has_right {
-        builder.right_y_label_area_size(text_width(y2a.max_label_chars(), tick_px) + 40);
+        builder.right_y_label_area_size(right_area);
     }
     let spec = |a: &Axis| a.coord();
     let chart = builder
@@ -655,14 +653,10 @@ fn draw_chart(
 
     // The corner and whether it is free of data.
     let (corner, n) = legend_corner(&occupancy);
-    let right_axis = if has_right {
-        text_width(y2a.max_label_chars(), tick_px) + 40
-    } else {
-        0
-    };
-    if labelled > 1 && legend != Legend::InCorner {
-        let (x0, y0) = (px.end + right_axis as i32 + 12, py.start);
-        draw_legend(root, (x0, y0), &entries, &tick_font)?;
+    if let (true, Legend::Right(width)) = (labelled > 1, legend) {
+        let right_axis = if has_right { right_area } else { 0 };
+        let at = (px.end + right_axis as i32 + 12, py.start);
+        draw_legend(root, at, width, &entries, &tick_font)?;
     } else if labelled > 1 {
         chart
             .configure_series_labels()
@@ -701,29 +695,31 @@ enum Glyph {
     ErrorBar,
 }
 
-/// Rough width in pixels of a legend's text of `chars` characters at the tick font (a
-/// proportional font's mean advance, narrower than [`text_width`]'s bound).
-fn legend_text_width(chars: usize) -> u32 {
-    (chars as f64 * 16.0 / 1.24 * 0.56).ceil() as u32
+/// Pixel size of the tick labels' font as written into the SVG (plotters writes font-size =
+/// size / 1.24).
+const TICK_PX: f64 = 16.0 / 1.24;
+
+/// Rough width in pixels of the legend box for these labels at the tick font: the mark
+/// (30 px), the longest text (a proportional font's mean advance, narrower than
+/// [`text_width`]'s bound) and the padding (24 px).
+fn legend_width<'a>(labels: impl Iterator<Item = &'a str>) -> u32 {
+    let chars = labels.map(|l| l.chars().count()).max().unwrap_or(0);
+    (chars as f64 * TICK_PX * 0.56).ceil() as u32 + 30 + 24
 }
 
 /// Height of one legend entry \[px\].
 const LEGEND_ROW: i32 = 22;
 
-/// A legend drawn on `root` with its upper left corner at `at`: a white box with the grid's
-/// border, one row per entry (its mark, then its text).
+/// A legend `width` pixels wide drawn on `root` with its upper left corner at `at`: a white
+/// box with the grid's border, one row per entry (its mark, then its text).
 fn draw_legend(
     root: &DrawingArea<SVGBackend, Shift>,
     at: (i32, i32),
+    width: u32,
     entries: &[(&str, RGBColor, Glyph)],
     font: &TextStyle,
 ) -> Result<(), PlotError> {
-    let chars = entries
-        .iter()
-        .map(|e| e.0.chars().count())
-        .max()
-        .unwrap_or(0);
-    let w = legend_text_width(chars) as i32 + 30 + 24;
+    let w = width as i32;
     let h = LEGEND_ROW * entries.len() as i32 + 12;
     let (x0, y0) = at;
     root.draw(&Rectangle::new(
