@@ -289,6 +289,16 @@ impl NodeEnds {
         is_first.clear();
         let mut f = self.first[i]..self.first[i + 1];
         let sec = &self.second_bars[self.second[i] as usize..self.second[i + 1] as usize];
+        // The bars are grouped by their first end, so those whose second end is `i` (first
+        // end below `i`) all come before those whose first end it is: the two lists one after
+        // the other, unless a bar has both ends at `i`.
+        if sec.last().is_none_or(|&b| b < f.start) {
+            bars.extend_from_slice(sec);
+            bars.extend(f.clone());
+            is_first.resize(sec.len(), false);
+            is_first.resize(bars.len(), true);
+            return;
+        }
         let mut s = sec.iter().copied().peekable();
         loop {
             let take_first = match (f.start < f.end, s.peek()) {
@@ -321,6 +331,9 @@ struct Rows<'a> {
     /// `sqrt(EA / l0)` per entry of the model's table.
     sqrt_k: &'a [f64],
 }
+
+/// Rows of [`rows`] summed side by side.
+const ROW_LANES: usize = 8;
 
 /// One pass over the nodes `first..last` ([`rows`]); the AVX2 build of the same loop where the
 /// CPU has it: each row's sum runs over the node's bars in the same order in every lane, with
@@ -358,46 +371,67 @@ fn rows<const FIRST: bool>(r: &Rows, first: usize, last: usize) -> (f64, f64) {
     // The node's bars side by side (directions and v), so that the inner loop runs over
     // contiguous arrays.
     let (mut nx, mut ny, mut nz, mut vb) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (mut bars, mut is_first) = (Vec::new(), Vec::new());
+    let (mut bars, mut is_first, mut sel) = (Vec::new(), Vec::new(), Vec::new());
     let (mut ratio, mut top) = (0.0f64, 0.0f64);
     for i in first..last {
         ends.node_bars(i, &mut bars, &mut is_first);
-        nx.clear();
-        ny.clear();
-        nz.clear();
-        vb.clear();
-        for &b in &bars {
-            // The unit direction with one division (any rounding of n is far below the
-            // bound's 1e-12 margin).
+        let nbars = bars.len();
+        nx.resize(nbars, 0.0);
+        ny.resize(nbars, 0.0);
+        nz.resize(nbars, 0.0);
+        vb.resize(nbars, 0.0);
+        let each = bars
+            .iter()
+            .zip(nx.iter_mut())
+            .zip(ny.iter_mut().zip(nz.iter_mut()))
+            .zip(vb.iter_mut());
+        for (((&b, x), (y, z)), v) in each {
             let [e0, e1] = model.ends[b as usize];
             let (p0, p1) = (model.positions[e0 as usize], model.positions[e1 as usize]);
-            let d = [p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]];
-            let inv = 1.0 / (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            nx.push(d[0] * inv);
-            ny.push(d[1] * inv);
-            nz.push(d[2] * inv);
-            vb.push(u[b as usize] as f64 * sqrt_k[model.class[b as usize] as usize]);
+            (*x, *y, *z) = (p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]);
+            *v = u[b as usize] as f64 * sqrt_k[model.class[b as usize] as usize];
+        }
+        // The unit directions with one division each (any rounding of n is far below the
+        // bound's 1e-12 margin), in a loop of their own so that the square roots and
+        // divisions of several bars overlap (each exactly rounded: the same bits).
+        for ((x, y), z) in nx.iter_mut().zip(ny.iter_mut()).zip(nz.iter_mut()) {
+            let inv = 1.0 / (*x * *x + *y * *y + *z * *z).sqrt();
+            *x *= inv;
+            *y *= inv;
+            *z *= inv;
         }
         let inv_m = inv_scale / model.mass[i];
-        for p in 0..bars.len() {
-            if is_first[p] != FIRST {
-                continue;
+        // The rows of this pass, `ROW_LANES` at a time: each lane sums its row over the
+        // node's bars in increasing order, as one row alone would (the same bits), and the
+        // lanes' chains of additions overlap.
+        sel.clear();
+        sel.extend((0..bars.len()).filter(|&p| is_first[p] == FIRST));
+        for rows in sel.chunks(ROW_LANES) {
+            let mut xs = [0.0f64; ROW_LANES];
+            let mut ys = [0.0f64; ROW_LANES];
+            let mut zs = [0.0f64; ROW_LANES];
+            for (l, &p) in rows.iter().enumerate() {
+                (xs[l], ys[l], zs[l]) = (nx[p], ny[p], nz[p]);
             }
-            let (x, y, z) = (nx[p], ny[p], nz[p]);
-            let mut row = 0.0f64;
+            let mut row = [0.0f64; ROW_LANES];
             for q in 0..bars.len() {
-                row += (x * nx[q] + y * ny[q] + z * nz[q]).abs() * vb[q];
+                let (a, b, c, v) = (nx[q], ny[q], nz[q], vb[q]);
+                for l in 0..ROW_LANES {
+                    row[l] += (xs[l] * a + ys[l] * b + zs[l] * c).abs() * v;
+                }
             }
-            let row = row * inv_m;
-            let a = bars[p] as usize;
-            if FIRST {
-                w[a].store(up_f32(row).to_bits(), Ordering::Relaxed);
-            } else {
-                let w0 = f32::from_bits(w[a].load(Ordering::Relaxed)) as f64;
-                let g = sqrt_k[model.class[a] as usize] * (w0 + row);
-                ratio = ratio.max(g / u[a] as f64);
-                top = top.max(g);
-                w[a].store((g as f32).to_bits(), Ordering::Relaxed);
+            for (l, &p) in rows.iter().enumerate() {
+                let row = row[l] * inv_m;
+                let a = bars[p] as usize;
+                if FIRST {
+                    w[a].store(up_f32(row).to_bits(), Ordering::Relaxed);
+                } else {
+                    let w0 = f32::from_bits(w[a].load(Ordering::Relaxed)) as f64;
+                    let g = sqrt_k[model.class[a] as usize] * (w0 + row);
+                    ratio = ratio.max(g / u[a] as f64);
+                    top = top.max(g);
+                    w[a].store((g as f32).to_bits(), Ordering::Relaxed);
+                }
             }
         }
     }
