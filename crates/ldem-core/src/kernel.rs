@@ -550,6 +550,7 @@ mod simd {
     use super::{BarEvent, Ctx, LANES, Piece, eval_slow, lane_total, note_own_state};
     use crate::solver::{ForceSum, NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
+    use std::mem::MaybeUninit;
 
     /// Bars per batch (one 256-bit register of lengths).
     const B4: usize = 4;
@@ -819,6 +820,17 @@ mod simd {
         }
     }
 
+    /// The elements of `s`, every one of them written.
+    ///
+    /// # Safety
+    /// Every element of `s` must have been initialised.
+    #[inline(always)]
+    unsafe fn assume_init<T: Copy>(s: &mut [MaybeUninit<T>]) -> &[T] {
+        // SAFETY: `MaybeUninit<T>` has the layout of `T`, and the caller guarantees that every
+        // element is initialised.
+        unsafe { &*(s as *const [MaybeUninit<T>] as *const [T]) }
+    }
+
     #[inline]
     #[target_feature(enable = "avx2")]
     fn lanes(v: __m256d) -> [f64; B4] {
@@ -912,9 +924,12 @@ mod simd {
         let flat = ctx.x.as_flattened();
         let zero = _mm256_setzero_pd();
         let half = _mm256_set1_pd(0.5);
-        let mut dvs = [zero; CHUNK];
-        let mut len = [0.0f64; CHUNK];
-        let mut frc = [0.0f64; CHUNK];
+        // The chunk's difference vectors, lengths and forces: each of the first `nv` written
+        // (by A1, A1 and A2) before it is read, so not zeroed first (a memset of 3 KiB per
+        // chunk, 3 % of a run's time).
+        let mut dvs = [MaybeUninit::<__m256d>::uninit(); CHUNK];
+        let mut len = [MaybeUninit::<f64>::uninit(); CHUNK];
+        let mut frc = [MaybeUninit::<f64>::uninit(); CHUNK];
         let dvs = &mut dvs[..nv];
         let len = &mut len[..nv];
         let frc = &mut frc[..nv];
@@ -930,9 +945,9 @@ mod simd {
             .chunks_exact(B4)
             .zip(dvs.chunks_exact_mut(B4))
             .zip(len.chunks_exact_mut(B4));
-        for ((e4, dv), lq) in a1 {
+        for ((e4, dvu), lq) in a1 {
             let e4: &[[u32; 2]; B4] = e4.try_into().unwrap();
-            let dv: &mut [__m256d; B4] = dv.try_into().unwrap();
+            let mut dv = [zero; B4];
             // SAFETY: `e4` is 32 readable bytes.
             let ev = unsafe { _mm256_loadu_si256(e4.as_ptr().cast()) };
             // All eight ends `<= lim` (unsigned)?
@@ -969,10 +984,15 @@ mod simd {
                 _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
                 _mm256_mul_pd(dz, dz),
             );
-            let lq: &mut [f64; B4] = lq.try_into().unwrap();
+            for (u, d) in dvu.iter_mut().zip(dv) {
+                u.write(d);
+            }
+            let lq: &mut [MaybeUninit<f64>; B4] = lq.try_into().unwrap();
             // SAFETY: `lq` is 32 writable bytes.
-            unsafe { _mm256_storeu_pd(lq.as_mut_ptr(), _mm256_sqrt_pd(l2)) };
+            unsafe { _mm256_storeu_pd(lq.as_mut_ptr().cast(), _mm256_sqrt_pd(l2)) };
         }
+        // SAFETY: A1 wrote every element of `dvs` and `len` (`nv` of each, 4 per batch).
+        let (dvs, len) = unsafe { (assume_init(dvs), assume_init(len)) };
         // A2: strain and law.
         let a2 = cls
             .chunks_exact(B4)
@@ -1020,10 +1040,12 @@ mod simd {
                 let e = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(half, force), eps), l0);
                 energy.add4(ctx, g, e, &mut out.energy);
             }
-            let fq: &mut [f64; B4] = fq.try_into().unwrap();
+            let fq: &mut [MaybeUninit<f64>; B4] = fq.try_into().unwrap();
             // SAFETY: `fq` is 32 writable bytes.
-            unsafe { _mm256_storeu_pd(fq.as_mut_ptr(), force) };
+            unsafe { _mm256_storeu_pd(fq.as_mut_ptr().cast(), force) };
         }
+        // SAFETY: A2 wrote every element of `frc` (4 per batch).
+        let frc = unsafe { assume_init(frc) };
         // B: t = F / l, t d, and the sums into both ends.
         let b = ends
             .chunks_exact(B4)
@@ -1037,8 +1059,21 @@ mod simd {
                 _mm256_mul_pd(_mm256_permute4x64_pd::<0xAA>(t), dv[2]),
                 _mm256_mul_pd(_mm256_permute4x64_pd::<0xFF>(t), dv[3]),
             ];
-            for (&[i, j], f) in e4.iter().zip(f) {
-                sum.add::<IN_RANGE>(p, i as usize, j as usize, f);
+            let i0 = e4[0][0] as usize;
+            if i0 == sum.cur && e4[B4 - 1][0] as usize == i0 {
+                // The four bars' first end is the one held (the bars are sorted by it): its
+                // sum takes them in bar order, each second end (none of them `i0`) its own.
+                sum.acc = _mm256_add_pd(
+                    _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(sum.acc, f[0]), f[1]), f[2]),
+                    f[3],
+                );
+                for (&[_, j], f) in e4.iter().zip(f) {
+                    EndSum::second::<IN_RANGE>(p, j as usize, f);
+                }
+            } else {
+                for (&[i, j], f) in e4.iter().zip(f) {
+                    sum.add::<IN_RANGE>(p, i as usize, j as usize, f);
+                }
             }
         }
     }
@@ -1074,8 +1109,16 @@ mod simd {
                 self.acc = load_sum(&p.f[i - lo]);
             }
             self.acc = _mm256_add_pd(self.acc, f);
+            Self::second::<IN_RANGE>(p, j, f);
+        }
+
+        /// The force `f` of a bar subtracted from its second end `j` when `j` is in the
+        /// range. `IN_RANGE`: the caller has checked that `j < p.hi`.
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn second<const IN_RANGE: bool>(p: &mut Piece, j: usize, f: __m256d) {
             // `j > i >= lo` (`Solver::new`), so `j - lo` does not wrap.
-            let k = j.wrapping_sub(lo);
+            let k = j.wrapping_sub(p.lo);
             let fj = if IN_RANGE {
                 debug_assert!(k < p.f.len());
                 // SAFETY: `j < hi` (checked by the caller), and `p.f` has `hi - lo` sums.
