@@ -861,9 +861,11 @@ mod simd {
         let g0 = b_lo + b0;
         let ends = &m.ends[g0..g0 + n];
         let mut sum = EndSum::new(p, ends[0][0] as usize);
-        // Every second end is in the range when the last bar's first end is more than the
-        // model's reach below the range's end (`j <= i + reach`, `i` increasing).
-        let in_range = ends[n - 1][0] as usize + ctx.reach < p.hi;
+        // Every second end is in the range, and below the last node, when the last bar's first
+        // end is more than the model's reach below the range's end and the last node
+        // (`j <= i + reach`, `i` increasing).
+        let last = ctx.x.len().saturating_sub(1);
+        let in_range = ends[n - 1][0] as usize + ctx.reach < p.hi.min(last);
         if nv > 0 {
             if in_range {
                 batches::<SAMPLE, true>(ctx, p, out, g0, b0, nv, energy, &mut sum);
@@ -903,8 +905,8 @@ mod simd {
     }
 
     /// Phases A and B for the `nv` bars (a multiple of 4) from bar `g0` of the model, `b0`
-    /// of the range; `IN_RANGE`: every second end is in the range. Three loops over the
-    /// batches, each without a dependency from one batch to the next (so that the CPU
+    /// of the range; `IN_RANGE`: every second end is in the range and below the last node.
+    /// Three loops over the batches, each without a dependency from one batch to the next (so that the CPU
     /// overlaps the batches' loads, square roots and divisions): (A1) the difference vectors
     /// and lengths, (A2) strain and law, (B) `t = F / l`, `t d` and the sums into the ends.
     #[inline]
@@ -948,15 +950,19 @@ mod simd {
         for ((e4, dvu), lq) in a1 {
             let e4: &[[u32; 2]; B4] = e4.try_into().unwrap();
             let mut dv = [zero; B4];
-            // SAFETY: `e4` is 32 readable bytes.
-            let ev = unsafe { _mm256_loadu_si256(e4.as_ptr().cast()) };
-            // All eight ends `<= lim` (unsigned)?
-            let inside = _mm256_movemask_epi8(_mm256_cmpeq_epi32(_mm256_min_epu32(ev, lim), ev));
-            if any && inside == -1 {
+            // All eight ends `<= lim` (unsigned)? `IN_RANGE`: yes, every end is below the
+            // last node (checked by the caller).
+            let inside = IN_RANGE || {
+                // SAFETY: `e4` is 32 readable bytes.
+                let ev = unsafe { _mm256_loadu_si256(e4.as_ptr().cast()) };
+                let m = _mm256_movemask_epi8(_mm256_cmpeq_epi32(_mm256_min_epu32(ev, lim), ev));
+                any && m == -1
+            };
+            if inside {
                 let base = flat.as_ptr();
                 for (d, &[i, j]) in dv.iter_mut().zip(e4) {
-                    // SAFETY: `i, j <= lim`, so `flat[3 i..3 i + 4]` and `flat[3 j..3 j + 4]`
-                    // are in bounds (checked just above).
+                    // SAFETY: `i, j <= lim` (checked just above, or by the caller), so
+                    // `flat[3 i..3 i + 4]` and `flat[3 j..3 j + 4]` are in bounds.
                     let dj = unsafe {
                         _mm256_sub_pd(
                             _mm256_loadu_pd(base.add(3 * j as usize)),
