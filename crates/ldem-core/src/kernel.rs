@@ -538,8 +538,9 @@ fn advance_node(
 /// so the position loads, square roots and divisions of many batches overlap. (One loop doing
 /// all of a batch at once has fewer instructions but was slower at 1.8 M bars: its chain of
 /// square root and two divisions per batch leaves fewer loads in flight.) A chunk whose
-/// second ends are all in the range (its last first end more than the model's reach below
-/// the range's end) sums without a range test.
+/// second ends are all in the range and below the last node (its last first end more than the
+/// model's reach below both) sums without a range test and loads every position with one
+/// 32-byte load without testing the ends against the array's end.
 ///
 /// A bar's difference vector `d` lives in one register as `(dx, dy, dz, 0)`; the four of a
 /// batch are transposed for the length, strain, law and `t = F / l` (lane-wise, exactly
@@ -906,9 +907,10 @@ mod simd {
 
     /// Phases A and B for the `nv` bars (a multiple of 4) from bar `g0` of the model, `b0`
     /// of the range; `IN_RANGE`: every second end is in the range and below the last node.
-    /// Three loops over the batches, each without a dependency from one batch to the next (so that the CPU
-    /// overlaps the batches' loads, square roots and divisions): (A1) the difference vectors
-    /// and lengths, (A2) strain and law, (B) `t = F / l`, `t d` and the sums into the ends.
+    /// Three loops over the batches, each without a dependency from one batch to the next (so
+    /// that the CPU overlaps the batches' loads, square roots and divisions): (A1) the
+    /// difference vectors and lengths, (A2) strain and law, (B) `t = F / l`, `t d` and the
+    /// sums into the ends.
     #[inline]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
@@ -926,9 +928,9 @@ mod simd {
         let flat = ctx.x.as_flattened();
         let zero = _mm256_setzero_pd();
         let half = _mm256_set1_pd(0.5);
-        // The chunk's difference vectors, lengths and forces: each of the first `nv` written
-        // (by A1, A1 and A2) before it is read, so not zeroed first (a memset of 3 KiB per
-        // chunk, 3 % of a run's time).
+        // The chunk's difference vectors and lengths (written by A1) and forces (by A2): each
+        // of the first `nv` is written before it is read, so they are not zeroed first (3 KiB
+        // per chunk, partly by a `memset` call: 3 % of a run's time).
         let mut dvs = [MaybeUninit::<__m256d>::uninit(); CHUNK];
         let mut len = [MaybeUninit::<f64>::uninit(); CHUNK];
         let mut frc = [MaybeUninit::<f64>::uninit(); CHUNK];
