@@ -12,13 +12,13 @@ use std::path::Path;
 
 /// Estimated peak bytes of a run with this many nodes, bars and entries of distinct bar
 /// constants (`Model::table`; about one per bar with random fields or perturbed coordinates,
-/// a few dozen otherwise): the solver and the model (152 bytes per node, 29 per bar, 41 per
+/// a few dozen otherwise): the solver and the model (120 bytes per node, 29 per bar, 41 per
 /// entry, `docs/performance.md`), the lattice while the model is made, and the end of the run
 /// (`final.vtu` and the pictures, about 40 bytes per bar). Measured on the default case at
-/// 200 x 40 x 40 modules (657,881 nodes, 4,497,880 bars, 100 entries): 398 MB of peak resident
-/// size, against this estimate's 446 MB.
+/// 200 x 40 x 40 modules (657,881 nodes, 4,497,880 bars, 100 entries): 378 MB of peak
+/// resident size, against this estimate's 425 MB.
 pub fn memory_estimate(nodes: usize, bars: usize, entries: usize) -> u64 {
-    nodes as u64 * 200 + bars as u64 * 70 + entries as u64 * 60
+    nodes as u64 * 168 + bars as u64 * 70 + entries as u64 * 60
 }
 
 /// Reads and parses a case (the default one when no path is given).

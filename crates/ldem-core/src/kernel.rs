@@ -248,13 +248,72 @@ pub(crate) struct Ctx<'a> {
     pub(crate) reach: usize,
 }
 
+/// Bars per chunk of the vector kernels: the force sums' ring is sized for it
+/// ([`ring_window`]).
+pub(crate) const CHUNK: usize = 64;
+
+/// The force sums of a range's nodes while a step sweeps it: a ring of `2^k` sums, node `i`
+/// in slot `i mod 2^k`. A node's sum is taken from its first contribution to its advance
+/// (which reads it and resets the slot to zero); the nodes pending at once are fewer than
+/// the slots ([`ring_window`]), so no two of them share one, and a slot is zero whenever no
+/// pending node holds it. The sums are so never written to memory and read back: the ring
+/// stays in cache (`docs/performance.md`, "What one step moves through memory").
+pub(crate) struct Ring<'a> {
+    sums: &'a mut [ForceSum],
+    mask: usize,
+}
+
+impl<'a> Ring<'a> {
+    /// Over `sums`, whose length must be a power of two (all of them zero before a step).
+    pub(crate) fn new(sums: &'a mut [ForceSum]) -> Self {
+        assert!(sums.len().is_power_of_two(), "ring of {} sums", sums.len());
+        let mask = sums.len() - 1;
+        Ring { sums, mask }
+    }
+
+    /// The sum of node `i`.
+    #[inline(always)]
+    pub(crate) fn get(&self, i: usize) -> &ForceSum {
+        // SAFETY: `i & mask < sums.len()` (`mask = len - 1`, `len` a power of two, `new`).
+        unsafe { self.sums.get_unchecked(i & self.mask) }
+    }
+
+    /// The sum of node `i`, to change.
+    #[inline(always)]
+    pub(crate) fn get_mut(&mut self, i: usize) -> &mut ForceSum {
+        // SAFETY: as in `get`.
+        unsafe { self.sums.get_unchecked_mut(i & self.mask) }
+    }
+}
+
+/// The slots a range's ring of force sums needs: the most nodes pending at once while the
+/// range's bars (`ends`, sorted by first end; every second end `j` within `reach` of its
+/// first end) are taken in chunks of [`CHUNK`], nodes `lo..hi`. Before chunk `c` every node
+/// below `n_c` has advanced (`n_0 = lo`, then the first end of the previous chunk's last
+/// bar), and chunk `c` adds to nodes up to `min(i_c + reach, hi - 1)`, `i_c` the first end of
+/// its last bar: the window `n_c..=min(i_c + reach, hi - 1)`. The earlier ranges' bars that
+/// reach into this one add, before its first chunk, to nodes below `min(lo + reach, hi)`. A
+/// kernel that advances more often (the scalar one, node by node) has fewer pending.
+pub(crate) fn ring_window(ends: &[[u32; 2]], lo: usize, hi: usize, reach: usize) -> usize {
+    let cap = |i: usize| (i + reach).min(hi.saturating_sub(1));
+    let mut need = if hi > lo { cap(lo) + 1 - lo } else { 0 };
+    let mut next = lo;
+    for chunk in ends.chunks(CHUNK) {
+        let last = chunk[chunk.len() - 1][0] as usize;
+        need = need.max(cap(last) + 1 - next);
+        next = last;
+    }
+    need
+}
+
 /// The mutable data of one node range.
 pub(crate) struct Piece<'a> {
     pub(crate) lo: usize,
     pub(crate) hi: usize,
     pub(crate) xn: &'a mut [[f64; 3]],
     pub(crate) v: &'a mut [[f64; 3]],
-    pub(crate) f: &'a mut [ForceSum],
+    /// The force sums of the range's pending nodes.
+    pub(crate) f: Ring<'a>,
     pub(crate) se: &'a mut [f64],
     pub(crate) em: &'a mut [f64],
     /// Per bar: 0 while its secant and largest strain are, bit for bit, its entry's undamaged
@@ -425,17 +484,17 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
                 // The bars of `cur` are all in: advance it, then the nodes up to `i`, which
                 // have no bars of their own left (their forces are complete).
                 if cur != usize::MAX {
-                    p.f[cur - lo] = acc;
+                    *p.f.get_mut(cur) = acc;
                     advance(ctx, p, cur, acc, out);
                     next_node = cur + 1;
                 }
                 while next_node < i {
-                    let fi = p.f[next_node - lo];
+                    let fi = *p.f.get(next_node);
                     advance(ctx, p, next_node, fi, out);
                     next_node += 1;
                 }
                 cur = i;
-                acc = p.f[i - lo];
+                acc = *p.f.get(i);
             }
             if SAMPLE {
                 energy.enter(&mut out.energy, i);
@@ -445,7 +504,7 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
             acc[1] += fb[1];
             acc[2] += fb[2];
             if j < hi {
-                let fj = &mut p.f[j - lo];
+                let fj = p.f.get_mut(j);
                 fj[0] -= fb[0];
                 fj[1] -= fb[1];
                 fj[2] -= fb[2];
@@ -454,13 +513,13 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
         k0 += n;
         if k0 >= nbars {
             if cur != usize::MAX {
-                p.f[cur - lo] = acc;
+                *p.f.get_mut(cur) = acc;
                 advance(ctx, p, cur, acc, out);
                 next_node = cur + 1;
                 cur = usize::MAX;
             }
             while next_node < hi {
-                let fi = p.f[next_node - lo];
+                let fi = *p.f.get(next_node);
                 advance(ctx, p, next_node, fi, out);
                 next_node += 1;
             }
@@ -471,18 +530,19 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
     }
 }
 
-/// Advances node `i` (all of its bar forces are in `p.f`). A free node's force sum is reset
-/// to zero for the next step (a constrained node's is kept for the reactions, and zeroed at
-/// the start of the next step: `Solver::fused_pass`).
+/// Advances node `i` (all of its bar forces are in `p.f`), and resets its force sum to zero
+/// (its ring slot's next node starts from it); a constrained node's sum goes to `out.held`
+/// for the reactions.
 #[inline(always)]
 fn advance(ctx: &Ctx, p: &mut Piece, i: usize, fi: ForceSum, out: &mut RangeOut) {
     let k = i - p.lo;
-    let (vi, xo, f) = (&mut p.v[k], &mut p.xn[k], &mut p.f[k]);
-    out.kinetic[k / NODE_BLOCK] += advance_node(ctx, i, fi, vi, xo, f);
+    let (vi, xo, f) = (&mut p.v[k], &mut p.xn[k], p.f.get_mut(i));
+    out.kinetic[k / NODE_BLOCK] += advance_node(ctx, i, fi, vi, xo, f, &mut out.held);
 }
 
 /// [`advance`] of node `i` with velocity `vi`, new position `xo` and force sum `f` (`fi` its
-/// value): returns the term its block's kinetic-energy sum takes, `m_i ((vm_x^2 + vm_y^2) +
+/// value; `f` reset to zero, and a constrained node's `(constraint, fi)` pushed to `held`):
+/// returns the term its block's kinetic-energy sum takes, `m_i ((vm_x^2 + vm_y^2) +
 /// vm_z^2)` over its free axes, `vm` the mean of the old and new velocities.
 #[inline(always)]
 fn advance_node(
@@ -492,14 +552,15 @@ fn advance_node(
     vi: &mut [f64; 3],
     xo: &mut [f64; 3],
     f: &mut ForceSum,
+    held: &mut Vec<(u32, ForceSum)>,
 ) -> f64 {
     let xi = ctx.x[i];
     let h = ctx.dt_over_m[i];
     let ci = ctx.node_constraint[i];
     let (ca, cb, dt) = (ctx.ca, ctx.cb, ctx.dt);
     let mut e = 0.0;
+    *f = [0.0; 4];
     if ci == NONE {
-        *f = [0.0; 4];
         for ax in 0..3 {
             let vo = vi[ax];
             let vn = (ca * vo + h * fi[ax]) * cb;
@@ -509,6 +570,7 @@ fn advance_node(
             xo[ax] = xi[ax] + dt * vn;
         }
     } else {
+        held.push((ci, fi));
         let cons = &ctx.constraints[ci as usize];
         for ax in 0..3 {
             if cons.mask & (1 << ax) == 0 {
@@ -530,7 +592,7 @@ fn advance_node(
 
 /// The explicit AVX2 kernel: the same operations in the same order as [`range_kernel`].
 ///
-/// The bars are taken in chunks of [`simd::CHUNK`], four per batch in vector registers, each
+/// The bars are taken in chunks of [`CHUNK`], four per batch in vector registers, each
 /// chunk in three loops over its batches and then the node update: (A1) the difference
 /// vectors and lengths, (A2) strain and law, (B) `t = F / l`, `t d` and the sums into both
 /// ends in bar order; (C) the advance of the nodes whose forces are then complete. No loop
@@ -555,8 +617,7 @@ mod simd {
 
     /// Bars per batch (one 256-bit register of lengths).
     const B4: usize = 4;
-    /// Bars per chunk.
-    pub(super) const CHUNK: usize = 64;
+    use super::CHUNK;
 
     /// `(a\[0\], a\[1\], a\[2\], 0)`.
     #[inline]
@@ -662,11 +723,11 @@ mod simd {
                 .iter()
                 .zip(&ctx.x[i..end])
                 .zip(ctx.dt_over_m[i..end].iter().zip(&ctx.m.mass[i..end]))
-                .zip(p.f[k0..k1].iter_mut())
                 .zip(p.v[k0..k1].iter_mut().zip(p.xn[k0..k1].iter_mut()));
-            for (q, ((((&c, x), (&h, &m)), f), (v, xn))) in nodes.enumerate() {
+            for (q, (((&c, x), (&h, &m)), (v, xn))) in nodes.enumerate() {
+                let f = p.f.get_mut(i + q);
                 if c != NONE {
-                    kin += constrained(ctx, i + q, v, xn, f);
+                    kin += constrained(ctx, i + q, v, xn, f, &mut out.held);
                     continue;
                 }
                 let fi = load_sum(f);
@@ -704,9 +765,10 @@ mod simd {
         v: &mut [f64; 3],
         xn: &mut [f64; 3],
         f: &mut ForceSum,
+        held: &mut Vec<(u32, ForceSum)>,
     ) -> f64 {
         let fi = *f;
-        super::advance_node(ctx, i, fi, v, xn, f)
+        super::advance_node(ctx, i, fi, v, xn, f, held)
     }
 
     /// One bar in scalar arithmetic (a chunk's last bars), as `(fx, fy, fz, 0)`, with its
@@ -1101,7 +1163,7 @@ mod simd {
         fn new(p: &Piece, i: usize) -> Self {
             EndSum {
                 cur: i,
-                acc: load_sum(&p.f[i - p.lo]),
+                acc: load_sum(p.f.get(i)),
             }
         }
 
@@ -1110,11 +1172,10 @@ mod simd {
         #[inline]
         #[target_feature(enable = "avx2")]
         fn add<const IN_RANGE: bool>(&mut self, p: &mut Piece, i: usize, j: usize, f: __m256d) {
-            let lo = p.lo;
             if i != self.cur {
-                store_sum(&mut p.f[self.cur - lo], self.acc);
+                store_sum(p.f.get_mut(self.cur), self.acc);
                 self.cur = i;
-                self.acc = load_sum(&p.f[i - lo]);
+                self.acc = load_sum(p.f.get(i));
             }
             self.acc = _mm256_add_pd(self.acc, f);
             Self::second::<IN_RANGE>(p, j, f);
@@ -1125,17 +1186,10 @@ mod simd {
         #[inline]
         #[target_feature(enable = "avx2")]
         fn second<const IN_RANGE: bool>(p: &mut Piece, j: usize, f: __m256d) {
-            // `j > i >= lo` (`Solver::new`), so `j - lo` does not wrap.
-            let k = j.wrapping_sub(p.lo);
-            let fj = if IN_RANGE {
-                debug_assert!(k < p.f.len());
-                // SAFETY: `j < hi` (checked by the caller), and `p.f` has `hi - lo` sums.
-                Some(unsafe { p.f.get_unchecked_mut(k) })
-            } else {
-                // One test: `j < hi` and the bounds check at once.
-                p.f.get_mut(k)
-            };
-            if let Some(fj) = fj {
+            // `j > i >= lo` (`Solver::new`), so `j - lo` does not wrap: one test for
+            // `lo <= j < hi`.
+            if IN_RANGE || j.wrapping_sub(p.lo) < p.hi - p.lo {
+                let fj = p.f.get_mut(j);
                 store_sum(fj, _mm256_sub_pd(load_sum(fj), f));
             }
         }
@@ -1144,7 +1198,7 @@ mod simd {
         #[inline]
         #[target_feature(enable = "avx2")]
         fn finish(self, p: &mut Piece) -> usize {
-            store_sum(&mut p.f[self.cur - p.lo], self.acc);
+            store_sum(p.f.get_mut(self.cur), self.acc);
             self.cur
         }
     }
@@ -1224,4 +1278,57 @@ mod simd {
 
     kernel!(range_kernel_avx2, "avx2");
     kernel!(range_kernel_avx512, "avx2,avx512f,avx512vl");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{CHUNK, Ring, ring_window};
+
+    /// A chain of 100 nodes, bars `(i, i + 1)` and `(i, i + 2)` in order (reach 2; 197 bars,
+    /// bars `2 i` and `2 i + 1` from node `i`).
+    fn chain() -> Vec<[u32; 2]> {
+        let mut ends = Vec::new();
+        for i in 0..99u32 {
+            ends.push([i, i + 1]);
+            if i + 2 < 100 {
+                ends.push([i, i + 2]);
+            }
+        }
+        ends
+    }
+
+    #[test]
+    fn ring_window_counts_the_nodes_pending_while_the_chunks_sweep() {
+        assert_eq!(CHUNK, 64);
+        let ends = chain();
+        assert_eq!(ends.len(), 197);
+        // Chunks of bars 0..64, 64..128, 128..192, 192..197: last first ends 31, 63, 95, 98.
+        // Windows 0..=33, 31..=65, 63..=97, 95..=99: 34, 35, 35, 5 nodes.
+        assert_eq!(ring_window(&ends, 0, 100, 2), 35);
+        // Nodes 40..100 (bars 80..): chunks 80..144 and 144..197, last first ends 71 and 98;
+        // windows 40..=73 and 71..=99: 34 and 29.
+        assert_eq!(ring_window(&ends[80..], 40, 100, 2), 34);
+        // A range without bars: the earlier ranges' bars reach `reach` into it.
+        assert_eq!(ring_window(&[], 10, 20, 4), 5);
+        assert_eq!(ring_window(&[], 10, 12, 4), 2);
+        assert_eq!(ring_window(&[], 10, 10, 4), 0);
+    }
+
+    #[test]
+    fn a_ring_maps_nodes_to_slots_modulo_its_length() {
+        let mut sums = vec![[0.0; 4]; 8];
+        let mut ring = Ring::new(&mut sums);
+        ring.get_mut(3)[0] = 1.0;
+        ring.get_mut(13)[1] = 2.0;
+        assert_eq!(*ring.get(11), [1.0, 0.0, 0.0, 0.0]);
+        assert_eq!(*ring.get(5), [0.0, 2.0, 0.0, 0.0]);
+        assert_eq!(sums[3][0] + sums[5][1], 3.0);
+    }
+
+    #[test]
+    #[should_panic(expected = "ring of 6 sums")]
+    fn a_ring_is_a_power_of_two_long() {
+        let mut sums = vec![[0.0; 4]; 6];
+        let _ = Ring::new(&mut sums);
+    }
 }

@@ -236,8 +236,12 @@ pub struct Solver {
     x_next: Vec<[f64; 3]>,
     /// Velocities `v_{n-1/2}`.
     v: Vec<[f64; 3]>,
-    /// Bar forces summed on each node during a step, padded to four lanes ([`ForceSum`]).
-    f: Vec<ForceSum>,
+    /// Per range of [`Solver::partition`], the ring of its pending nodes' force sums during
+    /// a step ([`crate::kernel::Ring`]; zero between steps), padded to four lanes
+    /// ([`ForceSum`]).
+    rings: Vec<Vec<ForceSum>>,
+    /// Per constraint of the loading, its node's force sum of the last step (the reactions).
+    held: Vec<ForceSum>,
     dt_over_m: Vec<f64>,
     node_constraint: Vec<u32>,
     /// `bar_start[i]..bar_start\[i+1\]`: the bars whose first end is node `i`.
@@ -270,8 +274,6 @@ pub struct Solver {
     damaged: Vec<u32>,
     /// How many bars are broken (`BarState::is_broken`): kept from the break events.
     broken: usize,
-    /// The constrained nodes, in increasing order.
-    constrained: Vec<u32>,
 }
 
 /// Damaged bars per chunk of the sampled fracture energy: each chunk summed in bar order (in
@@ -292,6 +294,8 @@ pub(crate) struct RangeOut {
     pub(crate) kinetic: Vec<f64>,
     /// The range's bar events, in bar order.
     pub(crate) events: Vec<BarEvent>,
+    /// The force sums of the range's constrained nodes, with their constraints' indices.
+    pub(crate) held: Vec<(u32, ForceSum)>,
     /// On a sampled step, per node block of the range in block order: the elastic energy of
     /// the bars whose first end is in the block (`kernel::BlockEnergy`).
     pub(crate) energy: Vec<f64>,
@@ -303,6 +307,7 @@ impl RangeOut {
         self.kinetic.clear();
         self.kinetic.resize(blocks, 0.0);
         self.events.clear();
+        self.held.clear();
         self.energy.clear();
         if sample {
             self.energy.resize(blocks, 0.0);
@@ -369,16 +374,14 @@ impl Solver {
             .iter()
             .map(|&m| if m > 0.0 { dt / m } else { 0.0 })
             .collect();
-        let mut constrained: Vec<u32> = loading.constraints.iter().map(|c| c.node).collect();
-        constrained.sort_unstable();
         let mut solver = Solver {
-            constrained,
             damaged: Vec::new(),
             broken: 0,
             x: model.positions.clone(),
             x_next: model.positions.clone(),
             v: vec![[0.0; 3]; nn],
-            f: vec![[0.0; 4]; nn],
+            rings: Vec::new(),
+            held: vec![[0.0; 4]; loading.constraints.len()],
             dt_over_m,
             node_constraint,
             bar_start,
@@ -498,15 +501,12 @@ impl Solver {
     /// table of distinct bar constants (excluding the loading): the figures of the byte budget
     /// in the module docs.
     pub fn bytes(&self) -> (usize, usize, usize) {
-        // Node: x, x_next, v (3 x 24), f (32, padded), dt/m and mass (2 x 8), constraint
-        // index and bar start (2 x 4), reference position (24).
+        // Node: x, x_next, v (3 x 24), dt/m and mass (2 x 8), constraint index and bar
+        // start (2 x 4), reference position (24). The force sums are rings of a few planes
+        // of nodes per range, not counted per node.
         // Bar: ends (8), class (4), secant and eps_max (2 x 8), own-state flag (1).
         // Entry: l0, ea, eps_p, eps_r, fracture area (5 x 8), family (1).
-        (
-            3 * 24 + 32 + 2 * 8 + 2 * 4 + 24,
-            8 + 4 + 2 * 8 + 1,
-            5 * 8 + 1,
-        )
+        (3 * 24 + 2 * 8 + 2 * 4 + 24, 8 + 4 + 2 * 8 + 1, 5 * 8 + 1)
     }
 
     /// Chooses the kernel of [`Solver::step`] (the default is [`Kernel::Auto`]); refuses one
@@ -609,6 +609,15 @@ impl Solver {
             })
             .collect();
         self.crossing_state = vec![Vec::new(); out.len()];
+        self.rings = out
+            .iter()
+            .map(|&(lo, hi)| {
+                let ends =
+                    &self.model.ends[self.bar_start[lo] as usize..self.bar_start[hi] as usize];
+                let need = crate::kernel::ring_window(ends, lo, hi, self.reach);
+                vec![[0.0; 4]; need.max(1).next_power_of_two()]
+            })
+            .collect();
         self.partition = out;
     }
 
@@ -653,6 +662,9 @@ impl Solver {
         let mut sums = BarSums::default();
         for o in &mut self.outs {
             events.append(&mut o.events);
+            for &(k, f) in &o.held {
+                self.held[k as usize] = f;
+            }
             for k in &o.kinetic {
                 kinetic2 += k;
             }
@@ -747,7 +759,6 @@ impl Solver {
             reach: self.reach,
         };
         let bar_start = &self.bar_start;
-        let constrained = &self.constrained;
         let mut outs = std::mem::take(&mut self.outs);
         outs.resize_with(parts.len(), RangeOut::default);
         // Disjoint mutable pieces per range.
@@ -755,7 +766,7 @@ impl Solver {
         {
             let mut xn = &mut self.x_next[..];
             let mut v = &mut self.v[..];
-            let mut f = &mut self.f[..];
+            let mut rings = self.rings.iter_mut();
             let mut se = &mut self.secant[..];
             let mut em = &mut self.eps_max[..];
             let mut own = &mut self.own_state[..];
@@ -766,8 +777,6 @@ impl Solver {
                 xn = r;
                 let (b, r) = std::mem::take(&mut v).split_at_mut(nn);
                 v = r;
-                let (cc, r) = std::mem::take(&mut f).split_at_mut(nn);
-                f = r;
                 let (d, r) = std::mem::take(&mut se).split_at_mut(nb);
                 se = r;
                 let (e, r) = std::mem::take(&mut em).split_at_mut(nb);
@@ -779,7 +788,7 @@ impl Solver {
                     hi,
                     xn: a,
                     v: b,
-                    f: cc,
+                    f: crate::kernel::Ring::new(rings.next().expect("a ring per range")),
                     se: d,
                     em: e,
                     own: o,
@@ -792,15 +801,8 @@ impl Solver {
             .zip(outs.par_iter_mut())
             .enumerate()
             .for_each(|(k, (mut piece, out))| {
-                // A free node's sum was reset when it advanced (`kernel::advance`); a
-                // constrained node's was kept for the reactions.
-                let (a, b) = (
-                    constrained.partition_point(|&i| (i as usize) < piece.lo),
-                    constrained.partition_point(|&i| (i as usize) < piece.hi),
-                );
-                for &i in &constrained[a..b] {
-                    piece.f[i as usize - piece.lo] = [0.0; 4];
-                }
+                // Every ring slot is zero: each node's sum was reset when it advanced
+                // (`kernel::advance`).
                 // The forces of earlier ranges' bars on this range's nodes, in bar order,
                 // from the states those bars had before the step.
                 let m = ctx.m;
@@ -826,7 +828,7 @@ impl Solver {
                                 &mut unused,
                                 m.softening,
                             );
-                            let fj = &mut piece.f[j - piece.lo];
+                            let fj = piece.f.get_mut(j);
                             fj[0] -= fb[0];
                             fj[1] -= fb[1];
                             fj[2] -= fb[2];
@@ -869,8 +871,7 @@ impl Solver {
         let r = &self.loading.ramp;
         let ds = 0.5 * (r.s(t + self.dt) - r.s(t - self.dt));
         let mut work = 0.0;
-        for c in &self.loading.constraints {
-            let f = self.f[c.node as usize];
+        for (c, f) in self.loading.constraints.iter().zip(&self.held) {
             for a in 0..3 {
                 if c.mask & (1 << a) != 0 {
                     work -= f[a] * c.amplitude[a] * ds;
@@ -884,7 +885,8 @@ impl Solver {
             .map(|g| {
                 let mut sum = [0.0; 3];
                 for &i in g {
-                    let f = self.f[i as usize];
+                    // Every reaction node is constrained (`Solver::new`).
+                    let f = self.held[self.node_constraint[i as usize] as usize];
                     for a in 0..3 {
                         sum[a] += f[a];
                     }

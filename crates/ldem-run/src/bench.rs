@@ -160,9 +160,10 @@ const fn stream(
 /// `secant` and `eps_max` are read only for damaged bars and written only on the softening
 /// branch, where `eps_r` is read: they are listed with no traffic. `x` is read through both
 /// ends of every bar, but the lattice's neighbours of a node lie within a few planes of nodes,
-/// which stay in cache: once per node. `f` is summed into while the bars sweep by (first read,
-/// still in cache afterwards), written with its total and reset to zero as its node advances:
-/// one read, two writes.
+/// which stay in cache: once per node. The force sums `f` are a ring per thread of a few
+/// planes of nodes (`docs/performance.md`): summed into while the bars sweep by, read and
+/// reset to zero as their nodes advance, and reused by the nodes a ring's length further on,
+/// they stay in cache and are listed with no traffic.
 pub const STEP_STREAMS: [Stream; 16] = [
     stream("ends", Per::Bar, 8, 1, 0),
     stream("class", Per::Bar, 4, 1, 0),
@@ -177,7 +178,7 @@ pub const STEP_STREAMS: [Stream; 16] = [
     stream("x", Per::Node, 24, 1, 0),
     stream("x_next", Per::Node, 24, 0, 1),
     stream("v", Per::Node, 24, 1, 1),
-    stream("f", Per::Node, 32, 1, 2),
+    stream("f", Per::Node, 32, 0, 0),
     stream("dt_over_m", Per::Node, 8, 1, 0),
     stream("node_constraint", Per::Node, 4, 1, 0),
     stream("mass", Per::Node, 8, 1, 0),
@@ -361,7 +362,7 @@ mod tests {
             sum[k] += size(a.array) * (a.reads + a.writes);
         }
         // The budget docs/performance.md tabulates.
-        assert_eq!(sum, [13, 212, 24]);
+        assert_eq!(sum, [13, 116, 24]);
         assert_eq!(
             sum,
             [
@@ -373,7 +374,7 @@ mod tests {
         let nc = m.table().len();
         // A homogeneous box: a few entries, shared by many bars.
         assert!(nc < nb / 10, "{nc} entries for {nb} bars");
-        let want = 13.0 + (212.0 * nn as f64 + 24.0 * nc as f64) / nb as f64;
+        let want = 13.0 + (116.0 * nn as f64 + 24.0 * nc as f64) / nb as f64;
         assert!((bytes_per_bar_step(nb, nn, nc) - want).abs() < 1e-12 * want);
         // Every array the step touches is listed once.
         let mut names: Vec<&str> = STEP_STREAMS.iter().map(|a| a.array).collect();
