@@ -252,6 +252,11 @@ pub(crate) struct Ctx<'a> {
 /// ([`ring_window`]).
 pub(crate) const CHUNK: usize = 64;
 
+/// The vector kernels advance the nodes completed by a chunk in whole groups of this many
+/// (four nodes' positions and velocities are three vectors); the rest wait for the next
+/// chunk.
+pub(crate) const NODE_GROUP: usize = 4;
+
 /// The force sums of a range's nodes while a step sweeps it: a ring of `2^k` sums, node `i`
 /// in slot `i mod 2^k`. A node's sum is taken from its first contribution to its advance
 /// (which reads it and resets the slot to zero); the nodes pending at once are fewer than
@@ -269,6 +274,18 @@ impl<'a> Ring<'a> {
         assert!(sums.len().is_power_of_two(), "ring of {} sums", sums.len());
         let mask = sums.len() - 1;
         Ring { sums, mask }
+    }
+
+    /// Checks that the nodes `from..=to`, pending at once, have a slot each: the ring was
+    /// made for the kernel's schedule ([`ring_window`]), and this catches a kernel that
+    /// departs from it.
+    #[inline(always)]
+    pub(crate) fn check(&self, from: usize, to: usize) {
+        assert!(
+            to < from + self.sums.len(),
+            "nodes {from}..={to} pending in a ring of {}",
+            self.sums.len()
+        );
     }
 
     /// The sum of node `i`.
@@ -289,9 +306,10 @@ impl<'a> Ring<'a> {
 /// The slots a range's ring of force sums needs: the most nodes pending at once while the
 /// range's bars (`ends`, sorted by first end; every second end `j` within `reach` of its
 /// first end) are taken in chunks of [`CHUNK`], nodes `lo..hi`. Before chunk `c` every node
-/// below `n_c` has advanced (`n_0 = lo`, then the first end of the previous chunk's last
-/// bar), and chunk `c` adds to nodes up to `min(i_c + reach, hi - 1)`, `i_c` the first end of
-/// its last bar: the window `n_c..=min(i_c + reach, hi - 1)`. The earlier ranges' bars that
+/// below `n_c` has advanced (`n_0 = lo`; after chunk `c`, whose last bar's first end is
+/// `i_c`, the nodes `n_c..i_c` are complete and advanced in whole groups of [`NODE_GROUP`]:
+/// `n_{c+1} = n_c + 4 floor((i_c - n_c) / 4)`), and chunk `c` adds to nodes up to
+/// `min(i_c + reach, hi - 1)`: the window `n_c..=min(i_c + reach, hi - 1)`. The earlier ranges' bars that
 /// reach into this one add, before its first chunk, to nodes below `min(lo + reach, hi)`. A
 /// kernel that advances more often (the scalar one, node by node) has fewer pending.
 pub(crate) fn ring_window(ends: &[[u32; 2]], lo: usize, hi: usize, reach: usize) -> usize {
@@ -301,7 +319,7 @@ pub(crate) fn ring_window(ends: &[[u32; 2]], lo: usize, hi: usize, reach: usize)
     for chunk in ends.chunks(CHUNK) {
         let last = chunk[chunk.len() - 1][0] as usize;
         need = need.max(cap(last) + 1 - next);
-        next = last;
+        next += (last - next) / NODE_GROUP * NODE_GROUP;
     }
     need
 }
@@ -610,7 +628,7 @@ fn advance_node(
 /// the node sums take as one vector addition (three lane-wise IEEE additions).
 #[cfg(target_arch = "x86_64")]
 mod simd {
-    use super::{BarEvent, Ctx, LANES, Piece, eval_slow, lane_total, note_own_state};
+    use super::{BarEvent, Ctx, LANES, NODE_GROUP, Piece, eval_slow, lane_total, note_own_state};
     use crate::solver::{ForceSum, NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
     use std::mem::MaybeUninit;
@@ -717,23 +735,27 @@ mod simd {
             let block = (i - p.lo) / NODE_BLOCK;
             let end = to.min(p.lo + (block + 1) * NODE_BLOCK);
             let mut kin = out.kinetic[block];
-            let (k0, k1) = (i - p.lo, end - p.lo);
-            // The block's nodes zipped over one slice per array: no bounds checks.
-            let nodes = ctx.node_constraint[i..end]
-                .iter()
-                .zip(&ctx.x[i..end])
-                .zip(ctx.dt_over_m[i..end].iter().zip(&ctx.m.mass[i..end]))
-                .zip(p.v[k0..k1].iter_mut().zip(p.xn[k0..k1].iter_mut()));
-            for (q, (((&c, x), (&h, &m)), (v, xn))) in nodes.enumerate() {
-                let f = p.f.get_mut(i + q);
-                if c != NONE {
-                    kin += constrained(ctx, i + q, v, xn, f, &mut out.held);
+            while i < end {
+                let k = i - p.lo;
+                if i + NODE_GROUP <= end
+                    && ctx.node_constraint[i..i + NODE_GROUP]
+                        .iter()
+                        .all(|&c| c == NONE)
+                {
+                    kin = four_free(ctx, p, i, k, kin);
+                    i += B4;
+                    continue;
+                }
+                let (v, xn, f) = (&mut p.v[k], &mut p.xn[k], p.f.get_mut(i));
+                if ctx.node_constraint[i] != NONE {
+                    kin += constrained(ctx, i, v, xn, f, &mut out.held);
+                    i += 1;
                     continue;
                 }
                 let fi = load_sum(f);
                 store_sum(f, _mm256_setzero_pd());
-                let xi = load3(x);
-                let h = _mm256_set1_pd(h);
+                let xi = load3(&ctx.x[i]);
+                let h = _mm256_set1_pd(ctx.dt_over_m[i]);
                 let vo = load3(v);
                 // vn = (ca * vo + h * f) * cb; vm = 0.5 * (vo + vn); x = xi + dt * vn.
                 let vn = _mm256_mul_pd(
@@ -749,11 +771,105 @@ mod simd {
                 let lo = _mm256_castpd256_pd128(sq);
                 let e01 = _mm_add_sd(lo, _mm_unpackhi_pd(lo, lo));
                 let e = _mm_cvtsd_f64(_mm_add_sd(e01, _mm256_extractf128_pd::<1>(sq)));
-                kin += m * e;
+                kin += ctx.m.mass[i] * e;
+                i += 1;
             }
             out.kinetic[block] = kin;
-            i = end;
         }
+    }
+
+    /// Advances the four free nodes `i..i + 4` (`k..k + 4` of the range) with the operations
+    /// of [`advance`], lane by lane: their positions, velocities and new positions are 12
+    /// consecutive values each, three vectors; their force sums are packed to match and their
+    /// `dt / m` spread over the lanes. Returns `kin` with their four kinetic terms added in
+    /// node order.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn four_free(ctx: &Ctx, p: &mut Piece, i: usize, k: usize, kin: f64) -> f64 {
+        let x: &[[f64; 3]; B4] = ctx.x[i..i + B4].try_into().unwrap();
+        let h: &[f64; B4] = ctx.dt_over_m[i..i + B4].try_into().unwrap();
+        let m: &[f64; B4] = ctx.m.mass[i..i + B4].try_into().unwrap();
+        let v: &mut [[f64; 3]; B4] = (&mut p.v[k..k + B4]).try_into().unwrap();
+        let xn: &mut [[f64; 3]; B4] = (&mut p.xn[k..k + B4]).try_into().unwrap();
+        let (x, v, xn) = (
+            x.as_flattened(),
+            v.as_flattened_mut(),
+            xn.as_flattened_mut(),
+        );
+        let mut f = [_mm256_setzero_pd(); B4];
+        for (q, fq) in f.iter_mut().enumerate() {
+            let s = p.f.get_mut(i + q);
+            *fq = load_sum(s);
+            store_sum(s, _mm256_setzero_pd());
+        }
+        // (f0x f0y f0z f1x), (f1y f1z f2x f2y), (f2z f3x f3y f3z).
+        let fv = [
+            _mm256_blend_pd::<0b1000>(f[0], _mm256_permute4x64_pd::<0x00>(f[1])),
+            _mm256_blend_pd::<0b1100>(
+                _mm256_permute4x64_pd::<0x09>(f[1]),
+                _mm256_permute4x64_pd::<0x40>(f[2]),
+            ),
+            _mm256_blend_pd::<0b0001>(
+                _mm256_permute4x64_pd::<0x90>(f[3]),
+                _mm256_permute4x64_pd::<0x02>(f[2]),
+            ),
+        ];
+        let hv = load4(h);
+        // (h0 h0 h0 h1), (h1 h1 h2 h2), (h2 h3 h3 h3).
+        let hs = [
+            _mm256_permute4x64_pd::<0x40>(hv),
+            _mm256_permute4x64_pd::<0xA5>(hv),
+            _mm256_permute4x64_pd::<0xFE>(hv),
+        ];
+        let (ca, cb) = (_mm256_set1_pd(ctx.ca), _mm256_set1_pd(ctx.cb));
+        let (dt, half) = (_mm256_set1_pd(ctx.dt), _mm256_set1_pd(0.5));
+        let mut sq = [_mm256_setzero_pd(); 3];
+        for c in 0..3 {
+            let xi = load4(&x[4 * c..4 * c + 4]);
+            let vo = load4(&v[4 * c..4 * c + 4]);
+            // vn = (ca * vo + h * f) * cb; vm = 0.5 * (vo + vn); x = xi + dt * vn.
+            let vn = _mm256_mul_pd(
+                _mm256_add_pd(_mm256_mul_pd(ca, vo), _mm256_mul_pd(hs[c], fv[c])),
+                cb,
+            );
+            let vm = _mm256_mul_pd(half, _mm256_add_pd(vo, vn));
+            sq[c] = _mm256_mul_pd(vm, vm);
+            let xo = _mm256_add_pd(xi, _mm256_mul_pd(dt, vn));
+            // SAFETY: `4 c + 4 <= 12` elements of each.
+            unsafe {
+                _mm256_storeu_pd(v.as_mut_ptr().add(4 * c), vn);
+                _mm256_storeu_pd(xn.as_mut_ptr().add(4 * c), xo);
+            }
+        }
+        // Per node e = (sq_x + sq_y) + sq_z (as `advance`, `0 + sq_x = sq_x`): the squares
+        // gathered per axis, one lane per node. `sq` is (s0x s0y s0z s1x), (s1y s1z s2x s2y),
+        // (s2z s3x s3y s3z).
+        let ax = _mm256_blend_pd::<0b1000>(
+            _mm256_blend_pd::<0b0100>(
+                _mm256_permute4x64_pd::<0x0C>(sq[0]),
+                _mm256_permute4x64_pd::<0x20>(sq[1]),
+            ),
+            _mm256_permute4x64_pd::<0x40>(sq[2]),
+        );
+        let ay = _mm256_blend_pd::<0b1000>(
+            _mm256_blend_pd::<0b0110>(
+                _mm256_permute4x64_pd::<0x01>(sq[0]),
+                _mm256_permute4x64_pd::<0x30>(sq[1]),
+            ),
+            _mm256_permute4x64_pd::<0x80>(sq[2]),
+        );
+        let az = _mm256_blend_pd::<0b1100>(
+            _mm256_blend_pd::<0b0010>(
+                _mm256_permute4x64_pd::<0x02>(sq[0]),
+                _mm256_permute4x64_pd::<0x04>(sq[1]),
+            ),
+            _mm256_permute4x64_pd::<0xC0>(sq[2]),
+        );
+        let me = lanes(_mm256_mul_pd(
+            load4(m),
+            _mm256_add_pd(_mm256_add_pd(ax, ay), az),
+        ));
+        (((kin + me[0]) + me[1]) + me[2]) + me[3]
     }
 
     /// A constrained node's update ([`super::advance_node`]), out of the hot loop.
@@ -1260,11 +1376,18 @@ mod simd {
                 let mut b0 = 0;
                 while b0 < nbars {
                     let n = CHUNK.min(nbars - b0);
+                    let last = ctx.m.ends[b_lo + b0 + n - 1][0] as usize;
+                    p.f.check(next_node, (last + ctx.reach).min(hi - 1));
                     let cur = forces::<SAMPLE>(ctx, p, out, b_lo, b0, n, &mut energy);
                     b0 += n;
                     // The nodes before `cur` are complete (`cur` may have bars in the next
-                    // chunk); after the last chunk, all of them.
-                    let done = if b0 < nbars { cur } else { hi };
+                    // chunk): they advance in whole groups of four; after the last chunk,
+                    // all of them.
+                    let done = if b0 < nbars {
+                        next_node + (cur - next_node) / NODE_GROUP * NODE_GROUP
+                    } else {
+                        hi
+                    };
                     advance_range(ctx, p, out, next_node, done);
                     next_node = done;
                 }
@@ -1282,7 +1405,7 @@ mod simd {
 
 #[cfg(test)]
 mod tests {
-    use super::{CHUNK, Ring, ring_window};
+    use super::{CHUNK, NODE_GROUP, Ring, ring_window};
 
     /// A chain of 100 nodes, bars `(i, i + 1)` and `(i, i + 2)` in order (reach 2; 197 bars,
     /// bars `2 i` and `2 i + 1` from node `i`).
@@ -1302,11 +1425,13 @@ mod tests {
         assert_eq!(CHUNK, 64);
         let ends = chain();
         assert_eq!(ends.len(), 197);
-        // Chunks of bars 0..64, 64..128, 128..192, 192..197: last first ends 31, 63, 95, 98.
-        // Windows 0..=33, 31..=65, 63..=97, 95..=99: 34, 35, 35, 5 nodes.
-        assert_eq!(ring_window(&ends, 0, 100, 2), 35);
+        // Chunks of bars 0..64, 64..128, 128..192, 192..197: last first ends 31, 63, 95, 98;
+        // advanced before each: nodes below 0, 28, 60, 92 (whole groups of four). Windows
+        // 0..=33, 28..=65, 60..=97, 92..=99: 34, 38, 38, 8 nodes.
+        assert_eq!(NODE_GROUP, 4);
+        assert_eq!(ring_window(&ends, 0, 100, 2), 38);
         // Nodes 40..100 (bars 80..): chunks 80..144 and 144..197, last first ends 71 and 98;
-        // windows 40..=73 and 71..=99: 34 and 29.
+        // advanced before each: below 40, 68. Windows 40..=73 and 68..=99: 34 and 32.
         assert_eq!(ring_window(&ends[80..], 40, 100, 2), 34);
         // A range without bars: the earlier ranges' bars reach `reach` into it.
         assert_eq!(ring_window(&[], 10, 20, 4), 5);

@@ -802,7 +802,14 @@ impl Solver {
             .enumerate()
             .for_each(|(k, (mut piece, out))| {
                 // Every ring slot is zero: each node's sum was reset when it advanced
-                // (`kernel::advance`).
+                // (`kernel::advance`). The nodes pending while the earlier ranges' bars add
+                // to this one, or while the scalar kernel takes any node's bars, are at most
+                // the reach's: one slot each.
+                if piece.hi > piece.lo {
+                    piece
+                        .f
+                        .check(piece.lo, (piece.lo + ctx.reach).min(piece.hi - 1));
+                }
                 // The forces of earlier ranges' bars on this range's nodes, in bar order,
                 // from the states those bars had before the step.
                 let m = ctx.m;
