@@ -309,9 +309,10 @@ impl<'a> Ring<'a> {
 /// below `n_c` has advanced (`n_0 = lo`; after chunk `c`, whose last bar's first end is
 /// `i_c`, the nodes `n_c..i_c` are complete and advanced in whole groups of [`NODE_GROUP`]:
 /// `n_{c+1} = n_c + 4 floor((i_c - n_c) / 4)`), and chunk `c` adds to nodes up to
-/// `min(i_c + reach, hi - 1)`: the window `n_c..=min(i_c + reach, hi - 1)`. The earlier ranges' bars that
-/// reach into this one add, before its first chunk, to nodes below `min(lo + reach, hi)`. A
-/// kernel that advances more often (the scalar one, node by node) has fewer pending.
+/// `min(i_c + reach, hi - 1)`: the window `n_c..=min(i_c + reach, hi - 1)`. The earlier
+/// ranges' bars that reach into this one add, before its first chunk, to nodes below
+/// `min(lo + reach, hi)`. A kernel that advances more often (the scalar one, node by node) has
+/// fewer pending.
 pub(crate) fn ring_window(ends: &[[u32; 2]], lo: usize, hi: usize, reach: usize) -> usize {
     let cap = |i: usize| (i + reach).min(hi.saturating_sub(1));
     let mut need = if hi > lo { cap(lo) + 1 - lo } else { 0 };
@@ -628,14 +629,17 @@ fn advance_node(
 /// the node sums take as one vector addition (three lane-wise IEEE additions).
 #[cfg(target_arch = "x86_64")]
 mod simd {
-    use super::{BarEvent, Ctx, LANES, NODE_GROUP, Piece, eval_slow, lane_total, note_own_state};
+    use super::{
+        BarEvent, CHUNK, Ctx, LANES, NODE_GROUP, Piece, eval_slow, lane_total, note_own_state,
+    };
     use crate::solver::{ForceSum, NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
     use std::mem::MaybeUninit;
 
     /// Bars per batch (one 256-bit register of lengths).
     const B4: usize = 4;
-    use super::CHUNK;
+    // [`four_free`] takes a group of nodes as four lanes.
+    const _: () = assert!(NODE_GROUP == B4);
 
     /// `(a\[0\], a\[1\], a\[2\], 0)`.
     #[inline]
@@ -743,7 +747,7 @@ mod simd {
                         .all(|&c| c == NONE)
                 {
                     kin = four_free(ctx, p, i, k, kin);
-                    i += B4;
+                    i += NODE_GROUP;
                     continue;
                 }
                 let (v, xn, f) = (&mut p.v[k], &mut p.xn[k], p.f.get_mut(i));
