@@ -257,6 +257,14 @@ pub(crate) const CHUNK: usize = 64;
 /// chunk.
 pub(crate) const NODE_GROUP: usize = 4;
 
+/// The vector kernels' schedule: after a chunk whose last bar's first end is `last`, with
+/// every node below `next` advanced, the nodes below the returned one are (`next..last` are
+/// complete, and advance in whole groups of [`NODE_GROUP`]).
+#[inline(always)]
+pub(crate) fn advanced_after(next: usize, last: usize) -> usize {
+    next + (last - next) / NODE_GROUP * NODE_GROUP
+}
+
 /// The force sums of a range's nodes while a step sweeps it: a ring of `2^k` sums, node `i`
 /// in slot `i mod 2^k`. A node's sum is taken from its first contribution to its advance
 /// (which reads it and resets the slot to zero); the nodes pending at once are fewer than
@@ -320,7 +328,7 @@ pub(crate) fn ring_window(ends: &[[u32; 2]], lo: usize, hi: usize, reach: usize)
     for chunk in ends.chunks(CHUNK) {
         let last = chunk[chunk.len() - 1][0] as usize;
         need = need.max(cap(last) + 1 - next);
-        next += (last - next) / NODE_GROUP * NODE_GROUP;
+        next = advanced_after(next, last);
     }
     need
 }
@@ -630,7 +638,8 @@ fn advance_node(
 #[cfg(target_arch = "x86_64")]
 mod simd {
     use super::{
-        BarEvent, CHUNK, Ctx, LANES, NODE_GROUP, Piece, eval_slow, lane_total, note_own_state,
+        BarEvent, CHUNK, Ctx, LANES, NODE_GROUP, Piece, advanced_after, eval_slow, lane_total,
+        note_own_state,
     };
     use crate::solver::{ForceSum, NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
@@ -729,10 +738,7 @@ mod simd {
     /// same operations lane by lane.
     #[target_feature(enable = "avx2")]
     fn advance_range(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut, from: usize, to: usize) {
-        let ca = _mm256_set1_pd(ctx.ca);
-        let cb = _mm256_set1_pd(ctx.cb);
-        let dt = _mm256_set1_pd(ctx.dt);
-        let half = _mm256_set1_pd(0.5);
+        let lc = UpdateConsts::new(ctx);
         let mut i = from;
         while i < to {
             // The nodes of one kinetic-energy block, summed in a register in node order.
@@ -746,7 +752,7 @@ mod simd {
                         .iter()
                         .all(|&c| c == NONE)
                 {
-                    kin = four_free(ctx, p, i, k, kin);
+                    kin = four_free(ctx, &lc, p, i, k, kin);
                     i += NODE_GROUP;
                     continue;
                 }
@@ -758,17 +764,8 @@ mod simd {
                 }
                 let fi = load_sum(f);
                 store_sum(f, _mm256_setzero_pd());
-                let xi = load3(&ctx.x[i]);
                 let h = _mm256_set1_pd(ctx.dt_over_m[i]);
-                let vo = load3(v);
-                // vn = (ca * vo + h * f) * cb; vm = 0.5 * (vo + vn); x = xi + dt * vn.
-                let vn = _mm256_mul_pd(
-                    _mm256_add_pd(_mm256_mul_pd(ca, vo), _mm256_mul_pd(h, fi)),
-                    cb,
-                );
-                let vm = _mm256_mul_pd(half, _mm256_add_pd(vo, vn));
-                let sq = _mm256_mul_pd(vm, vm);
-                let xo = _mm256_add_pd(xi, _mm256_mul_pd(dt, vn));
+                let (vn, sq, xo) = update(&lc, load3(&ctx.x[i]), load3(v), h, fi);
                 store3(v, vn);
                 store3(xn, xo);
                 // e = ((0 + sq0) + sq1) + sq2, and 0 + sq0 = sq0 exactly (sq0 >= 0 or NaN).
@@ -782,6 +779,48 @@ mod simd {
         }
     }
 
+    /// The broadcast constants of the node update.
+    struct UpdateConsts {
+        ca: __m256d,
+        cb: __m256d,
+        dt: __m256d,
+        half: __m256d,
+    }
+
+    impl UpdateConsts {
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn new(ctx: &Ctx) -> Self {
+            UpdateConsts {
+                ca: _mm256_set1_pd(ctx.ca),
+                cb: _mm256_set1_pd(ctx.cb),
+                dt: _mm256_set1_pd(ctx.dt),
+                half: _mm256_set1_pd(0.5),
+            }
+        }
+    }
+
+    /// The node update of [`advance`] lane by lane, for positions `xi`, velocities `vo`,
+    /// `dt / m` `h` and force sums `f` in the same lanes: `vn = (ca vo + h f) cb`, the squares
+    /// of the mean velocities `vm = 0.5 (vo + vn)` and the new positions `xi + dt vn`.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn update(
+        lc: &UpdateConsts,
+        xi: __m256d,
+        vo: __m256d,
+        h: __m256d,
+        f: __m256d,
+    ) -> (__m256d, __m256d, __m256d) {
+        let vn = _mm256_mul_pd(
+            _mm256_add_pd(_mm256_mul_pd(lc.ca, vo), _mm256_mul_pd(h, f)),
+            lc.cb,
+        );
+        let vm = _mm256_mul_pd(lc.half, _mm256_add_pd(vo, vn));
+        let xo = _mm256_add_pd(xi, _mm256_mul_pd(lc.dt, vn));
+        (vn, _mm256_mul_pd(vm, vm), xo)
+    }
+
     /// Advances the four free nodes `i..i + 4` (`k..k + 4` of the range) with the operations
     /// of [`advance`], lane by lane: their positions, velocities and new positions are 12
     /// consecutive values each, three vectors; their force sums are packed to match and their
@@ -789,7 +828,7 @@ mod simd {
     /// node order.
     #[inline]
     #[target_feature(enable = "avx2")]
-    fn four_free(ctx: &Ctx, p: &mut Piece, i: usize, k: usize, kin: f64) -> f64 {
+    fn four_free(ctx: &Ctx, lc: &UpdateConsts, p: &mut Piece, i: usize, k: usize, kin: f64) -> f64 {
         let x: &[[f64; 3]; B4] = ctx.x[i..i + B4].try_into().unwrap();
         let h: &[f64; B4] = ctx.dt_over_m[i..i + B4].try_into().unwrap();
         let m: &[f64; B4] = ctx.m.mass[i..i + B4].try_into().unwrap();
@@ -825,20 +864,12 @@ mod simd {
             _mm256_permute4x64_pd::<0xA5>(hv),
             _mm256_permute4x64_pd::<0xFE>(hv),
         ];
-        let (ca, cb) = (_mm256_set1_pd(ctx.ca), _mm256_set1_pd(ctx.cb));
-        let (dt, half) = (_mm256_set1_pd(ctx.dt), _mm256_set1_pd(0.5));
         let mut sq = [_mm256_setzero_pd(); 3];
         for c in 0..3 {
             let xi = load4(&x[4 * c..4 * c + 4]);
             let vo = load4(&v[4 * c..4 * c + 4]);
-            // vn = (ca * vo + h * f) * cb; vm = 0.5 * (vo + vn); x = xi + dt * vn.
-            let vn = _mm256_mul_pd(
-                _mm256_add_pd(_mm256_mul_pd(ca, vo), _mm256_mul_pd(hs[c], fv[c])),
-                cb,
-            );
-            let vm = _mm256_mul_pd(half, _mm256_add_pd(vo, vn));
-            sq[c] = _mm256_mul_pd(vm, vm);
-            let xo = _mm256_add_pd(xi, _mm256_mul_pd(dt, vn));
+            let (vn, sqc, xo) = update(lc, xi, vo, hs[c], fv[c]);
+            sq[c] = sqc;
             // SAFETY: `4 c + 4 <= 12` elements of each.
             unsafe {
                 _mm256_storeu_pd(v.as_mut_ptr().add(4 * c), vn);
@@ -1388,7 +1419,7 @@ mod simd {
                     // chunk): they advance in whole groups of four; after the last chunk,
                     // all of them.
                     let done = if b0 < nbars {
-                        next_node + (cur - next_node) / NODE_GROUP * NODE_GROUP
+                        advanced_after(next_node, cur)
                     } else {
                         hi
                     };
