@@ -76,6 +76,9 @@ pub struct Prepared {
     pub model: Model,
     pub setup: Experiment,
     pub omega_bound: f64,
+    /// The Gershgorin bound \[rad/s\] when the case's bound was computed from it (the
+    /// `gershgorin` and `bar-space` bounds), for `ldem check`.
+    pub omega_gershgorin: Option<f64>,
     pub dt: f64,
     pub dt_source: String,
     /// Lines on the random fields and clipped bars, for `ldem check`.
@@ -242,14 +245,18 @@ pub fn prepare(case: &Case) -> Result<Prepared, Error> {
         }
     }
     model.set_softening(case.softening());
-    let (omega_bound, label) = match case.run.time_step_bound {
-        TimeStepBound::Gershgorin => (timestep::gershgorin(&model), "Gershgorin bound"),
-        TimeStepBound::BarSpace => (
-            timestep::bar_space_bound(&model, timestep::BAR_ITERATIONS),
-            "bar-space Gershgorin bound",
-        ),
+    let (omega_bound, omega_gershgorin, label) = match case.run.time_step_bound {
+        TimeStepBound::Gershgorin => {
+            let g = timestep::gershgorin(&model);
+            (g, Some(g), "Gershgorin bound")
+        }
+        TimeStepBound::BarSpace => {
+            let (b, g) = timestep::bar_space_and_gershgorin(&model, timestep::BAR_ITERATIONS);
+            (b, Some(g), "bar-space Gershgorin bound")
+        }
         TimeStepBound::Power => (
             timestep::power_iteration(&model, 200) * 1.05,
+            None,
             "power-iteration estimate x 1.05",
         ),
     };
@@ -266,6 +273,7 @@ pub fn prepare(case: &Case) -> Result<Prepared, Error> {
         model,
         setup,
         omega_bound,
+        omega_gershgorin,
         dt,
         dt_source,
         report,

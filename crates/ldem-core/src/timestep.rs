@@ -36,41 +36,99 @@ fn bar_axis(model: &Model, b: usize) -> ([f64; 3], f64) {
 }
 
 /// A rigorous upper bound of `omega_max` \[rad/s\] (Gershgorin, see the module docs).
+///
+/// On a model whose bars are grouped by their first end (every prepared case), the nodes are
+/// summed in parallel, each over its bars in increasing order ([`gershgorin_on`]); otherwise
+/// in one pass over the bars ([`gershgorin_plain`]). Both add each node's terms in bar order:
+/// the same bits.
 pub fn gershgorin(model: &Model) -> f64 {
+    if grouped_by_first_end(model) {
+        gershgorin_on(model, &NodeEnds::new(model))
+    } else {
+        gershgorin_plain(model)
+    }
+}
+
+/// Whether the bars are grouped by their first end, as `Model::sort_bars` leaves them.
+fn grouped_by_first_end(model: &Model) -> bool {
+    model.ends.windows(2).all(|w| w[0][0] <= w[1][0])
+}
+
+/// Bar `b`'s Gershgorin terms at its end `node`: `v_a = k |n_a| (|n_x| + |n_y| + |n_z|)` per
+/// row `a`, added as `2 v_a` to the row sums of `K` (to be divided by `m_node`) and as
+/// `v_a / m_node + v_a / sqrt(m_i m_j)` to those of `M^-1/2 K M^-1/2` (the node's diagonal
+/// block and its off-diagonal block with the other end).
+#[inline]
+fn gershgorin_terms(model: &Model, b: usize, node: usize, rows: &mut [f64; 3], sym: &mut [f64; 3]) {
+    let (n, k) = bar_axis(model, b);
+    let [i, j] = model.ends[b];
+    let s = n[0].abs() + n[1].abs() + n[2].abs();
+    let cross = 1.0 / (model.mass[i as usize] * model.mass[j as usize]).sqrt();
+    let m = model.mass[node];
+    for a in 0..3 {
+        let v = k * n[a].abs() * s;
+        rows[a] += 2.0 * v;
+        sym[a] += v / m + v * cross;
+    }
+}
+
+/// The larger of two pairs of maxima (`M^-1 K`'s and `M^-1/2 K M^-1/2`'s row sums).
+fn max2(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    (a.0.max(b.0), a.1.max(b.1))
+}
+
+/// [`gershgorin`] node by node in parallel: each node's row sums over its bars in increasing
+/// order, the order of [`gershgorin_plain`]'s additions to it (the same bits).
+fn gershgorin_on(model: &Model, ends: &NodeEnds) -> f64 {
+    let (left, symmetric) = ends
+        .blocks()
+        .into_par_iter()
+        .map(|(first, last)| {
+            let (mut bars, mut is_first) = (Vec::new(), Vec::new());
+            let mut top = (0.0f64, 0.0f64);
+            for i in first..last {
+                let m = model.mass[i];
+                if m <= 0.0 {
+                    continue;
+                }
+                ends.node_bars(i, &mut bars, &mut is_first);
+                let (mut rows, mut sym) = ([0.0f64; 3], [0.0f64; 3]);
+                for &b in &bars {
+                    gershgorin_terms(model, b as usize, i, &mut rows, &mut sym);
+                }
+                for a in 0..3 {
+                    top = max2(top, (rows[a] / m, sym[a]));
+                }
+            }
+            top
+        })
+        .reduce(|| (0.0, 0.0), max2);
+    left.min(symmetric).sqrt()
+}
+
+/// [`gershgorin`] in one pass over the bars, in bar order, for a model in any bar order.
+fn gershgorin_plain(model: &Model) -> f64 {
     let nn = model.node_count();
-    // Per node and row: sum over bars of k |n_a| (|n_x| + |n_y| + |n_z|), which appears once in
-    // the diagonal block of the node and once in the off-diagonal block of the other end.
+    // Per node and row: the terms of every bar at it (`gershgorin_terms`), in bar order.
     let mut rows = vec![[0.0f64; 3]; nn];
-    // For the symmetric form the off-diagonal part is divided by sqrt(m_i m_j).
     let mut sym = vec![[0.0f64; 3]; nn];
     for b in 0..model.bar_count() {
-        let (n, k) = bar_axis(model, b);
-        let [i, j] = model.ends[b];
-        let (i, j) = (i as usize, j as usize);
-        let s = n[0].abs() + n[1].abs() + n[2].abs();
-        let (mi, mj) = (model.mass[i], model.mass[j]);
-        let cross = 1.0 / (mi * mj).sqrt();
-        for a in 0..3 {
-            let v = k * n[a].abs() * s;
-            rows[i][a] += 2.0 * v;
-            rows[j][a] += 2.0 * v;
-            sym[i][a] += v / mi + v * cross;
-            sym[j][a] += v / mj + v * cross;
+        for i in model.ends[b] {
+            let i = i as usize;
+            gershgorin_terms(model, b, i, &mut rows[i], &mut sym[i]);
         }
     }
-    let mut left = 0.0f64;
-    let mut symmetric = 0.0f64;
+    let mut top = (0.0f64, 0.0f64);
     for i in 0..nn {
         let m = model.mass[i];
         if m <= 0.0 {
             continue;
         }
         for a in 0..3 {
-            left = left.max(rows[i][a] / m);
-            symmetric = symmetric.max(sym[i][a]);
+            top = max2(top, (rows[i][a] / m, sym[i][a]));
         }
     }
-    left.min(symmetric).sqrt()
+    top.0.min(top.1).sqrt()
 }
 
 /// Scaling iterations of [`bar_gershgorin`] the case preparation uses.
@@ -132,47 +190,64 @@ impl Incidence {
 /// maximum. The smallest maximum met is returned, raised by `1e-12` relative for round-off.
 /// Every node's bars are summed in a fixed order: the same bytes on any number of threads.
 pub fn bar_gershgorin(model: &Model, iterations: usize) -> f64 {
-    bar_gershgorin_with(model, iterations, gershgorin(model))
+    bar_gershgorin_with(model, iterations, None).0
 }
 
-/// [`bar_gershgorin`] given the model's [`gershgorin`] bound `g`, whose square scales the rows
-/// (every stored value is then of order one, within the range of an f32 in any units).
-fn bar_gershgorin_with(model: &Model, iterations: usize, g: f64) -> f64 {
+/// [`bar_gershgorin`] and the model's [`gershgorin`] bound `g` (given, or computed here on
+/// the bars' incidence this bound builds anyway), whose square scales the rows (every stored
+/// value is then of order one, within the range of an f32 in any units).
+fn bar_gershgorin_with(model: &Model, iterations: usize, g: Option<f64>) -> (f64, f64) {
     let nb = model.bar_count();
     if nb == 0 {
-        return 0.0;
+        // Without bars every row sum is 0, Gershgorin's too.
+        return (0.0, g.unwrap_or(0.0));
     }
     for e in &model.ends {
         if e.iter().any(|&i| model.mass[i as usize] <= 0.0) {
             // A bar on a node without mass: no step is stable.
-            return f64::INFINITY;
+            return (f64::INFINITY, g.unwrap_or_else(|| gershgorin(model)));
         }
     }
-    if !model.ends.windows(2).all(|w| w[0][0] <= w[1][0]) {
+    if !grouped_by_first_end(model) {
         // The lean layout below wants the bars grouped by their first end, as
         // `Model::sort_bars` leaves them (every prepared case is); the bound of the same
-        // matrix with its bars renumbered.
+        // matrix with its bars renumbered, scaled by this model's own Gershgorin bound.
+        let g = g.unwrap_or_else(|| gershgorin_plain(model));
         let mut sorted = model.clone();
         sorted.sort_bars();
-        return bar_gershgorin_with(&sorted, iterations, g);
+        return (bar_gershgorin_with(&sorted, iterations, Some(g)).0, g);
     }
-    let scale = if g.is_finite() && g > 0.0 { g * g } else { 1.0 };
     let ends = NodeEnds::new(model);
+    let g = g.unwrap_or_else(|| gershgorin_on(model, &ends));
+    let scale = if g.is_finite() && g > 0.0 { g * g } else { 1.0 };
     let t = model.table();
     let sqrt_k: Vec<f64> = (0..t.len()).map(|c| (t.ea[c] / t.l0[c]).sqrt()).collect();
     // The start: u_a = sqrt(k_a) (m_i m_j)^-0.4, heavier on bars between light nodes (the
     // body's edges and corners, where the highest modes live), scaled to a largest entry of
     // 1 and stored as f32: any positive u is rigorous, and the rows are summed in f64 from
     // the stored values (`docs/model.md` §5, "Its memory").
-    let start = |b: usize| {
+    // A body has a few distinct masses, so the power of the last product of masses is kept
+    // (`memo`): the same value, without a `powf` per bar.
+    let start = |memo: &mut Option<(u64, f64)>, b: usize| {
         let [i, j] = model.ends[b];
-        sqrt_k[model.class[b] as usize]
-            * (model.mass[i as usize] * model.mass[j as usize]).powf(-START_EXPONENT)
+        let p = model.mass[i as usize] * model.mass[j as usize];
+        let power = match *memo {
+            Some((bits, power)) if bits == p.to_bits() => power,
+            _ => {
+                let power = p.powf(-START_EXPONENT);
+                *memo = Some((p.to_bits(), power));
+                power
+            }
+        };
+        sqrt_k[model.class[b] as usize] * power
     };
-    let top = (0..nb).into_par_iter().map(start).reduce(|| 0.0, f64::max);
+    let top = (0..nb)
+        .into_par_iter()
+        .map_init(|| None, start)
+        .reduce(|| 0.0, f64::max);
     let mut u: Vec<f32> = (0..nb)
         .into_par_iter()
-        .map(|b| to_positive_f32(start(b) / top))
+        .map_init(|| None, |memo, b| to_positive_f32(start(memo, b) / top))
         .collect();
     // Per bar: the row sum of its first end (rounded up), then `(|G| u)_a` (rounded).
     let w: Vec<AtomicU32> = (0..nb).map(|_| AtomicU32::new(0)).collect();
@@ -204,7 +279,7 @@ fn bar_gershgorin_with(model: &Model, iterations: usize, g: f64) -> f64 {
             *u = to_positive_f32(f32::from_bits(w.load(Ordering::Relaxed)) as f64 / top);
         });
     }
-    (best * scale * (1.0 + 1e-12)).sqrt()
+    ((best * scale * (1.0 + 1e-12)).sqrt(), g)
 }
 
 /// `x > 0` to the nearest f32, kept positive (an entry of a scaling vector).
@@ -233,14 +308,18 @@ pub const RATIO_GRID: f64 = 4096.0;
 /// terms; [`bar_gershgorin`]'s square roots and powers do not scale exactly (`docs/model.md`
 /// §5).
 pub fn bar_space_bound(model: &Model, iterations: usize) -> f64 {
-    let g = gershgorin(model);
-    let b = bar_gershgorin_with(model, iterations, g);
+    bar_space_and_gershgorin(model, iterations).0
+}
+
+/// [`bar_space_bound`] and [`gershgorin`] (which it is computed from) in one call.
+pub fn bar_space_and_gershgorin(model: &Model, iterations: usize) -> (f64, f64) {
+    let (b, g) = bar_gershgorin_with(model, iterations, None);
     if !(g.is_finite() && g > 0.0 && b.is_finite()) {
         // No bars (0), or a bar on a node without mass (no step is stable).
-        return if b.is_finite() { g } else { f64::INFINITY };
+        return (if b.is_finite() { g } else { f64::INFINITY }, g);
     }
     let ratio = ((b / g) * RATIO_GRID).ceil() / RATIO_GRID;
-    g * ratio.min(1.0)
+    (g * ratio.min(1.0), g)
 }
 
 /// The bars at each node of a model whose bars are grouped by their first end: those whose
@@ -503,6 +582,7 @@ struct Operator<'a> {
 impl<'a> Operator<'a> {
     fn new(model: &'a Model) -> Operator<'a> {
         let scaled = (0..model.bar_count())
+            .into_par_iter()
             .map(|b| {
                 let (n, k) = bar_axis(model, b);
                 let s = k.sqrt();

@@ -690,3 +690,60 @@ fn bars_not_grouped_by_their_first_end_give_the_bound_of_the_sorted_model() {
     let b = timestep::bar_gershgorin(&swapped, BAR_ITERATIONS);
     assert_eq!(a.to_bits(), b.to_bits(), "{a} vs {b}");
 }
+
+#[test]
+fn the_gershgorin_bound_node_by_node_has_the_bits_of_the_pass_in_bar_order() {
+    // A prepared model's bars are grouped by their first end, and `gershgorin` sums its nodes
+    // in parallel, each over its bars in increasing order; with every bar's ends swapped (the
+    // same matrix, terms of the same bits) it takes the one pass over the bars in bar order.
+    // Both add each node's terms in bar order, so the bits agree, on any number of threads.
+    // Values that differ from bar to bar: E per bar in [0.5, 1.5] E, nodes moved by up to
+    // 0.05 L, over several node blocks of the parallel sum.
+    let m = material_1();
+    let l = 0.01;
+    let mut lat = lattice([20, 10, 10], l);
+    for (i, p) in lat.positions.iter_mut().enumerate() {
+        for a in 0..3 {
+            p[a] += 0.1 * l * (uniform(21, (3 * i + a) as u64) - 0.5);
+        }
+    }
+    let fields = BarFields {
+        young_modulus: Some(
+            (0..lat.bar_count())
+                .map(|b| m.young_modulus * (0.5 + uniform(22, b as u64)))
+                .collect(),
+        ),
+        fracture_energy: None,
+    };
+    let grouped = Model::new(&lat, &m, &fields);
+    assert!(
+        grouped.node_count() > 2 * 2048,
+        "{} nodes",
+        grouped.node_count()
+    );
+    let mut swapped = grouped.clone();
+    swapped.ends.iter_mut().for_each(|e| e.swap(0, 1));
+    let on = |n: usize, model: &Model| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+            .install(|| timestep::gershgorin(model).to_bits())
+    };
+    let plain = on(1, &swapped);
+    for n in [1, 2, 3] {
+        assert_eq!(on(n, &grouped), plain, "{n} threads");
+    }
+    // And the pair of bounds of one call is that of the two calls.
+    let (b, g) = timestep::bar_space_and_gershgorin(&grouped, BAR_ITERATIONS);
+    assert_eq!(g.to_bits(), plain);
+    assert_eq!(
+        b.to_bits(),
+        timestep::bar_space_bound(&grouped, BAR_ITERATIONS).to_bits()
+    );
+    // A rigorous bound lies above the exact value: Gershgorin's interior value for this
+    // material is 4.733 c / L (docs/model.md §5); moved nodes and weaker bars change it by
+    // less than a half.
+    let g = f64::from_bits(plain) / (m.wave_speed() / l);
+    assert!(g > 3.0 && g < 7.0, "Gershgorin bound {g} c/L");
+}

@@ -344,12 +344,10 @@ pub fn check(case: &Case) -> Result<Check, Error> {
         crack_energy_error: crack.as_ref().err().map(|e| e.to_string()),
         families,
         largest_stable_module: mat.largest_stable_module(),
-        // The case's own bound when it is this one (the same computation).
-        omega_gershgorin: if case.run.time_step_bound == TimeStepBound::Gershgorin {
-            p.omega_bound
-        } else {
-            timestep::gershgorin(m)
-        },
+        // The one the case's own bound was computed from, when it was (the same computation).
+        omega_gershgorin: p
+            .omega_gershgorin
+            .unwrap_or_else(|| timestep::gershgorin(m)),
         // The case's own bound when it is this one (the same computation).
         omega_bar_space: if case.run.time_step_bound == TimeStepBound::BarSpace {
             p.omega_bound
