@@ -493,8 +493,8 @@ fn rows<const FIRST: bool>(r: &Rows, first: usize, last: usize) -> (f64, f64) {
                 (xs[l], ys[l], zs[l]) = (nx[p], ny[p], nz[p]);
             }
             let mut row = [0.0f64; ROW_LANES];
-            for q in 0..bars.len() {
-                let (a, b, c, v) = (nx[q], ny[q], nz[q], vb[q]);
+            let columns = nx.iter().zip(&ny).zip(nz.iter().zip(&vb));
+            for ((&a, &b), (&c, &v)) in columns {
                 for l in 0..ROW_LANES {
                     row[l] += (xs[l] * a + ys[l] * b + zs[l] * c).abs() * v;
                 }
