@@ -209,6 +209,44 @@ pub fn bar_constants(
     constants_with(&material.constants(), lattice, material, fields, b)
 }
 
+/// What a bar's constants depend on besides the material: its family, its own `E` and
+/// `Gf` (fields, or the material's), its boundary factor and its reference length.
+#[derive(Clone, Copy)]
+struct BarInputs {
+    family: Family,
+    e: f64,
+    gf: f64,
+    factor: f64,
+    l0: f64,
+}
+
+impl BarInputs {
+    fn of(lattice: &Lattice, material: &Material, fields: &BarFields, b: usize) -> BarInputs {
+        BarInputs {
+            family: lattice.family[b],
+            e: fields
+                .young_modulus
+                .as_ref()
+                .map_or(material.young_modulus, |v| v[b]),
+            gf: fields
+                .fracture_energy
+                .as_ref()
+                .map_or(material.fracture_energy, |v| v[b]),
+            factor: lattice.boundary_factor[b],
+            l0: lattice.bar_length(b),
+        }
+    }
+
+    /// The same bits (so the same constants).
+    fn same(&self, o: &BarInputs) -> bool {
+        self.family == o.family
+            && self.e.to_bits() == o.e.to_bits()
+            && self.gf.to_bits() == o.gf.to_bits()
+            && self.factor.to_bits() == o.factor.to_bits()
+            && self.l0.to_bits() == o.l0.to_bits()
+    }
+}
+
 /// [`bar_constants`] with the lattice constants of the material computed once.
 fn constants_with(
     c: &crate::material::LatticeConstants,
@@ -217,24 +255,34 @@ fn constants_with(
     fields: &BarFields,
     b: usize,
 ) -> BarConstants {
-    let l = lattice.module_size;
-    let family = lattice.family[b];
+    constants_of(
+        c,
+        lattice.module_size,
+        material,
+        BarInputs::of(lattice, material, fields, b),
+    )
+}
+
+/// The constants of a bar of module size `l` from its [`BarInputs`].
+fn constants_of(
+    c: &crate::material::LatticeConstants,
+    l: f64,
+    material: &Material,
+    inputs: BarInputs,
+) -> BarConstants {
+    let BarInputs {
+        family,
+        e,
+        gf,
+        factor,
+        l0,
+    } = inputs;
     let diag = family.is_diagonal();
-    let e = fields
-        .young_modulus
-        .as_ref()
-        .map_or(material.young_modulus, |v| v[b]);
-    let gf = fields
-        .fracture_energy
-        .as_ref()
-        .map_or(material.fracture_energy, |v| v[b]);
-    let factor = lattice.boundary_factor[b];
     let ea_factor = if diag {
         c.diagonal_stiffness_factor()
     } else {
         c.normal_stiffness_factor()
     };
-    let l0 = lattice.bar_length(b);
     let ea = factor * ea_factor * e * l * l;
     let af = factor * material.fracture_area_coefficient(diag) * l * l;
     let eps_p = material.peak_strain_of(e, gf);
@@ -256,7 +304,6 @@ impl Model {
         let l = lattice.module_size;
         let nb = lattice.bar_count();
         let c = material.constants();
-        let constants = |b: usize| constants_with(&c, lattice, material, fields, b);
         // Chunks of bars interned in parallel, each into a table of its own; the chunks'
         // tables then merged in chunk order. An entry's place is that of its first bar in bar
         // order, as one pass over the bars would give: the same model on any thread count.
@@ -266,8 +313,24 @@ impl Model {
             .map(|k| {
                 let mut table = BarTable::default();
                 let mut interner = Interner::new();
+                // The entry of each family's last bar: a bar with the same inputs has the
+                // same constants, so the same entry (most bars of a family share them),
+                // without computing and hashing them again.
+                let mut last: [Option<(BarInputs, u32)>; 3] = [None; 3];
                 let class = (k * CHUNK..nb.min((k + 1) * CHUNK))
-                    .map(|b| interner.class(&mut table, constants(b)))
+                    .map(|b| {
+                        let inputs = BarInputs::of(lattice, material, fields, b);
+                        let memo = &mut last[inputs.family as usize];
+                        match memo {
+                            Some((seen, e)) if seen.same(&inputs) => *e,
+                            _ => {
+                                let e = interner
+                                    .class(&mut table, constants_of(&c, l, material, inputs));
+                                *memo = Some((inputs, e));
+                                e
+                            }
+                        }
+                    })
                     .collect();
                 (table, class)
             })
