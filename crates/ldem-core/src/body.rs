@@ -21,6 +21,7 @@
 //! lattice.
 
 use crate::lattice::{Family, Lattice};
+use rayon::prelude::*;
 
 /// A coordinate axis.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -228,30 +229,78 @@ impl Body {
     }
 
     /// The lattice of the body (see the module docs for its rules and numbering).
+    ///
+    /// The nodes are numbered in one pass; the bars are made slab by slab (the corner nodes of
+    /// the plane `x = i L`, then the centre nodes of the slab after it) in parallel, each node's
+    /// bars to higher-numbered nodes in the order of those, so that they come out sorted by
+    /// their ends (as `lattice::sort_bars` would leave them), without a sort: the same lattice
+    /// on any number of threads.
     pub fn generate(&self) -> Lattice {
-        let [nx, ny, nz] = self.modules;
-        let l = self.module_size;
-        // Numbering: absent nodes get NONE.
-        const NONE: u32 = u32::MAX;
-        let corner_plane = (ny + 1) * (nz + 1);
-        let mut corner_id = vec![NONE; (nx + 1) * corner_plane];
-        let mut centre_id = vec![NONE; nx * ny * nz];
-        let corner_at = |i: usize, j: usize, k: usize| (i * (ny + 1) + j) * (nz + 1) + k;
+        let ids = self.node_ids();
         let mut lat = Lattice {
-            module_size: l,
+            module_size: self.module_size,
             ..Lattice::default()
+        };
+        self.push_nodes(&ids, &mut lat);
+        // Bars per slab (counted first, so that every slab writes its own part of the arrays,
+        // which are allocated once).
+        let nx = self.modules[0];
+        let counts: Vec<usize> = (0..=nx)
+            .into_par_iter()
+            .map(|i| {
+                let mut n = 0;
+                self.slab_bars(&ids, i, |_| n += 1);
+                n
+            })
+            .collect();
+        let total: usize = counts.iter().sum();
+        lat.ends = vec![[0; 2]; total];
+        lat.family = vec![Family::CornerNormal; total];
+        lat.boundary_factor = vec![0.0; total];
+        let mut parts = Vec::with_capacity(counts.len());
+        let (mut e, mut f, mut b) = (
+            &mut lat.ends[..],
+            &mut lat.family[..],
+            &mut lat.boundary_factor[..],
+        );
+        for &n in &counts {
+            let (e0, e1) = std::mem::take(&mut e).split_at_mut(n);
+            let (f0, f1) = std::mem::take(&mut f).split_at_mut(n);
+            let (b0, b1) = std::mem::take(&mut b).split_at_mut(n);
+            parts.push((e0, f0, b0));
+            (e, f, b) = (e1, f1, b1);
+        }
+        parts
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(i, (e, f, b))| {
+                let mut k = 0;
+                self.slab_bars(&ids, i, |bar| {
+                    (e[k], f[k], b[k]) = (bar.ends, bar.family, bar.factor);
+                    k += 1;
+                });
+            });
+        lat
+    }
+
+    /// The number of every corner and centre node (corners indexed `(i (ny + 1) + j) (nz + 1)
+    /// + k`, centres as their module), [`NodeIds::NONE`] where the node is absent.
+    fn node_ids(&self) -> NodeIds {
+        let [nx, ny, nz] = self.modules;
+        let mut ids = NodeIds {
+            corner: vec![NodeIds::NONE; (nx + 1) * (ny + 1) * (nz + 1)],
+            centre: vec![NodeIds::NONE; nx * ny * nz],
+            ny,
+            nz,
         };
         let mut next = 0u32;
         for i in 0..=nx {
             for j in 0..=ny {
                 for k in 0..=nz {
-                    let n = self.modules_at_corner([i, j, k]);
-                    if n > 0 {
-                        corner_id[corner_at(i, j, k)] = next;
+                    if self.modules_at_corner([i, j, k]) > 0 {
+                        let c = ids.corner_at(i, j, k);
+                        ids.corner[c] = next;
                         next += 1;
-                        lat.positions
-                            .push([i as f64 * l, j as f64 * l, k as f64 * l]);
-                        lat.mass_factor.push(n as f64 / 16.0);
                     }
                 }
             }
@@ -260,8 +309,35 @@ impl Body {
                     for k in 0..nz {
                         let idx = self.index([i, j, k]);
                         if self.present[idx] {
-                            centre_id[idx] = next;
+                            ids.centre[idx] = next;
                             next += 1;
+                        }
+                    }
+                }
+            }
+        }
+        ids
+    }
+
+    /// The nodes' positions and masses, in their numbering's order.
+    fn push_nodes(&self, ids: &NodeIds, lat: &mut Lattice) {
+        let [nx, ny, nz] = self.modules;
+        let l = self.module_size;
+        for i in 0..=nx {
+            for j in 0..=ny {
+                for k in 0..=nz {
+                    if ids.corner[ids.corner_at(i, j, k)] != NodeIds::NONE {
+                        lat.positions
+                            .push([i as f64 * l, j as f64 * l, k as f64 * l]);
+                        lat.mass_factor
+                            .push(self.modules_at_corner([i, j, k]) as f64 / 16.0);
+                    }
+                }
+            }
+            if i < nx {
+                for j in 0..ny {
+                    for k in 0..nz {
+                        if self.present[self.index([i, j, k])] {
                             lat.positions.push([
                                 (i as f64 + 0.5) * l,
                                 (j as f64 + 0.5) * l,
@@ -273,73 +349,131 @@ impl Body {
                 }
             }
         }
-        let push = |lat: &mut Lattice, a: u32, b: u32, f: Family, factor: f64| {
-            lat.ends.push([a.min(b), a.max(b)]);
-            lat.family.push(f);
-            lat.boundary_factor.push(factor);
-        };
-        let n = [nx, ny, nz];
-        for i in 0..=nx {
-            for j in 0..=ny {
-                for k in 0..=nz {
-                    let idx = [i, j, k];
-                    for axis in 0..3 {
-                        if idx[axis] == n[axis] {
-                            continue;
-                        }
-                        let count = self.modules_at_edge(idx, axis);
-                        if count == 0 {
-                            continue;
-                        }
-                        let mut to = idx;
-                        to[axis] += 1;
-                        push(
-                            &mut lat,
-                            corner_id[corner_at(i, j, k)],
-                            corner_id[corner_at(to[0], to[1], to[2])],
-                            Family::CornerNormal,
-                            count as f64 / 4.0,
-                        );
-                    }
-                }
+    }
+
+    /// The bars of slab `i` (those whose lower-numbered end is a corner node of the plane
+    /// `x = i L` or a centre node of the modules `i`), in order of their ends, to `emit`:
+    ///
+    /// - from a corner node: the corner-lattice normal bars along `+x`, `+y`, `+z` (the
+    ///   edges with a module around them, of factor `modules / 4`) and the diagonals to the
+    ///   centres of the present modules `i` around it (numbered after the plane's corners);
+    /// - from a centre node: the centre-lattice normal bars to the present modules at `+x`,
+    ///   `+y`, `+z` and the diagonals to the module's 4 corners in the plane `x = (i + 1) L`
+    ///   (its 4 corners at `x = i L` are numbered before it: those bars are theirs).
+    fn slab_bars(&self, ids: &NodeIds, i: usize, mut emit: impl FnMut(NewBar)) {
+        let [nx, ny, nz] = self.modules;
+        let n = self.modules;
+        // A node's bars, sorted by their other end (at most 7).
+        let mut own: Vec<NewBar> = Vec::with_capacity(8);
+        let mut flush = |own: &mut Vec<NewBar>| {
+            own.sort_unstable_by_key(|b| b.ends[1]);
+            for b in own.drain(..) {
+                emit(b);
             }
-        }
-        for i in 0..nx {
-            for j in 0..ny {
-                for k in 0..nz {
-                    let idx = [i, j, k];
-                    let c = centre_id[self.index(idx)];
-                    if c == NONE {
+        };
+        for j in 0..=ny {
+            for k in 0..=nz {
+                let a = ids.corner[ids.corner_at(i, j, k)];
+                if a == NodeIds::NONE {
+                    continue;
+                }
+                let idx = [i, j, k];
+                for axis in 0..3 {
+                    if idx[axis] == n[axis] {
                         continue;
                     }
-                    for axis in 0..3 {
-                        if idx[axis] + 1 < n[axis] {
-                            let mut to = idx;
-                            to[axis] += 1;
-                            let d = centre_id[self.index(to)];
-                            if d != NONE {
-                                push(&mut lat, c, d, Family::CentreNormal, 1.0);
-                            }
-                        }
+                    let count = self.modules_at_edge(idx, axis);
+                    if count == 0 {
+                        continue;
                     }
-                    for di in 0..2 {
-                        for dj in 0..2 {
-                            for dk in 0..2 {
-                                push(
-                                    &mut lat,
-                                    c,
-                                    corner_id[corner_at(i + di, j + dj, k + dk)],
-                                    Family::Diagonal,
-                                    1.0,
-                                );
+                    let mut to = idx;
+                    to[axis] += 1;
+                    own.push(NewBar::new(
+                        a,
+                        ids.corner[ids.corner_at(to[0], to[1], to[2])],
+                        Family::CornerNormal,
+                        count as f64 / 4.0,
+                    ));
+                }
+                if i < nx {
+                    for dj in 0..2 {
+                        for dk in 0..2 {
+                            let m = [i as i64, j as i64 - dj, k as i64 - dk];
+                            if self.has(m) {
+                                let c = ids.centre[self.index(m.map(|v| v as usize))];
+                                own.push(NewBar::new(a, c, Family::Diagonal, 1.0));
                             }
                         }
                     }
                 }
+                flush(&mut own);
             }
         }
-        crate::lattice::sort_bars(&mut lat);
-        lat
+        if i == nx {
+            return;
+        }
+        for j in 0..ny {
+            for k in 0..nz {
+                let idx = [i, j, k];
+                let c = ids.centre[self.index(idx)];
+                if c == NodeIds::NONE {
+                    continue;
+                }
+                for axis in 0..3 {
+                    if idx[axis] + 1 < n[axis] {
+                        let mut to = idx;
+                        to[axis] += 1;
+                        let d = ids.centre[self.index(to)];
+                        if d != NodeIds::NONE {
+                            own.push(NewBar::new(c, d, Family::CentreNormal, 1.0));
+                        }
+                    }
+                }
+                for dj in 0..2 {
+                    for dk in 0..2 {
+                        let corner = ids.corner[ids.corner_at(i + 1, j + dj, k + dk)];
+                        own.push(NewBar::new(c, corner, Family::Diagonal, 1.0));
+                    }
+                }
+                flush(&mut own);
+            }
+        }
+    }
+}
+
+/// The numbers of a body's nodes (`Body::node_ids`).
+struct NodeIds {
+    corner: Vec<u32>,
+    centre: Vec<u32>,
+    ny: usize,
+    nz: usize,
+}
+
+impl NodeIds {
+    /// An absent node.
+    const NONE: u32 = u32::MAX;
+
+    fn corner_at(&self, i: usize, j: usize, k: usize) -> usize {
+        (i * (self.ny + 1) + j) * (self.nz + 1) + k
+    }
+}
+
+/// A bar as `Body::slab_bars` makes it: its ends in increasing order, family and boundary
+/// factor.
+#[derive(Clone, Copy)]
+struct NewBar {
+    ends: [u32; 2],
+    family: Family,
+    factor: f64,
+}
+
+impl NewBar {
+    fn new(a: u32, b: u32, family: Family, factor: f64) -> NewBar {
+        NewBar {
+            ends: [a.min(b), a.max(b)],
+            family,
+            factor,
+        }
     }
 }
 
@@ -515,6 +649,175 @@ impl Body {
 mod tests {
     use super::*;
     use crate::lattice::BoxSpec;
+
+    /// The lattice of the body by the plain route: bars in generation order, then sorted
+    /// (the reference `Body::generate` is tested against).
+    fn generate_plain(body: &Body) -> Lattice {
+        let [nx, ny, nz] = body.modules;
+        let l = body.module_size;
+        // Numbering: absent nodes get NONE.
+        const NONE: u32 = u32::MAX;
+        let corner_plane = (ny + 1) * (nz + 1);
+        let mut corner_id = vec![NONE; (nx + 1) * corner_plane];
+        let mut centre_id = vec![NONE; nx * ny * nz];
+        let corner_at = |i: usize, j: usize, k: usize| (i * (ny + 1) + j) * (nz + 1) + k;
+        let mut lat = Lattice {
+            module_size: l,
+            ..Lattice::default()
+        };
+        let mut next = 0u32;
+        for i in 0..=nx {
+            for j in 0..=ny {
+                for k in 0..=nz {
+                    let n = body.modules_at_corner([i, j, k]);
+                    if n > 0 {
+                        corner_id[corner_at(i, j, k)] = next;
+                        next += 1;
+                        lat.positions
+                            .push([i as f64 * l, j as f64 * l, k as f64 * l]);
+                        lat.mass_factor.push(n as f64 / 16.0);
+                    }
+                }
+            }
+            if i < nx {
+                for j in 0..ny {
+                    for k in 0..nz {
+                        let idx = body.index([i, j, k]);
+                        if body.present[idx] {
+                            centre_id[idx] = next;
+                            next += 1;
+                            lat.positions.push([
+                                (i as f64 + 0.5) * l,
+                                (j as f64 + 0.5) * l,
+                                (k as f64 + 0.5) * l,
+                            ]);
+                            lat.mass_factor.push(0.5);
+                        }
+                    }
+                }
+            }
+        }
+        let push = |lat: &mut Lattice, a: u32, b: u32, f: Family, factor: f64| {
+            lat.ends.push([a.min(b), a.max(b)]);
+            lat.family.push(f);
+            lat.boundary_factor.push(factor);
+        };
+        let n = [nx, ny, nz];
+        for i in 0..=nx {
+            for j in 0..=ny {
+                for k in 0..=nz {
+                    let idx = [i, j, k];
+                    for axis in 0..3 {
+                        if idx[axis] == n[axis] {
+                            continue;
+                        }
+                        let count = body.modules_at_edge(idx, axis);
+                        if count == 0 {
+                            continue;
+                        }
+                        let mut to = idx;
+                        to[axis] += 1;
+                        push(
+                            &mut lat,
+                            corner_id[corner_at(i, j, k)],
+                            corner_id[corner_at(to[0], to[1], to[2])],
+                            Family::CornerNormal,
+                            count as f64 / 4.0,
+                        );
+                    }
+                }
+            }
+        }
+        for i in 0..nx {
+            for j in 0..ny {
+                for k in 0..nz {
+                    let idx = [i, j, k];
+                    let c = centre_id[body.index(idx)];
+                    if c == NONE {
+                        continue;
+                    }
+                    for axis in 0..3 {
+                        if idx[axis] + 1 < n[axis] {
+                            let mut to = idx;
+                            to[axis] += 1;
+                            let d = centre_id[body.index(to)];
+                            if d != NONE {
+                                push(&mut lat, c, d, Family::CentreNormal, 1.0);
+                            }
+                        }
+                    }
+                    for di in 0..2 {
+                        for dj in 0..2 {
+                            for dk in 0..2 {
+                                push(
+                                    &mut lat,
+                                    c,
+                                    corner_id[corner_at(i + di, j + dj, k + dk)],
+                                    Family::Diagonal,
+                                    1.0,
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        crate::lattice::sort_bars(&mut lat);
+        lat
+    }
+
+    #[test]
+    fn the_slab_by_slab_lattice_is_that_of_the_plain_route_on_any_body() {
+        // Random masks (a module kept with probability 0.3 to 0.9, from a fixed hash), a
+        // notched and a holed body, on 1 to 3 threads: the same nodes, masses, bars, families
+        // and factors, bit for bit, in the same order.
+        let hash = |seed: u64, i: u64| {
+            let mut z =
+                seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ i.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z ^= z >> 31;
+            z = z.wrapping_mul(0x94D0_49BB_1331_11EB);
+            (z >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut bodies = Vec::new();
+        for (seed, modules, keep) in [
+            (1, [4, 3, 5], 0.9),
+            (2, [6, 2, 3], 0.6),
+            (3, [3, 5, 4], 0.3),
+            (4, [1, 4, 4], 0.7),
+            (5, [9, 1, 1], 0.8),
+        ] {
+            let n = modules.iter().product::<usize>();
+            let mask = (0..n).map(|m| hash(seed, m as u64) < keep).collect();
+            bodies.push(Body::from_mask(modules, 0.1, mask).unwrap());
+        }
+        let mut notched = Body::full([12, 3, 4], 0.1).unwrap();
+        notched.remove_where(|c| (c[0] - 0.6).abs() < 0.06 && c[2] < 0.2);
+        bodies.push(notched);
+        let mut holed = Body::full([6, 6, 3], 0.1).unwrap();
+        holed.remove_where(|c| (c[0] - 0.3).powi(2) + (c[1] - 0.3).powi(2) < 0.02);
+        bodies.push(holed);
+        for body in &bodies {
+            let want = generate_plain(body);
+            assert!(want.bar_count() > 0);
+            for threads in 1..=3 {
+                let got = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| body.generate());
+                let what = format!(
+                    "{:?}, {} modules, {threads} threads",
+                    body.modules(),
+                    body.present_count()
+                );
+                assert_eq!(got.positions, want.positions, "{what}");
+                assert_eq!(got.mass_factor, want.mass_factor, "{what}");
+                assert_eq!(got.ends, want.ends, "{what}");
+                assert_eq!(got.family, want.family, "{what}");
+                assert_eq!(got.boundary_factor, want.boundary_factor, "{what}");
+            }
+        }
+    }
 
     #[test]
     fn a_full_box_is_the_box_generator_s_lattice() {
