@@ -86,6 +86,16 @@ fn main() {
         // A file-size limit makes writes fail with an error (exit 74) instead of killing us.
         libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
+    // Arrays of a MiB or more get pages of their own, returned to the system when freed: a
+    // fixed threshold (glibc otherwise raises it to the largest array freed, up to 32 MiB, and
+    // keeps what is freed below it for later), so that a study or `ldem scale verify` running
+    // case after case peaks at its largest case, not at that plus what the cases before it
+    // left (docs/performance.md, "What a run holds").
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: a malloc tuning call, before any thread starts.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
+    }
     let cli = match command()
         .try_get_matches()
         .and_then(|m| Cli::from_arg_matches(&m))
