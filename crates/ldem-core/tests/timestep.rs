@@ -382,26 +382,33 @@ fn assert_interior_row_bound(m: &ldem_core::material::Material, f: &Figures) {
     );
 }
 
-#[test]
-fn random_bar_moduli_and_perturbed_coordinates_exact_omega() {
+/// A box of `modules` of side `l`, material 1, its nodes moved by up to 0.05 L and each bar's
+/// E drawn in [0.5, 1.5] E, from the hash streams `seed` (positions) and `seed + 1` (E).
+fn moved_and_uneven(modules: [usize; 3], l: f64, seed: u64) -> Model {
     let m = material_1();
-    let l = 0.01;
-    let unit = m.wave_speed() / l;
-    let mut lat = lattice([4, 3, 2], l);
+    let mut lat = lattice(modules, l);
     for (i, p) in lat.positions.iter_mut().enumerate() {
         for a in 0..3 {
-            p[a] += 0.1 * l * (uniform(11, (3 * i + a) as u64) - 0.5);
+            p[a] += 0.1 * l * (uniform(seed, (3 * i + a) as u64) - 0.5);
         }
     }
     let fields = BarFields {
         young_modulus: Some(
             (0..lat.bar_count())
-                .map(|b| m.young_modulus * (0.5 + uniform(12, b as u64)))
+                .map(|b| m.young_modulus * (0.5 + uniform(seed + 1, b as u64)))
                 .collect(),
         ),
         fracture_energy: None,
     };
-    let model = Model::new(&lat, &m, &fields);
+    Model::new(&lat, &m, &fields)
+}
+
+#[test]
+fn random_bar_moduli_and_perturbed_coordinates_exact_omega() {
+    let m = material_1();
+    let l = 0.01;
+    let unit = m.wave_speed() / l;
+    let model = moved_and_uneven([4, 3, 2], l, 11);
     let free = vec![true; 3 * model.node_count()];
     check(
         "4x3x2 box, E per bar in [0.5, 1.5] E, nodes moved by up to 0.05 L",
@@ -701,21 +708,7 @@ fn the_gershgorin_bound_node_by_node_has_the_bits_of_the_pass_in_bar_order() {
     // 0.05 L, over several node blocks of the parallel sum.
     let m = material_1();
     let l = 0.01;
-    let mut lat = lattice([20, 10, 10], l);
-    for (i, p) in lat.positions.iter_mut().enumerate() {
-        for a in 0..3 {
-            p[a] += 0.1 * l * (uniform(21, (3 * i + a) as u64) - 0.5);
-        }
-    }
-    let fields = BarFields {
-        young_modulus: Some(
-            (0..lat.bar_count())
-                .map(|b| m.young_modulus * (0.5 + uniform(22, b as u64)))
-                .collect(),
-        ),
-        fracture_energy: None,
-    };
-    let grouped = Model::new(&lat, &m, &fields);
+    let grouped = moved_and_uneven([20, 10, 10], l, 21);
     assert!(
         grouped.node_count() > 2 * 2048,
         "{} nodes",
