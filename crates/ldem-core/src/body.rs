@@ -236,12 +236,11 @@ impl Body {
     /// their ends (as `lattice::sort_bars` would leave them), without a sort: the same lattice
     /// on any number of threads.
     pub fn generate(&self) -> Lattice {
-        let ids = self.node_ids();
         let mut lat = Lattice {
             module_size: self.module_size,
             ..Lattice::default()
         };
-        self.push_nodes(&ids, &mut lat);
+        let ids = self.number_nodes(&mut lat);
         // Bars per slab (counted first, so that every slab writes its own part of the arrays,
         // which are allocated once).
         let nx = self.modules[0];
@@ -283,10 +282,12 @@ impl Body {
         lat
     }
 
-    /// The number of every corner and centre node (corners indexed `(i (ny + 1) + j) (nz + 1)
-    /// + k`, centres as their module), [`NodeIds::NONE`] where the node is absent.
-    fn node_ids(&self) -> NodeIds {
+    /// The nodes, numbered in one pass: their positions and masses into `lat`, and the number
+    /// of every corner and centre node (corners indexed `(i (ny + 1) + j) (nz + 1) + k`,
+    /// centres as their module), [`NodeIds::NONE`] where the node is absent.
+    fn number_nodes(&self, lat: &mut Lattice) -> NodeIds {
         let [nx, ny, nz] = self.modules;
+        let l = self.module_size;
         let mut ids = NodeIds {
             corner: vec![NodeIds::NONE; (nx + 1) * (ny + 1) * (nz + 1)],
             centre: vec![NodeIds::NONE; nx * ny * nz],
@@ -297,10 +298,14 @@ impl Body {
         for i in 0..=nx {
             for j in 0..=ny {
                 for k in 0..=nz {
-                    if self.modules_at_corner([i, j, k]) > 0 {
+                    let n = self.modules_at_corner([i, j, k]);
+                    if n > 0 {
                         let c = ids.corner_at(i, j, k);
                         ids.corner[c] = next;
                         next += 1;
+                        lat.positions
+                            .push([i as f64 * l, j as f64 * l, k as f64 * l]);
+                        lat.mass_factor.push(n as f64 / 16.0);
                     }
                 }
             }
@@ -311,33 +316,6 @@ impl Body {
                         if self.present[idx] {
                             ids.centre[idx] = next;
                             next += 1;
-                        }
-                    }
-                }
-            }
-        }
-        ids
-    }
-
-    /// The nodes' positions and masses, in their numbering's order.
-    fn push_nodes(&self, ids: &NodeIds, lat: &mut Lattice) {
-        let [nx, ny, nz] = self.modules;
-        let l = self.module_size;
-        for i in 0..=nx {
-            for j in 0..=ny {
-                for k in 0..=nz {
-                    if ids.corner[ids.corner_at(i, j, k)] != NodeIds::NONE {
-                        lat.positions
-                            .push([i as f64 * l, j as f64 * l, k as f64 * l]);
-                        lat.mass_factor
-                            .push(self.modules_at_corner([i, j, k]) as f64 / 16.0);
-                    }
-                }
-            }
-            if i < nx {
-                for j in 0..ny {
-                    for k in 0..nz {
-                        if self.present[self.index([i, j, k])] {
                             lat.positions.push([
                                 (i as f64 + 0.5) * l,
                                 (j as f64 + 0.5) * l,
@@ -349,6 +327,7 @@ impl Body {
                 }
             }
         }
+        ids
     }
 
     /// The bars of slab `i` (those whose lower-numbered end is a corner node of the plane
@@ -441,7 +420,7 @@ impl Body {
     }
 }
 
-/// The numbers of a body's nodes (`Body::node_ids`).
+/// The numbers of a body's nodes (`Body::number_nodes`).
 struct NodeIds {
     corner: Vec<u32>,
     centre: Vec<u32>,

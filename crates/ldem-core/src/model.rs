@@ -206,7 +206,12 @@ pub fn bar_constants(
     fields: &BarFields,
     b: usize,
 ) -> BarConstants {
-    constants_with(&material.constants(), lattice, material, fields, b)
+    constants_of(
+        &material.constants(),
+        lattice.module_size,
+        material,
+        BarInputs::of(lattice, material, fields, b),
+    )
 }
 
 /// What a bar's constants depend on besides the material: its family, its own `E` and
@@ -245,22 +250,6 @@ impl BarInputs {
             && self.factor.to_bits() == o.factor.to_bits()
             && self.l0.to_bits() == o.l0.to_bits()
     }
-}
-
-/// [`bar_constants`] with the lattice constants of the material computed once.
-fn constants_with(
-    c: &crate::material::LatticeConstants,
-    lattice: &Lattice,
-    material: &Material,
-    fields: &BarFields,
-    b: usize,
-) -> BarConstants {
-    constants_of(
-        c,
-        lattice.module_size,
-        material,
-        BarInputs::of(lattice, material, fields, b),
-    )
 }
 
 /// The constants of a bar of module size `l` from its [`BarInputs`].
