@@ -633,49 +633,16 @@ mod tests {
     /// (the reference `Body::generate` is tested against).
     fn generate_plain(body: &Body) -> Lattice {
         let [nx, ny, nz] = body.modules;
-        let l = body.module_size;
-        // Numbering: absent nodes get NONE.
-        const NONE: u32 = u32::MAX;
-        let corner_plane = (ny + 1) * (nz + 1);
-        let mut corner_id = vec![NONE; (nx + 1) * corner_plane];
-        let mut centre_id = vec![NONE; nx * ny * nz];
-        let corner_at = |i: usize, j: usize, k: usize| (i * (ny + 1) + j) * (nz + 1) + k;
+        // The nodes as `generate` numbers them (one numbering for both routes; the box test
+        // checks it against the box generator's).
         let mut lat = Lattice {
-            module_size: l,
+            module_size: body.module_size,
             ..Lattice::default()
         };
-        let mut next = 0u32;
-        for i in 0..=nx {
-            for j in 0..=ny {
-                for k in 0..=nz {
-                    let n = body.modules_at_corner([i, j, k]);
-                    if n > 0 {
-                        corner_id[corner_at(i, j, k)] = next;
-                        next += 1;
-                        lat.positions
-                            .push([i as f64 * l, j as f64 * l, k as f64 * l]);
-                        lat.mass_factor.push(n as f64 / 16.0);
-                    }
-                }
-            }
-            if i < nx {
-                for j in 0..ny {
-                    for k in 0..nz {
-                        let idx = body.index([i, j, k]);
-                        if body.present[idx] {
-                            centre_id[idx] = next;
-                            next += 1;
-                            lat.positions.push([
-                                (i as f64 + 0.5) * l,
-                                (j as f64 + 0.5) * l,
-                                (k as f64 + 0.5) * l,
-                            ]);
-                            lat.mass_factor.push(0.5);
-                        }
-                    }
-                }
-            }
-        }
+        let ids = body.number_nodes(&mut lat);
+        let (corner_id, centre_id) = (&ids.corner, &ids.centre);
+        let corner_at = |i: usize, j: usize, k: usize| ids.corner_at(i, j, k);
+        const NONE: u32 = NodeIds::NONE;
         let push = |lat: &mut Lattice, a: u32, b: u32, f: Family, factor: f64| {
             lat.ends.push([a.min(b), a.max(b)]);
             lat.family.push(f);
