@@ -1196,16 +1196,49 @@ pub fn run(
     )
 }
 
+/// The positions at `t_n` of a step and the reference positions, node by node.
+pub type ColumnPositions<'a> = (&'a [[f64; 3]], &'a [[f64; 3]]);
+
+/// What a run loop steps: a [`Solver`] of a whole lattice, or one part of a lattice whose
+/// reports are the whole's ([`crate::part::Distributed`]).
+pub trait Stepping {
+    /// Takes one step; with `sample` the report carries the bar sums at `t_n`.
+    fn step(&mut self, sample: bool) -> StepReport;
+    /// Steps taken.
+    fn steps(&self) -> u64;
+    /// `t_n` \[s\].
+    fn time(&self) -> f64;
+    /// The positions at `t_n` of the last step and the reference positions of the whole
+    /// lattice, for a test's extra history columns; `None` where a part does not hold them
+    /// (a run in parts refuses such tests before its first step).
+    fn positions_for_columns(&self) -> Option<ColumnPositions<'_>>;
+}
+
+impl Stepping for Solver {
+    fn step(&mut self, sample: bool) -> StepReport {
+        Solver::step(self, sample)
+    }
+    fn steps(&self) -> u64 {
+        Solver::steps(self)
+    }
+    fn time(&self) -> f64 {
+        Solver::time(self)
+    }
+    fn positions_for_columns(&self) -> Option<ColumnPositions<'_>> {
+        Some((self.previous_positions(), &self.model().positions))
+    }
+}
+
 /// What a run loop reports to: polled before every step, told of every history row.
-pub trait Monitor {
+pub trait Monitor<S: ?Sized = Solver> {
     /// Polled before every step with the solver and the run state (a checkpoint taken here
     /// resumes exactly); `false` stops the run (interrupted).
-    fn keep_going(&mut self, solver: &Solver, state: &RunState) -> bool;
+    fn keep_going(&mut self, solver: &S, state: &RunState) -> bool;
     /// A history row, or a thinning of the rows.
     fn event(&mut self, event: Event<'_>);
     /// The bars that reached their peak or broke in the step from `t_n` (step `step`, time
     /// `time`), in bar order; `solver` is after the step (the bars' new states).
-    fn bar_events(&mut self, _step: u64, _time: f64, _events: &[BarEvent], _solver: &Solver) {}
+    fn bar_events(&mut self, _step: u64, _time: f64, _events: &[BarEvent], _solver: &S) {}
 }
 
 struct Closures<K, O>(K, O);
@@ -1242,13 +1275,13 @@ pub fn run_from(
 
 /// Runs (or continues) a test from `state`, reporting to `monitor`; `state` holds the run's
 /// bookkeeping after its last step when it returns.
-pub fn run_monitored(
-    solver: &mut Solver,
+pub fn run_monitored<S: Stepping>(
+    solver: &mut S,
     test: &Experiment,
     stop: &StopRule,
     sampling: Sampling,
     state: &mut RunState,
-    monitor: &mut impl Monitor,
+    monitor: &mut impl Monitor<S>,
 ) -> Result<(Responses, StopReason), Box<(NumericalError, Responses)>> {
     let max_rows = sampling.max_rows.max(2);
     let RunState {
@@ -1347,14 +1380,10 @@ pub fn run_monitored(
             r.damaged_bars = bars.damaged;
             r.broken_bars = bars.broken;
             r.strain_at_end = strain;
-            let extra = if test.extra_columns {
-                test.column_values(
-                    &report,
-                    solver.previous_positions(),
-                    &solver.model().positions,
-                )
-            } else {
-                Vec::new()
+            let extra = match (test.extra_columns, solver.positions_for_columns()) {
+                (true, Some((x, x0))) => test.column_values(&report, x, x0),
+                (true, None) => vec![f64::NAN; test.columns().len()],
+                (false, _) => Vec::new(),
             };
             let s = Sample {
                 step: n,

@@ -246,6 +246,11 @@ pub(crate) struct Ctx<'a> {
     pub(crate) eps_p_min: f64,
     /// The largest `j - i` of the model's bars (`Solver::reach`).
     pub(crate) reach: usize,
+    /// What turns the model's index of a stepped bar into its index in the whole lattice
+    /// (`global = local + bar_base`, wrapping; 0 for a whole lattice, `Solver::bar_base`):
+    /// the energy lanes ([`LANES`]) go by the whole lattice's index, so that a part of it
+    /// sums its bars as the whole does.
+    pub(crate) bar_base: usize,
 }
 
 /// Bars per chunk of the vector kernels: the force sums' ring is sized for it
@@ -525,7 +530,7 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
             }
             if SAMPLE {
                 energy.enter(&mut out.energy, i);
-                energy.add(b_lo + k0 + k, el[k]);
+                energy.add((b_lo + k0 + k).wrapping_add(ctx.bar_base), el[k]);
             }
             acc[0] += fb[0];
             acc[1] += fb[1];
@@ -955,12 +960,15 @@ mod simd {
 
     /// The lanes of `super::BlockEnergy` in a register: lane `k` holds the bars `g` with
     /// `g - b_lo = k` modulo 4 (`b_lo` the range's first bar, so the lanes of [`LANES`]
-    /// rotated by `b_lo % 4`); the block is known from the bar index and the block's last bar.
+    /// rotated by `(b_lo + bar_base) % 4`); the block is known from the bar index and the block's last bar.
     #[derive(Clone, Copy)]
     pub(super) struct LaneEnergy {
         lo: usize,
         hi: usize,
         b_lo: usize,
+        /// `Ctx::bar_base`: lane `k` holds the bars of index `b_lo + bar_base + k` modulo 4
+        /// in the whole lattice.
+        bar_base: usize,
         block: usize,
         /// One past the last bar of `block`.
         end: usize,
@@ -975,6 +983,7 @@ mod simd {
                 lo,
                 hi,
                 b_lo: ctx.bar_start[lo] as usize,
+                bar_base: ctx.bar_base,
                 block: 0,
                 end: ctx.bar_start[(lo + NODE_BLOCK).min(hi)] as usize,
                 elastic: _mm256_setzero_pd(),
@@ -1026,7 +1035,7 @@ mod simd {
             let e = lanes(self.elastic);
             let mut r = [0.0; LANES];
             for (k, &e) in e.iter().enumerate() {
-                r[(self.b_lo + k) % LANES] = e;
+                r[(self.b_lo.wrapping_add(self.bar_base) + k) % LANES] = e;
             }
             if let Some(s) = sums.get_mut(self.block) {
                 *s = lane_total(&r);

@@ -52,6 +52,7 @@ pub mod lattice;
 pub mod law;
 pub mod material;
 pub mod model;
+pub mod part;
 pub mod solver;
 pub mod tension;
 pub mod timestep;

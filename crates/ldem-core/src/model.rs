@@ -85,7 +85,7 @@ impl BarTable {
             fracture_area: self.fracture_area[c],
         }
     }
-    fn push(&mut self, k: BarConstants) {
+    pub(crate) fn push(&mut self, k: BarConstants) {
         self.family.push(k.family);
         self.l0.push(k.l0);
         self.ea.push(k.ea);

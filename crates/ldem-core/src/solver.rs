@@ -274,6 +274,17 @@ pub struct Solver {
     damaged: Vec<u32>,
     /// How many bars are broken (`BarState::is_broken`): kept from the break events.
     broken: usize,
+    /// The nodes this solver advances, `own.0..own.1`: all of them, or a part's own nodes
+    /// ([`crate::part`]); the others are its halo, whose positions come from the parts that
+    /// own them.
+    own: (usize, usize),
+    /// The bars `0..halo_bars`, a part's halo bars: bars of another part whose second end is
+    /// one of this part's nodes. They are evaluated for that end only; their states follow
+    /// their owner's (the same law from the same strain).
+    halo_bars: usize,
+    /// `global = local + bar_base` (wrapping) for the bars from `halo_bars` on: their index
+    /// in the whole lattice (0 for a whole lattice).
+    bar_base: usize,
 }
 
 /// Damaged bars per chunk of the sampled fracture energy: each chunk summed in bar order (in
@@ -282,6 +293,69 @@ pub const DAMAGED_CHUNK: usize = 4096;
 
 /// Nodes per block: the unit of the kinetic-energy sums and of the split between threads.
 pub const NODE_BLOCK: usize = 1024;
+
+/// Splits the nodes `lo..hi` into `parts` contiguous ranges of whole blocks of
+/// [`NODE_BLOCK`] nodes counted from `lo` (the last ends at `hi`; some may be empty), balanced
+/// by the count of the bars whose first end they hold (`bar_start[i]..bar_start[i + 1]` are
+/// node `i`'s). The split of a step between threads, and of a lattice between parts.
+pub fn split_nodes(bar_start: &[u32], lo: usize, hi: usize, parts: usize) -> Vec<(usize, usize)> {
+    let b0 = bar_start[lo] as usize;
+    let nb = bar_start[hi] as usize - b0;
+    let mut out = Vec::with_capacity(parts);
+    let mut a = lo;
+    for k in 1..=parts {
+        let target = b0 + nb * k / parts;
+        let mut e = a;
+        while e < hi && (bar_start[e] as usize) < target {
+            e = (e + NODE_BLOCK).min(hi);
+        }
+        if k == parts {
+            e = hi;
+        }
+        out.push((a, e));
+        a = e;
+    }
+    out
+}
+
+/// The reaction of each group of `loading` and the external work increment of the step from
+/// `t` (the centred increment of the prescribed displacements times the constrained nodes'
+/// force sums `held`, one per constraint); `constraint(g, k)` is the constraint of the `k`-th
+/// node of group `g`.
+pub(crate) fn reactions_of(
+    loading: &Loading,
+    held: &[ForceSum],
+    constraint: impl Fn(usize, usize) -> u32,
+    t: f64,
+    dt: f64,
+) -> (Vec<[f64; 3]>, f64) {
+    let r = &loading.ramp;
+    let ds = 0.5 * (r.s(t + dt) - r.s(t - dt));
+    let mut work = 0.0;
+    for (c, f) in loading.constraints.iter().zip(held) {
+        for a in 0..3 {
+            if c.mask & (1 << a) != 0 {
+                work -= f[a] * c.amplitude[a] * ds;
+            }
+        }
+    }
+    let reactions = loading
+        .groups
+        .iter()
+        .enumerate()
+        .map(|(g, nodes)| {
+            let mut sum = [0.0; 3];
+            for k in 0..nodes.len() {
+                let f = held[constraint(g, k) as usize];
+                for a in 0..3 {
+                    sum[a] += f[a];
+                }
+            }
+            sum
+        })
+        .collect();
+    (reactions, work)
+}
 
 /// Per-range output of the fused pass. Each range's thread writes its own (the counters of a
 /// sampled step every chunk of bars, the kinetic sums through the vectors' headers): aligned
@@ -414,9 +488,66 @@ impl Solver {
             crossing_state: Vec::new(),
             outs: Vec::new(),
             kernel: Kernel::Auto,
+            own: (0, nn),
+            halo_bars: 0,
+            bar_base: 0,
         };
         solver.recount();
         Ok(solver)
+    }
+
+    /// A solver of a part of a lattice ([`crate::part`]): `model` holds the part's nodes and
+    /// its halo, its bars the part's halo bars (`0..halo_bars`, first ends below `own.0`,
+    /// second ends in `own`) and then its own (first ends in `own`); `bar_base` turns the
+    /// index of an own bar into the whole lattice's (`global = local + bar_base`, wrapping).
+    /// The loading's constraints must be on own nodes.
+    pub fn new_part(
+        model: Model,
+        loading: Loading,
+        dt: f64,
+        own: (usize, usize),
+        halo_bars: usize,
+        bar_base: usize,
+    ) -> Result<Solver, SolverError> {
+        let mut s = Solver::new(model, loading, dt)?;
+        let nn = s.model.node_count();
+        if own.0 > own.1 || own.1 > nn {
+            return Err(SolverError::BadLoading(format!(
+                "own nodes {}..{} of a part of {nn} nodes",
+                own.0, own.1
+            )));
+        }
+        let nb = s.model.bar_count();
+        if s.bar_start[own.0] as usize != halo_bars || s.bar_start[own.1] as usize != nb {
+            return Err(SolverError::BadLoading(format!(
+                "a part's bars must be its {halo_bars} halo bars (first ends below node {}) and then its own (first ends in {}..{})",
+                own.0, own.0, own.1
+            )));
+        }
+        for &[i, j] in &s.model.ends[..halo_bars] {
+            if !(own.0..own.1).contains(&(j as usize)) {
+                return Err(SolverError::BadLoading(format!(
+                    "halo bar ({i}, {j}) does not end on an own node ({}..{})",
+                    own.0, own.1
+                )));
+            }
+        }
+        if let Some(c) = s
+            .loading
+            .constraints
+            .iter()
+            .find(|c| !(own.0..own.1).contains(&(c.node as usize)))
+        {
+            return Err(SolverError::BadLoading(format!(
+                "node {} is constrained but not one of the part's own nodes {}..{}",
+                c.node, own.0, own.1
+            )));
+        }
+        s.own = own;
+        s.halo_bars = halo_bars;
+        s.bar_base = bar_base;
+        s.recount();
+        Ok(s)
     }
 
     /// The damaged bars and the broken count from the bar states (after they were set other
@@ -426,13 +557,14 @@ impl Solver {
         self.own_state = (0..self.secant.len())
             .map(|b| u8::from(!self.has_undamaged_state(b)))
             .collect();
-        self.damaged = (0..self.secant.len())
+        // A part's halo bars are counted by the parts that own them.
+        let own = self.halo_bars..self.secant.len();
+        self.damaged = own
+            .clone()
             .filter(|&b| self.eps_max[b] > m.eps_p(b))
             .map(|b| b as u32)
             .collect();
-        self.broken = (0..self.secant.len())
-            .filter(|&b| self.eps_max[b] >= m.eps_r(b))
-            .count();
+        self.broken = own.filter(|&b| self.eps_max[b] >= m.eps_r(b)).count();
     }
 
     /// Whether bar `b`'s secant and largest strain are its entry's `EA` and `eps_p`, bit for
@@ -579,27 +711,13 @@ impl Solver {
     /// Splits the nodes into one contiguous range of whole blocks per thread, balanced by bar
     /// count. Only the work split depends on the thread count, never the arithmetic.
     fn partition_for(&mut self, threads: usize) {
-        let nn = self.model.node_count();
-        let blocks = nn.div_ceil(NODE_BLOCK).max(1);
+        let (own_lo, own_hi) = self.own;
+        let blocks = (own_hi - own_lo).div_ceil(NODE_BLOCK).max(1);
         let parts = threads.clamp(1, blocks);
         if self.partition.len() == parts {
             return;
         }
-        let nb = self.model.bar_count();
-        let mut out = Vec::with_capacity(parts);
-        let mut lo = 0usize;
-        for k in 1..=parts {
-            let target = nb * k / parts;
-            let mut hi = lo;
-            while hi < nn && (self.bar_start[hi] as usize) < target {
-                hi = (hi + NODE_BLOCK).min(nn);
-            }
-            if k == parts {
-                hi = nn;
-            }
-            out.push((lo, hi));
-            lo = hi;
-        }
+        let out = split_nodes(&self.bar_start, own_lo, own_hi, parts);
         self.crossing_bars = out
             .iter()
             .map(|&(lo, hi)| {
@@ -636,25 +754,8 @@ impl Solver {
     /// damaged and broken flags from the force, strain and new state it has just computed
     /// (a crossing bar by its own range only): no second pass over the bars.
     pub fn step(&mut self, sample: bool) -> StepReport {
-        self.partition_for(rayon::current_num_threads());
         let t = self.time();
-        let (s0, s1) = (self.loading.ramp.s(t), self.loading.ramp.s(t + self.dt));
-        for (list, snap) in self
-            .crossing_bars
-            .iter()
-            .zip(self.crossing_state.iter_mut())
-        {
-            snap.clear();
-            snap.extend(
-                list.iter()
-                    .map(|&b| (self.secant[b as usize], self.eps_max[b as usize])),
-            );
-        }
-        if sample {
-            self.fused_pass::<true>(s0, s1);
-        } else {
-            self.fused_pass::<false>(s0, s1);
-        }
+        self.pass(sample);
         let mut kinetic2 = 0.0;
         // Ranges are in bar order: their lists one after the other are too; and their node
         // blocks one after the other are the blocks in order.
@@ -703,6 +804,118 @@ impl Solver {
         self.damping += self.model.damping * self.dt * kinetic2;
         self.step += 1;
         report
+    }
+
+    /// The fused pass of a step from `t_n` (the forces at `x_n`, the new positions in
+    /// `x_next`, the ranges' outputs in `self.outs`), then a part's halo bars' states.
+    fn pass(&mut self, sample: bool) {
+        self.partition_for(rayon::current_num_threads());
+        let t = self.time();
+        let (s0, s1) = (self.loading.ramp.s(t), self.loading.ramp.s(t + self.dt));
+        for (list, snap) in self
+            .crossing_bars
+            .iter()
+            .zip(self.crossing_state.iter_mut())
+        {
+            snap.clear();
+            snap.extend(
+                list.iter()
+                    .map(|&b| (self.secant[b as usize], self.eps_max[b as usize])),
+            );
+        }
+        if sample {
+            self.fused_pass::<true>(s0, s1);
+        } else {
+            self.fused_pass::<false>(s0, s1);
+        }
+        self.follow_halo_bars();
+    }
+
+    /// A part's halo bars take the step their owner takes: the law from the strain at `x_n`
+    /// and the state before the step, which gives the owner's new state bit for bit (the
+    /// kernels equal the plain law). Their events are the owner's.
+    fn follow_halo_bars(&mut self) {
+        let m = &self.model;
+        let mut unused = Vec::new();
+        for b in 0..self.halo_bars {
+            let [i, j] = m.ends[b];
+            Self::eval_bar(
+                self.x[i as usize],
+                self.x[j as usize],
+                m.l0(b),
+                m.ea(b),
+                &mut self.secant[b],
+                &mut self.eps_max[b],
+                m.eps_p(b),
+                m.eps_r(b),
+                b,
+                &mut unused,
+                m.softening,
+            );
+            unused.clear();
+        }
+    }
+
+    /// Takes one step of a part of a lattice ([`crate::part`]): the step of [`Solver::step`]
+    /// on the own nodes, returning what the part contributes to the whole lattice's report
+    /// (the halo's new positions must then come from their owners before the next step).
+    pub fn step_part(&mut self, sample: bool) -> crate::part::PartStep {
+        self.pass(sample);
+        let mut out = crate::part::PartStep::default();
+        let mut events = Vec::new();
+        for o in &mut self.outs {
+            events.append(&mut o.events);
+            out.held.extend(o.held.iter().copied());
+            out.kinetic.extend_from_slice(&o.kinetic);
+            if sample {
+                out.elastic.extend_from_slice(&o.energy);
+            }
+        }
+        self.note_events(&events);
+        if sample {
+            let m = &self.model;
+            out.fracture = self
+                .damaged
+                .par_iter()
+                .map(|&b| {
+                    let b = b as usize;
+                    law::dissipated(&m.params(b), &self.bar_state(b), m.l0(b))
+                })
+                .collect();
+        }
+        out.damaged = self.damaged.len() as u64;
+        out.broken = self.broken as u64;
+        out.events = events
+            .into_iter()
+            .map(|e| BarEvent {
+                bar: (e.bar as usize).wrapping_add(self.bar_base) as u32,
+                kind: e.kind,
+            })
+            .collect();
+        std::mem::swap(&mut self.x, &mut self.x_next);
+        self.step += 1;
+        out
+    }
+
+    /// The own nodes (all of them for a whole lattice).
+    pub fn own_nodes(&self) -> (usize, usize) {
+        self.own
+    }
+
+    /// The positions `x_n` of nodes `from..to`, to set a part's halo (nodes outside its own
+    /// ones) from their owners; `None` if the range reaches into the own nodes or past the
+    /// last node.
+    pub fn halo_positions_mut(&mut self, from: usize, to: usize) -> Option<&mut [[f64; 3]]> {
+        let (lo, hi) = self.own;
+        let outside = to <= lo || from >= hi;
+        (from <= to && to <= self.x.len() && outside).then(|| &mut self.x[from..to])
+    }
+
+    /// Replaces the positions `x_{n-1}` that [`Solver::previous_positions`] returns (a state
+    /// gathered from the parts of a lattice, whose outputs use them).
+    pub fn set_previous_positions(&mut self, x: Vec<[f64; 3]>) {
+        assert_eq!(x.len(), self.x_next.len(), "one position per node");
+        self.x_next = x;
     }
 
     /// Evaluates one bar at positions `x`: the force vector on its first end, with the state
@@ -757,19 +970,25 @@ impl Solver {
             constraints: &self.loading.constraints,
             eps_p_min: self.eps_p_min,
             reach: self.reach,
+            bar_base: self.bar_base,
         };
         let bar_start = &self.bar_start;
+        let (own_lo, hb) = (self.own.0, self.halo_bars);
+        let halo_state: (&[f64], &[f64]);
         let mut outs = std::mem::take(&mut self.outs);
         outs.resize_with(parts.len(), RangeOut::default);
         // Disjoint mutable pieces per range.
         let mut pieces = Vec::with_capacity(parts.len());
         {
-            let mut xn = &mut self.x_next[..];
-            let mut v = &mut self.v[..];
+            let mut xn = &mut self.x_next[own_lo..];
+            let mut v = &mut self.v[own_lo..];
             let mut rings = self.rings.iter_mut();
-            let mut se = &mut self.secant[..];
-            let mut em = &mut self.eps_max[..];
-            let mut own = &mut self.own_state[..];
+            let (halo_se, own_se) = self.secant.split_at_mut(hb);
+            let (halo_em, own_em) = self.eps_max.split_at_mut(hb);
+            halo_state = (&*halo_se, &*halo_em);
+            let mut se = own_se;
+            let mut em = own_em;
+            let mut own = &mut self.own_state[hb..];
             for &(lo, hi) in &parts {
                 let nn = hi - lo;
                 let nb = (bar_start[hi] - bar_start[lo]) as usize;
@@ -815,6 +1034,32 @@ impl Solver {
                 let m = ctx.m;
                 // Their events belong to the range that owns them.
                 let mut unused = Vec::new();
+                // A part's halo bars first (the lowest bar indices), from their states
+                // before the step (`follow_halo_bars` updates them after the pass).
+                for (b, (&se0, &em0)) in halo_state.0.iter().zip(halo_state.1).enumerate() {
+                    let [i, j] = m.ends[b];
+                    let j = j as usize;
+                    if (piece.lo..piece.hi).contains(&j) {
+                        let (mut se, mut em) = (se0, em0);
+                        let fb = Self::eval_bar(
+                            ctx.x[i as usize],
+                            ctx.x[j],
+                            m.l0(b),
+                            m.ea(b),
+                            &mut se,
+                            &mut em,
+                            m.eps_p(b),
+                            m.eps_r(b),
+                            b,
+                            &mut unused,
+                            m.softening,
+                        );
+                        let fj = piece.f.get_mut(j);
+                        fj[0] -= fb[0];
+                        fj[1] -= fb[1];
+                        fj[2] -= fb[2];
+                    }
+                }
                 for (list, snap) in crossing_bars[..k].iter().zip(&crossing_state[..k]) {
                     for (&b, &(se0, em0)) in list.iter().zip(snap) {
                         let b = b as usize;
@@ -874,34 +1119,15 @@ impl Solver {
     /// Reactions of the groups at `t_n` and the external work increment over
     /// `[t_n - dt/2, t_n + dt/2]`: `-f_n . amplitude (s(t_{n+1}) - s(t_{n-1})) / 2`.
     fn reactions(&self) -> (Vec<[f64; 3]>, f64) {
-        let t = self.time();
-        let r = &self.loading.ramp;
-        let ds = 0.5 * (r.s(t + self.dt) - r.s(t - self.dt));
-        let mut work = 0.0;
-        for (c, f) in self.loading.constraints.iter().zip(&self.held) {
-            for a in 0..3 {
-                if c.mask & (1 << a) != 0 {
-                    work -= f[a] * c.amplitude[a] * ds;
-                }
-            }
-        }
-        let reactions = self
-            .loading
-            .groups
-            .iter()
-            .map(|g| {
-                let mut sum = [0.0; 3];
-                for &i in g {
-                    // Every reaction node is constrained (`Solver::new`).
-                    let f = self.held[self.node_constraint[i as usize] as usize];
-                    for a in 0..3 {
-                        sum[a] += f[a];
-                    }
-                }
-                sum
-            })
-            .collect();
-        (reactions, work)
+        let groups = &self.loading.groups;
+        // Every reaction node is constrained (`Solver::new`).
+        reactions_of(
+            &self.loading,
+            &self.held,
+            |g, k| self.node_constraint[groups[g][k] as usize],
+            self.time(),
+            self.dt,
+        )
     }
 
     /// One step by the plain method: bars scatter their forces into the nodes in bar order and

@@ -147,17 +147,6 @@ fn every_kernel_equals_plain_kernel_bit_for_bit() {
     );
 }
 
-/// A deterministic uniform number in [0, 1) from an index (splitmix64).
-fn uniform(seed: u64, i: u64) -> f64 {
-    let mut z = seed
-        .wrapping_add(i.wrapping_mul(0x9E37_79B9_7F4A_7C15))
-        .wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (z >> 11) as f64 / (1u64 << 53) as f64
-}
-
 #[test]
 fn every_kernel_on_1_2_3_threads_equals_plain_on_a_varied_multi_block_lattice() {
     // A 24 x 8 x 8 box has 3561 nodes: four node blocks of the partition (1024 nodes each), so
@@ -165,40 +154,11 @@ fn every_kernel_on_1_2_3_threads_equals_plain_on_a_varied_multi_block_lattice() 
     // one take the crossing-bar path (evaluated by both ranges). E and Gf vary per bar by
     // +-30 % and +-40 %, and the reference coordinates by +-5 % of L, so that no two bars are
     // alike and damage is spread along the prism, across the range boundaries.
-    let m = material_1();
-    let l = 0.02;
-    let modules = [24, 8, 8];
-    let mut lattice = BoxSpec {
-        modules,
-        module_size: l,
-    }
-    .generate();
-    let nn = lattice.node_count();
+    let (model, setup, dt) = varied();
+    let nn = model.node_count();
+    let nb = model.bar_count();
     assert!(nn > 3 * NODE_BLOCK, "{nn} nodes");
-    // The end faces and their constraints from the regular box (by node index); then every
-    // node is moved.
-    let setup = TensionSetup::new(&lattice, 4.0, 0.0, Lateral::Free);
-    for (i, p) in lattice.positions.iter_mut().enumerate() {
-        for a in 0..3 {
-            p[a] += 0.05 * l * (uniform(1, (3 * i + a) as u64) - 0.5) * 2.0;
-        }
-    }
-    let nb = lattice.bar_count();
-    let fields = BarFields {
-        young_modulus: Some(
-            (0..nb)
-                .map(|b| m.young_modulus * (1.0 + 0.6 * (uniform(2, b as u64) - 0.5)))
-                .collect(),
-        ),
-        fracture_energy: Some(
-            (0..nb)
-                .map(|b| m.fracture_energy * (1.0 + 0.8 * (uniform(3, b as u64) - 0.5)))
-                .collect(),
-        ),
-    };
-    let model = Model::new(&lattice, &m, &fields);
     assert_eq!(model.unstable_bars().0, 0);
-    let dt = 0.9 * 2.0 / timestep::gershgorin(&model);
     let make = || Solver::new(model.clone(), setup.loading.clone(), dt).unwrap();
     let mut plain = make();
     let pools: Vec<rayon::ThreadPool> = (1..=3)

@@ -1,5 +1,5 @@
 //! Shared builders for the physics tests.
-#![allow(dead_code)]
+#![allow(dead_code, clippy::needless_range_loop)]
 
 use ldem_core::lattice::{BoxSpec, Lattice};
 use ldem_core::material::{FractureArea, Material, PeakStrain};
@@ -133,4 +133,50 @@ pub fn to_failure() -> StopRule {
         at_failure: true,
         failure_fraction: 0.01,
     }
+}
+
+/// A uniform number in [0, 1) from a seed and an index (splitmix64).
+pub fn uniform(seed: u64, i: u64) -> f64 {
+    let mut z = seed
+        .wrapping_add(i.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        .wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// A varied lattice: 24 x 8 x 8 modules (3,561 nodes, four node
+/// blocks), coordinates moved by up to 5 % of L, E and Gf varying per bar, pulled fast enough
+/// to damage and break bars across every block boundary within the steps run.
+pub fn varied() -> (Model, TensionSetup, f64) {
+    let m = material_1();
+    let l = 0.02;
+    let mut lattice = BoxSpec {
+        modules: [24, 8, 8],
+        module_size: l,
+    }
+    .generate();
+    let setup = TensionSetup::new(&lattice, 4.0, 0.0, Lateral::Free);
+    for (i, p) in lattice.positions.iter_mut().enumerate() {
+        for a in 0..3 {
+            p[a] += 0.05 * l * (uniform(1, (3 * i + a) as u64) - 0.5) * 2.0;
+        }
+    }
+    let nb = lattice.bar_count();
+    let fields = BarFields {
+        young_modulus: Some(
+            (0..nb)
+                .map(|b| m.young_modulus * (1.0 + 0.6 * (uniform(2, b as u64) - 0.5)))
+                .collect(),
+        ),
+        fracture_energy: Some(
+            (0..nb)
+                .map(|b| m.fracture_energy * (1.0 + 0.8 * (uniform(3, b as u64) - 0.5)))
+                .collect(),
+        ),
+    };
+    let model = Model::new(&lattice, &m, &fields);
+    let dt = 0.9 * 2.0 / timestep::gershgorin(&model);
+    (model, setup, dt)
 }

@@ -1,0 +1,676 @@
+//! A lattice in parts: each part steps its own nodes and bars, with a halo of the nodes its
+//! bars reach, and the parts' contributions combine into the step report of the whole lattice,
+//! bit for bit (`docs/parallel.md`).
+//!
+//! A part owns a contiguous range of nodes `lo..hi` that starts on a block of
+//! [`NODE_BLOCK`] nodes (so that its kinetic and elastic block sums are the whole lattice's
+//! blocks) and the bars whose first end it owns. Its model holds the nodes `base..end`:
+//! below `lo` the first ends of the other parts' bars that end on its nodes (its *halo bars*,
+//! evaluated for that end only, as the threaded solver evaluates a bar that crosses from one
+//! thread's range into the next), above `hi` the second ends of its own bars. After each
+//! step the halo's new positions come from the parts that own them ([`HaloPlan`]), and the
+//! parts' [`PartStep`]s, taken in part order, give the report ([`Assembly::combine`]): the
+//! block sums one after the other, the events and the damaged bars' terms in bar order, the
+//! reactions from the constrained nodes' sums. No sum depends on the number of parts.
+//!
+//! The transport between parts is a [`Transport`]: threads of one process in the tests, MPI
+//! ranks in `ldem-mpi`.
+
+use crate::experiment::{ColumnPositions, Stepping};
+use crate::model::{BarTable, Model};
+use crate::solver::{
+    BarEvent, BarEventKind, BarSums, DAMAGED_CHUNK, ForceSum, Loading, NODE_BLOCK, Solver,
+    SolverError, StepReport, reactions_of, split_nodes,
+};
+use rayon::prelude::*;
+
+/// Why a lattice cannot be split as asked.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PartError {
+    /// More parts than blocks of nodes.
+    #[error(
+        "{parts} parts of a lattice of {nodes} nodes: each part needs at least one block of {NODE_BLOCK} nodes, so at most {blocks} parts"
+    )]
+    TooManyParts {
+        parts: usize,
+        nodes: usize,
+        blocks: usize,
+    },
+    /// No part at all.
+    #[error("a lattice in 0 parts")]
+    NoParts,
+    /// The part's solver refused it.
+    #[error("{0}")]
+    Solver(#[from] SolverError),
+    /// A part's step could not be read back (a transport that mangled it).
+    #[error("a part's step report is damaged: {0}")]
+    Damaged(String),
+}
+
+/// One part of a lattice: where its nodes and bars lie in the whole.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Part {
+    /// The part's index (0 for the first nodes).
+    pub index: usize,
+    /// The whole lattice's index of the part model's node 0 (the lowest halo node).
+    pub base: usize,
+    /// The own nodes `lo..hi` (whole lattice's indices).
+    pub lo: usize,
+    pub hi: usize,
+    /// One past the highest node of the part's model.
+    pub end: usize,
+    /// The part model's first bars: the halo bars.
+    pub halo_bars: usize,
+    /// The whole lattice's index of the first own bar (own bars are `bar_lo..bar_hi`).
+    pub bar_lo: usize,
+    pub bar_hi: usize,
+    /// The whole loading's index of each of the part loading's constraints.
+    pub constraints: Vec<u32>,
+}
+
+/// Splits a lattice into `parts` parts of whole node blocks, balanced by bar count (as the
+/// threads of a step are): the own node ranges, in order.
+pub fn split(model: &Model, parts: usize) -> Result<Vec<(usize, usize)>, PartError> {
+    let nn = model.node_count();
+    let blocks = nn.div_ceil(NODE_BLOCK);
+    if parts == 0 {
+        return Err(PartError::NoParts);
+    }
+    if parts > blocks.max(1) {
+        return Err(PartError::TooManyParts {
+            parts,
+            nodes: nn,
+            blocks,
+        });
+    }
+    let bar_start = bar_start(model);
+    let mut out = split_nodes(&bar_start, 0, nn, parts);
+    // Balancing by bars may leave a part empty (a lattice whose bars crowd a few blocks):
+    // then every part takes one block more evenly, by nodes.
+    if out.iter().any(|&(lo, hi)| lo == hi) && nn > 0 {
+        out = (0..parts)
+            .map(|k| {
+                let lo = (blocks * k / parts * NODE_BLOCK).min(nn);
+                let hi = if k + 1 == parts {
+                    nn
+                } else {
+                    (blocks * (k + 1) / parts * NODE_BLOCK).min(nn)
+                };
+                (lo, hi)
+            })
+            .collect();
+    }
+    Ok(out)
+}
+
+fn bar_start(model: &Model) -> Vec<u32> {
+    let nn = model.node_count();
+    let mut bar_start = vec![0u32; nn + 1];
+    for e in &model.ends {
+        bar_start[e[0] as usize + 1] += 1;
+    }
+    for i in 0..nn {
+        bar_start[i + 1] += bar_start[i];
+    }
+    bar_start
+}
+
+/// The model and loading of the part that owns nodes `lo..hi` of `model` (bars sorted, as a
+/// [`Solver`] needs them), with where it lies in the whole. Reaction groups stay with the
+/// whole ([`Assembly`]).
+pub fn part_of(
+    model: &Model,
+    loading: &Loading,
+    index: usize,
+    lo: usize,
+    hi: usize,
+) -> (Model, Loading, Part) {
+    let ends = &model.ends;
+    // Own bars: first end in lo..hi (contiguous, the bars being sorted by first end).
+    let bar_lo = ends.partition_point(|e| (e[0] as usize) < lo);
+    let bar_hi = ends.partition_point(|e| (e[0] as usize) < hi);
+    // Halo bars: first end below lo, second end in lo..hi, in bar order.
+    let halo: Vec<usize> = (0..bar_lo)
+        .into_par_iter()
+        .filter(|&b| (lo..hi).contains(&(ends[b][1] as usize)))
+        .collect();
+    let base = halo
+        .iter()
+        .map(|&b| ends[b][0] as usize)
+        .min()
+        .unwrap_or(lo);
+    let end = ends[bar_lo..bar_hi]
+        .iter()
+        .map(|e| e[1] as usize + 1)
+        .max()
+        .unwrap_or(hi)
+        .max(hi);
+    let bars: Vec<usize> = halo.iter().copied().chain(bar_lo..bar_hi).collect();
+    // The part's table: the entries its bars use, in the order of first use.
+    let mut remap = vec![u32::MAX; model.table.len()];
+    let mut table = BarTable::default();
+    let class = bars
+        .iter()
+        .map(|&b| {
+            let c = model.class[b] as usize;
+            if remap[c] == u32::MAX {
+                remap[c] = table.len() as u32;
+                table.push(model.table.get(c));
+            }
+            remap[c]
+        })
+        .collect();
+    let part_model = Model {
+        positions: model.positions[base..end].to_vec(),
+        mass: model.mass[base..end].to_vec(),
+        ends: bars
+            .iter()
+            .map(|&b| [ends[b][0] - base as u32, ends[b][1] - base as u32])
+            .collect(),
+        class,
+        table,
+        damping: model.damping,
+        softening: model.softening,
+    };
+    let mut constraints = Vec::new();
+    let mut ids = Vec::new();
+    for (k, c) in loading.constraints.iter().enumerate() {
+        if (lo..hi).contains(&(c.node as usize)) {
+            let mut c = *c;
+            c.node -= base as u32;
+            constraints.push(c);
+            ids.push(k as u32);
+        }
+    }
+    let part_loading = Loading {
+        constraints,
+        ramp: loading.ramp,
+        groups: Vec::new(),
+    };
+    (
+        part_model,
+        part_loading,
+        Part {
+            index,
+            base,
+            lo,
+            hi,
+            end,
+            halo_bars: halo.len(),
+            bar_lo,
+            bar_hi,
+            constraints: ids,
+        },
+    )
+}
+
+impl Part {
+    /// The part's solver, from [`part_of`]'s model and loading and the whole's time step.
+    pub fn solver(&self, model: Model, loading: Loading, dt: f64) -> Result<Solver, PartError> {
+        Ok(Solver::new_part(
+            model,
+            loading,
+            dt,
+            (self.lo - self.base, self.hi - self.base),
+            self.halo_bars,
+            self.bar_lo.wrapping_sub(self.halo_bars),
+        )?)
+    }
+}
+
+/// What one part contributes to a step's report ([`Solver::step_part`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PartStep {
+    /// `sum m |v|^2` per node block of the own nodes, in block order.
+    pub kinetic: Vec<f64>,
+    /// On a sampled step, the elastic energy per node block of the own bars' first ends.
+    pub elastic: Vec<f64>,
+    /// The own bars' events, in bar order (whole lattice's bar indices).
+    pub events: Vec<BarEvent>,
+    /// The constrained own nodes' force sums: the part loading's constraint index and the sum
+    /// ([`Part::constraints`] gives the whole loading's index).
+    pub held: Vec<(u32, ForceSum)>,
+    /// On a sampled step, the fracture energy of each damaged own bar, in bar order.
+    pub fracture: Vec<f64>,
+    /// Damaged and broken own bars.
+    pub damaged: u64,
+    pub broken: u64,
+}
+
+impl PartStep {
+    /// The step as bytes (little-endian; floats by their bits), for a transport.
+    pub fn encode(&self) -> Vec<u8> {
+        let mut b = Vec::with_capacity(
+            48 + 8 * (self.kinetic.len() + self.elastic.len() + self.fracture.len())
+                + 5 * self.events.len()
+                + 36 * self.held.len(),
+        );
+        for n in [
+            self.kinetic.len(),
+            self.elastic.len(),
+            self.events.len(),
+            self.held.len(),
+            self.fracture.len(),
+        ] {
+            b.extend_from_slice(&(n as u64).to_le_bytes());
+        }
+        b.extend_from_slice(&self.damaged.to_le_bytes());
+        b.extend_from_slice(&self.broken.to_le_bytes());
+        for v in self.kinetic.iter().chain(&self.elastic) {
+            b.extend_from_slice(&v.to_bits().to_le_bytes());
+        }
+        for e in &self.events {
+            b.extend_from_slice(&e.bar.to_le_bytes());
+            b.push(match e.kind {
+                BarEventKind::Peak => 0,
+                BarEventKind::Break => 1,
+            });
+        }
+        for (k, f) in &self.held {
+            b.extend_from_slice(&k.to_le_bytes());
+            for v in f {
+                b.extend_from_slice(&v.to_bits().to_le_bytes());
+            }
+        }
+        for v in &self.fracture {
+            b.extend_from_slice(&v.to_bits().to_le_bytes());
+        }
+        b
+    }
+
+    /// A step from [`PartStep::encode`]'s bytes.
+    pub fn decode(bytes: &[u8]) -> Result<PartStep, PartError> {
+        let mut r = Reader { b: bytes, at: 0 };
+        let mut n = [0usize; 5];
+        for v in &mut n {
+            *v = r.u64()? as usize;
+        }
+        let damaged = r.u64()?;
+        let broken = r.u64()?;
+        let mut s = PartStep {
+            damaged,
+            broken,
+            ..PartStep::default()
+        };
+        s.kinetic = (0..n[0]).map(|_| r.f64()).collect::<Result<_, _>>()?;
+        s.elastic = (0..n[1]).map(|_| r.f64()).collect::<Result<_, _>>()?;
+        for _ in 0..n[2] {
+            let bar = r.u32()?;
+            let kind = match r.take(1)?[0] {
+                0 => BarEventKind::Peak,
+                1 => BarEventKind::Break,
+                k => return Err(PartError::Damaged(format!("event kind {k}"))),
+            };
+            s.events.push(BarEvent { bar, kind });
+        }
+        for _ in 0..n[3] {
+            let k = r.u32()?;
+            let mut f = [0.0; 4];
+            for v in &mut f {
+                *v = r.f64()?;
+            }
+            s.held.push((k, f));
+        }
+        s.fracture = (0..n[4]).map(|_| r.f64()).collect::<Result<_, _>>()?;
+        if r.at != bytes.len() {
+            return Err(PartError::Damaged(format!(
+                "{} bytes left over of {}",
+                bytes.len() - r.at,
+                bytes.len()
+            )));
+        }
+        Ok(s)
+    }
+}
+
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl Reader<'_> {
+    fn take(&mut self, n: usize) -> Result<&[u8], PartError> {
+        let s = self
+            .b
+            .get(self.at..self.at + n)
+            .ok_or_else(|| PartError::Damaged(format!("{} bytes end early", self.b.len())))?;
+        self.at += n;
+        Ok(s)
+    }
+    fn u64(&mut self) -> Result<u64, PartError> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+    }
+    fn u32(&mut self) -> Result<u32, PartError> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap()))
+    }
+    fn f64(&mut self) -> Result<f64, PartError> {
+        Ok(f64::from_bits(self.u64()?))
+    }
+}
+
+/// The whole lattice's bookkeeping, the same in every part: the loading with its reaction
+/// groups, and the running work and damping that [`Solver::step`] keeps.
+#[derive(Clone, Debug)]
+pub struct Assembly {
+    loading: Loading,
+    /// Per reaction group, its nodes' constraint indices.
+    group_constraints: Vec<Vec<u32>>,
+    held: Vec<ForceSum>,
+    dt: f64,
+    damping_factor: f64,
+    work: f64,
+    damping: f64,
+    step: u64,
+}
+
+impl Assembly {
+    /// For the whole lattice's loading, time step and damping factor `Df`.
+    pub fn new(loading: Loading, dt: f64, damping_factor: f64) -> Assembly {
+        let mut constraint_of = std::collections::HashMap::new();
+        for (k, c) in loading.constraints.iter().enumerate() {
+            constraint_of.insert(c.node, k as u32);
+        }
+        let group_constraints = loading
+            .groups
+            .iter()
+            .map(|g| {
+                g.iter()
+                    .map(|i| constraint_of.get(i).copied().unwrap_or(u32::MAX))
+                    .collect()
+            })
+            .collect();
+        Assembly {
+            held: vec![[0.0; 4]; loading.constraints.len()],
+            loading,
+            group_constraints,
+            dt,
+            damping_factor,
+            work: 0.0,
+            damping: 0.0,
+            step: 0,
+        }
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// `t_n = n dt`.
+    pub fn time(&self) -> f64 {
+        self.step as f64 * self.dt
+    }
+
+    /// The report of the step from `t_n` from the parts' steps in part order, as
+    /// [`Solver::step`] of the whole lattice gives it (the same operations in the same order);
+    /// `constraints[k]` is part `k`'s [`Part::constraints`].
+    pub fn combine(
+        &mut self,
+        parts: &[PartStep],
+        constraints: &[&[u32]],
+        sample: bool,
+    ) -> StepReport {
+        let t = self.time();
+        let mut kinetic2 = 0.0;
+        let mut events = Vec::new();
+        let mut sums = BarSums::default();
+        for (p, ids) in parts.iter().zip(constraints) {
+            events.extend_from_slice(&p.events);
+            for &(k, f) in &p.held {
+                self.held[ids[k as usize] as usize] = f;
+            }
+            for k in &p.kinetic {
+                kinetic2 += k;
+            }
+            if sample {
+                for e in &p.elastic {
+                    sums.elastic += e;
+                }
+            }
+        }
+        if sample {
+            // `Solver::fracture_energy`: chunks of the damaged bars in bar order.
+            let terms: Vec<f64> = parts
+                .iter()
+                .flat_map(|p| p.fracture.iter().copied())
+                .collect();
+            let chunk_sums: Vec<f64> = terms
+                .par_chunks(DAMAGED_CHUNK)
+                .map(|c| {
+                    let mut s = 0.0;
+                    for &v in c {
+                        s += v;
+                    }
+                    s
+                })
+                .collect();
+            for c in chunk_sums {
+                sums.fracture += c;
+            }
+            sums.damaged = parts.iter().map(|p| p.damaged as usize).sum();
+            sums.broken = parts.iter().map(|p| p.broken as usize).sum();
+        }
+        let newly_damaged = events
+            .iter()
+            .filter(|e| e.kind == BarEventKind::Peak)
+            .count();
+        let (reactions, dwork) = reactions_of(
+            &self.loading,
+            &self.held,
+            |g, k| self.group_constraints[g][k],
+            t,
+            self.dt,
+        );
+        let report = StepReport {
+            time: t,
+            reactions,
+            kinetic: 0.5 * kinetic2,
+            work: self.work + 0.5 * dwork,
+            damping: self.damping + 0.5 * self.damping_factor * self.dt * kinetic2,
+            newly_damaged,
+            events,
+            bars: sample.then_some(sums),
+        };
+        self.work += dwork;
+        self.damping += self.damping_factor * self.dt * kinetic2;
+        self.step += 1;
+        report
+    }
+}
+
+/// Which halo positions a part receives from which part, and which of its own it sends:
+/// `(peer, from, to)` in the whole lattice's node indices, peers in increasing order.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct HaloPlan {
+    pub receive: Vec<(usize, usize, usize)>,
+    pub send: Vec<(usize, usize, usize)>,
+}
+
+impl HaloPlan {
+    /// Part `k`'s plan among `parts` (every part's [`Part`], in order).
+    pub fn of(parts: &[Part], k: usize) -> HaloPlan {
+        let me = &parts[k];
+        let overlap = |a: (usize, usize), b: (usize, usize)| {
+            let (lo, hi) = (a.0.max(b.0), a.1.min(b.1));
+            (lo < hi).then_some((lo, hi))
+        };
+        let mut plan = HaloPlan::default();
+        for (q, other) in parts.iter().enumerate() {
+            if q == k {
+                continue;
+            }
+            for want in [(me.base, me.lo), (me.hi, me.end)] {
+                if let Some((lo, hi)) = overlap(want, (other.lo, other.hi)) {
+                    plan.receive.push((q, lo, hi));
+                }
+            }
+            for theirs in [(other.base, other.lo), (other.hi, other.end)] {
+                if let Some((lo, hi)) = overlap(theirs, (me.lo, me.hi)) {
+                    plan.send.push((q, lo, hi));
+                }
+            }
+        }
+        plan
+    }
+}
+
+/// How parts talk: every part calls the same methods in the same order.
+pub trait Transport {
+    /// Sends each `(peer, values)` and returns, for each `(peer, count)` of `receive`, the
+    /// `count` values that peer sent this part (in the order of `receive`).
+    fn exchange(
+        &mut self,
+        send: Vec<(usize, Vec<f64>)>,
+        receive: &[(usize, usize)],
+    ) -> Vec<Vec<f64>>;
+    /// Every part's `mine`, in part order.
+    fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>>;
+}
+
+/// One part of a lattice stepping with the others through a transport: its [`Stepping`]
+/// reports are the whole lattice's, the same in every part.
+pub struct Distributed<T: Transport> {
+    /// The part's solver (its nodes numbered from [`Part::base`]).
+    pub solver: Solver,
+    /// Every part, in order; this one is `parts[index]`.
+    pub parts: Vec<Part>,
+    pub index: usize,
+    plan: HaloPlan,
+    assembly: Assembly,
+    transport: T,
+}
+
+impl<T: Transport> Distributed<T> {
+    /// Part `index` of `model` split as `ranges` ([`split`]), with the whole loading, time step
+    /// and transport. Every part must be given the same model, loading, time step and ranges.
+    pub fn new(
+        model: &Model,
+        loading: &Loading,
+        dt: f64,
+        ranges: &[(usize, usize)],
+        index: usize,
+        transport: T,
+    ) -> Result<Distributed<T>, PartError> {
+        let mut mine = None;
+        let mut parts = Vec::with_capacity(ranges.len());
+        for (k, &(lo, hi)) in ranges.iter().enumerate() {
+            if k == index {
+                let (m, l, p) = part_of(model, loading, k, lo, hi);
+                mine = Some((m, l));
+                parts.push(p);
+            } else {
+                parts.push(part_extent(model, loading, k, lo, hi));
+            }
+        }
+        let (m, l) = mine.ok_or(PartError::NoParts)?;
+        let solver = parts[index].solver(m, l, dt)?;
+        Ok(Distributed {
+            solver,
+            plan: HaloPlan::of(&parts, index),
+            parts,
+            index,
+            assembly: Assembly::new(loading.clone(), dt, model.damping),
+            transport,
+        })
+    }
+
+    /// The transport.
+    pub fn transport(&mut self) -> &mut T {
+        &mut self.transport
+    }
+
+    /// Sends the own positions the other parts' halos hold and receives this part's halo.
+    fn exchange_halo(&mut self) {
+        let base = self.parts[self.index].base;
+        let x = self.solver.positions();
+        let send = self
+            .plan
+            .send
+            .iter()
+            .map(|&(q, lo, hi)| (q, x[lo - base..hi - base].as_flattened().to_vec()))
+            .collect();
+        let receive: Vec<(usize, usize)> = self
+            .plan
+            .receive
+            .iter()
+            .map(|&(q, lo, hi)| (q, 3 * (hi - lo)))
+            .collect();
+        let got = self.transport.exchange(send, &receive);
+        for (&(_, lo, hi), v) in self.plan.receive.iter().zip(got) {
+            if let Some(h) = self.solver.halo_positions_mut(lo - base, hi - base) {
+                for (x, c) in h.iter_mut().zip(v.chunks_exact(3)) {
+                    *x = [c[0], c[1], c[2]];
+                }
+            }
+        }
+    }
+
+    /// One step: the part's, the halo exchanged, the report combined from every part's.
+    pub fn try_step(&mut self, sample: bool) -> Result<StepReport, PartError> {
+        let mine = self.solver.step_part(sample);
+        self.exchange_halo();
+        let all = self.transport.all_gather(mine.encode());
+        let steps = all
+            .iter()
+            .map(|b| PartStep::decode(b))
+            .collect::<Result<Vec<_>, _>>()?;
+        let ids: Vec<&[u32]> = self.parts.iter().map(|p| &p.constraints[..]).collect();
+        Ok(self.assembly.combine(&steps, &ids, sample))
+    }
+}
+
+/// Where part `k` (own nodes `lo..hi`) lies, without building its model.
+fn part_extent(model: &Model, loading: &Loading, index: usize, lo: usize, hi: usize) -> Part {
+    let ends = &model.ends;
+    let bar_lo = ends.partition_point(|e| (e[0] as usize) < lo);
+    let bar_hi = ends.partition_point(|e| (e[0] as usize) < hi);
+    let (base, halo_bars) = ends[..bar_lo]
+        .par_iter()
+        .filter(|e| (lo..hi).contains(&(e[1] as usize)))
+        .map(|e| (e[0] as usize, 1usize))
+        .reduce(|| (lo, 0), |a, b| (a.0.min(b.0), a.1 + b.1));
+    let end = ends[bar_lo..bar_hi]
+        .iter()
+        .map(|e| e[1] as usize + 1)
+        .max()
+        .unwrap_or(hi)
+        .max(hi);
+    Part {
+        index,
+        base,
+        lo,
+        hi,
+        end,
+        halo_bars,
+        bar_lo,
+        bar_hi,
+        constraints: (0..loading.constraints.len() as u32)
+            .filter(|&k| (lo..hi).contains(&(loading.constraints[k as usize].node as usize)))
+            .collect(),
+    }
+}
+
+impl<T: Transport> Stepping for Distributed<T> {
+    fn step(&mut self, sample: bool) -> StepReport {
+        match self.try_step(sample) {
+            Ok(r) => r,
+            // Only a transport that damages the bytes gets here; the report is then NaN, which
+            // the run loop takes as a numerical failure and ends the run.
+            Err(_) => StepReport {
+                time: self.assembly.time(),
+                kinetic: f64::NAN,
+                reactions: vec![[f64::NAN; 3]; self.assembly.loading.groups.len()],
+                ..StepReport::default()
+            },
+        }
+    }
+    fn steps(&self) -> u64 {
+        self.assembly.steps()
+    }
+    fn time(&self) -> f64 {
+        self.assembly.time()
+    }
+    fn positions_for_columns(&self) -> Option<ColumnPositions<'_>> {
+        None
+    }
+}
