@@ -808,6 +808,21 @@ impl Experiment {
         self.load(report) / self.stress_divisor
     }
 
+    /// The nodes the gauges read, sorted, each once (none without extra columns).
+    pub fn gauge_nodes(&self) -> Vec<u32> {
+        if !self.extra_columns {
+            return Vec::new();
+        }
+        let mut n: Vec<u32> = self
+            .gauges
+            .iter()
+            .flat_map(|g| g.a.iter().chain(&g.b).copied())
+            .collect();
+        n.sort_unstable();
+        n.dedup();
+        n
+    }
+
     /// Names of the test's own history columns (empty for tension): `load`, `displacement`,
     /// the gauges, and `reaction_<set>_<axis>` for each prescribed axis of each reported set.
     pub fn columns(&self) -> Vec<String> {
@@ -830,12 +845,22 @@ impl Experiment {
     /// Values of [`Experiment::columns`] at a step: `x` the positions the step's forces were
     /// computed on and `x0` the reference positions.
     pub fn column_values(&self, report: &StepReport, x: &[[f64; 3]], x0: &[[f64; 3]]) -> Vec<f64> {
+        self.column_values_with(report, |i| (x[i as usize], x0[i as usize]))
+    }
+
+    /// [`Experiment::column_values`] with node `i`'s positions `(x, x0)` from `position(i)`
+    /// (every node of [`Experiment::gauge_nodes`] is asked for).
+    pub fn column_values_with(
+        &self,
+        report: &StepReport,
+        position: impl Fn(u32) -> ([f64; 3], [f64; 3]),
+    ) -> Vec<f64> {
         if !self.extra_columns {
             return Vec::new();
         }
         let mut v = vec![self.load(report), self.displacement(report.time)];
         for g in &self.gauges {
-            v.push(gauge_value(g, x, x0));
+            v.push(gauge_value_with(g, &position));
         }
         for (group, &s) in self.reported.iter().enumerate() {
             for a in 0..3 {
@@ -850,11 +875,17 @@ impl Experiment {
 
 /// A gauge's value: mean displacement of `b` minus that of `a` along its axis.
 pub fn gauge_value(g: &Gauge, x: &[[f64; 3]], x0: &[[f64; 3]]) -> f64 {
+    gauge_value_with(g, |i| (x[i as usize], x0[i as usize]))
+}
+
+/// [`gauge_value`] with node `i`'s positions `(x, x0)` from `position(i)`.
+pub fn gauge_value_with(g: &Gauge, position: impl Fn(u32) -> ([f64; 3], [f64; 3])) -> f64 {
     let a = g.axis.index();
     let mean = |nodes: &[u32]| {
         let mut s = 0.0;
         for &i in nodes {
-            s += x[i as usize][a] - x0[i as usize][a];
+            let (x, x0) = position(i);
+            s += x[a] - x0[a];
         }
         s / nodes.len().max(1) as f64
     };
@@ -1196,9 +1227,6 @@ pub fn run(
     )
 }
 
-/// The positions at `t_n` of a step and the reference positions, node by node.
-pub type ColumnPositions<'a> = (&'a [[f64; 3]], &'a [[f64; 3]]);
-
 /// What a run loop steps: a [`Solver`] of a whole lattice, or one part of a lattice whose
 /// reports are the whole's ([`crate::part::Distributed`]).
 pub trait Stepping {
@@ -1208,10 +1236,9 @@ pub trait Stepping {
     fn steps(&self) -> u64;
     /// `t_n` \[s\].
     fn time(&self) -> f64;
-    /// The positions at `t_n` of the last step and the reference positions of the whole
-    /// lattice, for a test's extra history columns; `None` where a part does not hold them
-    /// (a run in parts refuses such tests before its first step).
-    fn positions_for_columns(&self) -> Option<ColumnPositions<'_>>;
+    /// The test's extra history columns ([`Experiment::column_values`]) of the last step,
+    /// whose report is `report` (the positions its forces were computed on).
+    fn column_values(&mut self, test: &Experiment, report: &StepReport) -> Vec<f64>;
 }
 
 impl Stepping for Solver {
@@ -1224,8 +1251,8 @@ impl Stepping for Solver {
     fn time(&self) -> f64 {
         Solver::time(self)
     }
-    fn positions_for_columns(&self) -> Option<ColumnPositions<'_>> {
-        Some((self.previous_positions(), &self.model().positions))
+    fn column_values(&mut self, test: &Experiment, report: &StepReport) -> Vec<f64> {
+        test.column_values(report, self.previous_positions(), &self.model().positions)
     }
 }
 
@@ -1380,10 +1407,10 @@ pub fn run_monitored<S: Stepping>(
             r.damaged_bars = bars.damaged;
             r.broken_bars = bars.broken;
             r.strain_at_end = strain;
-            let extra = match (test.extra_columns, solver.positions_for_columns()) {
-                (true, Some((x, x0))) => test.column_values(&report, x, x0),
-                (true, None) => vec![f64::NAN; test.columns().len()],
-                (false, _) => Vec::new(),
+            let extra = if test.extra_columns {
+                solver.column_values(test, &report)
+            } else {
+                Vec::new()
             };
             let s = Sample {
                 step: n,

@@ -16,11 +16,11 @@
 //! The transport between parts is a [`Transport`]: threads of one process in the tests, MPI
 //! ranks in `ldem-mpi`.
 
-use crate::experiment::{ColumnPositions, Stepping};
+use crate::experiment::{Experiment, Stepping};
 use crate::model::{BarTable, Model};
 use crate::solver::{
     BarEvent, BarEventKind, BarSums, DAMAGED_CHUNK, ForceSum, Loading, NODE_BLOCK, Solver,
-    SolverError, StepReport, reactions_of, split_nodes,
+    SolverError, SolverState, StepReport, reactions_of, split_nodes,
 };
 use rayon::prelude::*;
 
@@ -66,6 +66,8 @@ pub struct Part {
     pub bar_hi: usize,
     /// The whole loading's index of each of the part loading's constraints.
     pub constraints: Vec<u32>,
+    /// The whole lattice's index of each halo bar (the part model's bars `0..halo_bars`).
+    pub halo_ids: Vec<u32>,
 }
 
 /// Splits a lattice into `parts` parts of whole node blocks, balanced by bar count (as the
@@ -200,6 +202,7 @@ pub fn part_of(
             bar_lo,
             bar_hi,
             constraints: ids,
+            halo_ids: halo.iter().map(|&b| b as u32).collect(),
         },
     )
 }
@@ -227,6 +230,9 @@ pub struct PartStep {
     pub elastic: Vec<f64>,
     /// The own bars' events, in bar order (whole lattice's bar indices).
     pub events: Vec<BarEvent>,
+    /// Each event's bar state after the step, `(secant, eps_max)` (a catalogue of the events
+    /// needs it).
+    pub states: Vec<(f64, f64)>,
     /// The constrained own nodes' force sums: the part loading's constraint index and the sum
     /// ([`Part::constraints`] gives the whole loading's index).
     pub held: Vec<(u32, ForceSum)>,
@@ -242,7 +248,7 @@ impl PartStep {
     pub fn encode(&self) -> Vec<u8> {
         let mut b = Vec::with_capacity(
             48 + 8 * (self.kinetic.len() + self.elastic.len() + self.fracture.len())
-                + 5 * self.events.len()
+                + 21 * self.events.len()
                 + 36 * self.held.len(),
         );
         for n in [
@@ -259,12 +265,14 @@ impl PartStep {
         for v in self.kinetic.iter().chain(&self.elastic) {
             b.extend_from_slice(&v.to_bits().to_le_bytes());
         }
-        for e in &self.events {
+        for (e, st) in self.events.iter().zip(&self.states) {
             b.extend_from_slice(&e.bar.to_le_bytes());
             b.push(match e.kind {
                 BarEventKind::Peak => 0,
                 BarEventKind::Break => 1,
             });
+            b.extend_from_slice(&st.0.to_bits().to_le_bytes());
+            b.extend_from_slice(&st.1.to_bits().to_le_bytes());
         }
         for (k, f) in &self.held {
             b.extend_from_slice(&k.to_le_bytes());
@@ -302,6 +310,7 @@ impl PartStep {
                 k => return Err(PartError::Damaged(format!("event kind {k}"))),
             };
             s.events.push(BarEvent { bar, kind });
+            s.states.push((r.f64()?, r.f64()?));
         }
         for _ in 0..n[3] {
             let k = r.u32()?;
@@ -525,6 +534,8 @@ pub trait Transport {
     ) -> Vec<Vec<f64>>;
     /// Every part's `mine`, in part order.
     fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>>;
+    /// Every part's `mine` in part order at part 0, `None` at the others.
+    fn gather(&mut self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>>;
 }
 
 /// One part of a lattice stepping with the others through a transport: its [`Stepping`]
@@ -579,6 +590,11 @@ impl<T: Transport> Distributed<T> {
         &mut self.transport
     }
 
+    /// The transport, the part dropped.
+    pub fn into_transport(self) -> T {
+        self.transport
+    }
+
     /// Sends the own positions the other parts' halos hold and receives this part's halo.
     fn exchange_halo(&mut self) {
         let base = self.parts[self.index].base;
@@ -619,6 +635,121 @@ impl<T: Transport> Distributed<T> {
     }
 }
 
+/// A whole lattice's state gathered from its parts ([`Distributed::gather_state`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Gathered {
+    /// What [`Solver::state`] of the whole would give.
+    pub state: SolverState,
+    /// What [`Solver::previous_positions`] of the whole would give.
+    pub previous: Vec<[f64; 3]>,
+}
+
+impl<T: Transport> Distributed<T> {
+    /// The whole lattice's state, gathered at part 0 from every part's own nodes and bars
+    /// (`None` at the other parts; every part must call it at the same step): the state of
+    /// [`Solver::state`] and the positions of [`Solver::previous_positions`].
+    pub fn gather_state(&mut self) -> Result<Option<Gathered>, PartError> {
+        let p = &self.parts[self.index];
+        let s = &self.solver;
+        let (nodes, bars) = (
+            p.lo - p.base..p.hi - p.base,
+            p.halo_bars..s.model().bar_count(),
+        );
+        let mut b = Vec::with_capacity(72 * nodes.len() + 16 * bars.len());
+        let put = |b: &mut Vec<u8>, v: f64| b.extend_from_slice(&v.to_bits().to_le_bytes());
+        for x in [s.positions(), s.velocities(), s.previous_positions()] {
+            for c in x[nodes.clone()].iter().flatten() {
+                put(&mut b, *c);
+            }
+        }
+        for k in bars {
+            let st = s.bar_state(k);
+            put(&mut b, st.secant);
+            put(&mut b, st.eps_max);
+        }
+        let Some(all) = self.transport.gather(b) else {
+            return Ok(None);
+        };
+        let nn = self.parts.last().map_or(0, |p| p.hi);
+        let nb = self.parts.last().map_or(0, |p| p.bar_hi);
+        let mut state = SolverState {
+            step: self.assembly.steps(),
+            x: Vec::with_capacity(nn),
+            v: Vec::with_capacity(nn),
+            secant: Vec::with_capacity(nb),
+            eps_max: Vec::with_capacity(nb),
+            work: self.assembly.work,
+            damping: self.assembly.damping,
+        };
+        let mut prev = Vec::with_capacity(nn);
+        for (p, bytes) in self.parts.iter().zip(&all) {
+            let (n, m) = (p.hi - p.lo, p.bar_hi - p.bar_lo);
+            if bytes.len() != 8 * (9 * n + 2 * m) {
+                return Err(PartError::Damaged(format!(
+                    "part {}'s state is {} bytes, not {} for {n} nodes and {m} bars",
+                    p.index,
+                    bytes.len(),
+                    8 * (9 * n + 2 * m)
+                )));
+            }
+            let v: Vec<f64> = bytes
+                .chunks_exact(8)
+                .map(|c| f64::from_bits(u64::from_le_bytes(c.try_into().unwrap())))
+                .collect();
+            let vec3 = |k: usize| {
+                v[3 * k * n..3 * (k + 1) * n]
+                    .chunks_exact(3)
+                    .map(|c| [c[0], c[1], c[2]])
+            };
+            state.x.extend(vec3(0));
+            state.v.extend(vec3(1));
+            prev.extend(vec3(2));
+            for st in v[9 * n..].chunks_exact(2) {
+                state.secant.push(st[0]);
+                state.eps_max.push(st[1]);
+            }
+        }
+        Ok(Some(Gathered {
+            state,
+            previous: prev,
+        }))
+    }
+
+    /// Continues from a whole lattice's state ([`Solver::state`], a checkpoint's): this part
+    /// takes its nodes' and bars' share, halo included.
+    pub fn restore(&mut self, s: &SolverState) -> Result<(), PartError> {
+        let p = &self.parts[self.index];
+        let nn = self.parts.last().map_or(0, |p| p.hi);
+        let nb = self.parts.last().map_or(0, |p| p.bar_hi);
+        if s.x.len() != nn || s.v.len() != nn || s.secant.len() != nb || s.eps_max.len() != nb {
+            return Err(PartError::Solver(SolverError::BadLoading(format!(
+                "the saved state has {} nodes and {} bars, the lattice {nn} and {nb}",
+                s.x.len(),
+                s.secant.len()
+            ))));
+        }
+        let bars = p
+            .halo_ids
+            .iter()
+            .map(|&b| b as usize)
+            .chain(p.bar_lo..p.bar_hi);
+        let (secant, eps_max) = bars.map(|b| (s.secant[b], s.eps_max[b])).unzip();
+        self.solver.restore(SolverState {
+            step: s.step,
+            x: s.x[p.base..p.end].to_vec(),
+            v: s.v[p.base..p.end].to_vec(),
+            secant,
+            eps_max,
+            work: 0.0,
+            damping: 0.0,
+        })?;
+        self.assembly.step = s.step;
+        self.assembly.work = s.work;
+        self.assembly.damping = s.damping;
+        Ok(())
+    }
+}
+
 /// Where part `k` (own nodes `lo..hi`) lies, without building its model.
 fn part_extent(model: &Model, loading: &Loading, index: usize, lo: usize, hi: usize) -> Part {
     let ends = &model.ends;
@@ -647,6 +778,7 @@ fn part_extent(model: &Model, loading: &Loading, index: usize, lo: usize, hi: us
         constraints: (0..loading.constraints.len() as u32)
             .filter(|&k| (lo..hi).contains(&(loading.constraints[k as usize].node as usize)))
             .collect(),
+        halo_ids: Vec::new(),
     }
 }
 
@@ -670,7 +802,37 @@ impl<T: Transport> Stepping for Distributed<T> {
     fn time(&self) -> f64 {
         self.assembly.time()
     }
-    fn positions_for_columns(&self) -> Option<ColumnPositions<'_>> {
-        None
+    fn column_values(&mut self, test: &Experiment, report: &StepReport) -> Vec<f64> {
+        // Every part sends the positions of the gauges' nodes it owns; each then reads the
+        // gauges as a whole lattice would (the same sums in the same order).
+        let p = &self.parts[self.index];
+        let (x, x0) = (
+            self.solver.previous_positions(),
+            &self.solver.model().positions,
+        );
+        let mut b = Vec::new();
+        for i in test.gauge_nodes() {
+            let i = i as usize;
+            if (p.lo..p.hi).contains(&i) {
+                b.extend_from_slice(&(i as u32).to_le_bytes());
+                for c in x[i - p.base].iter().chain(&x0[i - p.base]) {
+                    b.extend_from_slice(&c.to_bits().to_le_bytes());
+                }
+            }
+        }
+        let mut at = std::collections::HashMap::new();
+        for bytes in self.transport.all_gather(b) {
+            for r in bytes.chunks_exact(52) {
+                let f = |k: usize| {
+                    f64::from_bits(u64::from_le_bytes(
+                        r[4 + 8 * k..12 + 8 * k].try_into().unwrap(),
+                    ))
+                };
+                let i = u32::from_le_bytes(r[..4].try_into().unwrap());
+                at.insert(i, ([f(0), f(1), f(2)], [f(3), f(4), f(5)]));
+            }
+        }
+        let nan = ([f64::NAN; 3], [f64::NAN; 3]);
+        test.column_values_with(report, |i| at.get(&i).copied().unwrap_or(nan))
     }
 }

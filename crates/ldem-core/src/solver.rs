@@ -885,6 +885,10 @@ impl Solver {
         }
         out.damaged = self.damaged.len() as u64;
         out.broken = self.broken as u64;
+        out.states = events
+            .iter()
+            .map(|e| (self.secant[e.bar as usize], self.eps_max[e.bar as usize]))
+            .collect();
         out.events = events
             .into_iter()
             .map(|e| BarEvent {

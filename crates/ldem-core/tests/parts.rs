@@ -5,11 +5,17 @@
 mod common;
 
 use common::*;
-use ldem_core::experiment::Stepping;
+use ldem_core::body::{Axis, Body, Notch, Shape};
+use ldem_core::experiment::{
+    self, Event, Experiment, Monitor, RunState, Sampling, Stepping, StopRule,
+};
+use ldem_core::model::BarFields;
 use ldem_core::model::Model;
 use ldem_core::part::{self, Distributed, HaloPlan, PartError, PartStep, Transport};
 use ldem_core::solver::{BarEvent, BarEventKind, NODE_BLOCK, Solver, StepReport};
 use ldem_core::tension::TensionSetup;
+use ldem_core::timestep;
+use std::f64::consts::PI;
 use std::sync::mpsc::{Receiver, Sender, channel};
 
 /// Parts on threads of one process: a channel for each ordered pair of parts.
@@ -76,6 +82,18 @@ impl Transport for Channels {
                 }
             })
             .collect()
+    }
+
+    fn gather(&mut self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>> {
+        if self.me != 0 {
+            self.to[0].as_ref().unwrap().send(mine).unwrap();
+            return None;
+        }
+        let mut all = vec![mine];
+        for q in 1..self.to.len() {
+            all.push(self.from[q].as_ref().unwrap().recv().unwrap());
+        }
+        Some(all)
     }
 }
 
@@ -238,6 +256,7 @@ fn a_part_step_reads_back_as_it_was_written_and_damaged_bytes_are_refused() {
             },
         ],
         held: vec![(3, [1.0, 2.0, 3.0, f64::NAN])],
+        states: vec![(1.0, 2e-4), (0.0, 1e-3)],
         fracture: vec![0.125, 1e-300],
         damaged: 12,
         broken: 4,
@@ -257,4 +276,161 @@ fn a_part_step_reads_back_as_it_was_written_and_damaged_bytes_are_refused() {
         PartStep::decode(&longer),
         Err(PartError::Damaged(_))
     ));
+}
+
+/// Records a run's rows and events.
+#[derive(Default)]
+struct Record {
+    rows: Vec<String>,
+    events: Vec<String>,
+}
+
+impl<S> Monitor<S> for Record {
+    fn keep_going(&mut self, _: &S, _: &RunState) -> bool {
+        true
+    }
+    fn event(&mut self, e: Event<'_>) {
+        match e {
+            Event::Sample(s) => self.rows.push(format!("{s:?}")),
+            Event::Decimate(k) => self.rows.push(format!("decimate {k}")),
+        }
+    }
+    fn bar_events(&mut self, step: u64, _: f64, events: &[BarEvent], _: &S) {
+        self.events.push(format!("{step} {events:?}"));
+    }
+}
+
+/// Runs `test` on `s` to failure or 2.5 periods: the rows, events, responses and how it
+/// stopped, as text.
+fn run_on<S: Stepping>(s: &mut S, test: &Experiment, t1: f64) -> (Record, String) {
+    let stop = StopRule {
+        end_time: Some(2.5 * t1),
+        end_strain: None,
+        at_failure: true,
+        failure_fraction: 0.3,
+    };
+    let sampling = Sampling {
+        every: 20,
+        max_rows: 40,
+    };
+    let mut state = RunState::new(sampling);
+    let mut rec = Record::default();
+    let r = experiment::run_monitored(s, test, &stop, sampling, &mut state, &mut rec);
+    let end = format!("{:?}", r.map_err(|e| e.0.to_string()));
+    (rec, end)
+}
+
+#[test]
+fn a_notched_beam_run_in_parts_has_the_rows_cmod_and_events_of_the_whole() {
+    // A notched beam 48 x 2 x 12 modules (3,063 nodes: three blocks) in three-point bending,
+    // loaded to its peak within about one bending period, on 2 and 3 parts: the run loop on a
+    // `Distributed` gives the whole run's history rows (its cmod gauge read across parts),
+    // bar events, decimations and end.
+    let m0 = material_1();
+    let (nx, n, l) = (48, 12, 0.01);
+    let (s, d) = (40.0 * l, n as f64 * l);
+    let notch = Notch {
+        normal: Axis::X,
+        position: 0.5 * nx as f64 * l,
+        from_axis: Axis::Z,
+        from_high: false,
+        depth: 0.25 * d,
+        width: l,
+        extent: None,
+    };
+    let body = Body::shaped([nx, 2, n], l, &Shape::Box, &[notch], &[]).unwrap();
+    let lattice = body.generate();
+    let mut m = m0;
+    let omega1 = (PI / s).powi(2) * m.wave_speed() * d / 12f64.sqrt();
+    let t1 = 2.0 * PI / omega1;
+    m.damping = omega1;
+    let test = Experiment::three_point_bending(&lattice, s, l, l, m.eps_p() / t1, None, 0.25 * t1)
+        .unwrap();
+    assert_eq!(test.columns()[2], "cmod");
+    let model = Model::new(&lattice, &m, &BarFields::default());
+    let dt = 0.9 * 2.0 / timestep::gershgorin(&model);
+    let mut whole = Solver::new(model.clone(), test.loading.clone(), dt).unwrap();
+    let (want, want_end) = run_on(&mut whole, &test, t1);
+    assert!(
+        want.events.len() > 5,
+        "{} steps with events",
+        want.events.len()
+    );
+    assert!(want.rows.iter().any(|r| r.starts_with("decimate")));
+    for parts in [2, 3] {
+        let ranges = part::split(&model, parts).unwrap();
+        let handles: Vec<_> = channels(parts)
+            .into_iter()
+            .enumerate()
+            .map(|(k, ch)| {
+                let (model, test, ranges) = (model.clone(), test.clone(), ranges.clone());
+                std::thread::spawn(move || {
+                    let mut d =
+                        Distributed::new(&model, &test.loading, dt, &ranges, k, ch).unwrap();
+                    run_on(&mut d, &test, t1)
+                })
+            })
+            .collect();
+        for (k, h) in handles.into_iter().enumerate() {
+            let (got, end) = h.join().unwrap();
+            assert_eq!(got.rows, want.rows, "{parts} parts, part {k}");
+            assert_eq!(got.events, want.events, "{parts} parts, part {k}");
+            assert_eq!(end, want_end, "{parts} parts, part {k}");
+        }
+    }
+}
+
+#[test]
+fn a_lattice_in_parts_gathers_the_whole_state_and_resumes_from_it() {
+    let (model, setup, dt) = varied();
+    let (half, steps) = (500, 900);
+    let mut whole = Solver::new(model.clone(), setup.loading.clone(), dt).unwrap();
+    for n in 0..half {
+        whole.step(n % 50 == 0);
+    }
+    let at_half = whole.state();
+    let prev_half = whole.previous_positions().to_vec();
+    let want: Vec<String> = (half..steps)
+        .map(|n| bits(&whole.step(n % 50 == 0)))
+        .collect();
+    let ranges = part::split(&model, 3).unwrap();
+    let run = |k: usize, ch: Channels| {
+        let (model, loading, ranges) = (model.clone(), setup.loading.clone(), ranges.clone());
+        let at_half = at_half.clone();
+        std::thread::spawn(move || {
+            // Stepped to the half in parts, gathered; then a fresh set of parts restored from
+            // the whole state continues.
+            let mut d = Distributed::new(&model, &loading, dt, &ranges, k, ch).unwrap();
+            for n in 0..half {
+                Stepping::step(&mut d, n % 50 == 0);
+            }
+            let gathered = d.gather_state().unwrap();
+            let mut e =
+                Distributed::new(&model, &loading, dt, &ranges, k, d.into_transport()).unwrap();
+            e.restore(&at_half).unwrap();
+            let got: Vec<String> = (half..steps)
+                .map(|n| bits(&Stepping::step(&mut e, n % 50 == 0)))
+                .collect();
+            (gathered, got)
+        })
+    };
+    let handles: Vec<_> = channels(3)
+        .into_iter()
+        .enumerate()
+        .map(|(k, ch)| run(k, ch))
+        .collect();
+    for (k, h) in handles.into_iter().enumerate() {
+        let (gathered, got) = h.join().unwrap();
+        if k == 0 {
+            let g = gathered.expect("the whole state at part 0");
+            assert!(g.state == at_half, "the gathered state is the whole's");
+            assert!(
+                g.previous == prev_half,
+                "the gathered previous positions are the whole's"
+            );
+        } else {
+            assert!(gathered.is_none());
+        }
+        assert_eq!(got, want, "part {k} after the restore");
+    }
 }
