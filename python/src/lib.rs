@@ -412,16 +412,19 @@ impl Observer for Watch<'_> {
         }
     }
     fn step(&mut self, s: &Step<'_>) -> bool {
-        self.progress
-            .step
-            .store(s.solver.steps(), Ordering::Relaxed);
+        self.progress.step.store(s.steps, Ordering::Relaxed);
         self.progress
             .time
-            .store(s.solver.time().to_bits(), Ordering::Relaxed);
+            .store(s.time.to_bits(), Ordering::Relaxed);
         match &mut self.dir {
             Some(d) => d.step(s),
             None => true,
         }
+    }
+    fn wants_state(&mut self, steps: u64, stopping: bool) -> bool {
+        self.dir
+            .as_mut()
+            .is_some_and(|d| d.wants_state(steps, stopping))
     }
     fn sample(&mut self, row: &ldem_core::experiment::Sample) {
         if let Some(d) = &mut self.dir {

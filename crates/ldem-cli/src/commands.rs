@@ -299,34 +299,32 @@ impl Observer for Progress {
     }
 
     fn step(&mut self, st: &Step<'_>) -> bool {
-        let s = st.solver;
-        if self.quiet || !s.steps().is_multiple_of(64) {
+        let s = st;
+        if self.quiet || !s.steps.is_multiple_of(64) {
             return true;
         }
         let now = Instant::now();
         if let Some(b) = &self.bar {
-            b.set_position(s.steps());
-            b.set_message(format!("t = {:.3e} s", s.time()));
+            b.set_position(s.steps);
+            b.set_message(format!("t = {:.3e} s", s.time));
             return true;
         }
         if now.duration_since(self.last).as_secs_f64() >= 5.0 {
             self.last = now;
             let el = now.duration_since(self.start).as_secs_f64();
-            let rate = s.steps() as f64 / el.max(1e-9);
+            let rate = s.steps as f64 / el.max(1e-9);
             let left = self
                 .planned_steps
                 .map(|n| {
                     format!(
                         ", about {:.0} s left",
-                        (n.saturating_sub(s.steps())) as f64 / rate
+                        (n.saturating_sub(s.steps)) as f64 / rate
                     )
                 })
                 .unwrap_or_default();
             eprintln!(
                 "ldem: step {} t = {:.4e} s, {:.0} steps/s{left}",
-                s.steps(),
-                s.time(),
-                rate
+                s.steps, s.time, rate
             );
         }
         true

@@ -348,6 +348,9 @@ impl Observer for RealizationDir {
     fn step(&mut self, step: &Step<'_>) -> bool {
         self.dir.step(step)
     }
+    fn wants_state(&mut self, steps: u64, stopping: bool) -> bool {
+        self.dir.wants_state(steps, stopping)
+    }
     fn sample(&mut self, row: &ldem_core::experiment::Sample) {
         self.dir.sample(row)
     }

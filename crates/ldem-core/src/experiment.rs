@@ -1260,7 +1260,7 @@ impl Stepping for Solver {
 pub trait Monitor<S: ?Sized = Solver> {
     /// Polled before every step with the solver and the run state (a checkpoint taken here
     /// resumes exactly); `false` stops the run (interrupted).
-    fn keep_going(&mut self, solver: &S, state: &RunState) -> bool;
+    fn keep_going(&mut self, solver: &mut S, state: &RunState) -> bool;
     /// A history row, or a thinning of the rows.
     fn event(&mut self, event: Event<'_>);
     /// The bars that reached their peak or broke in the step from `t_n` (step `step`, time
@@ -1271,7 +1271,7 @@ pub trait Monitor<S: ?Sized = Solver> {
 struct Closures<K, O>(K, O);
 
 impl<K: FnMut(&Solver, &RunState) -> bool, O: FnMut(Event<'_>)> Monitor for Closures<K, O> {
-    fn keep_going(&mut self, solver: &Solver, state: &RunState) -> bool {
+    fn keep_going(&mut self, solver: &mut Solver, state: &RunState) -> bool {
         (self.0)(solver, state)
     }
     fn event(&mut self, event: Event<'_>) {

@@ -23,6 +23,7 @@ use crate::solver::{
     SolverError, SolverState, StepReport, reactions_of, split_nodes,
 };
 use rayon::prelude::*;
+use std::sync::mpsc::{Receiver, Sender, channel};
 
 /// Why a lattice cannot be split as asked.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -525,6 +526,8 @@ impl HaloPlan {
 
 /// How parts talk: every part calls the same methods in the same order.
 pub trait Transport {
+    /// This part's index and the number of parts.
+    fn part(&self) -> (usize, usize);
     /// Sends each `(peer, values)` and returns, for each `(peer, count)` of `receive`, the
     /// `count` values that peer sent this part (in the order of `receive`).
     fn exchange(
@@ -549,6 +552,8 @@ pub struct Distributed<T: Transport> {
     plan: HaloPlan,
     assembly: Assembly,
     transport: T,
+    /// The bar states after the last step of its report's events, in their order.
+    event_states: Vec<(f64, f64)>,
 }
 
 impl<T: Transport> Distributed<T> {
@@ -582,6 +587,7 @@ impl<T: Transport> Distributed<T> {
             index,
             assembly: Assembly::new(loading.clone(), dt, model.damping),
             transport,
+            event_states: Vec::new(),
         })
     }
 
@@ -631,7 +637,17 @@ impl<T: Transport> Distributed<T> {
             .map(|b| PartStep::decode(b))
             .collect::<Result<Vec<_>, _>>()?;
         let ids: Vec<&[u32]> = self.parts.iter().map(|p| &p.constraints[..]).collect();
+        self.event_states.clear();
+        for s in &steps {
+            self.event_states.extend_from_slice(&s.states);
+        }
         Ok(self.assembly.combine(&steps, &ids, sample))
+    }
+
+    /// The bar state `(secant, eps_max)` after the last step of each of its report's events,
+    /// in the report's order.
+    pub fn event_states(&self) -> &[(f64, f64)] {
+        &self.event_states
     }
 }
 
@@ -834,5 +850,115 @@ impl<T: Transport> Stepping for Distributed<T> {
         }
         let nan = ([f64::NAN; 3], [f64::NAN; 3]);
         test.column_values_with(report, |i| at.get(&i).copied().unwrap_or(nan))
+    }
+}
+
+/// A [`Transport`] between parts on threads of one process: a channel for each ordered pair
+/// of parts ([`channels`]). For tests, and for running a lattice in parts without MPI.
+pub struct Channels {
+    me: usize,
+    to: Vec<Option<Sender<Vec<u8>>>>,
+    from: Vec<Option<Receiver<Vec<u8>>>>,
+}
+
+/// The transports of `n` parts, part `k`'s at index `k`: each to be moved to its own thread.
+pub fn channels(n: usize) -> Vec<Channels> {
+    let mut to: Vec<Vec<Option<Sender<Vec<u8>>>>> = (0..n).map(|_| vec![None; n]).collect();
+    let mut from: Vec<Vec<Option<Receiver<Vec<u8>>>>> =
+        (0..n).map(|_| (0..n).map(|_| None).collect()).collect();
+    for a in 0..n {
+        for b in 0..n {
+            if a != b {
+                let (s, r) = channel();
+                to[a][b] = Some(s);
+                from[b][a] = Some(r);
+            }
+        }
+    }
+    to.into_iter()
+        .zip(from)
+        .enumerate()
+        .map(|(me, (to, from))| Channels { me, to, from })
+        .collect()
+}
+
+impl Transport for Channels {
+    fn part(&self) -> (usize, usize) {
+        (self.me, self.to.len())
+    }
+
+    fn exchange(
+        &mut self,
+        send: Vec<(usize, Vec<f64>)>,
+        receive: &[(usize, usize)],
+    ) -> Vec<Vec<f64>> {
+        for (q, v) in send {
+            let bytes = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+            self.to[q]
+                .as_ref()
+                .expect("a channel to every other part")
+                .send(bytes)
+                .expect("every part takes the same steps: a part ended early");
+        }
+        receive
+            .iter()
+            .map(|&(q, n)| {
+                let b = self.from[q]
+                    .as_ref()
+                    .expect("a channel to every other part")
+                    .recv()
+                    .expect("every part takes the same steps: a part ended early");
+                assert_eq!(b.len(), 8 * n, "halo values from part {q}");
+                b.chunks_exact(8)
+                    .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
+        for (q, s) in self.to.iter().enumerate() {
+            if q != self.me {
+                s.as_ref()
+                    .expect("a channel to every other part")
+                    .send(mine.clone())
+                    .expect("every part takes the same steps: a part ended early");
+            }
+        }
+        (0..self.to.len())
+            .map(|q| {
+                if q == self.me {
+                    mine.clone()
+                } else {
+                    self.from[q]
+                        .as_ref()
+                        .expect("a channel to every other part")
+                        .recv()
+                        .expect("every part takes the same steps: a part ended early")
+                }
+            })
+            .collect()
+    }
+
+    fn gather(&mut self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>> {
+        if self.me != 0 {
+            self.to[0]
+                .as_ref()
+                .expect("a channel to every other part")
+                .send(mine)
+                .expect("every part takes the same steps: a part ended early");
+            return None;
+        }
+        let mut all = vec![mine];
+        for q in 1..self.to.len() {
+            all.push(
+                self.from[q]
+                    .as_ref()
+                    .expect("a channel to every other part")
+                    .recv()
+                    .expect("every part takes the same steps: a part ended early"),
+            );
+        }
+        Some(all)
     }
 }

@@ -1265,8 +1265,8 @@ impl Solver {
         self.x = x;
     }
 
-    /// Overwrites the per-bar parameters' state: only for tests that need a given bar state.
-    #[doc(hidden)]
+    /// Overwrites bar `b`'s state (its damaged and broken counts follow): a test that needs a
+    /// given state, or a whole lattice's copy kept current from its parts' events.
     pub fn set_bar_state(&mut self, b: usize, s: BarState) {
         let p = self.model.params(b);
         let was = (

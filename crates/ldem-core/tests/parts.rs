@@ -11,91 +11,11 @@ use ldem_core::experiment::{
 };
 use ldem_core::model::BarFields;
 use ldem_core::model::Model;
-use ldem_core::part::{self, Distributed, HaloPlan, PartError, PartStep, Transport};
+use ldem_core::part::{self, Channels, Distributed, HaloPlan, PartError, PartStep};
 use ldem_core::solver::{BarEvent, BarEventKind, NODE_BLOCK, Solver, StepReport};
 use ldem_core::tension::TensionSetup;
 use ldem_core::timestep;
 use std::f64::consts::PI;
-use std::sync::mpsc::{Receiver, Sender, channel};
-
-/// Parts on threads of one process: a channel for each ordered pair of parts.
-struct Channels {
-    me: usize,
-    to: Vec<Option<Sender<Vec<u8>>>>,
-    from: Vec<Option<Receiver<Vec<u8>>>>,
-}
-
-fn channels(n: usize) -> Vec<Channels> {
-    let mut to: Vec<Vec<Option<Sender<Vec<u8>>>>> = (0..n).map(|_| vec![None; n]).collect();
-    let mut from: Vec<Vec<Option<Receiver<Vec<u8>>>>> =
-        (0..n).map(|_| (0..n).map(|_| None).collect()).collect();
-    for a in 0..n {
-        for b in 0..n {
-            if a != b {
-                let (s, r) = channel();
-                to[a][b] = Some(s);
-                from[b][a] = Some(r);
-            }
-        }
-    }
-    to.into_iter()
-        .zip(from)
-        .enumerate()
-        .map(|(me, (to, from))| Channels { me, to, from })
-        .collect()
-}
-
-impl Transport for Channels {
-    fn exchange(
-        &mut self,
-        send: Vec<(usize, Vec<f64>)>,
-        receive: &[(usize, usize)],
-    ) -> Vec<Vec<f64>> {
-        for (q, v) in send {
-            let bytes = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-            self.to[q].as_ref().unwrap().send(bytes).unwrap();
-        }
-        receive
-            .iter()
-            .map(|&(q, n)| {
-                let b = self.from[q].as_ref().unwrap().recv().unwrap();
-                assert_eq!(b.len(), 8 * n, "halo from part {q}");
-                b.chunks_exact(8)
-                    .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-                    .collect()
-            })
-            .collect()
-    }
-
-    fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
-        for (q, s) in self.to.iter().enumerate() {
-            if q != self.me {
-                s.as_ref().unwrap().send(mine.clone()).unwrap();
-            }
-        }
-        (0..self.to.len())
-            .map(|q| {
-                if q == self.me {
-                    mine.clone()
-                } else {
-                    self.from[q].as_ref().unwrap().recv().unwrap()
-                }
-            })
-            .collect()
-    }
-
-    fn gather(&mut self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>> {
-        if self.me != 0 {
-            self.to[0].as_ref().unwrap().send(mine).unwrap();
-            return None;
-        }
-        let mut all = vec![mine];
-        for q in 1..self.to.len() {
-            all.push(self.from[q].as_ref().unwrap().recv().unwrap());
-        }
-        Some(all)
-    }
-}
 
 /// Every report of a step, as bits.
 fn bits(r: &StepReport) -> String {
@@ -113,7 +33,7 @@ fn in_parts(
     steps: usize,
     every: usize,
 ) -> Vec<(Vec<StepReport>, Distributed<Channels>)> {
-    let handles: Vec<_> = channels(ranges.len())
+    let handles: Vec<_> = part::channels(ranges.len())
         .into_iter()
         .enumerate()
         .map(|(k, ch)| {
@@ -286,7 +206,7 @@ struct Record {
 }
 
 impl<S> Monitor<S> for Record {
-    fn keep_going(&mut self, _: &S, _: &RunState) -> bool {
+    fn keep_going(&mut self, _: &mut S, _: &RunState) -> bool {
         true
     }
     fn event(&mut self, e: Event<'_>) {
@@ -359,7 +279,7 @@ fn a_notched_beam_run_in_parts_has_the_rows_cmod_and_events_of_the_whole() {
     assert!(want.rows.iter().any(|r| r.starts_with("decimate")));
     for parts in [2, 3] {
         let ranges = part::split(&model, parts).unwrap();
-        let handles: Vec<_> = channels(parts)
+        let handles: Vec<_> = part::channels(parts)
             .into_iter()
             .enumerate()
             .map(|(k, ch)| {
@@ -414,7 +334,7 @@ fn a_lattice_in_parts_gathers_the_whole_state_and_resumes_from_it() {
             (gathered, got)
         })
     };
-    let handles: Vec<_> = channels(3)
+    let handles: Vec<_> = part::channels(3)
         .into_iter()
         .enumerate()
         .map(|(k, ch)| run(k, ch))

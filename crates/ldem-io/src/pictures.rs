@@ -186,8 +186,8 @@ impl Frames {
     }
 
     /// Whether the state of the solver's last step is due as a frame and not yet written.
-    pub fn due(&self, solver: &Solver) -> bool {
-        let Some(step) = solver.steps().checked_sub(1) else {
+    pub fn due(&self, steps: u64) -> bool {
+        let Some(step) = steps.checked_sub(1) else {
             return false;
         };
         step.is_multiple_of(self.every) && self.written.last().map(|w| w.0) != Some(step)

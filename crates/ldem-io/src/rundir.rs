@@ -466,13 +466,23 @@ impl Observer for RunDir {
         }
     }
 
+    fn wants_state(&mut self, steps: u64, stopping: bool) -> bool {
+        let frame = self.frames.as_ref().is_some_and(|f| f.due(steps));
+        let checkpoint = match self.checkpoint_every {
+            Interval::Never => false,
+            Interval::Seconds(sec) => self.last_checkpoint.elapsed().as_secs_f64() >= sec,
+            Interval::Steps(k) => steps > 0 && steps.is_multiple_of(k),
+        };
+        frame || checkpoint || stopping
+    }
+
     fn step(&mut self, s: &Step<'_>) -> bool {
         if self.error.is_some() {
             return false;
         }
         // The frame of the last step first, so that a checkpoint lists it.
         if let Some(fr) = &mut self.frames
-            && fr.due(s.solver)
+            && fr.due(s.steps)
             && let Err(e) = fr.write(&self.dir, s.solver)
         {
             self.error = Some(e);
@@ -481,7 +491,7 @@ impl Observer for RunDir {
         let due = match self.checkpoint_every {
             Interval::Never => false,
             Interval::Seconds(sec) => self.last_checkpoint.elapsed().as_secs_f64() >= sec,
-            Interval::Steps(k) => s.solver.steps() > 0 && s.solver.steps().is_multiple_of(k),
+            Interval::Steps(k) => s.steps > 0 && s.steps.is_multiple_of(k),
         };
         if (due || s.stopping) && !s.state.failed {
             self.last_checkpoint = Instant::now();

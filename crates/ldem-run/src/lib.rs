@@ -18,6 +18,7 @@ pub mod ae;
 pub mod bench;
 pub mod catalogue;
 pub mod check;
+pub mod parts;
 pub mod response;
 pub mod run;
 pub mod scale;
@@ -26,6 +27,7 @@ pub mod study;
 
 pub use check::{Check, check};
 pub use ldem_case::{Case, Error, Prepared, prepare};
+pub use parts::run_in_parts;
 pub use response::Response;
 pub use run::{
     BarEvents, Observer, Resume, RunInfo, RunOptions, RunResult, Step, StopReason, Summary, run,

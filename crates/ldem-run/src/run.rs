@@ -55,7 +55,12 @@ pub struct RunInfo {
 
 /// The run as an observer sees it before a step.
 pub struct Step<'a> {
-    /// The solver (positions, velocities, bar states of the steps so far).
+    /// Steps taken so far, and the time `t_n` \[s\].
+    pub steps: u64,
+    pub time: f64,
+    /// The solver (positions, velocities, bar states of the steps so far). In a run in parts
+    /// ([`run_in_parts`]) it is the whole lattice's as of the last step at which an observer
+    /// asked for it ([`Observer::wants_state`]), or the run stopped.
     pub solver: &'a Solver,
     /// The run's bookkeeping (with the solver's state, a checkpoint).
     pub state: &'a RunState,
@@ -72,6 +77,12 @@ pub trait Observer {
     /// Before every step; `false` stops the run (as the stop flag does).
     fn step(&mut self, _step: &Step<'_>) -> bool {
         true
+    }
+    /// Before [`Observer::step`] at step `steps` (`stopping`: the run's last): whether it will
+    /// read the state of the solver then (positions, velocities, bar states). A run in parts
+    /// gathers the whole lattice's state only when some observer says so.
+    fn wants_state(&mut self, _steps: u64, _stopping: bool) -> bool {
+        false
     }
     /// A new history row.
     fn sample(&mut self, _row: &Sample) {}
@@ -103,6 +114,9 @@ impl<O: Observer + ?Sized> Observer for &mut O {
     fn step(&mut self, step: &Step<'_>) -> bool {
         (**self).step(step)
     }
+    fn wants_state(&mut self, steps: u64, stopping: bool) -> bool {
+        (**self).wants_state(steps, stopping)
+    }
     fn sample(&mut self, row: &Sample) {
         (**self).sample(row)
     }
@@ -125,6 +139,11 @@ impl<A: Observer, B: Observer> Observer for (A, B) {
         let a = self.0.step(step);
         let b = self.1.step(step);
         a && b
+    }
+    fn wants_state(&mut self, steps: u64, stopping: bool) -> bool {
+        let a = self.0.wants_state(steps, stopping);
+        let b = self.1.wants_state(steps, stopping);
+        a || b
     }
     fn sample(&mut self, row: &Sample) {
         self.0.sample(row);
@@ -373,12 +392,14 @@ struct Loop<'o, O: Observer> {
 }
 
 impl<O: Observer> Monitor for Loop<'_, O> {
-    fn keep_going(&mut self, solver: &Solver, state: &RunState) -> bool {
+    fn keep_going(&mut self, solver: &mut Solver, state: &RunState) -> bool {
         let stopping = self
             .stop
             .as_ref()
             .is_some_and(|s| s.load(Ordering::Relaxed));
         let go = self.observer.step(&Step {
+            steps: solver.steps(),
+            time: solver.time(),
             solver,
             state,
             rows: &self.rows,

@@ -1,0 +1,267 @@
+//! One run in parts: every part (an MPI rank, say) prepares the same case, steps its share of
+//! the lattice ([`ldem_core::part`]) and takes the same decisions from the same step reports;
+//! part 0 holds the observer, a copy of the whole lattice's solver for it, and the result.
+//! The history, the responses and the final state are those of a run in one process, bit for
+//! bit (`docs/parallel.md`).
+
+use crate::run::{BarEvents, Observer, Resume, RunInfo, RunOptions, RunResult, Step, StopReason};
+use ldem_case::{Case, Error, Prepared, sampling};
+use ldem_core::experiment::{self, Event, Monitor, RunState, Sample, Stepping};
+use ldem_core::law::BarState;
+use ldem_core::part::{self, Distributed, Transport};
+use ldem_core::solver::{BarEvent, Solver};
+use std::sync::atomic::Ordering;
+use std::time::Instant;
+
+/// What every part says before a step, and what they agree.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct Wish {
+    stop: bool,
+    state: bool,
+}
+
+fn agree(t: &mut impl Transport, w: Wish) -> Wish {
+    let all = t.all_gather(vec![u8::from(w.stop) | (u8::from(w.state) << 1)]);
+    // Part 0 (the observer's) decides whether the state is gathered; any part may stop.
+    Wish {
+        stop: all.iter().any(|b| b.first().is_some_and(|&b| b & 1 != 0)),
+        state: all
+            .first()
+            .and_then(|b| b.first())
+            .is_some_and(|&b| b & 2 != 0),
+    }
+}
+
+struct PartsLoop<'o, O: Observer> {
+    observer: &'o mut O,
+    /// Part 0's copy of the whole lattice's solver (`None` at the other parts).
+    whole: Option<Solver>,
+    rows: Vec<Sample>,
+    stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    error: Option<Error>,
+}
+
+impl<O: Observer> PartsLoop<'_, O> {
+    /// Gathers the whole lattice's state into part 0's copy.
+    fn gather<T: Transport>(&mut self, d: &mut Distributed<T>) {
+        match d.gather_state() {
+            Ok(Some(g)) => {
+                if let Some(w) = &mut self.whole {
+                    let r = w.restore(g.state);
+                    w.set_previous_positions(g.previous);
+                    if let Err(e) = r {
+                        self.error = Some(Error::Case(e.to_string()));
+                    }
+                }
+            }
+            Ok(None) => {}
+            Err(e) => self.error = Some(Error::Case(e.to_string())),
+        }
+    }
+}
+
+impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
+    fn keep_going(&mut self, d: &mut Distributed<T>, state: &RunState) -> bool {
+        let steps = Stepping::steps(d);
+        let stopping = self
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Relaxed))
+            || self.error.is_some();
+        let wants = self.whole.is_some() && self.observer.wants_state(steps, stopping);
+        let agreed = agree(
+            d.transport(),
+            Wish {
+                stop: stopping,
+                state: wants,
+            },
+        );
+        let stopping = agreed.stop;
+        if agreed.state || stopping {
+            self.gather(d);
+        }
+        let go = match &self.whole {
+            Some(whole) => self.observer.step(&Step {
+                steps,
+                time: Stepping::time(d),
+                solver: whole,
+                state,
+                rows: &self.rows,
+                stopping,
+            }),
+            None => true,
+        };
+        // Part 0's observer may stop the run (an error while writing): all parts stop.
+        let go = !agree(
+            d.transport(),
+            Wish {
+                stop: !go,
+                state: false,
+            },
+        )
+        .stop;
+        go && !stopping
+    }
+
+    fn event(&mut self, event: Event<'_>) {
+        if self.whole.is_none() {
+            return;
+        }
+        match event {
+            Event::Sample(s) => {
+                self.observer.sample(s);
+                self.rows.push(s.clone());
+            }
+            Event::Decimate(k) => {
+                self.rows.retain(|s| s.step % k == 0);
+                self.observer.decimate(k);
+            }
+        }
+    }
+
+    fn bar_events(&mut self, step: u64, time: f64, events: &[BarEvent], d: &Distributed<T>) {
+        let Some(whole) = &mut self.whole else {
+            return;
+        };
+        // The event bars' new states into the copy, so that the observer reads them there.
+        for (e, &(secant, eps_max)) in events.iter().zip(d.event_states()) {
+            whole.set_bar_state(e.bar as usize, BarState { secant, eps_max });
+        }
+        self.observer.bar_events(&BarEvents {
+            step,
+            time,
+            events,
+            solver: whole,
+        });
+    }
+}
+
+/// Runs a prepared case as one of the parts of `transport` (every part calls it with the same
+/// case, the same preparation and the same `resume`), from the start or from `resume` (a
+/// checkpoint of the whole lattice, from a run on any number of parts): the run's result at
+/// part 0, `None` at the others. `observer` is part 0's (the others' are not called).
+pub fn run_in_parts<T: Transport + Send>(
+    case: &Case,
+    prepared: Prepared,
+    options: &RunOptions,
+    resume: Option<Resume>,
+    transport: T,
+    observer: &mut (impl Observer + Send),
+) -> Result<Option<RunResult>, Error> {
+    let threads = options.threads.unwrap_or(case.run.threads as usize);
+    let pool = crate::run::thread_pool(threads)?;
+    let threads = pool.current_num_threads();
+    pool.install(|| {
+        run_parts_in_pool(
+            case, prepared, options, resume, transport, threads, observer,
+        )
+    })
+}
+
+fn run_parts_in_pool<T: Transport>(
+    case: &Case,
+    prepared: Prepared,
+    options: &RunOptions,
+    resume: Option<Resume>,
+    transport: T,
+    threads: usize,
+    observer: &mut (impl Observer + Send),
+) -> Result<Option<RunResult>, Error> {
+    let Prepared {
+        lattice,
+        model,
+        setup,
+        omega_bound,
+        dt,
+        ..
+    } = prepared;
+    let (nodes, bars) = (lattice.node_count(), lattice.bar_count());
+    drop(lattice);
+    let (index, count) = transport.part();
+    let sampling = sampling(case, dt);
+    let stop = case.stop_rule();
+    let ranges = part::split(&model, count).map_err(|e| Error::Usage(e.to_string()))?;
+    let mut d = Distributed::new(&model, &setup.loading, dt, &ranges, index, transport)
+        .map_err(|e| Error::Case(e.to_string()))?;
+    let mut whole = if index == 0 {
+        Some(
+            Solver::new(model, setup.loading.clone(), dt)
+                .map_err(|e| Error::Case(e.to_string()))?,
+        )
+    } else {
+        drop(model);
+        None
+    };
+    let mut state = RunState::new(sampling);
+    let mut rows = Vec::new();
+    if let Some(r) = resume {
+        d.restore(&r.solver)
+            .map_err(|e| Error::Case(format!("the checkpoint does not fit the case: {e}")))?;
+        if let Some(w) = &mut whole {
+            w.restore(r.solver)
+                .map_err(|e| Error::Case(format!("the checkpoint does not fit the case: {e}")))?;
+        }
+        state = r.state;
+        rows = r.rows;
+    }
+    let planned_steps = (case.run.end_time.is_some() || case.end_strain().is_some())
+        .then(|| (case.planned_duration() / dt).ceil() as u64);
+    let extra_columns = setup.columns();
+    if whole.is_some() {
+        observer.started(&RunInfo {
+            extra_columns: extra_columns.clone(),
+            dt,
+            sampling,
+            planned_steps,
+            nodes,
+            bars,
+            threads,
+            first_step: Stepping::steps(&d),
+        });
+    }
+    let mut lp = PartsLoop {
+        observer,
+        whole,
+        rows,
+        stop: options.stop.clone(),
+        error: None,
+    };
+    let start = Instant::now();
+    let result = experiment::run_monitored(&mut d, &setup, &stop, sampling, &mut state, &mut lp);
+    let wall_seconds = start.elapsed().as_secs_f64();
+    // The final state, at part 0.
+    lp.gather(&mut d);
+    if let Some(e) = lp.error.take() {
+        return Err(e);
+    }
+    let Some(solver) = lp.whole.take() else {
+        return Ok(None);
+    };
+    let (responses, stop_reason, failure) = match result {
+        Ok((r, reason)) => (r, StopReason::from(reason), None),
+        Err(b) => {
+            let (e, r) = *b;
+            (r, StopReason::NumericalFailure, Some(e.to_string()))
+        }
+    };
+    Ok(Some(RunResult {
+        name: case.name.clone(),
+        test: setup.kind,
+        stress_formula: setup.stress_formula.to_string(),
+        characteristic_size: setup.characteristic_size,
+        extra_columns,
+        rows: lp.rows,
+        responses,
+        first_damage: state.first_damage,
+        stop_reason,
+        failure,
+        solver,
+        eps_p: case.material().eps_p(),
+        dt,
+        omega_bound,
+        nodes,
+        bars,
+        threads,
+        wall_seconds,
+    }))
+}
