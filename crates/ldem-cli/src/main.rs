@@ -5,6 +5,8 @@ mod error;
 mod events_cmd;
 mod export_cmd;
 mod man;
+#[cfg(feature = "mpi")]
+mod mpi_cmd;
 mod plot_cmd;
 mod report;
 mod scale_cmd;
@@ -25,7 +27,7 @@ struct Cli {
 }
 
 #[derive(Subcommand, Debug)]
-enum Command {
+pub(crate) enum Command {
     /// Run a case (its specimen and test) to its end, with history, summary and final state.
     Run(commands::RunArgs),
     /// Validate a case and print what follows from it (lattice, bars, time step, memory).
@@ -106,7 +108,20 @@ fn main() {
             std::process::exit(if e.use_stderr() { 2 } else { 0 });
         }
     };
-    let result = match cli.command {
+    #[cfg(feature = "mpi")]
+    if ldem_mpi::launched() {
+        std::process::exit(mpi_cmd::main(cli.command));
+    }
+    let result = dispatch(cli.command);
+    if let Err(e) = result {
+        eprintln!("ldem: {e}");
+        std::process::exit(e.exit_code());
+    }
+}
+
+/// Runs one command in this process.
+pub(crate) fn dispatch(cmd: Command) -> Result<(), error::CliError> {
+    match cmd {
         Command::Run(a) => commands::run(a),
         Command::Check(a) => commands::check(a),
         Command::Init { file, force } => commands::init(file, force),
@@ -120,9 +135,5 @@ fn main() {
         Command::Export(a) => export_cmd::export(a),
         Command::Completions(a) => man::completions(a, command()),
         Command::Man(a) => man::man(a, command()),
-    };
-    if let Err(e) = result {
-        eprintln!("ldem: {e}");
-        std::process::exit(e.exit_code());
     }
 }

@@ -541,6 +541,25 @@ pub trait Transport {
     fn gather(&mut self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>>;
 }
 
+impl<T: Transport + ?Sized> Transport for &mut T {
+    fn part(&self) -> (usize, usize) {
+        (**self).part()
+    }
+    fn exchange(
+        &mut self,
+        send: Vec<(usize, Vec<f64>)>,
+        receive: &[(usize, usize)],
+    ) -> Vec<Vec<f64>> {
+        (**self).exchange(send, receive)
+    }
+    fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
+        (**self).all_gather(mine)
+    }
+    fn gather(&mut self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>> {
+        (**self).gather(mine)
+    }
+}
+
 /// One part of a lattice stepping with the others through a transport: its [`Stepping`]
 /// reports are the whole lattice's, the same in every part.
 pub struct Distributed<T: Transport> {
@@ -575,7 +594,7 @@ impl<T: Transport> Distributed<T> {
                 mine = Some((m, l));
                 parts.push(p);
             } else {
-                parts.push(part_extent(model, loading, k, lo, hi));
+                parts.push(extent(model, loading, k, lo, hi));
             }
         }
         let (m, l) = mine.ok_or(PartError::NoParts)?;
@@ -766,8 +785,9 @@ impl<T: Transport> Distributed<T> {
     }
 }
 
-/// Where part `k` (own nodes `lo..hi`) lies, without building its model.
-fn part_extent(model: &Model, loading: &Loading, index: usize, lo: usize, hi: usize) -> Part {
+/// Where part `index` (own nodes `lo..hi`) lies, without building its model (its
+/// [`Part::halo_ids`] left empty).
+pub fn extent(model: &Model, loading: &Loading, index: usize, lo: usize, hi: usize) -> Part {
     let ends = &model.ends;
     let bar_lo = ends.partition_point(|e| (e[0] as usize) < lo);
     let bar_hi = ends.partition_point(|e| (e[0] as usize) < hi);

@@ -1,0 +1,371 @@
+//! `ldem` under an MPI launcher (`mpirun -n 4 ldem run case.toml`; the feature `mpi`): one
+//! run in parts, a part per rank (`ldem_run::run_in_parts`), rank 0 writing the run
+//! directory. Every rank reads the same case and prepares the same lattice; the seed of a
+//! case that draws at random without one is rank 0's.
+//!
+//! Errors: an error before the run (a bad case, a directory that cannot be written, more ranks
+//! than the lattice has node blocks) is agreed by all ranks: one message (rank 0's, or the
+//! first failing rank's), every rank exiting with its code. A panic on any rank prints its
+//! message and ends the whole job (`MPI_Abort`), so no rank waits for it forever; so does a
+//! killed rank (the launcher ends the job).
+
+use crate::Command;
+use crate::commands::{Progress, RunArgs, conclude};
+use crate::error::{CliError, ExitCode};
+use ldem_case::{load_case, resolve_seed};
+use ldem_io::{ResumeState, RunDir};
+use ldem_mpi::{Mpi, World};
+use ldem_run::{Resume, RunOptions};
+use std::path::PathBuf;
+
+/// Exit code of a failure of MPI itself (a message too large, a library without the thread
+/// support `ldem` needs).
+pub const MPI_FAILURE: i32 = 70;
+
+/// Runs `command` on this rank of an MPI job; returns the process's exit code.
+pub fn main(command: Command) -> i32 {
+    let world = match World::init() {
+        Ok(w) => w,
+        Err(e) => {
+            eprintln!("ldem: MPI: {e}");
+            return MPI_FAILURE;
+        }
+    };
+    let (rank, size) = world.rank();
+    if size == 1 {
+        return match crate::dispatch(command) {
+            Ok(()) => 0,
+            Err(e) => {
+                eprintln!("ldem: {e}");
+                e.exit_code()
+            }
+        };
+    }
+    // A panic on one rank ends the job, instead of leaving the others waiting for it.
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        hook(info);
+        eprintln!("ldem (rank {rank} of {size}): ending every rank of the job");
+        ldem_mpi::abort_world(MPI_FAILURE);
+    }));
+    match command {
+        Command::Run(a) => run(a, &world),
+        _ => {
+            if rank == 0 {
+                eprintln!(
+                    "ldem: on {size} MPI ranks only `ldem run` runs in parts; run this command without mpirun (or with -n 1)"
+                );
+            }
+            2
+        }
+    }
+}
+
+/// What a rank has before the run.
+struct Ready {
+    case: ldem_case::case::Case,
+    prepared: ldem_case::Prepared,
+    resume: Option<Resume>,
+    /// Rank 0's run directory.
+    dir: Option<RunDir>,
+    threads: usize,
+    quiet: bool,
+}
+
+fn run(a: RunArgs, world: &World) -> i32 {
+    let (rank, size) = world.rank();
+    let mut mpi = world.transport();
+    let ready = ready(&a, rank, &mut mpi);
+    // Every rank says whether it is ready; the first failure is the one reported.
+    let codes: Vec<i32> = ldem_core::part::Transport::all_gather(
+        &mut mpi,
+        ready
+            .as_ref()
+            .err()
+            .map_or(0, |e| e.exit_code())
+            .to_le_bytes()
+            .to_vec(),
+    )
+    .iter()
+    .map(|b| i32::from_le_bytes(b[..4].try_into().unwrap_or([0; 4])))
+    .collect();
+    if let Some(first) = codes.iter().position(|&c| c != 0) {
+        if let Err(e) = &ready
+            && rank == first
+        {
+            let who = if rank == 0 {
+                String::new()
+            } else {
+                format!(" (rank {rank} of {size})")
+            };
+            eprintln!("ldem{who}: {e}");
+            if let Some(d) = ready.as_ref().ok().and_then(|r| r.dir.as_ref()) {
+                d.write_error(e);
+            }
+        }
+        // A rank that was ready but another was not: rank 0 records it in its directory.
+        if let (Ok(r), 0) = (&ready, rank)
+            && let Some(d) = &r.dir
+        {
+            d.write_error(&CliError::Usage(format!(
+                "rank {first} of {size} could not start the run"
+            )));
+        }
+        return codes[first];
+    }
+    let Ok(Ready {
+        case,
+        prepared,
+        resume,
+        mut dir,
+        threads,
+        quiet,
+    }) = ready
+    else {
+        return MPI_FAILURE;
+    };
+    let loading = prepared.setup.loading.clone();
+    let options = RunOptions {
+        threads: Some(threads),
+        stop: Some(crate::signals::install()),
+    };
+    let quiet = quiet || rank != 0;
+    let mut progress = Progress::new(quiet);
+    let result = match &mut dir {
+        Some(d) => ldem_run::run_in_parts(
+            &case,
+            prepared,
+            &options,
+            resume,
+            &mut mpi,
+            &mut (&mut progress, &mut *d),
+        ),
+        None => ldem_run::run_in_parts(&case, prepared, &options, resume, &mut mpi, &mut ()),
+    };
+    progress.finish();
+    let traffic = mpi.traffic();
+    let report = ldem_core::part::Transport::gather(
+        &mut mpi,
+        format!(
+            "{} {} {} {} {:.6}",
+            traffic.exchanges,
+            traffic.halo_bytes,
+            traffic.collectives,
+            traffic.collective_bytes,
+            traffic.seconds
+        )
+        .into_bytes(),
+    );
+    let result = match result {
+        Ok(r) => r,
+        Err(e) => {
+            if rank == 0 {
+                eprintln!("ldem: {e}");
+                if let Some(d) = &dir {
+                    d.write_error(&e);
+                }
+            }
+            return e.exit_code();
+        }
+    };
+    let (Some(result), Some(dir)) = (result, dir.as_mut()) else {
+        return 0;
+    };
+    if let Some(all) = report {
+        let ranks = ranks_json(&all, &result, &loading);
+        let path = dir.dir().join("ranks.json");
+        if let Err(e) = ldem_io::write_atomic(&path, ranks.as_bytes()) {
+            eprintln!("ldem: {e}");
+            return e.exit_code();
+        }
+        if !a.quiet {
+            eprintln!(
+                "ldem: {size} ranks x {threads} threads; what each rank sent and waited for is in {}",
+                path.display()
+            );
+        }
+    }
+    match conclude(&result, dir, a.quiet) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("ldem: {e}");
+            e.exit_code()
+        }
+    }
+}
+
+/// `ranks.json`: per rank, its share of the lattice (own and halo nodes, own and halo bars),
+/// the halo exchanges and collectives, the bytes it sent in them and the seconds it spent in
+/// MPI calls, against the run's wall time.
+fn ranks_json(
+    all: &[Vec<u8>],
+    result: &ldem_run::RunResult,
+    loading: &ldem_core::solver::Loading,
+) -> String {
+    let size = all.len();
+    let model = result.solver.model();
+    let parts: Vec<ldem_core::part::Part> = ldem_core::part::split(model, size)
+        .map(|r| {
+            r.iter()
+                .enumerate()
+                .map(|(k, &(lo, hi))| ldem_core::part::extent(model, loading, k, lo, hi))
+                .collect()
+        })
+        .unwrap_or_default();
+    let wall = result.wall_seconds;
+    let rows: Vec<serde_json::Value> = all
+        .iter()
+        .enumerate()
+        .map(|(k, b)| {
+            let t = String::from_utf8_lossy(b).to_string();
+            let mut v = t.split_whitespace();
+            let mut int = || v.next().and_then(|x| x.parse::<u64>().ok()).unwrap_or(0);
+            let (exchanges, halo, collectives, coll) = (int(), int(), int(), int());
+            let seconds: f64 = t
+                .split_whitespace()
+                .nth(4)
+                .and_then(|x| x.parse().ok())
+                .unwrap_or(f64::NAN);
+            let mut row = serde_json::json!({
+                "rank": k,
+                "halo_exchanges": exchanges,
+                "halo_bytes_sent": halo,
+                "halo_bytes_sent_per_exchange": halo / exchanges.max(1),
+                "collectives": collectives,
+                "collective_bytes_sent": coll,
+                "mpi_seconds": seconds,
+                "mpi_fraction_of_wall": seconds / wall.max(1e-9),
+            });
+            if let Some(p) = parts.get(k) {
+                row["own_nodes"] = (p.hi - p.lo).into();
+                row["halo_nodes"] = ((p.end - p.base) - (p.hi - p.lo)).into();
+                row["own_bars"] = (p.bar_hi - p.bar_lo).into();
+                row["halo_bars"] = p.halo_bars.into();
+            }
+            row
+        })
+        .collect();
+    serde_json::to_string_pretty(&serde_json::json!({
+        "ranks": size,
+        "threads_per_rank": result.threads,
+        "wall_seconds": wall,
+        "steps": result.responses.steps,
+        "per_rank": rows,
+    }))
+    .unwrap_or_default()
+        + "\n"
+}
+
+/// Reads the case (or the checkpoint) and prepares it; rank 0 opens the run directory.
+fn ready(a: &RunArgs, rank: usize, mpi: &mut Mpi) -> Result<Ready, CliError> {
+    let quiet = a.quiet;
+    if let Some(d) = &a.resume {
+        let (case, resume, dir) = resume_on(d, rank, mpi)?;
+        let threads = a.threads.unwrap_or(case.run.threads as usize);
+        if rank == 0 && !quiet {
+            let n = ldem_run::thread_pool(threads)?.current_num_threads();
+            let size = ldem_core::part::Transport::part(mpi).1;
+            eprintln!(
+                "ldem: interrupted at step {}: resuming on {size} ranks x {n} threads",
+                resume.solver.step
+            );
+        }
+        let prepared = ldem_case::prepare(&case)?;
+        return Ok(Ready {
+            case,
+            prepared,
+            resume: Some(resume),
+            dir,
+            threads,
+            quiet,
+        });
+    }
+    let mut case = load_case(a.case.as_deref(), &a.set)?;
+    if let Some(s) = a.seed {
+        case.random.seed = Some(s);
+        case.validate()?;
+    }
+    // One seed for every rank: rank 0's (from the clock when the case has none).
+    resolve_seed(&mut case);
+    let seeds = ldem_core::part::Transport::all_gather(
+        mpi,
+        case.random.seed.unwrap_or(u64::MAX).to_le_bytes().to_vec(),
+    );
+    let seed = u64::from_le_bytes(seeds[0][..8].try_into().unwrap_or([0xff; 8]));
+    case.random.seed = (seed != u64::MAX).then_some(seed);
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(&case.name));
+    let threads = a.threads.unwrap_or(case.run.threads as usize);
+    let dir = if rank == 0 {
+        if !quiet {
+            for w in case.warnings() {
+                eprintln!("ldem: warning: {w}");
+            }
+        }
+        case.check_memory(ldem_io::available_memory())?;
+        Some(RunDir::create(&out, &case, a.force)?)
+    } else {
+        None
+    };
+    let prepared = ldem_case::prepare(&case).inspect_err(|e| {
+        if let Some(d) = &dir {
+            d.write_error(e)
+        }
+    })?;
+    Ok(Ready {
+        case,
+        prepared,
+        resume: None,
+        dir,
+        threads,
+        quiet,
+    })
+}
+
+/// `--resume DIR` on rank `rank`: every rank reads the checkpoint (without changing anything)
+/// before rank 0 opens the directory to continue it, which takes its lock.
+fn resume_on(
+    dir: &std::path::Path,
+    rank: usize,
+    mpi: &mut Mpi,
+) -> Result<(ldem_case::case::Case, Resume, Option<RunDir>), CliError> {
+    let state = RunDir::resume_state(dir);
+    let read = ldem_core::part::Transport::all_gather(mpi, vec![u8::from(state.is_ok())]);
+    if let Some(k) = read.iter().position(|b| b.first() != Some(&1)) {
+        return Err(match state {
+            Err(e) => e,
+            Ok(_) => CliError::Io {
+                path: dir.display().to_string(),
+                message: format!("rank {k} could not read the run directory"),
+            },
+        });
+    }
+    match state? {
+        ResumeState::Interrupted {
+            case, checkpoint, ..
+        } => {
+            if rank == 0 {
+                let (case, resume, w) = RunDir::resume_from(dir, *case, *checkpoint)?;
+                Ok((case, resume, Some(w)))
+            } else {
+                let ck = *checkpoint;
+                let resume = Resume {
+                    solver: ck.solver,
+                    state: ck.run,
+                    rows: ck.rows,
+                };
+                Ok((*case, resume, None))
+            }
+        }
+        ResumeState::Finished { step } => Err(CliError::Case(format!(
+            "{}: finished at step {step}: nothing to resume",
+            dir.display()
+        ))),
+        ResumeState::NoCheckpoint { checkpoint_every } => Err(CliError::Case(format!(
+            "{}: stopped before its first checkpoint (run.checkpoint_every = {checkpoint_every}): run it again",
+            dir.display()
+        ))),
+    }
+}
