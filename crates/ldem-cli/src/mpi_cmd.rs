@@ -143,16 +143,20 @@ fn run(a: RunArgs, world: &World) -> i32 {
         None => ldem_run::run_in_parts(&case, prepared, &options, resume, &mut mpi, &mut ()),
     };
     progress.finish();
-    let traffic = mpi.traffic();
+    let t = mpi.traffic();
     let report = ldem_core::part::Transport::gather(
         &mut mpi,
         format!(
-            "{} {} {} {} {:.6}",
-            traffic.exchanges,
-            traffic.halo_bytes,
-            traffic.collectives,
-            traffic.collective_bytes,
-            traffic.seconds
+            "{} {} {:.6} {} {} {:.6} {} {} {:.6}",
+            t.exchanges,
+            t.halo_bytes,
+            t.halo_seconds,
+            t.collectives,
+            t.collective_bytes,
+            t.collective_seconds,
+            t.gathers,
+            t.gather_bytes,
+            t.gather_seconds
         )
         .into_bytes(),
     );
@@ -218,23 +222,26 @@ fn ranks_json(
         .enumerate()
         .map(|(k, b)| {
             let t = String::from_utf8_lossy(b).to_string();
-            let mut v = t.split_whitespace();
-            let mut int = || v.next().and_then(|x| x.parse::<u64>().ok()).unwrap_or(0);
-            let (exchanges, halo, collectives, coll) = (int(), int(), int(), int());
-            let seconds: f64 = t
-                .split_whitespace()
-                .nth(4)
-                .and_then(|x| x.parse().ok())
-                .unwrap_or(f64::NAN);
+            let v: Vec<&str> = t.split_whitespace().collect();
+            let int = |i: usize| v.get(i).and_then(|x| x.parse::<u64>().ok()).unwrap_or(0);
+            let sec = |i: usize| {
+                v.get(i)
+                    .and_then(|x| x.parse::<f64>().ok())
+                    .unwrap_or(f64::NAN)
+            };
             let mut row = serde_json::json!({
                 "rank": k,
-                "halo_exchanges": exchanges,
-                "halo_bytes_sent": halo,
-                "halo_bytes_sent_per_exchange": halo / exchanges.max(1),
-                "collectives": collectives,
-                "collective_bytes_sent": coll,
-                "mpi_seconds": seconds,
-                "mpi_fraction_of_wall": seconds / wall.max(1e-9),
+                "halo_exchanges": int(0),
+                "halo_bytes_sent": int(1),
+                "halo_bytes_sent_per_exchange": int(1) / int(0).max(1),
+                "halo_seconds": sec(2),
+                "collectives": int(3),
+                "collective_bytes_sent": int(4),
+                "collective_seconds": sec(5),
+                "state_gathers": int(6),
+                "state_gather_bytes_sent": int(7),
+                "state_gather_seconds": sec(8),
+                "stepping_mpi_fraction_of_wall": (sec(2) + sec(5)) / wall.max(1e-9),
             });
             if let Some(p) = parts.get(k) {
                 row["own_nodes"] = (p.hi - p.lo).into();

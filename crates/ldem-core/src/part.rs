@@ -539,6 +539,14 @@ pub trait Transport {
     fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>>;
     /// Every part's `mine` in part order at part 0, `None` at the others.
     fn gather(&mut self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>>;
+    /// Every part's byte, in part order ([`Transport::all_gather`] of one byte, which a
+    /// transport may do in one call).
+    fn all_gather_byte(&mut self, mine: u8) -> Vec<u8> {
+        self.all_gather(vec![mine])
+            .into_iter()
+            .map(|b| b.first().copied().unwrap_or(0))
+            .collect()
+    }
 }
 
 impl<T: Transport + ?Sized> Transport for &mut T {
@@ -557,6 +565,9 @@ impl<T: Transport + ?Sized> Transport for &mut T {
     }
     fn gather(&mut self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>> {
         (**self).gather(mine)
+    }
+    fn all_gather_byte(&mut self, mine: u8) -> Vec<u8> {
+        (**self).all_gather_byte(mine)
     }
 }
 

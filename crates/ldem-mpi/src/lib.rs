@@ -77,32 +77,26 @@ impl World {
     pub fn abort(&self, code: i32) -> ! {
         self.world.abort(code)
     }
-
-    /// Every rank's flag, in rank order (a collective: every rank calls it).
-    pub fn all_flags(&self, mine: bool) -> Vec<bool> {
-        let mut all = vec![0u8; self.world.size() as usize];
-        self.world.all_gather_into(&u8::from(mine), &mut all[..]);
-        all.into_iter().map(|b| b != 0).collect()
-    }
-
-    /// Every rank's bytes at rank 0 (`None` elsewhere); a collective.
-    pub fn gather_bytes(&self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>> {
-        self.transport().gather(mine)
-    }
 }
 
-/// What a rank sent and waited for.
+/// What a rank sent and waited for: seconds spent in MPI calls (sending, and waiting for the
+/// other ranks), per kind of call.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Traffic {
-    /// Halo exchanges, and the bytes this rank sent in them.
+    /// Halo exchanges (one per step), the bytes this rank sent in them, their seconds.
     pub exchanges: u64,
     pub halo_bytes: u64,
-    /// Collectives (gathers of the steps' contributions, agreements), and the bytes this
-    /// rank contributed to them.
+    pub halo_seconds: f64,
+    /// Collectives of every rank (the steps' contributions, the agreements before a step), the
+    /// bytes this rank contributed to them, their seconds.
     pub collectives: u64,
     pub collective_bytes: u64,
-    /// Seconds spent in MPI calls (sending, and waiting for the other ranks).
-    pub seconds: f64,
+    pub collective_seconds: f64,
+    /// Gathers of the whole state at rank 0 (frames, checkpoints, the end), the bytes this rank
+    /// sent in them, their seconds.
+    pub gathers: u64,
+    pub gather_bytes: u64,
+    pub gather_seconds: f64,
 }
 
 /// The transport between the ranks of a communicator: rank `k` is part `k`.
@@ -202,7 +196,7 @@ impl Transport for Mpi {
         });
         self.traffic.exchanges += 1;
         self.traffic.halo_bytes += send.iter().map(|(_, v)| 8 * v.len() as u64).sum::<u64>();
-        self.traffic.seconds += t.elapsed().as_secs_f64();
+        self.traffic.halo_seconds += t.elapsed().as_secs_f64();
         bufs
     }
 
@@ -218,8 +212,18 @@ impl Transport for Mpi {
         }
         self.traffic.collectives += 1;
         self.traffic.collective_bytes += mine.len() as u64;
-        self.traffic.seconds += t.elapsed().as_secs_f64();
+        self.traffic.collective_seconds += t.elapsed().as_secs_f64();
         split(buf, &counts)
+    }
+
+    fn all_gather_byte(&mut self, mine: u8) -> Vec<u8> {
+        let t = Instant::now();
+        let mut all = vec![0u8; self.world.size() as usize];
+        self.world.all_gather_into(&mine, &mut all[..]);
+        self.traffic.collectives += 1;
+        self.traffic.collective_bytes += 1;
+        self.traffic.collective_seconds += t.elapsed().as_secs_f64();
+        all
     }
 
     fn gather(&mut self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>> {
@@ -242,9 +246,9 @@ impl Transport for Mpi {
             root.gather_varcount_into(&mine[..]);
             None
         };
-        self.traffic.collectives += 1;
-        self.traffic.collective_bytes += mine.len() as u64;
-        self.traffic.seconds += t.elapsed().as_secs_f64();
+        self.traffic.gathers += 1;
+        self.traffic.gather_bytes += mine.len() as u64;
+        self.traffic.gather_seconds += t.elapsed().as_secs_f64();
         out
     }
 }

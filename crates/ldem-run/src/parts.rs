@@ -21,14 +21,11 @@ struct Wish {
 }
 
 fn agree(t: &mut impl Transport, w: Wish) -> Wish {
-    let all = t.all_gather(vec![u8::from(w.stop) | (u8::from(w.state) << 1)]);
+    let all = t.all_gather_byte(u8::from(w.stop) | (u8::from(w.state) << 1));
     // Part 0 (the observer's) decides whether the state is gathered; any part may stop.
     Wish {
-        stop: all.iter().any(|b| b.first().is_some_and(|&b| b & 1 != 0)),
-        state: all
-            .first()
-            .and_then(|b| b.first())
-            .is_some_and(|&b| b & 2 != 0),
+        stop: all.iter().any(|&b| b & 1 != 0),
+        state: all.first().is_some_and(|&b| b & 2 != 0),
     }
 }
 

@@ -1,0 +1,328 @@
+//! `ldem run` on several MPI ranks (`mpirun -n 2` and `-n 3`): the bytes of one process's run,
+//! a resume on another rank count, one message for a bad case, and a job that ends when one of
+//! its ranks is killed. Built with the feature `mpi`; needs Open MPI's `mpirun` (CI installs it).
+#![cfg(feature = "mpi")]
+
+mod common;
+use common::{checkpoint_step, ldem, ldem_path, stderr_of};
+
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn mpirun(n: usize) -> Command {
+    let mut c = Command::new("mpirun");
+    c.args([
+        "--allow-run-as-root",
+        "--oversubscribe",
+        "-n",
+        &n.to_string(),
+    ])
+    .arg(ldem_path());
+    c
+}
+
+fn run_ok(mut c: Command) -> Output {
+    let o = c.output().expect("mpirun runs");
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    o
+}
+
+/// The bytes of a run's outputs that must not depend on the rank count: every file of the
+/// directory (history, final state, pictures, case) but the status, the checkpoint and the
+/// ranks' traffic, and the summary but for its thread count and timing.
+fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|f| {
+            ![
+                "status.json",
+                "checkpoint.bin",
+                "ranks.json",
+                "summary.json",
+                ".lock",
+            ]
+            .contains(&f.as_str())
+        })
+        .collect();
+    names.sort();
+    let mut v: Vec<(String, Vec<u8>)> = names
+        .into_iter()
+        .map(|f| {
+            let b = std::fs::read(dir.join(&f)).unwrap();
+            (f, b)
+        })
+        .collect();
+    let s = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    let kept: String = s
+        .lines()
+        .filter(|l| {
+            ![
+                "\"threads\"",
+                "\"wall_seconds\"",
+                "\"bar_steps_per_second\"",
+            ]
+            .iter()
+            .any(|k| l.trim_start().starts_with(k))
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    v.push(("summary.json".into(), kept.into_bytes()));
+    v
+}
+
+fn assert_same(a: &Path, b: &Path) {
+    let (x, y) = (outputs(a), outputs(b));
+    let names = |v: &[(String, Vec<u8>)]| v.iter().map(|f| f.0.clone()).collect::<Vec<_>>();
+    assert_eq!(
+        names(&x),
+        names(&y),
+        "the files of {} and {}",
+        a.display(),
+        b.display()
+    );
+    assert!(x.len() >= 6, "{:?}", names(&x));
+    for ((f, x), (_, y)) in x.iter().zip(&y) {
+        assert!(
+            x == y,
+            "{f} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+}
+
+/// A box of four node blocks with a Weibull fracture energy (bars soften and break all along).
+const VARIED: [&str; 10] = [
+    "--set",
+    "geometry.modules=[30,8,8]",
+    "--set",
+    "random.seed=5",
+    "--set",
+    "random.fracture_energy.cv=0.3",
+    "--set",
+    "random.fracture_energy.correlation_length=0.05",
+    "--set",
+    "output.samples=80",
+];
+
+#[test]
+fn a_run_on_two_and_three_ranks_writes_the_bytes_of_one_process() {
+    let tmp = tempfile::tempdir().unwrap();
+    let one = tmp.path().join("one");
+    let o = ldem()
+        .args(["run", "-q", "-j", "2", "--out"])
+        .arg(&one)
+        .args(VARIED)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    for n in [2, 3] {
+        let out = tmp.path().join(format!("ranks-{n}"));
+        let mut c = mpirun(n);
+        c.args(["run", "-q", "-j", "1", "--out"])
+            .arg(&out)
+            .args(VARIED);
+        run_ok(c);
+        assert_same(&one, &out);
+        // Each rank's share and traffic.
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("ranks.json")).unwrap())
+                .unwrap();
+        assert_eq!(r["ranks"], n);
+        let per = r["per_rank"].as_array().unwrap();
+        assert_eq!(per.len(), n);
+        let own: u64 = per.iter().map(|p| p["own_nodes"].as_u64().unwrap()).sum();
+        assert_eq!(own, 4431, "every node owned once");
+        assert!(
+            per.iter()
+                .all(|p| p["halo_bytes_sent"].as_u64().unwrap() > 0)
+        );
+    }
+}
+
+#[test]
+fn a_notched_beam_on_three_ranks_has_the_cmod_of_one_process() {
+    let tmp = tempfile::tempdir().unwrap();
+    let case =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/gallery/notched-beam.toml");
+    // Loaded twenty times faster than the gallery's, to stay short (3,370 steps to failure).
+    let set = [
+        "--set",
+        "loading.strain_rate=1.0",
+        "--set",
+        "loading.ramp_time=1e-5",
+        "--set",
+        "output.samples=60",
+    ];
+    let one = tmp.path().join("one");
+    let o = ldem()
+        .args(["run", "-q", "--out"])
+        .arg(&one)
+        .arg(&case)
+        .args(set)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let head = std::fs::read_to_string(one.join("history.csv")).unwrap();
+    assert!(head.lines().next().unwrap().contains("cmod"));
+    let out = tmp.path().join("three");
+    let mut c = mpirun(3);
+    c.args(["run", "-q", "-j", "1", "--out"])
+        .arg(&out)
+        .arg(&case)
+        .args(set);
+    run_ok(c);
+    assert_same(&one, &out);
+}
+
+#[test]
+fn a_run_killed_on_two_ranks_resumes_on_three_with_the_bytes_of_one_process() {
+    let tmp = tempfile::tempdir().unwrap();
+    let set = [
+        "--set",
+        "geometry.modules=[40,10,10]",
+        "--set",
+        "run.end_time=2e-3",
+        "--set",
+        "run.stop_at_failure=false",
+        "--set",
+        "run.checkpoint_every=\"100 steps\"",
+        "--set",
+        "output.samples=100",
+    ];
+    let one = tmp.path().join("one");
+    let o = ldem()
+        .args(["run", "-q", "--out"])
+        .arg(&one)
+        .args(set)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let out = tmp.path().join("killed");
+    let mut c = mpirun(2);
+    c.args(["run", "-q", "-j", "1", "--out"])
+        .arg(&out)
+        .args(set)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    let mut job = c.spawn().unwrap();
+    // Killed (the whole job, without warning) once it has a checkpoint past the first.
+    let start = Instant::now();
+    while checkpoint_step(&out).is_none_or(|s| s < 200) {
+        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint");
+        assert!(
+            job.try_wait().unwrap().is_none(),
+            "the run ended before it was killed"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Every rank killed without warning; mpirun then ends.
+    for rank in 0..2 {
+        if let Some(p) = rank_pid(&out, rank) {
+            let _ = Command::new("kill").args(["-9", &p.to_string()]).status();
+        }
+    }
+    let t = Instant::now();
+    while job.try_wait().unwrap().is_none() {
+        assert!(t.elapsed() < Duration::from_secs(60), "mpirun still runs");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let step = checkpoint_step(&out).unwrap();
+    assert!(step >= 200, "checkpoint at step {step}");
+    let mut c = mpirun(3);
+    c.args(["run", "-q", "-j", "1", "--resume"]).arg(&out);
+    run_ok(c);
+    assert_same(&one, &out);
+}
+
+#[test]
+fn a_bad_case_on_three_ranks_says_so_once_and_exits_65() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut c = mpirun(3);
+    c.args(["run", "-q", "--out"])
+        .arg(tmp.path().join("bad"))
+        .args(["--set", "geometry.modules=[0,8,8]"]);
+    let o = c.output().unwrap();
+    let err = stderr_of(&o);
+    assert_eq!(o.status.code(), Some(65), "{err}");
+    assert_eq!(
+        err.matches("every count must be at least 1").count(),
+        1,
+        "{err}"
+    );
+}
+
+#[test]
+fn a_job_whose_rank_is_killed_ends_instead_of_waiting() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("long");
+    let mut c = mpirun(2);
+    c.args(["run", "-q", "-j", "1", "--out"])
+        .arg(&out)
+        .args([
+            "--set",
+            "geometry.modules=[60,12,12]",
+            "--set",
+            "run.end_time=1",
+            "--set",
+            "run.stop_at_failure=false",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    let mut job = c.spawn().unwrap();
+    // Rank 1 is the process whose environment says so.
+    let start = Instant::now();
+    let rank1 = loop {
+        assert!(start.elapsed() < Duration::from_secs(60), "no rank 1 found");
+        if let Some(p) = rank_pid(&out, 1) {
+            break p;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    std::thread::sleep(Duration::from_millis(500));
+    let killed = Command::new("kill")
+        .args(["-9", &rank1.to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let t = Instant::now();
+    let status = loop {
+        if let Some(s) = job.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the job still runs 60 s after rank 1 was killed"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(!status.success(), "{status:?}");
+}
+
+/// The process id of rank `rank` of the `ldem run` writing into `out`.
+fn rank_pid(out: &Path, rank: usize) -> Option<u32> {
+    let want = format!("OMPI_COMM_WORLD_RANK={rank}");
+    let out = out.to_string_lossy().to_string();
+    for e in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+        if !cmd.contains(&out) || cmd.starts_with("mpirun") || !cmd.contains(" run ") {
+            continue;
+        }
+        let Ok(env) = std::fs::read(e.path().join("environ")) else {
+            continue;
+        };
+        if env.split(|&b| b == 0).any(|v| v == want.as_bytes()) {
+            return Some(pid);
+        }
+    }
+    None
+}
