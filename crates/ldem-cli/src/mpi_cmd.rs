@@ -12,6 +12,7 @@
 use crate::Command;
 use crate::commands::{Progress, RunArgs, conclude};
 use crate::error::{CliError, ExitCode};
+use crate::study_cmd::{self, McArgs, RateEffectArgs, SizeEffectArgs, StudyArgs};
 use ldem_case::{load_case, resolve_seed};
 use ldem_io::{ResumeState, RunDir};
 use ldem_mpi::{Mpi, World};
@@ -50,13 +51,115 @@ pub fn main(command: Command) -> i32 {
     }));
     match command {
         Command::Run(a) => run(a, &world),
+        Command::Mc(a) => {
+            let again = a.clone();
+            study(Command::Mc(a), &world, move |dir| {
+                Command::Mc(McArgs {
+                    case: None,
+                    study: resumed(again.study, dir),
+                })
+            })
+        }
+        Command::SizeEffect(a) => {
+            let again = a.clone();
+            study(Command::SizeEffect(a), &world, move |dir| {
+                Command::SizeEffect(SizeEffectArgs {
+                    case: None,
+                    study: resumed(again.study.clone(), dir),
+                    ..again
+                })
+            })
+        }
+        Command::RateEffect(a) => {
+            let again = a.clone();
+            study(Command::RateEffect(a), &world, move |dir| {
+                Command::RateEffect(RateEffectArgs {
+                    case: None,
+                    study: resumed(again.study.clone(), dir),
+                    ..again
+                })
+            })
+        }
         _ => {
             if rank == 0 {
                 eprintln!(
-                    "ldem: on {size} MPI ranks only `ldem run` runs in parts; run this command without mpirun (or with -n 1)"
+                    "ldem: on {size} MPI ranks only `ldem run` (a run in parts) and the studies `ldem mc`, `size-effect` and `rate-effect` (realizations spread over the ranks) run; run this command without mpirun (or with -n 1)"
                 );
             }
             2
+        }
+    }
+}
+
+/// The arguments of `--resume DIR` for a study's arguments.
+fn resumed(a: StudyArgs, dir: PathBuf) -> StudyArgs {
+    StudyArgs {
+        n: None,
+        out: None,
+        set: Vec::new(),
+        seed: None,
+        force: false,
+        resume: Some(dir),
+        ..a
+    }
+}
+
+/// A study on the ranks of a job: every rank runs its share of the realizations into the
+/// study directory rank 0 opens (each realization's run directory and journal line, as on
+/// threads); then rank 0 makes the study's outputs from the journal (`again`: the command
+/// that resumes the study in a directory, which then has nothing left to run), byte for byte
+/// those of the study on threads.
+fn study(command: Command, world: &World, again: impl FnOnce(PathBuf) -> Command) -> i32 {
+    let (rank, size) = world.rank();
+    study_cmd::set_share(Some(study_cmd::Share {
+        rank,
+        size,
+        all: ldem_mpi::all_true,
+        first: ldem_mpi::first_u64,
+    }));
+    let share = crate::dispatch(command);
+    study_cmd::set_share(None);
+    let code = match &share {
+        Err(CliError::Interrupted { signal: 0, message })
+            if message.starts_with(ldem_run::study::SHARE_DONE) =>
+        {
+            0
+        }
+        Ok(()) => 0,
+        Err(e) => e.exit_code(),
+    };
+    let mut mpi = world.transport();
+    let codes: Vec<i32> =
+        ldem_core::part::Transport::all_gather(&mut mpi, code.to_le_bytes().to_vec())
+            .iter()
+            .map(|b| i32::from_le_bytes(b[..4].try_into().unwrap_or([0; 4])))
+            .collect();
+    if let Some(first) = codes.iter().position(|&c| c != 0) {
+        if rank == first
+            && let Err(e) = &share
+        {
+            let who = if rank == 0 {
+                String::new()
+            } else {
+                format!(" (rank {rank} of {size})")
+            };
+            eprintln!("ldem{who}: {e}");
+        }
+        return codes[first];
+    }
+    if rank != 0 {
+        return 0;
+    }
+    let Some(dir) = study_cmd::shared_out() else {
+        eprintln!("ldem: the study's directory is not known");
+        return MPI_FAILURE;
+    };
+    study_cmd::OUTPUTS_PASS.store(true, std::sync::atomic::Ordering::Relaxed);
+    match crate::dispatch(again(dir)) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("ldem: {e}");
+            e.exit_code()
         }
     }
 }

@@ -25,7 +25,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 // ---------------------------------------------------------------------------------------
 
 /// The options every study shares.
-#[derive(clap::Args, Debug)]
+#[derive(clap::Args, Debug, Clone)]
 pub struct StudyArgs {
     /// Realizations (per size or rate in the size and rate studies).
     #[arg(
@@ -64,7 +64,7 @@ pub struct StudyArgs {
     pub resume: Option<PathBuf>,
 }
 
-#[derive(clap::Args, Debug)]
+#[derive(clap::Args, Debug, Clone)]
 pub struct McArgs {
     /// The case file (TOML), with its `[random]` fields.
     #[arg(required_unless_present = "resume")]
@@ -73,7 +73,7 @@ pub struct McArgs {
     pub study: StudyArgs,
 }
 
-#[derive(clap::Args, Debug)]
+#[derive(clap::Args, Debug, Clone)]
 pub struct SizeEffectArgs {
     /// The case file (TOML): its specimen's shape, material, loading and random fields.
     #[arg(required_unless_present = "resume")]
@@ -96,7 +96,7 @@ pub struct SizeEffectArgs {
     pub study: StudyArgs,
 }
 
-#[derive(clap::Args, Debug)]
+#[derive(clap::Args, Debug, Clone)]
 pub struct RateEffectArgs {
     /// The case file (TOML).
     #[arg(required_unless_present = "resume")]
@@ -142,6 +142,11 @@ fn load_study_case(
     }
     let had_seed = case.random.seed.is_some();
     ldem_case::resolve_seed(&mut case);
+    // On the ranks of an MPI job, rank 0's seed (from its clock when the case has none).
+    if let Some(sh) = share() {
+        let s = (sh.first)(case.random.seed.unwrap_or(u64::MAX));
+        case.random.seed = (s != u64::MAX).then_some(s);
+    }
     if !quiet {
         for w in case.warnings() {
             eprintln!("ldem: warning: {w}");
@@ -422,6 +427,7 @@ fn options(a: &StudyArgs, sd: &StudyDir, total: usize) -> study::StudyOptions {
         stop: Some(crate::signals::install()),
         recorder: Some(recorder),
         done: sd.done.clone(),
+        share: share().map(|s| (s.rank, s.size)),
     }
 }
 
@@ -603,7 +609,8 @@ fn journal_line(line: &str, out: &Path) -> Option<(usize, RealizationResult)> {
 /// the realizations a resumed study finished before.
 struct StudyDir {
     out: PathBuf,
-    _lock: ldem_io::DirLock,
+    /// `None` on the ranks of an MPI job but rank 0 (which holds it).
+    _lock: Option<ldem_io::DirLock>,
     journal: Arc<Journal>,
     done: Vec<(usize, RealizationResult)>,
     resumed: bool,
@@ -621,7 +628,7 @@ impl StudyDir {
         write_atomic(&path, format!("{JOURNAL_COLUMNS}\n").as_bytes())?;
         Ok(StudyDir {
             out: out.to_path_buf(),
-            _lock: lock,
+            _lock: Some(lock),
             journal: Arc::new(Journal {
                 path,
                 lock: Default::default(),
@@ -637,7 +644,27 @@ impl StudyDir {
     fn resume(out: &Path, quiet: bool) -> Result<StudyDir, CliError> {
         let lock = ldem_io::DirLock::acquire(out)?;
         ldem_io::output::remove_stale_temporaries(out);
+        let mut sd = StudyDir::attach(out, true, quiet)?;
+        sd._lock = Some(lock);
+        Ok(sd)
+    }
+
+    /// The directory another rank of an MPI job holds (its rank 0): its journal to append to
+    /// and, for a resumed study, the realizations it lists as done; without its lock.
+    fn attach(out: &Path, resumed: bool, quiet: bool) -> Result<StudyDir, CliError> {
         let path = out.join(JOURNAL_FILE);
+        if !resumed {
+            return Ok(StudyDir {
+                out: out.to_path_buf(),
+                _lock: None,
+                journal: Arc::new(Journal {
+                    path,
+                    lock: Default::default(),
+                }),
+                done: Vec::new(),
+                resumed: false,
+            });
+        }
         let lines = read_journal(&path, JOURNAL_COLUMNS)?;
         let mut done: Vec<(usize, RealizationResult)> = Vec::new();
         for line in &lines {
@@ -659,7 +686,7 @@ impl StudyDir {
         }
         Ok(StudyDir {
             out: out.to_path_buf(),
-            _lock: lock,
+            _lock: None,
             journal: Arc::new(Journal {
                 path,
                 lock: Default::default(),
@@ -667,6 +694,84 @@ impl StudyDir {
             done,
             resumed: true,
         })
+    }
+}
+
+/// A study spread over the ranks of an MPI job (`mpi_cmd`): rank `rank` of `size` runs the
+/// realizations of its share ([`study::StudyOptions::share`]) into the study directory that
+/// rank 0 creates or resumes (and locks); the study's outputs are then rank 0's, from the
+/// journal, as `--resume` makes them.
+#[derive(Clone, Copy)]
+pub(crate) struct Share {
+    pub rank: usize,
+    pub size: usize,
+    /// Whether every rank says `true` (a collective).
+    pub all: fn(bool) -> bool,
+    /// Rank 0's value (a collective).
+    pub first: fn(u64) -> u64,
+}
+
+static SHARE: std::sync::Mutex<Option<Share>> = std::sync::Mutex::new(None);
+static SHARE_OUT: std::sync::Mutex<Option<PathBuf>> = std::sync::Mutex::new(None);
+
+/// Set while rank 0 of an MPI job makes a study's outputs from its journal (a `--resume` of a
+/// study whose every realization is done: nothing to announce).
+pub(crate) static OUTPUTS_PASS: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
+
+/// Sets (or clears) the share of this process in a study.
+#[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+pub(crate) fn set_share(s: Option<Share>) {
+    if let Ok(mut g) = SHARE.lock() {
+        *g = s;
+    }
+}
+
+fn share() -> Option<Share> {
+    SHARE.lock().ok().and_then(|g| *g)
+}
+
+/// The directory of the last study opened with a share.
+#[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+pub(crate) fn shared_out() -> Option<PathBuf> {
+    SHARE_OUT.lock().ok().and_then(|g| g.clone())
+}
+
+/// The study directory: created (or resumed, `resume`) and locked; with a share, by rank 0
+/// alone, the other ranks attaching to it once it exists.
+fn open_study_dir(
+    resume: Option<&Path>,
+    out: &Path,
+    force: bool,
+    case: &Case,
+    saved: &str,
+    quiet: bool,
+) -> Result<StudyDir, CliError> {
+    let open = || match resume {
+        Some(dir) => StudyDir::resume(dir, quiet),
+        None => StudyDir::create(out, force, case, saved),
+    };
+    let Some(sh) = share() else {
+        return open();
+    };
+    let dir = resume.unwrap_or(out).to_path_buf();
+    if let Ok(mut g) = SHARE_OUT.lock() {
+        *g = Some(dir.clone());
+    }
+    let first = (sh.rank == 0).then(open);
+    let ok = first.as_ref().is_none_or(|r| r.is_ok());
+    if !(sh.all)(ok) {
+        return match first {
+            Some(Err(e)) => Err(e),
+            _ => Err(CliError::Io {
+                path: dir.display().to_string(),
+                message: "rank 0 could not open the study directory".into(),
+            }),
+        };
+    }
+    match first {
+        Some(r) => r,
+        None => StudyDir::attach(&dir, resume.is_some(), quiet),
     }
 }
 
@@ -748,7 +853,7 @@ fn resumed_args(a: &mut StudyArgs, dir: &Path, n: usize) -> PathBuf {
 
 /// Says, for a resumed study, how many realizations are done and how many are left.
 fn announce(sd: &StudyDir, total: usize, quiet: bool) {
-    if sd.resumed && !quiet {
+    if sd.resumed && !quiet && !OUTPUTS_PASS.load(std::sync::atomic::Ordering::Relaxed) {
         let done = sd.done.len().min(total);
         eprintln!(
             "ldem: {}: {done} of {total} realizations finished before; running the {} left",
@@ -884,8 +989,15 @@ pub fn mc(mut a: McArgs) -> Result<(), CliError> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-mc", case.name)));
     let sd = match &resume {
-        Some(dir) => StudyDir::resume(dir, a.study.quiet)?,
-        None => StudyDir::create(&out, a.study.force, &case, &saved_args("mc", n, &[], false))?,
+        Some(dir) => open_study_dir(Some(dir), &out, false, &case, "", a.study.quiet)?,
+        None => open_study_dir(
+            None,
+            &out,
+            a.study.force,
+            &case,
+            &saved_args("mc", n, &[], false),
+            a.study.quiet,
+        )?,
     };
     announce(&sd, n, a.study.quiet);
     let mc = study::monte_carlo(&case, n, &options(&a.study, &sd, n)).map_err(with_signal)?;
@@ -1099,12 +1211,14 @@ pub fn size_effect(mut a: SizeEffectArgs) -> Result<(), CliError> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-size-effect", case.name)));
     let sd = match &resume {
-        Some(dir) => StudyDir::resume(dir, a.study.quiet)?,
-        None => StudyDir::create(
+        Some(dir) => open_study_dir(Some(dir), &out, false, &case, "", a.study.quiet)?,
+        None => open_study_dir(
+            None,
             &out,
             a.study.force,
             &case,
             &saved_args("size-effect", n, &[("sizes", &a.sizes)], a.round),
+            a.study.quiet,
         )?,
     };
     let total = cases.len() * n;
@@ -1482,12 +1596,14 @@ pub fn rate_effect(mut a: RateEffectArgs) -> Result<(), CliError> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-rate-effect", case.name)));
     let sd = match &resume {
-        Some(dir) => StudyDir::resume(dir, a.study.quiet)?,
-        None => StudyDir::create(
+        Some(dir) => open_study_dir(Some(dir), &out, false, &case, "", a.study.quiet)?,
+        None => open_study_dir(
+            None,
             &out,
             a.study.force,
             &case,
             &saved_args("rate-effect", n, &[("rates", &a.rates)], false),
+            a.study.quiet,
         )?,
     };
     let total = cases.len() * n;

@@ -326,3 +326,102 @@ fn rank_pid(out: &Path, rank: usize) -> Option<u32> {
     }
     None
 }
+
+/// Every file of a study directory but its journal (whose lines come in the order the
+/// realizations end, on threads too) and the realizations' `summary.json` timing lines.
+fn study_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    fn walk(root: &Path, at: &Path, out: &mut Vec<(String, Vec<u8>)>) {
+        for e in std::fs::read_dir(at).unwrap().flatten() {
+            let p = e.path();
+            let rel = p.strip_prefix(root).unwrap().to_string_lossy().to_string();
+            if p.is_dir() {
+                walk(root, &p, out);
+            } else if !rel.ends_with("journal.csv") && !rel.ends_with("status.json") {
+                let mut b = std::fs::read(&p).unwrap();
+                if rel.ends_with("summary.json") {
+                    let s = String::from_utf8(b).unwrap();
+                    b = s
+                        .lines()
+                        .filter(|l| {
+                            ![
+                                "\"threads\"",
+                                "\"wall_seconds\"",
+                                "\"bar_steps_per_second\"",
+                            ]
+                            .iter()
+                            .any(|k| l.trim_start().starts_with(k))
+                        })
+                        .collect::<Vec<_>>()
+                        .join("\n")
+                        .into_bytes();
+                }
+                out.push((rel, b));
+            }
+        }
+    }
+    let mut v = Vec::new();
+    walk(dir, dir, &mut v);
+    v.sort();
+    v
+}
+
+#[test]
+fn studies_on_three_ranks_write_the_outputs_of_the_study_on_threads() {
+    let tmp = tempfile::tempdir().unwrap();
+    let case = tmp.path().join("case.toml");
+    let o = ldem().args(["init"]).arg(&case).output().unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let set = [
+        "--set",
+        "geometry.modules=[20,4,4]",
+        "--set",
+        "random.seed=11",
+        "--set",
+        "random.fracture_energy.cv=0.3",
+        "--set",
+        "random.fracture_energy.correlation_length=0.05",
+        "--set",
+        "output.samples=60",
+    ];
+    for (what, extra) in [
+        ("mc", vec!["-n", "5"]),
+        ("size-effect", vec!["-n", "2", "--sizes", "0.3,0.4"]),
+    ] {
+        let threads = tmp.path().join(format!("{what}-threads"));
+        let o = ldem()
+            .args([what, "-q", "-j", "2", "-o"])
+            .arg(&threads)
+            .arg(&case)
+            .args(&extra)
+            .args(set)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{what}: {}", stderr_of(&o));
+        let ranks = tmp.path().join(format!("{what}-ranks"));
+        let mut c = mpirun(3);
+        c.args([what, "-q", "-j", "1", "-o"])
+            .arg(&ranks)
+            .arg(&case)
+            .args(&extra)
+            .args(set);
+        run_ok(c);
+        let (a, b) = (study_files(&threads), study_files(&ranks));
+        let names = |v: &[(String, Vec<u8>)]| v.iter().map(|f| f.0.clone()).collect::<Vec<_>>();
+        assert_eq!(names(&a), names(&b), "{what}");
+        assert!(a.len() > 10, "{what}: {:?}", names(&a));
+        for ((f, x), (_, y)) in a.iter().zip(&b) {
+            assert!(x == y, "{what}: {f} differs");
+        }
+        // The journal has every realization once, whatever order they ended in.
+        let lines = |d: &Path| {
+            let mut l: Vec<String> = std::fs::read_to_string(d.join("journal.csv"))
+                .unwrap()
+                .lines()
+                .map(String::from)
+                .collect();
+            l.sort();
+            l
+        };
+        assert_eq!(lines(&threads), lines(&ranks), "{what}: journal");
+    }
+}

@@ -35,6 +35,22 @@ pub fn abort_world(code: i32) -> ! {
     SimpleCommunicator::world().abort(code)
 }
 
+/// Whether every rank of the world says `true` (a collective; MPI initialised).
+pub fn all_true(mine: bool) -> bool {
+    let w = SimpleCommunicator::world();
+    let mut all = vec![0u8; w.size() as usize];
+    w.all_gather_into(&u8::from(mine), &mut all[..]);
+    all.iter().all(|&b| b != 0)
+}
+
+/// Rank 0's value, at every rank of the world (a collective; MPI initialised).
+pub fn first_u64(mine: u64) -> u64 {
+    let w = SimpleCommunicator::world();
+    let mut v = mine;
+    w.process_at_rank(0).broadcast_into(&mut v);
+    v
+}
+
 /// MPI, initialised for the process (finalised when dropped).
 pub struct World {
     _universe: Universe,

@@ -107,7 +107,17 @@ pub struct StudyOptions {
     /// as it is. Only complete runs belong here (a stop reason for which
     /// [`StopReason::is_complete`] holds); others are run again.
     pub done: Vec<(usize, RealizationResult)>,
+    /// `Some((part, parts))`: run only this part's share of the realizations, those whose
+    /// index in the study's order (groups one after the other) is `part` modulo `parts` (the
+    /// ranks of an MPI job, each its share, their recorders writing into one study). The study
+    /// then ends with [`Error::Interrupted`] (signal 0, a message starting with
+    /// [`SHARE_DONE`]) once its share is done; the study's results come from a run without a
+    /// share over every realization `done`.
+    pub share: Option<(usize, usize)>,
 }
+
+/// How a study run with [`StudyOptions::share`] says that its share is done.
+pub const SHARE_DONE: &str = "ran its share of the realizations";
 
 /// What a realization gave.
 #[derive(Clone, Debug)]
@@ -509,10 +519,16 @@ fn run_all(
     let threads = options.threads.unwrap_or(base.run.threads as usize);
     let pool = thread_pool(threads)?;
     let abort = AtomicBool::new(false);
+    let mine = |i: usize| {
+        options
+            .share
+            .is_none_or(|(part, parts)| i % parts.max(1) == part)
+    };
     let results: Vec<Option<Result<RealizationResult, Error>>> = pool.install(|| {
         jobs.par_iter()
-            .map(|j| {
-                if abort.load(Ordering::Relaxed) || stopped(options) {
+            .enumerate()
+            .map(|(i, j)| {
+                if !mine(i) || abort.load(Ordering::Relaxed) || stopped(options) {
                     return None;
                 }
                 let r = run_realization(j, options);
@@ -524,6 +540,7 @@ fn run_all(
             .collect()
     });
     let total = results.len();
+    let share = (0..total).filter(|&i| mine(i)).count();
     let mut out = Vec::with_capacity(total);
     for r in results {
         match r {
@@ -531,6 +548,12 @@ fn run_all(
             Some(Err(e)) => return Err(e),
             None => {}
         }
+    }
+    if options.share.is_some() && out.len() == share && !stopped(options) {
+        return Err(Error::Interrupted {
+            signal: 0,
+            message: format!("{SHARE_DONE}: {share} of {total}"),
+        });
     }
     if out.len() < total {
         return Err(Error::Interrupted {

@@ -153,3 +153,94 @@ fn each_realization_carries_the_b_value_of_its_own_run() {
     assert_eq!(b.n, with_b);
     assert_eq!(b, Stats::of(&m.group.b_values()));
 }
+
+/// Collects each realization's result as a study's `done` list takes it.
+struct Collect {
+    group: usize,
+    k: usize,
+    seed: u64,
+    into: std::sync::Arc<std::sync::Mutex<Vec<(usize, study::RealizationResult)>>>,
+}
+
+impl ldem_run::Observer for Collect {}
+
+impl ldem_run::Recorder for Collect {
+    fn finish(
+        &mut self,
+        r: &ldem_run::RunResult,
+        b: Option<&ldem_run::ae::BValue>,
+    ) -> Result<(), ldem_run::Error> {
+        self.into.lock().unwrap().push((
+            self.group,
+            study::RealizationResult {
+                k: self.k,
+                seed: self.seed,
+                stop_reason: r.stop_reason,
+                responses: r.responses,
+                rows: r.rows.clone(),
+                b_value: b.cloned(),
+            },
+        ));
+        Ok(())
+    }
+}
+
+#[test]
+fn a_study_in_shares_gives_the_study_from_their_realizations() {
+    // Two shares (as two MPI ranks run them) of a size effect of 2 sizes x 3 realizations:
+    // each runs every other realization and ends saying so; the study over what they ran
+    // (`done`) runs nothing and is the study on threads.
+    let want = study::size_effect(&case(5), &[0.2, 0.4], false, 3, &on(2)).unwrap();
+    let got = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    for part in 0..2 {
+        let into = got.clone();
+        let factory: std::sync::Arc<study::RecorderFactory> =
+            std::sync::Arc::new(move |j: &study::Realization| {
+                Ok(Box::new(Collect {
+                    group: j.group,
+                    k: j.k,
+                    seed: j.seed,
+                    into: into.clone(),
+                }) as Box<dyn ldem_run::Recorder>)
+            });
+        let options = StudyOptions {
+            threads: Some(1),
+            recorder: Some(factory),
+            share: Some((part, 2)),
+            ..Default::default()
+        };
+        let e = study::size_effect(&case(5), &[0.2, 0.4], false, 3, &options).unwrap_err();
+        match e {
+            ldem_run::Error::Interrupted { signal: 0, message } => {
+                assert!(message.starts_with(study::SHARE_DONE), "{message}");
+                assert!(message.contains(&format!("{} of 6", 3)), "{message}");
+            }
+            e => panic!("{e}"),
+        }
+    }
+    let done = got.lock().unwrap().clone();
+    assert_eq!(done.len(), 6, "every realization ran once");
+    // A recorder that fails if any realization were run again.
+    let refuse: std::sync::Arc<study::RecorderFactory> =
+        std::sync::Arc::new(|j: &study::Realization| {
+            Err(ldem_run::Error::Usage(format!("{} ran again", j.label)))
+        });
+    let options = StudyOptions {
+        threads: Some(1),
+        recorder: Some(refuse),
+        done,
+        ..Default::default()
+    };
+    let again = study::size_effect(&case(5), &[0.2, 0.4], false, 3, &options).unwrap();
+    for (a, b) in again.sizes.iter().zip(&want.sizes) {
+        for r in Response::ALL {
+            let (x, y) = (a.group.values(r), b.group.values(r));
+            assert!(
+                x.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits()),
+                "{}",
+                r.key()
+            );
+        }
+        assert_eq!(a.group.mean_curve(50), b.group.mean_curve(50));
+    }
+}
