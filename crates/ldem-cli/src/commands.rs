@@ -47,6 +47,10 @@ pub struct CheckArgs {
     /// Seed of every random draw (overrides random.seed).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Also show the lattice split into N parts, as `mpirun -n N ldem run` splits it: each
+    /// part's nodes and bars, its halo, the positions it receives per step.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub ranks: Option<u64>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -339,9 +343,48 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
         case.validate()?;
     }
     case.check_memory(ldem_io::available_memory())?;
-    let k = ldem_run::check(&case)?;
+    let k = ldem_run::check_with(&case, a.ranks.map(|n| n as usize))?;
     print!("{}", check_text(&k, &case));
+    if let Some(parts) = &k.parts {
+        print!(
+            "{}",
+            parts_text(parts.as_ref().map_err(|e| CliError::Usage(e.clone()))?)
+        );
+    }
     Ok(())
+}
+
+/// The lines of `ldem check --ranks N`.
+fn parts_text(parts: &[ldem_run::PartFigures]) -> String {
+    use std::fmt::Write as _;
+    let mut o = String::new();
+    let n = parts.len();
+    let bars: Vec<usize> = parts.iter().map(|p| p.own_bars).collect();
+    let mean = bars.iter().sum::<usize>() as f64 / n.max(1) as f64;
+    let most = bars.iter().copied().max().unwrap_or(0);
+    let _ = writeln!(
+        o,
+        "in {n} parts (mpirun -n {n}): own bars {} to {most} per part (the largest {:.3} of the mean); halo {} to {} nodes per part, {:.0} to {:.0} kB of positions received per step",
+        bars.iter().copied().min().unwrap_or(0),
+        most as f64 / mean.max(1.0),
+        parts.iter().map(|p| p.halo_nodes).min().unwrap_or(0),
+        parts.iter().map(|p| p.halo_nodes).max().unwrap_or(0),
+        parts.iter().map(|p| 24 * p.halo_nodes).min().unwrap_or(0) as f64 / 1e3,
+        parts.iter().map(|p| 24 * p.halo_nodes).max().unwrap_or(0) as f64 / 1e3,
+    );
+    for (k, p) in parts.iter().enumerate() {
+        let _ = writeln!(
+            o,
+            "  part {k}: nodes {}..{} ({}), {} bars, halo {} nodes and {} bars",
+            p.lo,
+            p.hi,
+            p.hi - p.lo,
+            p.own_bars,
+            p.halo_nodes,
+            p.halo_bars
+        );
+    }
+    o
 }
 
 /// The text of `ldem check`.

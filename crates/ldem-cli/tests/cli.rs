@@ -1063,3 +1063,57 @@ fn plane_strain_peak_strain_is_the_bars_peak_strain() {
         "{text}"
     );
 }
+
+#[test]
+fn check_shows_the_split_into_ranks_and_refuses_more_ranks_than_node_blocks() {
+    let o = ldem().args(["check", "--ranks", "3"]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(text.contains("in 3 parts (mpirun -n 3)"), "{text}");
+    // The parts cover the nodes in order, each once, on block boundaries.
+    let mut next = 0usize;
+    let mut bars = 0usize;
+    for line in text.lines().filter(|l| l.trim_start().starts_with("part ")) {
+        let nodes = line.split("nodes ").nth(1).unwrap();
+        let range = nodes.split_whitespace().next().unwrap();
+        let (lo, hi) = range.split_once("..").unwrap();
+        let (lo, hi): (usize, usize) = (lo.parse().unwrap(), hi.parse().unwrap());
+        assert_eq!(lo, next, "{line}");
+        assert_eq!(lo % 1024, 0, "{line}");
+        next = hi;
+        bars += line
+            .split("), ")
+            .nth(1)
+            .unwrap()
+            .split(' ')
+            .next()
+            .unwrap()
+            .parse::<usize>()
+            .unwrap();
+    }
+    let total = |key: &str| -> usize {
+        text.lines()
+            .find_map(|l| l.strip_prefix(key))
+            .and_then(|l| l.split_whitespace().next())
+            .and_then(|n| n.parse().ok())
+            .unwrap()
+    };
+    assert_eq!(next, total("nodes: "), "every node in one part");
+    assert_eq!(bars, total("bars: "), "every bar in one part");
+    let o = ldem()
+        .args([
+            "check",
+            "--ranks",
+            "200",
+            "--set",
+            "geometry.modules=[20,4,4]",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr_of(&o));
+    assert!(
+        stderr_of(&o).contains("so at most 1 parts"),
+        "{}",
+        stderr_of(&o)
+    );
+}

@@ -28,53 +28,57 @@ fn run_ok(mut c: Command) -> Output {
     o
 }
 
-/// The bytes of a run's outputs that must not depend on the rank count: every file of the
-/// directory (history, final state, pictures, case) but the status, the checkpoint and the
-/// ranks' traffic, and the summary but for its thread count and timing.
-fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut names: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().to_string())
-        .filter(|f| {
-            ![
+/// Every file under a run or study directory (frames and realizations included) but those
+/// that may differ between runs of one case: the status, the checkpoint, the ranks' traffic,
+/// the lock, a study's journal (its lines come in the order the realizations end, on threads
+/// too), and the timing lines of the summaries.
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    fn walk(root: &Path, at: &Path, out: &mut Vec<(String, Vec<u8>)>) {
+        for e in std::fs::read_dir(at).unwrap().flatten() {
+            let p = e.path();
+            let rel = p.strip_prefix(root).unwrap().to_string_lossy().to_string();
+            let name = e.file_name().to_string_lossy().to_string();
+            if p.is_dir() {
+                walk(root, &p, out);
+            } else if ![
+                "journal.csv",
                 "status.json",
                 "checkpoint.bin",
                 "ranks.json",
-                "summary.json",
                 ".lock",
             ]
-            .contains(&f.as_str())
-        })
-        .collect();
-    names.sort();
-    let mut v: Vec<(String, Vec<u8>)> = names
-        .into_iter()
-        .map(|f| {
-            let b = std::fs::read(dir.join(&f)).unwrap();
-            (f, b)
-        })
-        .collect();
-    let s = std::fs::read_to_string(dir.join("summary.json")).unwrap();
-    let kept: String = s
-        .lines()
-        .filter(|l| {
-            ![
-                "\"threads\"",
-                "\"wall_seconds\"",
-                "\"bar_steps_per_second\"",
-            ]
-            .iter()
-            .any(|k| l.trim_start().starts_with(k))
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
-    v.push(("summary.json".into(), kept.into_bytes()));
+            .contains(&name.as_str())
+            {
+                let mut b = std::fs::read(&p).unwrap();
+                if name == "summary.json" {
+                    let s = String::from_utf8(b).unwrap();
+                    b = s
+                        .lines()
+                        .filter(|l| {
+                            ![
+                                "\"threads\"",
+                                "\"wall_seconds\"",
+                                "\"bar_steps_per_second\"",
+                            ]
+                            .iter()
+                            .any(|k| l.trim_start().starts_with(k))
+                        })
+                        .collect::<Vec<_>>()
+                        .join("\n")
+                        .into_bytes();
+                }
+                out.push((rel, b));
+            }
+        }
+    }
+    let mut v = Vec::new();
+    walk(dir, dir, &mut v);
+    v.sort();
     v
 }
 
 fn assert_same(a: &Path, b: &Path) {
-    let (x, y) = (outputs(a), outputs(b));
+    let (x, y) = (files(a), files(b));
     let names = |v: &[(String, Vec<u8>)]| v.iter().map(|f| f.0.clone()).collect::<Vec<_>>();
     assert_eq!(
         names(&x),
@@ -94,8 +98,9 @@ fn assert_same(a: &Path, b: &Path) {
     }
 }
 
-/// A box of four node blocks with a Weibull fracture energy (bars soften and break all along).
-const VARIED: [&str; 10] = [
+/// A box of five node blocks with a Weibull fracture energy (bars soften and break all
+/// along), with frames and the catalogue of bar events.
+const VARIED: [&str; 14] = [
     "--set",
     "geometry.modules=[30,8,8]",
     "--set",
@@ -106,6 +111,10 @@ const VARIED: [&str; 10] = [
     "random.fracture_energy.correlation_length=0.05",
     "--set",
     "output.samples=80",
+    "--set",
+    "output.frames=5",
+    "--set",
+    "output.events=true",
 ];
 
 #[test]
@@ -127,6 +136,7 @@ fn a_run_on_two_and_three_ranks_writes_the_bytes_of_one_process() {
             .args(VARIED);
         run_ok(c);
         assert_same(&one, &out);
+        assert!(out.join("frames").is_dir() && out.join("events.csv").is_file());
         // Each rank's share and traffic.
         let r: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("ranks.json")).unwrap())
@@ -327,44 +337,6 @@ fn rank_pid(out: &Path, rank: usize) -> Option<u32> {
     None
 }
 
-/// Every file of a study directory but its journal (whose lines come in the order the
-/// realizations end, on threads too) and the realizations' `summary.json` timing lines.
-fn study_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    fn walk(root: &Path, at: &Path, out: &mut Vec<(String, Vec<u8>)>) {
-        for e in std::fs::read_dir(at).unwrap().flatten() {
-            let p = e.path();
-            let rel = p.strip_prefix(root).unwrap().to_string_lossy().to_string();
-            if p.is_dir() {
-                walk(root, &p, out);
-            } else if !rel.ends_with("journal.csv") && !rel.ends_with("status.json") {
-                let mut b = std::fs::read(&p).unwrap();
-                if rel.ends_with("summary.json") {
-                    let s = String::from_utf8(b).unwrap();
-                    b = s
-                        .lines()
-                        .filter(|l| {
-                            ![
-                                "\"threads\"",
-                                "\"wall_seconds\"",
-                                "\"bar_steps_per_second\"",
-                            ]
-                            .iter()
-                            .any(|k| l.trim_start().starts_with(k))
-                        })
-                        .collect::<Vec<_>>()
-                        .join("\n")
-                        .into_bytes();
-                }
-                out.push((rel, b));
-            }
-        }
-    }
-    let mut v = Vec::new();
-    walk(dir, dir, &mut v);
-    v.sort();
-    v
-}
-
 #[test]
 fn studies_on_three_ranks_write_the_outputs_of_the_study_on_threads() {
     let tmp = tempfile::tempdir().unwrap();
@@ -405,7 +377,7 @@ fn studies_on_three_ranks_write_the_outputs_of_the_study_on_threads() {
             .args(&extra)
             .args(set);
         run_ok(c);
-        let (a, b) = (study_files(&threads), study_files(&ranks));
+        let (a, b) = (files(&threads), files(&ranks));
         let names = |v: &[(String, Vec<u8>)]| v.iter().map(|f| f.0.clone()).collect::<Vec<_>>();
         assert_eq!(names(&a), names(&b), "{what}");
         assert!(a.len() > 10, "{what}: {:?}", names(&a));

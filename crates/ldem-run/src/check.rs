@@ -12,6 +12,9 @@ use serde::Serialize;
 /// The derived figures of a case.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Check {
+    /// The lattice in parts, when asked for ([`check_with`]); why it cannot be split so.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub parts: Option<Result<Vec<PartFigures>, String>>,
     pub name: String,
     /// Warnings that do not stop a run.
     pub warnings: Vec<String>,
@@ -199,7 +202,46 @@ pub struct Planned {
 /// The derived figures of a case (it is prepared: lattice, fields, time step; the lattice
 /// strength and crack energy are measured on small prisms, under a second).
 pub fn check(case: &Case) -> Result<Check, Error> {
+    check_with(case, None)
+}
+
+/// One part of a lattice split for a run on MPI ranks ([`ldem_core::part`]).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PartFigures {
+    /// The own nodes `lo..hi`.
+    pub lo: usize,
+    pub hi: usize,
+    pub own_bars: usize,
+    /// Nodes of the part's model it does not own (their positions come from the other parts
+    /// every step), and the bars of other parts it evaluates for their second end.
+    pub halo_nodes: usize,
+    pub halo_bars: usize,
+}
+
+/// [`check`], and with `parts` the lattice's split into that many parts (the ranks of `mpirun
+/// -n parts ldem run`): [`Check::parts`].
+pub fn check_with(case: &Case, parts: Option<usize>) -> Result<Check, Error> {
     let p = prepare(case)?;
+    let split = parts.map(|n| {
+        ldem_core::part::split(&p.model, n)
+            .map(|ranges| {
+                ranges
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &(lo, hi))| {
+                        let q = ldem_core::part::extent(&p.model, &p.setup.loading, k, lo, hi);
+                        PartFigures {
+                            lo,
+                            hi,
+                            own_bars: q.bar_hi - q.bar_lo,
+                            halo_nodes: (q.end - q.base) - (q.hi - q.lo),
+                            halo_bars: q.halo_bars,
+                        }
+                    })
+                    .collect()
+            })
+            .map_err(|e| e.to_string())
+    });
     let mat = case.material();
     let m = &p.model;
     let l = case.geometry.module_size;
@@ -251,6 +293,7 @@ pub fn check(case: &Case) -> Result<Check, Error> {
     let s = sampling(case, p.dt);
     let estimate = timestep::lanczos(m, timestep::LANCZOS_STEPS, timestep::LANCZOS_TOLERANCE);
     Ok(Check {
+        parts: split,
         name: case.name.clone(),
         warnings: case.warnings(),
         seed: case.random.is_random().then(|| seed_of(case)),

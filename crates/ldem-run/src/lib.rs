@@ -25,7 +25,7 @@ pub mod scale;
 pub mod stats;
 pub mod study;
 
-pub use check::{Check, check};
+pub use check::{Check, PartFigures, check, check_with};
 pub use ldem_case::{Case, Error, Prepared, prepare};
 pub use parts::run_in_parts;
 pub use response::Response;
