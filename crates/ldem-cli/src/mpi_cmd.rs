@@ -14,7 +14,7 @@ use crate::commands::{Progress, RunArgs, conclude};
 use crate::error::{CliError, ExitCode};
 use crate::study_cmd::{self, McArgs, RateEffectArgs, SizeEffectArgs, StudyArgs};
 use ldem_case::{load_case, resolve_seed};
-use ldem_io::{ResumeState, RunDir};
+use ldem_io::RunDir;
 use ldem_mpi::{Mpi, World};
 use ldem_run::{Resume, RunOptions};
 use std::path::PathBuf;
@@ -177,6 +177,18 @@ struct Ready {
 
 fn run(a: RunArgs, world: &World) -> i32 {
     let (rank, size) = world.rank();
+    // A finished run has nothing to resume, as without MPI (every rank reads the same status).
+    if let Some(d) = &a.resume
+        && let Ok(ldem_io::ResumeState::Finished { step }) = RunDir::resume_state(d)
+    {
+        if rank == 0 && !a.quiet {
+            eprintln!(
+                "ldem: {}: finished at step {step}: nothing to resume",
+                d.display()
+            );
+        }
+        return 0;
+    }
     let mut mpi = world.transport();
     let ready = ready(&a, rank, &mut mpi);
     // Every rank says whether it is ready; the first failure is the one reported.
@@ -452,30 +464,11 @@ fn resume_on(
             },
         });
     }
-    match state? {
-        ResumeState::Interrupted {
-            case, checkpoint, ..
-        } => {
-            if rank == 0 {
-                let (case, resume, w) = RunDir::resume_from(dir, *case, *checkpoint)?;
-                Ok((case, resume, Some(w)))
-            } else {
-                let ck = *checkpoint;
-                let resume = Resume {
-                    solver: ck.solver,
-                    state: ck.run,
-                    rows: ck.rows,
-                };
-                Ok((*case, resume, None))
-            }
-        }
-        ResumeState::Finished { step } => Err(CliError::Case(format!(
-            "{}: finished at step {step}: nothing to resume",
-            dir.display()
-        ))),
-        ResumeState::NoCheckpoint { checkpoint_every } => Err(CliError::Case(format!(
-            "{}: stopped before its first checkpoint (run.checkpoint_every = {checkpoint_every}): run it again",
-            dir.display()
-        ))),
+    let (case, checkpoint) = state?.resumable(dir)?;
+    if rank == 0 {
+        let (case, resume, w) = RunDir::resume_from(dir, case, checkpoint)?;
+        Ok((case, resume, Some(w)))
+    } else {
+        Ok((case, checkpoint.into_resume(), None))
     }
 }

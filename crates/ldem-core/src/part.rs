@@ -129,25 +129,13 @@ pub fn part_of(
     hi: usize,
 ) -> (Model, Loading, Part) {
     let ends = &model.ends;
-    // Own bars: first end in lo..hi (contiguous, the bars being sorted by first end).
-    let bar_lo = ends.partition_point(|e| (e[0] as usize) < lo);
-    let bar_hi = ends.partition_point(|e| (e[0] as usize) < hi);
+    let mut part = extent(model, loading, index, lo, hi);
+    let (base, end, bar_lo, bar_hi) = (part.base, part.end, part.bar_lo, part.bar_hi);
     // Halo bars: first end below lo, second end in lo..hi, in bar order.
     let halo: Vec<usize> = (0..bar_lo)
         .into_par_iter()
         .filter(|&b| (lo..hi).contains(&(ends[b][1] as usize)))
         .collect();
-    let base = halo
-        .iter()
-        .map(|&b| ends[b][0] as usize)
-        .min()
-        .unwrap_or(lo);
-    let end = ends[bar_lo..bar_hi]
-        .iter()
-        .map(|e| e[1] as usize + 1)
-        .max()
-        .unwrap_or(hi)
-        .max(hi);
     let bars: Vec<usize> = halo.iter().copied().chain(bar_lo..bar_hi).collect();
     // The part's table: the entries its bars use, in the order of first use.
     let mut remap = vec![u32::MAX; model.table.len()];
@@ -175,37 +163,21 @@ pub fn part_of(
         damping: model.damping,
         softening: model.softening,
     };
-    let mut constraints = Vec::new();
-    let mut ids = Vec::new();
-    for (k, c) in loading.constraints.iter().enumerate() {
-        if (lo..hi).contains(&(c.node as usize)) {
-            let mut c = *c;
-            c.node -= base as u32;
-            constraints.push(c);
-            ids.push(k as u32);
-        }
-    }
     let part_loading = Loading {
-        constraints,
+        constraints: part
+            .constraints
+            .iter()
+            .map(|&k| {
+                let mut c = loading.constraints[k as usize];
+                c.node -= base as u32;
+                c
+            })
+            .collect(),
         ramp: loading.ramp,
         groups: Vec::new(),
     };
-    (
-        part_model,
-        part_loading,
-        Part {
-            index,
-            base,
-            lo,
-            hi,
-            end,
-            halo_bars: halo.len(),
-            bar_lo,
-            bar_hi,
-            constraints: ids,
-            halo_ids: halo.iter().map(|&b| b as u32).collect(),
-        },
-    )
+    part.halo_ids = halo.iter().map(|&b| b as u32).collect();
+    (part_model, part_loading, part)
 }
 
 impl Part {

@@ -1039,8 +1039,15 @@ impl Solver {
                 // Their events belong to the range that owns them.
                 let mut unused = Vec::new();
                 // A part's halo bars first (the lowest bar indices), from their states
-                // before the step (`follow_halo_bars` updates them after the pass).
-                for (b, (&se0, &em0)) in halo_state.0.iter().zip(halo_state.1).enumerate() {
+                // before the step (`follow_halo_bars` updates them after the pass); then the
+                // earlier ranges' crossing bars, from the copies of their states.
+                let halo = (halo_state.0.iter().zip(halo_state.1))
+                    .enumerate()
+                    .map(|(b, (&se, &em))| (b, (se, em)));
+                let crossing = (crossing_bars[..k].iter().zip(&crossing_state[..k])).flat_map(
+                    |(list, snap)| list.iter().map(|&b| b as usize).zip(snap.iter().copied()),
+                );
+                for (b, (se0, em0)) in halo.chain(crossing) {
                     let [i, j] = m.ends[b];
                     let j = j as usize;
                     if (piece.lo..piece.hi).contains(&j) {
@@ -1062,33 +1069,6 @@ impl Solver {
                         fj[0] -= fb[0];
                         fj[1] -= fb[1];
                         fj[2] -= fb[2];
-                    }
-                }
-                for (list, snap) in crossing_bars[..k].iter().zip(&crossing_state[..k]) {
-                    for (&b, &(se0, em0)) in list.iter().zip(snap) {
-                        let b = b as usize;
-                        let [i, j] = m.ends[b];
-                        let j = j as usize;
-                        if (piece.lo..piece.hi).contains(&j) {
-                            let (mut se, mut em) = (se0, em0);
-                            let fb = Self::eval_bar(
-                                ctx.x[i as usize],
-                                ctx.x[j],
-                                m.l0(b),
-                                m.ea(b),
-                                &mut se,
-                                &mut em,
-                                m.eps_p(b),
-                                m.eps_r(b),
-                                b,
-                                &mut unused,
-                                m.softening,
-                            );
-                            let fj = piece.f.get_mut(j);
-                            fj[0] -= fb[0];
-                            fj[1] -= fb[1];
-                            fj[2] -= fb[2];
-                        }
                     }
                 }
                 crate::kernel::range_kernel_dispatch::<SAMPLE>(ctx, &mut piece, out)

@@ -293,17 +293,6 @@ fn lattice(modules: [usize; 3], l: f64) -> Lattice {
     .generate()
 }
 
-/// A deterministic uniform number in [0, 1) from an index (splitmix64).
-fn uniform(seed: u64, i: u64) -> f64 {
-    let mut z = seed
-        .wrapping_add(i.wrapping_mul(0x9E37_79B9_7F4A_7C15))
-        .wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (z >> 11) as f64 / (1u64 << 53) as f64
-}
-
 #[test]
 fn free_cube_exact_omega_is_below_the_bound_and_matches_the_reference() {
     let m = material_1();

@@ -152,6 +152,15 @@ fn responses_r(r: &mut R) -> Result<Responses, String> {
 }
 
 impl Checkpoint {
+    /// Where a run resumes from: the solver's state, the run's bookkeeping, the rows.
+    pub fn into_resume(self) -> ldem_run::Resume {
+        ldem_run::Resume {
+            solver: self.solver,
+            state: self.run,
+            rows: self.rows,
+        }
+    }
+
     /// Encodes the checkpoint.
     pub fn encode(&self) -> Vec<u8> {
         let mut w = W(Vec::new());

@@ -122,6 +122,26 @@ pub enum ResumeState {
     },
 }
 
+impl ResumeState {
+    /// The case and checkpoint of a run that can be resumed; a finished run, or one that
+    /// stopped before its first checkpoint, refused with what to do (a case error).
+    pub fn resumable(self, dir: &Path) -> Result<(Case, Checkpoint), Error> {
+        match self {
+            ResumeState::Interrupted {
+                case, checkpoint, ..
+            } => Ok((*case, *checkpoint)),
+            ResumeState::Finished { step } => Err(Error::Case(format!(
+                "{}: finished at step {step}: nothing to resume",
+                dir.display()
+            ))),
+            ResumeState::NoCheckpoint { checkpoint_every } => Err(Error::Case(format!(
+                "{}: stopped before its first checkpoint (run.checkpoint_every = {checkpoint_every}): run it again",
+                dir.display()
+            ))),
+        }
+    }
+}
+
 fn json_of(path: &Path) -> Option<serde_json::Value> {
     serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
 }
@@ -266,26 +286,15 @@ impl RunDir {
     /// written again). Nothing is changed in the directory unless the checkpoint can be
     /// resumed and the lock is taken; a finished run or one without a checkpoint is refused.
     pub fn resume(dir: &Path) -> Result<(Case, Resume, RunDir), Error> {
-        match RunDir::resume_state(dir)? {
-            ResumeState::Interrupted {
-                case, checkpoint, ..
-            } => RunDir::resume_from(dir, *case, *checkpoint),
-            ResumeState::Finished { step } => Err(Error::Case(format!(
-                "{}: finished at step {step}: nothing to resume",
-                dir.display()
-            ))),
-            ResumeState::NoCheckpoint { checkpoint_every } => Err(Error::Case(format!(
-                "{}: stopped before its first checkpoint (run.checkpoint_every = {checkpoint_every}): run it again",
-                dir.display()
-            ))),
-        }
+        let (case, checkpoint) = RunDir::resume_state(dir)?.resumable(dir)?;
+        RunDir::resume_from(dir, case, checkpoint)
     }
 
     /// Opens a run directory to resume from a checkpoint [`RunDir::resume_state`] accepted.
     pub fn resume_from(
         dir: &Path,
         case: Case,
-        ck: Checkpoint,
+        mut ck: Checkpoint,
     ) -> Result<(Case, Resume, RunDir), Error> {
         let lock = DirLock::acquire(dir)?;
         output::remove_stale_temporaries(dir);
@@ -307,14 +316,9 @@ impl RunDir {
         if case.output.events {
             w.events = Some(EventsWriter::resume(dir, ck.events_bytes)?);
         }
-        w.resumed_frames = Some((ck.frame_every, ck.frames));
+        w.resumed_frames = Some((ck.frame_every, std::mem::take(&mut ck.frames)));
         write_status(dir, State::Running, None, Some("resumed"), step, 0.0)?;
-        let resume = Resume {
-            solver: ck.solver,
-            state: ck.run,
-            rows: ck.rows,
-        };
-        Ok((case, resume, w))
+        Ok((case, ck.into_resume(), w))
     }
 
     /// The directory.

@@ -4,7 +4,7 @@
 //! The history, the responses and the final state are those of a run in one process, bit for
 //! bit (`docs/parallel.md`).
 
-use crate::run::{BarEvents, Observer, Resume, RunInfo, RunOptions, RunResult, Step, StopReason};
+use crate::run::{BarEvents, Observer, Resume, RunOptions, RunResult, Step};
 use ldem_case::{Case, Error, Prepared, sampling};
 use ldem_core::experiment::{self, Event, Monitor, RunState, Sample, Stepping};
 use ldem_core::law::BarState;
@@ -201,20 +201,16 @@ fn run_parts_in_pool<T: Transport>(
         state = r.state;
         rows = r.rows;
     }
-    let planned_steps = (case.run.end_time.is_some() || case.end_strain().is_some())
-        .then(|| (case.planned_duration() / dt).ceil() as u64);
-    let extra_columns = setup.columns();
+    let info = crate::run::run_info(
+        case,
+        &setup,
+        dt,
+        sampling,
+        [nodes, bars, threads],
+        Stepping::steps(&d),
+    );
     if whole.is_some() {
-        observer.started(&RunInfo {
-            extra_columns: extra_columns.clone(),
-            dt,
-            sampling,
-            planned_steps,
-            nodes,
-            bars,
-            threads,
-            first_step: Stepping::steps(&d),
-        });
+        observer.started(&info);
     }
     let mut lp = PartsLoop {
         observer,
@@ -234,31 +230,17 @@ fn run_parts_in_pool<T: Transport>(
     let Some(solver) = lp.whole.take() else {
         return Ok(None);
     };
-    let (responses, stop_reason, failure) = match result {
-        Ok((r, reason)) => (r, StopReason::from(reason), None),
-        Err(b) => {
-            let (e, r) = *b;
-            (r, StopReason::NumericalFailure, Some(e.to_string()))
-        }
-    };
-    Ok(Some(RunResult {
-        name: case.name.clone(),
-        test: setup.kind,
-        stress_formula: setup.stress_formula.to_string(),
-        characteristic_size: setup.characteristic_size,
-        extra_columns,
-        rows: lp.rows,
-        responses,
-        first_damage: state.first_damage,
-        stop_reason,
-        failure,
-        solver,
-        eps_p: case.material().eps_p(),
-        dt,
-        omega_bound,
-        nodes,
-        bars,
-        threads,
-        wall_seconds,
-    }))
+    Ok(Some(crate::run::run_result(
+        case,
+        &setup,
+        info,
+        crate::run::Ran {
+            result,
+            rows: lp.rows,
+            first_damage: state.first_damage,
+            solver,
+            omega_bound,
+            wall_seconds,
+        },
+    )))
 }

@@ -478,19 +478,15 @@ fn run_in_pool(
         state = r.state;
         rows = r.rows;
     }
-    let planned_steps = (case.run.end_time.is_some() || case.end_strain().is_some())
-        .then(|| (case.planned_duration() / dt).ceil() as u64);
-    let extra_columns = setup.columns();
-    observer.started(&RunInfo {
-        extra_columns: extra_columns.clone(),
+    let info = run_info(
+        case,
+        &setup,
         dt,
         sampling,
-        planned_steps,
-        nodes,
-        bars,
-        threads,
-        first_step: solver.steps(),
-    });
+        [nodes, bars, threads],
+        solver.steps(),
+    );
+    observer.started(&info);
     let mut lp = Loop {
         observer,
         rows,
@@ -500,31 +496,86 @@ fn run_in_pool(
     let result =
         experiment::run_monitored(&mut solver, &setup, &stop, sampling, &mut state, &mut lp);
     let wall_seconds = start.elapsed().as_secs_f64();
-    let (responses, stop_reason, failure) = match result {
+    Ok(run_result(
+        case,
+        &setup,
+        info,
+        Ran {
+            result,
+            rows: lp.rows,
+            first_damage: state.first_damage,
+            solver,
+            omega_bound,
+            wall_seconds,
+        },
+    ))
+}
+
+/// What a run is before its first step (`sizes`: its nodes, bars and threads).
+pub(crate) fn run_info(
+    case: &Case,
+    setup: &experiment::Experiment,
+    dt: f64,
+    sampling: Sampling,
+    [nodes, bars, threads]: [usize; 3],
+    first_step: u64,
+) -> RunInfo {
+    RunInfo {
+        extra_columns: setup.columns(),
+        dt,
+        sampling,
+        planned_steps: (case.run.end_time.is_some() || case.end_strain().is_some())
+            .then(|| (case.planned_duration() / dt).ceil() as u64),
+        nodes,
+        bars,
+        threads,
+        first_step,
+    }
+}
+
+/// What a run loop left.
+pub(crate) struct Ran {
+    pub result: Result<(Responses, LoopStop), Box<(experiment::NumericalError, Responses)>>,
+    pub rows: Vec<Sample>,
+    pub first_damage: bool,
+    /// The whole lattice's solver at the end.
+    pub solver: Solver,
+    pub omega_bound: f64,
+    pub wall_seconds: f64,
+}
+
+/// The result of a run of `case` (`info` from [`run_info`]) from what its loop left.
+pub(crate) fn run_result(
+    case: &Case,
+    setup: &experiment::Experiment,
+    info: RunInfo,
+    ran: Ran,
+) -> RunResult {
+    let (responses, stop_reason, failure) = match ran.result {
         Ok((r, reason)) => (r, StopReason::from(reason), None),
         Err(b) => {
             let (e, r) = *b;
             (r, StopReason::NumericalFailure, Some(e.to_string()))
         }
     };
-    Ok(RunResult {
+    RunResult {
         name: case.name.clone(),
         test: setup.kind,
         stress_formula: setup.stress_formula.to_string(),
         characteristic_size: setup.characteristic_size,
-        extra_columns,
-        rows: lp.rows,
+        extra_columns: info.extra_columns,
+        rows: ran.rows,
         responses,
-        first_damage: state.first_damage,
+        first_damage: ran.first_damage,
         stop_reason,
         failure,
-        solver,
+        solver: ran.solver,
         eps_p: case.material().eps_p(),
-        dt,
-        omega_bound,
-        nodes,
-        bars,
-        threads,
-        wall_seconds,
-    })
+        dt: info.dt,
+        omega_bound: ran.omega_bound,
+        nodes: info.nodes,
+        bars: info.bars,
+        threads: info.threads,
+        wall_seconds: ran.wall_seconds,
+    }
 }
