@@ -299,7 +299,8 @@ fn run(a: RunArgs, world: &World) -> i32 {
         }
         if !a.quiet {
             eprintln!(
-                "ldem: {size} ranks x {threads} threads; what each rank sent and waited for is in {}",
+                "ldem: {size} ranks x {threads} thread{}; what each rank sent and waited for is in {}",
+                if threads == 1 { "" } else { "s" },
                 path.display()
             );
         }
@@ -388,8 +389,9 @@ fn ready(a: &RunArgs, rank: usize, mpi: &mut Mpi) -> Result<Ready, CliError> {
             let n = ldem_run::thread_pool(threads)?.current_num_threads();
             let size = ldem_core::part::Transport::part(mpi).1;
             eprintln!(
-                "ldem: interrupted at step {}: resuming on {size} ranks x {n} threads",
-                resume.solver.step
+                "ldem: interrupted at step {}: resuming on {size} ranks x {n} thread{}",
+                resume.solver.step,
+                if n == 1 { "" } else { "s" }
             );
         }
         let prepared = ldem_case::prepare(&case)?;
