@@ -190,6 +190,7 @@ impl Part {
             (self.lo - self.base, self.hi - self.base),
             self.halo_bars,
             self.bar_lo.wrapping_sub(self.halo_bars),
+            self.constraints.clone(),
         )?)
     }
 }
@@ -206,8 +207,7 @@ pub struct PartStep {
     /// Each event's bar state after the step, `(secant, eps_max)` (a catalogue of the events
     /// needs it).
     pub states: Vec<(f64, f64)>,
-    /// The constrained own nodes' force sums: the part loading's constraint index and the sum
-    /// ([`Part::constraints`] gives the whole loading's index).
+    /// The constrained own nodes' force sums: the whole loading's constraint index and the sum.
     pub held: Vec<(u32, ForceSum)>,
     /// On a sampled step, the fracture energy of each damaged own bar, in bar order.
     pub fracture: Vec<f64>,
@@ -383,23 +383,32 @@ impl Assembly {
         self.step as f64 * self.dt
     }
 
-    /// The report of the step from `t_n` from the parts' steps in part order, as
-    /// [`Solver::step`] of the whole lattice gives it (the same operations in the same order);
-    /// `constraints[k]` is part `k`'s [`Part::constraints`].
-    pub fn combine(
-        &mut self,
-        parts: &[PartStep],
-        constraints: &[&[u32]],
-        sample: bool,
-    ) -> StepReport {
+    /// The external work and the damping dissipation so far.
+    pub fn work(&self) -> f64 {
+        self.work
+    }
+    pub fn damping(&self) -> f64 {
+        self.damping
+    }
+
+    /// Continues from a saved state: `step` steps taken, `work` and `damping` so far.
+    pub fn continue_from(&mut self, step: u64, work: f64, damping: f64) {
+        self.step = step;
+        self.work = work;
+        self.damping = damping;
+    }
+
+    /// The report of the step from `t_n` from the parts' steps in part order: the report of
+    /// the whole lattice ([`Solver::step`] is this combine of a whole lattice's one part).
+    pub fn combine(&mut self, parts: &[PartStep], sample: bool) -> StepReport {
         let t = self.time();
         let mut kinetic2 = 0.0;
         let mut events = Vec::new();
         let mut sums = BarSums::default();
-        for (p, ids) in parts.iter().zip(constraints) {
+        for p in parts {
             events.extend_from_slice(&p.events);
             for &(k, f) in &p.held {
-                self.held[ids[k as usize] as usize] = f;
+                self.held[k as usize] = f;
             }
             for k in &p.kinetic {
                 kinetic2 += k;
@@ -638,12 +647,11 @@ impl<T: Transport> Distributed<T> {
             .iter()
             .map(|b| PartStep::decode(b))
             .collect::<Result<Vec<_>, _>>()?;
-        let ids: Vec<&[u32]> = self.parts.iter().map(|p| &p.constraints[..]).collect();
         self.event_states.clear();
         for s in &steps {
             self.event_states.extend_from_slice(&s.states);
         }
-        Ok(self.assembly.combine(&steps, &ids, sample))
+        Ok(self.assembly.combine(&steps, sample))
     }
 
     /// The bar state `(secant, eps_max)` after the last step of each of its report's events,
@@ -761,9 +769,7 @@ impl<T: Transport> Distributed<T> {
             work: 0.0,
             damping: 0.0,
         })?;
-        self.assembly.step = s.step;
-        self.assembly.work = s.work;
-        self.assembly.damping = s.damping;
+        self.assembly.continue_from(s.step, s.work, s.damping);
         Ok(())
     }
 }

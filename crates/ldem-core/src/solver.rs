@@ -240,8 +240,11 @@ pub struct Solver {
     /// a step ([`crate::kernel::Ring`]; zero between steps), padded to four lanes
     /// ([`ForceSum`]).
     rings: Vec<Vec<ForceSum>>,
-    /// Per constraint of the loading, its node's force sum of the last step (the reactions).
-    held: Vec<ForceSum>,
+    /// The whole lattice's index of each constraint of the loading (`0, 1, ..` for a whole
+    /// lattice; a part's own in the whole's loading).
+    constraint_ids: Vec<u32>,
+    /// The whole lattice's reactions, work and damping from the step's contributions.
+    assembly: crate::part::Assembly,
     dt_over_m: Vec<f64>,
     node_constraint: Vec<u32>,
     /// `bar_start[i]..bar_start\[i+1\]`: the bars whose first end is node `i`.
@@ -258,8 +261,6 @@ pub struct Solver {
     /// The largest `j - i` of a bar `(i, j)` (0 without bars): a bar whose first end is more
     /// than this below a range's end has its second end in the range.
     reach: usize,
-    work: f64,
-    damping: f64,
     partition: Vec<(usize, usize)>,
     /// Per range, the bars whose second end lies in a later range.
     crossing_bars: Vec<Vec<u32>>,
@@ -455,7 +456,8 @@ impl Solver {
             x_next: model.positions.clone(),
             v: vec![[0.0; 3]; nn],
             rings: Vec::new(),
-            held: vec![[0.0; 4]; loading.constraints.len()],
+            constraint_ids: (0..loading.constraints.len() as u32).collect(),
+            assembly: crate::part::Assembly::new(loading.clone(), dt, model.damping),
             dt_over_m,
             node_constraint,
             bar_start,
@@ -477,8 +479,6 @@ impl Solver {
                 .map(|&[i, j]| (j - i) as usize)
                 .max()
                 .unwrap_or(0),
-            work: 0.0,
-            damping: 0.0,
             step: 0,
             dt,
             model,
@@ -500,7 +500,8 @@ impl Solver {
     /// its halo, its bars the part's halo bars (`0..halo_bars`, first ends below `own.0`,
     /// second ends in `own`) and then its own (first ends in `own`); `bar_base` turns the
     /// index of an own bar into the whole lattice's (`global = local + bar_base`, wrapping).
-    /// The loading's constraints must be on own nodes.
+    /// The loading's constraints must be on own nodes; `constraint_ids` are their indices in
+    /// the whole lattice's loading.
     pub fn new_part(
         model: Model,
         loading: Loading,
@@ -508,8 +509,17 @@ impl Solver {
         own: (usize, usize),
         halo_bars: usize,
         bar_base: usize,
+        constraint_ids: Vec<u32>,
     ) -> Result<Solver, SolverError> {
+        if constraint_ids.len() != loading.constraints.len() {
+            return Err(SolverError::BadLoading(format!(
+                "{} constraints and {} whole-lattice indices for them",
+                loading.constraints.len(),
+                constraint_ids.len()
+            )));
+        }
         let mut s = Solver::new(model, loading, dt)?;
+        s.constraint_ids = constraint_ids;
         let nn = s.model.node_count();
         if own.0 > own.1 || own.1 > nn {
             return Err(SolverError::BadLoading(format!(
@@ -576,29 +586,6 @@ impl Solver {
             self.model.ea(b),
             self.model.eps_p(b),
         )
-    }
-
-    /// The fracture energy of the damaged bars (`law::dissipated` with their current states)
-    /// in bar order, by chunks of [`DAMAGED_CHUNK`].
-    fn fracture_energy(&self) -> f64 {
-        let m = &self.model;
-        let chunk_sums: Vec<f64> = self
-            .damaged
-            .par_chunks(DAMAGED_CHUNK)
-            .map(|c| {
-                let mut s = 0.0;
-                for &b in c {
-                    let b = b as usize;
-                    s += law::dissipated(&m.params(b), &self.bar_state(b), m.l0(b));
-                }
-                s
-            })
-            .collect();
-        let mut s = 0.0;
-        for c in chunk_sums {
-            s += c;
-        }
-        s
     }
 
     /// Adds the bars that reached their peak in this step (`events`, in bar order) to the
@@ -754,56 +741,9 @@ impl Solver {
     /// damaged and broken flags from the force, strain and new state it has just computed
     /// (a crossing bar by its own range only): no second pass over the bars.
     pub fn step(&mut self, sample: bool) -> StepReport {
-        let t = self.time();
-        self.pass(sample);
-        let mut kinetic2 = 0.0;
-        // Ranges are in bar order: their lists one after the other are too; and their node
-        // blocks one after the other are the blocks in order.
-        let mut events = Vec::new();
-        let mut sums = BarSums::default();
-        for o in &mut self.outs {
-            events.append(&mut o.events);
-            for &(k, f) in &o.held {
-                self.held[k as usize] = f;
-            }
-            for k in &o.kinetic {
-                kinetic2 += k;
-            }
-            if sample {
-                for e in &o.energy {
-                    sums.elastic += e;
-                }
-            }
-        }
-        self.note_events(&events);
-        if sample {
-            sums.fracture = self.fracture_energy();
-            sums.damaged = self.damaged.len();
-            sums.broken = self.broken;
-        }
-        let newly_damaged = events
-            .iter()
-            .filter(|e| e.kind == BarEventKind::Peak)
-            .count();
-        let bars = sample.then_some(sums);
-        let (reactions, dwork) = self.reactions();
-        std::mem::swap(&mut self.x, &mut self.x_next);
-        let report = StepReport {
-            time: t,
-            reactions,
-            kinetic: 0.5 * kinetic2,
-            // Centred increments cover [t_n - dt/2, t_n + dt/2]: half of this step's
-            // belongs before t_n.
-            work: self.work + 0.5 * dwork,
-            damping: self.damping + 0.5 * self.model.damping * self.dt * kinetic2,
-            newly_damaged,
-            events,
-            bars,
-        };
-        self.work += dwork;
-        self.damping += self.model.damping * self.dt * kinetic2;
-        self.step += 1;
-        report
+        // A whole lattice is one part: its report is its one contribution combined.
+        let part = self.step_part(sample);
+        self.assembly.combine(&[part], sample)
     }
 
     /// The fused pass of a step from `t_n` (the forces at `x_n`, the new positions in
@@ -865,7 +805,11 @@ impl Solver {
         let mut events = Vec::new();
         for o in &mut self.outs {
             events.append(&mut o.events);
-            out.held.extend(o.held.iter().copied());
+            out.held.extend(
+                o.held
+                    .iter()
+                    .map(|&(k, f)| (self.constraint_ids[k as usize], f)),
+            );
             out.kinetic.extend_from_slice(&o.kinetic);
             if sample {
                 out.elastic.extend_from_slice(&o.energy);
@@ -1100,20 +1044,6 @@ impl Solver {
         s
     }
 
-    /// Reactions of the groups at `t_n` and the external work increment over
-    /// `[t_n - dt/2, t_n + dt/2]`: `-f_n . amplitude (s(t_{n+1}) - s(t_{n-1})) / 2`.
-    fn reactions(&self) -> (Vec<[f64; 3]>, f64) {
-        let groups = &self.loading.groups;
-        // Every reaction node is constrained (`Solver::new`).
-        reactions_of(
-            &self.loading,
-            &self.held,
-            |g, k| self.node_constraint[groups[g][k] as usize],
-            self.time(),
-            self.dt,
-        )
-    }
-
     /// One step by the plain method: bars scatter their forces into the nodes in bar order and
     /// nodes are updated one by one, with no chunks and no threads. Kept as the reference that
     /// the optimised kernel is tested against; it returns the new `sum m |v_n|^2`.
@@ -1211,8 +1141,8 @@ impl Solver {
             v: self.v.clone(),
             secant: self.secant.clone(),
             eps_max: self.eps_max.clone(),
-            work: self.work,
-            damping: self.damping,
+            work: self.assembly.work(),
+            damping: self.assembly.damping(),
         }
     }
 
@@ -1233,8 +1163,7 @@ impl Solver {
         self.v = s.v;
         self.secant = s.secant;
         self.eps_max = s.eps_max;
-        self.work = s.work;
-        self.damping = s.damping;
+        self.assembly.continue_from(s.step, s.work, s.damping);
         self.recount();
         Ok(())
     }
