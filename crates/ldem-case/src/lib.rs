@@ -21,5 +21,6 @@ pub mod specimen;
 pub use case::{Case, DEFAULT_CASE};
 pub use error::Error;
 pub use preparation::{
-    Prepared, load_case, memory_estimate, prepare, resolve_seed, sampling, seed_of,
+    Prepared, PreparedPart, load_case, memory_estimate, prepare, prepare_part, resolve_seed,
+    sampling, seed_of,
 };

@@ -102,9 +102,12 @@ pub fn resolve_seed(case: &mut Case) {
 }
 
 /// Samples the random fields of a case at the bar midpoints.
+/// The points are those of `lattice`'s bars; `bounds` the whole lattice's (the box the
+/// fields are generated over, so that a part of the lattice samples the whole's field).
 fn sample_fields(
     case: &Case,
     lattice: &Lattice,
+    bounds: ([f64; 3], [f64; 3]),
     report: &mut Vec<String>,
 ) -> Result<BarFields, Error> {
     use ldem_field::{Correlation, FieldSpec, FieldStats, Generator, Purpose, Streams, Weibull};
@@ -121,7 +124,6 @@ fn sample_fields(
             ]
         })
         .collect();
-    let bounds = lattice.bounds();
     let mut one = |key: &str,
                    f: &Option<crate::case::FieldChoice>,
                    mean: f64,
@@ -179,43 +181,59 @@ fn sample_fields(
     })
 }
 
-/// Builds the body, its lattice, the test, the random fields, the model and the time step.
-pub fn prepare(case: &Case) -> Result<Prepared, Error> {
-    let body = crate::specimen::body(case)?;
-    let mut lattice = body.generate();
-    let material = case.material();
-    // The test's node sets are selected on the regular lattice; perturbed coordinates keep the
-    // loaded and supported nodes' coordinate along the loading axis, so that the end faces
-    // and the support and load lines stay planes.
-    let setup = crate::specimen::experiment(case, &lattice, &body)?;
-    let mut report = Vec::new();
-    if case.random.coordinate_cv > 0.0 {
-        let mut p = lattice.positions.clone();
-        let mut rng =
-            ldem_field::Streams::new(seed_of(case)).stream(ldem_field::Purpose::Coordinates);
-        ldem_field::perturb_coordinates(
-            &mut p,
-            case.random.coordinate_cv,
-            case.geometry.module_size,
-            &mut rng,
-        )
-        .map_err(|e| Error::Case(format!("random.coordinate_cv: {e}")))?;
-        for set in setup.sets.iter().filter(|s| s.report) {
-            let a = setup.axis.index();
-            for &i in &set.nodes {
-                p[i as usize][a] = lattice.positions[i as usize][a];
-            }
-        }
-        lattice.positions = p;
-        report.push(format!(
-            "node coordinates perturbed by N(0,1) * {} * L (the loaded and supported nodes kept in place along the loading axis)",
-            case.random.coordinate_cv
-        ));
+/// Perturbs the node coordinates of `lattice` as the case asks (nothing without
+/// `random.coordinate_cv`). The test's node sets are selected on the regular lattice
+/// (`setup`); the loaded and supported nodes keep their coordinate along the loading axis, so
+/// that the end faces and the support and load lines stay planes.
+fn perturb(
+    case: &Case,
+    setup: &Experiment,
+    lattice: &mut Lattice,
+    report: &mut Vec<String>,
+) -> Result<(), Error> {
+    if case.random.coordinate_cv <= 0.0 {
+        return Ok(());
     }
-    let fields = sample_fields(case, &lattice, &mut report)?;
-    let mut model = Model::new(&lattice, &material, &fields);
+    let mut p = lattice.positions.clone();
+    let mut rng = ldem_field::Streams::new(seed_of(case)).stream(ldem_field::Purpose::Coordinates);
+    ldem_field::perturb_coordinates(
+        &mut p,
+        case.random.coordinate_cv,
+        case.geometry.module_size,
+        &mut rng,
+    )
+    .map_err(|e| Error::Case(format!("random.coordinate_cv: {e}")))?;
+    for set in setup.sets.iter().filter(|s| s.report) {
+        let a = setup.axis.index();
+        for &i in &set.nodes {
+            p[i as usize][a] = lattice.positions[i as usize][a];
+        }
+    }
+    lattice.positions = p;
+    report.push(format!(
+        "node coordinates perturbed by N(0,1) * {} * L (the loaded and supported nodes kept in place along the loading axis)",
+        case.random.coordinate_cv
+    ));
+    Ok(())
+}
+
+/// The model of `lattice` (the whole's, or a part's whose bar `b` is bar `bar_of(b)` of the
+/// whole): the random fields sampled at its bars (over the whole lattice's `bounds`), the
+/// material applied, the bars with `kr < 1` clipped or refused as the case says, its
+/// softening law.
+fn material_model(
+    case: &Case,
+    lattice: &Lattice,
+    bounds: ([f64; 3], [f64; 3]),
+    bar_of: impl Fn(usize) -> usize,
+    report: &mut Vec<String>,
+) -> Result<Model, Error> {
+    let material = case.material();
+    let fields = sample_fields(case, lattice, bounds, report)?;
+    let mut model = Model::new(lattice, &material, &fields);
     let (n, worst) = model.unstable_bars();
     if let Some(w) = worst {
+        let bar = bar_of(w.bar);
         match case.random.unstable_bars {
             crate::case::UnstablePolicy::Clip if case.random.is_random() => {
                 model.update_bars(|_, mut k| {
@@ -225,14 +243,13 @@ pub fn prepare(case: &Case) -> Result<Prepared, Error> {
                     })
                 });
                 report.push(format!(
-                    "{n} bars had kr < 1 (worst {:.4}, bar {}): clipped to kr = 1 (random.unstable_bars = \"clip\"); they dissipate EA eps_p^2 l0 / 2, more than their Gf A_f",
-                    w.kr, w.bar
+                    "{n} bars had kr < 1 (worst {:.4}, bar {bar}): clipped to kr = 1 (random.unstable_bars = \"clip\"); they dissipate EA eps_p^2 l0 / 2, more than their Gf A_f",
+                    w.kr
                 ));
             }
             _ => {
                 return Err(Error::Case(format!(
-                    "{n} bars have kr < 1 (worst: bar {} with kr = {:.4}); the largest module size that works for this material is {:.6e} m{}",
-                    w.bar,
+                    "{n} bars have kr < 1 (worst: bar {bar} with kr = {:.4}); the largest module size that works for this material is {:.6e} m{}",
                     w.kr,
                     material.largest_stable_module(),
                     if case.random.is_random() {
@@ -245,6 +262,18 @@ pub fn prepare(case: &Case) -> Result<Prepared, Error> {
         }
     }
     model.set_softening(case.softening());
+    Ok(model)
+}
+
+/// Builds the body, its lattice, the test, the random fields, the model and the time step.
+pub fn prepare(case: &Case) -> Result<Prepared, Error> {
+    let body = crate::specimen::body(case)?;
+    let mut lattice = body.generate();
+    let setup = crate::specimen::experiment(case, &lattice, &body)?;
+    let mut report = Vec::new();
+    perturb(case, &setup, &mut lattice, &mut report)?;
+    let bounds = lattice.bounds();
+    let model = material_model(case, &lattice, bounds, |b| b, &mut report)?;
     let (omega_bound, omega_gershgorin, label) = match case.run.time_step_bound {
         TimeStepBound::Gershgorin => {
             let g = timestep::gershgorin(&model);
@@ -277,6 +306,63 @@ pub fn prepare(case: &Case) -> Result<Prepared, Error> {
         dt,
         dt_source,
         report,
+    })
+}
+
+/// What one part of a lattice in parts needs before a run (`docs/parallel.md`), made without
+/// the whole lattice's bars: the whole test and counts, the split, and the part's own model.
+pub struct PreparedPart {
+    /// The whole lattice's test (its node sets and loading).
+    pub setup: Experiment,
+    /// The whole lattice's nodes and bars.
+    pub nodes: usize,
+    pub bars: usize,
+    /// Every part's own nodes, in order ([`ldem_core::part::split_counted`]).
+    pub ranges: Vec<(usize, usize)>,
+    /// The part's model (its nodes from [`ldem_core::part::Part::base`], its halo bars, then
+    /// its own bars), bit for bit what [`ldem_core::part::part_of`] takes from the whole
+    /// lattice's prepared model.
+    pub model: Model,
+    /// Where it lies in the whole.
+    pub part: ldem_core::part::Part,
+}
+
+/// Prepares part `index` of a case split into `count` parts, as [`prepare`] does the whole
+/// but for the bars: the body's nodes (32 bytes each) and the whole test, the random
+/// coordinates, the bars counted slab by slab, the split, then only the slabs of this part's
+/// bars made, the random fields sampled at them and the material applied to them. The time
+/// step is not computed (it needs every bar; a run in parts takes part 0's).
+pub fn prepare_part(case: &Case, index: usize, count: usize) -> Result<PreparedPart, Error> {
+    let body = crate::specimen::body(case)?;
+    let mut nodes = body.nodes();
+    let setup = crate::specimen::experiment(case, &nodes.lattice, &body)?;
+    let mut report = Vec::new();
+    perturb(case, &setup, &mut nodes.lattice, &mut report)?;
+    let bounds = nodes.lattice.bounds();
+    let bar_start = body.bar_start(&nodes);
+    let ranges = ldem_core::part::split_counted(&bar_start, count)
+        .map_err(|e| Error::Usage(e.to_string()))?;
+    let &(lo, hi) = ranges
+        .get(index)
+        .ok_or_else(|| Error::Usage(format!("part {index} of {count}")))?;
+    let (lattice, part) = body.part_lattice(&nodes, &bar_start, &setup.loading, index, lo, hi);
+    let (n, b) = (
+        nodes.lattice.node_count(),
+        bar_start[bar_start.len() - 1] as usize,
+    );
+    drop(nodes);
+    let global = |k: usize| match part.halo_ids.get(k) {
+        Some(&g) => g as usize,
+        None => part.bar_lo + k - part.halo_bars,
+    };
+    let model = material_model(case, &lattice, bounds, global, &mut report)?;
+    Ok(PreparedPart {
+        setup,
+        nodes: n,
+        bars: b,
+        ranges,
+        model,
+        part,
     })
 }
 

@@ -1,7 +1,9 @@
 //! `ldem` under an MPI launcher (`mpirun -n 4 ldem run case.toml`; the feature `mpi`): one
 //! run in parts, a part per rank (`ldem_run::run_in_parts`), rank 0 writing the run
-//! directory. Every rank reads the same case and prepares the same lattice; the seed of a
-//! case that draws at random without one is rank 0's.
+//! directory. Every rank reads the same case; rank 0 prepares the whole lattice (its observer
+//! writes the outputs, and its time step is every rank's), the others only their own share of
+//! it (`ldem_case::prepare_part`). The seed of a case that draws at random without one is
+//! rank 0's.
 //!
 //! Errors: an error before the run (a bad case, a directory that cannot be written, more ranks
 //! than the lattice has node blocks) is agreed by all ranks: one message (rank 0's, or the
@@ -167,7 +169,7 @@ fn study(command: Command, world: &World, again: impl FnOnce(PathBuf) -> Command
 /// What a rank has before the run.
 struct Ready {
     case: ldem_case::case::Case,
-    prepared: ldem_case::Prepared,
+    prepared: ldem_run::Preparation,
     resume: Option<Resume>,
     /// Rank 0's run directory.
     dir: Option<RunDir>,
@@ -239,7 +241,10 @@ fn run(a: RunArgs, world: &World) -> i32 {
     else {
         return MPI_FAILURE;
     };
-    let loading = prepared.setup.loading.clone();
+    let loading = match &prepared {
+        ldem_run::Preparation::Whole(p) => p.setup.loading.clone(),
+        ldem_run::Preparation::Part(p) => p.setup.loading.clone(),
+    };
     let options = RunOptions {
         threads: Some(threads),
         stop: Some(crate::signals::install()),
@@ -394,7 +399,7 @@ fn ready(a: &RunArgs, rank: usize, mpi: &mut Mpi) -> Result<Ready, CliError> {
                 if n == 1 { "" } else { "s" }
             );
         }
-        let prepared = ldem_case::prepare(&case)?;
+        let prepared = prepare_on(&case, rank, mpi)?;
         return Ok(Ready {
             case,
             prepared,
@@ -433,7 +438,7 @@ fn ready(a: &RunArgs, rank: usize, mpi: &mut Mpi) -> Result<Ready, CliError> {
     } else {
         None
     };
-    let prepared = ldem_case::prepare(&case).inspect_err(|e| {
+    let prepared = prepare_on(&case, rank, mpi).inspect_err(|e| {
         if let Some(d) = &dir {
             d.write_error(e)
         }
@@ -445,6 +450,25 @@ fn ready(a: &RunArgs, rank: usize, mpi: &mut Mpi) -> Result<Ready, CliError> {
         dir,
         threads,
         quiet,
+    })
+}
+
+/// The case prepared on rank `rank`: the whole at rank 0 (its observer writes the whole
+/// lattice's outputs, and the time step is its), only the rank's own share of the lattice at
+/// the others (`ldem_case::prepare_part`: the whole's nodes, not its bars).
+fn prepare_on(
+    case: &ldem_case::case::Case,
+    rank: usize,
+    mpi: &Mpi,
+) -> Result<ldem_run::Preparation, CliError> {
+    let size = ldem_core::part::Transport::part(mpi).1;
+    Ok(if rank == 0 {
+        let p = ldem_case::prepare(case)?;
+        // Too many ranks for the lattice: said by rank 0, as by the others.
+        ldem_core::part::split(&p.model, size).map_err(|e| CliError::Usage(e.to_string()))?;
+        ldem_run::Preparation::Whole(p)
+    } else {
+        ldem_run::Preparation::Part(ldem_case::prepare_part(case, rank, size)?)
     })
 }
 

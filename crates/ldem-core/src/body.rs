@@ -282,6 +282,133 @@ impl Body {
         lat
     }
 
+    /// The body's nodes, numbered as [`Body::generate`] numbers them, without bars: what a
+    /// part of the lattice needs of the whole (the node sets of a test, the random
+    /// coordinates, the bounds) before it makes its own bars ([`Body::part_lattice`]). 32
+    /// bytes per node in the lattice and 4 in the numbering.
+    pub fn nodes(&self) -> BodyNodes {
+        let mut lattice = Lattice {
+            module_size: self.module_size,
+            ..Lattice::default()
+        };
+        let ids = self.number_nodes(&mut lattice);
+        BodyNodes { lattice, ids }
+    }
+
+    /// Per node `i`, the number of bars whose first end is below `i` (`nodes + 1` entries):
+    /// the bars' numbering of [`Body::generate`], counted slab by slab without making them.
+    pub fn bar_start(&self, nodes: &BodyNodes) -> Vec<u32> {
+        let ids = &nodes.ids;
+        let nn = nodes.lattice.node_count();
+        let per_slab: Vec<Vec<u32>> = (0..ids.slab_start.len() - 1)
+            .into_par_iter()
+            .map(|i| {
+                let lo = ids.slab_start[i];
+                let mut counts = vec![0u32; ids.slab_start[i + 1] - lo];
+                self.slab_bars(ids, i, |b| counts[b.ends[0] as usize - lo] += 1);
+                counts
+            })
+            .collect();
+        let mut start = Vec::with_capacity(nn + 1);
+        let mut total = 0u32;
+        start.push(0);
+        for c in per_slab.iter().flatten() {
+            total += c;
+            start.push(total);
+        }
+        start
+    }
+
+    /// The lattice of the part of the body that owns the nodes `lo..hi` (`docs/parallel.md`):
+    /// the nodes `base..end` (numbered from `base`), its halo bars (those of lower nodes that
+    /// end on its nodes), then its own bars (those whose first end it owns), every bar as
+    /// [`Body::generate`] makes it, with the part's place in the whole (`bar_start` from
+    /// [`Body::bar_start`]; `loading` the whole lattice's, for the part's constraints). Only
+    /// the slabs that hold its bars are made.
+    pub fn part_lattice(
+        &self,
+        nodes: &BodyNodes,
+        bar_start: &[u32],
+        loading: &crate::solver::Loading,
+        index: usize,
+        lo: usize,
+        hi: usize,
+    ) -> (Lattice, crate::part::Part) {
+        let ids = &nodes.ids;
+        let mut bars: Vec<NewBar> = Vec::new();
+        let mut halo_ids = Vec::new();
+        if lo < hi {
+            // A slab's bars end in it or on the next plane of corners, so the halo bars of
+            // `lo..hi` start in the slab of `lo` or the one before.
+            let first = ids.slab_of(lo).saturating_sub(1);
+            let last = ids.slab_of(hi - 1);
+            let slabs: Vec<(Vec<NewBar>, Vec<u32>)> = (first..=last)
+                .into_par_iter()
+                .map(|i| {
+                    let (mut own, mut halo) = (Vec::new(), Vec::new());
+                    // The `k`-th bar of node `f` is bar `bar_start[f] + k` of the whole.
+                    let (mut f, mut k) = (usize::MAX, 0u32);
+                    self.slab_bars(ids, i, |b| {
+                        let [a, j] = b.ends.map(|e| e as usize);
+                        if a != f {
+                            (f, k) = (a, 0);
+                        }
+                        if (lo..hi).contains(&a) {
+                            own.push(b);
+                        } else if a < lo && (lo..hi).contains(&j) {
+                            halo.push(bar_start[a] + k);
+                            own.push(b);
+                        }
+                        k += 1;
+                    });
+                    (own, halo)
+                })
+                .collect();
+            for (b, h) in slabs {
+                bars.extend(b);
+                halo_ids.extend(h);
+            }
+        }
+        let halo_bars = halo_ids.len();
+        let base = bars[..halo_bars]
+            .iter()
+            .map(|b| b.ends[0] as usize)
+            .min()
+            .unwrap_or(lo)
+            .min(lo);
+        let end = bars[halo_bars..]
+            .iter()
+            .map(|b| b.ends[1] as usize + 1)
+            .max()
+            .unwrap_or(hi)
+            .max(hi);
+        let all = &nodes.lattice;
+        let lattice = Lattice {
+            positions: all.positions[base..end].to_vec(),
+            mass_factor: all.mass_factor[base..end].to_vec(),
+            ends: bars
+                .iter()
+                .map(|b| b.ends.map(|e| e - base as u32))
+                .collect(),
+            family: bars.iter().map(|b| b.family).collect(),
+            boundary_factor: bars.iter().map(|b| b.factor).collect(),
+            module_size: self.module_size,
+        };
+        let part = crate::part::Part {
+            index,
+            base,
+            lo,
+            hi,
+            end,
+            halo_bars,
+            bar_lo: bar_start[lo] as usize,
+            bar_hi: bar_start[hi] as usize,
+            constraints: crate::part::constraints_in(loading, lo, hi),
+            halo_ids,
+        };
+        (lattice, part)
+    }
+
     /// The nodes, numbered in one pass: their positions and masses into `lat`, and the number
     /// of every corner and centre node (corners indexed `(i (ny + 1) + j) (nz + 1) + k`,
     /// centres as their module), [`NodeIds::NONE`] where the node is absent.
@@ -293,9 +420,11 @@ impl Body {
             centre: vec![NodeIds::NONE; nx * ny * nz],
             ny,
             nz,
+            slab_start: Vec::with_capacity(nx + 2),
         };
         let mut next = 0u32;
         for i in 0..=nx {
+            ids.slab_start.push(next as usize);
             for j in 0..=ny {
                 for k in 0..=nz {
                     let n = self.modules_at_corner([i, j, k]);
@@ -327,6 +456,7 @@ impl Body {
                 }
             }
         }
+        ids.slab_start.push(next as usize);
         ids
     }
 
@@ -420,12 +550,31 @@ impl Body {
     }
 }
 
+/// A body's nodes without its bars ([`Body::nodes`]).
+pub struct BodyNodes {
+    /// The nodes' positions and mass factors (no bars).
+    pub lattice: Lattice,
+    ids: NodeIds,
+}
+
 /// The numbers of a body's nodes (`Body::number_nodes`).
 struct NodeIds {
     corner: Vec<u32>,
     centre: Vec<u32>,
     ny: usize,
     nz: usize,
+    /// The first node of each slab (its plane of corners, then its centres), and one past the
+    /// last node: `nx + 2` entries.
+    slab_start: Vec<usize>,
+}
+
+impl NodeIds {
+    /// The slab whose nodes include node `n`.
+    fn slab_of(&self, n: usize) -> usize {
+        self.slab_start
+            .partition_point(|&s| s <= n)
+            .saturating_sub(1)
+    }
 }
 
 impl NodeIds {

@@ -43,6 +43,9 @@ pub enum PartError {
     /// The part's solver refused it.
     #[error("{0}")]
     Solver(#[from] SolverError),
+    /// Another part could not start.
+    #[error("part {0} could not start")]
+    Peer(usize),
     /// A part's step could not be read back (a transport that mangled it).
     #[error("a part's step report is damaged: {0}")]
     Damaged(String),
@@ -74,7 +77,13 @@ pub struct Part {
 /// Splits a lattice into `parts` parts of whole node blocks, balanced by bar count (as the
 /// threads of a step are): the own node ranges, in order.
 pub fn split(model: &Model, parts: usize) -> Result<Vec<(usize, usize)>, PartError> {
-    let nn = model.node_count();
+    split_counted(&bar_start(model), parts)
+}
+
+/// [`split`] from the number of bars whose first end is below each node (`bar_start[i]`,
+/// `nodes + 1` entries), as `Body::bar_start` counts them without making the bars.
+pub fn split_counted(bar_start: &[u32], parts: usize) -> Result<Vec<(usize, usize)>, PartError> {
+    let nn = bar_start.len().saturating_sub(1);
     let blocks = nn.div_ceil(NODE_BLOCK);
     if parts == 0 {
         return Err(PartError::NoParts);
@@ -86,8 +95,7 @@ pub fn split(model: &Model, parts: usize) -> Result<Vec<(usize, usize)>, PartErr
             blocks,
         });
     }
-    let bar_start = bar_start(model);
-    let mut out = split_nodes(&bar_start, 0, nn, parts);
+    let mut out = split_nodes(bar_start, 0, nn, parts);
     // Balancing by bars may leave a part empty (a lattice whose bars crowd a few blocks):
     // then every part takes one block more evenly, by nodes.
     if out.iter().any(|&(lo, hi)| lo == hi) && nn > 0 {
@@ -163,24 +171,74 @@ pub fn part_of(
         damping: model.damping,
         softening: model.softening,
     };
-    let part_loading = Loading {
-        constraints: part
-            .constraints
-            .iter()
-            .map(|&k| {
-                let mut c = loading.constraints[k as usize];
-                c.node -= base as u32;
-                c
-            })
-            .collect(),
-        ramp: loading.ramp,
-        groups: Vec::new(),
-    };
+    let part_loading = part.loading(loading);
     part.halo_ids = halo.iter().map(|&b| b as u32).collect();
     (part_model, part_loading, part)
 }
 
 impl Part {
+    /// The part's loading: the constraints of `loading` (the whole lattice's) on its own
+    /// nodes, numbered from [`Part::base`]. Reaction groups stay with the whole
+    /// ([`Assembly`]).
+    pub fn loading(&self, loading: &Loading) -> Loading {
+        Loading {
+            constraints: self
+                .constraints
+                .iter()
+                .map(|&k| {
+                    let mut c = loading.constraints[k as usize];
+                    c.node -= self.base as u32;
+                    c
+                })
+                .collect(),
+            ramp: loading.ramp,
+            groups: Vec::new(),
+        }
+    }
+
+    /// Where the part lies, as bytes ([`Part::decode_extent`]): its index, nodes and bars,
+    /// without its constraints and halo bars' ids (which only the part itself needs).
+    fn encode_extent(&self) -> Vec<u8> {
+        [
+            self.index,
+            self.base,
+            self.lo,
+            self.hi,
+            self.end,
+            self.halo_bars,
+            self.bar_lo,
+            self.bar_hi,
+        ]
+        .iter()
+        .flat_map(|&v| (v as u64).to_le_bytes())
+        .collect()
+    }
+
+    fn decode_extent(b: &[u8]) -> Result<Part, PartError> {
+        if b.len() != 64 {
+            return Err(PartError::Damaged(format!(
+                "a part's extent is {} bytes, not 64",
+                b.len()
+            )));
+        }
+        let v: Vec<usize> = b
+            .chunks_exact(8)
+            .map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8])) as usize)
+            .collect();
+        Ok(Part {
+            index: v[0],
+            base: v[1],
+            lo: v[2],
+            hi: v[3],
+            end: v[4],
+            halo_bars: v[5],
+            bar_lo: v[6],
+            bar_hi: v[7],
+            constraints: Vec::new(),
+            halo_ids: Vec::new(),
+        })
+    }
+
     /// The part's solver, from [`part_of`]'s model and loading and the whole's time step.
     pub fn solver(&self, model: Model, loading: Loading, dt: f64) -> Result<Solver, PartError> {
         Ok(Solver::new_part(
@@ -578,25 +636,55 @@ impl<T: Transport> Distributed<T> {
         index: usize,
         transport: T,
     ) -> Result<Distributed<T>, PartError> {
-        let mut mine = None;
-        let mut parts = Vec::with_capacity(ranges.len());
-        for (k, &(lo, hi)) in ranges.iter().enumerate() {
-            if k == index {
-                let (m, l, p) = part_of(model, loading, k, lo, hi);
-                mine = Some((m, l));
-                parts.push(p);
-            } else {
-                parts.push(extent(model, loading, k, lo, hi));
+        let &(lo, hi) = ranges.get(index).ok_or(PartError::NoParts)?;
+        let (m, _, p) = part_of(model, loading, index, lo, hi);
+        Self::from_part(m, p, loading, dt, transport)
+    }
+
+    /// A part from its own model and place in the whole (`part_of`'s, or one made from its
+    /// own slabs of the lattice, `Body::part_lattice`), with the whole loading and time step.
+    /// Every part calls it (or [`Distributed::new`]) at once: the parts' extents are
+    /// exchanged, and a part that cannot make its solver makes every part return an error
+    /// (none waits for it).
+    pub fn from_part(
+        model: Model,
+        part: Part,
+        loading: &Loading,
+        dt: f64,
+        mut transport: T,
+    ) -> Result<Distributed<T>, PartError> {
+        let (index, count) = transport.part();
+        let damping = model.damping;
+        let solver = if part.index == index {
+            part.solver(model, part.loading(loading), dt)
+        } else {
+            Err(PartError::NoParts)
+        };
+        // An empty extent says that this part cannot go on.
+        let mine = solver.as_ref().map_or(Vec::new(), |_| part.encode_extent());
+        let extents = transport.all_gather(mine);
+        let solver = solver?;
+        let mut parts = Vec::with_capacity(count);
+        for (k, b) in extents.iter().enumerate() {
+            if b.is_empty() {
+                return Err(PartError::Peer(k));
             }
+            let p = Part::decode_extent(b)?;
+            if p.index != k {
+                return Err(PartError::Damaged(format!(
+                    "part {k} says it is part {}",
+                    p.index
+                )));
+            }
+            parts.push(p);
         }
-        let (m, l) = mine.ok_or(PartError::NoParts)?;
-        let solver = parts[index].solver(m, l, dt)?;
+        parts[index] = part;
         Ok(Distributed {
             solver,
             plan: HaloPlan::of(&parts, index),
             parts,
             index,
-            assembly: Assembly::new(loading.clone(), dt, model.damping),
+            assembly: Assembly::new(loading.clone(), dt, damping),
             transport,
             event_states: Vec::new(),
         })
@@ -800,11 +888,16 @@ pub fn extent(model: &Model, loading: &Loading, index: usize, lo: usize, hi: usi
         halo_bars,
         bar_lo,
         bar_hi,
-        constraints: (0..loading.constraints.len() as u32)
-            .filter(|&k| (lo..hi).contains(&(loading.constraints[k as usize].node as usize)))
-            .collect(),
+        constraints: constraints_in(loading, lo, hi),
         halo_ids: Vec::new(),
     }
+}
+
+/// The indices of `loading`'s constraints on the nodes `lo..hi`.
+pub fn constraints_in(loading: &Loading, lo: usize, hi: usize) -> Vec<u32> {
+    (0..loading.constraints.len() as u32)
+        .filter(|&k| (lo..hi).contains(&(loading.constraints[k as usize].node as usize)))
+        .collect()
 }
 
 impl<T: Transport> Stepping for Distributed<T> {

@@ -101,9 +101,11 @@ impl DirLock {
         let Ok(file) = File::open(&path) else {
             return Ok(());
         };
-        match try_lock(&file) {
+        // A shared lock, taken for a moment: it fails only against a holder, not against
+        // another process checking at the same moment (the ranks of one MPI job do).
+        match try_flock(&file, true) {
             Ok(false) => Err(in_use(dir, &path)),
-            // Taken for a moment: released when `file` closes here.
+            // Released when `file` closes here.
             _ => Ok(()),
         }
     }
@@ -135,9 +137,16 @@ impl Drop for DirLock {
 
 #[cfg(unix)]
 fn try_lock(f: &File) -> std::io::Result<bool> {
+    try_flock(f, false)
+}
+
+/// An exclusive (or `shared`) `flock` of `f` without waiting: whether it was taken.
+#[cfg(unix)]
+fn try_flock(f: &File, shared: bool) -> std::io::Result<bool> {
     use std::os::fd::AsRawFd;
+    let kind = if shared { libc::LOCK_SH } else { libc::LOCK_EX };
     // SAFETY: flock on a descriptor this File owns, open for the whole call.
-    let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+    let r = unsafe { libc::flock(f.as_raw_fd(), kind | libc::LOCK_NB) };
     if r == 0 {
         return Ok(true);
     }
@@ -151,6 +160,11 @@ fn try_lock(f: &File) -> std::io::Result<bool> {
 
 #[cfg(not(unix))]
 fn try_lock(_f: &File) -> std::io::Result<bool> {
+    Ok(true)
+}
+
+#[cfg(not(unix))]
+fn try_flock(_f: &File, _shared: bool) -> std::io::Result<bool> {
     Ok(true)
 }
 
@@ -197,5 +211,22 @@ mod tests {
         let c = DirLock::acquire(d.path()).unwrap();
         let text = std::fs::read_to_string(c.path()).unwrap();
         assert!(!text.contains("999999"), "{text}");
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn checks_at_the_same_moment_do_not_refuse_each_other() {
+        let d = tempfile::tempdir().unwrap();
+        std::fs::write(d.path().join(FILE), "pid 999999\nhost elsewhere\n").unwrap();
+        // Another process's check, caught while it holds its momentary lock.
+        let other = File::open(d.path().join(FILE)).unwrap();
+        assert!(try_flock(&other, true).unwrap());
+        DirLock::check_free(d.path()).expect("a check does not refuse another check");
+        drop(other);
+        // A holder is refused to a check.
+        let a = DirLock::acquire(d.path()).unwrap();
+        let e = DirLock::check_free(d.path()).unwrap_err().to_string();
+        assert!(e.contains("in use by"), "{e}");
+        drop(a);
     }
 }

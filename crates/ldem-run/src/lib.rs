@@ -26,8 +26,8 @@ pub mod stats;
 pub mod study;
 
 pub use check::{Check, PartFigures, check, check_with};
-pub use ldem_case::{Case, Error, Prepared, prepare};
-pub use parts::run_in_parts;
+pub use ldem_case::{Case, Error, Prepared, PreparedPart, prepare, prepare_part};
+pub use parts::{Preparation, run_in_parts};
 pub use response::Response;
 pub use run::{
     BarEvents, Observer, Resume, RunInfo, RunOptions, RunResult, Step, StopReason, Summary, run,

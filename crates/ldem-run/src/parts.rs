@@ -5,10 +5,11 @@
 //! bit (`docs/parallel.md`).
 
 use crate::run::{BarEvents, Observer, Resume, RunOptions, RunResult, Step};
-use ldem_case::{Case, Error, Prepared, sampling};
-use ldem_core::experiment::{self, Event, Monitor, RunState, Sample, Stepping};
+use ldem_case::{Case, Error, Prepared, PreparedPart, sampling};
+use ldem_core::experiment::{self, Event, Experiment, Monitor, RunState, Sample, Stepping};
 use ldem_core::law::BarState;
-use ldem_core::part::{self, Distributed, Transport};
+use ldem_core::model::Model;
+use ldem_core::part::{self, Distributed, Part, Transport};
 use ldem_core::solver::{BarEvent, Solver};
 use std::sync::atomic::Ordering;
 use std::time::Instant;
@@ -139,7 +140,7 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
 /// part 0, `None` at the others. `observer` is part 0's (the others' are not called).
 pub fn run_in_parts<T: Transport + Send>(
     case: &Case,
-    prepared: Prepared,
+    prepared: Preparation,
     options: &RunOptions,
     resume: Option<Resume>,
     transport: T,
@@ -155,40 +156,127 @@ pub fn run_in_parts<T: Transport + Send>(
     })
 }
 
+/// What a part brings to a run in parts: the whole case prepared ([`ldem_case::prepare`]),
+/// or only its own part ([`ldem_case::prepare_part`], without the whole lattice's bars). Part
+/// 0 must bring the whole: its observer reads the whole lattice, and the time step (which
+/// needs every bar) is its.
+pub enum Preparation {
+    Whole(Prepared),
+    Part(PreparedPart),
+}
+
+/// A part's own share, ready to step, before the parts agree to start.
+struct Share {
+    model: Model,
+    part: Part,
+    setup: Experiment,
+    nodes: usize,
+    bars: usize,
+    /// Part 0's: the whole lattice's solver, its time step and bound.
+    whole: Option<(Solver, f64, f64)>,
+}
+
+fn share(prepared: Preparation, index: usize, count: usize) -> Result<Share, Error> {
+    match prepared {
+        Preparation::Whole(p) => {
+            let Prepared {
+                lattice,
+                model,
+                setup,
+                omega_bound,
+                dt,
+                ..
+            } = p;
+            let (nodes, bars) = (lattice.node_count(), lattice.bar_count());
+            drop(lattice);
+            let ranges = part::split(&model, count).map_err(|e| Error::Usage(e.to_string()))?;
+            let &(lo, hi) = ranges
+                .get(index)
+                .ok_or_else(|| Error::Usage(format!("part {index} of {count}")))?;
+            let (own, _, part) = part::part_of(&model, &setup.loading, index, lo, hi);
+            let whole = if index == 0 {
+                let s = Solver::new(model, setup.loading.clone(), dt)
+                    .map_err(|e| Error::Case(e.to_string()))?;
+                Some((s, dt, omega_bound))
+            } else {
+                None
+            };
+            Ok(Share {
+                model: own,
+                part,
+                setup,
+                nodes,
+                bars,
+                whole,
+            })
+        }
+        Preparation::Part(p) if index > 0 => Ok(Share {
+            model: p.model,
+            part: p.part,
+            setup: p.setup,
+            nodes: p.nodes,
+            bars: p.bars,
+            whole: None,
+        }),
+        Preparation::Part(_) => Err(Error::Usage(
+            "part 0 of a run in parts prepares the whole case (its observer reads the whole lattice)"
+                .into(),
+        )),
+    }
+}
+
 fn run_parts_in_pool<T: Transport>(
     case: &Case,
-    prepared: Prepared,
+    prepared: Preparation,
     options: &RunOptions,
     resume: Option<Resume>,
-    transport: T,
+    mut transport: T,
     threads: usize,
     observer: &mut (impl Observer + Send),
 ) -> Result<Option<RunResult>, Error> {
-    let Prepared {
-        lattice,
-        model,
-        setup,
-        omega_bound,
-        dt,
-        ..
-    } = prepared;
-    let (nodes, bars) = (lattice.node_count(), lattice.bar_count());
-    drop(lattice);
     let (index, count) = transport.part();
+    let share = share(prepared, index, count);
+    // Every part says whether it has its share; part 0 gives the time step. A part that
+    // failed makes every part return (none waits for it).
+    let mine = match &share {
+        Ok(s) => {
+            let mut b = vec![1u8];
+            if let Some((_, dt, _)) = &s.whole {
+                b.extend_from_slice(&dt.to_bits().to_le_bytes());
+            }
+            b
+        }
+        Err(_) => vec![0u8],
+    };
+    let all = transport.all_gather(mine);
+    let share = share?;
+    if let Some(k) = all.iter().position(|b| b.first() != Some(&1)) {
+        return Err(Error::Usage(format!("part {k} of {count} could not start")));
+    }
+    let dt = match all[0].get(1..9) {
+        Some(b) => f64::from_bits(u64::from_le_bytes(b.try_into().unwrap_or([0; 8]))),
+        None => {
+            return Err(Error::Usage(
+                "part 0 of a run in parts prepares the whole case".into(),
+            ));
+        }
+    };
+    let Share {
+        model,
+        part,
+        setup,
+        nodes,
+        bars,
+        whole,
+    } = share;
+    let (mut whole, omega_bound) = match whole {
+        Some((s, _, omega)) => (Some(s), omega),
+        None => (None, f64::NAN),
+    };
     let sampling = sampling(case, dt);
     let stop = case.stop_rule();
-    let ranges = part::split(&model, count).map_err(|e| Error::Usage(e.to_string()))?;
-    let mut d = Distributed::new(&model, &setup.loading, dt, &ranges, index, transport)
+    let mut d = Distributed::from_part(model, part, &setup.loading, dt, transport)
         .map_err(|e| Error::Case(e.to_string()))?;
-    let mut whole = if index == 0 {
-        Some(
-            Solver::new(model, setup.loading.clone(), dt)
-                .map_err(|e| Error::Case(e.to_string()))?,
-        )
-    } else {
-        drop(model);
-        None
-    };
     let mut state = RunState::new(sampling);
     let mut rows = Vec::new();
     if let Some(r) = resume {

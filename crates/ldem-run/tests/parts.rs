@@ -6,8 +6,8 @@ use ldem_core::part::{self, Channels};
 use ldem_core::solver::SolverState;
 use ldem_run::catalogue::{BarRecord, Catalogue};
 use ldem_run::{
-    BarEvents, Case, Observer, Resume, RunOptions, RunResult, Step, prepare, run_in_parts,
-    run_prepared,
+    BarEvents, Case, Observer, Preparation, Resume, RunOptions, RunResult, Step, prepare,
+    prepare_part, run_in_parts, run_prepared,
 };
 
 /// Records what an observer sees: the rows (through the result), the event catalogue, and the
@@ -86,10 +86,13 @@ fn one_process(case: &Case, resume: Option<Resume>) -> (RunResult, Watch) {
     (r, w)
 }
 
-fn in_parts(case: &Case, parts: usize, resume: Option<Resume>) -> (RunResult, Watch) {
+/// A run on `parts` parts on threads; `alone`: the parts but part 0 prepare only their own
+/// share of the lattice (`prepare_part`), otherwise every part prepares the whole case.
+fn in_parts(case: &Case, parts: usize, resume: Option<Resume>, alone: bool) -> (RunResult, Watch) {
     let handles: Vec<_> = part::channels(parts)
         .into_iter()
-        .map(|ch: Channels| {
+        .enumerate()
+        .map(|(k, ch): (usize, Channels)| {
             let (case, resume) = (case.clone(), resume.clone());
             std::thread::spawn(move || {
                 let mut w = Watch {
@@ -101,7 +104,11 @@ fn in_parts(case: &Case, parts: usize, resume: Option<Resume>) -> (RunResult, Wa
                     threads: Some(1),
                     ..Default::default()
                 };
-                let prepared = prepare(&case).unwrap();
+                let prepared = if alone && k > 0 {
+                    Preparation::Part(prepare_part(&case, k, parts).unwrap())
+                } else {
+                    Preparation::Whole(prepare(&case).unwrap())
+                };
                 let r = run_in_parts(&case, prepared, &options, resume, ch, &mut w).unwrap();
                 (r, w)
             })
@@ -159,8 +166,10 @@ fn a_run_in_parts_is_the_run_of_one_process() {
         want.responses.steps
     );
     for parts in [2, 3] {
-        let (got, gw) = in_parts(&case, parts, None);
-        let what = format!("{parts} parts");
+        // On 3 parts, parts 1 and 2 make only their own share of the lattice.
+        let alone = parts == 3;
+        let (got, gw) = in_parts(&case, parts, None, alone);
+        let what = format!("{parts} parts (alone: {alone})");
         same(&got, &want, &what);
         assert_eq!(
             records(&gw.catalogue),
@@ -174,11 +183,11 @@ fn a_run_in_parts_is_the_run_of_one_process() {
             assert!(a.2 == b.2, "{what}: previous positions at step {}", a.0);
         }
         // Resumed from the one-process run's state at step 120, on 2 or 3 parts.
-        let (resumed, _) = in_parts(&case, parts, ww.resume.clone());
+        let (resumed, _) = in_parts(&case, parts, ww.resume.clone(), !alone);
         same(&resumed, &want, &format!("{what}, resumed at step 120"));
     }
     // And a checkpoint of a run in parts resumes in one process.
-    let (_, gw) = in_parts(&case, 2, None);
+    let (_, gw) = in_parts(&case, 2, None, true);
     let (resumed, _) = one_process(&case, gw.resume);
     same(&resumed, &want, "one process resumed from 2 parts");
 }
@@ -191,7 +200,7 @@ fn a_run_in_more_parts_than_node_blocks_is_refused() {
         .map(|ch| {
             let case = case.clone();
             std::thread::spawn(move || {
-                let prepared = prepare(&case).unwrap();
+                let prepared = Preparation::Whole(prepare(&case).unwrap());
                 run_in_parts(&case, prepared, &RunOptions::default(), None, ch, &mut ())
                     .err()
                     .map(|e| e.to_string())
@@ -201,5 +210,34 @@ fn a_run_in_more_parts_than_node_blocks_is_refused() {
     for h in handles {
         let e = h.join().unwrap().expect("refused");
         assert!(e.contains("at most 1 parts"), "{e}");
+    }
+}
+
+#[test]
+fn part_0_without_the_whole_lattice_is_refused_by_every_part() {
+    // Part 0's observer reads the whole lattice: a run whose part 0 prepared only its share
+    // ends at every part with an error (none waits for another).
+    let case = Case::default_with(&["geometry.modules=[30,8,8]".into()]).unwrap();
+    let handles: Vec<_> = part::channels(3)
+        .into_iter()
+        .enumerate()
+        .map(|(k, ch)| {
+            let case = case.clone();
+            std::thread::spawn(move || {
+                let prepared = Preparation::Part(prepare_part(&case, k, 3).unwrap());
+                run_in_parts(&case, prepared, &RunOptions::default(), None, ch, &mut ())
+                    .err()
+                    .map(|e| e.to_string())
+            })
+        })
+        .collect();
+    for (k, h) in handles.into_iter().enumerate() {
+        let e = h.join().unwrap().expect("refused");
+        let want = if k == 0 {
+            "prepares the whole case"
+        } else {
+            "part 0 of 3 could not start"
+        };
+        assert!(e.contains(want), "part {k}: {e}");
     }
 }
