@@ -173,6 +173,8 @@ struct Ready {
     resume: Option<Resume>,
     /// Rank 0's run directory.
     dir: Option<RunDir>,
+    /// The run directory, where every rank saves its files of the checkpoints.
+    out: PathBuf,
     threads: usize,
     quiet: bool,
 }
@@ -235,6 +237,7 @@ fn run(a: RunArgs, world: &World) -> i32 {
         prepared,
         resume,
         mut dir,
+        out,
         threads,
         quiet,
     }) = ready
@@ -260,7 +263,14 @@ fn run(a: RunArgs, world: &World) -> i32 {
             &mut mpi,
             &mut (&mut progress, &mut *d),
         ),
-        None => ldem_run::run_in_parts(&case, prepared, &options, resume, &mut mpi, &mut ()),
+        None => ldem_run::run_in_parts(
+            &case,
+            prepared,
+            &options,
+            resume,
+            &mut mpi,
+            &mut ldem_io::PartDir::new(&out),
+        ),
     };
     progress.finish();
     let t = mpi.traffic();
@@ -388,8 +398,17 @@ fn ranks_json(
 fn ready(a: &RunArgs, rank: usize, mpi: &mut Mpi) -> Result<Ready, CliError> {
     let quiet = a.quiet;
     if let Some(d) = &a.resume {
-        let (case, resume, dir) = resume_on(d, rank, mpi)?;
+        let (case, saved, dir) = resume_on(d, rank, mpi)?;
         let threads = a.threads.unwrap_or(case.run.threads as usize);
+        let prepared = prepare_on(&case, rank, mpi)?;
+        // Rank 0 has the whole state; the others read their share of a run in parts' files.
+        let resume = match (saved, &prepared) {
+            (Saved::Resume(r), _) => r,
+            (Saved::Checkpoint(ck), ldem_run::Preparation::Part(p)) => {
+                ck.into_resume_own(d, &p.part)?
+            }
+            (Saved::Checkpoint(ck), ldem_run::Preparation::Whole(_)) => ck.into_resume(d)?,
+        };
         if rank == 0 && !quiet {
             let n = ldem_run::thread_pool(threads)?.current_num_threads();
             let size = ldem_core::part::Transport::part(mpi).1;
@@ -399,12 +418,12 @@ fn ready(a: &RunArgs, rank: usize, mpi: &mut Mpi) -> Result<Ready, CliError> {
                 if n == 1 { "" } else { "s" }
             );
         }
-        let prepared = prepare_on(&case, rank, mpi)?;
         return Ok(Ready {
             case,
             prepared,
             resume: Some(resume),
             dir,
+            out: d.clone(),
             threads,
             quiet,
         });
@@ -448,6 +467,7 @@ fn ready(a: &RunArgs, rank: usize, mpi: &mut Mpi) -> Result<Ready, CliError> {
         prepared,
         resume: None,
         dir,
+        out,
         threads,
         quiet,
     })
@@ -472,13 +492,20 @@ fn prepare_on(
     })
 }
 
+/// What a rank has of a checkpoint before it prepares its part: rank 0 the whole state to
+/// resume from, the others the checkpoint, whose share they read once they know their part.
+enum Saved {
+    Resume(Resume),
+    Checkpoint(ldem_io::Checkpoint),
+}
+
 /// `--resume DIR` on rank `rank`: every rank reads the checkpoint (without changing anything)
 /// before rank 0 opens the directory to continue it, which takes its lock.
 fn resume_on(
     dir: &std::path::Path,
     rank: usize,
     mpi: &mut Mpi,
-) -> Result<(ldem_case::case::Case, Resume, Option<RunDir>), CliError> {
+) -> Result<(ldem_case::case::Case, Saved, Option<RunDir>), CliError> {
     let state = RunDir::resume_state(dir);
     let read = ldem_core::part::Transport::all_gather(mpi, vec![u8::from(state.is_ok())]);
     if let Some(k) = read.iter().position(|b| b.first() != Some(&1)) {
@@ -493,8 +520,8 @@ fn resume_on(
     let (case, checkpoint) = state?.resumable(dir)?;
     if rank == 0 {
         let (case, resume, w) = RunDir::resume_from(dir, case, checkpoint)?;
-        Ok((case, resume, Some(w)))
+        Ok((case, Saved::Resume(resume), Some(w)))
     } else {
-        Ok((case, checkpoint.into_resume(), None))
+        Ok((case, Saved::Checkpoint(checkpoint), None))
     }
 }

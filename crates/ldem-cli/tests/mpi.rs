@@ -39,7 +39,10 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
             let rel = p.strip_prefix(root).unwrap().to_string_lossy().to_string();
             let name = e.file_name().to_string_lossy().to_string();
             if p.is_dir() {
-                walk(root, &p, out);
+                // A run in parts' checkpoint files (a one-process run has none).
+                if name != "checkpoint.parts" {
+                    walk(root, &p, out);
+                }
             } else if ![
                 "journal.csv",
                 "status.json",
@@ -242,10 +245,46 @@ fn a_run_killed_on_two_ranks_resumes_on_three_with_the_bytes_of_one_process() {
     }
     let step = checkpoint_step(&out).unwrap();
     assert!(step >= 200, "checkpoint at step {step}");
+    // The checkpoint is a manifest and a file per rank, of its step only (an older one may
+    // be left only by a kill between the manifest and their removal).
+    let manifest = std::fs::read(out.join("checkpoint.bin")).unwrap();
+    assert_eq!(&manifest[..8], b"LDEMCKM1");
+    let parts: Vec<String> = std::fs::read_dir(out.join("checkpoint.parts"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&format!("step-{step}.")))
+        .collect();
+    assert_eq!(parts.len(), 2, "{parts:?}");
+    // A copy resumes in one process, the directory itself on 3 ranks: both give the bytes
+    // of the uninterrupted run.
+    let copy = tmp.path().join("copy");
+    copy_dir(&out, &copy);
+    let o = ldem()
+        .args(["run", "-q", "--resume"])
+        .arg(&copy)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    assert_same(&one, &copy);
     let mut c = mpirun(3);
     c.args(["run", "-q", "-j", "1", "--resume"]).arg(&out);
     run_ok(c);
     assert_same(&one, &out);
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap().flatten() {
+        let (p, q) = (e.path(), to.join(e.file_name()));
+        if e.file_name() == ".lock" {
+            continue;
+        }
+        if p.is_dir() {
+            copy_dir(&p, &q);
+        } else {
+            std::fs::copy(&p, &q).unwrap();
+        }
+    }
 }
 
 #[test]

@@ -829,6 +829,47 @@ impl<T: Transport> Distributed<T> {
         }))
     }
 
+    /// This part's own share of the whole lattice's state: its own nodes' positions and
+    /// velocities (`lo..hi`) and its own bars' states (`bar_lo..bar_hi`), with the step and
+    /// the whole's work and damping, as a [`SolverState`] over those ranges. The parts' shares
+    /// in part order are the whole's state ([`Solver::state`]): what a checkpoint of a run in
+    /// parts saves, a file per part.
+    pub fn own_state(&self) -> SolverState {
+        let p = &self.parts[self.index];
+        let s = &self.solver;
+        let nodes = p.lo - p.base..p.hi - p.base;
+        let bars = p.halo_bars..s.model().bar_count();
+        let (secant, eps_max) = bars
+            .map(|k| {
+                let st = s.bar_state(k);
+                (st.secant, st.eps_max)
+            })
+            .unzip();
+        SolverState {
+            step: self.assembly.steps(),
+            x: s.positions()[nodes.clone()].to_vec(),
+            v: s.velocities()[nodes].to_vec(),
+            secant,
+            eps_max,
+            work: self.assembly.work,
+            damping: self.assembly.damping,
+        }
+    }
+
+    /// Continues from this part's share of a saved state: the positions and velocities of the
+    /// part model's nodes (`base..end`) and the states of its bars (halo bars, then own), with
+    /// the step and the whole's work and damping.
+    pub fn restore_own(&mut self, s: SolverState) -> Result<(), PartError> {
+        let (step, work, damping) = (s.step, s.work, s.damping);
+        self.solver.restore(SolverState {
+            work: 0.0,
+            damping: 0.0,
+            ..s
+        })?;
+        self.assembly.continue_from(step, work, damping);
+        Ok(())
+    }
+
     /// Continues from a whole lattice's state ([`Solver::state`], a checkpoint's): this part
     /// takes its nodes' and bars' share, halo included.
     pub fn restore(&mut self, s: &SolverState) -> Result<(), PartError> {

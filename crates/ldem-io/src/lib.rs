@@ -30,7 +30,7 @@ pub mod rundir;
 pub use checkpoint::Checkpoint;
 pub use lock::DirLock;
 pub use output::{append_line, history_csv, write_atomic};
-pub use rundir::{ResumeState, RunDir, State, prepare_out, write_status};
+pub use rundir::{PartDir, ResumeState, RunDir, State, prepare_out, write_status};
 
 /// Available memory of this machine from /proc/meminfo, if known.
 pub fn available_memory() -> Option<u64> {

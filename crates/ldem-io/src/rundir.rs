@@ -5,13 +5,15 @@
 //! directory's lock ([`DirLock`]) for as long as it lives: one process writes a run
 //! directory at a time.
 
-use crate::checkpoint::{self, Checkpoint};
+use crate::checkpoint::{self, Checkpoint, Saved};
 use crate::events::EventsWriter;
 use crate::lock::DirLock;
 use crate::output::{self, write_atomic};
 use crate::pictures::{self, Frames};
 use ldem_case::case::Interval;
 use ldem_case::{Case, Error};
+use ldem_core::solver::SolverState;
+use ldem_core::tension::RunState;
 use ldem_run::{BarEvents, Observer, Resume, RunInfo, RunResult, Step, StopReason};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -181,6 +183,10 @@ impl RunDir {
                 std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
             }
         }
+        let parts = dir.join(checkpoint::PARTS_DIR);
+        if parts.exists() {
+            std::fs::remove_dir_all(&parts).map_err(|e| Error::io(&parts, e))?;
+        }
         write_atomic(&dir.join("case.toml"), case.to_toml().as_bytes())?;
         write_status(dir, State::Running, None, None, 0, 0.0)?;
         let mut w = RunDir::new(dir, case, lock)?;
@@ -267,7 +273,7 @@ impl RunDir {
                 cp.display()
             )));
         }
-        let step = ck.solver.step;
+        let step = ck.solver.step();
         if let Some(step) = finished_step {
             return Ok(ResumeState::Finished { step });
         }
@@ -296,10 +302,18 @@ impl RunDir {
         case: Case,
         mut ck: Checkpoint,
     ) -> Result<(Case, Resume, RunDir), Error> {
+        let step = ck.solver.step();
+        let (frame_every, frames, events_bytes) = (
+            ck.frame_every,
+            std::mem::take(&mut ck.frames),
+            ck.events_bytes,
+        );
+        // The state first (a run in parts' files read and checked), so that nothing is
+        // changed if it cannot be.
+        let resume = ck.into_resume(dir)?;
         let lock = DirLock::acquire(dir)?;
         output::remove_stale_temporaries(dir);
         output::remove_stale_temporaries(&dir.join("frames"));
-        let step = ck.solver.step;
         if let Ok(entries) = std::fs::read_dir(dir.join("frames")) {
             for e in entries.flatten() {
                 let name = e.file_name().to_string_lossy().to_string();
@@ -314,11 +328,11 @@ impl RunDir {
         }
         let mut w = RunDir::new(dir, &case, lock)?;
         if case.output.events {
-            w.events = Some(EventsWriter::resume(dir, ck.events_bytes)?);
+            w.events = Some(EventsWriter::resume(dir, events_bytes)?);
         }
-        w.resumed_frames = Some((ck.frame_every, std::mem::take(&mut ck.frames)));
+        w.resumed_frames = Some((frame_every, frames));
         write_status(dir, State::Running, None, Some("resumed"), step, 0.0)?;
-        Ok((case, ck.into_resume(), w))
+        Ok((case, resume, w))
     }
 
     /// The directory.
@@ -420,7 +434,18 @@ impl RunDir {
         }
     }
 
-    fn checkpoint(&mut self, s: &Step<'_>) {
+    /// Whether a checkpoint is due at step `steps` (`stopping`: the run's last; none after
+    /// a numerical failure).
+    fn checkpoint_now(&self, steps: u64, stopping: bool, state: &RunState) -> bool {
+        let due = match self.checkpoint_every {
+            Interval::Never => false,
+            Interval::Seconds(sec) => self.last_checkpoint.elapsed().as_secs_f64() >= sec,
+            Interval::Steps(k) => steps > 0 && steps.is_multiple_of(k),
+        };
+        (due || stopping) && !state.failed
+    }
+
+    fn checkpoint(&mut self, s: &Step<'_>, solver: Saved) {
         let (frames, frame_every) = match &self.frames {
             Some(f) => (f.written().to_vec(), f.every),
             None => (Vec::new(), 1),
@@ -439,7 +464,7 @@ impl RunDir {
         };
         let ck = Checkpoint {
             case_text: self.case_text.clone(),
-            solver: s.solver.state(),
+            solver,
             run: *s.state,
             rows: s.rows.to_vec(),
             frames,
@@ -448,7 +473,36 @@ impl RunDir {
         };
         if let Err(e) = write_atomic(&self.dir.join(checkpoint::FILE), &ck.encode()) {
             self.error = Some(e);
+        } else if let Saved::Parts(p) = &ck.solver {
+            checkpoint::remove_other_parts(&self.dir, p);
         }
+    }
+}
+
+/// The observer of a part other than part 0 of a run in parts: it saves the part's files of
+/// the run's checkpoints into the run directory that part 0 writes (a directory every part
+/// sees).
+pub struct PartDir {
+    dir: PathBuf,
+}
+
+impl PartDir {
+    /// The observer of a part of the run written into `dir`.
+    pub fn new(dir: &Path) -> PartDir {
+        PartDir {
+            dir: dir.to_path_buf(),
+        }
+    }
+}
+
+impl Observer for PartDir {
+    fn save_part(
+        &mut self,
+        index: usize,
+        own: &SolverState,
+        ranges: [u64; 4],
+    ) -> Option<Result<(String, u64, u64), String>> {
+        Some(checkpoint::write_part(&self.dir, index, own, ranges).map_err(|e| e.to_string()))
     }
 }
 
@@ -470,14 +524,24 @@ impl Observer for RunDir {
         }
     }
 
+    /// A frame, or the last step (a run in parts' checkpoints are its parts' files, which do
+    /// not need the whole state).
     fn wants_state(&mut self, steps: u64, stopping: bool) -> bool {
         let frame = self.frames.as_ref().is_some_and(|f| f.due(steps));
-        let checkpoint = match self.checkpoint_every {
-            Interval::Never => false,
-            Interval::Seconds(sec) => self.last_checkpoint.elapsed().as_secs_f64() >= sec,
-            Interval::Steps(k) => steps > 0 && steps.is_multiple_of(k),
-        };
-        frame || checkpoint || stopping
+        frame || stopping
+    }
+
+    fn checkpoint_due(&mut self, steps: u64, stopping: bool, state: &RunState) -> bool {
+        self.checkpoint_now(steps, stopping, state)
+    }
+
+    fn save_part(
+        &mut self,
+        index: usize,
+        own: &SolverState,
+        ranges: [u64; 4],
+    ) -> Option<Result<(String, u64, u64), String>> {
+        Some(checkpoint::write_part(&self.dir, index, own, ranges).map_err(|e| e.to_string()))
     }
 
     fn step(&mut self, s: &Step<'_>) -> bool {
@@ -492,14 +556,25 @@ impl Observer for RunDir {
             self.error = Some(e);
             return false;
         }
-        let due = match self.checkpoint_every {
-            Interval::Never => false,
-            Interval::Seconds(sec) => self.last_checkpoint.elapsed().as_secs_f64() >= sec,
-            Interval::Steps(k) => s.steps > 0 && s.steps.is_multiple_of(k),
-        };
-        if (due || s.stopping) && !s.state.failed {
+        if s.in_parts {
+            // A run in parts: the parts saved their files when this observer said a
+            // checkpoint was due; the manifest lists them.
+            match &s.saved {
+                Some(Ok(saved)) => {
+                    self.last_checkpoint = Instant::now();
+                    self.checkpoint(s, Saved::Parts((*saved).clone()));
+                }
+                Some(Err(e)) => {
+                    self.error = Some(Error::Io {
+                        path: self.dir.display().to_string(),
+                        message: e.clone(),
+                    });
+                }
+                None => {}
+            }
+        } else if self.checkpoint_now(s.steps, s.stopping, s.state) {
             self.last_checkpoint = Instant::now();
-            self.checkpoint(s);
+            self.checkpoint(s, Saved::Whole(s.solver.state()));
         }
         // history.csv on disk is at most FLUSH_SECONDS behind the run.
         if self.last_flush.elapsed().as_secs_f64() >= FLUSH_SECONDS && self.error.is_none() {

@@ -30,8 +30,8 @@ pub use ldem_case::{Case, Error, Prepared, PreparedPart, prepare, prepare_part};
 pub use parts::{Preparation, run_in_parts};
 pub use response::Response;
 pub use run::{
-    BarEvents, Observer, Resume, RunInfo, RunOptions, RunResult, Step, StopReason, Summary, run,
-    run_prepared, thread_pool,
+    BarEvents, Observer, Resume, RunInfo, RunOptions, RunResult, SavedPart, SavedParts, Step,
+    StopReason, Summary, run, run_prepared, thread_pool,
 };
 pub use stats::Stats;
 pub use study::{

@@ -4,7 +4,7 @@
 //! The history, the responses and the final state are those of a run in one process, bit for
 //! bit (`docs/parallel.md`).
 
-use crate::run::{BarEvents, Observer, Resume, RunOptions, RunResult, Step};
+use crate::run::{BarEvents, Observer, Resume, RunOptions, RunResult, SavedPart, SavedParts, Step};
 use ldem_case::{Case, Error, Prepared, PreparedPart, sampling};
 use ldem_core::experiment::{self, Event, Experiment, Monitor, RunState, Sample, Stepping};
 use ldem_core::law::BarState;
@@ -19,15 +19,78 @@ use std::time::Instant;
 struct Wish {
     stop: bool,
     state: bool,
+    checkpoint: bool,
 }
 
 fn agree(t: &mut impl Transport, w: Wish) -> Wish {
-    let all = t.all_gather_byte(u8::from(w.stop) | (u8::from(w.state) << 1));
-    // Part 0 (the observer's) decides whether the state is gathered; any part may stop.
+    let all = t.all_gather_byte(
+        u8::from(w.stop) | (u8::from(w.state) << 1) | (u8::from(w.checkpoint) << 2),
+    );
+    // Part 0 (the observer's) decides whether the state is gathered and whether the parts
+    // checkpoint; any part may stop.
     Wish {
         stop: all.iter().any(|&b| b & 1 != 0),
         state: all.first().is_some_and(|&b| b & 2 != 0),
+        checkpoint: all.first().is_some_and(|&b| b & 4 != 0),
     }
+}
+
+/// Every part saves its share of the state through its observer; part 0 gets every part's
+/// file in part order, or the first failure (`None` at the other parts).
+fn save_parts<T: Transport, O: Observer>(
+    d: &mut Distributed<T>,
+    observer: &mut O,
+) -> Option<Result<SavedParts, String>> {
+    let p = &d.parts[d.index];
+    let ranges = [p.lo, p.hi, p.bar_lo, p.bar_hi].map(|v| v as u64);
+    let own = d.own_state();
+    let (step, work, damping) = (own.step, own.work, own.damping);
+    let mine = match observer.save_part(d.index, &own, ranges) {
+        Some(Ok((file, bytes, hash))) => {
+            let mut b = vec![1u8];
+            b.extend_from_slice(&bytes.to_le_bytes());
+            b.extend_from_slice(&hash.to_le_bytes());
+            b.extend_from_slice(file.as_bytes());
+            b
+        }
+        Some(Err(e)) => [&[0u8][..], e.as_bytes()].concat(),
+        None => [&[0u8][..], b"it has no directory to save its checkpoint in"].concat(),
+    };
+    let all = d.transport().gather(mine)?;
+    let mut saved = Vec::with_capacity(all.len());
+    for (k, (b, p)) in all.iter().zip(&d.parts).enumerate() {
+        let word = |at: usize| {
+            b.get(at..at + 8)
+                .and_then(|w| w.try_into().ok())
+                .map(u64::from_le_bytes)
+        };
+        match (b.first(), word(1), word(9)) {
+            (Some(1), Some(bytes), Some(hash)) => saved.push(SavedPart {
+                lo: p.lo as u64,
+                hi: p.hi as u64,
+                bar_lo: p.bar_lo as u64,
+                bar_hi: p.bar_hi as u64,
+                file: String::from_utf8_lossy(&b[17..]).into_owned(),
+                bytes,
+                hash,
+            }),
+            _ => {
+                return Some(Err(format!(
+                    "part {k} could not save its checkpoint: {}",
+                    String::from_utf8_lossy(b.get(1..).unwrap_or_default())
+                )));
+            }
+        }
+    }
+    let last = d.parts.last();
+    Some(Ok(SavedParts {
+        step,
+        work,
+        damping,
+        nodes: last.map_or(0, |p| p.hi) as u64,
+        bars: last.map_or(0, |p| p.bar_hi) as u64,
+        parts: saved,
+    }))
 }
 
 struct PartsLoop<'o, O: Observer> {
@@ -67,17 +130,25 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
             .is_some_and(|s| s.load(Ordering::Relaxed))
             || self.error.is_some();
         let wants = self.whole.is_some() && self.observer.wants_state(steps, stopping);
+        let checkpoint =
+            self.whole.is_some() && self.observer.checkpoint_due(steps, stopping, state);
         let agreed = agree(
             d.transport(),
             Wish {
                 stop: stopping,
                 state: wants,
+                checkpoint,
             },
         );
         let stopping = agreed.stop;
         if agreed.state || stopping {
             self.gather(d);
         }
+        let saved = if agreed.checkpoint {
+            save_parts(d, &mut *self.observer)
+        } else {
+            None
+        };
         let go = match &self.whole {
             Some(whole) => self.observer.step(&Step {
                 steps,
@@ -86,6 +157,8 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
                 state,
                 rows: &self.rows,
                 stopping,
+                in_parts: true,
+                saved: saved.as_ref().map(|r| r.as_ref().map_err(Clone::clone)),
             }),
             None => true,
         };
@@ -95,6 +168,7 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
             Wish {
                 stop: !go,
                 state: false,
+                checkpoint: false,
             },
         )
         .stop;
@@ -280,11 +354,27 @@ fn run_parts_in_pool<T: Transport>(
     let mut state = RunState::new(sampling);
     let mut rows = Vec::new();
     if let Some(r) = resume {
-        d.restore(&r.solver)
-            .map_err(|e| Error::Case(format!("the checkpoint does not fit the case: {e}")))?;
-        if let Some(w) = &mut whole {
-            w.restore(r.solver)
-                .map_err(|e| Error::Case(format!("the checkpoint does not fit the case: {e}")))?;
+        let fit = |e: String| Error::Case(format!("the checkpoint does not fit the case: {e}"));
+        let restored = match (r.own, &mut whole) {
+            (true, Some(_)) => Err(
+                "part 0 of a run in parts resumes from the whole lattice's state, not its share"
+                    .to_string(),
+            ),
+            (true, None) => d.restore_own(r.solver).map_err(|e| e.to_string()),
+            (false, w) => d
+                .restore(&r.solver)
+                .map_err(|e| e.to_string())
+                .and_then(|()| {
+                    w.as_mut()
+                        .map_or(Ok(()), |w| w.restore(r.solver).map_err(|e| e.to_string()))
+                }),
+        };
+        // Every part says whether it restored its state: a part that could not makes every
+        // part return (none waits for it).
+        let ok = d.transport().all_gather_byte(u8::from(restored.is_ok()));
+        restored.map_err(fit)?;
+        if let Some(k) = ok.iter().position(|&b| b != 1) {
+            return Err(fit(format!("part {k} could not take its share")));
         }
         state = r.state;
         rows = r.rows;

@@ -25,8 +25,12 @@ pub struct RunOptions {
 /// Where a resumed run continues from (what a checkpoint holds besides the case).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Resume {
-    /// The solver's state.
+    /// The solver's state: the whole lattice's, or (`own`) only a part's share of it.
     pub solver: SolverState,
+    /// `solver` is a part's own share (a part prepared alone, [`ldem_case::prepare_part`],
+    /// resuming from a checkpoint of a run in parts): the positions and velocities of its
+    /// model's nodes and the states of its bars, halo bars first.
+    pub own: bool,
     /// The run's bookkeeping.
     pub state: RunState,
     /// The history rows so far.
@@ -68,6 +72,38 @@ pub struct Step<'a> {
     pub rows: &'a [Sample],
     /// The stop flag is set: this is the last step; an observer that checkpoints does it now.
     pub stopping: bool,
+    /// A run in parts: the solver is a copy, and the observer's checkpoints are the parts'
+    /// files (`saved`), not the solver's state.
+    pub in_parts: bool,
+    /// A run in parts at a step its observer said a checkpoint is due
+    /// ([`Observer::checkpoint_due`]): every part's file as its observer saved it
+    /// ([`Observer::save_part`]), or what went wrong.
+    pub saved: Option<Result<&'a SavedParts, String>>,
+}
+
+/// A checkpoint of a run in parts: the step, the whole's work and damping, the lattice's
+/// nodes and bars, and each part's file in part order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SavedParts {
+    pub step: u64,
+    pub work: f64,
+    pub damping: f64,
+    pub nodes: u64,
+    pub bars: u64,
+    pub parts: Vec<SavedPart>,
+}
+
+/// One part's file of a checkpoint of a run in parts: the part's own nodes and bars (whole
+/// lattice's indices), the file (relative to the run directory), its length and hash.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SavedPart {
+    pub lo: u64,
+    pub hi: u64,
+    pub bar_lo: u64,
+    pub bar_hi: u64,
+    pub file: String,
+    pub bytes: u64,
+    pub hash: u64,
 }
 
 /// Sees a run as it goes. Every method has an empty default.
@@ -90,6 +126,23 @@ pub trait Observer {
     fn decimate(&mut self, _every: u64) {}
     /// Bars reached their peak or broke during a step.
     fn bar_events(&mut self, _events: &BarEvents<'_>) {}
+    /// A run in parts, part 0's observer, before [`Observer::step`] at step `steps`: whether
+    /// it checkpoints then. If so every part saves its share ([`Observer::save_part`]) and
+    /// the step gets the files ([`Step::saved`]).
+    fn checkpoint_due(&mut self, _steps: u64, _stopping: bool, _state: &RunState) -> bool {
+        false
+    }
+    /// A run in parts: saves this part's share of the state (`own`; `ranges` its nodes
+    /// `lo..hi` and bars `bar_lo..bar_hi` of the whole lattice; part `index`): the file, its
+    /// length and hash, or what went wrong; `None` from an observer that does not save.
+    fn save_part(
+        &mut self,
+        _index: usize,
+        _own: &SolverState,
+        _ranges: [u64; 4],
+    ) -> Option<Result<(String, u64, u64), String>> {
+        None
+    }
 }
 
 /// The bars that reached their peak or broke during one step.
@@ -126,6 +179,17 @@ impl<O: Observer + ?Sized> Observer for &mut O {
     fn bar_events(&mut self, events: &BarEvents<'_>) {
         (**self).bar_events(events)
     }
+    fn checkpoint_due(&mut self, steps: u64, stopping: bool, state: &RunState) -> bool {
+        (**self).checkpoint_due(steps, stopping, state)
+    }
+    fn save_part(
+        &mut self,
+        index: usize,
+        own: &SolverState,
+        ranges: [u64; 4],
+    ) -> Option<Result<(String, u64, u64), String>> {
+        (**self).save_part(index, own, ranges)
+    }
 }
 
 /// Two observers, in order.
@@ -156,6 +220,22 @@ impl<A: Observer, B: Observer> Observer for (A, B) {
     fn bar_events(&mut self, events: &BarEvents<'_>) {
         self.0.bar_events(events);
         self.1.bar_events(events);
+    }
+    fn checkpoint_due(&mut self, steps: u64, stopping: bool, state: &RunState) -> bool {
+        let a = self.0.checkpoint_due(steps, stopping, state);
+        let b = self.1.checkpoint_due(steps, stopping, state);
+        a || b
+    }
+    /// The first observer that saves.
+    fn save_part(
+        &mut self,
+        index: usize,
+        own: &SolverState,
+        ranges: [u64; 4],
+    ) -> Option<Result<(String, u64, u64), String>> {
+        self.0
+            .save_part(index, own, ranges)
+            .or_else(|| self.1.save_part(index, own, ranges))
     }
 }
 
@@ -404,6 +484,8 @@ impl<O: Observer> Monitor for Loop<'_, O> {
             state,
             rows: &self.rows,
             stopping,
+            in_parts: false,
+            saved: None,
         });
         go && !stopping
     }
@@ -472,6 +554,12 @@ fn run_in_pool(
     let mut state = RunState::new(sampling);
     let mut rows = Vec::new();
     if let Some(r) = resume {
+        if r.own {
+            return Err(Error::Usage(
+                "a part's share of a checkpoint resumes that part of a run in parts, not a whole run"
+                    .into(),
+            ));
+        }
         solver
             .restore(r.solver)
             .map_err(|e| Error::Case(format!("the checkpoint does not fit the case: {e}")))?;

@@ -48,6 +48,7 @@ impl Observer for Watch {
         if s.steps == self.resume_at {
             self.resume = Some(Resume {
                 solver: s.solver.state(),
+                own: false,
                 state: *s.state,
                 rows: s.rows.to_vec(),
             });

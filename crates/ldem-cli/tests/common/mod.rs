@@ -19,18 +19,18 @@ pub fn stderr_of(out: &std::process::Output) -> String {
     String::from_utf8_lossy(&out.stderr).to_string()
 }
 
-/// The checkpoint's bytes from `LDEMCKP5` to its step, read from the file's layout
-/// (ldem-io's checkpoint.rs: the magic, the file's length and its complement, the version,
-/// the commit and the case text, each a u64 length and bytes, then the step, all
-/// little-endian; an 8-byte checksum ends the file): the offset just past the step and the
-/// step.
+/// The checkpoint's bytes from `LDEMCKP5` (or a run in parts' manifest, `LDEMCKM1`) to its
+/// step, read from the file's layout (ldem-io's checkpoint.rs: the magic, the file's length
+/// and its complement, the version, the commit and the case text, each a u64 length and
+/// bytes, then the step, all little-endian; an 8-byte checksum ends the file): the offset just
+/// past the step and the step.
 pub fn checkpoint_header(b: &[u8]) -> Option<(usize, u64)> {
     let u64_at = |at: usize| -> Option<u64> {
         Some(u64::from_le_bytes(
             b.get(at..at.checked_add(8)?)?.try_into().ok()?,
         ))
     };
-    if b.get(..8)? != b"LDEMCKP5" {
+    if b.get(..8)? != b"LDEMCKP5" && b.get(..8)? != b"LDEMCKM1" {
         return None;
     }
     let mut at: usize = 24;
