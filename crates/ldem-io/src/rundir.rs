@@ -502,8 +502,19 @@ impl Observer for PartDir {
         own: &SolverState,
         ranges: [u64; 4],
     ) -> Option<Result<(String, u64, u64), String>> {
-        Some(checkpoint::write_part(&self.dir, index, own, ranges).map_err(|e| e.to_string()))
+        save_part_into(&self.dir, index, own, ranges)
     }
+}
+
+/// [`Observer::save_part`] into the run directory `dir`, for part 0 (`RunDir`) and the others
+/// (`PartDir`).
+fn save_part_into(
+    dir: &Path,
+    index: usize,
+    own: &SolverState,
+    ranges: [u64; 4],
+) -> Option<Result<(String, u64, u64), String>> {
+    Some(checkpoint::write_part(dir, index, own, ranges).map_err(|e| e.to_string()))
 }
 
 impl Observer for RunDir {
@@ -541,7 +552,7 @@ impl Observer for RunDir {
         own: &SolverState,
         ranges: [u64; 4],
     ) -> Option<Result<(String, u64, u64), String>> {
-        Some(checkpoint::write_part(&self.dir, index, own, ranges).map_err(|e| e.to_string()))
+        save_part_into(&self.dir, index, own, ranges)
     }
 
     fn step(&mut self, s: &Step<'_>) -> bool {

@@ -209,9 +209,11 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
 }
 
 /// Runs a prepared case as one of the parts of `transport` (every part calls it with the same
-/// case, the same preparation and the same `resume`), from the start or from `resume` (a
-/// checkpoint of the whole lattice, from a run on any number of parts): the run's result at
-/// part 0, `None` at the others. `observer` is part 0's (the others' are not called).
+/// case, its preparation of it, [`Preparation`], and a `resume` or none), from the start or
+/// from `resume` (the whole lattice's state, or a part's own share of a run in parts'
+/// checkpoint, from a run on any number of parts): the run's result at part 0, `None` at the
+/// others. `observer` is part 0's; the others' are only asked to save their share of the
+/// checkpoints part 0's says are due ([`Observer::save_part`]).
 pub fn run_in_parts<T: Transport + Send>(
     case: &Case,
     prepared: Preparation,
