@@ -563,6 +563,10 @@ impl HaloPlan {
     }
 }
 
+/// What [`Transport::exchange_during`] runs around the exchange: it hands the sends
+/// (`(peer, values)`) to the function it is given as they become ready.
+pub type HaloWork<'a> = dyn FnMut(&mut dyn FnMut(Vec<(usize, Vec<f64>)>)) + 'a;
+
 /// How parts talk: every part calls the same methods in the same order.
 pub trait Transport {
     /// This part's index and the number of parts.
@@ -574,6 +578,20 @@ pub trait Transport {
         send: Vec<(usize, Vec<f64>)>,
         receive: &[(usize, usize)],
     ) -> Vec<Vec<f64>>;
+    /// [`Transport::exchange`] around `work`: the receives may be posted before it runs, and
+    /// `work` hands the sends to `post` as soon as they are ready (a part's boundary
+    /// positions, while it steps its interior), at most two per peer, in the order
+    /// [`Transport::exchange`] would take them; then every message completes. The default
+    /// sends once `work` is done.
+    fn exchange_during(
+        &mut self,
+        receive: &[(usize, usize)],
+        work: &mut HaloWork<'_>,
+    ) -> Vec<Vec<f64>> {
+        let mut sends = Vec::new();
+        work(&mut |s| sends.extend(s));
+        self.exchange(sends, receive)
+    }
     /// Every part's `mine`, in part order.
     fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>>;
     /// Every part's `mine` in part order at part 0, `None` at the others.
@@ -598,6 +616,13 @@ impl<T: Transport + ?Sized> Transport for &mut T {
         receive: &[(usize, usize)],
     ) -> Vec<Vec<f64>> {
         (**self).exchange(send, receive)
+    }
+    fn exchange_during(
+        &mut self,
+        receive: &[(usize, usize)],
+        work: &mut HaloWork<'_>,
+    ) -> Vec<Vec<f64>> {
+        (**self).exchange_during(receive, work)
     }
     fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
         (**self).all_gather(mine)
@@ -679,9 +704,20 @@ impl<T: Transport> Distributed<T> {
             parts.push(p);
         }
         parts[index] = part;
+        let plan = HaloPlan::of(&parts, index);
+        // The nodes the other parts' halos hold are stepped first, so that their positions
+        // travel while the interior is stepped.
+        let base = parts[index].base;
+        let mut solver = solver;
+        let early: Vec<(usize, usize)> = plan
+            .send
+            .iter()
+            .map(|&(_, lo, hi)| (lo - base, hi - base))
+            .collect();
+        solver.set_early_nodes(&early);
         Ok(Distributed {
             solver,
-            plan: HaloPlan::of(&parts, index),
+            plan,
             parts,
             index,
             assembly: Assembly::new(loading.clone(), dt, damping),
@@ -700,23 +736,44 @@ impl<T: Transport> Distributed<T> {
         self.transport
     }
 
-    /// Sends the own positions the other parts' halos hold and receives this part's halo.
-    fn exchange_halo(&mut self) {
+    /// The part's step with the halo exchange around it: the own positions the other
+    /// parts' halos hold are sent as soon as they are stepped (the early nodes,
+    /// [`Solver::set_early_nodes`]), while the interior is stepped; then this part's halo is
+    /// received.
+    fn step_exchanging(&mut self, sample: bool) -> PartStep {
         let base = self.parts[self.index].base;
-        let x = self.solver.positions();
-        let send = self
-            .plan
-            .send
-            .iter()
-            .map(|&(q, lo, hi)| (q, x[lo - base..hi - base].as_flattened().to_vec()))
-            .collect();
         let receive: Vec<(usize, usize)> = self
             .plan
             .receive
             .iter()
             .map(|&(q, lo, hi)| (q, 3 * (hi - lo)))
             .collect();
-        let got = self.transport.exchange(send, &receive);
+        let (solver, send) = (&mut self.solver, &self.plan.send);
+        let mut mine = None;
+        let got = self.transport.exchange_during(&receive, &mut |post| {
+            let mut posted = false;
+            let step = solver.step_part_with(sample, &mut |e| {
+                let ready: Option<Vec<(usize, Vec<f64>)>> = send
+                    .iter()
+                    .map(|&(q, lo, hi)| e.positions(lo - base, hi - base).map(|x| (q, x)))
+                    .collect();
+                if let Some(ready) = ready {
+                    post(ready);
+                    posted = true;
+                }
+            });
+            if !posted {
+                // No early nodes (nothing to send, or a part too small to have an interior
+                // apart from them): the new positions after the step.
+                let x = solver.positions();
+                post(
+                    send.iter()
+                        .map(|&(q, lo, hi)| (q, x[lo - base..hi - base].as_flattened().to_vec()))
+                        .collect(),
+                );
+            }
+            mine = Some(step);
+        });
         for (&(_, lo, hi), v) in self.plan.receive.iter().zip(got) {
             if let Some(h) = self.solver.halo_positions_mut(lo - base, hi - base) {
                 for (x, c) in h.iter_mut().zip(v.chunks_exact(3)) {
@@ -724,12 +781,12 @@ impl<T: Transport> Distributed<T> {
                 }
             }
         }
+        mine.expect("a transport's exchange_during runs its work once")
     }
 
     /// One step: the part's, the halo exchanged, the report combined from every part's.
     pub fn try_step(&mut self, sample: bool) -> Result<StepReport, PartError> {
-        let mine = self.solver.step_part(sample);
-        self.exchange_halo();
+        let mine = self.step_exchanging(sample);
         let all = self.transport.all_gather(mine.encode());
         let steps = all
             .iter()
@@ -1025,7 +1082,30 @@ pub fn channels(n: usize) -> Vec<Channels> {
         .collect()
 }
 
+impl Channels {
+    fn send_halo(&self, send: Vec<(usize, Vec<f64>)>) {
+        for (q, v) in send {
+            let bytes = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+            self.to[q]
+                .as_ref()
+                .expect("a channel to every other part")
+                .send(bytes)
+                .expect("every part takes the same steps: a part ended early");
+        }
+    }
+}
+
 impl Transport for Channels {
+    /// The sends go as `work` posts them (a channel does not wait for its receiver).
+    fn exchange_during(
+        &mut self,
+        receive: &[(usize, usize)],
+        work: &mut HaloWork<'_>,
+    ) -> Vec<Vec<f64>> {
+        work(&mut |s| self.send_halo(s));
+        self.exchange(Vec::new(), receive)
+    }
+
     fn part(&self) -> (usize, usize) {
         (self.me, self.to.len())
     }
@@ -1035,14 +1115,7 @@ impl Transport for Channels {
         send: Vec<(usize, Vec<f64>)>,
         receive: &[(usize, usize)],
     ) -> Vec<Vec<f64>> {
-        for (q, v) in send {
-            let bytes = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-            self.to[q]
-                .as_ref()
-                .expect("a channel to every other part")
-                .send(bytes)
-                .expect("every part takes the same steps: a part ended early");
-        }
+        self.send_halo(send);
         receive
             .iter()
             .map(|&(q, n)| {

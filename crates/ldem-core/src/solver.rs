@@ -224,6 +224,31 @@ pub struct SolverState {
     pub damping: f64,
 }
 
+/// The new positions of a step's early nodes ([`Solver::step_part_with`]).
+pub struct EarlyNodes<'a> {
+    /// Per early range: its first node and its nodes' new positions.
+    ranges: Vec<(usize, &'a [[f64; 3]])>,
+}
+
+impl EarlyNodes<'_> {
+    /// The new positions of nodes `from..to` (flattened), if they are early nodes.
+    pub fn positions(&self, from: usize, to: usize) -> Option<Vec<f64>> {
+        let mut out = Vec::with_capacity(3 * to.saturating_sub(from));
+        let mut at = from;
+        let mut ranges: Vec<&(usize, &[[f64; 3]])> = self.ranges.iter().collect();
+        ranges.sort_by_key(|r| r.0);
+        for &&(lo, x) in &ranges {
+            let hi = lo + x.len();
+            if at < to && (lo..hi).contains(&at) {
+                let end = to.min(hi);
+                out.extend(x[at - lo..end - lo].iter().flatten());
+                at = end;
+            }
+        }
+        (at >= to).then_some(out)
+    }
+}
+
 /// The solver state.
 pub struct Solver {
     model: Model,
@@ -262,6 +287,13 @@ pub struct Solver {
     /// than this below a range's end has its second end in the range.
     reach: usize,
     partition: Vec<(usize, usize)>,
+    /// The thread count `partition` was made for (`None`: to be made).
+    partition_threads: Option<usize>,
+    /// Node ranges a step advances first ([`Solver::set_early_nodes`]: a part's boundary
+    /// nodes, whose new positions its neighbours need), whole blocks from the own nodes'
+    /// start; and per range of `partition`, whether it is one of them.
+    early: Vec<(usize, usize)>,
+    early_range: Vec<bool>,
     /// Per range, the bars whose second end lies in a later range.
     crossing_bars: Vec<Vec<u32>>,
     /// Their (secant, largest strain) before the current step.
@@ -484,6 +516,9 @@ impl Solver {
             model,
             loading,
             partition: Vec::new(),
+            partition_threads: None,
+            early: Vec::new(),
+            early_range: Vec::new(),
             crossing_bars: Vec::new(),
             crossing_state: Vec::new(),
             outs: Vec::new(),
@@ -698,13 +733,33 @@ impl Solver {
     /// Splits the nodes into one contiguous range of whole blocks per thread, balanced by bar
     /// count. Only the work split depends on the thread count, never the arithmetic.
     fn partition_for(&mut self, threads: usize) {
-        let (own_lo, own_hi) = self.own;
-        let blocks = (own_hi - own_lo).div_ceil(NODE_BLOCK).max(1);
-        let parts = threads.clamp(1, blocks);
-        if self.partition.len() == parts {
+        if self.partition_threads == Some(threads) {
             return;
         }
-        let out = split_nodes(&self.bar_start, own_lo, own_hi, parts);
+        self.partition_threads = Some(threads);
+        let (own_lo, own_hi) = self.own;
+        // The own nodes in segments: the early ranges and the nodes between them, each split
+        // between the threads by bars (one segment without early ranges).
+        let mut segments = Vec::new();
+        let mut at = own_lo;
+        for &(a, b) in &self.early {
+            if a > at {
+                segments.push((at, a, false));
+            }
+            segments.push((a, b, true));
+            at = b;
+        }
+        if at < own_hi || segments.is_empty() {
+            segments.push((at, own_hi, false));
+        }
+        let mut out = Vec::new();
+        self.early_range.clear();
+        for (lo, hi, early) in segments {
+            let blocks = (hi - lo).div_ceil(NODE_BLOCK).max(1);
+            let ranges = split_nodes(&self.bar_start, lo, hi, threads.clamp(1, blocks));
+            self.early_range.extend(ranges.iter().map(|_| early));
+            out.extend(ranges);
+        }
         self.crossing_bars = out
             .iter()
             .map(|&(lo, hi)| {
@@ -726,6 +781,34 @@ impl Solver {
         self.partition = out;
     }
 
+    /// Node ranges (of the model's nodes) that every step advances before the others: a
+    /// part's boundary nodes, whose new positions [`Solver::step_part_with`] hands out while
+    /// the other nodes are stepped. Each is widened to whole blocks of [`NODE_BLOCK`] nodes
+    /// from the start of the own nodes and clipped to them. The results do not change (every
+    /// node sums its bars in bar order whatever the ranges and their order).
+    pub fn set_early_nodes(&mut self, ranges: &[(usize, usize)]) {
+        let (lo, hi) = self.own;
+        let mut early: Vec<(usize, usize)> = ranges
+            .iter()
+            .filter(|&&(a, b)| a < b && b > lo && a < hi)
+            .map(|&(a, b)| {
+                let a = lo + (a.max(lo) - lo) / NODE_BLOCK * NODE_BLOCK;
+                let b = (lo + (b.min(hi) - lo).div_ceil(NODE_BLOCK) * NODE_BLOCK).min(hi);
+                (a, b)
+            })
+            .collect();
+        early.sort_unstable();
+        let mut merged: Vec<(usize, usize)> = Vec::new();
+        for (a, b) in early {
+            match merged.last_mut() {
+                Some(last) if a <= last.1 => last.1 = last.1.max(b),
+                _ => merged.push((a, b)),
+            }
+        }
+        self.early = merged;
+        self.partition_threads = None;
+    }
+
     /// Takes one step; with `sample` the report carries the bar sums at `t_n`.
     ///
     /// One fused pass per thread over its node range: for each node `i` in order, the bars
@@ -741,14 +824,24 @@ impl Solver {
     /// damaged and broken flags from the force, strain and new state it has just computed
     /// (a crossing bar by its own range only): no second pass over the bars.
     pub fn step(&mut self, sample: bool) -> StepReport {
+        self.step_with(sample, &mut |_| {})
+    }
+
+    /// [`Solver::step`], handing the new positions of the early nodes
+    /// ([`Solver::set_early_nodes`]) to `early` before the other nodes are stepped.
+    pub fn step_with(
+        &mut self,
+        sample: bool,
+        early: &mut dyn FnMut(&EarlyNodes<'_>),
+    ) -> StepReport {
         // A whole lattice is one part: its report is its one contribution combined.
-        let part = self.step_part(sample);
+        let part = self.step_part_with(sample, early);
         self.assembly.combine(&[part], sample)
     }
 
     /// The fused pass of a step from `t_n` (the forces at `x_n`, the new positions in
     /// `x_next`, the ranges' outputs in `self.outs`), then a part's halo bars' states.
-    fn pass(&mut self, sample: bool) {
+    fn pass(&mut self, sample: bool, early: &mut dyn FnMut(&EarlyNodes<'_>)) {
         self.partition_for(rayon::current_num_threads());
         let t = self.time();
         let (s0, s1) = (self.loading.ramp.s(t), self.loading.ramp.s(t + self.dt));
@@ -764,9 +857,9 @@ impl Solver {
             );
         }
         if sample {
-            self.fused_pass::<true>(s0, s1);
+            self.fused_pass::<true>(s0, s1, early);
         } else {
-            self.fused_pass::<false>(s0, s1);
+            self.fused_pass::<false>(s0, s1, early);
         }
         self.follow_halo_bars();
     }
@@ -800,7 +893,19 @@ impl Solver {
     /// on the own nodes, returning what the part contributes to the whole lattice's report
     /// (the halo's new positions must then come from their owners before the next step).
     pub fn step_part(&mut self, sample: bool) -> crate::part::PartStep {
-        self.pass(sample);
+        self.step_part_with(sample, &mut |_| {})
+    }
+
+    /// [`Solver::step_part`], calling `early` as soon as the early nodes
+    /// ([`Solver::set_early_nodes`]) are advanced, with their new positions, and before the
+    /// other nodes are (a part sends its boundary positions there, so that they travel while
+    /// the interior is stepped).
+    pub fn step_part_with(
+        &mut self,
+        sample: bool,
+        early: &mut dyn FnMut(&EarlyNodes<'_>),
+    ) -> crate::part::PartStep {
+        self.pass(sample, early);
         let mut out = crate::part::PartStep::default();
         let mut events = Vec::new();
         for o in &mut self.outs {
@@ -898,7 +1003,12 @@ impl Solver {
 
     /// Second pass: every range evaluates its own bars and advances its nodes, into
     /// `self.outs`; `SAMPLE`: with the bar sums at `x_n`.
-    fn fused_pass<const SAMPLE: bool>(&mut self, s0: f64, s1: f64) {
+    fn fused_pass<const SAMPLE: bool>(
+        &mut self,
+        s0: f64,
+        s1: f64,
+        early: &mut dyn FnMut(&EarlyNodes<'_>),
+    ) {
         let crossing_bars = &self.crossing_bars;
         let crossing_state = &self.crossing_state;
         let parts = self.partition.clone();
@@ -963,60 +1073,79 @@ impl Solver {
             }
         }
         let ctx = &ctx;
-        pieces
-            .into_par_iter()
-            .zip(outs.par_iter_mut())
+        let run = |k: usize, piece: &mut crate::kernel::Piece<'_>, out: &mut RangeOut| {
+            // Every ring slot is zero: each node's sum was reset when it advanced
+            // (`kernel::advance`). The nodes pending while the earlier ranges' bars add
+            // to this one, or while the scalar kernel takes any node's bars, are at most
+            // the reach's: one slot each.
+            if piece.hi > piece.lo {
+                piece
+                    .f
+                    .check(piece.lo, (piece.lo + ctx.reach).min(piece.hi - 1));
+            }
+            // The forces of earlier ranges' bars on this range's nodes, in bar order,
+            // from the states those bars had before the step.
+            let m = ctx.m;
+            // Their events belong to the range that owns them.
+            let mut unused = Vec::new();
+            // A part's halo bars first (the lowest bar indices), from their states
+            // before the step (`follow_halo_bars` updates them after the pass); then the
+            // earlier ranges' crossing bars, from the copies of their states.
+            let halo = (halo_state.0.iter().zip(halo_state.1))
+                .enumerate()
+                .map(|(b, (&se, &em))| (b, (se, em)));
+            let crossing =
+                (crossing_bars[..k].iter().zip(&crossing_state[..k])).flat_map(|(list, snap)| {
+                    list.iter().map(|&b| b as usize).zip(snap.iter().copied())
+                });
+            for (b, (se0, em0)) in halo.chain(crossing) {
+                let [i, j] = m.ends[b];
+                let j = j as usize;
+                if (piece.lo..piece.hi).contains(&j) {
+                    let (mut se, mut em) = (se0, em0);
+                    let fb = Self::eval_bar(
+                        ctx.x[i as usize],
+                        ctx.x[j],
+                        m.l0(b),
+                        m.ea(b),
+                        &mut se,
+                        &mut em,
+                        m.eps_p(b),
+                        m.eps_r(b),
+                        b,
+                        &mut unused,
+                        m.softening,
+                    );
+                    let fj = piece.f.get_mut(j);
+                    fj[0] -= fb[0];
+                    fj[1] -= fb[1];
+                    fj[2] -= fb[2];
+                }
+            }
+            crate::kernel::range_kernel_dispatch::<SAMPLE>(ctx, piece, out)
+        };
+        // The early ranges first (all of them when there are none), then the others: the
+        // ranges are independent within a pass (each reads `x` and the states before the
+        // step, and writes its own nodes and bars), so the order changes nothing.
+        let mut work: Vec<(usize, crate::kernel::Piece<'_>, &mut RangeOut)> = pieces
+            .into_iter()
+            .zip(outs.iter_mut())
             .enumerate()
-            .for_each(|(k, (mut piece, out))| {
-                // Every ring slot is zero: each node's sum was reset when it advanced
-                // (`kernel::advance`). The nodes pending while the earlier ranges' bars add
-                // to this one, or while the scalar kernel takes any node's bars, are at most
-                // the reach's: one slot each.
-                if piece.hi > piece.lo {
-                    piece
-                        .f
-                        .check(piece.lo, (piece.lo + ctx.reach).min(piece.hi - 1));
-                }
-                // The forces of earlier ranges' bars on this range's nodes, in bar order,
-                // from the states those bars had before the step.
-                let m = ctx.m;
-                // Their events belong to the range that owns them.
-                let mut unused = Vec::new();
-                // A part's halo bars first (the lowest bar indices), from their states
-                // before the step (`follow_halo_bars` updates them after the pass); then the
-                // earlier ranges' crossing bars, from the copies of their states.
-                let halo = (halo_state.0.iter().zip(halo_state.1))
-                    .enumerate()
-                    .map(|(b, (&se, &em))| (b, (se, em)));
-                let crossing = (crossing_bars[..k].iter().zip(&crossing_state[..k])).flat_map(
-                    |(list, snap)| list.iter().map(|&b| b as usize).zip(snap.iter().copied()),
-                );
-                for (b, (se0, em0)) in halo.chain(crossing) {
-                    let [i, j] = m.ends[b];
-                    let j = j as usize;
-                    if (piece.lo..piece.hi).contains(&j) {
-                        let (mut se, mut em) = (se0, em0);
-                        let fb = Self::eval_bar(
-                            ctx.x[i as usize],
-                            ctx.x[j],
-                            m.l0(b),
-                            m.ea(b),
-                            &mut se,
-                            &mut em,
-                            m.eps_p(b),
-                            m.eps_r(b),
-                            b,
-                            &mut unused,
-                            m.softening,
-                        );
-                        let fj = piece.f.get_mut(j);
-                        fj[0] -= fb[0];
-                        fj[1] -= fb[1];
-                        fj[2] -= fb[2];
-                    }
-                }
-                crate::kernel::range_kernel_dispatch::<SAMPLE>(ctx, &mut piece, out)
+            .map(|(k, (p, o))| (k, p, o))
+            .collect();
+        let split = self.early_range.iter().filter(|&&e| e).count();
+        if split == 0 {
+            work.par_iter_mut().for_each(|(k, p, o)| run(*k, p, o));
+        } else {
+            work.sort_by_key(|(k, _, _)| !self.early_range[*k]);
+            let (first, rest) = work.split_at_mut(split);
+            first.par_iter_mut().for_each(|(k, p, o)| run(*k, p, o));
+            early(&EarlyNodes {
+                ranges: first.iter().map(|(_, p, _)| (p.lo, &*p.xn)).collect(),
             });
+            rest.par_iter_mut().for_each(|(k, p, o)| run(*k, p, o));
+        }
+        drop(work);
         self.outs = outs;
     }
 

@@ -354,3 +354,44 @@ fn a_lattice_in_parts_gathers_the_whole_state_and_resumes_from_it() {
         assert_eq!(got, want, "part {k} after the restore");
     }
 }
+
+#[test]
+fn nodes_stepped_first_change_no_bit_and_are_handed_out_before_the_others() {
+    // The varied lattice (3,561 nodes: four blocks) with its first and third blocks stepped
+    // before the others, on 1 and 3 threads, against the same solver without: every report
+    // and state bit for bit, through softening and breaking; the positions handed out are
+    // the step's new positions of exactly those nodes.
+    let (model, setup, dt) = varied();
+    for threads in [1, 3] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut plain = Solver::new(model.clone(), setup.loading.clone(), dt).unwrap();
+            let mut early = Solver::new(model.clone(), setup.loading.clone(), dt).unwrap();
+            // Widened to whole blocks: 0..1024 and 2048..3072.
+            early.set_early_nodes(&[(10, 900), (2100, 3000)]);
+            let mut broken = 0;
+            for step in 0..400 {
+                let sample = step % 7 == 0;
+                let a = plain.step(sample);
+                let mut handed = Vec::new();
+                let b = early.step_with(sample, &mut |e| {
+                    handed.push(e.positions(0, 1024).expect("the first block"));
+                    handed.push(e.positions(2048, 3072).expect("the third block"));
+                    assert!(e.positions(1024, 1100).is_none(), "not an early node");
+                });
+                assert_eq!(bits(&a), bits(&b), "{threads} threads, step {step}");
+                assert!(plain.state() == early.state(), "step {step}: the state");
+                let x = early.positions();
+                assert_eq!(handed[0], x[..1024].as_flattened(), "step {step}");
+                assert_eq!(handed[1], x[2048..3072].as_flattened(), "step {step}");
+                if let Some(s) = a.bars {
+                    broken = s.broken;
+                }
+            }
+            assert!(broken > 0, "bars broke within the steps run");
+        });
+    }
+}

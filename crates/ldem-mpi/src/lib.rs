@@ -216,6 +216,62 @@ impl Transport for Mpi {
         bufs
     }
 
+    /// The receives posted first, each send posted as `work` hands it over, then every
+    /// request waited for. The halo's seconds are those spent posting and waiting, not in
+    /// `work`.
+    fn exchange_during(
+        &mut self,
+        receive: &[(usize, usize)],
+        work: &mut ldem_core::part::HaloWork<'_>,
+    ) -> Vec<Vec<f64>> {
+        let t0 = Instant::now();
+        let mut bufs: Vec<Vec<f64>> = receive.iter().map(|&(_, n)| vec![0.0; n]).collect();
+        // The sends' buffers live until every request is waited for: one cell per send (at
+        // most two per peer, `Transport::exchange_during`), filled as `work` posts them.
+        let size = self.world.size() as usize;
+        let store: Vec<std::cell::OnceCell<Vec<f64>>> =
+            (0..2 * size).map(|_| std::cell::OnceCell::new()).collect();
+        let world = &self.world;
+        let (mut sent, mut bytes, mut posting, mut waiting) = (0usize, 0u64, 0.0f64, 0.0f64);
+        mpi::request::scope(|scope| {
+            let mut reqs = Vec::with_capacity(receive.len() + store.len());
+            for ((q, _), buf) in receive.iter().zip(bufs.iter_mut()) {
+                reqs.push(
+                    world
+                        .process_at_rank(*q as i32)
+                        .immediate_receive_into(scope, &mut buf[..]),
+                );
+            }
+            posting += t0.elapsed().as_secs_f64();
+            work(&mut |s| {
+                let p = Instant::now();
+                for (q, v) in s {
+                    bytes += 8 * v.len() as u64;
+                    let Some(cell) = store.get(sent) else {
+                        panic!("more than two sends to a peer in one halo exchange");
+                    };
+                    sent += 1;
+                    let v = cell.get_or_init(|| v);
+                    reqs.push(
+                        world
+                            .process_at_rank(q as i32)
+                            .immediate_send(scope, &v[..]),
+                    );
+                }
+                posting += p.elapsed().as_secs_f64();
+            });
+            let t = Instant::now();
+            for r in reqs {
+                r.wait();
+            }
+            waiting = t.elapsed().as_secs_f64();
+        });
+        self.traffic.exchanges += 1;
+        self.traffic.halo_bytes += bytes;
+        self.traffic.halo_seconds += posting + waiting;
+        bufs
+    }
+
     fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
         let t = Instant::now();
         let counts = self.counts(mine.len());
