@@ -9,9 +9,12 @@ Model of one step on P ranks, each of one core (docs/parallel.md):
   compute   t_c = bars per rank / R, R the measured bar-steps per second of one rank
             without its time in MPI calls (median of the 2 ranks x 1 thread rows, divided by
             2 and by 1 - f, f below);
-  halo      t_h = 2 (a + h / b) for a rank with two neighbours (the exchange waits after the
-            pass, no overlap), h the measured halo bytes to one neighbour per step (it depends
-            on the slab's cross-section only);
+  halo      t_h = max(0, 2 (a + h / b) - t_i) for a rank with two neighbours, h the measured
+            halo bytes to one neighbour per step (it depends on the slab's cross-section
+            only): the boundary nodes are stepped first and their positions travel while the
+            interior is stepped, t_i = t_c (1 - 2 n_h / n_own), n_h the halo's nodes on one
+            side (h / 24) and n_own the rank's own nodes (0 when the slab is thinner than its
+            two halos: then nothing hides the transfer);
   gather    t_g = a log2 P + S / b, S the bytes every rank receives per step: the two end
             faces' constrained-node forces (from the measured contributions of 2 ranks, less
             their node-block sums) and 8 bytes per block of 1,024 nodes of the lattice;
@@ -85,7 +88,10 @@ def main():
 
     def step(bars_per_rank, halo_one_side, neighbours_per_side, gathered, p):
         tc = bars_per_rank / rate
-        th = 2 * neighbours_per_side * a + 2 * halo_one_side / b
+        # The interior, stepped while the boundary positions travel.
+        own_nodes = bars_per_rank * NODES_PER_BAR
+        interior = tc * max(0.0, 1 - 2 * (halo_one_side / 24) / own_nodes)
+        th = max(0.0, 2 * neighbours_per_side * a + 2 * halo_one_side / b - interior)
         tg = a * math.log2(p) + gathered / b
         ta = 2 * a * math.log2(p)
         return tc, th + w * tc, tg, ta

@@ -592,6 +592,9 @@ pub trait Transport {
         work(&mut |s| sends.extend(s));
         self.exchange(sends, receive)
     }
+    /// The stepping starts (after the parts are made and agree): a transport that counts its
+    /// traffic counts the stepping's from here.
+    fn stepping_starts(&mut self) {}
     /// Every part's `mine`, in part order.
     fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>>;
     /// Every part's `mine` in part order at part 0, `None` at the others.
@@ -623,6 +626,9 @@ impl<T: Transport + ?Sized> Transport for &mut T {
         work: &mut HaloWork<'_>,
     ) -> Vec<Vec<f64>> {
         (**self).exchange_during(receive, work)
+    }
+    fn stepping_starts(&mut self) {
+        (**self).stepping_starts()
     }
     fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
         (**self).all_gather(mine)

@@ -108,8 +108,8 @@ pub struct Traffic {
     pub collectives: u64,
     pub collective_bytes: u64,
     pub collective_seconds: f64,
-    /// Gathers of the whole state at rank 0 (frames, checkpoints, the end), the bytes this rank
-    /// sent in them, their seconds.
+    /// Gathers at rank 0 (the whole state for frames and the end, the parts' checkpoint
+    /// files), the bytes this rank sent in them, their seconds.
     pub gathers: u64,
     pub gather_bytes: u64,
     pub gather_seconds: f64,
@@ -270,6 +270,12 @@ impl Transport for Mpi {
         self.traffic.halo_bytes += bytes;
         self.traffic.halo_seconds += posting + waiting;
         bufs
+    }
+
+    /// The counts start again: the run's preparation (a rank that prepares only its share
+    /// waits for rank 0's whole preparation) is not the stepping's traffic.
+    fn stepping_starts(&mut self) {
+        self.traffic = Traffic::default();
     }
 
     fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {

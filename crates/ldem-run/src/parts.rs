@@ -399,6 +399,7 @@ fn run_parts_in_pool<T: Transport>(
         stop: options.stop.clone(),
         error: None,
     };
+    d.transport().stepping_starts();
     let start = Instant::now();
     let result = experiment::run_monitored(&mut d, &setup, &stop, sampling, &mut state, &mut lp);
     let wall_seconds = start.elapsed().as_secs_f64();
