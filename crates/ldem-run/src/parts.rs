@@ -1,6 +1,8 @@
-//! One run in parts: every part (an MPI rank, say) prepares the same case, steps its share of
+//! One run in parts: every part (an MPI rank, say) reads the same case, prepares it (part 0
+//! the whole, the others the whole or only their share, [`Preparation`]), steps its share of
 //! the lattice ([`ldem_core::part`]) and takes the same decisions from the same step reports;
-//! part 0 holds the observer, a copy of the whole lattice's solver for it, and the result.
+//! part 0 holds the observer, a copy of the whole lattice's solver for it, and the result;
+//! every part saves its share of the checkpoints.
 //! The history, the responses and the final state are those of a run in one process, bit for
 //! bit (`docs/parallel.md`).
 
