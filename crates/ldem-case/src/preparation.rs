@@ -328,7 +328,7 @@ pub struct PreparedPart {
 }
 
 /// Prepares part `index` of a case split into `count` parts, as [`prepare`] does the whole
-/// but for the bars: the body's nodes (32 bytes each) and the whole test, the random
+/// but for the bars: the body's nodes (36 bytes each) and the whole test, the random
 /// coordinates, the bars counted slab by slab, the split, then only the slabs of this part's
 /// bars made, the random fields sampled at them and the material applied to them. The time
 /// step is not computed (it needs every bar; a run in parts takes part 0's).
