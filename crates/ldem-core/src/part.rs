@@ -599,6 +599,21 @@ pub trait Transport {
     fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>>;
     /// Every part's `mine` in part order at part 0, `None` at the others.
     fn gather(&mut self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>>;
+    /// [`Transport::gather`] one part at a time: at part 0 `take(k, bytes)` is called with
+    /// every part's `mine` in part order (a transport may receive each only when the one
+    /// before is taken, so that part 0 never holds them all at once), and `true` returned;
+    /// `false` at the others.
+    fn gather_each(&mut self, mine: Vec<u8>, take: &mut dyn FnMut(usize, Vec<u8>)) -> bool {
+        match self.gather(mine) {
+            Some(all) => {
+                for (k, b) in all.into_iter().enumerate() {
+                    take(k, b);
+                }
+                true
+            }
+            None => false,
+        }
+    }
     /// Every part's byte, in part order ([`Transport::all_gather`] of one byte, which a
     /// transport may do in one call).
     fn all_gather_byte(&mut self, mine: u8) -> Vec<u8> {
@@ -635,6 +650,9 @@ impl<T: Transport + ?Sized> Transport for &mut T {
     }
     fn gather(&mut self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>> {
         (**self).gather(mine)
+    }
+    fn gather_each(&mut self, mine: Vec<u8>, take: &mut dyn FnMut(usize, Vec<u8>)) -> bool {
+        (**self).gather_each(mine, take)
     }
     fn all_gather_byte(&mut self, mine: u8) -> Vec<u8> {
         (**self).all_gather_byte(mine)
@@ -826,24 +844,7 @@ impl<T: Transport> Distributed<T> {
     /// (`None` at the other parts; every part must call it at the same step): the state of
     /// [`Solver::state`] and the positions of [`Solver::previous_positions`].
     pub fn gather_state(&mut self) -> Result<Option<Gathered>, PartError> {
-        let p = &self.parts[self.index];
-        let s = &self.solver;
-        let (nodes, bars) = (
-            p.lo - p.base..p.hi - p.base,
-            p.halo_bars..s.model().bar_count(),
-        );
-        let mut b = Vec::with_capacity(72 * nodes.len() + 16 * bars.len());
-        let put = |b: &mut Vec<u8>, v: f64| b.extend_from_slice(&v.to_bits().to_le_bytes());
-        for x in [s.positions(), s.velocities(), s.previous_positions()] {
-            for c in x[nodes.clone()].iter().flatten() {
-                put(&mut b, *c);
-            }
-        }
-        for k in bars {
-            let st = s.bar_state(k);
-            put(&mut b, st.secant);
-            put(&mut b, st.eps_max);
-        }
+        let b = self.own_bytes();
         let Some(all) = self.transport.gather(b) else {
             return Ok(None);
         };
@@ -917,6 +918,81 @@ impl<T: Transport> Distributed<T> {
             work: self.assembly.work,
             damping: self.assembly.damping,
         }
+    }
+
+    /// [`Distributed::gather_state`] straight into `whole` (part 0's solver of the whole
+    /// lattice, `None` at the other parts): each part's nodes and bars are written into it
+    /// as they arrive, so that part 0 holds one part's bytes at a time beside it. Every part
+    /// must call it at the same step.
+    pub fn gather_into(&mut self, whole: Option<&mut Solver>) -> Result<(), PartError> {
+        let b = self.own_bytes();
+        let (step, work, damping) = (
+            self.assembly.steps(),
+            self.assembly.work,
+            self.assembly.damping,
+        );
+        let parts = &self.parts;
+        let mut err = None;
+        let mut whole = whole;
+        self.transport.gather_each(b, &mut |k, bytes| {
+            let (Some(w), Some(p)) = (whole.as_deref_mut(), parts.get(k)) else {
+                return;
+            };
+            let (n, m) = (p.hi - p.lo, p.bar_hi - p.bar_lo);
+            if bytes.len() != 8 * (9 * n + 2 * m) {
+                err.get_or_insert(PartError::Damaged(format!(
+                    "part {}'s state is {} bytes, not {} for {n} nodes and {m} bars",
+                    p.index,
+                    bytes.len(),
+                    8 * (9 * n + 2 * m)
+                )));
+                return;
+            }
+            let mut v = bytes
+                .chunks_exact(8)
+                .map(|c| f64::from_bits(u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))));
+            let sh = w.share_mut(p.lo..p.hi, p.bar_lo..p.bar_hi);
+            for x in [sh.x, sh.v, sh.previous] {
+                for c in x.iter_mut().flatten() {
+                    *c = v.next().unwrap_or(f64::NAN);
+                }
+            }
+            for (se, em) in sh.secant.iter_mut().zip(sh.eps_max.iter_mut()) {
+                *se = v.next().unwrap_or(f64::NAN);
+                *em = v.next().unwrap_or(f64::NAN);
+            }
+        });
+        if let Some(e) = err {
+            return Err(e);
+        }
+        if let Some(w) = whole {
+            w.share_restored(step, work, damping);
+        }
+        Ok(())
+    }
+
+    /// This part's own nodes' positions, velocities and last positions and its own bars'
+    /// states, as the bytes [`Distributed::gather_state`] sends.
+    fn own_bytes(&self) -> Vec<u8> {
+        let p = &self.parts[self.index];
+        let s = &self.solver;
+        let (nodes, bars) = (
+            p.lo - p.base..p.hi - p.base,
+            p.halo_bars..s.model().bar_count(),
+        );
+        let mut b = Vec::with_capacity(72 * nodes.len() + 16 * bars.len());
+        let put = |b: &mut Vec<u8>, v: f64| b.extend_from_slice(&v.to_bits().to_le_bytes());
+        for x in [s.positions(), s.velocities(), s.previous_positions()] {
+            for c in x[nodes.clone()].iter().flatten() {
+                put(&mut b, *c);
+            }
+        }
+        for k in bars {
+            let st = s.bar_state(k);
+            put(&mut b, st.secant);
+            put(&mut b, st.eps_max);
+        }
+        b
     }
 
     /// Continues from this part's share of a saved state: the positions and velocities of the

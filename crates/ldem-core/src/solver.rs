@@ -224,6 +224,17 @@ pub struct SolverState {
     pub damping: f64,
 }
 
+/// A range of a solver's nodes and bars, to write their state in place
+/// ([`Solver::share_mut`]).
+pub struct ShareMut<'a> {
+    /// Positions `x_n`, velocities `v_{n-1/2}` and positions `x_{n-1}`.
+    pub x: &'a mut [[f64; 3]],
+    pub v: &'a mut [[f64; 3]],
+    pub previous: &'a mut [[f64; 3]],
+    pub secant: &'a mut [f64],
+    pub eps_max: &'a mut [f64],
+}
+
 /// The new positions of a step's early nodes ([`Solver::step_part_with`]).
 pub struct EarlyNodes<'a> {
     /// Per early range: its first node and its nodes' new positions.
@@ -1295,6 +1306,31 @@ impl Solver {
         self.assembly.continue_from(s.step, s.work, s.damping);
         self.recount();
         Ok(())
+    }
+
+    /// The state of nodes `nodes` and bars `bars`, to be written in place (a whole lattice's
+    /// copy filled from its parts, [`crate::part::Distributed::gather_into`]); then
+    /// [`Solver::share_restored`].
+    pub fn share_mut(
+        &mut self,
+        nodes: std::ops::Range<usize>,
+        bars: std::ops::Range<usize>,
+    ) -> ShareMut<'_> {
+        ShareMut {
+            x: &mut self.x[nodes.clone()],
+            v: &mut self.v[nodes.clone()],
+            previous: &mut self.x_next[nodes],
+            secant: &mut self.secant[bars.clone()],
+            eps_max: &mut self.eps_max[bars],
+        }
+    }
+
+    /// After every node's and bar's state was written ([`Solver::share_mut`]): the step, the
+    /// work and damping so far, and the damage counts from the bars' states.
+    pub fn share_restored(&mut self, step: u64, work: f64, damping: f64) {
+        self.step = step;
+        self.assembly.continue_from(step, work, damping);
+        self.recount();
     }
 
     /// Replaces the current positions `x_n` (for initial conditions and restarts).

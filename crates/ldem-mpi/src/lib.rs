@@ -142,6 +142,9 @@ impl Mpi {
 
 /// A message length as MPI's count (a part's share beyond 2^31 - 1 bytes ends the job: it
 /// would need a lattice of some 10^8 bars per rank gathered at once).
+/// The tag of [`Transport::gather_each`]'s messages (the halo's are tag 0).
+const GATHER_TAG: mpi::Tag = 7;
+
 fn count(n: usize) -> Count {
     match Count::try_from(n) {
         Ok(c) => c,
@@ -302,6 +305,33 @@ impl Transport for Mpi {
         self.traffic.collective_bytes += 1;
         self.traffic.collective_seconds += t.elapsed().as_secs_f64();
         all
+    }
+
+    /// Point to point, one rank after the other: rank 0 receives rank `k`'s bytes once it has
+    /// taken rank `k - 1`'s (one message of at most 2^31 - 1 bytes per rank, however large
+    /// the whole).
+    fn gather_each(&mut self, mine: Vec<u8>, take: &mut dyn FnMut(usize, Vec<u8>)) -> bool {
+        let t = Instant::now();
+        let _ = count(mine.len());
+        self.traffic.gathers += 1;
+        self.traffic.gather_bytes += mine.len() as u64;
+        let root = self.world.rank() == 0;
+        if root {
+            take(0, mine);
+            for k in 1..self.world.size() {
+                let (bytes, _) = self
+                    .world
+                    .process_at_rank(k)
+                    .receive_vec_with_tag::<u8>(GATHER_TAG);
+                take(k as usize, bytes);
+            }
+        } else {
+            self.world
+                .process_at_rank(0)
+                .send_with_tag(&mine[..], GATHER_TAG);
+        }
+        self.traffic.gather_seconds += t.elapsed().as_secs_f64();
+        root
     }
 
     fn gather(&mut self, mine: Vec<u8>) -> Option<Vec<Vec<u8>>> {

@@ -107,18 +107,10 @@ struct PartsLoop<'o, O: Observer> {
 impl<O: Observer> PartsLoop<'_, O> {
     /// Gathers the whole lattice's state into part 0's copy.
     fn gather<T: Transport>(&mut self, d: &mut Distributed<T>) {
-        match d.gather_state() {
-            Ok(Some(g)) => {
-                if let Some(w) = &mut self.whole {
-                    let r = w.restore(g.state);
-                    w.set_previous_positions(g.previous);
-                    if let Err(e) = r {
-                        self.error = Some(Error::Case(e.to_string()));
-                    }
-                }
-            }
-            Ok(None) => {}
-            Err(e) => self.error = Some(Error::Case(e.to_string())),
+        // Each part's share written into the copy as it arrives (part 0 holds one part's
+        // bytes at a time beside the copy).
+        if let Err(e) = d.gather_into(self.whole.as_mut()) {
+            self.error = Some(Error::Case(e.to_string()));
         }
     }
 }
