@@ -15,26 +15,18 @@ if [ $# -lt 1 ]; then
   echo "usage: bench/mpi.sh NX,NY,NZ:STEPS:ROUNDS ..." >&2
   exit 2
 fi
-if [ -z "${LDEM:-}" ]; then
-  CARGO_TARGET_DIR=$ROOT/target/mpi cargo build --release --locked -p ldem-cli --features mpi \
-    --manifest-path "$ROOT/Cargo.toml" >&2
-  LDEM=$ROOT/target/mpi/release/ldem
-fi
+# shellcheck source=bench/mpi_case.sh
+. "$HERE/mpi_case.sh"
+mpi_ldem
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 echo "size,bars,steps,round,layout,bar_steps_per_second,halo_bytes_per_step_per_rank,collective_bytes_per_step_per_rank,mpi_fraction_rank0,mpi_fraction_rank1"
 for spec in "$@"; do
   IFS=: read -r size steps rounds <<< "$spec"
   IFS=, read -r nx ny nz <<< "$size"
-  # compare.sh's case: ldem bench's box and material, the long axis along x.
-  SETS=(--set "geometry.modules=[$nz,$nx,$ny]" --set geometry.module_size=0.01
-    --set material.young_modulus=30e9 --set material.density=2400 --set material.damping=2000
-    --set material.fracture_energy=100 --set material.failure_factor=5
-    --set "loading.strain_rate=$(awk -v z="$nz" 'BEGIN {printf "%.17g", 0.03 / (z * 0.01)}')"
-    --set output.vtk=false --set output.plots=false --set run.checkpoint_every=0)
-  dt=$("$LDEM" check "${SETS[@]}" | awk '$1 == "time" && $2 == "step:" {print $3}')
-  bars=$("$LDEM" check "${SETS[@]}" | awk '$1 == "bars:" {print $2}')
-  end=$(awk -v d="$dt" -v s="$steps" 'BEGIN {printf "%.9e", d * s}')
+  mpi_case "$nx" "$ny" "$nz" "$steps"
+  bars=$BARS
+  end=$END
   for r in $(seq "$rounds"); do
     rm -rf "$work/one" "$work/two"
     "$LDEM" run -q -o "$work/one" -j 2 "${SETS[@]}" --set "run.end_time=$end"

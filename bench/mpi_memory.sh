@@ -13,25 +13,17 @@ if [ $# -ne 3 ]; then
   echo "usage: bench/mpi_memory.sh NX,NY,NZ STEPS RANKS" >&2
   exit 2
 fi
-if [ -z "${LDEM:-}" ]; then
-  CARGO_TARGET_DIR=$ROOT/target/mpi cargo build --release --locked -p ldem-cli --features mpi \
-    --manifest-path "$ROOT/Cargo.toml" >&2
-  LDEM=$ROOT/target/mpi/release/ldem
-fi
+# shellcheck source=bench/mpi_case.sh
+. "$HERE/mpi_case.sh"
+mpi_ldem
 IFS=, read -r nx ny nz <<< "$1"
 steps=$2
 ranks=$3
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-# mpi.sh's case.
-SETS=(--set "geometry.modules=[$nz,$nx,$ny]" --set geometry.module_size=0.01
-  --set material.young_modulus=30e9 --set material.density=2400 --set material.damping=2000
-  --set material.fracture_energy=100 --set material.failure_factor=5
-  --set "loading.strain_rate=$(awk -v z="$nz" 'BEGIN {printf "%.17g", 0.03 / (z * 0.01)}')"
-  --set output.vtk=false --set output.plots=false --set run.checkpoint_every=0)
-dt=$("$LDEM" check "${SETS[@]}" | awk '$1 == "time" && $2 == "step:" {print $3}')
-bars=$("$LDEM" check "${SETS[@]}" | awk '$1 == "bars:" {print $2}')
-end=$(awk -v d="$dt" -v s="$steps" 'BEGIN {printf "%.9e", d * s}')
+mpi_case "$nx" "$ny" "$nz" "$steps"
+bars=$BARS
+end=$END
 echo "size,bars,ranks,rank,peak_mb,peak_bytes_per_bar"
 # Each rank's ldem is the child of a small Python process that reports the child's peak
 # resident size (getrusage of its children) when it ends; ldem inherits the rank's MPI
