@@ -18,7 +18,7 @@ fn parts_match(case: &Case, counts: &[usize]) -> Prepared {
         let ranges = part::split(m, count).unwrap();
         for k in 0..count {
             let (lo, hi) = ranges[k];
-            let (pm, _, p) = part::part_of(m, &whole.setup.loading, k, lo, hi);
+            let (pm, p) = part::part_of(m, &whole.setup.loading, k, lo, hi);
             let got = prepare_part(case, k, count).unwrap();
             let at = format!("{} on {count} parts, part {k}", case.name);
             assert_eq!(got.ranges, ranges, "{at}: the split");

@@ -737,7 +737,8 @@ pub(crate) fn shared_out() -> Option<PathBuf> {
     SHARE_OUT.lock().ok().and_then(|g| g.clone())
 }
 
-/// The study directory: created (or resumed, `resume`) and locked; with a share, by rank 0
+/// The study directory: created at `out` (with `force`, recording `saved`) or resumed
+/// (`resume`; then `force` and `saved` are not used), and locked; with a share, by rank 0
 /// alone, the other ranks attaching to it once it exists.
 fn open_study_dir(
     resume: Option<&Path>,
@@ -988,17 +989,14 @@ pub fn mc(mut a: McArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-mc", case.name)));
-    let sd = match &resume {
-        Some(dir) => open_study_dir(Some(dir), &out, false, &case, "", a.study.quiet)?,
-        None => open_study_dir(
-            None,
-            &out,
-            a.study.force,
-            &case,
-            &saved_args("mc", n, &[], false),
-            a.study.quiet,
-        )?,
-    };
+    let sd = open_study_dir(
+        resume.as_deref(),
+        &out,
+        a.study.force,
+        &case,
+        &saved_args("mc", n, &[], false),
+        a.study.quiet,
+    )?;
     announce(&sd, n, a.study.quiet);
     let mc = study::monte_carlo(&case, n, &options(&a.study, &sd, n)).map_err(with_signal)?;
     let done = mc.realizations();
@@ -1210,17 +1208,14 @@ pub fn size_effect(mut a: SizeEffectArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-size-effect", case.name)));
-    let sd = match &resume {
-        Some(dir) => open_study_dir(Some(dir), &out, false, &case, "", a.study.quiet)?,
-        None => open_study_dir(
-            None,
-            &out,
-            a.study.force,
-            &case,
-            &saved_args("size-effect", n, &[("sizes", &a.sizes)], a.round),
-            a.study.quiet,
-        )?,
-    };
+    let sd = open_study_dir(
+        resume.as_deref(),
+        &out,
+        a.study.force,
+        &case,
+        &saved_args("size-effect", n, &[("sizes", &a.sizes)], a.round),
+        a.study.quiet,
+    )?;
     let total = cases.len() * n;
     announce(&sd, total, a.study.quiet);
     let se = study::size_effect(&case, &a.sizes, a.round, n, &options(&a.study, &sd, total))
@@ -1595,17 +1590,14 @@ pub fn rate_effect(mut a: RateEffectArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-rate-effect", case.name)));
-    let sd = match &resume {
-        Some(dir) => open_study_dir(Some(dir), &out, false, &case, "", a.study.quiet)?,
-        None => open_study_dir(
-            None,
-            &out,
-            a.study.force,
-            &case,
-            &saved_args("rate-effect", n, &[("rates", &a.rates)], false),
-            a.study.quiet,
-        )?,
-    };
+    let sd = open_study_dir(
+        resume.as_deref(),
+        &out,
+        a.study.force,
+        &case,
+        &saved_args("rate-effect", n, &[("rates", &a.rates)], false),
+        a.study.quiet,
+    )?;
     let total = cases.len() * n;
     announce(&sd, total, a.study.quiet);
     let re = study::rate_effect(&case, &a.rates, n, &options(&a.study, &sd, total))

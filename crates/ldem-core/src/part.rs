@@ -19,8 +19,8 @@
 use crate::experiment::{Experiment, Stepping};
 use crate::model::{BarTable, Model};
 use crate::solver::{
-    BarEvent, BarEventKind, BarSums, DAMAGED_CHUNK, ForceSum, Loading, NODE_BLOCK, Solver,
-    SolverError, SolverState, StepReport, reactions_of, split_nodes,
+    BarEvent, BarEventKind, BarSums, DAMAGED_CHUNK, ForceSum, Loading, NODE_BLOCK, ShareMut,
+    Solver, SolverError, SolverState, StepReport, reactions_of, split_nodes,
 };
 use rayon::prelude::*;
 use std::sync::mpsc::{Receiver, Sender, channel};
@@ -126,16 +126,16 @@ fn bar_start(model: &Model) -> Vec<u32> {
     bar_start
 }
 
-/// The model and loading of the part that owns nodes `lo..hi` of `model` (bars sorted, as a
-/// [`Solver`] needs them), with where it lies in the whole. Reaction groups stay with the
-/// whole ([`Assembly`]).
+/// The model of the part that owns nodes `lo..hi` of `model` (bars sorted, as a [`Solver`]
+/// needs them), with where it lies in the whole (its constraints among `loading`'s; its
+/// loading is [`Part::loading`]).
 pub fn part_of(
     model: &Model,
     loading: &Loading,
     index: usize,
     lo: usize,
     hi: usize,
-) -> (Model, Loading, Part) {
+) -> (Model, Part) {
     let ends = &model.ends;
     let mut part = extent(model, loading, index, lo, hi);
     let (base, end, bar_lo, bar_hi) = (part.base, part.end, part.bar_lo, part.bar_hi);
@@ -171,9 +171,8 @@ pub fn part_of(
         damping: model.damping,
         softening: model.softening,
     };
-    let part_loading = part.loading(loading);
     part.halo_ids = halo.iter().map(|&b| b as u32).collect();
-    (part_model, part_loading, part)
+    (part_model, part)
 }
 
 impl Part {
@@ -686,7 +685,7 @@ impl<T: Transport> Distributed<T> {
         transport: T,
     ) -> Result<Distributed<T>, PartError> {
         let &(lo, hi) = ranges.get(index).ok_or(PartError::NoParts)?;
-        let (m, _, p) = part_of(model, loading, index, lo, hi);
+        let (m, p) = part_of(model, loading, index, lo, hi);
         Self::from_part(m, p, loading, dt, transport)
     }
 
@@ -852,45 +851,29 @@ impl<T: Transport> Distributed<T> {
         let nb = self.parts.last().map_or(0, |p| p.bar_hi);
         let mut state = SolverState {
             step: self.assembly.steps(),
-            x: Vec::with_capacity(nn),
-            v: Vec::with_capacity(nn),
-            secant: Vec::with_capacity(nb),
-            eps_max: Vec::with_capacity(nb),
+            x: vec![[0.0; 3]; nn],
+            v: vec![[0.0; 3]; nn],
+            secant: vec![0.0; nb],
+            eps_max: vec![0.0; nb],
             work: self.assembly.work,
             damping: self.assembly.damping,
         };
-        let mut prev = Vec::with_capacity(nn);
+        let mut previous = vec![[0.0; 3]; nn];
         for (p, bytes) in self.parts.iter().zip(&all) {
-            let (n, m) = (p.hi - p.lo, p.bar_hi - p.bar_lo);
-            if bytes.len() != 8 * (9 * n + 2 * m) {
-                return Err(PartError::Damaged(format!(
-                    "part {}'s state is {} bytes, not {} for {n} nodes and {m} bars",
-                    p.index,
-                    bytes.len(),
-                    8 * (9 * n + 2 * m)
-                )));
-            }
-            let v: Vec<f64> = bytes
-                .chunks_exact(8)
-                .map(|c| f64::from_bits(u64::from_le_bytes(c.try_into().unwrap())))
-                .collect();
-            let vec3 = |k: usize| {
-                v[3 * k * n..3 * (k + 1) * n]
-                    .chunks_exact(3)
-                    .map(|c| [c[0], c[1], c[2]])
-            };
-            state.x.extend(vec3(0));
-            state.v.extend(vec3(1));
-            prev.extend(vec3(2));
-            for st in v[9 * n..].chunks_exact(2) {
-                state.secant.push(st[0]);
-                state.eps_max.push(st[1]);
-            }
+            let (nodes, bars) = (p.lo..p.hi, p.bar_lo..p.bar_hi);
+            write_share(
+                p,
+                bytes,
+                ShareMut {
+                    x: &mut state.x[nodes.clone()],
+                    v: &mut state.v[nodes.clone()],
+                    previous: &mut previous[nodes],
+                    secant: &mut state.secant[bars.clone()],
+                    eps_max: &mut state.eps_max[bars],
+                },
+            )?;
         }
-        Ok(Some(Gathered {
-            state,
-            previous: prev,
-        }))
+        Ok(Some(Gathered { state, previous }))
     }
 
     /// This part's own share of the whole lattice's state: its own nodes' positions and
@@ -938,28 +921,8 @@ impl<T: Transport> Distributed<T> {
             let (Some(w), Some(p)) = (whole.as_deref_mut(), parts.get(k)) else {
                 return;
             };
-            let (n, m) = (p.hi - p.lo, p.bar_hi - p.bar_lo);
-            if bytes.len() != 8 * (9 * n + 2 * m) {
-                err.get_or_insert(PartError::Damaged(format!(
-                    "part {}'s state is {} bytes, not {} for {n} nodes and {m} bars",
-                    p.index,
-                    bytes.len(),
-                    8 * (9 * n + 2 * m)
-                )));
-                return;
-            }
-            let mut v = bytes
-                .chunks_exact(8)
-                .map(|c| f64::from_bits(u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))));
-            let sh = w.share_mut(p.lo..p.hi, p.bar_lo..p.bar_hi);
-            for x in [sh.x, sh.v, sh.previous] {
-                for c in x.iter_mut().flatten() {
-                    *c = v.next().unwrap_or(f64::NAN);
-                }
-            }
-            for (se, em) in sh.secant.iter_mut().zip(sh.eps_max.iter_mut()) {
-                *se = v.next().unwrap_or(f64::NAN);
-                *em = v.next().unwrap_or(f64::NAN);
+            if let Err(e) = write_share(p, &bytes, w.share_mut(p.lo..p.hi, p.bar_lo..p.bar_hi)) {
+                err.get_or_insert(e);
             }
         });
         if let Some(e) = err {
@@ -1040,6 +1003,33 @@ impl<T: Transport> Distributed<T> {
         self.assembly.continue_from(s.step, s.work, s.damping);
         Ok(())
     }
+}
+
+/// Part `p`'s own nodes and bars from the bytes it sent (`Distributed::own_bytes`: positions,
+/// velocities, last positions, then per bar secant and largest strain) into `sh`.
+fn write_share(p: &Part, bytes: &[u8], sh: ShareMut<'_>) -> Result<(), PartError> {
+    let (n, m) = (p.hi - p.lo, p.bar_hi - p.bar_lo);
+    if bytes.len() != 8 * (9 * n + 2 * m) {
+        return Err(PartError::Damaged(format!(
+            "part {}'s state is {} bytes, not {} for {n} nodes and {m} bars",
+            p.index,
+            bytes.len(),
+            8 * (9 * n + 2 * m)
+        )));
+    }
+    let mut v = bytes
+        .chunks_exact(8)
+        .map(|c| f64::from_bits(u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))));
+    for x in [sh.x, sh.v, sh.previous] {
+        for c in x.iter_mut().flatten() {
+            *c = v.next().unwrap_or(f64::NAN);
+        }
+    }
+    for (se, em) in sh.secant.iter_mut().zip(sh.eps_max.iter_mut()) {
+        *se = v.next().unwrap_or(f64::NAN);
+        *em = v.next().unwrap_or(f64::NAN);
+    }
+    Ok(())
 }
 
 /// Where part `index` (own nodes `lo..hi`) lies, without building its model (its

@@ -237,7 +237,7 @@ pub struct ShareMut<'a> {
 
 /// The new positions of a step's early nodes ([`Solver::step_part_with`]).
 pub struct EarlyNodes<'a> {
-    /// Per early range: its first node and its nodes' new positions.
+    /// Per early range, in node order: its first node and its nodes' new positions.
     ranges: Vec<(usize, &'a [[f64; 3]])>,
 }
 
@@ -246,9 +246,7 @@ impl EarlyNodes<'_> {
     pub fn positions(&self, from: usize, to: usize) -> Option<Vec<f64>> {
         let mut out = Vec::with_capacity(3 * to.saturating_sub(from));
         let mut at = from;
-        let mut ranges: Vec<&(usize, &[[f64; 3]])> = self.ranges.iter().collect();
-        ranges.sort_by_key(|r| r.0);
-        for &&(lo, x) in &ranges {
+        for &(lo, x) in &self.ranges {
             let hi = lo + x.len();
             if at < to && (lo..hi).contains(&at) {
                 let end = to.min(hi);
@@ -1148,6 +1146,7 @@ impl Solver {
         if split == 0 {
             work.par_iter_mut().for_each(|(k, p, o)| run(*k, p, o));
         } else {
+            // Stable: the early ranges first, each group in node order.
             work.sort_by_key(|(k, _, _)| !self.early_range[*k]);
             let (first, rest) = work.split_at_mut(split);
             first.par_iter_mut().for_each(|(k, p, o)| run(*k, p, o));

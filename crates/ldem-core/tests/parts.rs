@@ -121,7 +121,7 @@ fn halo_plans_pair_up_and_splits_refuse_what_cannot_be_split() {
     let parts: Vec<_> = ranges
         .iter()
         .enumerate()
-        .map(|(k, &(lo, hi))| part::part_of(&model, &setup.loading, k, lo, hi).2)
+        .map(|(k, &(lo, hi))| part::part_of(&model, &setup.loading, k, lo, hi).1)
         .collect();
     // What part a receives from b is what b sends a.
     for a in 0..3 {

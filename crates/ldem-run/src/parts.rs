@@ -263,7 +263,7 @@ fn share(prepared: Preparation, index: usize, count: usize) -> Result<Share, Err
             let &(lo, hi) = ranges
                 .get(index)
                 .ok_or_else(|| Error::Usage(format!("part {index} of {count}")))?;
-            let (own, _, part) = part::part_of(&model, &setup.loading, index, lo, hi);
+            let (own, part) = part::part_of(&model, &setup.loading, index, lo, hi);
             let whole = if index == 0 {
                 let s = Solver::new(model, setup.loading.clone(), dt)
                     .map_err(|e| Error::Case(e.to_string()))?;
