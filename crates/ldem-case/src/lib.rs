@@ -21,6 +21,6 @@ pub mod specimen;
 pub use case::{Case, DEFAULT_CASE};
 pub use error::Error;
 pub use preparation::{
-    Prepared, PreparedPart, load_case, memory_estimate, prepare, prepare_part, resolve_seed,
-    sampling, seed_of,
+    Prepared, PreparedPart, TimeStep, load_case, memory_estimate, prepare, prepare_part,
+    resolve_seed, sampling, seed_of, time_step_in_parts,
 };

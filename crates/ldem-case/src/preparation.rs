@@ -274,28 +274,22 @@ pub fn prepare(case: &Case) -> Result<Prepared, Error> {
     perturb(case, &setup, &mut lattice, &mut report)?;
     let bounds = lattice.bounds();
     let model = material_model(case, &lattice, bounds, |b| b, &mut report)?;
-    let (omega_bound, omega_gershgorin, label) = match case.run.time_step_bound {
+    let TimeStep {
+        omega_bound,
+        omega_gershgorin,
+        dt,
+        dt_source,
+    } = time_step(case, |bound| match bound {
         TimeStepBound::Gershgorin => {
             let g = timestep::gershgorin(&model);
-            (g, Some(g), "Gershgorin bound")
+            Ok((g, g))
         }
-        TimeStepBound::BarSpace => {
-            let (b, g) = timestep::bar_space_and_gershgorin(&model, timestep::BAR_ITERATIONS);
-            (b, Some(g), "bar-space Gershgorin bound")
-        }
-        TimeStepBound::Power => (
-            timestep::power_iteration(&model, 200) * 1.05,
-            None,
-            "power-iteration estimate x 1.05",
-        ),
-    };
-    let (dt, dt_source) = match case.run.time_step {
-        Some(dt) => (dt, "fixed by run.time_step".to_string()),
-        None => (
-            case.run.time_step_safety * 2.0 / omega_bound,
-            format!("{} x 2 / omega_max ({label})", case.run.time_step_safety),
-        ),
-    };
+        TimeStepBound::BarSpace => Ok(timestep::bar_space_and_gershgorin(
+            &model,
+            timestep::BAR_ITERATIONS,
+        )),
+        TimeStepBound::Power => Ok((timestep::power_iteration(&model, 200) * 1.05, f64::NAN)),
+    })?;
     Ok(Prepared {
         body,
         lattice,
@@ -306,6 +300,76 @@ pub fn prepare(case: &Case) -> Result<Prepared, Error> {
         dt,
         dt_source,
         report,
+    })
+}
+
+/// A case's time step and the bound on the highest frequency it comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TimeStep {
+    /// The bound \[rad/s\] (`run.time_step_bound`).
+    pub omega_bound: f64,
+    /// The Gershgorin bound \[rad/s\] when the bound was computed from it (the `gershgorin`
+    /// and `bar-space` bounds), for `ldem check`.
+    pub omega_gershgorin: Option<f64>,
+    pub dt: f64,
+    pub dt_source: String,
+}
+
+/// The time step of `case` from `bound`, which gives the case's bound and the Gershgorin
+/// bound (NaN for the power-iteration estimate, which is not computed from it):
+/// `run.time_step_safety x 2 / omega_max`, or `run.time_step` when set (docs/model.md §5).
+fn time_step(
+    case: &Case,
+    bound: impl FnOnce(TimeStepBound) -> Result<(f64, f64), Error>,
+) -> Result<TimeStep, Error> {
+    let (omega_bound, g) = bound(case.run.time_step_bound)?;
+    let label = match case.run.time_step_bound {
+        TimeStepBound::Gershgorin => "Gershgorin bound",
+        TimeStepBound::BarSpace => "bar-space Gershgorin bound",
+        TimeStepBound::Power => "power-iteration estimate x 1.05",
+    };
+    let (dt, dt_source) = match case.run.time_step {
+        Some(dt) => (dt, "fixed by run.time_step".to_string()),
+        None => (
+            case.run.time_step_safety * 2.0 / omega_bound,
+            format!("{} x 2 / omega_max ({label})", case.run.time_step_safety),
+        ),
+    };
+    Ok(TimeStep {
+        omega_bound,
+        omega_gershgorin: (!g.is_nan()).then_some(g),
+        dt,
+        dt_source,
+    })
+}
+
+/// The time step of a case prepared in parts ([`prepare_part`]): every part calls it at once
+/// with its own share and gets the time step [`prepare`] computes from the whole lattice, bit
+/// for bit (`ldem_core::part::bounds_in_parts`). The power-iteration estimate
+/// (`run.time_step_bound = "power"`) needs the whole lattice: every part refuses it alike.
+pub fn time_step_in_parts<T: ldem_core::part::Transport>(
+    case: &Case,
+    part: &PreparedPart,
+    transport: &mut T,
+) -> Result<TimeStep, Error> {
+    time_step(case, |bound| {
+        let iterations = match bound {
+            TimeStepBound::Gershgorin => None,
+            TimeStepBound::BarSpace => Some(timestep::BAR_ITERATIONS),
+            TimeStepBound::Power => {
+                return Err(Error::Usage(
+                    "run.time_step_bound = \"power\" needs the whole lattice in one process; a part of a run in parts computes \"bar-space\" or \"gershgorin\"".into(),
+                ));
+            }
+        };
+        ldem_core::part::bounds_in_parts(
+            &part.model,
+            &part.part,
+            &part.ranges,
+            iterations,
+            transport,
+        )
+        .map_err(|e| Error::Case(format!("the time-step bound in parts: {e}")))
     })
 }
 

@@ -3,8 +3,39 @@
 //! bars, bar constants, halo and place in the whole, for boxes and masked bodies, with random
 //! fields, perturbed coordinates and clipped bars, on every split.
 
-use ldem_case::{Case, Prepared, prepare, prepare_part};
+use ldem_case::{Case, Prepared, prepare, prepare_part, time_step_in_parts};
 use ldem_core::part;
+
+/// Every part's time step from its own share, the parts on threads: what `prepare` computes
+/// from the whole lattice, bit for bit (the bar-space bound and the Gershgorin bound).
+fn time_steps_match(case: &Case, whole: &Prepared, count: usize) {
+    let parts: Vec<_> = (0..count)
+        .map(|k| prepare_part(case, k, count).unwrap())
+        .collect();
+    let got: Vec<_> = std::thread::scope(|s| {
+        let runs: Vec<_> = parts
+            .iter()
+            .zip(part::channels(count))
+            .map(|(p, mut t)| s.spawn(move || time_step_in_parts(case, p, &mut t).unwrap()))
+            .collect();
+        runs.into_iter().map(|r| r.join().unwrap()).collect()
+    });
+    for (k, t) in got.iter().enumerate() {
+        let at = format!("{} on {count} parts, part {k}", case.name);
+        assert_eq!(
+            t.omega_bound.to_bits(),
+            whole.omega_bound.to_bits(),
+            "{at}: the bound"
+        );
+        assert_eq!(
+            t.omega_gershgorin.map(f64::to_bits),
+            whole.omega_gershgorin.map(f64::to_bits),
+            "{at}: the Gershgorin bound"
+        );
+        assert_eq!(t.dt.to_bits(), whole.dt.to_bits(), "{at}: the time step");
+        assert_eq!(t.dt_source, whole.dt_source, "{at}");
+    }
+}
 
 fn bits3(v: &[[f64; 3]]) -> Vec<[u64; 3]> {
     v.iter().map(|p| p.map(f64::to_bits)).collect()
@@ -38,7 +69,17 @@ fn parts_match(case: &Case, counts: &[usize]) -> Prepared {
             assert_eq!(g.softening, pm.softening, "{at}");
             assert_eq!(got.setup.loading, whole.setup.loading, "{at}: the loading");
         }
+        time_steps_match(case, &whole, count);
     }
+    // The Gershgorin bound alone, in parts, too.
+    let mut g = case.clone();
+    g.run.time_step_bound = ldem_case::case::TimeStepBound::Gershgorin;
+    let gw = prepare(&g).unwrap();
+    assert!(
+        gw.omega_bound > whole.omega_bound,
+        "the bar-space bound is the tighter"
+    );
+    time_steps_match(&g, &gw, *counts.last().unwrap());
     whole
 }
 

@@ -1063,6 +1063,129 @@ pub fn extent(model: &Model, loading: &Loading, index: usize, lo: usize, hi: usi
     }
 }
 
+/// The whole lattice's time-step bounds, computed by part `part` of it (its model from
+/// [`part_of`] or `Body::part_lattice`, every part's own nodes in `ranges`) with the others:
+/// every part calls it at once and gets the whole lattice's
+/// `timestep::bar_space_and_gershgorin` (`iterations` given) or `(g, g)` with `g` its
+/// `timestep::gershgorin`, bit for bit, without any part holding the whole lattice.
+///
+/// Each part sums the rows of its own nodes (it holds every bar at them: its own and its
+/// halo bars); a bar's first-end row goes to the part that owns its second end, which
+/// computes the bar's `(|G| u)_a` and sends it back, and every maximum is taken over the
+/// parts (`docs/model.md` §5, "The bar-space bound in parts"). A part whose model cannot be
+/// bounded this way (bars not grouped by their first end) makes every part return an error.
+pub fn bounds_in_parts<T: Transport>(
+    model: &Model,
+    part: &Part,
+    ranges: &[(usize, usize)],
+    iterations: Option<usize>,
+    transport: &mut T,
+) -> Result<(f64, f64), PartError> {
+    let ok = crate::timestep::spreadable(model)
+        && ranges.get(part.index) == Some(&(part.lo, part.hi))
+        && part.halo_bars <= model.bar_count();
+    let all = transport.all_gather_byte(u8::from(ok));
+    if let Some(k) = all.iter().position(|&b| b != 1) {
+        return Err(if k == part.index {
+            PartError::Damaged(format!(
+                "part {k}'s model does not fit its place in the split (bars not grouped by their first end, or other nodes)"
+            ))
+        } else {
+            PartError::Peer(k)
+        });
+    }
+    let mut spread = BoundSpread::new(model, part, ranges, transport);
+    Ok(crate::timestep::bounds_spread(
+        model,
+        iterations,
+        &mut spread,
+    ))
+}
+
+/// [`bounds_in_parts`]'s side of `timestep::Spread`: which bars' values go where.
+struct BoundSpread<'t, T: Transport> {
+    nodes: (usize, usize),
+    /// Own bars whose second end another part owns: `(that part, its bars in order)`.
+    crossing: Vec<(usize, Vec<usize>)>,
+    /// Halo bars: `(the part that owns their first end, its bars in order)`.
+    halo: Vec<(usize, Vec<usize>)>,
+    transport: &'t mut T,
+}
+
+impl<'t, T: Transport> BoundSpread<'t, T> {
+    fn new(model: &Model, part: &Part, ranges: &[(usize, usize)], transport: &'t mut T) -> Self {
+        let owner = |node: usize| ranges.partition_point(|&(_, hi)| hi <= node);
+        let mut crossing = std::collections::BTreeMap::<usize, Vec<usize>>::new();
+        let mut halo = std::collections::BTreeMap::<usize, Vec<usize>>::new();
+        for (b, e) in model.ends.iter().enumerate() {
+            let (i, j) = (e[0] as usize + part.base, e[1] as usize + part.base);
+            if b < part.halo_bars {
+                halo.entry(owner(i)).or_default().push(b);
+            } else if !(part.lo..part.hi).contains(&j) {
+                crossing.entry(owner(j)).or_default().push(b);
+            }
+        }
+        BoundSpread {
+            nodes: (part.lo - part.base, part.hi - part.base),
+            crossing: crossing.into_iter().collect(),
+            halo: halo.into_iter().collect(),
+            transport,
+        }
+    }
+
+    /// Sends `w` of the bars of `out` to their parts and sets those of `into` from theirs.
+    /// The values go as the f64 of their bits (exact).
+    fn send(
+        transport: &mut T,
+        w: &[std::sync::atomic::AtomicU32],
+        out: &[(usize, Vec<usize>)],
+        into: &[(usize, Vec<usize>)],
+    ) {
+        use std::sync::atomic::Ordering::Relaxed;
+        let send = out
+            .iter()
+            .map(|(q, bars)| {
+                (
+                    *q,
+                    bars.iter()
+                        .map(|&b| f64::from(w[b].load(Relaxed)))
+                        .collect(),
+                )
+            })
+            .collect();
+        let receive: Vec<(usize, usize)> = into.iter().map(|(p, b)| (*p, b.len())).collect();
+        let got = transport.exchange(send, &receive);
+        for ((_, bars), values) in into.iter().zip(&got) {
+            for (&b, &v) in bars.iter().zip(values) {
+                w[b].store(v as u32, Relaxed);
+            }
+        }
+    }
+}
+
+impl<T: Transport> crate::timestep::Spread for BoundSpread<'_, T> {
+    fn nodes(&self) -> (usize, usize) {
+        self.nodes
+    }
+    fn max(&mut self, v: Vec<f64>) -> Vec<f64> {
+        let mine: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        let mut out = v;
+        for b in self.transport.all_gather(mine) {
+            for (o, c) in out.iter_mut().zip(b.chunks_exact(8)) {
+                let x = f64::from_le_bytes(c.try_into().unwrap_or([0; 8]));
+                *o = o.max(x);
+            }
+        }
+        out
+    }
+    fn forward(&mut self, w: &[std::sync::atomic::AtomicU32]) {
+        Self::send(self.transport, w, &self.crossing, &self.halo);
+    }
+    fn backward(&mut self, w: &[std::sync::atomic::AtomicU32]) {
+        Self::send(self.transport, w, &self.halo, &self.crossing);
+    }
+}
+
 /// The indices of `loading`'s constraints on the nodes `lo..hi`.
 pub fn constraints_in(loading: &Loading, lo: usize, hi: usize) -> Vec<u32> {
     (0..loading.constraints.len() as u32)

@@ -80,8 +80,15 @@ fn max2(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
 /// [`gershgorin`] node by node in parallel: each node's row sums over its bars in increasing
 /// order, the order of [`gershgorin_plain`]'s additions to it (the same bits).
 fn gershgorin_on(model: &Model, ends: &NodeEnds) -> f64 {
-    let (left, symmetric) = ends
-        .blocks()
+    let (left, symmetric) = gershgorin_rows(model, ends, 0, model.node_count());
+    left.min(symmetric).sqrt()
+}
+
+/// The largest row sums of `M^-1 K` and of `M^-1/2 K M^-1/2` over the nodes `first..last`,
+/// each node's over its bars in increasing order: [`gershgorin_on`]'s maxima, which over
+/// several node ranges are the maxima of each range's (a maximum has no order).
+fn gershgorin_rows(model: &Model, ends: &NodeEnds, first: usize, last: usize) -> (f64, f64) {
+    ends.blocks_in(first, last)
         .into_par_iter()
         .map(|(first, last)| {
             let (mut bars, mut is_first) = (Vec::new(), Vec::new());
@@ -102,8 +109,7 @@ fn gershgorin_on(model: &Model, ends: &NodeEnds) -> f64 {
             }
             top
         })
-        .reduce(|| (0.0, 0.0), max2);
-    left.min(symmetric).sqrt()
+        .reduce(|| (0.0, 0.0), max2)
 }
 
 /// [`gershgorin`] in one pass over the bars, in bar order, for a model in any bar order.
@@ -219,6 +225,57 @@ fn bar_gershgorin_with(model: &Model, iterations: usize, g: Option<f64>) -> (f64
     }
     let ends = NodeEnds::new(model);
     let g = g.unwrap_or_else(|| gershgorin_on(model, &ends));
+    (
+        bar_gershgorin_grouped(model, &ends, iterations, g, &mut Whole(model.node_count())),
+        g,
+    )
+}
+
+/// Where the rows of [`bar_gershgorin`] are summed: over every node of one model
+/// ([`Whole`]), or over the own nodes of one part of a lattice in parts
+/// (`part::bounds_in_parts`), which exchanges with the other parts the values of the bars
+/// they share and takes the maxima over all parts. Every bar's values are computed from the
+/// same inputs in the same order either way: the same bits.
+pub(crate) trait Spread {
+    /// The nodes `first..last` of the model whose rows this part sums: each node of the
+    /// whole lattice is summed by exactly one part.
+    fn nodes(&self) -> (usize, usize);
+    /// Each of `v`'s values, the largest over every part (exact: a maximum has no order).
+    fn max(&mut self, v: Vec<f64>) -> Vec<f64>;
+    /// After the rows of the first ends: `w` of the bars whose second end another part owns
+    /// go to it, and those of this part's halo bars (whose first end another part owns) come
+    /// in.
+    fn forward(&mut self, w: &[AtomicU32]);
+    /// After the rows of the second ends: `w` of the halo bars go back to the parts that own
+    /// their first end, and those of the own bars whose second end another part owns come in.
+    fn backward(&mut self, w: &[AtomicU32]);
+}
+
+/// One model, all its nodes: nothing to exchange.
+struct Whole(usize);
+
+impl Spread for Whole {
+    fn nodes(&self) -> (usize, usize) {
+        (0, self.0)
+    }
+    fn max(&mut self, v: Vec<f64>) -> Vec<f64> {
+        v
+    }
+    fn forward(&mut self, _: &[AtomicU32]) {}
+    fn backward(&mut self, _: &[AtomicU32]) {}
+}
+
+/// [`bar_gershgorin`] of a model whose bars are grouped by their first end, every bar's ends
+/// with a positive mass and at least one bar in the lattice, given its Gershgorin bound `g`
+/// (of the whole lattice), summed over `spread`'s nodes.
+fn bar_gershgorin_grouped(
+    model: &Model,
+    ends: &NodeEnds,
+    iterations: usize,
+    g: f64,
+    spread: &mut dyn Spread,
+) -> f64 {
+    let nb = model.bar_count();
     let scale = if g.is_finite() && g > 0.0 { g * g } else { 1.0 };
     let t = model.table();
     let sqrt_k: Vec<f64> = (0..t.len()).map(|c| (t.ea[c] / t.l0[c]).sqrt()).collect();
@@ -245,18 +302,22 @@ fn bar_gershgorin_with(model: &Model, iterations: usize, g: Option<f64>) -> (f64
         .into_par_iter()
         .map_init(|| None, start)
         .reduce(|| 0.0, f64::max);
+    // Over every part's bars: the whole lattice's largest (each part's bars are some of the
+    // whole's, and together they are all of them).
+    let top = spread.max(vec![top])[0];
     let mut u: Vec<f32> = (0..nb)
         .into_par_iter()
         .map_init(|| None, |memo, b| to_positive_f32(start(memo, b) / top))
         .collect();
     // Per bar: the row sum of its first end (rounded up), then `(|G| u)_a` (rounded).
     let w: Vec<AtomicU32> = (0..nb).map(|_| AtomicU32::new(0)).collect();
-    let blocks = ends.blocks();
+    let (first, last) = spread.nodes();
+    let blocks = ends.blocks_in(first, last);
     let mut best = f64::INFINITY;
     for it in 0..=iterations {
         let rows = Rows {
             model,
-            ends: &ends,
+            ends,
             u: &u,
             w: &w,
             inv_scale: 1.0 / scale,
@@ -265,21 +326,28 @@ fn bar_gershgorin_with(model: &Model, iterations: usize, g: Option<f64>) -> (f64
         blocks.par_iter().for_each(|&(first, last)| {
             rows_dispatch::<true>(&rows, first, last);
         });
+        spread.forward(&w);
         // (|G| u)_a = sqrt(k_a) (both ends' sums); the bound is the largest ratio to u_a.
+        // Each bar's is computed at its second end, by one part.
         let (ratio, top) = blocks
             .par_iter()
             .map(|&(first, last)| rows_dispatch::<false>(&rows, first, last))
             .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)));
+        let (ratio, top) = match spread.max(vec![ratio, top])[..] {
+            [r, t] => (r, t),
+            _ => (ratio, top),
+        };
         best = best.min(ratio);
         if it == iterations {
             break;
         }
+        spread.backward(&w);
         // u <- |G| u, scaled to a largest entry of 1 (ratios do not change).
         u.par_iter_mut().zip(w.par_iter()).for_each(|(u, w)| {
             *u = to_positive_f32(f32::from_bits(w.load(Ordering::Relaxed)) as f64 / top);
         });
     }
-    ((best * scale * (1.0 + 1e-12)).sqrt(), g)
+    (best * scale * (1.0 + 1e-12)).sqrt()
 }
 
 /// `x > 0` to the nearest f32, kept positive (an entry of a scaling vector).
@@ -314,12 +382,60 @@ pub fn bar_space_bound(model: &Model, iterations: usize) -> f64 {
 /// [`bar_space_bound`] and [`gershgorin`] (which it is computed from) in one call.
 pub fn bar_space_and_gershgorin(model: &Model, iterations: usize) -> (f64, f64) {
     let (b, g) = bar_gershgorin_with(model, iterations, None);
+    (bar_space_of(b, g), g)
+}
+
+/// [`bar_space_bound`] from [`bar_gershgorin`] `b` and [`gershgorin`] `g`.
+fn bar_space_of(b: f64, g: f64) -> f64 {
     if !(g.is_finite() && g > 0.0 && b.is_finite()) {
         // No bars (0), or a bar on a node without mass (no step is stable).
-        return (if b.is_finite() { g } else { f64::INFINITY }, g);
+        return if b.is_finite() { g } else { f64::INFINITY };
     }
     let ratio = ((b / g) * RATIO_GRID).ceil() / RATIO_GRID;
-    (g * ratio.min(1.0), g)
+    g * ratio.min(1.0)
+}
+
+/// The whole lattice's [`bar_space_and_gershgorin`] (`iterations` given) or [`gershgorin`]
+/// (twice), summed by one part of it over `spread`'s nodes (`part::bounds_in_parts`): every
+/// part calls it at once and gets the same two numbers, those of the whole lattice's model,
+/// bit for bit. `model`'s bars are grouped by their first end, and it holds every bar at the
+/// nodes `spread` sums.
+pub(crate) fn bounds_spread(
+    model: &Model,
+    iterations: Option<usize>,
+    spread: &mut dyn Spread,
+) -> (f64, f64) {
+    let ends = NodeEnds::new(model);
+    let (first, last) = spread.nodes();
+    let (left, symmetric) = gershgorin_rows(model, &ends, first, last);
+    let massless = model
+        .ends
+        .iter()
+        .any(|e| e.iter().any(|&i| model.mass[i as usize] <= 0.0));
+    let flags = [model.bar_count() > 0, massless].map(|f| f64::from(u8::from(f)));
+    let (left, symmetric, has_bars, massless) =
+        match spread.max(vec![left, symmetric, flags[0], flags[1]])[..] {
+            [l, s, b, m] => (l, s, b > 0.0, m > 0.0),
+            _ => (left, symmetric, flags[0] > 0.0, flags[1] > 0.0),
+        };
+    let g = left.min(symmetric).sqrt();
+    let Some(iterations) = iterations else {
+        return (g, g);
+    };
+    let b = if !has_bars {
+        0.0
+    } else if massless {
+        f64::INFINITY
+    } else {
+        bar_gershgorin_grouped(model, &ends, iterations, g, spread)
+    };
+    (bar_space_of(b, g), g)
+}
+
+/// Whether a part's model can be bounded by [`bounds_spread`] (its bars grouped by their
+/// first end).
+pub(crate) fn spreadable(model: &Model) -> bool {
+    grouped_by_first_end(model)
 }
 
 /// The bars at each node of a model whose bars are grouped by their first end: those whose
@@ -351,13 +467,13 @@ impl NodeEnds {
         }
     }
 
-    /// Node ranges of `BLOCK` nodes: the unit of parallel work. Every value depends only on
-    /// its node, so the result is the same for any number of threads.
-    fn blocks(&self) -> Vec<(usize, usize)> {
+    /// The nodes `first..last` in ranges of `BLOCK` nodes: the unit of parallel work. Every
+    /// value depends only on its node, so the result is the same for any number of threads.
+    fn blocks_in(&self, first: usize, last: usize) -> Vec<(usize, usize)> {
         const BLOCK: usize = 2048;
-        let nn = self.first.len() - 1;
-        (0..nn.div_ceil(BLOCK))
-            .map(|c| (c * BLOCK, ((c + 1) * BLOCK).min(nn)))
+        (first..last)
+            .step_by(BLOCK)
+            .map(|c| (c, (c + BLOCK).min(last)))
             .collect()
     }
 
