@@ -504,7 +504,10 @@ fn result_dict<'py>(
     d.set_item("stop_reason", r.stop_reason.name())?;
     d.set_item("failure", r.failure.as_deref())?;
     d.set_item("out", out.map(|p| p.display().to_string()))?;
-    let s = &r.solver;
+    let Some(s) = &r.solver else {
+        // A run in one process (the only kind this package starts) keeps its final state.
+        return Ok(d);
+    };
     let m = s.model();
     let (nn, nb) = (m.node_count(), m.bar_count());
     let x = s.previous_positions();
@@ -646,7 +649,7 @@ fn run<'py>(
             "ldem: {} after {} steps (t = {:.4e} s) in {:.1} s\n",
             result.stop_reason.describe(),
             result.responses.steps,
-            result.solver.time(),
+            result.time_end,
             result.wall_seconds
         );
         if let Ok(e) = py.import("sys").and_then(|s| s.getattr("stderr")) {

@@ -400,6 +400,9 @@ pub struct OutputSpec {
     pub samples: u64,
     /// Write the final state as VTK.
     pub vtk: bool,
+    /// Write the final state as a parallel VTK file (`final.pvtu`, its pieces in `final/`,
+    /// one per part of a run on MPI ranks, which each rank writes) instead of `final.vtu`.
+    pub vtk_pieces: bool,
     /// Write the pictures (stress-strain, energies, final lattice) as SVG and PNG.
     pub plots: bool,
     /// Frames of the ParaView time series `lattice.pvd` (0: none).
@@ -497,6 +500,7 @@ impl Default for OutputSpec {
         OutputSpec {
             samples: 500,
             vtk: true,
+            vtk_pieces: false,
             plots: true,
             frames: 0,
             events: false,

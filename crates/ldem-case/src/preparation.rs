@@ -343,13 +343,16 @@ fn time_step(
     })
 }
 
-/// The time step of a case prepared in parts ([`prepare_part`]): every part calls it at once
-/// with its own share and gets the time step [`prepare`] computes from the whole lattice, bit
-/// for bit (`ldem_core::part::bounds_in_parts`). The power-iteration estimate
+/// The time step of a case in parts: every part calls it at once with its own share (its
+/// model and place, [`prepare_part`]'s or `part::part_of`'s, and every part's own nodes) and
+/// gets the time step [`prepare`] computes from the whole lattice, bit for bit
+/// (`ldem_core::part::bounds_in_parts`). The power-iteration estimate
 /// (`run.time_step_bound = "power"`) needs the whole lattice: every part refuses it alike.
 pub fn time_step_in_parts<T: ldem_core::part::Transport>(
     case: &Case,
-    part: &PreparedPart,
+    model: &Model,
+    part: &ldem_core::part::Part,
+    ranges: &[(usize, usize)],
     transport: &mut T,
 ) -> Result<TimeStep, Error> {
     time_step(case, |bound| {
@@ -362,14 +365,8 @@ pub fn time_step_in_parts<T: ldem_core::part::Transport>(
                 ));
             }
         };
-        ldem_core::part::bounds_in_parts(
-            &part.model,
-            &part.part,
-            &part.ranges,
-            iterations,
-            transport,
-        )
-        .map_err(|e| Error::Case(format!("the time-step bound in parts: {e}")))
+        ldem_core::part::bounds_in_parts(model, part, ranges, iterations, transport)
+            .map_err(|e| Error::Case(format!("the time-step bound in parts: {e}")))
     })
 }
 

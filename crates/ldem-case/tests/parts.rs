@@ -16,7 +16,11 @@ fn time_steps_match(case: &Case, whole: &Prepared, count: usize) {
         let runs: Vec<_> = parts
             .iter()
             .zip(part::channels(count))
-            .map(|(p, mut t)| s.spawn(move || time_step_in_parts(case, p, &mut t).unwrap()))
+            .map(|(p, mut t)| {
+                s.spawn(move || {
+                    time_step_in_parts(case, &p.model, &p.part, &p.ranges, &mut t).unwrap()
+                })
+            })
             .collect();
         runs.into_iter().map(|r| r.join().unwrap()).collect()
     });

@@ -217,7 +217,7 @@ pub(crate) fn conclude(
             "ldem: {} after {} steps (t = {:.4e} s) in {:.1} s: peak load {:.4e} N, {} = {:.4e} Pa at strain {:.4e}, {} of {} bars broken; outputs in {}",
             result.stop_reason.describe(),
             r.steps,
-            result.solver.time(),
+            result.time_end,
             result.wall_seconds,
             r.peak_load,
             if result.test == ldem_core::experiment::TestKind::Tension {

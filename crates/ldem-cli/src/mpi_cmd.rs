@@ -244,10 +244,41 @@ fn run(a: RunArgs, world: &World) -> i32 {
     else {
         return MPI_FAILURE;
     };
-    let loading = match &prepared {
-        ldem_run::Preparation::Whole(p) => p.setup.loading.clone(),
-        ldem_run::Preparation::Part(p) => p.setup.loading.clone(),
+    // This rank's share: own and halo nodes, own and halo bars (for ranks.json).
+    let extent = |p: &ldem_core::part::Part| {
+        [
+            p.hi - p.lo,
+            (p.end - p.base) - (p.hi - p.lo),
+            p.bar_hi - p.bar_lo,
+            p.halo_bars,
+        ]
     };
+    let share = match &prepared {
+        ldem_run::Preparation::Whole(p) => ldem_core::part::split(&p.model, size)
+            .ok()
+            .and_then(|r| r.get(rank).copied())
+            .map(|(lo, hi)| {
+                extent(&ldem_core::part::extent(
+                    &p.model,
+                    &p.setup.loading,
+                    rank,
+                    lo,
+                    hi,
+                ))
+            }),
+        ldem_run::Preparation::Part(p) => Some(extent(&p.part)),
+    }
+    .unwrap_or_default();
+    let whole_at_0 = ldem_run::whole_needed(&case);
+    if rank == 0 && !quiet && case.output.vtk_pieces {
+        match &whole_at_0 {
+            Some(why) => eprintln!("ldem: rank 0 holds the whole lattice: {why}"),
+            None => eprintln!(
+                "ldem: no rank holds the whole lattice; the final state is written in pieces"
+            ),
+        }
+    }
+    let whole_at_0 = whole_at_0.is_some();
     let options = RunOptions {
         threads: Some(threads),
         stop: Some(crate::signals::install()),
@@ -277,7 +308,7 @@ fn run(a: RunArgs, world: &World) -> i32 {
     let report = ldem_core::part::Transport::gather(
         &mut mpi,
         format!(
-            "{} {} {:.6} {} {} {:.6} {} {} {:.6}",
+            "{} {} {:.6} {} {} {:.6} {} {} {:.6} {} {} {} {}",
             t.exchanges,
             t.halo_bytes,
             t.halo_seconds,
@@ -286,7 +317,11 @@ fn run(a: RunArgs, world: &World) -> i32 {
             t.collective_seconds,
             t.gathers,
             t.gather_bytes,
-            t.gather_seconds
+            t.gather_seconds,
+            share[0],
+            share[1],
+            share[2],
+            share[3]
         )
         .into_bytes(),
     );
@@ -306,7 +341,7 @@ fn run(a: RunArgs, world: &World) -> i32 {
         return 0;
     };
     if let Some(all) = report {
-        let ranks = ranks_json(&all, &result, &loading);
+        let ranks = ranks_json(&all, &result, whole_at_0);
         let path = dir.dir().join("ranks.json");
         if let Err(e) = ldem_io::write_atomic(&path, ranks.as_bytes()) {
             eprintln!("ldem: {e}");
@@ -332,21 +367,8 @@ fn run(a: RunArgs, world: &World) -> i32 {
 /// `ranks.json`: per rank, its share of the lattice (own and halo nodes, own and halo bars),
 /// the halo exchanges and collectives, the bytes it sent in them and the seconds it spent in
 /// MPI calls, against the run's wall time.
-fn ranks_json(
-    all: &[Vec<u8>],
-    result: &ldem_run::RunResult,
-    loading: &ldem_core::solver::Loading,
-) -> String {
+fn ranks_json(all: &[Vec<u8>], result: &ldem_run::RunResult, whole_at_0: bool) -> String {
     let size = all.len();
-    let model = result.solver.model();
-    let parts: Vec<ldem_core::part::Part> = ldem_core::part::split(model, size)
-        .map(|r| {
-            r.iter()
-                .enumerate()
-                .map(|(k, &(lo, hi))| ldem_core::part::extent(model, loading, k, lo, hi))
-                .collect()
-        })
-        .unwrap_or_default();
     let wall = result.wall_seconds;
     let rows: Vec<serde_json::Value> = all
         .iter()
@@ -374,12 +396,10 @@ fn ranks_json(
                 "state_gather_seconds": sec(8),
                 "stepping_mpi_fraction_of_wall": (sec(2) + sec(5)) / wall.max(1e-9),
             });
-            if let Some(p) = parts.get(k) {
-                row["own_nodes"] = (p.hi - p.lo).into();
-                row["halo_nodes"] = ((p.end - p.base) - (p.hi - p.lo)).into();
-                row["own_bars"] = (p.bar_hi - p.bar_lo).into();
-                row["halo_bars"] = p.halo_bars.into();
-            }
+            row["own_nodes"] = int(9).into();
+            row["halo_nodes"] = int(10).into();
+            row["own_bars"] = int(11).into();
+            row["halo_bars"] = int(12).into();
             row
         })
         .collect();
@@ -388,6 +408,7 @@ fn ranks_json(
         "threads_per_rank": result.threads,
         "wall_seconds": wall,
         "steps": result.responses.steps,
+        "rank_0_holds_the_whole_lattice": whole_at_0,
         "per_rank": rows,
     }))
     .unwrap_or_default()
@@ -473,16 +494,17 @@ fn ready(a: &RunArgs, rank: usize, mpi: &mut Mpi) -> Result<Ready, CliError> {
     })
 }
 
-/// The case prepared on rank `rank`: the whole at rank 0 (its observer writes the whole
-/// lattice's outputs, and the time step is its), only the rank's own share of the lattice at
-/// the others (`ldem_case::prepare_part`: the whole's nodes, not its bars).
+/// The case prepared on rank `rank`: only the rank's own share of the lattice
+/// (`ldem_case::prepare_part`: the whole's nodes, not its bars), but at rank 0 the whole
+/// when an output of the case needs it (`ldem_run::whole_needed`: its observer then writes
+/// the whole lattice's outputs, and the time step is its).
 fn prepare_on(
     case: &ldem_case::case::Case,
     rank: usize,
     mpi: &Mpi,
 ) -> Result<ldem_run::Preparation, CliError> {
     let size = ldem_core::part::Transport::part(mpi).1;
-    Ok(if rank == 0 {
+    Ok(if rank == 0 && ldem_run::whole_needed(case).is_some() {
         let p = ldem_case::prepare(case)?;
         // Too many ranks for the lattice: said by rank 0, as by the others.
         ldem_core::part::split(&p.model, size).map_err(|e| CliError::Usage(e.to_string()))?;

@@ -807,6 +807,38 @@ impl<T: Transport> Distributed<T> {
         mine.expect("a transport's exchange_during runs its work once")
     }
 
+    /// The velocities of the part's nodes `lo..end` (its own, then the halo above them, which
+    /// the parts that own those nodes send: a part's solver does not step its halo's), for
+    /// a piece of the state with every bar's two ends. Every part calls it at once.
+    pub fn piece_velocities(&mut self) -> Vec<[f64; 3]> {
+        let p = &self.parts[self.index];
+        let (base, lo, end) = (p.base, p.lo, p.end);
+        let v = self.solver.velocities();
+        let send = self
+            .plan
+            .send
+            .iter()
+            .map(|&(q, a, b)| (q, v[a - base..b - base].as_flattened().to_vec()))
+            .collect();
+        let receive: Vec<(usize, usize)> = self
+            .plan
+            .receive
+            .iter()
+            .map(|&(q, a, b)| (q, 3 * (b - a)))
+            .collect();
+        let got = self.transport.exchange(send, &receive);
+        let mut out = v[lo - base..end - base].to_vec();
+        for (&(_, a, b), values) in self.plan.receive.iter().zip(got) {
+            if a < lo {
+                continue;
+            }
+            for (x, c) in out[a - lo..b - lo].iter_mut().zip(values.chunks_exact(3)) {
+                *x = [c[0], c[1], c[2]];
+            }
+        }
+        out
+    }
+
     /// One step: the part's, the halo exchanged, the report combined from every part's.
     pub fn try_step(&mut self, sample: bool) -> Result<StepReport, PartError> {
         let mine = self.step_exchanging(sample);

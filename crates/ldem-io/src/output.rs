@@ -427,39 +427,174 @@ pub fn vtu(solver: &Solver) -> Vec<u8> {
 /// [`vtu`] with its arrays in blocks of `block` bytes.
 fn vtu_in(solver: &Solver, block: usize) -> Vec<u8> {
     let m = solver.model();
-    let nn = m.node_count();
-    let nb = m.bar_count();
-    let x = solver.previous_positions();
-    let v = solver.velocities();
-    let (p0, ends) = (&m.positions, &m.ends);
-    let arrays = [
-        VtkArray::new("displacement", "Float64", 3, 3 * nn, |k| {
-            x[k / 3][k % 3] - p0[k / 3][k % 3]
-        }),
-        VtkArray::new("velocity", "Float64", 3, 3 * nn, |k| v[k / 3][k % 3]),
-        VtkArray::new("damage", "Float64", 1, nb, |b| {
-            solver.bar_state(b).damage(&m.params(b))
-        }),
-        VtkArray::new("strain", "Float64", 1, nb, |b| {
-            bar_strain_force(solver, b).0
-        }),
-        VtkArray::new("force", "Float64", 1, nb, |b| bar_strain_force(solver, b).1),
-        VtkArray::new("broken", "Int32", 1, nb, |b| {
-            i32::from(solver.bar_state(b).eps_max >= m.eps_r(b))
-        }),
-        VtkArray::new("family", "Int32", 1, nb, |b| m.family(b) as i32),
-        VtkArray::new("stiffness_ea", "Float64", 1, nb, |b| m.ea(b)),
-        VtkArray::new("peak_strain", "Float64", 1, nb, |b| m.eps_p(b)),
-        VtkArray::new("fracture_energy_gf_af", "Float64", 1, nb, |b| {
-            m.fracture_energy_of(b)
-        }),
-        VtkArray::new("Points", "Float64", 3, 3 * nn, |k| x[k / 3][k % 3]),
-        VtkArray::new("connectivity", "Int64", 1, 2 * nb, |k| {
-            ends[k / 2][k % 2] as i64
-        }),
-        VtkArray::new("offsets", "Int64", 1, nb, |b| 2 * (b as i64 + 1)),
-        VtkArray::new("types", "UInt8", 1, nb, |_| 3u8),
+    vtu_of(
+        &Cut {
+            solver,
+            nodes: 0..m.node_count(),
+            bars: 0..m.bar_count(),
+            velocities: solver.velocities(),
+            ids: None,
+        },
+        block,
+    )
+}
+
+/// The piece of a run in parts' final state that part `piece.index` writes
+/// (`final/piece-K.vtu`): the arrays of [`vtu`] over the part's nodes `lo..end` (its own,
+/// then the second ends of its bars above them, which the next parts own too) and its own
+/// bars, with each node's and bar's index in the whole lattice (`node`, `bar`). Its values
+/// are those of the whole lattice's [`vtu`] at those nodes and bars, bit for bit.
+pub fn vtu_piece(piece: &ldem_run::Piece<'_>) -> Vec<u8> {
+    let p = piece.part;
+    let bars = p.halo_bars..piece.solver.model().bar_count();
+    vtu_of(
+        &Cut {
+            solver: piece.solver,
+            nodes: p.lo - p.base..p.end - p.base,
+            bars,
+            velocities: piece.velocities,
+            ids: Some((p.lo as i64, p.bar_lo as i64)),
+        },
+        VTK_BLOCK,
+    )
+}
+
+/// [`vtu_piece`] of a whole lattice's solver: one piece, every node and bar.
+pub fn vtu_whole_piece(solver: &Solver) -> Vec<u8> {
+    let m = solver.model();
+    vtu_of(
+        &Cut {
+            solver,
+            nodes: 0..m.node_count(),
+            bars: 0..m.bar_count(),
+            velocities: solver.velocities(),
+            ids: Some((0, 0)),
+        },
+        VTK_BLOCK,
+    )
+}
+
+/// What a VTU file is written from: the solver's nodes `nodes` (their velocities
+/// `velocities`, one per node of the range) and bars `bars` (whose ends lie in `nodes`), and
+/// for a piece the whole lattice's index of the range's first node and bar (arrays `node`
+/// and `bar`).
+struct Cut<'a> {
+    solver: &'a Solver,
+    nodes: std::ops::Range<usize>,
+    bars: std::ops::Range<usize>,
+    velocities: &'a [[f64; 3]],
+    ids: Option<(i64, i64)>,
+}
+
+/// Where an array of a VTU file goes.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Section {
+    PointData,
+    CellData,
+    Points,
+    Cells,
+}
+
+/// The VTU file of `cut` ([`vtu`]) with its arrays in blocks of `block` bytes.
+fn vtu_of(cut: &Cut<'_>, block: usize) -> Vec<u8> {
+    let solver = cut.solver;
+    let m = solver.model();
+    let (n0, b0) = (cut.nodes.start, cut.bars.start);
+    let nn = cut.nodes.len();
+    let nb = cut.bars.len();
+    let x = &solver.previous_positions()[cut.nodes.clone()];
+    let v = cut.velocities;
+    let p0 = &m.positions[cut.nodes.clone()];
+    let ends = &m.ends[cut.bars.clone()];
+    let mut arrays = vec![
+        (
+            Section::PointData,
+            VtkArray::new("displacement", "Float64", 3, 3 * nn, |k| {
+                x[k / 3][k % 3] - p0[k / 3][k % 3]
+            }),
+        ),
+        (
+            Section::PointData,
+            VtkArray::new("velocity", "Float64", 3, 3 * nn, |k| v[k / 3][k % 3]),
+        ),
     ];
+    if let Some((node0, _)) = cut.ids {
+        arrays.push((
+            Section::PointData,
+            VtkArray::new("node", "Int64", 1, nn, move |k| node0 + k as i64),
+        ));
+    }
+    arrays.extend([
+        (
+            Section::CellData,
+            VtkArray::new("damage", "Float64", 1, nb, |b| {
+                solver.bar_state(b0 + b).damage(&m.params(b0 + b))
+            }),
+        ),
+        (
+            Section::CellData,
+            VtkArray::new("strain", "Float64", 1, nb, |b| {
+                bar_strain_force(solver, b0 + b).0
+            }),
+        ),
+        (
+            Section::CellData,
+            VtkArray::new("force", "Float64", 1, nb, |b| {
+                bar_strain_force(solver, b0 + b).1
+            }),
+        ),
+        (
+            Section::CellData,
+            VtkArray::new("broken", "Int32", 1, nb, |b| {
+                i32::from(solver.bar_state(b0 + b).eps_max >= m.eps_r(b0 + b))
+            }),
+        ),
+        (
+            Section::CellData,
+            VtkArray::new("family", "Int32", 1, nb, |b| m.family(b0 + b) as i32),
+        ),
+        (
+            Section::CellData,
+            VtkArray::new("stiffness_ea", "Float64", 1, nb, |b| m.ea(b0 + b)),
+        ),
+        (
+            Section::CellData,
+            VtkArray::new("peak_strain", "Float64", 1, nb, |b| m.eps_p(b0 + b)),
+        ),
+        (
+            Section::CellData,
+            VtkArray::new("fracture_energy_gf_af", "Float64", 1, nb, |b| {
+                m.fracture_energy_of(b0 + b)
+            }),
+        ),
+    ]);
+    if let Some((_, bar0)) = cut.ids {
+        arrays.push((
+            Section::CellData,
+            VtkArray::new("bar", "Int64", 1, nb, move |b| bar0 + b as i64),
+        ));
+    }
+    arrays.extend([
+        (
+            Section::Points,
+            VtkArray::new("Points", "Float64", 3, 3 * nn, |k| x[k / 3][k % 3]),
+        ),
+        (
+            Section::Cells,
+            VtkArray::new("connectivity", "Int64", 1, 2 * nb, |k| {
+                ends[k / 2][k % 2] as i64 - n0 as i64
+            }),
+        ),
+        (
+            Section::Cells,
+            VtkArray::new("offsets", "Int64", 1, nb, |b| 2 * (b as i64 + 1)),
+        ),
+        (
+            Section::Cells,
+            VtkArray::new("types", "UInt8", 1, nb, |_| 3u8),
+        ),
+    ]);
+    let (sections, arrays): (Vec<Section>, Vec<VtkArray<'_>>) = arrays.into_iter().unzip();
     let compressed = zlib_arrays_in(&arrays, block);
     let mut xml = String::new();
     xml.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n<UnstructuredGrid>\n");
@@ -468,13 +603,16 @@ fn vtu_in(solver: &Solver, block: usize) -> Vec<u8> {
         "<Piece NumberOfPoints=\"{nn}\" NumberOfCells=\"{nb}\">"
     );
     let mut offset = 0;
-    for (k, (a, c)) in arrays.iter().zip(&compressed).enumerate() {
-        match k {
-            0 => xml.push_str("<PointData Vectors=\"displacement\">\n"),
-            2 => xml.push_str("</PointData>\n<CellData Scalars=\"damage\">\n"),
-            10 => xml.push_str("</CellData>\n<Points>\n"),
-            11 => xml.push_str("</Points>\n<Cells>\n"),
-            _ => {}
+    let mut open: Option<Section> = None;
+    for ((a, c), &section) in arrays.iter().zip(&compressed).zip(&sections) {
+        if open != Some(section) {
+            xml.push_str(match (open, section) {
+                (None, _) => "<PointData Vectors=\"displacement\">\n",
+                (_, Section::CellData) => "</PointData>\n<CellData Scalars=\"damage\">\n",
+                (_, Section::Points) => "</CellData>\n<Points>\n",
+                _ => "</Points>\n<Cells>\n",
+            });
+            open = Some(section);
         }
         let _ = writeln!(
             xml,
@@ -492,6 +630,41 @@ fn vtu_in(solver: &Solver, block: usize) -> Vec<u8> {
     }
     out.extend_from_slice(TAIL);
     out
+}
+
+/// The parallel VTK file (`final.pvtu`) over `pieces` (their paths relative to it), each
+/// written by [`vtu_piece`]: the arrays' names, types and components, then the pieces.
+pub fn pvtu(pieces: &[String]) -> String {
+    let mut xml = String::from(
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"PUnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n<PUnstructuredGrid GhostLevel=\"0\">\n<PPointData Vectors=\"displacement\">\n",
+    );
+    let array = |xml: &mut String, ty: &str, name: &str, components: usize| {
+        let _ = writeln!(
+            xml,
+            "<PDataArray type=\"{ty}\" Name=\"{name}\" NumberOfComponents=\"{components}\"/>"
+        );
+    };
+    array(&mut xml, "Float64", "displacement", 3);
+    array(&mut xml, "Float64", "velocity", 3);
+    array(&mut xml, "Int64", "node", 1);
+    xml.push_str("</PPointData>\n<PCellData Scalars=\"damage\">\n");
+    for name in ["damage", "strain", "force"] {
+        array(&mut xml, "Float64", name, 1);
+    }
+    array(&mut xml, "Int32", "broken", 1);
+    array(&mut xml, "Int32", "family", 1);
+    for name in ["stiffness_ea", "peak_strain", "fracture_energy_gf_af"] {
+        array(&mut xml, "Float64", name, 1);
+    }
+    array(&mut xml, "Int64", "bar", 1);
+    xml.push_str("</PCellData>\n<PPoints>\n");
+    array(&mut xml, "Float64", "Points", 3);
+    xml.push_str("</PPoints>\n");
+    for p in pieces {
+        let _ = writeln!(xml, "<Piece Source=\"{p}\"/>");
+    }
+    xml.push_str("</PUnstructuredGrid>\n</VTKFile>\n");
+    xml
 }
 
 /// The arrays of a VTU file written by [`vtu`], read back.
@@ -712,8 +885,9 @@ mod tests {
         ])
         .unwrap();
         let r = ldem_run::run(&case, &ldem_run::RunOptions::default(), &mut ()).unwrap();
-        let bytes = vtu(&r.solver);
-        let m = r.solver.model();
+        let solver = r.solver.as_ref().unwrap();
+        let bytes = vtu(solver);
+        let m = solver.model();
         let (nn, nb) = (m.node_count(), m.bar_count());
         assert!((bytes.len() as u64) < vtu_bytes(nn, nb));
         let text = String::from_utf8_lossy(&bytes);
@@ -742,8 +916,7 @@ mod tests {
             ]
         );
         let p = a.f64s("Points").unwrap();
-        let x: Vec<f64> = r
-            .solver
+        let x: Vec<f64> = solver
             .previous_positions()
             .iter()
             .flatten()
@@ -754,7 +927,7 @@ mod tests {
         assert_eq!(conn.len(), 2 * nb);
         assert_eq!([conn[2] as u32, conn[3] as u32], m.ends[1]);
         let broken = a.i32s("broken").unwrap();
-        let want: Vec<i32> = r.solver.broken().iter().map(|&b| i32::from(b)).collect();
+        let want: Vec<i32> = solver.broken().iter().map(|&b| i32::from(b)).collect();
         assert_eq!(broken, want);
         assert!(a.i32s("Points").is_err());
         assert!(read_vtu(&bytes[..bytes.len() / 2]).is_err());
@@ -770,7 +943,7 @@ mod tests {
         ])
         .unwrap();
         let r = ldem_run::run(&case, &ldem_run::RunOptions::default(), &mut ()).unwrap();
-        let s = &r.solver;
+        let s = r.solver.as_ref().unwrap();
         let on = |threads: usize| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)

@@ -183,9 +183,12 @@ impl RunDir {
                 std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
             }
         }
-        let parts = dir.join(checkpoint::PARTS_DIR);
-        if parts.exists() {
-            std::fs::remove_dir_all(&parts).map_err(|e| Error::io(&parts, e))?;
+        // Nor another run's checkpoint files or pieces of its final state.
+        for stale in [checkpoint::PARTS_DIR, PIECES_DIR] {
+            let p = dir.join(stale);
+            if p.exists() {
+                std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+            }
         }
         write_atomic(&dir.join("case.toml"), case.to_toml().as_bytes())?;
         write_status(dir, State::Running, None, None, 0, 0.0)?;
@@ -392,16 +395,42 @@ impl RunDir {
             output::history_csv(&result.rows, &result.extra_columns).as_bytes(),
         )?;
         let case = &self.case;
+        let solver = result.solver.as_ref();
         if case.output.vtk {
-            write_atomic(&dir.join("final.vtu"), &output::vtu(&result.solver))?;
+            match (solver, &result.pieces[..]) {
+                // A run in parts: every part wrote its piece.
+                (_, pieces @ [_, ..]) => {
+                    write_atomic(&dir.join(PVTU), output::pvtu(pieces).as_bytes())?
+                }
+                (Some(s), []) if case.output.vtk_pieces => {
+                    let piece = write_piece_into(&dir, 0, &output::vtu_whole_piece(s)).map_err(
+                        |message| Error::Io {
+                            path: dir.join(PIECES_DIR).display().to_string(),
+                            message,
+                        },
+                    )?;
+                    write_atomic(&dir.join(PVTU), output::pvtu(&[piece]).as_bytes())?
+                }
+                (Some(s), []) => write_atomic(&dir.join("final.vtu"), &output::vtu(s))?,
+                (None, []) => {
+                    return Err(Error::Usage(
+                        "the final state stayed in the parts of the run and none wrote its piece: set output.vtk_pieces = true, or prepare the whole lattice at part 0".into(),
+                    ));
+                }
+            }
         }
         if let Some(frames) = &mut self.frames {
-            frames.write(&dir, &result.solver)?;
+            if let Some(s) = solver {
+                frames.write(&dir, s)?;
+            }
             frames.finish(&dir)?;
         }
         if case.output.plots {
             pictures::curves(&dir, &case.name, &result.rows, &result.extra_columns)?;
-            pictures::lattice(&dir, &case.name, &result.solver)?;
+            // The final lattice needs the whole lattice's state.
+            if let Some(s) = solver {
+                pictures::lattice(&dir, &case.name, s)?;
+            }
         }
         if case.output.events {
             crate::acoustic::write(&dir, case, case.output.plots)?;
@@ -409,7 +438,7 @@ impl RunDir {
         // After every other output: a summary means they are all written.
         let summary = serde_json::to_string_pretty(&result.summary()).unwrap_or_default() + "\n";
         write_atomic(&dir.join("summary.json"), summary.as_bytes())?;
-        let (steps, time) = (result.responses.steps, result.solver.time());
+        let (steps, time) = (result.responses.steps, result.time_end);
         match result.stop_reason {
             StopReason::NumericalFailure => write_status(
                 &dir,
@@ -495,7 +524,29 @@ impl PartDir {
     }
 }
 
+/// The parallel VTK file of a final state written in pieces, and the folder of its pieces.
+pub const PVTU: &str = "final.pvtu";
+pub const PIECES_DIR: &str = "final";
+
+/// Writes piece `index` of a final state (`final/piece-K.vtu`): its name relative to the run
+/// directory `dir`, or what went wrong.
+fn write_piece_into(dir: &Path, index: usize, bytes: &[u8]) -> Result<String, String> {
+    let name = format!("{PIECES_DIR}/piece-{index}.vtu");
+    let folder = dir.join(PIECES_DIR);
+    std::fs::create_dir_all(&folder).map_err(|e| format!("{}: {e}", folder.display()))?;
+    write_atomic(&dir.join(&name), bytes).map_err(|e| e.to_string())?;
+    Ok(name)
+}
+
 impl Observer for PartDir {
+    fn write_piece(&mut self, piece: &ldem_run::Piece<'_>) -> Option<Result<String, String>> {
+        Some(write_piece_into(
+            &self.dir,
+            piece.index,
+            &output::vtu_piece(piece),
+        ))
+    }
+
     fn save_part(
         &mut self,
         index: usize,
@@ -555,6 +606,18 @@ impl Observer for RunDir {
         save_part_into(&self.dir, index, own, ranges)
     }
 
+    fn wants_pieces(&mut self) -> bool {
+        self.case.output.vtk && self.case.output.vtk_pieces
+    }
+
+    fn write_piece(&mut self, piece: &ldem_run::Piece<'_>) -> Option<Result<String, String>> {
+        Some(write_piece_into(
+            &self.dir,
+            piece.index,
+            &output::vtu_piece(piece),
+        ))
+    }
+
     fn step(&mut self, s: &Step<'_>) -> bool {
         if self.error.is_some() {
             return false;
@@ -562,7 +625,8 @@ impl Observer for RunDir {
         // The frame of the last step first, so that a checkpoint lists it.
         if let Some(fr) = &mut self.frames
             && fr.due(s.steps)
-            && let Err(e) = fr.write(&self.dir, s.solver)
+            && let Some(solver) = s.solver
+            && let Err(e) = fr.write(&self.dir, solver)
         {
             self.error = Some(e);
             return false;
@@ -583,9 +647,11 @@ impl Observer for RunDir {
                 }
                 None => {}
             }
-        } else if self.checkpoint_now(s.steps, s.stopping, s.state) {
+        } else if let Some(solver) = s.solver
+            && self.checkpoint_now(s.steps, s.stopping, s.state)
+        {
             self.last_checkpoint = Instant::now();
-            self.checkpoint(s, Saved::Whole(s.solver.state()));
+            self.checkpoint(s, Saved::Whole(solver.state()));
         }
         // history.csv on disk is at most FLUSH_SECONDS behind the run.
         if self.last_flush.elapsed().as_secs_f64() >= FLUSH_SECONDS && self.error.is_none() {

@@ -110,7 +110,8 @@ fn same(a: &RunResult, b: &RunResult, what: &str) {
         "{what}"
     );
     assert_eq!(a.stop_reason, b.stop_reason, "{what}");
-    assert!(a.solver.state() == b.solver.state(), "{what}: final state");
+    let state = |r: &RunResult| r.solver.as_ref().map(ldem_core::solver::Solver::state);
+    assert!(state(a) == state(b), "{what}: final state");
 }
 
 #[test]
@@ -177,6 +178,185 @@ fn a_run_in_parts_checkpoints_a_file_per_part_and_resumes_on_any_number() {
             &resumed,
             &want,
             &format!("{before} parts resumed on {after}"),
+        );
+    }
+}
+
+/// A run of `case` into `dir` in one process, its outputs written.
+fn one_process_into(case: &Case, dir: &Path) -> RunResult {
+    let mut w = RunDir::create(dir, case, false).unwrap();
+    let r = run_prepared(
+        case,
+        prepare(case).unwrap(),
+        &RunOptions::default(),
+        None,
+        &mut w,
+    )
+    .unwrap();
+    w.finish(&r).unwrap();
+    r
+}
+
+/// A run of `case` into `dir` on `n` parts of which none holds the whole lattice (part 0
+/// prepares only its share too), its outputs written.
+fn shares_into(case: &Case, n: usize, dir: &Path) -> RunResult {
+    assert_eq!(ldem_run::whole_needed(case), None);
+    let handles: Vec<_> = part::channels(n)
+        .into_iter()
+        .enumerate()
+        .map(|(k, ch): (usize, Channels)| {
+            let (case, dir) = (case.clone(), dir.to_path_buf());
+            std::thread::spawn(move || {
+                let options = RunOptions {
+                    threads: Some(1),
+                    stop: None,
+                };
+                let p = Preparation::Part(prepare_part(&case, k, n).unwrap());
+                if k == 0 {
+                    let mut w = RunDir::create(&dir, &case, false).unwrap();
+                    let r = run_in_parts(&case, p, &options, None, ch, &mut w).unwrap();
+                    let r = r.expect("part 0's result");
+                    w.finish(&r).unwrap();
+                    Some(r)
+                } else {
+                    run_in_parts(&case, p, &options, None, ch, &mut PartDir::new(&dir)).unwrap()
+                }
+            })
+        })
+        .collect();
+    let all: Vec<_> = handles.into_iter().map(|h| h.join().unwrap()).collect();
+    all.into_iter().next().flatten().unwrap()
+}
+
+/// The arrays of a VTU file.
+fn vtu_at(path: &Path) -> ldem_io::output::VtuArrays {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    ldem_io::output::read_vtu(&bytes).unwrap()
+}
+
+/// `final.pvtu`'s pieces read back and put together by their `node` and `bar` ids: the arrays
+/// of the whole lattice's `final.vtu` (points and cells in the whole's order, connectivity in
+/// the whole's node indices), each value bit for bit as every piece that holds it has it.
+fn assemble(dir: &Path, nodes: usize, bars: usize) -> Vec<(String, Vec<u8>)> {
+    let pvtu = std::fs::read_to_string(dir.join("final.pvtu")).unwrap();
+    let sources: Vec<&str> = pvtu
+        .split("<Piece Source=\"")
+        .skip(1)
+        .map(|s| &s[..s.find('"').unwrap()])
+        .collect();
+    let arrays = vtu_at(&dir.join(sources[0])).arrays;
+    let mut out: Vec<(String, Vec<Option<Vec<u8>>>)> = arrays
+        .iter()
+        .filter(|a| a.0 != "node" && a.0 != "bar")
+        .map(|a| (a.0.clone(), Vec::new()))
+        .collect();
+    for src in &sources {
+        let v = vtu_at(&dir.join(src));
+        let ids = |name: &str| v.i64s(name).unwrap();
+        let (node, bar) = (ids("node"), ids("bar"));
+        assert_eq!((node.len(), bar.len()), (v.points, v.cells), "{src}");
+        for (name, slots) in &mut out {
+            let (_, ty, comps, bytes) = v.arrays.iter().find(|a| &a.0 == name).unwrap();
+            let per_point = matches!(name.as_str(), "displacement" | "velocity" | "Points");
+            slots.resize(if per_point { nodes } else { bars }, None);
+            let size = match ty.as_str() {
+                "Float64" | "Int64" => 8,
+                "Int32" => 4,
+                _ => 1,
+            };
+            // A point's or a cell's values (a bar's two ends in `connectivity`).
+            let width = if name == "connectivity" {
+                16
+            } else {
+                size * comps
+            };
+            for (k, chunk) in bytes.chunks_exact(width).enumerate() {
+                let (at, value) = if per_point {
+                    (node[k] as usize, chunk.to_vec())
+                } else if name == "connectivity" {
+                    // Two ends of bar k, local to the piece: to the whole's nodes.
+                    let end = |c: &[u8]| node[i64::from_le_bytes(c.try_into().unwrap()) as usize];
+                    let ends = [end(&chunk[..8]), end(&chunk[8..])];
+                    (
+                        bar[k] as usize,
+                        ends.iter().flat_map(|e| e.to_le_bytes()).collect(),
+                    )
+                } else if name == "offsets" {
+                    (bar[k] as usize, (2 * (bar[k] + 1)).to_le_bytes().to_vec())
+                } else {
+                    (bar[k] as usize, chunk.to_vec())
+                };
+                match &slots[at] {
+                    Some(old) => {
+                        assert_eq!(old, &value, "{src}: {name} {at} differs between pieces")
+                    }
+                    None => slots[at] = Some(value),
+                }
+            }
+        }
+    }
+    out.into_iter()
+        .map(|(name, slots)| {
+            let bytes = slots
+                .into_iter()
+                .enumerate()
+                .flat_map(|(k, s)| s.unwrap_or_else(|| panic!("{name} {k} in no piece")))
+                .collect();
+            (name, bytes)
+        })
+        .collect()
+}
+
+#[test]
+fn the_final_state_in_pieces_is_the_whole_final_vtu_and_no_part_holds_the_whole() {
+    let mut case = case();
+    case.output.vtk = true;
+    case.run.checkpoint_every = ldem_case::case::CheckpointEvery::Seconds(0.0);
+    let tmp = tempfile::tempdir().unwrap();
+    let whole_dir = tmp.path().join("one");
+    let want = one_process_into(&case, &whole_dir);
+    let whole = vtu_at(&whole_dir.join("final.vtu"));
+    let (nn, nb) = (whole.points, whole.cells);
+    let want_arrays: Vec<(String, Vec<u8>)> = whole
+        .arrays
+        .iter()
+        .map(|a| (a.0.clone(), a.3.clone()))
+        .collect();
+    let history = |d: &Path| std::fs::read(d.join("history.csv")).unwrap();
+    case.output.vtk_pieces = true;
+    // One process: one piece, the whole lattice.
+    let one_dir = tmp.path().join("one-piece");
+    one_process_into(&case, &one_dir);
+    assert!(!one_dir.join("final.vtu").exists());
+    assert_eq!(
+        assemble(&one_dir, nn, nb),
+        want_arrays,
+        "one process, one piece"
+    );
+    for n in [2, 3] {
+        let dir = tmp.path().join(format!("{n}"));
+        let got = shares_into(&case, n, &dir);
+        assert!(got.solver.is_none(), "part 0 held only its share");
+        assert_eq!(got.pieces.len(), n);
+        assert_eq!(history(&dir), history(&whole_dir), "{n} parts: history.csv");
+        assert_eq!(
+            format!("{:?}", got.responses),
+            format!("{:?}", want.responses),
+            "{n} parts"
+        );
+        assert_eq!(assemble(&dir, nn, nb), want_arrays, "{n} parts: the pieces");
+        let summary = |d: &Path| {
+            let mut v: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(d.join("summary.json")).unwrap()).unwrap();
+            for k in ["threads", "wall_seconds", "bar_steps_per_second"] {
+                v[k] = serde_json::Value::Null;
+            }
+            v
+        };
+        assert_eq!(
+            summary(&dir),
+            summary(&whole_dir),
+            "{n} parts: summary.json"
         );
     }
 }

@@ -27,7 +27,7 @@ pub mod study;
 
 pub use check::{Check, PartFigures, check, check_with};
 pub use ldem_case::{Case, Error, Prepared, PreparedPart, prepare, prepare_part};
-pub use parts::{Preparation, run_in_parts};
+pub use parts::{Piece, Preparation, run_in_parts, whole_needed};
 pub use response::Response;
 pub use run::{
     BarEvents, Observer, Resume, RunInfo, RunOptions, RunResult, SavedPart, SavedParts, Step,

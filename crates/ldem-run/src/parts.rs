@@ -97,11 +97,16 @@ fn save_parts<T: Transport, O: Observer>(
 
 struct PartsLoop<'o, O: Observer> {
     observer: &'o mut O,
-    /// Part 0's copy of the whole lattice's solver (`None` at the other parts).
+    /// This part holds the observer (part 0).
+    here: bool,
+    /// Part 0's copy of the whole lattice's solver (`None` at the other parts, and at part 0
+    /// when it holds only its share).
     whole: Option<Solver>,
     rows: Vec<Sample>,
     stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     error: Option<Error>,
+    /// Part 0 holds the whole lattice: the parts gather its state when asked and at the end.
+    gathers: bool,
 }
 
 impl<O: Observer> PartsLoop<'_, O> {
@@ -124,8 +129,7 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
             .is_some_and(|s| s.load(Ordering::Relaxed))
             || self.error.is_some();
         let wants = self.whole.is_some() && self.observer.wants_state(steps, stopping);
-        let checkpoint =
-            self.whole.is_some() && self.observer.checkpoint_due(steps, stopping, state);
+        let checkpoint = self.here && self.observer.checkpoint_due(steps, stopping, state);
         let agreed = agree(
             d.transport(),
             Wish {
@@ -135,7 +139,9 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
             },
         );
         let stopping = agreed.stop;
-        if agreed.state || stopping {
+        // Part 0 asks for the state only if it holds the whole (and then the parts gather it
+        // for the last step too): every part knows it from part 0's wish.
+        if agreed.state || (stopping && self.gathers) {
             self.gather(d);
         }
         let saved = if agreed.checkpoint {
@@ -143,18 +149,18 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
         } else {
             None
         };
-        let go = match &self.whole {
-            Some(whole) => self.observer.step(&Step {
+        let go = match self.here {
+            true => self.observer.step(&Step {
                 steps,
                 time: Stepping::time(d),
-                solver: whole,
+                solver: self.whole.as_ref(),
                 state,
                 rows: &self.rows,
                 stopping,
                 in_parts: true,
                 saved: saved.as_ref().map(|r| r.as_ref().map_err(Clone::clone)),
             }),
-            None => true,
+            false => true,
         };
         // Part 0's observer may stop the run (an error while writing): all parts stop.
         let go = !agree(
@@ -170,7 +176,7 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
     }
 
     fn event(&mut self, event: Event<'_>) {
-        if self.whole.is_none() {
+        if !self.here {
             return;
         }
         match event {
@@ -227,12 +233,41 @@ pub fn run_in_parts<T: Transport + Send>(
 }
 
 /// What a part brings to a run in parts: the whole case prepared ([`ldem_case::prepare`]),
-/// or only its own part ([`ldem_case::prepare_part`], without the whole lattice's bars). Part
-/// 0 must bring the whole: its observer reads the whole lattice, and the time step (which
-/// needs every bar) is its.
+/// or only its own part ([`ldem_case::prepare_part`], without the whole lattice's bars).
+///
+/// Where part 0 brings the whole, it keeps a copy of the whole lattice's solver for its
+/// observer ([`Step::solver`], [`Observer::bar_events`], [`RunResult::solver`]) and its time
+/// step is the run's. Where it brings only its part, no part holds the whole lattice: the
+/// parts compute the time step together ([`ldem_case::time_step_in_parts`], the same bits),
+/// its observer sees no solver (`Step::solver` is `None`, no bar events) and the final state
+/// stays in the parts, each writing its piece ([`Observer::write_piece`]).
 pub enum Preparation {
     Whole(Prepared),
     Part(PreparedPart),
+}
+
+/// Why part 0 of a run of `case` in parts must hold the whole lattice (prepare the whole
+/// case, [`Preparation::Whole`]) for the outputs a run directory writes, or `None` when its
+/// share is enough: every output then comes from the step reports, the parts' checkpoint
+/// files and their pieces of the final state (`output.vtk_pieces`).
+pub fn whole_needed(case: &Case) -> Option<String> {
+    let o = &case.output;
+    if o.vtk && !o.vtk_pieces {
+        Some(
+            "output.vtk writes one final.vtu (output.vtk_pieces = true writes a piece per rank)"
+                .into(),
+        )
+    } else if o.plots {
+        Some("output.plots draws the final lattice (set output.plots = false)".into())
+    } else if o.frames > 0 {
+        Some("output.frames writes frames of the whole lattice".into())
+    } else if o.events {
+        Some("output.events records the bar events at part 0".into())
+    } else if case.run.time_step_bound == ldem_case::case::TimeStepBound::Power {
+        Some("run.time_step_bound = \"power\" iterates over the whole lattice".into())
+    } else {
+        None
+    }
 }
 
 /// A part's own share, ready to step, before the parts agree to start.
@@ -242,7 +277,10 @@ struct Share {
     setup: Experiment,
     nodes: usize,
     bars: usize,
-    /// Part 0's: the whole lattice's solver, its time step and bound.
+    /// Every part's own nodes.
+    ranges: Vec<(usize, usize)>,
+    /// Part 0's when it brought the whole: the whole lattice's solver, its time step and
+    /// bound.
     whole: Option<(Solver, f64, f64)>,
 }
 
@@ -277,22 +315,88 @@ fn share(prepared: Preparation, index: usize, count: usize) -> Result<Share, Err
                 setup,
                 nodes,
                 bars,
+                ranges,
                 whole,
             })
         }
-        Preparation::Part(p) if index > 0 => Ok(Share {
-            model: p.model,
-            part: p.part,
-            setup: p.setup,
-            nodes: p.nodes,
-            bars: p.bars,
-            whole: None,
-        }),
-        Preparation::Part(_) => Err(Error::Usage(
-            "part 0 of a run in parts prepares the whole case (its observer reads the whole lattice)"
-                .into(),
-        )),
+        Preparation::Part(p) => {
+            if p.part.index != index || p.ranges.len() != count {
+                return Err(Error::Usage(format!(
+                    "a share prepared as part {} of {} run as part {index} of {count}",
+                    p.part.index,
+                    p.ranges.len()
+                )));
+            }
+            Ok(Share {
+                model: p.model,
+                part: p.part,
+                setup: p.setup,
+                nodes: p.nodes,
+                bars: p.bars,
+                ranges: p.ranges,
+                whole: None,
+            })
+        }
     }
+}
+
+/// Every part writes its piece of the final state through its observer (when part 0's asks
+/// for pieces, [`Observer::wants_pieces`]); part 0 gets every piece's file in part order, or
+/// the first failure.
+fn write_pieces<T: Transport, O: Observer>(
+    d: &mut Distributed<T>,
+    observer: &mut O,
+    wanted: bool,
+) -> Result<Vec<String>, Error> {
+    let wanted = d.transport().all_gather_byte(u8::from(wanted));
+    if wanted.first() != Some(&1) {
+        return Ok(Vec::new());
+    }
+    let velocities = d.piece_velocities();
+    let count = d.parts.len();
+    let piece = Piece {
+        index: d.index,
+        count,
+        solver: &d.solver,
+        part: &d.parts[d.index],
+        velocities: &velocities,
+    };
+    let mine = match observer.write_piece(&piece) {
+        Some(Ok(file)) => [&[1u8][..], file.as_bytes()].concat(),
+        Some(Err(e)) => [&[0u8][..], e.as_bytes()].concat(),
+        None => [&[0u8][..], b"it has no directory to write its piece in"].concat(),
+    };
+    let Some(all) = d.transport().gather(mine) else {
+        return Ok(Vec::new());
+    };
+    let mut files = Vec::with_capacity(all.len());
+    for (k, b) in all.iter().enumerate() {
+        let text = String::from_utf8_lossy(b.get(1..).unwrap_or_default()).into_owned();
+        if b.first() != Some(&1) {
+            return Err(Error::Case(format!(
+                "part {k} could not write its piece of the final state: {text}"
+            )));
+        }
+        files.push(text);
+    }
+    Ok(files)
+}
+
+/// A part's share of the final state of a run in parts, for its piece of a parallel VTK file
+/// (`final.pvtu`): the part's nodes `lo..end` (its own and the second ends of its bars above
+/// them) and its own bars.
+pub struct Piece<'a> {
+    /// The part, and the number of parts.
+    pub index: usize,
+    pub count: usize,
+    /// The part's solver (its model's node `k` is the whole lattice's `part.base + k`; its
+    /// bars `part.halo_bars..` are the whole's `part.bar_lo..part.bar_hi`): the positions
+    /// `x_n` of every node of its model and the states of its bars are current.
+    pub solver: &'a Solver,
+    pub part: &'a Part,
+    /// The velocities of the nodes `part.lo..part.end` (the solver's are current only for
+    /// its own nodes; those above come from their owners).
+    pub velocities: &'a [[f64; 3]],
 }
 
 fn run_parts_in_pool<T: Transport>(
@@ -306,8 +410,8 @@ fn run_parts_in_pool<T: Transport>(
 ) -> Result<Option<RunResult>, Error> {
     let (index, count) = transport.part();
     let share = share(prepared, index, count);
-    // Every part says whether it has its share; part 0 gives the time step. A part that
-    // failed makes every part return (none waits for it).
+    // Every part says whether it has its share; part 0 gives the time step if it prepared
+    // the whole. A part that failed makes every part return (none waits for it).
     let mine = match &share {
         Ok(s) => {
             let mut b = vec![1u8];
@@ -323,26 +427,31 @@ fn run_parts_in_pool<T: Transport>(
     if let Some(k) = all.iter().position(|b| b.first() != Some(&1)) {
         return Err(Error::Usage(format!("part {k} of {count} could not start")));
     }
-    let dt = match all[0].get(1..9) {
-        Some(b) => f64::from_bits(u64::from_le_bytes(b.try_into().unwrap_or([0; 8]))),
-        None => {
-            return Err(Error::Usage(
-                "part 0 of a run in parts prepares the whole case".into(),
-            ));
-        }
-    };
     let Share {
         model,
         part,
         setup,
         nodes,
         bars,
+        ranges,
         whole,
     } = share;
-    let (mut whole, omega_bound) = match whole {
-        Some((s, _, omega)) => (Some(s), omega),
-        None => (None, f64::NAN),
+    let (mut whole, dt, omega_bound) = match (all[0].get(1..9), whole) {
+        (Some(b), whole) => {
+            let dt = f64::from_bits(u64::from_le_bytes(b.try_into().unwrap_or([0; 8])));
+            match whole {
+                Some((s, _, omega)) => (Some(s), dt, omega),
+                None => (None, dt, f64::NAN),
+            }
+        }
+        // No part holds the whole lattice: the time step from every part's share.
+        (None, _) => {
+            let t = ldem_case::time_step_in_parts(case, &model, &part, &ranges, &mut transport)?;
+            (None, t.dt, t.omega_bound)
+        }
     };
+    // Part 0 sent its time step: it holds the whole lattice.
+    let gathers = all[0].len() > 1;
     let sampling = sampling(case, dt);
     let stop = case.stop_rule();
     let mut d = Distributed::from_part(model, part, &setup.loading, dt, transport)
@@ -383,29 +492,38 @@ fn run_parts_in_pool<T: Transport>(
         [nodes, bars, threads],
         Stepping::steps(&d),
     );
-    if whole.is_some() {
+    let here = index == 0;
+    if here {
         observer.started(&info);
     }
     let mut lp = PartsLoop {
         observer,
+        here,
         whole,
         rows,
         stop: options.stop.clone(),
         error: None,
+        gathers,
     };
     d.transport().stepping_starts();
     let start = Instant::now();
     let result = experiment::run_monitored(&mut d, &setup, &stop, sampling, &mut state, &mut lp);
     let wall_seconds = start.elapsed().as_secs_f64();
-    // The final state, at part 0.
-    lp.gather(&mut d);
+    // The final state: at part 0, or in every part's piece.
+    if gathers {
+        lp.gather(&mut d);
+    }
+    let wants_pieces = here && lp.error.is_none() && lp.observer.wants_pieces();
+    let pieces = write_pieces(&mut d, &mut *lp.observer, wants_pieces);
     if let Some(e) = lp.error.take() {
         return Err(e);
     }
-    let Some(solver) = lp.whole.take() else {
+    let pieces = pieces?;
+    if !here {
         return Ok(None);
-    };
-    Ok(Some(crate::run::run_result(
+    }
+    let time_end = Stepping::time(&d);
+    let mut r = crate::run::run_result(
         case,
         &setup,
         info,
@@ -413,9 +531,12 @@ fn run_parts_in_pool<T: Transport>(
             result,
             rows: lp.rows,
             first_damage: state.first_damage,
-            solver,
+            solver: lp.whole.take(),
+            time_end,
             omega_bound,
             wall_seconds,
         },
-    )))
+    );
+    r.pieces = pieces;
+    Ok(Some(r))
 }

@@ -64,8 +64,9 @@ pub struct Step<'a> {
     pub time: f64,
     /// The solver (positions, velocities, bar states of the steps so far). In a run in parts
     /// ([`run_in_parts`]) it is the whole lattice's as of the last step at which an observer
-    /// asked for it ([`Observer::wants_state`]), or the run stopped.
-    pub solver: &'a Solver,
+    /// asked for it ([`Observer::wants_state`]), or the run stopped; `None` where part 0
+    /// holds only its own share ([`crate::Preparation::Part`]).
+    pub solver: Option<&'a Solver>,
     /// The run's bookkeeping (with the solver's state, a checkpoint).
     pub state: &'a RunState,
     /// The history rows so far.
@@ -143,6 +144,17 @@ pub trait Observer {
     ) -> Option<Result<(String, u64, u64), String>> {
         None
     }
+    /// A run in parts, part 0's observer, at the end: whether every part writes its piece of
+    /// the final state ([`Observer::write_piece`]).
+    fn wants_pieces(&mut self) -> bool {
+        false
+    }
+    /// A run in parts whose part 0's observer wants pieces: writes this part's piece of the
+    /// final state: the file written (its name as part 0's observer will list it), or what
+    /// went wrong; `None` from an observer that does not write.
+    fn write_piece(&mut self, _piece: &crate::parts::Piece<'_>) -> Option<Result<String, String>> {
+        None
+    }
 }
 
 /// The bars that reached their peak or broke during one step.
@@ -190,6 +202,12 @@ impl<O: Observer + ?Sized> Observer for &mut O {
     ) -> Option<Result<(String, u64, u64), String>> {
         (**self).save_part(index, own, ranges)
     }
+    fn wants_pieces(&mut self) -> bool {
+        (**self).wants_pieces()
+    }
+    fn write_piece(&mut self, piece: &crate::parts::Piece<'_>) -> Option<Result<String, String>> {
+        (**self).write_piece(piece)
+    }
 }
 
 /// Two observers, in order.
@@ -236,6 +254,17 @@ impl<A: Observer, B: Observer> Observer for (A, B) {
         self.0
             .save_part(index, own, ranges)
             .or_else(|| self.1.save_part(index, own, ranges))
+    }
+    fn wants_pieces(&mut self) -> bool {
+        let a = self.0.wants_pieces();
+        let b = self.1.wants_pieces();
+        a || b
+    }
+    /// The first observer that writes.
+    fn write_piece(&mut self, piece: &crate::parts::Piece<'_>) -> Option<Result<String, String>> {
+        self.0
+            .write_piece(piece)
+            .or_else(|| self.1.write_piece(piece))
     }
 }
 
@@ -321,8 +350,15 @@ pub struct RunResult {
     pub stop_reason: StopReason,
     /// What failed, for [`StopReason::NumericalFailure`].
     pub failure: Option<String>,
-    /// The final state: positions, velocities, bar strains and damage.
-    pub solver: Solver,
+    /// The final state: positions, velocities, bar strains and damage; `None` for a run in
+    /// parts whose part 0 held only its own share ([`crate::Preparation::Part`]): each part
+    /// then holds its own (`crate::parts::Piece`).
+    pub solver: Option<Solver>,
+    /// The time at the end \[s\].
+    pub time_end: f64,
+    /// A run in parts whose observer asked for pieces ([`Observer::wants_pieces`]): every
+    /// part's piece of the final state, in part order, as its observer wrote it.
+    pub pieces: Vec<String>,
     /// The material's peak strain.
     pub eps_p: f64,
     /// Time step \[s\] and the bound on the highest frequency it came from \[rad/s\].
@@ -372,7 +408,7 @@ impl RunResult {
             steps: r.steps,
             dt: self.dt,
             omega_max_bound: self.omega_bound,
-            time_end: self.solver.time(),
+            time_end: self.time_end,
             history_rows: self.rows.len(),
             damaged_bars: r.damaged_bars,
             broken_bars: r.broken_bars,
@@ -480,7 +516,7 @@ impl<O: Observer> Monitor for Loop<'_, O> {
         let go = self.observer.step(&Step {
             steps: solver.steps(),
             time: solver.time(),
-            solver,
+            solver: Some(solver),
             state,
             rows: &self.rows,
             stopping,
@@ -592,7 +628,8 @@ fn run_in_pool(
             result,
             rows: lp.rows,
             first_damage: state.first_damage,
-            solver,
+            time_end: solver.time(),
+            solver: Some(solver),
             omega_bound,
             wall_seconds,
         },
@@ -626,8 +663,9 @@ pub(crate) struct Ran {
     pub result: Result<(Responses, LoopStop), Box<(experiment::NumericalError, Responses)>>,
     pub rows: Vec<Sample>,
     pub first_damage: bool,
-    /// The whole lattice's solver at the end.
-    pub solver: Solver,
+    /// The whole lattice's solver at the end (`None`: part 0 held only its share).
+    pub solver: Option<Solver>,
+    pub time_end: f64,
     pub omega_bound: f64,
     pub wall_seconds: f64,
 }
@@ -658,6 +696,8 @@ pub(crate) fn run_result(
         stop_reason,
         failure,
         solver: ran.solver,
+        time_end: ran.time_end,
+        pieces: Vec::new(),
         eps_p: case.material().eps_p(),
         dt: info.dt,
         omega_bound: ran.omega_bound,

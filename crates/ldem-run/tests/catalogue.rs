@@ -64,7 +64,10 @@ fn check_complete(r: &ldem_run::RunResult, records: &[BarRecord]) {
     // Energy: the breaks' dissipation plus the partial dissipation of the bars still
     // softening equals the run's final fracture energy, to round-off (sums in other orders:
     // 1e-12 relative).
-    let solver = &r.solver;
+    let solver = r
+        .solver
+        .as_ref()
+        .expect("a run in one process keeps its solver");
     let m = solver.model();
     let partial: f64 = (0..m.bar_count())
         .filter(|&b| {

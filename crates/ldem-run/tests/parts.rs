@@ -6,7 +6,7 @@ use ldem_core::part::{self, Channels};
 use ldem_core::solver::SolverState;
 use ldem_run::catalogue::{BarRecord, Catalogue};
 use ldem_run::{
-    BarEvents, Case, Observer, Preparation, Resume, RunOptions, RunResult, Step, prepare,
+    BarEvents, Case, Observer, Piece, Preparation, Resume, RunOptions, RunResult, Step, prepare,
     prepare_part, run_in_parts, run_prepared,
 };
 
@@ -21,6 +21,20 @@ struct Watch {
     /// A resume point taken at `resume_at`.
     resume_at: u64,
     resume: Option<Resume>,
+    /// Part 0's: whether the parts write pieces of the final state; each part's piece.
+    pieces_wanted: bool,
+    piece: Option<Cut>,
+}
+
+/// What a part's piece of the final state holds: from node `lo` the previous positions and
+/// velocities, from bar `bar_lo` the bar states (whole lattice's indices).
+#[derive(Debug)]
+struct Cut {
+    lo: usize,
+    bar_lo: usize,
+    previous: Vec<[f64; 3]>,
+    velocities: Vec<[f64; 3]>,
+    bars: Vec<ldem_core::law::BarState>,
 }
 
 impl Observer for Watch {
@@ -28,32 +42,53 @@ impl Observer for Watch {
         steps > 0 && (steps.is_multiple_of(self.every) || steps == self.resume_at)
     }
     fn step(&mut self, s: &Step<'_>) -> bool {
+        self.last_step = s.steps;
+        // Part 0 that holds only its share has no copy of the whole to show.
+        let Some(solver) = s.solver else {
+            return true;
+        };
         assert!(
-            s.solver.steps() <= s.steps,
+            solver.steps() <= s.steps,
             "the copy is of this step or an earlier one"
         );
-        self.last_step = s.steps;
         if s.steps > 0 && s.steps.is_multiple_of(self.every) {
             assert_eq!(
-                s.solver.steps(),
+                solver.steps(),
                 s.steps,
                 "the solver is the state of this step"
             );
             self.states.push((
                 s.steps,
-                s.solver.state(),
-                s.solver.previous_positions().to_vec(),
+                solver.state(),
+                solver.previous_positions().to_vec(),
             ));
         }
         if s.steps == self.resume_at {
             self.resume = Some(Resume {
-                solver: s.solver.state(),
+                solver: solver.state(),
                 own: false,
                 state: *s.state,
                 rows: s.rows.to_vec(),
             });
         }
         true
+    }
+    fn wants_pieces(&mut self) -> bool {
+        self.pieces_wanted
+    }
+    fn write_piece(&mut self, p: &Piece<'_>) -> Option<Result<String, String>> {
+        let (part, s) = (p.part, p.solver);
+        let nodes = part.lo - part.base..part.end - part.base;
+        self.piece = Some(Cut {
+            lo: part.lo,
+            bar_lo: part.bar_lo,
+            previous: s.previous_positions()[nodes].to_vec(),
+            velocities: p.velocities.to_vec(),
+            bars: (part.halo_bars..s.model().bar_count())
+                .map(|b| s.bar_state(b))
+                .collect(),
+        });
+        Some(Ok(format!("piece-{}", p.index)))
     }
     fn bar_events(&mut self, events: &BarEvents<'_>) {
         self.catalogue.bar_events(events);
@@ -141,9 +176,10 @@ fn same(a: &RunResult, b: &RunResult, what: &str) {
         "{what}"
     );
     assert_eq!(a.stop_reason, b.stop_reason, "{what}");
-    assert!(a.solver.state() == b.solver.state(), "{what}: final state");
+    let (a, b) = (a.solver.as_ref().unwrap(), b.solver.as_ref().unwrap());
+    assert!(a.state() == b.state(), "{what}: final state");
     assert!(
-        a.solver.previous_positions() == b.solver.previous_positions(),
+        a.previous_positions() == b.previous_positions(),
         "{what}: final previous positions"
     );
 }
@@ -215,30 +251,93 @@ fn a_run_in_more_parts_than_node_blocks_is_refused() {
 }
 
 #[test]
-fn part_0_without_the_whole_lattice_is_refused_by_every_part() {
-    // Part 0's observer reads the whole lattice: a run whose part 0 prepared only its share
-    // ends at every part with an error (none waits for another).
-    let case = Case::default_with(&["geometry.modules=[30,8,8]".into()]).unwrap();
-    let handles: Vec<_> = part::channels(3)
-        .into_iter()
-        .enumerate()
-        .map(|(k, ch)| {
-            let case = case.clone();
-            std::thread::spawn(move || {
-                let prepared = Preparation::Part(prepare_part(&case, k, 3).unwrap());
-                run_in_parts(&case, prepared, &RunOptions::default(), None, ch, &mut ())
-                    .err()
-                    .map(|e| e.to_string())
+fn a_run_whose_parts_all_hold_only_their_share_is_the_run_of_one_process() {
+    // No part holds the whole lattice: the parts compute the time step together, part 0's
+    // observer sees no solver, and each part writes its piece of the final state.
+    let case = case();
+    let (want, _) = one_process(&case, None);
+    let whole = want.solver.as_ref().unwrap();
+    for parts in [2, 3] {
+        let handles: Vec<_> = part::channels(parts)
+            .into_iter()
+            .enumerate()
+            .map(|(k, ch)| {
+                let case = case.clone();
+                std::thread::spawn(move || {
+                    let mut w = Watch {
+                        every: 50,
+                        pieces_wanted: true,
+                        ..Watch::default()
+                    };
+                    let prepared = Preparation::Part(prepare_part(&case, k, parts).unwrap());
+                    let options = RunOptions {
+                        threads: Some(1),
+                        ..Default::default()
+                    };
+                    let r = run_in_parts(&case, prepared, &options, None, ch, &mut w).unwrap();
+                    (r, w)
+                })
             })
-        })
-        .collect();
-    for (k, h) in handles.into_iter().enumerate() {
-        let e = h.join().unwrap().expect("refused");
-        let want = if k == 0 {
-            "prepares the whole case"
-        } else {
-            "part 0 of 3 could not start"
-        };
-        assert!(e.contains(want), "part {k}: {e}");
+            .collect();
+        let mut covered = (0, 0);
+        for (k, h) in handles.into_iter().enumerate() {
+            let (r, w) = h.join().unwrap();
+            let what = format!("{parts} parts, part {k}");
+            if k == 0 {
+                let r = r.expect("part 0 returns the result");
+                let text = |r: &RunResult| format!("{:?} {:?}", r.rows, r.responses);
+                assert_eq!(text(&r), text(&want), "{what}: history and responses");
+                assert_eq!(r.dt.to_bits(), want.dt.to_bits(), "{what}: the time step");
+                assert_eq!(
+                    r.omega_bound.to_bits(),
+                    want.omega_bound.to_bits(),
+                    "{what}"
+                );
+                assert_eq!(r.time_end.to_bits(), want.time_end.to_bits(), "{what}");
+                assert!(
+                    r.solver.is_none() && w.states.is_empty(),
+                    "{what}: no whole"
+                );
+                let names: Vec<String> = (0..parts).map(|k| format!("piece-{k}")).collect();
+                assert_eq!(r.pieces, names, "{what}: the pieces");
+                assert!(w.last_step > 0);
+            } else {
+                assert!(r.is_none(), "{what}");
+            }
+            // The piece: the one-process final state at its nodes and bars, bit for bit.
+            let c = w.piece.expect("every part writes its piece");
+            let n = c.previous.len();
+            assert!(
+                c.previous[..] == whole.previous_positions()[c.lo..c.lo + n],
+                "{what}: positions"
+            );
+            assert!(
+                c.velocities[..] == whole.velocities()[c.lo..c.lo + n],
+                "{what}: velocities (the halo's from their owners)"
+            );
+            let states: Vec<_> = (c.bar_lo..c.bar_lo + c.bars.len())
+                .map(|b| whole.bar_state(b))
+                .collect();
+            assert!(c.bars == states, "{what}: bar states");
+            assert_eq!(
+                c.bar_lo, covered.1,
+                "{what}: the pieces' bars follow each other"
+            );
+            assert!(
+                c.lo == covered.0,
+                "{what}: the pieces' own nodes follow each other"
+            );
+            covered = (c.lo + own_nodes(&case, parts, k), c.bar_lo + c.bars.len());
+        }
+        assert_eq!(
+            covered,
+            (whole.model().node_count(), whole.model().bar_count())
+        );
     }
+}
+
+/// The own nodes of part `k` of `case` on `parts` parts.
+fn own_nodes(case: &Case, parts: usize, k: usize) -> usize {
+    let (lo, hi) = prepare_part(case, k, parts).unwrap().ranges[k];
+    hi - lo
 }
