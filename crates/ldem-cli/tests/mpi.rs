@@ -157,6 +157,69 @@ fn a_run_on_two_and_three_ranks_writes_the_bytes_of_one_process() {
 }
 
 #[test]
+fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_history_of_one_process() {
+    // The final state in pieces and no picture of the final lattice: no output needs the
+    // whole lattice, so rank 0 prepares and holds only its share, as the others do.
+    let tmp = tempfile::tempdir().unwrap();
+    let args = [
+        &VARIED[..10],
+        &[
+            "--set",
+            "output.vtk_pieces=true",
+            "--set",
+            "output.plots=false",
+        ],
+    ]
+    .concat();
+    let one = tmp.path().join("one");
+    let o = ldem()
+        .args(["run", "-q", "-j", "2", "--out"])
+        .arg(&one)
+        .args(&args)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let out = tmp.path().join("ranks-3");
+    let mut c = mpirun(3);
+    c.args(["run", "-j", "1", "--out"]).arg(&out).args(&args);
+    let o = run_ok(c);
+    let err = stderr_of(&o);
+    assert!(err.contains("no rank holds the whole lattice"), "{err}");
+    let kept = |d: &Path| {
+        files(d)
+            .into_iter()
+            .filter(|(f, _)| !f.starts_with("final"))
+            .collect::<Vec<_>>()
+    };
+    let (a, b) = (kept(&one), kept(&out));
+    assert_eq!(a.len(), b.len());
+    for ((f, x), (g, y)) in a.iter().zip(&b) {
+        assert_eq!(f, g);
+        assert!(x == y, "{f} differs");
+    }
+    assert!(a.iter().any(|f| f.0 == "history.csv") && a.iter().any(|f| f.0 == "summary.json"));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("ranks.json")).unwrap()).unwrap();
+    assert_eq!(r["rank_0_holds_the_whole_lattice"], false);
+    let own: u64 = r["per_rank"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["own_nodes"].as_u64().unwrap())
+        .sum();
+    assert_eq!(own, 4431, "every node owned once");
+    // A piece per rank, listed by final.pvtu, each a VTU file of its own nodes and bars.
+    let pvtu = std::fs::read_to_string(out.join("final.pvtu")).unwrap();
+    for k in 0..3 {
+        let piece = format!("final/piece-{k}.vtu");
+        assert!(pvtu.contains(&format!("<Piece Source=\"{piece}\"/>")), "{pvtu}");
+        let v = ldem_io::output::read_vtu(&std::fs::read(out.join(&piece)).unwrap()).unwrap();
+        assert!(v.points > 0 && v.cells > 0, "{piece}");
+    }
+    assert!(!out.join("final.vtu").exists() && !out.join("final/piece-3.vtu").exists());
+}
+
+#[test]
 fn a_notched_beam_on_three_ranks_has_the_cmod_of_one_process() {
     let tmp = tempfile::tempdir().unwrap();
     let case =
