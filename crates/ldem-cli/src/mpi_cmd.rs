@@ -419,16 +419,22 @@ fn ranks_json(all: &[Vec<u8>], result: &ldem_run::RunResult, whole_at_0: bool) -
 fn ready(a: &RunArgs, rank: usize, mpi: &mut Mpi) -> Result<Ready, CliError> {
     let quiet = a.quiet;
     if let Some(d) = &a.resume {
-        let (case, saved, dir) = resume_on(d, rank, mpi)?;
+        let (case, ck) = resume_on(d, mpi)?;
         let threads = a.threads.unwrap_or(case.run.threads as usize);
         let prepared = prepare_on(&case, rank, mpi)?;
-        // Rank 0 has the whole state; the others read their share of a run in parts' files.
-        let resume = match (saved, &prepared) {
-            (Saved::Resume(r), _) => r,
-            (Saved::Checkpoint(ck), ldem_run::Preparation::Part(p)) => {
-                ck.into_resume_own(d, &p.part)?
+        // A rank that holds the whole lattice reads the whole state; the others their share
+        // of a run in parts' files. Rank 0 opens the directory to continue it (its lock).
+        let (resume, dir) = match (rank, &prepared) {
+            (0, ldem_run::Preparation::Whole(_)) => {
+                let (_, r, w) = RunDir::resume_from(d, case.clone(), ck)?;
+                (r, Some(w))
             }
-            (Saved::Checkpoint(ck), ldem_run::Preparation::Whole(_)) => ck.into_resume(d)?,
+            (0, ldem_run::Preparation::Part(p)) => {
+                let (_, r, w) = RunDir::resume_share_from(d, case.clone(), ck, &p.part)?;
+                (r, Some(w))
+            }
+            (_, ldem_run::Preparation::Part(p)) => (ck.into_resume_own(d, &p.part)?, None),
+            (_, ldem_run::Preparation::Whole(_)) => (ck.into_resume(d)?, None),
         };
         if rank == 0 && !quiet {
             let n = ldem_run::thread_pool(threads)?.current_num_threads();
@@ -514,20 +520,13 @@ fn prepare_on(
     })
 }
 
-/// What a rank has of a checkpoint before it prepares its part: rank 0 the whole state to
-/// resume from, the others the checkpoint, whose share they read once they know their part.
-enum Saved {
-    Resume(Resume),
-    Checkpoint(ldem_io::Checkpoint),
-}
-
-/// `--resume DIR` on rank `rank`: every rank reads the checkpoint (without changing anything)
-/// before rank 0 opens the directory to continue it, which takes its lock.
+/// `--resume DIR`: every rank reads the checkpoint (without changing anything, and without
+/// its state, which each reads once it knows its part) before rank 0 opens the directory to
+/// continue it, which takes its lock.
 fn resume_on(
     dir: &std::path::Path,
-    rank: usize,
     mpi: &mut Mpi,
-) -> Result<(ldem_case::case::Case, Saved, Option<RunDir>), CliError> {
+) -> Result<(ldem_case::case::Case, ldem_io::Checkpoint), CliError> {
     let state = RunDir::resume_state(dir);
     let read = ldem_core::part::Transport::all_gather(mpi, vec![u8::from(state.is_ok())]);
     if let Some(k) = read.iter().position(|b| b.first() != Some(&1)) {
@@ -539,11 +538,5 @@ fn resume_on(
             },
         });
     }
-    let (case, checkpoint) = state?.resumable(dir)?;
-    if rank == 0 {
-        let (case, resume, w) = RunDir::resume_from(dir, case, checkpoint)?;
-        Ok((case, Saved::Resume(resume), Some(w)))
-    } else {
-        Ok((case, Saved::Checkpoint(checkpoint), None))
-    }
+    Ok(state?.resumable(dir)?)
 }

@@ -212,11 +212,71 @@ fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_history_of_one
     let pvtu = std::fs::read_to_string(out.join("final.pvtu")).unwrap();
     for k in 0..3 {
         let piece = format!("final/piece-{k}.vtu");
-        assert!(pvtu.contains(&format!("<Piece Source=\"{piece}\"/>")), "{pvtu}");
+        assert!(
+            pvtu.contains(&format!("<Piece Source=\"{piece}\"/>")),
+            "{pvtu}"
+        );
         let v = ldem_io::output::read_vtu(&std::fs::read(out.join(&piece)).unwrap()).unwrap();
         assert!(v.points > 0 && v.cells > 0, "{piece}");
     }
     assert!(!out.join("final.vtu").exists() && !out.join("final/piece-3.vtu").exists());
+}
+
+#[test]
+fn a_run_killed_on_three_ranks_none_holding_the_whole_resumes_on_two() {
+    // Every rank, rank 0 too, reads only its share of the checkpoint's files.
+    let tmp = tempfile::tempdir().unwrap();
+    let set = [
+        "--set",
+        "geometry.modules=[40,10,10]",
+        "--set",
+        "run.end_time=2e-3",
+        "--set",
+        "run.stop_at_failure=false",
+        "--set",
+        "run.checkpoint_every=\"100 steps\"",
+        "--set",
+        "output.samples=100",
+        "--set",
+        "output.vtk_pieces=true",
+        "--set",
+        "output.plots=false",
+    ];
+    let one = tmp.path().join("one");
+    let o = ldem()
+        .args(["run", "-q", "--out"])
+        .arg(&one)
+        .args(set)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let out = tmp.path().join("killed");
+    let mut c = mpirun(3);
+    c.args(["run", "-q", "-j", "1", "--out"])
+        .arg(&out)
+        .args(set);
+    killed_after_checkpoint(c, &out, 3);
+    let mut c = mpirun(2);
+    c.args(["run", "-q", "-j", "1", "--resume"]).arg(&out);
+    run_ok(c);
+    let kept = |d: &Path| {
+        files(d)
+            .into_iter()
+            .filter(|(f, _)| !f.starts_with("final"))
+            .collect::<Vec<_>>()
+    };
+    let (a, b) = (kept(&one), kept(&out));
+    assert_eq!(a.len(), b.len());
+    for ((f, x), (g, y)) in a.iter().zip(&b) {
+        assert_eq!(f, g);
+        assert!(x == y, "{f} differs");
+    }
+    let r = std::fs::read_to_string(out.join("ranks.json")).unwrap();
+    assert!(
+        r.contains("\"rank_0_holds_the_whole_lattice\": false"),
+        "{r}"
+    );
+    assert!(out.join("final/piece-1.vtu").is_file() && out.join("final.pvtu").is_file());
 }
 
 #[test]
@@ -281,33 +341,8 @@ fn a_run_killed_on_two_ranks_resumes_on_three_with_the_bytes_of_one_process() {
     let mut c = mpirun(2);
     c.args(["run", "-q", "-j", "1", "--out"])
         .arg(&out)
-        .args(set)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null());
-    let mut job = c.spawn().unwrap();
-    // Killed (the whole job, without warning) once it has a checkpoint past the first.
-    let start = Instant::now();
-    while checkpoint_step(&out).is_none_or(|s| s < 200) {
-        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint");
-        assert!(
-            job.try_wait().unwrap().is_none(),
-            "the run ended before it was killed"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    // Every rank killed without warning; mpirun then ends.
-    for rank in 0..2 {
-        if let Some(p) = rank_pid(&out, rank) {
-            let _ = Command::new("kill").args(["-9", &p.to_string()]).status();
-        }
-    }
-    let t = Instant::now();
-    while job.try_wait().unwrap().is_none() {
-        assert!(t.elapsed() < Duration::from_secs(60), "mpirun still runs");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let step = checkpoint_step(&out).unwrap();
-    assert!(step >= 200, "checkpoint at step {step}");
+        .args(set);
+    let step = killed_after_checkpoint(c, &out, 2);
     // The checkpoint is a manifest and a file per rank, of its step only (an older one may
     // be left only by a kill between the manifest and their removal).
     let manifest = std::fs::read(out.join("checkpoint.bin")).unwrap();
@@ -333,6 +368,39 @@ fn a_run_killed_on_two_ranks_resumes_on_three_with_the_bytes_of_one_process() {
     c.args(["run", "-q", "-j", "1", "--resume"]).arg(&out);
     run_ok(c);
     assert_same(&one, &out);
+}
+
+/// Runs `c` (an `mpirun` of `ranks` ranks writing into `out`) and kills every rank without
+/// warning once the run has a checkpoint past its first (at step 200 or later); mpirun then
+/// ends. The checkpoint's step.
+fn killed_after_checkpoint(mut c: Command, out: &Path, ranks: usize) -> u64 {
+    let mut job = c
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while checkpoint_step(out).is_none_or(|s| s < 200) {
+        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint");
+        assert!(
+            job.try_wait().unwrap().is_none(),
+            "the run ended before it was killed"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for rank in 0..ranks {
+        if let Some(p) = rank_pid(out, rank) {
+            let _ = Command::new("kill").args(["-9", &p.to_string()]).status();
+        }
+    }
+    let t = Instant::now();
+    while job.try_wait().unwrap().is_none() {
+        assert!(t.elapsed() < Duration::from_secs(60), "mpirun still runs");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let step = checkpoint_step(out).unwrap();
+    assert!(step >= 200, "checkpoint at step {step}");
+    step
 }
 
 fn copy_dir(from: &Path, to: &Path) {

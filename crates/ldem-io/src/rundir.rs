@@ -303,7 +303,27 @@ impl RunDir {
     pub fn resume_from(
         dir: &Path,
         case: Case,
+        ck: Checkpoint,
+    ) -> Result<(Case, Resume, RunDir), Error> {
+        RunDir::resume_with(dir, case, ck, |ck| ck.into_resume(dir))
+    }
+
+    /// [`RunDir::resume_from`] for part 0 of a run in parts that holds only its share `part`:
+    /// of a run in parts' files it reads only its share ([`Checkpoint::into_resume_own`]).
+    pub fn resume_share_from(
+        dir: &Path,
+        case: Case,
+        ck: Checkpoint,
+        part: &ldem_core::part::Part,
+    ) -> Result<(Case, Resume, RunDir), Error> {
+        RunDir::resume_with(dir, case, ck, |ck| ck.into_resume_own(dir, part))
+    }
+
+    fn resume_with(
+        dir: &Path,
+        case: Case,
         mut ck: Checkpoint,
+        load: impl FnOnce(Checkpoint) -> Result<Resume, Error>,
     ) -> Result<(Case, Resume, RunDir), Error> {
         let step = ck.solver.step();
         let (frame_every, frames, events_bytes) = (
@@ -313,7 +333,7 @@ impl RunDir {
         );
         // The state first (a run in parts' files read and checked), so that nothing is
         // changed if it cannot be.
-        let resume = ck.into_resume(dir)?;
+        let resume = load(ck)?;
         let lock = DirLock::acquire(dir)?;
         output::remove_stale_temporaries(dir);
         output::remove_stale_temporaries(&dir.join("frames"));
