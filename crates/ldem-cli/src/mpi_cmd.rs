@@ -538,5 +538,5 @@ fn resume_on(
             },
         });
     }
-    Ok(state?.resumable(dir)?)
+    state?.resumable(dir).map_err(Into::into)
 }
