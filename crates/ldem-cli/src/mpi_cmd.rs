@@ -538,5 +538,5 @@ fn resume_on(
             },
         });
     }
-    state?.resumable(dir).map_err(Into::into)
+    state?.resumable(dir)
 }
