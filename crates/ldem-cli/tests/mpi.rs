@@ -159,7 +159,8 @@ fn a_run_on_two_and_three_ranks_writes_the_bytes_of_one_process() {
 #[test]
 fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_history_of_one_process() {
     // The final state in pieces and no picture of the final lattice: no output needs the
-    // whole lattice, so rank 0 prepares and holds only its share, as the others do.
+    // whole lattice, so rank 0 prepares and holds only its share, as the others do; the
+    // events' records come from the ranks that own their bars.
     let tmp = tempfile::tempdir().unwrap();
     let args = [
         &VARIED[..10],
@@ -168,6 +169,8 @@ fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_history_of_one
             "output.vtk_pieces=true",
             "--set",
             "output.plots=false",
+            "--set",
+            "output.events=true",
         ],
     ]
     .concat();
@@ -197,7 +200,9 @@ fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_history_of_one
         assert_eq!(f, g);
         assert!(x == y, "{f} differs");
     }
-    assert!(a.iter().any(|f| f.0 == "history.csv") && a.iter().any(|f| f.0 == "summary.json"));
+    for name in ["history.csv", "summary.json", "events.csv"] {
+        assert!(a.iter().any(|f| f.0 == name), "{name}");
+    }
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("ranks.json")).unwrap()).unwrap();
     assert_eq!(r["rank_0_holds_the_whole_lattice"], false);

@@ -19,8 +19,8 @@
 use crate::experiment::{Experiment, Stepping};
 use crate::model::{BarTable, Model};
 use crate::solver::{
-    BarEvent, BarEventKind, BarSums, DAMAGED_CHUNK, ForceSum, Loading, NODE_BLOCK, ShareMut,
-    Solver, SolverError, SolverState, StepReport, reactions_of, split_nodes,
+    BarEvent, BarEventKind, BarSums, DAMAGED_CHUNK, EventPlace, ForceSum, Loading, NODE_BLOCK,
+    ShareMut, Solver, SolverError, SolverState, StepReport, reactions_of, split_nodes,
 };
 use rayon::prelude::*;
 use std::sync::mpsc::{Receiver, Sender, channel};
@@ -264,6 +264,9 @@ pub struct PartStep {
     /// Each event's bar state after the step, `(secant, eps_max)` (a catalogue of the events
     /// needs it).
     pub states: Vec<(f64, f64)>,
+    /// Each event's place ([`Solver::event_place`], the catalogue's record of it), computed
+    /// by the part that owns the bar (a run in parts; empty from [`Solver::step_part`]).
+    pub places: Vec<EventPlace>,
     /// The constrained own nodes' force sums: the whole loading's constraint index and the sum.
     pub held: Vec<(u32, ForceSum)>,
     /// On a sampled step, the fracture energy of each damaged own bar, in bar order.
@@ -277,8 +280,8 @@ impl PartStep {
     /// The step as bytes (little-endian; floats by their bits), for a transport.
     pub fn encode(&self) -> Vec<u8> {
         let mut b = Vec::with_capacity(
-            48 + 8 * (self.kinetic.len() + self.elastic.len() + self.fracture.len())
-                + 21 * self.events.len()
+            56 + 8 * (self.kinetic.len() + self.elastic.len() + self.fracture.len())
+                + 61 * self.events.len()
                 + 36 * self.held.len(),
         );
         for n in [
@@ -287,6 +290,7 @@ impl PartStep {
             self.events.len(),
             self.held.len(),
             self.fracture.len(),
+            self.places.len(),
         ] {
             b.extend_from_slice(&(n as u64).to_le_bytes());
         }
@@ -313,13 +317,18 @@ impl PartStep {
         for v in &self.fracture {
             b.extend_from_slice(&v.to_bits().to_le_bytes());
         }
+        for p in &self.places {
+            for v in p.position.iter().chain([&p.dissipated, &p.released]) {
+                b.extend_from_slice(&v.to_bits().to_le_bytes());
+            }
+        }
         b
     }
 
     /// A step from [`PartStep::encode`]'s bytes.
     pub fn decode(bytes: &[u8]) -> Result<PartStep, PartError> {
         let mut r = Reader { b: bytes, at: 0 };
-        let mut n = [0usize; 5];
+        let mut n = [0usize; 6];
         for v in &mut n {
             *v = r.u64()? as usize;
         }
@@ -351,6 +360,13 @@ impl PartStep {
             s.held.push((k, f));
         }
         s.fracture = (0..n[4]).map(|_| r.f64()).collect::<Result<_, _>>()?;
+        for _ in 0..n[5] {
+            s.places.push(EventPlace {
+                position: [r.f64()?, r.f64()?, r.f64()?],
+                dissipated: r.f64()?,
+                released: r.f64()?,
+            });
+        }
         if r.at != bytes.len() {
             return Err(PartError::Damaged(format!(
                 "{} bytes left over of {}",
@@ -671,6 +687,8 @@ pub struct Distributed<T: Transport> {
     transport: T,
     /// The bar states after the last step of its report's events, in their order.
     event_states: Vec<(f64, f64)>,
+    /// The places of the last step's report's events, in their order.
+    event_places: Vec<EventPlace>,
 }
 
 impl<T: Transport> Distributed<T> {
@@ -746,6 +764,7 @@ impl<T: Transport> Distributed<T> {
             assembly: Assembly::new(loading.clone(), dt, damping),
             transport,
             event_states: Vec::new(),
+            event_places: Vec::new(),
         })
     }
 
@@ -841,15 +860,27 @@ impl<T: Transport> Distributed<T> {
 
     /// One step: the part's, the halo exchanged, the report combined from every part's.
     pub fn try_step(&mut self, sample: bool) -> Result<StepReport, PartError> {
-        let mine = self.step_exchanging(sample);
+        let mut mine = self.step_exchanging(sample);
+        // The own events' places, from the own bars' constants and states.
+        let base = self.solver.bar_base();
+        mine.places = mine
+            .events
+            .iter()
+            .map(|e| {
+                let b = (e.bar as usize).wrapping_sub(base);
+                self.solver.event_place(b, e.kind)
+            })
+            .collect();
         let all = self.transport.all_gather(mine.encode());
         let steps = all
             .iter()
             .map(|b| PartStep::decode(b))
             .collect::<Result<Vec<_>, _>>()?;
         self.event_states.clear();
+        self.event_places.clear();
         for s in &steps {
             self.event_states.extend_from_slice(&s.states);
+            self.event_places.extend_from_slice(&s.places);
         }
         Ok(self.assembly.combine(&steps, sample))
     }
@@ -858,6 +889,12 @@ impl<T: Transport> Distributed<T> {
     /// in the report's order.
     pub fn event_states(&self) -> &[(f64, f64)] {
         &self.event_states
+    }
+
+    /// The place of each of the last step's report's events ([`Solver::event_place`], from the
+    /// part that owns its bar), in the report's order.
+    pub fn event_places(&self) -> &[EventPlace] {
+        &self.event_places
     }
 }
 

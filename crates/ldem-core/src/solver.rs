@@ -156,6 +156,17 @@ pub struct BarEvent {
     pub kind: BarEventKind,
 }
 
+/// Where a bar event happened and what it cost, as a catalogue of the events records it
+/// (`docs/model.md` §11): the bar's midpoint in the reference configuration \[m\], the
+/// fracture energy it has dissipated so far \[J\] and, for a break, the elastic energy it held
+/// at its peak and released, `EA eps_p^2 l0 / 2` \[J\] (0 for a peak).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EventPlace {
+    pub position: [f64; 3],
+    pub dissipated: f64,
+    pub released: f64,
+}
+
 /// Energies at a sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Energies {
@@ -720,6 +731,27 @@ impl Solver {
     pub fn previous_positions(&self) -> &[[f64; 3]] {
         &self.x_next
     }
+    /// The [`EventPlace`] of an event of kind `kind` of bar `b`, from the bar's state now.
+    pub fn event_place(&self, b: usize, kind: BarEventKind) -> EventPlace {
+        let m = &self.model;
+        let p = m.params(b);
+        let [i, j] = m.ends[b];
+        let (xi, xj) = (m.positions[i as usize], m.positions[j as usize]);
+        let l0 = m.l0(b);
+        EventPlace {
+            position: [
+                0.5 * (xi[0] + xj[0]),
+                0.5 * (xi[1] + xj[1]),
+                0.5 * (xi[2] + xj[2]),
+            ],
+            dissipated: law::dissipated(&p, &self.bar_state(b), l0),
+            released: match kind {
+                BarEventKind::Peak => 0.0,
+                BarEventKind::Break => law::elastic(p.ea * p.eps_p, p.eps_p, l0),
+            },
+        }
+    }
+
     /// Bar state of bar `b`.
     pub fn bar_state(&self, b: usize) -> BarState {
         BarState {
@@ -957,6 +989,12 @@ impl Solver {
         std::mem::swap(&mut self.x, &mut self.x_next);
         self.step += 1;
         out
+    }
+
+    /// `global = local + bar_base` (wrapping) for the own bars: a part's offset of its own
+    /// bars' indices in the whole lattice (0 for a whole lattice).
+    pub fn bar_base(&self) -> usize {
+        self.bar_base
     }
 
     /// The own nodes (all of them for a whole lattice).

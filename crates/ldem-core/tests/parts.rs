@@ -12,7 +12,7 @@ use ldem_core::experiment::{
 use ldem_core::model::BarFields;
 use ldem_core::model::Model;
 use ldem_core::part::{self, Channels, Distributed, HaloPlan, PartError, PartStep};
-use ldem_core::solver::{BarEvent, BarEventKind, NODE_BLOCK, Solver, StepReport};
+use ldem_core::solver::{BarEvent, BarEventKind, EventPlace, NODE_BLOCK, Solver, StepReport};
 use ldem_core::tension::TensionSetup;
 use ldem_core::timestep;
 use std::f64::consts::PI;
@@ -178,6 +178,18 @@ fn a_part_step_reads_back_as_it_was_written_and_damaged_bytes_are_refused() {
         held: vec![(3, [1.0, 2.0, 3.0, f64::NAN])],
         states: vec![(1.0, 2e-4), (0.0, 1e-3)],
         fracture: vec![0.125, 1e-300],
+        places: vec![
+            EventPlace {
+                position: [0.5, -1.25, 3.0],
+                dissipated: 1e-9,
+                released: 0.0,
+            },
+            EventPlace {
+                position: [2.0, 0.0, -0.0],
+                dissipated: 2e-9,
+                released: 3e-9,
+            },
+        ],
         damaged: 12,
         broken: 4,
     };

@@ -13,8 +13,7 @@
 //!   of a quasi-brittle specimen before failure are a fraction of a module).
 
 use crate::run::{BarEvents, Observer};
-use ldem_core::law;
-use ldem_core::solver::{BarEvent, BarEventKind, Solver};
+use ldem_core::solver::{BarEvent, BarEventKind, EventPlace};
 
 /// One bar event.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -34,30 +33,17 @@ pub struct BarRecord {
     pub released: f64,
 }
 
-/// The record of `event` in the step `step` from time `time`, from the solver after that
-/// step.
-pub fn record(step: u64, time: f64, event: BarEvent, solver: &Solver) -> BarRecord {
-    let m = solver.model();
-    let b = event.bar as usize;
-    let p = m.params(b);
-    let [i, j] = m.ends[b];
-    let (xi, xj) = (m.positions[i as usize], m.positions[j as usize]);
-    let l0 = m.l0(b);
+/// The record of `event` in the step `step` from time `time`, at its place `place`
+/// ([`ldem_core::solver::Solver::event_place`], from the solver after that step).
+pub fn record(step: u64, time: f64, event: BarEvent, place: EventPlace) -> BarRecord {
     BarRecord {
         step,
         time,
         kind: event.kind,
         bar: event.bar,
-        position: [
-            0.5 * (xi[0] + xj[0]),
-            0.5 * (xi[1] + xj[1]),
-            0.5 * (xi[2] + xj[2]),
-        ],
-        dissipated: law::dissipated(&p, &solver.bar_state(b), l0),
-        released: match event.kind {
-            BarEventKind::Peak => 0.0,
-            BarEventKind::Break => law::elastic(p.ea * p.eps_p, p.eps_p, l0),
-        },
+        position: place.position,
+        dissipated: place.dissipated,
+        released: place.released,
     }
 }
 
@@ -66,7 +52,8 @@ pub fn records<'a>(events: &'a BarEvents<'a>) -> impl Iterator<Item = BarRecord>
     events
         .events
         .iter()
-        .map(|&e| record(events.step, events.time, e, events.solver))
+        .zip(events.places)
+        .map(|(&e, &p)| record(events.step, events.time, e, p))
 }
 
 /// An observer that keeps the whole catalogue in memory (a run directory streams it to

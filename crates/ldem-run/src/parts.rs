@@ -192,18 +192,21 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
     }
 
     fn bar_events(&mut self, step: u64, time: f64, events: &[BarEvent], d: &Distributed<T>) {
-        let Some(whole) = &mut self.whole else {
+        if !self.here {
             return;
-        };
+        }
         // The event bars' new states into the copy, so that the observer reads them there.
-        for (e, &(secant, eps_max)) in events.iter().zip(d.event_states()) {
-            whole.set_bar_state(e.bar as usize, BarState { secant, eps_max });
+        if let Some(whole) = &mut self.whole {
+            for (e, &(secant, eps_max)) in events.iter().zip(d.event_states()) {
+                whole.set_bar_state(e.bar as usize, BarState { secant, eps_max });
+            }
         }
         self.observer.bar_events(&BarEvents {
             step,
             time,
             events,
-            solver: whole,
+            places: d.event_places(),
+            solver: self.whole.as_ref(),
         });
     }
 }
@@ -261,8 +264,6 @@ pub fn whole_needed(case: &Case) -> Option<String> {
         Some("output.plots draws the final lattice (set output.plots = false)".into())
     } else if o.frames > 0 {
         Some("output.frames writes frames of the whole lattice".into())
-    } else if o.events {
-        Some("output.events records the bar events at part 0".into())
     } else if case.run.time_step_bound == ldem_case::case::TimeStepBound::Power {
         Some("run.time_step_bound = \"power\" iterates over the whole lattice".into())
     } else {

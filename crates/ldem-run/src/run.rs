@@ -7,7 +7,7 @@ use ldem_case::{Case, Error, Prepared, prepare, sampling};
 use ldem_core::experiment::{
     self, Event, Monitor, Responses, RunState, Sample, Sampling, StopReason as LoopStop, TestKind,
 };
-use ldem_core::solver::{BarEvent, Solver, SolverState};
+use ldem_core::solver::{BarEvent, EventPlace, Solver, SolverState};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -165,8 +165,11 @@ pub struct BarEvents<'a> {
     pub time: f64,
     /// The bars, in increasing bar order.
     pub events: &'a [BarEvent],
-    /// The solver after the step (the bars' new states).
-    pub solver: &'a Solver,
+    /// Each event's place and energies ([`Solver::event_place`]), in the events' order.
+    pub places: &'a [EventPlace],
+    /// The solver after the step (the bars' new states); `None` in a run in parts whose
+    /// part 0 holds only its share.
+    pub solver: Option<&'a Solver>,
 }
 
 /// No observer.
@@ -540,11 +543,16 @@ impl<O: Observer> Monitor for Loop<'_, O> {
     }
 
     fn bar_events(&mut self, step: u64, time: f64, events: &[BarEvent], solver: &Solver) {
+        let places: Vec<EventPlace> = events
+            .iter()
+            .map(|e| solver.event_place(e.bar as usize, e.kind))
+            .collect();
         self.observer.bar_events(&BarEvents {
             step,
             time,
             events,
-            solver,
+            places: &places,
+            solver: Some(solver),
         });
     }
 }

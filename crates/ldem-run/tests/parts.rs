@@ -1,6 +1,8 @@
 //! A run in parts (`ldem_run::run_in_parts`, parts on threads here, MPI ranks in `ldem`) gives
 //! the run of one process: its rows, responses, event catalogue and final state, its
-//! observer's view of the state where it asks for it, and a resume from a checkpoint.
+//! observer's view of the state where it asks for it, and a resume from a checkpoint; with no
+//! part holding the whole lattice, the same rows, responses and catalogue, and pieces of the
+//! final state.
 
 use ldem_core::part::{self, Channels};
 use ldem_core::solver::SolverState;
@@ -255,8 +257,9 @@ fn a_run_whose_parts_all_hold_only_their_share_is_the_run_of_one_process() {
     // No part holds the whole lattice: the parts compute the time step together, part 0's
     // observer sees no solver, and each part writes its piece of the final state.
     let case = case();
-    let (want, _) = one_process(&case, None);
+    let (want, ww) = one_process(&case, None);
     let whole = want.solver.as_ref().unwrap();
+    assert!(ww.catalogue.records.len() > 50);
     for parts in [2, 3] {
         let handles: Vec<_> = part::channels(parts)
             .into_iter()
@@ -297,6 +300,12 @@ fn a_run_whose_parts_all_hold_only_their_share_is_the_run_of_one_process() {
                 assert!(
                     r.solver.is_none() && w.states.is_empty(),
                     "{what}: no whole"
+                );
+                // The events' records from the parts that own their bars.
+                assert_eq!(
+                    records(&w.catalogue),
+                    records(&ww.catalogue),
+                    "{what}: events"
                 );
                 let names: Vec<String> = (0..parts).map(|k| format!("piece-{k}")).collect();
                 assert_eq!(r.pieces, names, "{what}: the pieces");
