@@ -350,6 +350,12 @@ pub fn check(a: CheckArgs) -> Result<(), CliError> {
             "{}",
             parts_text(parts.as_ref().map_err(|e| CliError::Usage(e.clone()))?)
         );
+        match ldem_run::whole_needed(&case) {
+            Some(why) => println!("  rank 0 also holds a copy of the whole lattice: {why}"),
+            None => {
+                println!("  no rank holds the whole lattice: every output comes from the parts")
+            }
+        }
     }
     Ok(())
 }

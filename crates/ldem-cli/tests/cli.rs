@@ -1100,6 +1100,18 @@ fn check_shows_the_split_into_ranks_and_refuses_more_ranks_than_node_blocks() {
     };
     assert_eq!(next, total("nodes: "), "every node in one part");
     assert_eq!(bars, total("bars: "), "every bar in one part");
+    // The default case writes one final.vtu: rank 0 holds the whole lattice for it.
+    assert!(
+        text.contains("rank 0 also holds a copy of the whole lattice: output.vtk"),
+        "{text}"
+    );
+    let o = ldem()
+        .args(["check", "--ranks", "3", "--set", "output.vtk_pieces=true"])
+        .args(["--set", "output.plots=false"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(text.contains("no rank holds the whole lattice"), "{text}");
     let o = ldem()
         .args([
             "check",
