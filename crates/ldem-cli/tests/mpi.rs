@@ -160,17 +160,15 @@ fn a_run_on_two_and_three_ranks_writes_the_bytes_of_one_process() {
 fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_history_of_one_process() {
     // The final state in pieces and no picture of the final lattice: no output needs the
     // whole lattice, so rank 0 prepares and holds only its share, as the others do; the
-    // events' records come from the ranks that own their bars.
+    // events' records come from the ranks that own their bars, the frames are in pieces.
     let tmp = tempfile::tempdir().unwrap();
     let args = [
-        &VARIED[..10],
+        &VARIED[..],
         &[
             "--set",
             "output.vtk_pieces=true",
             "--set",
             "output.plots=false",
-            "--set",
-            "output.events=true",
         ],
     ]
     .concat();
@@ -188,10 +186,11 @@ fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_history_of_one
     let o = run_ok(c);
     let err = stderr_of(&o);
     assert!(err.contains("no rank holds the whole lattice"), "{err}");
+    // All but the pieces (one in one process, three here) and the parallel files over them.
     let kept = |d: &Path| {
         files(d)
             .into_iter()
-            .filter(|(f, _)| !f.starts_with("final"))
+            .filter(|(f, _)| !f.starts_with("final") && !f.starts_with("frames/"))
             .collect::<Vec<_>>()
     };
     let (a, b) = (kept(&one), kept(&out));
@@ -200,6 +199,18 @@ fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_history_of_one
         assert_eq!(f, g);
         assert!(x == y, "{f} differs");
     }
+    let pvd = std::fs::read_to_string(out.join("lattice.pvd")).unwrap();
+    let frame = pvd
+        .split("file=\"")
+        .nth(1)
+        .map(|f| f[..f.find('"').unwrap()].to_string());
+    let frame = frame.expect("frames");
+    let frame_pvtu = std::fs::read_to_string(out.join(&frame)).unwrap();
+    assert_eq!(
+        frame_pvtu.matches("<Piece Source=").count(),
+        3,
+        "{frame_pvtu}"
+    );
     for name in ["history.csv", "summary.json", "events.csv"] {
         assert!(a.iter().any(|f| f.0 == name), "{name}");
     }

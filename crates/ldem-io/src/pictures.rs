@@ -152,11 +152,14 @@ pub fn lattice(dir: &Path, title: &str, solver: &Solver) -> Result<(), Error> {
     write_svg_png(dir, "final", &svg)
 }
 
-/// A ParaView time series: `lattice.pvd` naming `frames/frame_NNNNN.vtu`.
+/// A ParaView time series: `lattice.pvd` naming `frames/frame_NNNNN.vtu`, or, in pieces
+/// (`output.vtk_pieces`), `frames/frame_NNNNN.pvtu` over `frames/frame_NNNNN/piece-K.vtu`.
 pub struct Frames {
     /// Steps between frames (doubles as the history's interval doubles).
     pub every: u64,
     written: Vec<(u64, f64)>,
+    /// The frames are parallel VTK files over pieces.
+    pieces: bool,
 }
 
 impl Frames {
@@ -170,6 +173,7 @@ impl Frames {
         Frames {
             every: every.max(1),
             written,
+            pieces: false,
         }
     }
 
@@ -178,11 +182,28 @@ impl Frames {
         Frames {
             every: every.max(1),
             written: Vec::new(),
+            pieces: false,
         }
     }
 
-    fn file(step: u64) -> String {
-        format!("frames/frame_{step:09}.vtu")
+    /// The frames in pieces (`true`) or as one file each.
+    pub fn in_pieces(mut self, pieces: bool) -> Frames {
+        self.pieces = pieces;
+        self
+    }
+
+    fn file(&self, step: u64) -> String {
+        frame_file(step, self.pieces)
+    }
+
+    /// Whether the frame of step `step` is written.
+    pub fn has(&self, step: u64) -> bool {
+        self.written.last().map(|w| w.0) == Some(step)
+    }
+
+    /// The folder of the pieces of frame `step` (relative to the run directory).
+    pub fn pieces_dir(step: u64) -> String {
+        format!("frames/frame_{step:09}")
     }
 
     /// Whether the state of the solver's last step is due as a frame and not yet written.
@@ -193,7 +214,8 @@ impl Frames {
         step.is_multiple_of(self.every) && self.written.last().map(|w| w.0) != Some(step)
     }
 
-    /// Writes the frame of the solver's last step (see [`crate::output::vtu`]), unless written.
+    /// Writes the frame of the solver's last step (see [`crate::output::vtu`]; in pieces, one
+    /// piece of the whole lattice, [`crate::output::vtu_whole_piece`]), unless written.
     pub fn write(&mut self, dir: &Path, solver: &Solver) -> Result<(), Error> {
         let Some(step) = solver.steps().checked_sub(1) else {
             return Ok(());
@@ -203,8 +225,41 @@ impl Frames {
         }
         let d = dir.join("frames");
         std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
-        write_atomic(&dir.join(Self::file(step)), &crate::output::vtu(solver))?;
+        if self.pieces {
+            let piece = format!("{}/piece-0.vtu", Self::pieces_dir(step));
+            let p = dir.join(Self::pieces_dir(step));
+            std::fs::create_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+            write_atomic(&dir.join(&piece), &crate::output::vtu_whole_piece(solver))?;
+            return self.write_pieces(dir, step, step as f64 * solver.dt(), &[piece]);
+        }
+        write_atomic(&dir.join(self.file(step)), &crate::output::vtu(solver))?;
         self.written.push((step, step as f64 * solver.dt()));
+        Ok(())
+    }
+
+    /// Writes the parallel VTK file of frame `step` at time `time` over its `pieces` (their
+    /// names relative to the run directory, every part's, written by the parts), unless
+    /// written.
+    pub fn write_pieces(
+        &mut self,
+        dir: &Path,
+        step: u64,
+        time: f64,
+        pieces: &[String],
+    ) -> Result<(), Error> {
+        if self.written.last().map(|w| w.0) == Some(step) {
+            return Ok(());
+        }
+        // The pieces' names relative to the frame's file, which lies in frames/.
+        let names: Vec<String> = pieces
+            .iter()
+            .map(|p| p.strip_prefix("frames/").unwrap_or(p).to_string())
+            .collect();
+        write_atomic(
+            &dir.join(self.file(step)),
+            crate::output::pvtu(&names).as_bytes(),
+        )?;
+        self.written.push((step, time));
         Ok(())
     }
 
@@ -216,7 +271,9 @@ impl Frames {
         self.written.retain(|&(s, _)| {
             let ok = s % keep == 0;
             if !ok {
-                let _ = std::fs::remove_file(dir.join(Self::file(s)));
+                let _ = std::fs::remove_file(dir.join(frame_file(s, false)));
+                let _ = std::fs::remove_file(dir.join(frame_file(s, true)));
+                let _ = std::fs::remove_dir_all(dir.join(Self::pieces_dir(s)));
             }
             ok
         });
@@ -233,10 +290,20 @@ impl Frames {
         for &(step, t) in &self.written {
             s.push_str(&format!(
                 "<DataSet timestep=\"{t:e}\" part=\"0\" file=\"{}\"/>\n",
-                Self::file(step)
+                self.file(step)
             ));
         }
         s.push_str("</Collection>\n</VTKFile>\n");
         write_atomic(&dir.join("lattice.pvd"), s.as_bytes())
+    }
+}
+
+/// The file of frame `step` (relative to the run directory): a parallel VTK file over pieces,
+/// or one VTU file.
+pub fn frame_file(step: u64, pieces: bool) -> String {
+    if pieces {
+        format!("frames/frame_{step:09}.pvtu")
+    } else {
+        format!("frames/frame_{step:09}.vtu")
     }
 }

@@ -98,6 +98,8 @@ pub struct RunDir {
     last_flush: Instant,
     frames: Option<Frames>,
     resumed_frames: Option<(u64, Vec<(u64, f64)>)>,
+    /// The run's time step (a frame's time, from its step).
+    dt: f64,
     extra_columns: Vec<String>,
     /// `events.csv`, with `output.events`.
     events: Option<EventsWriter>,
@@ -159,6 +161,7 @@ impl RunDir {
             last_flush: Instant::now(),
             frames: None,
             resumed_frames: None,
+            dt: f64::NAN,
             extra_columns: Vec::new(),
             events: None,
             error: None,
@@ -339,13 +342,21 @@ impl RunDir {
         output::remove_stale_temporaries(&dir.join("frames"));
         if let Ok(entries) = std::fs::read_dir(dir.join("frames")) {
             for e in entries.flatten() {
+                // A frame's file (`.vtu`, or `.pvtu` and the folder of its pieces).
                 let name = e.file_name().to_string_lossy().to_string();
-                let k = name
-                    .strip_prefix("frame_")
-                    .and_then(|n| n.strip_suffix(".vtu"))
-                    .and_then(|n| n.parse::<u64>().ok());
+                let stem = name.strip_prefix("frame_").map(|n| {
+                    n.strip_suffix(".vtu")
+                        .or_else(|| n.strip_suffix(".pvtu"))
+                        .unwrap_or(n)
+                });
+                let k = stem.and_then(|n| n.parse::<u64>().ok());
                 if k.is_some_and(|k| k >= step) {
-                    let _ = std::fs::remove_file(e.path());
+                    let p = e.path();
+                    let _ = if p.is_dir() {
+                        std::fs::remove_dir_all(&p)
+                    } else {
+                        std::fs::remove_file(&p)
+                    };
                 }
             }
         }
@@ -423,12 +434,11 @@ impl RunDir {
                     write_atomic(&dir.join(PVTU), output::pvtu(pieces).as_bytes())?
                 }
                 (Some(s), []) if case.output.vtk_pieces => {
-                    let piece = write_piece_into(&dir, 0, &output::vtu_whole_piece(s)).map_err(
-                        |message| Error::Io {
+                    let piece = write_named_piece(&dir, PIECES_DIR, 0, &output::vtu_whole_piece(s))
+                        .map_err(|message| Error::Io {
                             path: dir.join(PIECES_DIR).display().to_string(),
                             message,
-                        },
-                    )?;
+                        })?;
                     write_atomic(&dir.join(PVTU), output::pvtu(&[piece]).as_bytes())?
                 }
                 (Some(s), []) => write_atomic(&dir.join("final.vtu"), &output::vtu(s))?,
@@ -440,8 +450,16 @@ impl RunDir {
             }
         }
         if let Some(frames) = &mut self.frames {
-            if let Some(s) = solver {
-                frames.write(&dir, s)?;
+            // The last step's frame: from the solver, or over the parts' pieces.
+            match (solver, result.responses.steps.checked_sub(1)) {
+                (Some(s), _) => frames.write(&dir, s)?,
+                (None, Some(step)) if !result.frame_pieces.is_empty() => frames.write_pieces(
+                    &dir,
+                    step,
+                    step as f64 * result.dt,
+                    &result.frame_pieces,
+                )?,
+                _ => {}
             }
             frames.finish(&dir)?;
         }
@@ -548,23 +566,35 @@ impl PartDir {
 pub const PVTU: &str = "final.pvtu";
 pub const PIECES_DIR: &str = "final";
 
-/// Writes piece `index` of a final state (`final/piece-K.vtu`): its name relative to the run
-/// directory `dir`, or what went wrong.
-fn write_piece_into(dir: &Path, index: usize, bytes: &[u8]) -> Result<String, String> {
-    let name = format!("{PIECES_DIR}/piece-{index}.vtu");
-    let folder = dir.join(PIECES_DIR);
-    std::fs::create_dir_all(&folder).map_err(|e| format!("{}: {e}", folder.display()))?;
+/// Writes a part's piece of the final state (`final/piece-K.vtu`) or of a frame
+/// (`frames/frame_STEP/piece-K.vtu`) into the run directory `dir`: its name relative to `dir`,
+/// or what went wrong.
+fn write_piece_into(dir: &Path, piece: &ldem_run::Piece<'_>) -> Result<String, String> {
+    let folder = match piece.frame {
+        Some(step) => Frames::pieces_dir(step),
+        None => PIECES_DIR.to_string(),
+    };
+    write_named_piece(dir, &folder, piece.index, &output::vtu_piece(piece))
+}
+
+/// Writes `bytes` as piece `index` in the folder `folder` of `dir`: its name relative to
+/// `dir`.
+fn write_named_piece(
+    dir: &Path,
+    folder: &str,
+    index: usize,
+    bytes: &[u8],
+) -> Result<String, String> {
+    let name = format!("{folder}/piece-{index}.vtu");
+    let at = dir.join(folder);
+    std::fs::create_dir_all(&at).map_err(|e| format!("{}: {e}", at.display()))?;
     write_atomic(&dir.join(&name), bytes).map_err(|e| e.to_string())?;
     Ok(name)
 }
 
 impl Observer for PartDir {
     fn write_piece(&mut self, piece: &ldem_run::Piece<'_>) -> Option<Result<String, String>> {
-        Some(write_piece_into(
-            &self.dir,
-            piece.index,
-            &output::vtu_piece(piece),
-        ))
+        Some(write_piece_into(&self.dir, piece))
     }
 
     fn save_part(
@@ -591,6 +621,7 @@ fn save_part_into(
 impl Observer for RunDir {
     fn started(&mut self, info: &RunInfo) {
         self.extra_columns = info.extra_columns.clone();
+        self.dt = info.dt;
         if self.case.output.frames > 0 {
             // Frames at every `ratio`-th history row, thinned with the history.
             let ratio = self
@@ -599,10 +630,13 @@ impl Observer for RunDir {
                 .samples
                 .div_ceil(self.case.output.frames.max(1))
                 .max(1);
-            self.frames = Some(match self.resumed_frames.take() {
-                Some((every, written)) => Frames::resumed(every, written),
-                None => Frames::new(info.sampling.every * ratio),
-            });
+            self.frames = Some(
+                match self.resumed_frames.take() {
+                    Some((every, written)) => Frames::resumed(every, written),
+                    None => Frames::new(info.sampling.every * ratio),
+                }
+                .in_pieces(self.case.output.vtk_pieces),
+            );
         }
     }
 
@@ -630,26 +664,47 @@ impl Observer for RunDir {
         self.case.output.vtk && self.case.output.vtk_pieces
     }
 
+    fn frame_pieces_due(&mut self, steps: u64) -> bool {
+        self.case.output.vtk_pieces && self.frames.as_ref().is_some_and(|f| f.due(steps))
+    }
+
+    fn last_frame_pieces_due(&mut self, steps: u64) -> bool {
+        self.case.output.vtk_pieces
+            && self
+                .frames
+                .as_ref()
+                .is_some_and(|f| steps.checked_sub(1).is_some_and(|s| !f.has(s)))
+    }
+
     fn write_piece(&mut self, piece: &ldem_run::Piece<'_>) -> Option<Result<String, String>> {
-        Some(write_piece_into(
-            &self.dir,
-            piece.index,
-            &output::vtu_piece(piece),
-        ))
+        Some(write_piece_into(&self.dir, piece))
     }
 
     fn step(&mut self, s: &Step<'_>) -> bool {
         if self.error.is_some() {
             return false;
         }
-        // The frame of the last step first, so that a checkpoint lists it.
+        // The frame of the last step first, so that a checkpoint lists it: from the solver,
+        // or over the pieces the parts wrote.
         if let Some(fr) = &mut self.frames
             && fr.due(s.steps)
-            && let Some(solver) = s.solver
-            && let Err(e) = fr.write(&self.dir, solver)
         {
-            self.error = Some(e);
-            return false;
+            let written = match (s.solver, &s.pieces) {
+                (Some(solver), _) => fr.write(&self.dir, solver),
+                (None, Some(Ok(pieces))) => {
+                    let step = s.steps - 1;
+                    fr.write_pieces(&self.dir, step, step as f64 * self.dt, pieces)
+                }
+                (None, Some(Err(e))) => Err(Error::Io {
+                    path: self.dir.join("frames").display().to_string(),
+                    message: e.clone(),
+                }),
+                (None, None) => Ok(()),
+            };
+            if let Err(e) = written {
+                self.error = Some(e);
+                return false;
+            }
         }
         if s.in_parts {
             // A run in parts: the parts saved their files when this observer said a

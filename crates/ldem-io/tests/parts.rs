@@ -2,6 +2,8 @@
 //! saves its own file through its observer (`RunDir` at part 0, `PartDir` at the others) and
 //! part 0 writes the manifest; a run stopped after it resumes in one process, or on another
 //! number of parts each reading only its share, with the results of the run never stopped.
+//! And the final state and frames of a run in parts written in pieces, none holding the whole
+//! lattice: put together, the files of one process.
 
 use ldem_core::part::{self, Channels};
 use ldem_io::{Checkpoint, PartDir, RunDir, checkpoint};
@@ -237,8 +239,10 @@ fn vtu_at(path: &Path) -> ldem_io::output::VtuArrays {
 /// `final.pvtu`'s pieces read back and put together by their `node` and `bar` ids: the arrays
 /// of the whole lattice's `final.vtu` (points and cells in the whole's order, connectivity in
 /// the whole's node indices), each value bit for bit as every piece that holds it has it.
-fn assemble(dir: &Path, nodes: usize, bars: usize) -> Vec<(String, Vec<u8>)> {
-    let pvtu = std::fs::read_to_string(dir.join("final.pvtu")).unwrap();
+fn assemble(pvtu: &Path, nodes: usize, bars: usize) -> Vec<(String, Vec<u8>)> {
+    // The pieces' paths are relative to the parallel file.
+    let dir = pvtu.parent().unwrap();
+    let pvtu = std::fs::read_to_string(pvtu).unwrap();
     let sources: Vec<&str> = pvtu
         .split("<Piece Source=\"")
         .skip(1)
@@ -311,17 +315,41 @@ fn assemble(dir: &Path, nodes: usize, bars: usize) -> Vec<(String, Vec<u8>)> {
 fn the_final_state_in_pieces_is_the_whole_final_vtu_and_no_part_holds_the_whole() {
     let mut case = case();
     case.output.vtk = true;
+    case.output.frames = 4;
     case.run.checkpoint_every = ldem_case::case::CheckpointEvery::Seconds(0.0);
     let tmp = tempfile::tempdir().unwrap();
     let whole_dir = tmp.path().join("one");
     let want = one_process_into(&case, &whole_dir);
     let whole = vtu_at(&whole_dir.join("final.vtu"));
     let (nn, nb) = (whole.points, whole.cells);
-    let want_arrays: Vec<(String, Vec<u8>)> = whole
-        .arrays
-        .iter()
-        .map(|a| (a.0.clone(), a.3.clone()))
+    let arrays_of = |v: &ldem_io::output::VtuArrays| -> Vec<(String, Vec<u8>)> {
+        v.arrays
+            .iter()
+            .map(|a| (a.0.clone(), a.3.clone()))
+            .collect()
+    };
+    let want_arrays = arrays_of(&whole);
+    // The frames: lattice.pvd's steps and times, each frame's arrays.
+    let pvd = |d: &Path| std::fs::read_to_string(d.join("lattice.pvd")).unwrap();
+    let want_pvd = pvd(&whole_dir);
+    let frames: Vec<String> = want_pvd
+        .split("file=\"")
+        .skip(1)
+        .map(|f| f[..f.find('"').unwrap()].to_string())
         .collect();
+    assert!(frames.len() >= 4, "{want_pvd}");
+    let frames_match = |d: &Path, what: &str| {
+        assert_eq!(
+            pvd(d),
+            want_pvd.replace(".vtu\"", ".pvtu\""),
+            "{what}: lattice.pvd"
+        );
+        for f in &frames {
+            let want = arrays_of(&vtu_at(&whole_dir.join(f)));
+            let got = assemble(&d.join(f.replace(".vtu", ".pvtu")), nn, nb);
+            assert_eq!(got, want, "{what}: {f}");
+        }
+    };
     let history = |d: &Path| std::fs::read(d.join("history.csv")).unwrap();
     case.output.vtk_pieces = true;
     // One process: one piece, the whole lattice.
@@ -329,10 +357,11 @@ fn the_final_state_in_pieces_is_the_whole_final_vtu_and_no_part_holds_the_whole(
     one_process_into(&case, &one_dir);
     assert!(!one_dir.join("final.vtu").exists());
     assert_eq!(
-        assemble(&one_dir, nn, nb),
+        assemble(&one_dir.join("final.pvtu"), nn, nb),
         want_arrays,
         "one process, one piece"
     );
+    frames_match(&one_dir, "one process");
     for n in [2, 3] {
         let dir = tmp.path().join(format!("{n}"));
         let got = shares_into(&case, n, &dir);
@@ -344,7 +373,12 @@ fn the_final_state_in_pieces_is_the_whole_final_vtu_and_no_part_holds_the_whole(
             format!("{:?}", want.responses),
             "{n} parts"
         );
-        assert_eq!(assemble(&dir, nn, nb), want_arrays, "{n} parts: the pieces");
+        assert_eq!(
+            assemble(&dir.join("final.pvtu"), nn, nb),
+            want_arrays,
+            "{n} parts: the pieces"
+        );
+        frames_match(&dir, &format!("{n} parts"));
         let summary = |d: &Path| {
             let mut v: serde_json::Value =
                 serde_json::from_slice(&std::fs::read(d.join("summary.json")).unwrap()).unwrap();

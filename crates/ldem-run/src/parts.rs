@@ -22,18 +22,24 @@ struct Wish {
     stop: bool,
     state: bool,
     checkpoint: bool,
+    /// Every part writes its piece of a frame.
+    pieces: bool,
 }
 
 fn agree(t: &mut impl Transport, w: Wish) -> Wish {
     let all = t.all_gather_byte(
-        u8::from(w.stop) | (u8::from(w.state) << 1) | (u8::from(w.checkpoint) << 2),
+        u8::from(w.stop)
+            | (u8::from(w.state) << 1)
+            | (u8::from(w.checkpoint) << 2)
+            | (u8::from(w.pieces) << 3),
     );
-    // Part 0 (the observer's) decides whether the state is gathered and whether the parts
-    // checkpoint; any part may stop.
+    // Part 0 (the observer's) decides whether the state is gathered, whether the parts
+    // checkpoint and whether they write a frame's pieces; any part may stop.
     Wish {
         stop: all.iter().any(|&b| b & 1 != 0),
         state: all.first().is_some_and(|&b| b & 2 != 0),
         checkpoint: all.first().is_some_and(|&b| b & 4 != 0),
+        pieces: all.first().is_some_and(|&b| b & 8 != 0),
     }
 }
 
@@ -130,12 +136,15 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
             || self.error.is_some();
         let wants = self.whole.is_some() && self.observer.wants_state(steps, stopping);
         let checkpoint = self.here && self.observer.checkpoint_due(steps, stopping, state);
+        // Without a copy of the whole, a frame is written in pieces by every part.
+        let pieces = self.here && self.whole.is_none() && self.observer.frame_pieces_due(steps);
         let agreed = agree(
             d.transport(),
             Wish {
                 stop: stopping,
                 state: wants,
                 checkpoint,
+                pieces,
             },
         );
         let stopping = agreed.stop;
@@ -149,6 +158,9 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
         } else {
             None
         };
+        let frame = (agreed.pieces && steps > 0).then(|| {
+            write_pieces(d, &mut *self.observer, Some(steps - 1)).map_err(|e| e.to_string())
+        });
         let go = match self.here {
             true => self.observer.step(&Step {
                 steps,
@@ -159,6 +171,10 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
                 stopping,
                 in_parts: true,
                 saved: saved.as_ref().map(|r| r.as_ref().map_err(Clone::clone)),
+                pieces: frame.as_ref().map(|r| match r {
+                    Ok(names) => Ok(&names[..]),
+                    Err(e) => Err(e.clone()),
+                }),
             }),
             false => true,
         };
@@ -167,8 +183,7 @@ impl<O: Observer, T: Transport> Monitor<Distributed<T>> for PartsLoop<'_, O> {
             d.transport(),
             Wish {
                 stop: !go,
-                state: false,
-                checkpoint: false,
+                ..Wish::default()
             },
         )
         .stop;
@@ -262,8 +277,8 @@ pub fn whole_needed(case: &Case) -> Option<String> {
         )
     } else if o.plots {
         Some("output.plots draws the final lattice (set output.plots = false)".into())
-    } else if o.frames > 0 {
-        Some("output.frames writes frames of the whole lattice".into())
+    } else if o.frames > 0 && !o.vtk_pieces {
+        Some("output.frames writes each frame as one file (output.vtk_pieces = true writes a piece per rank)".into())
     } else if case.run.time_step_bound == ldem_case::case::TimeStepBound::Power {
         Some("run.time_step_bound = \"power\" iterates over the whole lattice".into())
     } else {
@@ -341,23 +356,20 @@ fn share(prepared: Preparation, index: usize, count: usize) -> Result<Share, Err
     }
 }
 
-/// Every part writes its piece of the final state through its observer (when part 0's asks
-/// for pieces, [`Observer::wants_pieces`]); part 0 gets every piece's file in part order, or
-/// the first failure.
+/// Every part writes its piece of the final state (`frame` `None`) or of the frame of step
+/// `frame` through its observer; part 0 gets every piece's file in part order, or the first
+/// failure (the others an empty list).
 fn write_pieces<T: Transport, O: Observer>(
     d: &mut Distributed<T>,
     observer: &mut O,
-    wanted: bool,
+    frame: Option<u64>,
 ) -> Result<Vec<String>, Error> {
-    let wanted = d.transport().all_gather_byte(u8::from(wanted));
-    if wanted.first() != Some(&1) {
-        return Ok(Vec::new());
-    }
     let velocities = d.piece_velocities();
     let count = d.parts.len();
     let piece = Piece {
         index: d.index,
         count,
+        frame,
         solver: &d.solver,
         part: &d.parts[d.index],
         velocities: &velocities,
@@ -390,6 +402,9 @@ pub struct Piece<'a> {
     /// The part, and the number of parts.
     pub index: usize,
     pub count: usize,
+    /// The step of the frame this piece belongs to (the solver's last step); `None` for the
+    /// final state.
+    pub frame: Option<u64>,
     /// The part's solver (its model's node `k` is the whole lattice's `part.base + k`; its
     /// bars `part.halo_bars..` are the whole's `part.bar_lo..part.bar_hi`): the positions
     /// `x_n` of every node of its model and the states of its bars are current.
@@ -514,12 +529,30 @@ fn run_parts_in_pool<T: Transport>(
     if gathers {
         lp.gather(&mut d);
     }
+    // Without a copy of the whole: the last step's frame (as a run in one process writes
+    // it at the end) and the final state in pieces, as part 0's observer asks.
+    let last = Stepping::steps(&d).checked_sub(1);
+    let ok = here && lp.error.is_none() && !gathers;
+    let frame = ok && last.is_some() && lp.observer.last_frame_pieces_due(Stepping::steps(&d));
     let wants_pieces = here && lp.error.is_none() && lp.observer.wants_pieces();
-    let pieces = write_pieces(&mut d, &mut *lp.observer, wants_pieces);
+    let wanted = d
+        .transport()
+        .all_gather_byte(u8::from(wants_pieces) | (u8::from(frame) << 1));
+    let wanted = wanted.first().copied().unwrap_or(0);
+    let frame_pieces = if wanted & 2 != 0 {
+        write_pieces(&mut d, &mut *lp.observer, last)
+    } else {
+        Ok(Vec::new())
+    };
+    let pieces = if wanted & 1 != 0 {
+        write_pieces(&mut d, &mut *lp.observer, None)
+    } else {
+        Ok(Vec::new())
+    };
     if let Some(e) = lp.error.take() {
         return Err(e);
     }
-    let pieces = pieces?;
+    let (pieces, frame_pieces) = (pieces?, frame_pieces?);
     if !here {
         return Ok(None);
     }
@@ -539,5 +572,6 @@ fn run_parts_in_pool<T: Transport>(
         },
     );
     r.pieces = pieces;
+    r.frame_pieces = frame_pieces;
     Ok(Some(r))
 }

@@ -80,6 +80,10 @@ pub struct Step<'a> {
     /// ([`Observer::checkpoint_due`]): every part's file as its observer saved it
     /// ([`Observer::save_part`]), or what went wrong.
     pub saved: Option<Result<&'a SavedParts, String>>,
+    /// A run in parts without a copy of the whole, at a step its observer said a frame is due
+    /// in pieces ([`Observer::frame_pieces_due`]): every part's piece of the frame of the last
+    /// step, as its observer wrote it, or what went wrong.
+    pub pieces: Option<Result<&'a [String], String>>,
 }
 
 /// A checkpoint of a run in parts: the step, the whole's work and damping, the lattice's
@@ -144,6 +148,18 @@ pub trait Observer {
     ) -> Option<Result<(String, u64, u64), String>> {
         None
     }
+    /// A run in parts whose part 0 holds only its share, part 0's observer, before
+    /// [`Observer::step`] at step `steps`: whether every part writes its piece of the state of
+    /// the last step then ([`Observer::write_piece`], [`Step::pieces`]): a frame.
+    fn frame_pieces_due(&mut self, _steps: u64) -> bool {
+        false
+    }
+    /// A run in parts whose part 0 holds only its share, part 0's observer, at the end after
+    /// `steps` steps: whether every part writes its piece of the last step's frame
+    /// ([`RunResult::frame_pieces`]).
+    fn last_frame_pieces_due(&mut self, _steps: u64) -> bool {
+        false
+    }
     /// A run in parts, part 0's observer, at the end: whether every part writes its piece of
     /// the final state ([`Observer::write_piece`]).
     fn wants_pieces(&mut self) -> bool {
@@ -205,6 +221,12 @@ impl<O: Observer + ?Sized> Observer for &mut O {
     ) -> Option<Result<(String, u64, u64), String>> {
         (**self).save_part(index, own, ranges)
     }
+    fn frame_pieces_due(&mut self, steps: u64) -> bool {
+        (**self).frame_pieces_due(steps)
+    }
+    fn last_frame_pieces_due(&mut self, steps: u64) -> bool {
+        (**self).last_frame_pieces_due(steps)
+    }
     fn wants_pieces(&mut self) -> bool {
         (**self).wants_pieces()
     }
@@ -257,6 +279,16 @@ impl<A: Observer, B: Observer> Observer for (A, B) {
         self.0
             .save_part(index, own, ranges)
             .or_else(|| self.1.save_part(index, own, ranges))
+    }
+    fn frame_pieces_due(&mut self, steps: u64) -> bool {
+        let a = self.0.frame_pieces_due(steps);
+        let b = self.1.frame_pieces_due(steps);
+        a || b
+    }
+    fn last_frame_pieces_due(&mut self, steps: u64) -> bool {
+        let a = self.0.last_frame_pieces_due(steps);
+        let b = self.1.last_frame_pieces_due(steps);
+        a || b
     }
     fn wants_pieces(&mut self) -> bool {
         let a = self.0.wants_pieces();
@@ -362,6 +394,9 @@ pub struct RunResult {
     /// A run in parts whose observer asked for pieces ([`Observer::wants_pieces`]): every
     /// part's piece of the final state, in part order, as its observer wrote it.
     pub pieces: Vec<String>,
+    /// Such a run whose observer asked for the last step's frame in pieces
+    /// ([`Observer::last_frame_pieces_due`]): every part's piece of it.
+    pub frame_pieces: Vec<String>,
     /// The material's peak strain.
     pub eps_p: f64,
     /// Time step \[s\] and the bound on the highest frequency it came from \[rad/s\].
@@ -525,6 +560,7 @@ impl<O: Observer> Monitor for Loop<'_, O> {
             stopping,
             in_parts: false,
             saved: None,
+            pieces: None,
         });
         go && !stopping
     }
@@ -706,6 +742,7 @@ pub(crate) fn run_result(
         solver: ran.solver,
         time_end: ran.time_end,
         pieces: Vec::new(),
+        frame_pieces: Vec::new(),
         eps_p: case.material().eps_p(),
         dt: info.dt,
         omega_bound: ran.omega_bound,
