@@ -157,21 +157,12 @@ fn a_run_on_two_and_three_ranks_writes_the_bytes_of_one_process() {
 }
 
 #[test]
-fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_history_of_one_process() {
-    // The final state in pieces and no picture of the final lattice: no output needs the
-    // whole lattice, so rank 0 prepares and holds only its share, as the others do; the
-    // events' records come from the ranks that own their bars, the frames are in pieces.
+fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_files_of_one_process() {
+    // The final state and the frames in pieces: no output needs the whole lattice, so rank 0
+    // prepares and holds only its share, as the others do; the events' records come from the
+    // ranks that own their bars, the final picture from the bars each gives to draw.
     let tmp = tempfile::tempdir().unwrap();
-    let args = [
-        &VARIED[..],
-        &[
-            "--set",
-            "output.vtk_pieces=true",
-            "--set",
-            "output.plots=false",
-        ],
-    ]
-    .concat();
+    let args = [&VARIED[..], &["--set", "output.vtk_pieces=true"]].concat();
     let one = tmp.path().join("one");
     let o = ldem()
         .args(["run", "-q", "-j", "2", "--out"])
@@ -190,7 +181,9 @@ fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_history_of_one
     let kept = |d: &Path| {
         files(d)
             .into_iter()
-            .filter(|(f, _)| !f.starts_with("final") && !f.starts_with("frames/"))
+            .filter(|(f, _)| {
+                !f.starts_with("final/") && f != "final.pvtu" && !f.starts_with("frames/")
+            })
             .collect::<Vec<_>>()
     };
     let (a, b) = (kept(&one), kept(&out));
@@ -211,7 +204,7 @@ fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_history_of_one
         3,
         "{frame_pvtu}"
     );
-    for name in ["history.csv", "summary.json", "events.csv"] {
+    for name in ["history.csv", "summary.json", "events.csv", "final.png"] {
         assert!(a.iter().any(|f| f.0 == name), "{name}");
     }
     let r: serde_json::Value =

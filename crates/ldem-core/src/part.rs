@@ -768,6 +768,11 @@ impl<T: Transport> Distributed<T> {
         })
     }
 
+    /// The part's solver, its place in the whole and the transport, at once.
+    pub fn solver_part_transport(&mut self) -> (&Solver, &Part, &mut T) {
+        (&self.solver, &self.parts[self.index], &mut self.transport)
+    }
+
     /// The transport.
     pub fn transport(&mut self) -> &mut T {
         &mut self.transport

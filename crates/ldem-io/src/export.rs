@@ -72,10 +72,12 @@ impl FinalState {
         if !vtu_path.is_file() {
             return Err(Error::io(
                 &vtu_path,
-                if case.output.vtk {
-                    "is missing"
-                } else {
+                if !case.output.vtk {
                     "is missing: the case has output.vtk = false (run it again without that)"
+                } else if case.output.vtk_pieces {
+                    "is missing: the final state is in pieces (final.pvtu, output.vtk_pieces = true; run it again without that)"
+                } else {
+                    "is missing"
                 },
             ));
         }

@@ -124,10 +124,7 @@ pub fn lattice(dir: &Path, title: &str, solver: &Solver) -> Result<(), Error> {
         .into_par_iter()
         .map(|b| solver.bar_state(b).eps_max >= m.eps_r(b))
         .collect();
-    // The body's edges: the corner-lattice normal bars that carry a quarter or three
-    // quarters of the interior's share (1 or 3 of their 4 modules exist: convex and re-entrant
-    // edges of the shape, of notches and holes). The share is the fracture area over the
-    // family's largest, which no random field changes.
+    // The body's edges (`ldem_run::drawing::is_outline`).
     let full = (0..nb)
         .into_par_iter()
         .filter(|&b| m.family(b) == Family::CornerNormal)
@@ -135,19 +132,57 @@ pub fn lattice(dir: &Path, title: &str, solver: &Solver) -> Result<(), Error> {
         .reduce(|| 0.0, f64::max);
     let edges: Vec<[u32; 2]> = (0..nb)
         .into_par_iter()
-        .filter(|&b| {
-            let share = m.fracture_area(b) / full;
-            m.family(b) == Family::CornerNormal
-                && ((share - 0.25).abs() < 1e-9 || (share - 0.75).abs() < 1e-9)
-        })
+        .filter(|&b| ldem_run::drawing::is_outline(m, b, full))
         .map(|b| m.ends[b])
         .collect();
     let mut view = LatticeView::new(solver.previous_positions(), &m.ends, &damage, &broken);
     view.outline = Some(&edges);
-    view.title = format!(
+    view.title = final_title(title, solver.steps(), solver.dt());
+    let svg = ldem_plot::lattice_svg(&view).map_err(|e| plot_err("final", e))?;
+    write_svg_png(dir, "final", &svg)
+}
+
+fn final_title(title: &str, steps: u64, dt: f64) -> String {
+    format!(
         "{title}: final state at t = {:.4e} s (bars coloured by damage, broken in red)",
-        solver.steps().saturating_sub(1) as f64 * solver.dt()
-    );
+        steps.saturating_sub(1) as f64 * dt
+    )
+}
+
+/// [`lattice`] from what the parts of a run in parts gave of the final lattice (none holding
+/// it whole): the same picture, bit for bit.
+pub fn lattice_of_shares(
+    dir: &Path,
+    title: &str,
+    s: &ldem_run::drawing::LatticeShares,
+) -> Result<(), Error> {
+    if let Some(i) = s.non_finite {
+        return Err(plot_err(
+            "final",
+            format!("invalid input: node {i} has a non-finite coordinate"),
+        ));
+    }
+    // Each drawn bar and outline segment with two nodes of its own.
+    let mut nodes = Vec::with_capacity(2 * (s.bars.len() + s.outline.len()));
+    let mut bars = Vec::with_capacity(s.bars.len());
+    for d in &s.bars {
+        bars.push([nodes.len() as u32, nodes.len() as u32 + 1]);
+        nodes.extend(d.ends);
+    }
+    let mut edges = Vec::with_capacity(s.outline.len());
+    for e in &s.outline {
+        edges.push([nodes.len() as u32, nodes.len() as u32 + 1]);
+        nodes.extend(e);
+    }
+    let damage: Vec<f64> = s.bars.iter().map(|d| d.damage).collect();
+    let broken: Vec<bool> = s.bars.iter().map(|d| d.broken).collect();
+    let mut view = LatticeView::new(&nodes, &bars, &damage, &broken);
+    view.outline = Some(&edges);
+    view.whole = Some(ldem_plot::WholeLattice {
+        bars: s.total_bars,
+        bounds: s.bounds,
+    });
+    view.title = final_title(title, s.steps, s.dt);
     let svg = ldem_plot::lattice_svg(&view).map_err(|e| plot_err("final", e))?;
     write_svg_png(dir, "final", &svg)
 }

@@ -465,9 +465,11 @@ impl RunDir {
         }
         if case.output.plots {
             pictures::curves(&dir, &case.name, &result.rows, &result.extra_columns)?;
-            // The final lattice needs the whole lattice's state.
-            if let Some(s) = solver {
-                pictures::lattice(&dir, &case.name, s)?;
+            // The final lattice: from the solver, or from what the parts gave of it.
+            match (solver, &result.picture) {
+                (Some(s), _) => pictures::lattice(&dir, &case.name, s)?,
+                (None, Some(p)) => pictures::lattice_of_shares(&dir, &case.name, p)?,
+                (None, None) => {}
             }
         }
         if case.output.events {
@@ -666,6 +668,13 @@ impl Observer for RunDir {
 
     fn frame_pieces_due(&mut self, steps: u64) -> bool {
         self.case.output.vtk_pieces && self.frames.as_ref().is_some_and(|f| f.due(steps))
+    }
+
+    fn final_picture_budget(&mut self) -> Option<usize> {
+        self.case
+            .output
+            .plots
+            .then_some(ldem_plot::DEFAULT_MAX_BARS)
     }
 
     fn last_frame_pieces_due(&mut self, steps: u64) -> bool {

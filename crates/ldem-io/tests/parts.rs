@@ -394,3 +394,42 @@ fn the_final_state_in_pieces_is_the_whole_final_vtu_and_no_part_holds_the_whole(
         );
     }
 }
+
+#[test]
+fn the_picture_of_the_final_lattice_drawn_from_the_parts_is_the_one_of_one_process() {
+    // A lattice of more bars than the picture draws (its damaged and broken bars given by the
+    // parts) and one of fewer (every bar given).
+    let tmp = tempfile::tempdir().unwrap();
+    let mut drew = Vec::new();
+    for modules in ["[30,8,8]", "[24,7,7]"] {
+        let mut case = case();
+        case.geometry.modules =
+            toml::from_str::<toml::Value>(&format!("m = {modules}")).unwrap()["m"]
+                .clone()
+                .try_into()
+                .unwrap();
+        case.output.plots = true;
+        case.run.checkpoint_every = ldem_case::case::CheckpointEvery::Seconds(0.0);
+        let one = tmp.path().join(format!("one-{modules}"));
+        let want = one_process_into(&case, &one);
+        drew.push(want.bars > ldem_plot::DEFAULT_MAX_BARS);
+        let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
+        for n in [2, 3] {
+            let dir = tmp.path().join(format!("{n}-{modules}"));
+            let got = shares_into(&case, n, &dir);
+            assert!(got.solver.is_none() && got.picture.is_some());
+            for f in [
+                "final.svg",
+                "final.png",
+                "stress_strain.svg",
+                "energies.svg",
+            ] {
+                assert!(
+                    read(&dir, f) == read(&one, f),
+                    "{modules} on {n} parts: {f}"
+                );
+            }
+        }
+    }
+    assert_eq!(drew, [true, false], "one lattice drawn in part, one whole");
+}

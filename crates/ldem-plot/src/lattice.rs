@@ -50,6 +50,20 @@ pub struct LatticeView<'a> {
     /// shape of a body (a cylinder, a notch, a hole) shows. At most `max_bars / 2` of them are
     /// drawn, evenly sampled.
     pub outline: Option<&'a [[u32; 2]]>,
+    /// When `nodes` and `bars` are only some of a lattice's (those to draw: every bar of a
+    /// lattice of at most [`LatticeView::max_bars`] bars, else its damaged and broken ones,
+    /// gathered from the parts of a lattice in parts): the whole lattice's bar count and the
+    /// bounding box of all its nodes, which the picture is laid out and captioned by.
+    pub whole: Option<WholeLattice>,
+}
+
+/// What a [`LatticeView`] of some of a lattice's bars needs to know of the whole lattice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WholeLattice {
+    /// The number of bars.
+    pub bars: usize,
+    /// The bounding box of all the nodes (as drawn), `(lo, hi)`.
+    pub bounds: ([f64; 3], [f64; 3]),
 }
 
 impl<'a> LatticeView<'a> {
@@ -73,6 +87,7 @@ impl<'a> LatticeView<'a> {
             displacement_scale: 1.0,
             max_bars: DEFAULT_MAX_BARS,
             outline: None,
+            whole: None,
         }
     }
 }
@@ -123,7 +138,10 @@ pub fn lattice_picture(view: &LatticeView) -> Result<LatticePicture, PlotError> 
     style::check_size(view.width, view.height)?;
     let pos = positions(view)?;
     let nb = view.bars.len();
-    if nb == 0 {
+    // The whole lattice's bar count (the view's bars, or those of the lattice they are some
+    // of).
+    let total = view.whole.map_or(nb, |w| w.bars);
+    if total == 0 {
         return Err(PlotError::NothingToPlot("the lattice has no bars".into()));
     }
     if view.damage.len() != nb || view.broken.len() != nb {
@@ -167,7 +185,12 @@ pub fn lattice_picture(view: &LatticeView) -> Result<LatticePicture, PlotError> 
 
     // which bars to draw
     let budget = view.max_bars.max(1);
-    let all_bars_drawn = nb <= budget;
+    let all_bars_drawn = total <= budget;
+    if all_bars_drawn && nb != total {
+        return Err(PlotError::InvalidInput(format!(
+            "{nb} of a lattice's {total} bars, but a lattice of at most {budget} bars is drawn whole"
+        )));
+    }
     let mut shown: Vec<usize> = if all_bars_drawn {
         (0..nb).collect()
     } else {
@@ -227,7 +250,13 @@ pub fn lattice_picture(view: &LatticeView) -> Result<LatticePicture, PlotError> 
     let bar_w = 86.0;
     let area = (12.0, title_h, w - bar_w - 12.0, h - caption_h);
     let views = [View::Oblique, View::Side];
-    let extents: Vec<Extent> = views.iter().map(|v| Extent::of(&pos, *v)).collect();
+    let extents: Vec<Extent> = views
+        .iter()
+        .map(|v| match view.whole {
+            Some(w) => Extent::of_box(w.bounds, *v),
+            None => Extent::of(&pos, *v),
+        })
+        .collect();
     let panels = layout(area, &extents);
 
     let mut svg = String::with_capacity(4096 + shown.len() * 60);
@@ -337,6 +366,7 @@ pub fn lattice_picture(view: &LatticeView) -> Result<LatticePicture, PlotError> 
         (h - title_h - caption_h - 40.0).min(260.0),
     );
 
+    let nb = total;
     let caption = if all_bars_drawn {
         format!("{nb} bars: {damaged_bars} damaged, {broken_bars} broken (all bars drawn)")
     } else if truncated {
@@ -393,7 +423,7 @@ fn class_style(c: Class, n_intact: usize) -> (Rgb, f64, f64, String) {
 
 /// Drawn node positions, checked.
 fn positions(view: &LatticeView) -> Result<Vec<[f64; 3]>, PlotError> {
-    if view.nodes.is_empty() {
+    if view.nodes.is_empty() && view.whole.is_none() {
         return Err(PlotError::NothingToPlot("the lattice has no nodes".into()));
     }
     let pos: Vec<[f64; 3]> = match view.reference {
@@ -454,14 +484,11 @@ struct Extent {
 
 impl Extent {
     fn of(pos: &[[f64; 3]], view: View) -> Self {
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for p in pos {
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
-        }
+        Extent::of_box(bounds(pos), view)
+    }
+
+    /// The extent of a body whose nodes' bounding box is `(lo, hi)`.
+    fn of_box((lo, hi): ([f64; 3], [f64; 3]), view: View) -> Self {
         let (mut u, mut v) = (
             (f64::INFINITY, f64::NEG_INFINITY),
             (f64::INFINITY, f64::NEG_INFINITY),
@@ -487,6 +514,20 @@ impl Extent {
             (self.v.1 - self.v.0).max(floor),
         )
     }
+}
+
+/// The bounding box `(lo, hi)` of `pos`; over several sets of nodes, the box of their boxes
+/// (each coordinate's smallest and largest: the same numbers in any order).
+pub fn bounds(pos: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in pos {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
 }
 
 /// The 12 edges of a box.

@@ -64,7 +64,9 @@ mod ticks;
 
 pub use compose::stack_svgs;
 pub use error::PlotError;
-pub use lattice::{DEFAULT_MAX_BARS, LatticePicture, LatticeView, lattice_picture, lattice_svg};
+pub use lattice::{
+    DEFAULT_MAX_BARS, LatticePicture, LatticeView, WholeLattice, lattice_picture, lattice_svg,
+};
 pub use line::{
     ErrorBar, Figure, Frame, LinePlot, LineStyle, Series, YAxis, error_bar_plot,
     error_bar_plot_svg, line_plot, line_plot_svg,

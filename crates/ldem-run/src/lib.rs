@@ -18,6 +18,7 @@ pub mod ae;
 pub mod bench;
 pub mod catalogue;
 pub mod check;
+pub mod drawing;
 pub mod parts;
 pub mod response;
 pub mod run;

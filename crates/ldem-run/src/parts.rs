@@ -275,8 +275,6 @@ pub fn whole_needed(case: &Case) -> Option<String> {
             "output.vtk writes one final.vtu (output.vtk_pieces = true writes a piece per rank)"
                 .into(),
         )
-    } else if o.plots {
-        Some("output.plots draws the final lattice (set output.plots = false)".into())
     } else if o.frames > 0 && !o.vtk_pieces {
         Some("output.frames writes each frame as one file (output.vtk_pieces = true writes a piece per rank)".into())
     } else if case.run.time_step_bound == ldem_case::case::TimeStepBound::Power {
@@ -552,6 +550,26 @@ fn run_parts_in_pool<T: Transport>(
     if let Some(e) = lp.error.take() {
         return Err(e);
     }
+    // The picture of the final lattice, from every part's bars to draw.
+    let budget = if ok {
+        lp.observer.final_picture_budget()
+    } else {
+        None
+    };
+    let budget = d
+        .transport()
+        .all_gather((budget.unwrap_or(0) as u64).to_le_bytes().to_vec());
+    let budget = budget
+        .first()
+        .and_then(|b| b.get(..8))
+        .and_then(|b| b.try_into().ok())
+        .map_or(0, u64::from_le_bytes) as usize;
+    let picture = (budget > 0)
+        .then(|| {
+            let (solver, part, transport) = d.solver_part_transport();
+            crate::drawing::gather(solver, part, bars, budget, transport)
+        })
+        .flatten();
     let (pieces, frame_pieces) = (pieces?, frame_pieces?);
     if !here {
         return Ok(None);
@@ -573,5 +591,6 @@ fn run_parts_in_pool<T: Transport>(
     );
     r.pieces = pieces;
     r.frame_pieces = frame_pieces;
+    r.picture = picture;
     Ok(Some(r))
 }

@@ -160,6 +160,12 @@ pub trait Observer {
     fn last_frame_pieces_due(&mut self, _steps: u64) -> bool {
         false
     }
+    /// A run in parts whose part 0 holds only its share, part 0's observer, at the end: the
+    /// most bars the picture of the final lattice draws, if it draws one: every part then
+    /// gives its bars to draw ([`RunResult::picture`]).
+    fn final_picture_budget(&mut self) -> Option<usize> {
+        None
+    }
     /// A run in parts, part 0's observer, at the end: whether every part writes its piece of
     /// the final state ([`Observer::write_piece`]).
     fn wants_pieces(&mut self) -> bool {
@@ -227,6 +233,9 @@ impl<O: Observer + ?Sized> Observer for &mut O {
     fn last_frame_pieces_due(&mut self, steps: u64) -> bool {
         (**self).last_frame_pieces_due(steps)
     }
+    fn final_picture_budget(&mut self) -> Option<usize> {
+        (**self).final_picture_budget()
+    }
     fn wants_pieces(&mut self) -> bool {
         (**self).wants_pieces()
     }
@@ -289,6 +298,12 @@ impl<A: Observer, B: Observer> Observer for (A, B) {
         let a = self.0.last_frame_pieces_due(steps);
         let b = self.1.last_frame_pieces_due(steps);
         a || b
+    }
+    /// The first observer's budget, else the second's.
+    fn final_picture_budget(&mut self) -> Option<usize> {
+        let a = self.0.final_picture_budget();
+        let b = self.1.final_picture_budget();
+        a.or(b)
     }
     fn wants_pieces(&mut self) -> bool {
         let a = self.0.wants_pieces();
@@ -397,6 +412,9 @@ pub struct RunResult {
     /// Such a run whose observer asked for the last step's frame in pieces
     /// ([`Observer::last_frame_pieces_due`]): every part's piece of it.
     pub frame_pieces: Vec<String>,
+    /// Such a run whose observer asked for the picture of the final lattice
+    /// ([`Observer::final_picture_budget`]): what every part gave of it.
+    pub picture: Option<crate::drawing::LatticeShares>,
     /// The material's peak strain.
     pub eps_p: f64,
     /// Time step \[s\] and the bound on the highest frequency it came from \[rad/s\].
@@ -743,6 +761,7 @@ pub(crate) fn run_result(
         time_end: ran.time_end,
         pieces: Vec::new(),
         frame_pieces: Vec::new(),
+        picture: None,
         eps_p: case.material().eps_p(),
         dt: info.dt,
         omega_bound: ran.omega_bound,
