@@ -235,27 +235,12 @@ fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_files_of_one_p
 fn a_run_killed_on_three_ranks_none_holding_the_whole_resumes_on_two() {
     // Every rank, rank 0 too, reads only its share of the checkpoint's files.
     let tmp = tempfile::tempdir().unwrap();
-    let set = [
-        "--set",
-        "geometry.modules=[40,10,10]",
-        "--set",
-        "run.end_time=2e-3",
-        "--set",
-        "run.stop_at_failure=false",
-        "--set",
-        "run.checkpoint_every=\"100 steps\"",
-        "--set",
-        "output.samples=100",
-        "--set",
-        "output.vtk_pieces=true",
-        "--set",
-        "output.plots=false",
-    ];
+    let set = [&LONG[..], &["--set", "output.vtk_pieces=true"]].concat();
     let one = tmp.path().join("one");
     let o = ldem()
         .args(["run", "-q", "--out"])
         .arg(&one)
-        .args(set)
+        .args(&set)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr_of(&o));
@@ -263,7 +248,7 @@ fn a_run_killed_on_three_ranks_none_holding_the_whole_resumes_on_two() {
     let mut c = mpirun(3);
     c.args(["run", "-q", "-j", "1", "--out"])
         .arg(&out)
-        .args(set);
+        .args(&set);
     killed_after_checkpoint(c, &out, 3);
     let mut c = mpirun(2);
     c.args(["run", "-q", "-j", "1", "--resume"]).arg(&out);
@@ -323,26 +308,28 @@ fn a_notched_beam_on_three_ranks_has_the_cmod_of_one_process() {
     assert_same(&one, &out);
 }
 
+/// A run long enough to be killed after its second checkpoint.
+const LONG: [&str; 10] = [
+    "--set",
+    "geometry.modules=[40,10,10]",
+    "--set",
+    "run.end_time=2e-3",
+    "--set",
+    "run.stop_at_failure=false",
+    "--set",
+    "run.checkpoint_every=\"100 steps\"",
+    "--set",
+    "output.samples=100",
+];
+
 #[test]
 fn a_run_killed_on_two_ranks_resumes_on_three_with_the_bytes_of_one_process() {
     let tmp = tempfile::tempdir().unwrap();
-    let set = [
-        "--set",
-        "geometry.modules=[40,10,10]",
-        "--set",
-        "run.end_time=2e-3",
-        "--set",
-        "run.stop_at_failure=false",
-        "--set",
-        "run.checkpoint_every=\"100 steps\"",
-        "--set",
-        "output.samples=100",
-    ];
     let one = tmp.path().join("one");
     let o = ldem()
         .args(["run", "-q", "--out"])
         .arg(&one)
-        .args(set)
+        .args(LONG)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr_of(&o));
@@ -350,7 +337,7 @@ fn a_run_killed_on_two_ranks_resumes_on_three_with_the_bytes_of_one_process() {
     let mut c = mpirun(2);
     c.args(["run", "-q", "-j", "1", "--out"])
         .arg(&out)
-        .args(set);
+        .args(LONG);
     let step = killed_after_checkpoint(c, &out, 2);
     // The checkpoint is a manifest and a file per rank, of its step only (an older one may
     // be left only by a kill between the manifest and their removal).
