@@ -547,9 +547,6 @@ fn run_parts_in_pool<T: Transport>(
     } else {
         Ok(Vec::new())
     };
-    if let Some(e) = lp.error.take() {
-        return Err(e);
-    }
     // The picture of the final lattice, from every part's bars to draw.
     let budget = if ok {
         lp.observer.final_picture_budget()
@@ -570,6 +567,10 @@ fn run_parts_in_pool<T: Transport>(
             crate::drawing::gather(solver, part, bars, budget, transport)
         })
         .flatten();
+    // Every collective is done: a part may return now without another waiting for it.
+    if let Some(e) = lp.error.take() {
+        return Err(e);
+    }
     let (pieces, frame_pieces) = (pieces?, frame_pieces?);
     if !here {
         return Ok(None);
