@@ -38,8 +38,8 @@ fn bar_axis(model: &Model, b: usize) -> ([f64; 3], f64) {
 /// A rigorous upper bound of `omega_max` \[rad/s\] (Gershgorin, see the module docs).
 ///
 /// On a model whose bars are grouped by their first end (every prepared case), the nodes are
-/// summed in parallel, each over its bars in increasing order ([`gershgorin_on`]); otherwise
-/// in one pass over the bars ([`gershgorin_plain`]). Both add each node's terms in bar order:
+/// summed in parallel, each over its bars in increasing order; otherwise in one pass over the
+/// bars. Both add each node's terms in bar order:
 /// the same bits.
 pub fn gershgorin(model: &Model) -> f64 {
     if grouped_by_first_end(model) {

@@ -14,7 +14,7 @@ use ldem_run::catalogue::BarRecord;
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// What [`write`] made.
+/// What [`write()`] made.
 pub struct AeOutput {
     pub options: AeOptions,
     pub analysis: Analysis,

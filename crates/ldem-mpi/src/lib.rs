@@ -1,11 +1,11 @@
-//! MPI for `ldem`: the [`Transport`] between the parts of a lattice when each part is an MPI
+//! MPI for `ldem`: the `ldem_core::part::Transport` between the parts of a lattice when each part is an MPI
 //! rank (`docs/parallel.md`). Built with the feature `mpi` only (on a system MPI; Open MPI
 //! from `libopenmpi-dev` here); without it the crate is empty.
 //!
 //! Halo positions go by non-blocking point-to-point messages between neighbouring ranks; a
 //! step's contributions by `MPI_Allgatherv` of their bytes, which every rank then combines in
 //! rank order: no floating-point reduction is done by MPI, so the sums do not depend on the
-//! rank count. [`Mpi::traffic`] counts the bytes and the time each rank spends in its calls.
+//! rank count. `Mpi::traffic` counts the bytes and the time each rank spends in its calls.
 #![cfg(feature = "mpi")]
 
 use ldem_core::part::Transport;

@@ -63,7 +63,7 @@ pub struct Step<'a> {
     pub steps: u64,
     pub time: f64,
     /// The solver (positions, velocities, bar states of the steps so far). In a run in parts
-    /// ([`run_in_parts`]) it is the whole lattice's as of the last step at which an observer
+    /// ([`crate::run_in_parts`]) it is the whole lattice's as of the last step at which an observer
     /// asked for it ([`Observer::wants_state`]), or the run stopped; `None` where part 0
     /// holds only its own share ([`crate::Preparation::Part`]).
     pub solver: Option<&'a Solver>,
