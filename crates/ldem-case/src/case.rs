@@ -839,6 +839,59 @@ impl Case {
         Ok(())
     }
 
+    /// The memory one rank of a run on `ranks` MPI ranks needs (`docs/parallel.md`): its
+    /// share of the lattice (a `1 / ranks` part of [`Case::memory_needed`]) and, while it
+    /// prepares, the whole lattice's nodes (40 bytes each with their bar counts); the whole
+    /// case's at a rank that holds the whole lattice (`whole`).
+    pub fn memory_needed_in_parts(&self, ranks: usize, whole: bool) -> u64 {
+        match self.lattice_counts() {
+            _ if whole || ranks <= 1 => self.memory_needed(),
+            Some((n, b)) => {
+                let r = ranks;
+                let entries = if self.random.is_random() { b } else { 0 };
+                crate::memory_estimate(n.div_ceil(r), b.div_ceil(r), entries.div_ceil(r))
+                    + 40 * n as u64
+            }
+            None => u64::MAX,
+        }
+    }
+
+    /// [`Case::check_memory`] for one rank of a run on `ranks` MPI ranks
+    /// ([`Case::memory_needed_in_parts`]): a lattice too large for one machine runs on
+    /// enough ranks.
+    pub fn check_memory_in_parts(
+        &self,
+        available: Option<u64>,
+        ranks: usize,
+        whole: bool,
+    ) -> Result<(), Error> {
+        if ranks <= 1 {
+            return self.check_memory(available);
+        }
+        let bytes = self.memory_needed_in_parts(ranks, whole);
+        if let (Some(avail), Some((nodes, bars))) = (available, self.lattice_counts())
+            && bytes > avail
+        {
+            return Err(Error::Case(format!(
+                "geometry.modules = {:?}: {} of the run on {ranks} ranks needs about {:.1} GiB ({nodes} nodes, {bars} bars) but this machine has {:.1} GiB available; {}",
+                self.geometry.modules,
+                if whole {
+                    "rank 0, which holds the whole lattice,"
+                } else {
+                    "each rank"
+                },
+                bytes as f64 / (1u64 << 30) as f64,
+                avail as f64 / (1u64 << 30) as f64,
+                if whole {
+                    "write the final state and frames in pieces (output.vtk_pieces = true) so that no rank holds the whole lattice, or use fewer or larger modules"
+                } else {
+                    "use more ranks (on more machines), or fewer or larger modules"
+                }
+            )));
+        }
+        Ok(())
+    }
+
     /// Warnings that do not stop a run.
     pub fn warnings(&self) -> Vec<String> {
         let mut w = Vec::new();
@@ -959,6 +1012,40 @@ pub fn shear_ratio(nu: f64) -> f64 {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn a_run_on_ranks_needs_a_share_of_the_memory_of_one_process() {
+        let c = Case::parse(DEFAULT_CASE, "d", &["geometry.modules=[400,40,40]".into()]).unwrap();
+        let (n, _) = c.lattice_counts().unwrap();
+        let one = c.memory_needed();
+        // On 8 ranks: an eighth of the estimate, plus the whole's nodes while preparing.
+        let share = c.memory_needed_in_parts(8, false);
+        assert!(
+            share > one / 8 && share < one / 8 + 40 * n as u64 + 4096,
+            "{share} of {one}"
+        );
+        assert_eq!(
+            c.memory_needed_in_parts(8, true),
+            one,
+            "rank 0 holding the whole"
+        );
+        assert_eq!(c.memory_needed_in_parts(1, false), one);
+        // A machine with a quarter of one process's memory: refused in one process and at a
+        // rank 0 that holds the whole, accepted on 8 ranks.
+        let avail = Some(one / 4);
+        assert!(c.check_memory(avail).is_err());
+        assert!(c.check_memory_in_parts(avail, 8, false).is_ok());
+        let e = c
+            .check_memory_in_parts(avail, 8, true)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("output.vtk_pieces = true"), "{e}");
+        let e = c
+            .check_memory_in_parts(Some(share / 2), 8, false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("use more ranks"), "{e}");
+    }
 
     #[test]
     fn the_default_case_file_is_the_default_case() {

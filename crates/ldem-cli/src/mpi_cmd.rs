@@ -479,7 +479,10 @@ fn ready(a: &RunArgs, rank: usize, mpi: &mut Mpi) -> Result<Ready, CliError> {
                 eprintln!("ldem: warning: {w}");
             }
         }
-        case.check_memory(ldem_io::available_memory())?;
+        // A rank's share of the lattice, or the whole where rank 0 must hold it.
+        let size = ldem_core::part::Transport::part(mpi).1;
+        let whole = ldem_run::whole_needed(&case).is_some();
+        case.check_memory_in_parts(ldem_io::available_memory(), size, whole)?;
         Some(RunDir::create(&out, &case, a.force)?)
     } else {
         None
