@@ -80,6 +80,37 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     v
 }
 
+/// [`assert_same`] but for the VTK pieces (one in one process, one per rank on ranks) and the
+/// parallel files over them: the names of the files compared.
+fn assert_same_but_pieces(a: &Path, b: &Path) -> Vec<String> {
+    let kept = |d: &Path| {
+        files(d)
+            .into_iter()
+            .filter(|(f, _)| {
+                !f.starts_with("final/") && f != "final.pvtu" && !f.starts_with("frames/")
+            })
+            .collect::<Vec<_>>()
+    };
+    let (x, y) = (kept(a), kept(b));
+    let names = |v: &[(String, Vec<u8>)]| v.iter().map(|f| f.0.clone()).collect::<Vec<_>>();
+    assert_eq!(
+        names(&x),
+        names(&y),
+        "the files of {} and {}",
+        a.display(),
+        b.display()
+    );
+    for ((f, x), (_, y)) in x.iter().zip(&y) {
+        assert!(
+            x == y,
+            "{f} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+    names(&x)
+}
+
 fn assert_same(a: &Path, b: &Path) {
     let (x, y) = (files(a), files(b));
     let names = |v: &[(String, Vec<u8>)]| v.iter().map(|f| f.0.clone()).collect::<Vec<_>>();
@@ -177,21 +208,7 @@ fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_files_of_one_p
     let o = run_ok(c);
     let err = stderr_of(&o);
     assert!(err.contains("no rank holds the whole lattice"), "{err}");
-    // All but the pieces (one in one process, three here) and the parallel files over them.
-    let kept = |d: &Path| {
-        files(d)
-            .into_iter()
-            .filter(|(f, _)| {
-                !f.starts_with("final/") && f != "final.pvtu" && !f.starts_with("frames/")
-            })
-            .collect::<Vec<_>>()
-    };
-    let (a, b) = (kept(&one), kept(&out));
-    assert_eq!(a.len(), b.len());
-    for ((f, x), (g, y)) in a.iter().zip(&b) {
-        assert_eq!(f, g);
-        assert!(x == y, "{f} differs");
-    }
+    let a = assert_same_but_pieces(&one, &out);
     let pvd = std::fs::read_to_string(out.join("lattice.pvd")).unwrap();
     let frame = pvd
         .split("file=\"")
@@ -205,7 +222,7 @@ fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_files_of_one_p
         "{frame_pvtu}"
     );
     for name in ["history.csv", "summary.json", "events.csv", "final.png"] {
-        assert!(a.iter().any(|f| f.0 == name), "{name}");
+        assert!(a.iter().any(|f| f == name), "{name}");
     }
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("ranks.json")).unwrap()).unwrap();
@@ -253,18 +270,7 @@ fn a_run_killed_on_three_ranks_none_holding_the_whole_resumes_on_two() {
     let mut c = mpirun(2);
     c.args(["run", "-q", "-j", "1", "--resume"]).arg(&out);
     run_ok(c);
-    let kept = |d: &Path| {
-        files(d)
-            .into_iter()
-            .filter(|(f, _)| !f.starts_with("final"))
-            .collect::<Vec<_>>()
-    };
-    let (a, b) = (kept(&one), kept(&out));
-    assert_eq!(a.len(), b.len());
-    for ((f, x), (g, y)) in a.iter().zip(&b) {
-        assert_eq!(f, g);
-        assert!(x == y, "{f} differs");
-    }
+    assert_same_but_pieces(&one, &out);
     let r = std::fs::read_to_string(out.join("ranks.json")).unwrap();
     assert!(
         r.contains("\"rank_0_holds_the_whole_lattice\": false"),
