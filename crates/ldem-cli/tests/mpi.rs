@@ -28,6 +28,17 @@ fn run_ok(mut c: Command) -> Output {
     o
 }
 
+/// `ldem run -q --out OUT ARGS...` in one process, without MPI, which must succeed.
+fn one_process(out: &Path, args: &[&str]) {
+    let o = ldem()
+        .args(["run", "-q", "--out"])
+        .arg(out)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+}
+
 /// Every file under a run or study directory (frames and realizations included) but those
 /// that may differ between runs of one case: the status, the checkpoint, the ranks' traffic,
 /// the lock, a study's journal (its lines come in the order the realizations end, on threads
@@ -155,13 +166,7 @@ const VARIED: [&str; 14] = [
 fn a_run_on_two_and_three_ranks_writes_the_bytes_of_one_process() {
     let tmp = tempfile::tempdir().unwrap();
     let one = tmp.path().join("one");
-    let o = ldem()
-        .args(["run", "-q", "-j", "2", "--out"])
-        .arg(&one)
-        .args(VARIED)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", stderr_of(&o));
+    one_process(&one, &[&["-j", "2"][..], &VARIED].concat());
     for n in [2, 3] {
         let out = tmp.path().join(format!("ranks-{n}"));
         let mut c = mpirun(n);
@@ -195,13 +200,7 @@ fn a_run_on_three_ranks_none_holding_the_whole_lattice_writes_the_files_of_one_p
     let tmp = tempfile::tempdir().unwrap();
     let args = [&VARIED[..], &["--set", "output.vtk_pieces=true"]].concat();
     let one = tmp.path().join("one");
-    let o = ldem()
-        .args(["run", "-q", "-j", "2", "--out"])
-        .arg(&one)
-        .args(&args)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", stderr_of(&o));
+    one_process(&one, &[&["-j", "2"][..], &args].concat());
     let out = tmp.path().join("ranks-3");
     let mut c = mpirun(3);
     c.args(["run", "-j", "1", "--out"]).arg(&out).args(&args);
@@ -254,13 +253,7 @@ fn a_run_killed_on_three_ranks_none_holding_the_whole_resumes_on_two() {
     let tmp = tempfile::tempdir().unwrap();
     let set = [&LONG[..], &["--set", "output.vtk_pieces=true"]].concat();
     let one = tmp.path().join("one");
-    let o = ldem()
-        .args(["run", "-q", "--out"])
-        .arg(&one)
-        .args(&set)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", stderr_of(&o));
+    one_process(&one, &set);
     let out = tmp.path().join("killed");
     let mut c = mpirun(3);
     c.args(["run", "-q", "-j", "1", "--out"])
@@ -332,13 +325,7 @@ const LONG: [&str; 10] = [
 fn a_run_killed_on_two_ranks_resumes_on_three_with_the_bytes_of_one_process() {
     let tmp = tempfile::tempdir().unwrap();
     let one = tmp.path().join("one");
-    let o = ldem()
-        .args(["run", "-q", "--out"])
-        .arg(&one)
-        .args(LONG)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", stderr_of(&o));
+    one_process(&one, &LONG);
     let out = tmp.path().join("killed");
     let mut c = mpirun(2);
     c.args(["run", "-q", "-j", "1", "--out"])

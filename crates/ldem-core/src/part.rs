@@ -578,6 +578,17 @@ impl HaloPlan {
     }
 }
 
+impl HaloPlan {
+    /// Each received range as `(peer, values)`: three coordinates per node, for
+    /// [`Transport::exchange`].
+    fn receive_counts(&self) -> Vec<(usize, usize)> {
+        self.receive
+            .iter()
+            .map(|&(q, lo, hi)| (q, 3 * (hi - lo)))
+            .collect()
+    }
+}
+
 /// What [`Transport::exchange_during`] runs around the exchange: it hands the sends
 /// (`(peer, values)`) to the function it is given as they become ready.
 pub type HaloWork<'a> = dyn FnMut(&mut dyn FnMut(Vec<(usize, Vec<f64>)>)) + 'a;
@@ -789,12 +800,7 @@ impl<T: Transport> Distributed<T> {
     /// received.
     fn step_exchanging(&mut self, sample: bool) -> PartStep {
         let base = self.parts[self.index].base;
-        let receive: Vec<(usize, usize)> = self
-            .plan
-            .receive
-            .iter()
-            .map(|&(q, lo, hi)| (q, 3 * (hi - lo)))
-            .collect();
+        let receive = self.plan.receive_counts();
         let (solver, send) = (&mut self.solver, &self.plan.send);
         let mut mine = None;
         let got = self.transport.exchange_during(&receive, &mut |post| {
@@ -844,13 +850,7 @@ impl<T: Transport> Distributed<T> {
             .iter()
             .map(|&(q, a, b)| (q, v[a - base..b - base].as_flattened().to_vec()))
             .collect();
-        let receive: Vec<(usize, usize)> = self
-            .plan
-            .receive
-            .iter()
-            .map(|&(q, a, b)| (q, 3 * (b - a)))
-            .collect();
-        let got = self.transport.exchange(send, &receive);
+        let got = self.transport.exchange(send, &self.plan.receive_counts());
         let mut out = v[lo - base..end - base].to_vec();
         for (&(_, a, b), values) in self.plan.receive.iter().zip(got) {
             if a < lo {

@@ -459,6 +459,21 @@ pub fn vtu_piece(piece: &ldem_run::Piece<'_>) -> Vec<u8> {
     )
 }
 
+/// Writes `bytes` as piece `index` of a parallel VTK file into the folder `folder` of the run
+/// directory `dir` (made if need be), atomically: the piece's name relative to `dir`.
+pub(crate) fn write_piece(
+    dir: &Path,
+    folder: &str,
+    index: usize,
+    bytes: &[u8],
+) -> Result<String, Error> {
+    let name = format!("{folder}/piece-{index}.vtu");
+    let at = dir.join(folder);
+    std::fs::create_dir_all(&at).map_err(|e| Error::io(&at, e))?;
+    write_atomic(&dir.join(&name), bytes)?;
+    Ok(name)
+}
+
 /// [`vtu_piece`] of a whole lattice's solver: one piece, every node and bar.
 pub fn vtu_whole_piece(solver: &Solver) -> Vec<u8> {
     let m = solver.model();

@@ -246,7 +246,7 @@ impl Frames {
         let Some(step) = steps.checked_sub(1) else {
             return false;
         };
-        step.is_multiple_of(self.every) && self.written.last().map(|w| w.0) != Some(step)
+        step.is_multiple_of(self.every) && !self.has(step)
     }
 
     /// Writes the frame of the solver's last step (see [`crate::output::vtu`]; in pieces, one
@@ -255,16 +255,15 @@ impl Frames {
         let Some(step) = solver.steps().checked_sub(1) else {
             return Ok(());
         };
-        if self.written.last().map(|w| w.0) == Some(step) {
+        if self.has(step) {
             return Ok(());
         }
         let d = dir.join("frames");
         std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
         if self.pieces {
-            let piece = format!("{}/piece-0.vtu", Self::pieces_dir(step));
-            let p = dir.join(Self::pieces_dir(step));
-            std::fs::create_dir_all(&p).map_err(|e| Error::io(&p, e))?;
-            write_atomic(&dir.join(&piece), &crate::output::vtu_whole_piece(solver))?;
+            let folder = Self::pieces_dir(step);
+            let bytes = crate::output::vtu_whole_piece(solver);
+            let piece = crate::output::write_piece(dir, &folder, 0, &bytes)?;
             return self.write_pieces(dir, step, step as f64 * solver.dt(), &[piece]);
         }
         write_atomic(&dir.join(self.file(step)), &crate::output::vtu(solver))?;
@@ -282,7 +281,7 @@ impl Frames {
         time: f64,
         pieces: &[String],
     ) -> Result<(), Error> {
-        if self.written.last().map(|w| w.0) == Some(step) {
+        if self.has(step) {
             return Ok(());
         }
         // The pieces' names relative to the frame's file, which lies in frames/.

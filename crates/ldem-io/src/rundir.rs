@@ -434,11 +434,8 @@ impl RunDir {
                     write_atomic(&dir.join(PVTU), output::pvtu(pieces).as_bytes())?
                 }
                 (Some(s), []) if case.output.vtk_pieces => {
-                    let piece = write_named_piece(&dir, PIECES_DIR, 0, &output::vtu_whole_piece(s))
-                        .map_err(|message| Error::Io {
-                            path: dir.join(PIECES_DIR).display().to_string(),
-                            message,
-                        })?;
+                    let piece =
+                        output::write_piece(&dir, PIECES_DIR, 0, &output::vtu_whole_piece(s))?;
                     write_atomic(&dir.join(PVTU), output::pvtu(&[piece]).as_bytes())?
                 }
                 (Some(s), []) => write_atomic(&dir.join("final.vtu"), &output::vtu(s))?,
@@ -576,22 +573,8 @@ fn write_piece_into(dir: &Path, piece: &ldem_run::Piece<'_>) -> Result<String, S
         Some(step) => Frames::pieces_dir(step),
         None => PIECES_DIR.to_string(),
     };
-    write_named_piece(dir, &folder, piece.index, &output::vtu_piece(piece))
-}
-
-/// Writes `bytes` as piece `index` in the folder `folder` of `dir`: its name relative to
-/// `dir`.
-fn write_named_piece(
-    dir: &Path,
-    folder: &str,
-    index: usize,
-    bytes: &[u8],
-) -> Result<String, String> {
-    let name = format!("{folder}/piece-{index}.vtu");
-    let at = dir.join(folder);
-    std::fs::create_dir_all(&at).map_err(|e| format!("{}: {e}", at.display()))?;
-    write_atomic(&dir.join(&name), bytes).map_err(|e| e.to_string())?;
-    Ok(name)
+    output::write_piece(dir, &folder, piece.index, &output::vtu_piece(piece))
+        .map_err(|e| e.to_string())
 }
 
 impl Observer for PartDir {

@@ -527,16 +527,31 @@ fn run_parts_in_pool<T: Transport>(
     if gathers {
         lp.gather(&mut d);
     }
-    // Without a copy of the whole: the last step's frame (as a run in one process writes
-    // it at the end) and the final state in pieces, as part 0's observer asks.
+    // Part 0's observer asks, in one agreement: the final state in pieces and, without a copy
+    // of the whole, the last step's frame in pieces (as a run in one process writes it at the
+    // end) and the picture of the final lattice with at most `budget` bars.
     let last = Stepping::steps(&d).checked_sub(1);
     let ok = here && lp.error.is_none() && !gathers;
     let frame = ok && last.is_some() && lp.observer.last_frame_pieces_due(Stepping::steps(&d));
     let wants_pieces = here && lp.error.is_none() && lp.observer.wants_pieces();
-    let wanted = d
+    let budget = if ok {
+        lp.observer.final_picture_budget().unwrap_or(0)
+    } else {
+        0
+    };
+    let mut mine = vec![u8::from(wants_pieces) | (u8::from(frame) << 1)];
+    mine.extend_from_slice(&(budget as u64).to_le_bytes());
+    let agreed = d
         .transport()
-        .all_gather_byte(u8::from(wants_pieces) | (u8::from(frame) << 1));
-    let wanted = wanted.first().copied().unwrap_or(0);
+        .all_gather(mine)
+        .into_iter()
+        .next()
+        .unwrap_or_default();
+    let wanted = agreed.first().copied().unwrap_or(0);
+    let budget = agreed
+        .get(1..9)
+        .and_then(|b| b.try_into().ok())
+        .map_or(0, u64::from_le_bytes) as usize;
     let frame_pieces = if wanted & 2 != 0 {
         write_pieces(&mut d, &mut *lp.observer, last)
     } else {
@@ -548,19 +563,6 @@ fn run_parts_in_pool<T: Transport>(
         Ok(Vec::new())
     };
     // The picture of the final lattice, from every part's bars to draw.
-    let budget = if ok {
-        lp.observer.final_picture_budget()
-    } else {
-        None
-    };
-    let budget = d
-        .transport()
-        .all_gather((budget.unwrap_or(0) as u64).to_le_bytes().to_vec());
-    let budget = budget
-        .first()
-        .and_then(|b| b.get(..8))
-        .and_then(|b| b.try_into().ok())
-        .map_or(0, u64::from_le_bytes) as usize;
     let picture = (budget > 0)
         .then(|| {
             let (solver, part, transport) = d.solver_part_transport();
