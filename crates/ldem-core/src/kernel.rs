@@ -435,7 +435,7 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
             let (xi, xj) = (x[i as usize], x[j as usize]);
             d[k] = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
             l2[k] = d[k][0] * d[k][0] + d[k][1] * d[k][1] + d[k][2] * d[k][2];
-            l0b[k] = table.l0[cls[k0 + k] as usize];
+            l0b[k] = table.l0(cls[k0 + k] as usize);
         }
         let mut l = [0.0f64; BATCH];
         let mut eps = [0.0f64; BATCH];
@@ -453,7 +453,7 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
             for k in 0..BATCH {
                 let e = eps[k];
                 let c = cls[k] as usize;
-                force[k] = table.ea[c] * e;
+                force[k] = table.ea(c) * e;
                 slow |= e >= table.eps_p[c];
             }
         } else if n == BATCH {
@@ -463,7 +463,7 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
             for k in 0..BATCH {
                 let e = eps[k];
                 let kk = if e < 0.0 {
-                    table.ea[cls[k] as usize]
+                    table.ea(cls[k] as usize)
                 } else {
                     se[k]
                 };
@@ -479,11 +479,11 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
                 let e = eps[k];
                 let c = cls[kb] as usize;
                 force[k] = if e < p.em[kb] {
-                    let kk = if e < 0.0 { table.ea[c] } else { p.se[kb] };
+                    let kk = if e < 0.0 { table.ea(c) } else { p.se[kb] };
                     kk * e
                 } else {
                     let f = eval_slow(
-                        table.ea[c],
+                        table.ea(c),
                         &mut p.se[kb],
                         &mut p.em[kb],
                         table.eps_p[c],
@@ -493,7 +493,7 @@ fn range_kernel<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut
                         &mut out.events,
                         m.softening,
                     );
-                    note_own_state(p, kb, table.ea[c], table.eps_p[c]);
+                    note_own_state(p, kb, table.ea(c), table.eps_p[c]);
                     f
                 };
             }
@@ -602,7 +602,9 @@ fn advance_node(
             xo[ax] = xi[ax] + dt * vn;
         }
     } else {
-        held.push((ci, fi));
+        // Lane 3 of a vector kernel's sum is not a coordinate (`simd::batches`): the
+        // reactions' sums carry 0 there.
+        held.push((ci, [fi[0], fi[1], fi[2], 0.0]));
         let cons = &ctx.constraints[ci as usize];
         for ax in 0..3 {
             if cons.mask & (1 << ax) == 0 {
@@ -724,6 +726,32 @@ mod simd {
         }
     }
 
+    /// The 8 bytes of a bar's two ends, as they lie in memory.
+    #[inline(always)]
+    fn ends_bytes(e: &[u32; 2]) -> [u8; 8] {
+        // SAFETY: `[u32; 2]` is 8 initialised bytes.
+        unsafe { std::mem::transmute::<[u32; 2], [u8; 8]>(*e) }
+    }
+
+    /// `((l0[c0], .., l0[c3]), (ea[c0], .., ea[c3]))` for the classes `c` of four bars, from
+    /// the pairs `(l0, EA)` of their entries: one 16-byte load per bar.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn gather_l0_ea(pairs: &[[f64; 2]], c: &[u32]) -> (__m256d, __m256d) {
+        let c: &[u32; B4] = c.try_into().unwrap();
+        debug_assert!(c.iter().all(|&k| (k as usize) < pairs.len()));
+        // SAFETY: `c` is 16 readable bytes; every class indexes the table (a model's classes
+        // are entries of its table, `Model::classes`), so the four loads are in bounds.
+        unsafe {
+            let t = pairs.as_ptr();
+            let q = |k: usize| _mm_loadu_pd(t.add(c[k] as usize).cast());
+            // (l0_0 ea_0 l0_2 ea_2) and (l0_1 ea_1 l0_3 ea_3).
+            let a = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(q(0)), q(2));
+            let b = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(q(1)), q(3));
+            (_mm256_unpacklo_pd(a, b), _mm256_unpackhi_pd(a, b))
+        }
+    }
+
     /// Position of node `n` as `(x, y, z, *)` from the flattened positions: one 32-byte load
     /// reaching into the next node where there is one (lane 3 is never used), else three.
     #[inline]
@@ -743,6 +771,19 @@ mod simd {
     /// same operations lane by lane.
     #[target_feature(enable = "avx2")]
     fn advance_range(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut, from: usize, to: usize) {
+        let n = ctx.x.len();
+        // Every node of `from..to` has its entry in each node array: checked once here, so
+        // that the loops below (and `four_free`) index without a check per node.
+        assert!(
+            p.lo <= from
+                && to <= p.hi
+                && p.hi <= n
+                && ctx.dt_over_m.len() == n
+                && ctx.node_constraint.len() == n
+                && ctx.m.mass.len() == n
+                && p.v.len() >= p.hi - p.lo
+                && p.xn.len() >= p.hi - p.lo
+        );
         let lc = UpdateConsts::new(ctx);
         let mut i = from;
         while i < to {
@@ -752,32 +793,50 @@ mod simd {
             let mut kin = out.kinetic[block];
             while i < end {
                 let k = i - p.lo;
+                // SAFETY: `i + 4 <= end <= to <= n = node_constraint.len()` (asserted above).
                 if i + NODE_GROUP <= end
-                    && ctx.node_constraint[i..i + NODE_GROUP]
-                        .iter()
-                        .all(|&c| c == NONE)
+                    && unsafe {
+                        ctx.node_constraint
+                            .as_ptr()
+                            .add(i)
+                            .cast::<[u32; NODE_GROUP]>()
+                            .read_unaligned()
+                    } == [NONE; NODE_GROUP]
                 {
-                    kin = four_free(ctx, &lc, p, i, k, kin);
+                    // SAFETY: `i + 4 <= to`, and the arrays' lengths asserted above.
+                    kin = unsafe { four_free(ctx, &lc, p, i, k, kin) };
                     i += NODE_GROUP;
                     continue;
                 }
-                let (v, xn, f) = (&mut p.v[k], &mut p.xn[k], p.f.get_mut(i));
-                if ctx.node_constraint[i] != NONE {
+                // SAFETY: `i < to <= n` and `k < to - lo <= hi - lo`, within every array
+                // (asserted above).
+                let (v, xn, c, h, xi, mi) = unsafe {
+                    (
+                        p.v.get_unchecked_mut(k),
+                        p.xn.get_unchecked_mut(k),
+                        *ctx.node_constraint.get_unchecked(i),
+                        *ctx.dt_over_m.get_unchecked(i),
+                        ctx.x.get_unchecked(i),
+                        *ctx.m.mass.get_unchecked(i),
+                    )
+                };
+                let f = p.f.get_mut(i);
+                if c != NONE {
                     kin += constrained(ctx, i, v, xn, f, &mut out.held);
                     i += 1;
                     continue;
                 }
                 let fi = load_sum(f);
                 store_sum(f, _mm256_setzero_pd());
-                let h = _mm256_set1_pd(ctx.dt_over_m[i]);
-                let (vn, sq, xo) = update(&lc, load3(&ctx.x[i]), load3(v), h, fi);
+                let h = _mm256_set1_pd(h);
+                let (vn, sq, xo) = update(&lc, load3(xi), load3(v), h, fi);
                 store3(v, vn);
                 store3(xn, xo);
                 // e = ((0 + sq0) + sq1) + sq2, and 0 + sq0 = sq0 exactly (sq0 >= 0 or NaN).
                 let lo = _mm256_castpd256_pd128(sq);
                 let e01 = _mm_add_sd(lo, _mm_unpackhi_pd(lo, lo));
                 let e = _mm_cvtsd_f64(_mm_add_sd(e01, _mm256_extractf128_pd::<1>(sq)));
-                kin += ctx.m.mass[i] * e;
+                kin += mi * e;
                 i += 1;
             }
             out.kinetic[block] = kin;
@@ -831,14 +890,35 @@ mod simd {
     /// consecutive values each, three vectors; their force sums are packed to match and their
     /// `dt / m` spread over the lanes. Returns `kin` with their four kinetic terms added in
     /// node order.
+    ///
+    /// # Safety
+    /// Nodes `i..i + 4` must be in `ctx.x`, `ctx.dt_over_m` and `ctx.m.mass`, and `k..k + 4`
+    /// in `p.v` and `p.xn` (`advance_range` checks it once for all its nodes).
     #[inline]
     #[target_feature(enable = "avx2")]
-    fn four_free(ctx: &Ctx, lc: &UpdateConsts, p: &mut Piece, i: usize, k: usize, kin: f64) -> f64 {
-        let x: &[[f64; 3]; B4] = ctx.x[i..i + B4].try_into().unwrap();
-        let h: &[f64; B4] = ctx.dt_over_m[i..i + B4].try_into().unwrap();
-        let m: &[f64; B4] = ctx.m.mass[i..i + B4].try_into().unwrap();
-        let v: &mut [[f64; 3]; B4] = (&mut p.v[k..k + B4]).try_into().unwrap();
-        let xn: &mut [[f64; 3]; B4] = (&mut p.xn[k..k + B4]).try_into().unwrap();
+    unsafe fn four_free(
+        ctx: &Ctx,
+        lc: &UpdateConsts,
+        p: &mut Piece,
+        i: usize,
+        k: usize,
+        kin: f64,
+    ) -> f64 {
+        // SAFETY: in bounds (the caller's contract); each slice is 4 long.
+        let (x, h, m, v, xn) = unsafe {
+            (
+                ctx.x.get_unchecked(i..i + B4),
+                ctx.dt_over_m.get_unchecked(i..i + B4),
+                ctx.m.mass.get_unchecked(i..i + B4),
+                p.v.get_unchecked_mut(k..k + B4),
+                p.xn.get_unchecked_mut(k..k + B4),
+            )
+        };
+        let x: &[[f64; 3]; B4] = x.try_into().unwrap();
+        let h: &[f64; B4] = h.try_into().unwrap();
+        let m: &[f64; B4] = m.try_into().unwrap();
+        let v: &mut [[f64; 3]; B4] = v.try_into().unwrap();
+        let xn: &mut [[f64; 3]; B4] = xn.try_into().unwrap();
         let (x, v, xn) = (
             x.as_flattened(),
             v.as_flattened_mut(),
@@ -1083,12 +1163,12 @@ mod simd {
         let nv = n / B4 * B4;
         let g0 = b_lo + b0;
         let ends = &m.ends[g0..g0 + n];
-        let mut sum = EndSum::new(p, ends[0][0] as usize);
         // Every second end is in the range, and below the last node, when the last bar's first
         // end is more than the model's reach below the range's end and the last node
         // (`j <= i + reach`, `i` increasing).
         let last = ctx.x.len().saturating_sub(1);
         let in_range = ends[n - 1][0] as usize + ctx.reach < p.hi.min(last);
+        let mut sum = EndSum::new(p, ends[0][0] as usize);
         if nv > 0 {
             if in_range {
                 batches::<SAMPLE, true>(ctx, p, out, g0, b0, nv, energy, &mut sum);
@@ -1103,8 +1183,8 @@ mod simd {
             let (fv, force, eps) = bar_scalar(
                 ctx.x[i as usize],
                 ctx.x[j as usize],
-                m.table.l0[c],
-                m.table.ea[c],
+                m.table.l0(c),
+                m.table.ea(c),
                 &mut p.se[r],
                 &mut p.em[r],
                 m.table.eps_p[c],
@@ -1113,12 +1193,12 @@ mod simd {
                 &mut out.events,
                 m.softening,
             );
-            note_own_state(p, r, m.table.ea[c], m.table.eps_p[c]);
+            note_own_state(p, r, m.table.ea(c), m.table.eps_p[c]);
             if SAMPLE {
                 energy.add1(
                     ctx,
                     g,
-                    crate::law::elastic(force, eps, m.table.l0[c]),
+                    crate::law::elastic(force, eps, m.table.l0(c)),
                     &mut out.energy,
                 );
             }
@@ -1129,10 +1209,10 @@ mod simd {
 
     /// Phases A and B for the `nv` bars (a multiple of 4) from bar `g0` of the model, `b0`
     /// of the range; `IN_RANGE`: every second end is in the range and below the last node.
-    /// Three loops over the batches, each without a dependency from one batch to the next (so
-    /// that the CPU overlaps the batches' loads, square roots and divisions): (A1) the
-    /// difference vectors and lengths, (A2) strain and law, (B) `t = F / l`, `t d` and the
-    /// sums into the ends.
+    /// Three loops, the first two over the batches without a dependency from one batch to the
+    /// next (so that the CPU overlaps the batches' loads, square roots and divisions): (A1)
+    /// the difference vectors and lengths, (A2) strain, law and `-t = -(F / l)`, (B) `-t d`
+    /// and the sums into both ends.
     #[inline]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
@@ -1150,9 +1230,12 @@ mod simd {
         let flat = ctx.x.as_flattened();
         let zero = _mm256_setzero_pd();
         let half = _mm256_set1_pd(0.5);
-        // The chunk's difference vectors and lengths (written by A1) and forces (by A2): each
+        let sign = _mm256_set1_pd(-0.0);
+        // The chunk's difference vectors and lengths (written by A1) and `-t` (by A2): each
         // of the first `nv` is written before it is read, so they are not zeroed first (3 KiB
-        // per chunk, partly by a `memset` call: 3 % of a run's time).
+        // per chunk, partly by a `memset` call: 3 % of a run's time). Lane 3 of a difference
+        // vector (and so of the force vectors and the sums) is not a coordinate: it holds
+        // whatever the 32-byte loads of the positions bring, and no update reads it.
         let mut dvs = [MaybeUninit::<__m256d>::uninit(); CHUNK];
         let mut len = [MaybeUninit::<f64>::uninit(); CHUNK];
         let mut frc = [MaybeUninit::<f64>::uninit(); CHUNK];
@@ -1184,24 +1267,29 @@ mod simd {
             };
             if inside {
                 let base = flat.as_ptr();
-                for (d, &[i, j]) in dv.iter_mut().zip(e4) {
+                for (d, e) in dv.iter_mut().zip(e4) {
+                    // Both ends with one 8-byte load.
+                    let ij = u64::from_ne_bytes(ends_bytes(e));
+                    let (i, j) = if cfg!(target_endian = "little") {
+                        (ij as u32, (ij >> 32) as u32)
+                    } else {
+                        ((ij >> 32) as u32, ij as u32)
+                    };
                     // SAFETY: `i, j <= lim` (checked just above, or by the caller), so
                     // `flat[3 i..3 i + 4]` and `flat[3 j..3 j + 4]` are in bounds.
-                    let dj = unsafe {
+                    *d = unsafe {
                         _mm256_sub_pd(
                             _mm256_loadu_pd(base.add(3 * j as usize)),
                             _mm256_loadu_pd(base.add(3 * i as usize)),
                         )
                     };
-                    *d = _mm256_blend_pd::<0b1000>(dj, zero);
                 }
             } else {
                 for (d, &[i, j]) in dv.iter_mut().zip(e4) {
-                    let dj = _mm256_sub_pd(load_pos(flat, j as usize), load_pos(flat, i as usize));
-                    *d = _mm256_blend_pd::<0b1000>(dj, zero);
+                    *d = _mm256_sub_pd(load_pos(flat, j as usize), load_pos(flat, i as usize));
                 }
             }
-            // Transpose: t0 = (x0 x1 z0 z1), t1 = (y0 y1 0 0), t2 and t3 likewise.
+            // Transpose: t0 = (x0 x1 z0 z1), t1 = (y0 y1 * *), t2 and t3 likewise.
             let t0 = _mm256_unpacklo_pd(dv[0], dv[1]);
             let t1 = _mm256_unpackhi_pd(dv[0], dv[1]);
             let t2 = _mm256_unpacklo_pd(dv[2], dv[3]);
@@ -1223,41 +1311,48 @@ mod simd {
         }
         // SAFETY: A1 wrote every element of `dvs` and `len` (`nv` of each, 4 per batch).
         let (dvs, len) = unsafe { (assume_init(dvs), assume_init(len)) };
-        // A2: strain and law.
+        // A2: strain, law and `-t`. The table's `eps_p` as a slice of its own, so that its
+        // address stays in a register across the loop's stores.
+        let tep = &m.table.eps_p[..];
+        let eps_p_min = _mm256_set1_pd(ctx.eps_p_min);
+        assert!(b0 + nv <= p.own.len() && b0 + nv <= p.se.len() && b0 + nv <= p.em.len());
         let a2 = cls
             .chunks_exact(B4)
             .zip(len.chunks_exact(B4))
             .zip(frc.chunks_exact_mut(B4));
-        for (q, ((cls, lq), fq)) in a2.enumerate() {
+        for (q, ((cls, lq), tq)) in a2.enumerate() {
             let k = q * B4;
             let (g, r) = (g0 + k, b0 + k);
             let l = load4(lq);
-            let l0 = gather4(&m.table.l0, cls);
+            let (l0, ea) = gather_l0_ea(&m.table.l0_ea, cls);
             let eps = _mm256_div_pd(_mm256_sub_pd(l, l0), l0);
             // Fast path `eps < eps_max`: (eps < 0 ? EA : secant) * eps; every other lane (NaN
             // too, as in the law) takes the softening branch. Four bars in their undamaged
             // state (`own` all 0): eps_max is their entry's eps_p and the secant its EA, bit
             // for bit, so neither is read.
-            let ea = gather4(&m.table.ea, cls);
-            let own: &[u8; B4] = (&p.own[r..r + B4]).try_into().unwrap();
-            let (em, kk) = if u32::from_ne_bytes(*own) == 0 {
+            // SAFETY: `r + 4 <= b0 + nv <= own.len()` (asserted before the loop).
+            let own = unsafe { p.own.as_ptr().add(r).cast::<[u8; B4]>().read_unaligned() };
+            let (em, kk) = if u32::from_ne_bytes(own) == 0 {
                 // Every lane below the table's smallest eps_p is below its own: no gather.
-                let min = _mm256_set1_pd(ctx.eps_p_min);
-                let below = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(eps, min));
+                let below = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(eps, eps_p_min));
                 let em = if below == 0b1111 {
-                    min
+                    eps_p_min
                 } else {
-                    gather4(&m.table.eps_p, cls)
+                    gather4(tep, cls)
                 };
                 (em, ea)
             } else {
+                // SAFETY: `r + 4 <= b0 + nv`, within `se` and `em` (asserted before the
+                // loop): 32 readable bytes each.
+                let (se, em) = unsafe {
+                    (
+                        _mm256_loadu_pd(p.se.as_ptr().add(r)),
+                        _mm256_loadu_pd(p.em.as_ptr().add(r)),
+                    )
+                };
                 (
-                    load4(&p.em[r..r + B4]),
-                    _mm256_blendv_pd(
-                        load4(&p.se[r..r + B4]),
-                        ea,
-                        _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero),
-                    ),
+                    em,
+                    _mm256_blendv_pd(se, ea, _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero)),
                 )
             };
             let slow = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em));
@@ -1270,39 +1365,45 @@ mod simd {
                 let e = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(half, force), eps), l0);
                 energy.add4(ctx, g, e, &mut out.energy);
             }
-            let fq: &mut [MaybeUninit<f64>; B4] = fq.try_into().unwrap();
-            // SAFETY: `fq` is 32 writable bytes.
-            unsafe { _mm256_storeu_pd(fq.as_mut_ptr().cast(), force) };
+            let tq: &mut [MaybeUninit<f64>; B4] = tq.try_into().unwrap();
+            // SAFETY: `tq` is 32 writable bytes.
+            unsafe { _mm256_storeu_pd(tq.as_mut_ptr().cast(), force) };
         }
         // SAFETY: A2 wrote every element of `frc` (4 per batch).
         let frc = unsafe { assume_init(frc) };
-        // B: t = F / l, t d, and the sums into both ends.
+        // B: `-f = -t d` per bar, and the sums into both ends in bar order: the first end's
+        // sum takes `acc - (-f) = acc + f` and the second end's `(-f) + s_j = s_j - f` (IEEE:
+        // `x - (-y)` is `x + y`, and addition commutes), bit for bit the sums `s_i + f` and
+        // `s_j - f` of the plain step.
         let b = ends
             .chunks_exact(B4)
             .zip(dvs.chunks_exact(B4))
             .zip(len.chunks_exact(B4).zip(frc.chunks_exact(B4)));
         for ((e4, dv), (lq, fq)) in b {
-            let t = _mm256_div_pd(load4(fq), load4(lq));
-            let f = [
-                _mm256_mul_pd(_mm256_permute4x64_pd::<0x00>(t), dv[0]),
-                _mm256_mul_pd(_mm256_permute4x64_pd::<0x55>(t), dv[1]),
-                _mm256_mul_pd(_mm256_permute4x64_pd::<0xAA>(t), dv[2]),
-                _mm256_mul_pd(_mm256_permute4x64_pd::<0xFF>(t), dv[3]),
+            // -t = -(F / l): the sign flipped exactly, so that `-t d = -(t d)` bit for bit.
+            // (The division here rather than in A2: A2 has one already, and the divider
+            // overlaps better with the sums' loads and stores.)
+            let nt = _mm256_xor_pd(_mm256_div_pd(load4(fq), load4(lq)), sign);
+            let nf = [
+                _mm256_mul_pd(_mm256_permute4x64_pd::<0x00>(nt), dv[0]),
+                _mm256_mul_pd(_mm256_permute4x64_pd::<0x55>(nt), dv[1]),
+                _mm256_mul_pd(_mm256_permute4x64_pd::<0xAA>(nt), dv[2]),
+                _mm256_mul_pd(_mm256_permute4x64_pd::<0xFF>(nt), dv[3]),
             ];
             let i0 = e4[0][0] as usize;
             if i0 == sum.cur && e4[B4 - 1][0] as usize == i0 {
                 // The four bars' first end is the one held (the bars are sorted by it): its
                 // sum takes them in bar order, each second end (none of them `i0`) its own.
-                sum.acc = _mm256_add_pd(
-                    _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(sum.acc, f[0]), f[1]), f[2]),
-                    f[3],
+                sum.acc = _mm256_sub_pd(
+                    _mm256_sub_pd(_mm256_sub_pd(_mm256_sub_pd(sum.acc, nf[0]), nf[1]), nf[2]),
+                    nf[3],
                 );
-                for (&[_, j], f) in e4.iter().zip(f) {
-                    EndSum::second::<IN_RANGE>(p, j as usize, f);
+                for (&[_, j], nf) in e4.iter().zip(nf) {
+                    EndSum::second_neg::<IN_RANGE>(p, j as usize, nf);
                 }
             } else {
-                for (&[i, j], f) in e4.iter().zip(f) {
-                    sum.add::<IN_RANGE>(p, i as usize, j as usize, f);
+                for (&[i, j], nf) in e4.iter().zip(nf) {
+                    sum.add_neg::<IN_RANGE>(p, i as usize, j as usize, nf);
                 }
             }
         }
@@ -1354,6 +1455,36 @@ mod simd {
             }
         }
 
+        /// [`EndSum::add`] of a bar whose force vector is `-nf`.
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn add_neg<const IN_RANGE: bool>(
+            &mut self,
+            p: &mut Piece,
+            i: usize,
+            j: usize,
+            nf: __m256d,
+        ) {
+            if i != self.cur {
+                store_sum(p.f.get_mut(self.cur), self.acc);
+                self.cur = i;
+                self.acc = load_sum(p.f.get(i));
+            }
+            self.acc = _mm256_sub_pd(self.acc, nf);
+            Self::second_neg::<IN_RANGE>(p, j, nf);
+        }
+
+        /// [`EndSum::second`] of a bar whose force vector is `-nf`: `nf + s_j`, the bits of
+        /// `s_j - f`.
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn second_neg<const IN_RANGE: bool>(p: &mut Piece, j: usize, nf: __m256d) {
+            if IN_RANGE || j.wrapping_sub(p.lo) < p.hi - p.lo {
+                let fj = p.f.get_mut(j);
+                store_sum(fj, _mm256_add_pd(nf, load_sum(fj)));
+            }
+        }
+
         /// Stores the sum held; returns the first end of the last bar.
         #[inline]
         #[target_feature(enable = "avx2")]
@@ -1391,7 +1522,7 @@ mod simd {
             if slow & (1 << q) != 0 {
                 let c = m.class[g + q] as usize;
                 fa[q] = eval_slow(
-                    m.table.ea[c],
+                    m.table.ea(c),
                     &mut p.se[r + q],
                     &mut p.em[r + q],
                     m.table.eps_p[c],
@@ -1401,7 +1532,7 @@ mod simd {
                     &mut out.events,
                     m.softening,
                 );
-                note_own_state(p, r + q, m.table.ea[c], m.table.eps_p[c]);
+                note_own_state(p, r + q, m.table.ea(c), m.table.eps_p[c]);
             }
         }
         load4(&fa)

@@ -53,10 +53,10 @@ impl BarConstants {
 pub struct BarTable {
     /// Families.
     pub family: Vec<Family>,
-    /// Reference lengths \[m\].
-    pub l0: Vec<f64>,
-    /// Undamaged axial stiffnesses `EA` \[N\].
-    pub ea: Vec<f64>,
+    /// Reference length \[m\] and undamaged axial stiffness `EA` \[N\] of each entry, side by
+    /// side (the vector kernels read both with one load: `docs/performance.md`); also
+    /// [`BarTable::l0`] and [`BarTable::ea`].
+    pub l0_ea: Vec<[f64; 2]>,
     /// Peak strains.
     pub eps_p: Vec<f64>,
     /// Strains at which tension is lost.
@@ -68,18 +68,28 @@ pub struct BarTable {
 impl BarTable {
     /// Number of entries.
     pub fn len(&self) -> usize {
-        self.l0.len()
+        self.l0_ea.len()
     }
     /// Whether there is no entry.
     pub fn is_empty(&self) -> bool {
-        self.l0.is_empty()
+        self.l0_ea.is_empty()
+    }
+    /// The reference length of entry `c` \[m\].
+    #[inline(always)]
+    pub fn l0(&self, c: usize) -> f64 {
+        self.l0_ea[c][0]
+    }
+    /// The undamaged axial stiffness `EA` of entry `c` \[N\].
+    #[inline(always)]
+    pub fn ea(&self, c: usize) -> f64 {
+        self.l0_ea[c][1]
     }
     /// Entry `c`.
     pub fn get(&self, c: usize) -> BarConstants {
         BarConstants {
             family: self.family[c],
-            l0: self.l0[c],
-            ea: self.ea[c],
+            l0: self.l0(c),
+            ea: self.ea(c),
             eps_p: self.eps_p[c],
             eps_r: self.eps_r[c],
             fracture_area: self.fracture_area[c],
@@ -87,16 +97,14 @@ impl BarTable {
     }
     pub(crate) fn push(&mut self, k: BarConstants) {
         self.family.push(k.family);
-        self.l0.push(k.l0);
-        self.ea.push(k.ea);
+        self.l0_ea.push([k.l0, k.ea]);
         self.eps_p.push(k.eps_p);
         self.eps_r.push(k.eps_r);
         self.fracture_area.push(k.fracture_area);
     }
     fn set(&mut self, c: usize, k: BarConstants) {
         self.family[c] = k.family;
-        self.l0[c] = k.l0;
-        self.ea[c] = k.ea;
+        self.l0_ea[c] = [k.l0, k.ea];
         self.eps_p[c] = k.eps_p;
         self.eps_r[c] = k.eps_r;
         self.fracture_area[c] = k.fracture_area;
@@ -400,13 +408,13 @@ impl Model {
     /// The reference length of bar `b` \[m\].
     #[inline]
     pub fn l0(&self, b: usize) -> f64 {
-        self.table.l0[self.class[b] as usize]
+        self.table.l0(self.class[b] as usize)
     }
 
     /// The undamaged axial stiffness `EA` of bar `b` \[N\].
     #[inline]
     pub fn ea(&self, b: usize) -> f64 {
-        self.table.ea[self.class[b] as usize]
+        self.table.ea(self.class[b] as usize)
     }
 
     /// The peak strain of bar `b`.
@@ -536,7 +544,7 @@ impl Model {
     pub fn params(&self, b: usize) -> crate::law::BarParams {
         let c = self.class[b] as usize;
         crate::law::BarParams {
-            ea: self.table.ea[c],
+            ea: self.table.ea(c),
             eps_p: self.table.eps_p[c],
             eps_r: self.table.eps_r[c],
             softening: self.softening,

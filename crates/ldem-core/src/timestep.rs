@@ -278,7 +278,7 @@ fn bar_gershgorin_grouped(
     let nb = model.bar_count();
     let scale = if g.is_finite() && g > 0.0 { g * g } else { 1.0 };
     let t = model.table();
-    let sqrt_k: Vec<f64> = (0..t.len()).map(|c| (t.ea[c] / t.l0[c]).sqrt()).collect();
+    let sqrt_k: Vec<f64> = (0..t.len()).map(|c| (t.ea(c) / t.l0(c)).sqrt()).collect();
     // The start: u_a = sqrt(k_a) (m_i m_j)^-0.4, heavier on bars between light nodes (the
     // body's edges and corners, where the highest modes live), scaled to a largest entry of
     // 1 and stored as f32: any positive u is rigorous, and the rows are summed in f64 from

@@ -164,15 +164,14 @@ const fn stream(
 /// planes of nodes (`docs/performance.md`): summed into while the bars sweep by, read and
 /// reset to zero as their nodes advance, and reused by the nodes a ring's length further on,
 /// they stay in cache and are listed with no traffic.
-pub const STEP_STREAMS: [Stream; 16] = [
+pub const STEP_STREAMS: [Stream; 15] = [
     stream("ends", Per::Bar, 8, 1, 0),
     stream("class", Per::Bar, 4, 1, 0),
     stream("own_state", Per::Bar, 1, 1, 0),
     // Read only for the bars whose own state is set (damaged; none in the elastic regime).
     stream("secant", Per::Bar, 8, 0, 0),
     stream("eps_max", Per::Bar, 8, 0, 0),
-    stream("l0", Per::Entry, 8, 1, 0),
-    stream("ea", Per::Entry, 8, 1, 0),
+    stream("l0_ea", Per::Entry, 16, 1, 0),
     stream("eps_p", Per::Entry, 8, 1, 0),
     stream("eps_r", Per::Entry, 8, 0, 0),
     stream("x", Per::Node, 24, 1, 0),
@@ -335,8 +334,7 @@ mod tests {
         let size = |name: &str| match name {
             "ends" => size_of_val(&m.ends[0]),
             "class" => size_of_val(&m.classes()[0]),
-            "l0" => size_of_val(&m.table().l0[0]),
-            "ea" => size_of_val(&m.table().ea[0]),
+            "l0_ea" => size_of_val(&m.table().l0_ea[0]),
             "eps_p" => size_of_val(&m.table().eps_p[0]),
             "eps_r" => size_of_val(&m.table().eps_r[0]),
             "own_state" => size_of_val(&0u8),

@@ -281,7 +281,7 @@ pub fn check_with(case: &Case, parts: Option<usize>) -> Result<Check, Error> {
             Some(FamilyFigures {
                 family: f.name().to_string(),
                 bars: entries.iter().map(|&c| per_entry[c]).sum(),
-                ea: entries.iter().map(|&c| table.ea[c]).fold(0.0, f64::max),
+                ea: entries.iter().map(|&c| table.ea(c)).fold(0.0, f64::max),
                 kr: m.kr(first),
                 fracture_area: entries
                     .iter()
