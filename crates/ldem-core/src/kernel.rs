@@ -254,8 +254,12 @@ pub(crate) struct Ctx<'a> {
 }
 
 /// Bars per chunk of the vector kernels: the force sums' ring is sized for it
-/// ([`ring_window`]).
-pub(crate) const CHUNK: usize = 64;
+/// ([`ring_window`]). 512 rather than 64: each chunk's three loops and node update then run
+/// eight times longer between their set-ups and switches, and a step took 1.12 times less
+/// time on one thread, 1.10 on two, at 226 k bars (`docs/performance.md`, "Instructions per
+/// bar-step"); the rings (a plane of nodes and a chunk's) kept their power-of-two sizes on the
+/// benchmark's boxes, and the chunk's arrays (24 KiB) stay in the L1 cache.
+pub(crate) const CHUNK: usize = 512;
 
 /// The vector kernels advance the nodes completed by a chunk in whole groups of this many
 /// (four nodes' positions and velocities are three vectors); the rest wait for the next
@@ -327,10 +331,21 @@ impl<'a> Ring<'a> {
 /// `min(lo + reach, hi)`. A kernel that advances more often (the scalar one, node by node) has
 /// fewer pending.
 pub(crate) fn ring_window(ends: &[[u32; 2]], lo: usize, hi: usize, reach: usize) -> usize {
+    ring_window_in_chunks(ends, lo, hi, reach, CHUNK)
+}
+
+/// [`ring_window`] for chunks of `chunk` bars.
+fn ring_window_in_chunks(
+    ends: &[[u32; 2]],
+    lo: usize,
+    hi: usize,
+    reach: usize,
+    chunk: usize,
+) -> usize {
     let cap = |i: usize| (i + reach).min(hi.saturating_sub(1));
     let mut need = if hi > lo { cap(lo) + 1 - lo } else { 0 };
     let mut next = lo;
-    for chunk in ends.chunks(CHUNK) {
+    for chunk in ends.chunks(chunk) {
         let last = chunk[chunk.len() - 1][0] as usize;
         need = need.max(cap(last) + 1 - next);
         next = advanced_after(next, last);
@@ -1209,10 +1224,10 @@ mod simd {
 
     /// Phases A and B for the `nv` bars (a multiple of 4) from bar `g0` of the model, `b0`
     /// of the range; `IN_RANGE`: every second end is in the range and below the last node.
-    /// Three loops, the first two over the batches without a dependency from one batch to the
-    /// next (so that the CPU overlaps the batches' loads, square roots and divisions): (A1)
-    /// the difference vectors and lengths, (A2) strain, law and `-t = -(F / l)`, (B) `-t d`
-    /// and the sums into both ends.
+    /// Three loops over the batches, each without a dependency from one batch to the next
+    /// but B's sum of the current first end (so that the CPU overlaps the batches' loads,
+    /// square roots and divisions): (A1) the difference vectors and lengths, (A2) strain and
+    /// law, (B) `-t = -(F / l)`, `-t d` and the sums into both ends.
     #[inline]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
@@ -1231,9 +1246,9 @@ mod simd {
         let zero = _mm256_setzero_pd();
         let half = _mm256_set1_pd(0.5);
         let sign = _mm256_set1_pd(-0.0);
-        // The chunk's difference vectors and lengths (written by A1) and `-t` (by A2): each
-        // of the first `nv` is written before it is read, so they are not zeroed first (3 KiB
-        // per chunk, partly by a `memset` call: 3 % of a run's time). Lane 3 of a difference
+        // The chunk's difference vectors and lengths (written by A1) and forces (by A2): each
+        // of the first `nv` is written before it is read, so they are not zeroed first (24 KiB
+        // per chunk of 512; zeroing 3 KiB per chunk of 64 took 3 % of a run's time). Lane 3 of a difference
         // vector (and so of the force vectors and the sums) is not a coordinate: it holds
         // whatever the 32-byte loads of the positions bring, and no update reads it.
         let mut dvs = [MaybeUninit::<__m256d>::uninit(); CHUNK];
@@ -1311,7 +1326,7 @@ mod simd {
         }
         // SAFETY: A1 wrote every element of `dvs` and `len` (`nv` of each, 4 per batch).
         let (dvs, len) = unsafe { (assume_init(dvs), assume_init(len)) };
-        // A2: strain, law and `-t`. The table's `eps_p` as a slice of its own, so that its
+        // A2: strain and law. The table's `eps_p` as a slice of its own, so that its
         // address stays in a register across the loop's stores.
         let tep = &m.table.eps_p[..];
         let eps_p_min = _mm256_set1_pd(ctx.eps_p_min);
@@ -1580,15 +1595,21 @@ mod simd {
 
 #[cfg(test)]
 mod tests {
-    use super::{CHUNK, NODE_GROUP, Ring, ring_window};
+    use super::{CHUNK, NODE_GROUP, Ring, ring_window_in_chunks};
 
     /// A chain of 100 nodes, bars `(i, i + 1)` and `(i, i + 2)` in order (reach 2; 197 bars,
     /// bars `2 i` and `2 i + 1` from node `i`).
     fn chain() -> Vec<[u32; 2]> {
+        chain_of(100)
+    }
+
+    /// The chain of `chain` on `n` nodes.
+    fn chain_of(n: usize) -> Vec<[u32; 2]> {
+        let n = n as u32;
         let mut ends = Vec::new();
-        for i in 0..99u32 {
+        for i in 0..n - 1 {
             ends.push([i, i + 1]);
-            if i + 2 < 100 {
+            if i + 2 < n {
                 ends.push([i, i + 2]);
             }
         }
@@ -1597,8 +1618,9 @@ mod tests {
 
     #[test]
     fn ring_window_counts_the_nodes_pending_while_the_chunks_sweep() {
-        assert_eq!(CHUNK, 64);
         let ends = chain();
+        let ring_window =
+            |e: &[[u32; 2]], lo, hi, reach| ring_window_in_chunks(e, lo, hi, reach, 64);
         assert_eq!(ends.len(), 197);
         // Chunks of bars 0..64, 64..128, 128..192, 192..197: last first ends 31, 63, 95, 98;
         // advanced before each: nodes below 0, 28, 60, 92 (whole groups of four). Windows
@@ -1612,6 +1634,14 @@ mod tests {
         assert_eq!(ring_window(&[], 10, 20, 4), 5);
         assert_eq!(ring_window(&[], 10, 12, 4), 2);
         assert_eq!(ring_window(&[], 10, 10, 4), 0);
+        // The kernels' chunks, on a chain of 4 CHUNK nodes (CHUNK a multiple of 8): chunk `c`
+        // holds the bars of nodes `c CHUNK / 2..(c + 1) CHUNK / 2`, its last first end
+        // `(c + 1) CHUNK / 2 - 1`; after it the nodes below `(c + 1) CHUNK / 2 - 4` have
+        // advanced. The window of chunk `c >= 1`: from `c CHUNK / 2 - 4` to `(c + 1) CHUNK / 2
+        // + 1`, CHUNK / 2 + 6 nodes (38 for chunks of 64, as above).
+        assert!(CHUNK.is_multiple_of(8));
+        let n = 4 * CHUNK;
+        assert_eq!(super::ring_window(&chain_of(n), 0, n, 2), CHUNK / 2 + 6);
     }
 
     #[test]
