@@ -39,11 +39,12 @@ if [ $# -gt 0 ]; then PROCS=("$@"); else PROCS=(1 2); fi
 
 log() { echo "[lammps.sh] $*" >&2; }
 
-# --- LAMMPS (PyPI wheel; the [mpi] extra brings MPICH, plain "lammps" lacks libmpi) ------
+# --- LAMMPS (PyPI wheel; the [mpi] extra brings MPICH, plain "lammps" lacks libmpi; MPICH
+# pinned too, so that the peer is the same build on every machine) -------------------------
 if [ ! -x "$V/bin/lmp" ] || [ ! -x "$V/bin/mpiexec" ]; then
     log "installing LAMMPS into $V"
     python3 -m venv "$V"
-    "$V/bin/pip" install --quiet "lammps[mpi]==2025.7.22.4.0"
+    "$V/bin/pip" install --quiet "lammps[mpi]==2025.7.22.4.0" "mpich==5.0.2"
 fi
 LMP=$V/bin/lmp
 MPIEXEC=$V/bin/mpiexec
