@@ -1182,7 +1182,9 @@ mod simd {
         // end is more than the model's reach below the range's end and the last node
         // (`j <= i + reach`, `i` increasing).
         let last = ctx.x.len().saturating_sub(1);
-        let in_range = ends[n - 1][0] as usize + ctx.reach < p.hi.min(last);
+        // (And, for A1's offsets, `3 n` fits in 32 bits for every node: below 1.43 G nodes.)
+        let in_range = ends[n - 1][0] as usize + ctx.reach < p.hi.min(last)
+            && ctx.x.len() <= (u32::MAX / 3) as usize;
         let mut sum = EndSum::new(p, ends[0][0] as usize);
         if nv > 0 {
             if in_range {
@@ -1223,7 +1225,8 @@ mod simd {
     }
 
     /// Phases A and B for the `nv` bars (a multiple of 4) from bar `g0` of the model, `b0`
-    /// of the range; `IN_RANGE`: every second end is in the range and below the last node.
+    /// of the range; `IN_RANGE`: every second end is in the range and below the last node,
+    /// and `3 n` fits in 32 bits for every node `n`.
     /// Three loops over the batches, each without a dependency from one batch to the next
     /// but B's sum of the current first end (so that the CPU overlaps the batches' loads,
     /// square roots and divisions): (A1) the difference vectors and lengths, (A2) strain and
@@ -1280,7 +1283,29 @@ mod simd {
                 let m = _mm256_movemask_epi8(_mm256_cmpeq_epi32(_mm256_min_epu32(ev, lim), ev));
                 any && m == -1
             };
-            if inside {
+            if IN_RANGE {
+                let base = flat.as_ptr();
+                for (d, e) in dv.iter_mut().zip(e4) {
+                    // Both ends with one 8-byte load, and both offsets `3 i` and `3 j` into
+                    // `flat` with one multiplication: `3 (i + 2^32 j) = 3 i + 2^32 3 j`, with no
+                    // carry from the low half (`IN_RANGE`: `3 n` fits in 32 bits, checked by
+                    // the caller).
+                    let ij3 = u64::from_ne_bytes(ends_bytes(e)).wrapping_mul(3);
+                    let (i3, j3) = if cfg!(target_endian = "little") {
+                        (ij3 as u32, (ij3 >> 32) as u32)
+                    } else {
+                        ((ij3 >> 32) as u32, ij3 as u32)
+                    };
+                    // SAFETY: `i, j <= lim` (checked by the caller), so `flat[3 i..3 i + 4]`
+                    // and `flat[3 j..3 j + 4]` are in bounds.
+                    *d = unsafe {
+                        _mm256_sub_pd(
+                            _mm256_loadu_pd(base.add(j3 as usize)),
+                            _mm256_loadu_pd(base.add(i3 as usize)),
+                        )
+                    };
+                }
+            } else if inside {
                 let base = flat.as_ptr();
                 for (d, e) in dv.iter_mut().zip(e4) {
                     // Both ends with one 8-byte load.
