@@ -1219,7 +1219,13 @@ mod simd {
                     &mut out.energy,
                 );
             }
-            sum.add::<false>(p, i as usize, j as usize, fv);
+            // `-fv` exactly (the sign flipped), as the batches' sums take it.
+            sum.add_neg::<false>(
+                p,
+                i as usize,
+                j as usize,
+                _mm256_xor_pd(fv, _mm256_set1_pd(-0.0)),
+            );
         }
         sum.finish(p)
     }
@@ -1468,34 +1474,10 @@ mod simd {
             }
         }
 
-        /// Bar `(i, j)` with force vector `f`. `IN_RANGE`: the caller has checked that
-        /// `j < p.hi`.
-        #[inline]
-        #[target_feature(enable = "avx2")]
-        fn add<const IN_RANGE: bool>(&mut self, p: &mut Piece, i: usize, j: usize, f: __m256d) {
-            if i != self.cur {
-                store_sum(p.f.get_mut(self.cur), self.acc);
-                self.cur = i;
-                self.acc = load_sum(p.f.get(i));
-            }
-            self.acc = _mm256_add_pd(self.acc, f);
-            Self::second::<IN_RANGE>(p, j, f);
-        }
-
-        /// The force `f` of a bar subtracted from its second end `j` when `j` is in the
-        /// range. `IN_RANGE`: the caller has checked that `j < p.hi`.
-        #[inline]
-        #[target_feature(enable = "avx2")]
-        fn second<const IN_RANGE: bool>(p: &mut Piece, j: usize, f: __m256d) {
-            // `j > i >= lo` (`Solver::new`), so `j - lo` does not wrap: one test for
-            // `lo <= j < hi`.
-            if IN_RANGE || j.wrapping_sub(p.lo) < p.hi - p.lo {
-                let fj = p.f.get_mut(j);
-                store_sum(fj, _mm256_sub_pd(load_sum(fj), f));
-            }
-        }
-
-        /// [`EndSum::add`] of a bar whose force vector is `-nf`.
+        /// Bar `(i, j)` whose force vector is `-nf`: the sum held (or, when `i` is another
+        /// first end, `i`'s) takes `acc - (-f) = acc + f`, and the second end `j`, when it is in
+        /// the range, `(-f) + s_j = s_j - f` ([`EndSum::second_neg`]). `IN_RANGE`: the caller
+        /// has checked that `j < p.hi`.
         #[inline]
         #[target_feature(enable = "avx2")]
         fn add_neg<const IN_RANGE: bool>(
@@ -1514,11 +1496,14 @@ mod simd {
             Self::second_neg::<IN_RANGE>(p, j, nf);
         }
 
-        /// [`EndSum::second`] of a bar whose force vector is `-nf`: `nf + s_j`, the bits of
-        /// `s_j - f`.
+        /// The force `f = -nf` of a bar subtracted from its second end `j` when `j` is in the
+        /// range: `nf + s_j`, the bits of `s_j - f`. `IN_RANGE`: the caller has checked that
+        /// `j < p.hi`.
         #[inline]
         #[target_feature(enable = "avx2")]
         fn second_neg<const IN_RANGE: bool>(p: &mut Piece, j: usize, nf: __m256d) {
+            // `j > i >= lo` (`Solver::new`), so `j - lo` does not wrap: one test for
+            // `lo <= j < hi`.
             if IN_RANGE || j.wrapping_sub(p.lo) < p.hi - p.lo {
                 let fj = p.f.get_mut(j);
                 store_sum(fj, _mm256_add_pd(nf, load_sum(fj)));
