@@ -255,9 +255,9 @@ pub(crate) struct Ctx<'a> {
 
 /// Bars per chunk of the vector kernels: the force sums' ring is sized for it
 /// ([`ring_window`]). 512 rather than 64: each chunk's three loops and node update then run
-/// eight times longer between their set-ups and switches, and a step took 1.12 times less
-/// time on one thread, 1.10 on two, at 226 k bars (`docs/performance.md`, "Instructions per
-/// bar-step"); the rings (a plane of nodes and a chunk's) kept their power-of-two sizes on the
+/// eight times longer between their set-ups and switches, and a step made 1.14 times the
+/// bar-steps per second on one thread, 1.11 on two, at 226 k bars (`docs/performance.md`,
+/// "Instructions per bar-step"); the rings (a plane of nodes and a chunk's) kept their power-of-two sizes on the
 /// benchmark's boxes, and the chunk's arrays (24 KiB) stay in the L1 cache.
 pub(crate) const CHUNK: usize = 512;
 
@@ -1313,16 +1313,9 @@ mod simd {
                 }
             } else if inside {
                 let base = flat.as_ptr();
-                for (d, e) in dv.iter_mut().zip(e4) {
-                    // Both ends with one 8-byte load.
-                    let ij = u64::from_ne_bytes(ends_bytes(e));
-                    let (i, j) = if cfg!(target_endian = "little") {
-                        (ij as u32, (ij >> 32) as u32)
-                    } else {
-                        ((ij >> 32) as u32, ij as u32)
-                    };
-                    // SAFETY: `i, j <= lim` (checked just above, or by the caller), so
-                    // `flat[3 i..3 i + 4]` and `flat[3 j..3 j + 4]` are in bounds.
+                for (d, &[i, j]) in dv.iter_mut().zip(e4) {
+                    // SAFETY: `i, j <= lim` (checked just above), so `flat[3 i..3 i + 4]` and
+                    // `flat[3 j..3 j + 4]` are in bounds.
                     *d = unsafe {
                         _mm256_sub_pd(
                             _mm256_loadu_pd(base.add(3 * j as usize)),
