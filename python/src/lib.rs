@@ -554,8 +554,11 @@ fn result_dict<'py>(
     Ok(d)
 }
 
-/// Writes a progress line to Python's `sys.stderr`.
-fn print_progress(py: Python<'_>, p: &Progress, start: Instant) {
+/// Writes a progress line to Python's `sys.stderr`. A signal that arrives during the write
+/// runs its handler there (an interrupted write checks Python's signals): its exception
+/// (`KeyboardInterrupt`, any that is not an `Exception`) is returned, so that it is not lost;
+/// an error of the stream itself is not.
+fn print_progress(py: Python<'_>, p: &Progress, start: Instant) -> PyResult<()> {
     let step = p.step.load(Ordering::Relaxed);
     let time = f64::from_bits(p.time.load(Ordering::Relaxed));
     let planned = p.planned.load(Ordering::Relaxed);
@@ -570,10 +573,15 @@ fn print_progress(py: Python<'_>, p: &Progress, start: Instant) {
         String::new()
     };
     let line = format!("ldem: step {step} t = {time:.4e} s, {rate:.0} steps/s{left}\n");
+    let signal = |r: PyResult<Bound<'_, PyAny>>| match r {
+        Err(e) if !e.is_instance_of::<pyo3::exceptions::PyException>(py) => Err(e),
+        _ => Ok(()),
+    };
     if let Ok(e) = py.import("sys").and_then(|s| s.getattr("stderr")) {
-        let _ = e.call_method1("write", (line,));
-        let _ = e.call_method0("flush");
+        signal(e.call_method1("write", (line,)))?;
+        signal(e.call_method0("flush"))?;
     }
+    Ok(())
 }
 
 /// Runs a case (see `ldem/_ldem.pyi`): the solver on its own threads with the GIL released,
@@ -631,8 +639,9 @@ fn run<'py>(
         |py| {
             if progress && last_print.elapsed() >= Duration::from_secs(2) {
                 last_print = Instant::now();
-                print_progress(py, &figures, start);
+                print_progress(py, &figures, start)?;
             }
+            Ok(())
         },
     );
     let result = match result {
@@ -739,13 +748,14 @@ fn scale_make_similar(
 }
 
 /// Runs `f` on a scoped thread with the GIL released, polling Python's signals every 50 ms
-/// on the calling thread (and calling `tick` there, with the GIL); a pending signal sets
-/// `stop`, and its exception is returned once `f` has returned.
+/// on the calling thread (and calling `tick` there, with the GIL); a pending signal (or the
+/// exception of one that `tick` met) sets `stop`, and its exception is returned once `f` has
+/// returned.
 fn polling<'py, T: Send>(
     py: Python<'py>,
     stop: &AtomicBool,
     f: impl FnOnce() -> T + Send,
-    mut tick: impl FnMut(Python<'py>),
+    mut tick: impl FnMut(Python<'py>) -> PyResult<()>,
 ) -> (T, Option<PyErr>) {
     let done = AtomicBool::new(false);
     let mut pending = None;
@@ -762,13 +772,15 @@ fn polling<'py, T: Send>(
                     std::thread::sleep(Duration::from_millis(2));
                 }
             });
-            if pending.is_none()
-                && let Err(e) = py.check_signals()
-            {
-                stop.store(true, Ordering::Relaxed);
-                pending = Some(e);
+            if pending.is_none() {
+                if let Err(e) = py.check_signals().and_then(|()| tick(py)) {
+                    stop.store(true, Ordering::Relaxed);
+                    pending = Some(e);
+                }
+            } else {
+                // A later signal's exception stays with this one's.
+                let _ = tick(py);
             }
-            tick(py);
         }
         match worker.join() {
             Ok(v) => v,
@@ -791,7 +803,7 @@ fn study<'py, T: Send>(
         stop: Some(stop.clone()),
         ..Default::default()
     };
-    let (r, pending) = polling(py, &stop, || go(&options), |_| {});
+    let (r, pending) = polling(py, &stop, || go(&options), |_| Ok(()));
     if let Some(e) = pending {
         return Err(e);
     }
