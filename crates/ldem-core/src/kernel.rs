@@ -318,6 +318,27 @@ impl<'a> Ring<'a> {
         // SAFETY: as in `get`.
         unsafe { self.sums.get_unchecked_mut(i & self.mask) }
     }
+
+    /// The mask of a node's slot, `i & mask`, when every slot's byte offset `(i & mask) 32`
+    /// fits in 32 bits (a ring of at most `2^27` slots); else `None`.
+    #[inline(always)]
+    pub(crate) fn offset_mask(&self) -> Option<u32> {
+        (self.sums.len() <= 1 << 27).then_some(self.mask as u32)
+    }
+
+    /// The sum at byte offset `off` of the ring: node `i`'s for `off = (i & mask) 32`.
+    ///
+    /// # Safety
+    /// `off` must be `(i & mask) * 32` for some `i` (`mask` that of [`Ring::offset_mask`]).
+    #[inline(always)]
+    pub(crate) unsafe fn at_offset_mut(&mut self, off: usize) -> &mut ForceSum {
+        debug_assert!(
+            off.is_multiple_of(size_of::<ForceSum>()) && off / size_of::<ForceSum>() <= self.mask
+        );
+        // SAFETY: `off / 32 <= mask < sums.len()`, and `off` is a multiple of the element's
+        // size (the caller's guarantee).
+        unsafe { &mut *self.sums.as_mut_ptr().byte_add(off) }
+    }
 }
 
 /// The slots a range's ring of force sums needs: the most nodes pending at once while the
@@ -1183,8 +1204,10 @@ mod simd {
         // (`j <= i + reach`, `i` increasing).
         let last = ctx.x.len().saturating_sub(1);
         // (And, for A1's offsets, `3 n` fits in 32 bits for every node: below 1.43 G nodes.)
+        // (And, for the second ends' ring offsets, the ring has at most `2^27` slots.)
         let in_range = ends[n - 1][0] as usize + ctx.reach < p.hi.min(last)
-            && ctx.x.len() <= (u32::MAX / 3) as usize;
+            && ctx.x.len() <= (u32::MAX / 3) as usize
+            && p.f.offset_mask().is_some();
         let mut sum = EndSum::new(p, ends[0][0] as usize);
         if nv > 0 {
             if in_range {
@@ -1263,9 +1286,14 @@ mod simd {
         let mut dvs = [MaybeUninit::<__m256d>::uninit(); CHUNK];
         let mut len = [MaybeUninit::<f64>::uninit(); CHUNK];
         let mut frc = [MaybeUninit::<f64>::uninit(); CHUNK];
+        // The byte offsets `(n & mask) 32` of both ends' slots in the ring (`IN_RANGE`: B
+        // takes the second ends' from here), four bars' with three vector instructions in A1.
+        let mut rof = [MaybeUninit::<[u32; 2]>::uninit(); CHUNK];
         let dvs = &mut dvs[..nv];
         let len = &mut len[..nv];
         let frc = &mut frc[..nv];
+        let rof = &mut rof[..nv];
+        let ring_mask = _mm256_set1_epi32(p.f.offset_mask().unwrap_or(0) as i32);
         let ends = &m.ends[g0..g0 + nv];
         let cls = &m.class[g0..g0 + nv];
         // A1. Nodes `n <= lim` have 4 elements from `3 n` on in `flat` (`3 n + 4 <=
@@ -1277,9 +1305,16 @@ mod simd {
         let a1 = ends
             .chunks_exact(B4)
             .zip(dvs.chunks_exact_mut(B4))
-            .zip(len.chunks_exact_mut(B4));
-        for ((e4, dvu), lq) in a1 {
+            .zip(len.chunks_exact_mut(B4).zip(rof.chunks_exact_mut(B4)));
+        for ((e4, dvu), (lq, ro)) in a1 {
             let e4: &[[u32; 2]; B4] = e4.try_into().unwrap();
+            let ro: &mut [MaybeUninit<[u32; 2]>; B4] = ro.try_into().unwrap();
+            // SAFETY: `e4` is 32 readable bytes, `ro` 32 writable ones.
+            unsafe {
+                let ev = _mm256_loadu_si256(e4.as_ptr().cast());
+                let off = _mm256_slli_epi32::<5>(_mm256_and_si256(ev, ring_mask));
+                _mm256_storeu_si256(ro.as_mut_ptr().cast(), off);
+            }
             let mut dv = [zero; B4];
             // All eight ends `<= lim` (unsigned)? `IN_RANGE`: yes, every end is below the
             // last node (checked by the caller).
@@ -1348,8 +1383,8 @@ mod simd {
             // SAFETY: `lq` is 32 writable bytes.
             unsafe { _mm256_storeu_pd(lq.as_mut_ptr().cast(), _mm256_sqrt_pd(l2)) };
         }
-        // SAFETY: A1 wrote every element of `dvs` and `len` (`nv` of each, 4 per batch).
-        let (dvs, len) = unsafe { (assume_init(dvs), assume_init(len)) };
+        // SAFETY: A1 wrote every element of `dvs`, `len` and `rof` (`nv` of each, 4 per batch).
+        let (dvs, len, rof) = unsafe { (assume_init(dvs), assume_init(len), assume_init(rof)) };
         // A2: strain and law. The table's `eps_p` as a slice of its own, so that its
         // address stays in a register across the loop's stores.
         let tep = &m.table.eps_p[..];
@@ -1371,15 +1406,20 @@ mod simd {
             // for bit, so neither is read.
             // SAFETY: `r + 4 <= b0 + nv <= own.len()` (asserted before the loop).
             let own = unsafe { p.own.as_ptr().add(r).cast::<[u8; B4]>().read_unaligned() };
-            let (em, kk) = if u32::from_ne_bytes(own) == 0 {
-                // Every lane below the table's smallest eps_p is below its own: no gather.
+            let (kk, slow) = if u32::from_ne_bytes(own) == 0 {
+                // Every lane below the table's smallest eps_p is below its own eps_max: the
+                // fast path in every lane, with neither a gather nor a second comparison
+                // (`eps < eps_p_min` is false for NaN, which takes the comparison below).
                 let below = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(eps, eps_p_min));
-                let em = if below == 0b1111 {
-                    eps_p_min
+                if below == 0b1111 {
+                    (ea, 0)
                 } else {
-                    gather4(tep, cls)
-                };
-                (em, ea)
+                    let em = gather4(tep, cls);
+                    (
+                        ea,
+                        _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em)),
+                    )
+                }
             } else {
                 // SAFETY: `r + 4 <= b0 + nv`, within `se` and `em` (asserted before the
                 // loop): 32 readable bytes each.
@@ -1390,11 +1430,10 @@ mod simd {
                     )
                 };
                 (
-                    em,
                     _mm256_blendv_pd(se, ea, _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero)),
+                    _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em)),
                 )
             };
-            let slow = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em));
             let mut force = _mm256_mul_pd(kk, eps);
             if slow != 0 {
                 force = soften_lanes(ctx, p, out, g, r, slow, eps, force);
@@ -1416,9 +1455,9 @@ mod simd {
         // `s_j - f` of the plain step.
         let b = ends
             .chunks_exact(B4)
-            .zip(dvs.chunks_exact(B4))
+            .zip(dvs.chunks_exact(B4).zip(rof.chunks_exact(B4)))
             .zip(len.chunks_exact(B4).zip(frc.chunks_exact(B4)));
-        for ((e4, dv), (lq, fq)) in b {
+        for ((e4, (dv, ro)), (lq, fq)) in b {
             // -t = -(F / l): the sign flipped exactly, so that `-t d = -(t d)` bit for bit.
             // (The division here rather than in A2: A2 has one already, and the divider
             // overlaps better with the sums' loads and stores.)
@@ -1430,13 +1469,30 @@ mod simd {
                 _mm256_mul_pd(_mm256_permute4x64_pd::<0xFF>(nt), dv[3]),
             ];
             let i0 = e4[0][0] as usize;
-            if i0 == sum.cur && e4[B4 - 1][0] as usize == i0 {
+            let one_first = i0 == sum.cur && e4[B4 - 1][0] as usize == i0;
+            if one_first {
                 // The four bars' first end is the one held (the bars are sorted by it): its
                 // sum takes them in bar order, each second end (none of them `i0`) its own.
                 sum.acc = _mm256_sub_pd(
                     _mm256_sub_pd(_mm256_sub_pd(_mm256_sub_pd(sum.acc, nf[0]), nf[1]), nf[2]),
                     nf[3],
                 );
+            }
+            if IN_RANGE {
+                // Each second end's slot from its offset (A1).
+                if one_first {
+                    for (o, nf) in ro.iter().zip(nf) {
+                        // SAFETY: `o[1]` is `(j & mask) 32` (A1, `offset_mask` is `Some`
+                        // with `IN_RANGE`).
+                        unsafe { EndSum::second_at(p, o[1] as usize, nf) };
+                    }
+                } else {
+                    for ((&[i, _], o), nf) in e4.iter().zip(ro).zip(nf) {
+                        // SAFETY: as just above.
+                        unsafe { sum.add_neg_at(p, i as usize, o[1] as usize, nf) };
+                    }
+                }
+            } else if one_first {
                 for (&[_, j], nf) in e4.iter().zip(nf) {
                     EndSum::second_neg::<IN_RANGE>(p, j as usize, nf);
                 }
@@ -1501,6 +1557,37 @@ mod simd {
                 let fj = p.f.get_mut(j);
                 store_sum(fj, _mm256_add_pd(nf, load_sum(fj)));
             }
+        }
+
+        /// [`EndSum::add_neg`] with the second end in the range, its slot at byte offset `off`
+        /// of the ring.
+        ///
+        /// # Safety
+        /// As for [`super::Ring::at_offset_mut`].
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        unsafe fn add_neg_at(&mut self, p: &mut Piece, i: usize, off: usize, nf: __m256d) {
+            if i != self.cur {
+                store_sum(p.f.get_mut(self.cur), self.acc);
+                self.cur = i;
+                self.acc = load_sum(p.f.get(i));
+            }
+            self.acc = _mm256_sub_pd(self.acc, nf);
+            // SAFETY: the caller's guarantee.
+            unsafe { Self::second_at(p, off, nf) };
+        }
+
+        /// [`EndSum::second_neg`] of a second end in the range whose slot is at byte offset
+        /// `off` of the ring.
+        ///
+        /// # Safety
+        /// As for [`super::Ring::at_offset_mut`].
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        unsafe fn second_at(p: &mut Piece, off: usize, nf: __m256d) {
+            // SAFETY: the caller's guarantee.
+            let fj = unsafe { p.f.at_offset_mut(off) };
+            store_sum(fj, _mm256_add_pd(nf, load_sum(fj)));
         }
 
         /// Stores the sum held; returns the first end of the last bar.
