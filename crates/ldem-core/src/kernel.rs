@@ -251,7 +251,40 @@ pub(crate) struct Ctx<'a> {
     /// the energy lanes ([`LANES`]) go by the whole lattice's index, so that a part of it
     /// sums its bars as the whole does.
     pub(crate) bar_base: usize,
+    /// Sweep with software prefetch ([`prefetch_wanted`]).
+    pub(crate) prefetch: bool,
 }
+
+/// Bytes a step streams per bar and per node: the bar arrays `ends`, `class` and `own_state`
+/// (8 + 4 + 1), and the node arrays `x_n`, `x_{n+1}`, `v` (read and written), `dt / m`, the
+/// constraints and the masses (24 + 24 + 48 + 8 + 4 + 8): the byte budget of
+/// `docs/performance.md`, "What one step moves through memory".
+pub const STREAM_BYTES: (usize, usize) = (13, 116);
+
+/// Streamed arrays above which the vector kernels prefetch ([`prefetch_wanted`]).
+pub(crate) const PREFETCH_ABOVE: usize = 24 << 20;
+
+/// Whether a step over `bars` bars and `nodes` nodes is swept with software prefetch: when
+/// its streamed arrays ([`STREAM_BYTES`]) exceed [`PREFETCH_ABOVE`], more than the last-level
+/// cache keeps from one step to the next on the machines measured, so that they come from
+/// memory. Each chunk then prefetches the bar arrays of the chunk [`PREFETCH_CHUNKS`] ahead
+/// and the node arrays [`PREFETCH_NODES`] ahead of the node update and of the second ends.
+/// The hardware's prefetchers stop at every 4 KiB page, which the bars' ends cross every
+/// 512 bars (a chunk); from memory, a step so waited for each stream at each page. In the
+/// cache, the prefetches are instructions that the step pays for and does not need
+/// (`docs/performance.md`, "Prefetch"). Results do not depend on it.
+pub(crate) fn prefetch_wanted(bars: usize, nodes: usize) -> bool {
+    bars.saturating_mul(STREAM_BYTES.0)
+        .saturating_add(nodes.saturating_mul(STREAM_BYTES.1))
+        > PREFETCH_ABOVE
+}
+
+/// Chunks ahead of the sweep whose bar arrays a chunk prefetches ([`prefetch_wanted`]).
+pub(crate) const PREFETCH_CHUNKS: usize = 4;
+
+/// Nodes ahead of the node update (and of the second ends' front, for the positions) whose
+/// arrays a chunk prefetches ([`prefetch_wanted`]).
+pub(crate) const PREFETCH_NODES: usize = 256;
 
 /// Bars per chunk of the vector kernels: the force sums' ring is sized for it
 /// ([`ring_window`]). 512 rather than 64: each chunk's three loops and node update then run
@@ -681,8 +714,8 @@ fn advance_node(
 #[cfg(target_arch = "x86_64")]
 mod simd {
     use super::{
-        BarEvent, CHUNK, Ctx, LANES, NODE_GROUP, Piece, advanced_after, eval_slow, lane_total,
-        note_own_state,
+        BarEvent, CHUNK, Ctx, LANES, NODE_GROUP, PREFETCH_CHUNKS, PREFETCH_NODES, Piece,
+        advanced_after, eval_slow, lane_total, note_own_state,
     };
     use crate::solver::{ForceSum, NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
@@ -1643,6 +1676,67 @@ mod simd {
         load4(&fa)
     }
 
+    /// The prefetches of the chunk of bars `b0..` of the range (bars `b_lo..b_lo + nbars` of
+    /// the model; `last` the first end of its last bar, `next` the first node not yet
+    /// advanced): the bar arrays of the chunk [`PREFETCH_CHUNKS`] ahead, and the node arrays
+    /// up to [`PREFETCH_NODES`] beyond the second ends' front (the positions) and beyond
+    /// `next` (the others), from where `pf` says the earlier chunks stopped.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    fn prefetch_ahead(
+        ctx: &Ctx,
+        p: &Piece,
+        b_lo: usize,
+        nbars: usize,
+        b0: usize,
+        last: usize,
+        next: usize,
+        pf: &mut (usize, usize),
+    ) {
+        let (a, e) = (
+            b0 + PREFETCH_CHUNKS * CHUNK,
+            b0 + (PREFETCH_CHUNKS + 1) * CHUNK,
+        );
+        let m = ctx.m;
+        prefetch_lines(&m.ends[b_lo..b_lo + nbars], a, e);
+        prefetch_lines(&m.class[b_lo..b_lo + nbars], a, e);
+        prefetch_lines(p.own, a, e);
+        let tx = (last + ctx.reach + PREFETCH_NODES).min(ctx.x.len());
+        if tx > pf.0 {
+            prefetch_lines(ctx.x, pf.0, tx);
+            pf.0 = tx;
+        }
+        let tn = (next + PREFETCH_NODES).min(p.hi);
+        if tn > pf.1 {
+            let (from, to) = (pf.1 - p.lo, tn - p.lo);
+            prefetch_lines(p.v, from, to);
+            prefetch_lines(p.xn, from, to);
+            prefetch_lines(ctx.dt_over_m, pf.1, tn);
+            prefetch_lines(ctx.node_constraint, pf.1, tn);
+            prefetch_lines(&m.mass, pf.1, tn);
+            pf.1 = tn;
+        }
+    }
+
+    /// Prefetches the cache lines of `s[from..to]` (clamped to `s`) into the L1 cache.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn prefetch_lines<T>(s: &[T], from: usize, to: usize) {
+        let to = to.min(s.len());
+        if from >= to {
+            return;
+        }
+        let r = &s[from..to];
+        let mut a = r.as_ptr() as usize & !63;
+        let end = r.as_ptr() as usize + size_of_val(r);
+        while a < end {
+            // A hint: it reads nothing and faults on nothing (any address may be given).
+            _mm_prefetch::<_MM_HINT_T0>(a as *const i8);
+            a += 64;
+        }
+    }
+
     macro_rules! kernel {
         ($name:ident, $features:literal) => {
             #[target_feature(enable = $features)]
@@ -1654,10 +1748,15 @@ mod simd {
                 // Every node before `next_node` has been advanced.
                 let mut next_node = lo;
                 let mut b0 = 0;
+                // Prefetched up to: the positions, and the other node arrays.
+                let mut pf = (lo, lo);
                 while b0 < nbars {
                     let n = CHUNK.min(nbars - b0);
                     let last = ctx.m.ends[b_lo + b0 + n - 1][0] as usize;
                     p.f.check(next_node, (last + ctx.reach).min(hi - 1));
+                    if ctx.prefetch {
+                        prefetch_ahead(ctx, p, b_lo, nbars, b0, last, next_node, &mut pf);
+                    }
                     let cur = forces::<SAMPLE>(ctx, p, out, b_lo, b0, n, &mut energy);
                     b0 += n;
                     // The nodes before `cur` are complete (`cur` may have bars in the next
@@ -1704,6 +1803,25 @@ mod tests {
             }
         }
         ends
+    }
+
+    #[test]
+    fn prefetch_is_wanted_where_the_streamed_arrays_outgrow_the_cache() {
+        use super::{PREFETCH_ABOVE, STREAM_BYTES, prefetch_wanted};
+        // Boxes of a x a x 2a modules: (a + 1)^2 (2 a + 1) + 2 a^3 nodes; the bar counts of
+        // `ldem bench` (docs/performance.md): 13 and 116 bytes per bar and node.
+        let nodes = |a: usize| (a + 1) * (a + 1) * (2 * a + 1) + 2 * a * a * a;
+        assert_eq!(nodes(20), 34_081);
+        assert_eq!(STREAM_BYTES, (13, 116));
+        // 226,080 bars: 6.9 MB, in the cache; 1,800,160 bars: 53.8 MB, from memory.
+        assert!(!prefetch_wanted(226_080, nodes(20)));
+        assert!(prefetch_wanted(1_800_160, nodes(40)));
+        // The threshold itself, and no overflow at the largest counts.
+        let per_bar = PREFETCH_ABOVE / STREAM_BYTES.0;
+        assert!(!prefetch_wanted(per_bar, 0));
+        assert!(prefetch_wanted(per_bar + 1, 0));
+        assert!(prefetch_wanted(usize::MAX, usize::MAX));
+        assert!(!prefetch_wanted(0, 0));
     }
 
     #[test]

@@ -57,4 +57,4 @@ pub mod solver;
 pub mod tension;
 pub mod timestep;
 
-pub use kernel::{Kernel, KernelError};
+pub use kernel::{Kernel, KernelError, STREAM_BYTES};

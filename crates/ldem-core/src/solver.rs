@@ -322,6 +322,8 @@ pub struct Solver {
     outs: Vec<RangeOut>,
     /// The kernel of [`Solver::step`].
     kernel: Kernel,
+    /// Whether the vector kernels prefetch (`None`: by the lattice's size).
+    prefetch: Option<bool>,
     /// The damaged bars (`BarState::is_damaged`), in increasing order: kept up to date from
     /// the peak events of every step.
     damaged: Vec<u32>,
@@ -543,6 +545,7 @@ impl Solver {
             crossing_state: Vec::new(),
             outs: Vec::new(),
             kernel: Kernel::Auto,
+            prefetch: None,
             own: (0, nn),
             halo_bars: 0,
             bar_base: 0,
@@ -691,6 +694,19 @@ impl Solver {
         }
         self.kernel = kernel;
         Ok(())
+    }
+    /// Whether the vector kernels sweep with software prefetch: `None` (the default) when
+    /// the arrays a step streams exceed 24 MiB, so that they come from memory rather than
+    /// the cache (`docs/performance.md`, "Prefetch"); `Some` to choose. Prefetch changes no
+    /// result, only the speed; the scalar kernel never prefetches.
+    pub fn set_prefetch(&mut self, prefetch: Option<bool>) {
+        self.prefetch = prefetch;
+    }
+    /// Whether the vector kernels prefetch ([`Solver::set_prefetch`]).
+    pub fn prefetches(&self) -> bool {
+        self.prefetch.unwrap_or_else(|| {
+            crate::kernel::prefetch_wanted(self.model.bar_count(), self.model.node_count())
+        })
     }
     /// The kernel chosen for [`Solver::step`] (`Auto` unless [`Solver::set_kernel`] was
     /// called); [`Kernel::resolve`] tells which one runs.
@@ -1076,6 +1092,7 @@ impl Solver {
             eps_p_min: self.eps_p_min,
             reach: self.reach,
             bar_base: self.bar_base,
+            prefetch: self.prefetches(),
         };
         let bar_start = &self.bar_start;
         let (own_lo, hb) = (self.own.0, self.halo_bars);

@@ -169,12 +169,19 @@ fn every_kernel_on_1_2_3_threads_equals_plain_on_a_varied_multi_block_lattice() 
                 .unwrap()
         })
         .collect();
+    // Each kernel and thread count with and without prefetch (the lattice is small enough
+    // that a step would not prefetch by itself).
     let mut runs: Vec<(Kernel, usize, Solver)> = Vec::new();
     for k in Kernel::supported() {
         for t in 0..pools.len() {
-            let mut s = make();
-            s.set_kernel(k).unwrap();
-            runs.push((k, t, s));
+            for prefetch in [false, true] {
+                let mut s = make();
+                s.set_kernel(k).unwrap();
+                assert!(!s.prefetches(), "{nb} bars prefetch by default");
+                s.set_prefetch(Some(prefetch));
+                assert_eq!(s.prefetches(), prefetch);
+                runs.push((k, t, s));
+            }
         }
     }
     let steps = 1200;
@@ -187,7 +194,10 @@ fn every_kernel_on_1_2_3_threads_equals_plain_on_a_varied_multi_block_lattice() 
             let differ: Vec<String> = runs
                 .iter()
                 .filter_map(|(k, t, s)| {
-                    state_difference(s, &plain).map(|d| format!("{k}, {} threads: {d}", t + 1))
+                    state_difference(s, &plain).map(|d| {
+                        let pf = if s.prefetches() { ", prefetch" } else { "" };
+                        format!("{k}, {} threads{pf}: {d}", t + 1)
+                    })
                 })
                 .collect();
             assert!(

@@ -359,8 +359,9 @@ mod tests {
             };
             sum[k] += size(a.array) * (a.reads + a.writes);
         }
-        // The budget docs/performance.md tabulates.
+        // The budget docs/performance.md tabulates, and the one the kernels' prefetch goes by.
         assert_eq!(sum, [13, 116, 24]);
+        assert_eq!((sum[0], sum[1]), ldem_core::STREAM_BYTES);
         assert_eq!(
             sum,
             [
