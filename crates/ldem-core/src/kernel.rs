@@ -1139,18 +1139,9 @@ mod simd {
             }
         }
 
-        /// Adds the terms of bars `g..g + 4` (`g - b_lo` a multiple of 4).
-        #[inline]
-        #[target_feature(enable = "avx2")]
-        fn add4(&mut self, ctx: &Ctx, g: usize, el: __m256d, sums: &mut [f64]) {
-            if g + B4 <= self.end {
-                self.elastic = _mm256_add_pd(self.elastic, el);
-            } else {
-                self.across(ctx, g, el, sums);
-            }
-        }
-
-        /// [`LaneEnergy::add4`] where the four bars reach into the next block.
+        /// Adds the terms `el` of bars `g..g + 4` (`g - b_lo` a multiple of 4) where they reach
+        /// into the next block (within one block, A2 adds them to its lanes held in a
+        /// register, [`batches`]).
         #[cold]
         #[inline(never)]
         #[target_feature(enable = "avx2")]
@@ -1423,6 +1414,11 @@ mod simd {
         let tep = &m.table.eps_p[..];
         let eps_p_min = _mm256_set1_pd(ctx.eps_p_min);
         assert!(b0 + nv <= p.own.len() && b0 + nv <= p.se.len() && b0 + nv <= p.em.len());
+        // `SAMPLE`: the energy lanes of the current node block and where the block ends, held
+        // in registers across the loop (in `energy`, they made a chain through memory from
+        // one batch to the next, a store and a load per batch), written back where four bars
+        // reach into the next block and after the loop.
+        let (mut lanes_el, mut block_end) = (energy.elastic, energy.end);
         let a2 = cls
             .chunks_exact(B4)
             .zip(len.chunks_exact(B4))
@@ -1474,11 +1470,21 @@ mod simd {
             if SAMPLE {
                 // law::elastic: 0.5 f eps l0, from the left.
                 let e = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(half, force), eps), l0);
-                energy.add4(ctx, g, e, &mut out.energy);
+                // Within the block, into the lanes; else lane by lane across the blocks.
+                if g + B4 <= block_end {
+                    lanes_el = _mm256_add_pd(lanes_el, e);
+                } else {
+                    energy.elastic = lanes_el;
+                    energy.across(ctx, g, e, &mut out.energy);
+                    (lanes_el, block_end) = (energy.elastic, energy.end);
+                }
             }
             let tq: &mut [MaybeUninit<f64>; B4] = tq.try_into().unwrap();
             // SAFETY: `tq` is 32 writable bytes.
             unsafe { _mm256_storeu_pd(tq.as_mut_ptr().cast(), force) };
+        }
+        if SAMPLE {
+            energy.elastic = lanes_el;
         }
         // SAFETY: A2 wrote every element of `frc` (4 per batch).
         let frc = unsafe { assume_init(frc) };
