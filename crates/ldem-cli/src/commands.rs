@@ -81,6 +81,29 @@ pub struct BenchArgs {
     /// history row needs); 1 measures the sampled step alone.
     #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..))]
     pub sample_every: u64,
+    /// Software prefetch in the vector kernels: auto (where a step's streamed arrays exceed
+    /// 24 MiB), on or off. Results are the same; only the speed differs.
+    #[arg(long, value_enum, default_value_t = Prefetch::Auto)]
+    pub prefetch: Prefetch,
+}
+
+/// `ldem bench --prefetch`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Prefetch {
+    Auto,
+    On,
+    Off,
+}
+
+impl Prefetch {
+    /// As `Solver::set_prefetch` takes it.
+    fn choice(self) -> Option<bool> {
+        match self {
+            Prefetch::Auto => None,
+            Prefetch::On => Some(true),
+            Prefetch::Off => Some(false),
+        }
+    }
 }
 
 /// `ldem run`.
@@ -676,13 +699,21 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     println!("ldem,threads,run,loop_seconds,bar_steps_per_second,peak_rss_bytes,bytes_per_bar");
     let mut medians = Vec::new();
     let mut budget = 0.0;
+    let mut prefetched = false;
     for &t in &a.threads {
         let mut rates = Vec::new();
         for run in 1..=a.repeat.max(1) {
-            let (m, rss) =
-                ldem_run::bench::measure(&case, kernel, t, run, a.steps, a.sample_every, |_| {
-                    peak_rss_bytes().unwrap_or(0)
-                })?;
+            let (m, rss) = ldem_run::bench::measure(
+                &case,
+                kernel,
+                a.prefetch.choice(),
+                t,
+                run,
+                a.steps,
+                a.sample_every,
+                |_| peak_rss_bytes().unwrap_or(0),
+            )?;
+            prefetched = m.prefetch;
             rates.push(m.rate());
             budget = m.bytes_per_bar_step();
             println!(
@@ -695,6 +726,15 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
         rates.sort_by(f64::total_cmp);
         medians.push((t, rates[rates.len() / 2]));
     }
+    println!(
+        "ldem prefetch: {} ({})",
+        match a.prefetch {
+            Prefetch::Auto => "auto",
+            Prefetch::On => "on",
+            Prefetch::Off => "off",
+        },
+        if prefetched { "on" } else { "off" }
+    );
     println!("ldem,threads,median_bar_steps_per_second");
     for &(t, m) in &medians {
         println!("ldem,{t},{m:.0}");

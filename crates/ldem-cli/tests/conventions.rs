@@ -219,6 +219,35 @@ fn short_flags_run_a_small_case() {
         .unwrap_or_else(|| panic!("no roofline line in {bench}"));
     let fraction: f64 = roofline.rsplit(',').next().unwrap().parse().unwrap();
     assert!(fraction.is_finite() && fraction > 0.0, "{roofline}");
+    // A 2 x 2 x 2 box streams far less than 24 MiB a step: no prefetch unless asked.
+    assert!(bench.contains("ldem prefetch: auto (off)"), "{bench}");
+    for (choice, line) in [
+        ("on", "ldem prefetch: on (on)"),
+        ("off", "ldem prefetch: off (off)"),
+    ] {
+        let out = stdout(&[
+            "bench",
+            "-j",
+            "1",
+            "--steps",
+            "3",
+            "--repeat",
+            "1",
+            "--modules",
+            "2,2,2",
+            "--triad-mib",
+            "8",
+            "--triad-repeat",
+            "1",
+            "--prefetch",
+            choice,
+        ]);
+        assert!(out.contains(line), "{out}");
+    }
+    ldem()
+        .args(["bench", "--prefetch", "sometimes"])
+        .assert()
+        .code(2);
 }
 
 #[test]

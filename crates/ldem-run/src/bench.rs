@@ -46,6 +46,8 @@ pub struct Measurement {
     pub steps: u64,
     /// Wall time of the steps \[s\].
     pub loop_seconds: f64,
+    /// Whether the vector kernels prefetched (`Solver::prefetches`).
+    pub prefetch: bool,
 }
 
 impl Measurement {
@@ -61,12 +63,14 @@ impl Measurement {
 }
 
 /// Times `steps` steps (energies every `sample_every`) of `case` with `kernel` on a pool of
-/// `threads` threads; `after` sees the measurement while the solver still holds its memory
-/// (for the process's peak resident size).
+/// `threads` threads, the vector kernels prefetching as `prefetch` says (`None`: by the
+/// lattice's size, `Solver::set_prefetch`); `after` sees the measurement while the solver
+/// still holds its memory (for the process's peak resident size).
 #[allow(clippy::too_many_arguments)]
 pub fn measure<T: Send>(
     case: &Case,
     kernel: Kernel,
+    prefetch: Option<bool>,
     threads: usize,
     repetition: usize,
     steps: u64,
@@ -86,6 +90,7 @@ pub fn measure<T: Send>(
             .map_err(|e| Error::Case(e.to_string()))?;
         s.set_kernel(kernel)
             .map_err(|e| Error::Usage(format!("--kernel {}: {e}", kernel.name())))?;
+        s.set_prefetch(prefetch);
         let t0 = Instant::now();
         for n in 0..steps {
             std::hint::black_box(s.step(n.is_multiple_of(sample_every.max(1))));
@@ -98,6 +103,7 @@ pub fn measure<T: Send>(
             classes,
             steps,
             loop_seconds: t0.elapsed().as_secs_f64(),
+            prefetch: s.prefetches(),
         };
         let t = after(&m);
         Ok((m, t))
