@@ -104,6 +104,15 @@ impl Prefetch {
             Prefetch::Off => Some(false),
         }
     }
+
+    /// As the command line spells it.
+    fn name(self) -> &'static str {
+        match self {
+            Prefetch::Auto => "auto",
+            Prefetch::On => "on",
+            Prefetch::Off => "off",
+        }
+    }
 }
 
 /// `ldem run`.
@@ -728,11 +737,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     }
     println!(
         "ldem prefetch: {} ({})",
-        match a.prefetch {
-            Prefetch::Auto => "auto",
-            Prefetch::On => "on",
-            Prefetch::Off => "off",
-        },
+        a.prefetch.name(),
         if prefetched { "on" } else { "off" }
     );
     println!("ldem,threads,median_bar_steps_per_second");

@@ -199,19 +199,25 @@ fn short_flags_run_a_small_case() {
     ldem().arg("init").arg(&case).assert().success();
     ldem().arg("init").arg(&case).assert().code(74);
     ldem().arg("init").arg(&case).arg("-f").assert().success();
-    let bench = stdout(&[
-        "bench",
-        "-j",
-        "1",
-        "--steps",
-        "3",
-        "--repeat",
-        "1",
-        "--modules",
-        "2,2,2",
-        "--triad-mib",
-        "8",
-    ]);
+    // `ldem bench` on a 2 x 2 x 2 box, one short measurement, with `extra` arguments.
+    let bench_with = |extra: &[&str]| {
+        let mut args = vec![
+            "bench",
+            "-j",
+            "1",
+            "--steps",
+            "3",
+            "--repeat",
+            "1",
+            "--modules",
+            "2,2,2",
+            "--triad-mib",
+            "8",
+        ];
+        args.extend_from_slice(extra);
+        stdout(&args)
+    };
+    let bench = bench_with(&[]);
     // The roofline line: the fraction of the triad's bandwidth, a positive number.
     let roofline = bench
         .lines()
@@ -225,23 +231,7 @@ fn short_flags_run_a_small_case() {
         ("on", "ldem prefetch: on (on)"),
         ("off", "ldem prefetch: off (off)"),
     ] {
-        let out = stdout(&[
-            "bench",
-            "-j",
-            "1",
-            "--steps",
-            "3",
-            "--repeat",
-            "1",
-            "--modules",
-            "2,2,2",
-            "--triad-mib",
-            "8",
-            "--triad-repeat",
-            "1",
-            "--prefetch",
-            choice,
-        ]);
+        let out = bench_with(&["--triad-repeat", "1", "--prefetch", choice]);
         assert!(out.contains(line), "{out}");
     }
     ldem()

@@ -1562,10 +1562,9 @@ mod simd {
             }
         }
 
-        /// Bar `(i, j)` whose force vector is `-nf`: the sum held (or, when `i` is another
-        /// first end, `i`'s) takes `acc - (-f) = acc + f`, and the second end `j`, when it is in
-        /// the range, `(-f) + s_j = s_j - f` ([`EndSum::second_neg`]). `IN_RANGE`: the caller
-        /// has checked that `j < p.hi`.
+        /// Bar `(i, j)` whose force vector is `-nf`: its first end takes it ([`EndSum::first`]),
+        /// and the second end `j`, when it is in the range, `(-f) + s_j = s_j - f`
+        /// ([`EndSum::second_neg`]). `IN_RANGE`: the caller has checked that `j < p.hi`.
         #[inline]
         #[target_feature(enable = "avx2")]
         fn add_neg<const IN_RANGE: bool>(
@@ -1575,27 +1574,8 @@ mod simd {
             j: usize,
             nf: __m256d,
         ) {
-            if i != self.cur {
-                store_sum(p.f.get_mut(self.cur), self.acc);
-                self.cur = i;
-                self.acc = load_sum(p.f.get(i));
-            }
-            self.acc = _mm256_sub_pd(self.acc, nf);
+            self.first(p, i, nf);
             Self::second_neg::<IN_RANGE>(p, j, nf);
-        }
-
-        /// The force `f = -nf` of a bar subtracted from its second end `j` when `j` is in the
-        /// range: `nf + s_j`, the bits of `s_j - f`. `IN_RANGE`: the caller has checked that
-        /// `j < p.hi`.
-        #[inline]
-        #[target_feature(enable = "avx2")]
-        fn second_neg<const IN_RANGE: bool>(p: &mut Piece, j: usize, nf: __m256d) {
-            // `j > i >= lo` (`Solver::new`), so `j - lo` does not wrap: one test for
-            // `lo <= j < hi`.
-            if IN_RANGE || j.wrapping_sub(p.lo) < p.hi - p.lo {
-                let fj = p.f.get_mut(j);
-                store_sum(fj, _mm256_add_pd(nf, load_sum(fj)));
-            }
         }
 
         /// [`EndSum::add_neg`] with the second end in the range, its slot at byte offset `off`
@@ -1606,14 +1586,34 @@ mod simd {
         #[inline]
         #[target_feature(enable = "avx2")]
         unsafe fn add_neg_at(&mut self, p: &mut Piece, i: usize, off: usize, nf: __m256d) {
+            self.first(p, i, nf);
+            // SAFETY: the caller's guarantee.
+            unsafe { Self::second_at(p, off, nf) };
+        }
+
+        /// The first end `i` of a bar whose force vector is `-nf`: the sum held (or, when `i`
+        /// is another first end, `i`'s) takes `acc - (-f) = acc + f`.
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn first(&mut self, p: &mut Piece, i: usize, nf: __m256d) {
             if i != self.cur {
                 store_sum(p.f.get_mut(self.cur), self.acc);
                 self.cur = i;
                 self.acc = load_sum(p.f.get(i));
             }
             self.acc = _mm256_sub_pd(self.acc, nf);
-            // SAFETY: the caller's guarantee.
-            unsafe { Self::second_at(p, off, nf) };
+        }
+
+        /// The force `f = -nf` of a bar subtracted from its second end `j` when `j` is in the
+        /// range ([`EndSum::take`]). `IN_RANGE`: the caller has checked that `j < p.hi`.
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn second_neg<const IN_RANGE: bool>(p: &mut Piece, j: usize, nf: __m256d) {
+            // `j > i >= lo` (`Solver::new`), so `j - lo` does not wrap: one test for
+            // `lo <= j < hi`.
+            if IN_RANGE || j.wrapping_sub(p.lo) < p.hi - p.lo {
+                Self::take(p.f.get_mut(j), nf);
+            }
         }
 
         /// [`EndSum::second_neg`] of a second end in the range whose slot is at byte offset
@@ -1625,7 +1625,14 @@ mod simd {
         #[target_feature(enable = "avx2")]
         unsafe fn second_at(p: &mut Piece, off: usize, nf: __m256d) {
             // SAFETY: the caller's guarantee.
-            let fj = unsafe { p.f.at_offset_mut(off) };
+            Self::take(unsafe { p.f.at_offset_mut(off) }, nf);
+        }
+
+        /// A second end's sum `s_j` takes the force `f = -nf`: `nf + s_j`, the bits of
+        /// `s_j - f`.
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn take(fj: &mut ForceSum, nf: __m256d) {
             store_sum(fj, _mm256_add_pd(nf, load_sum(fj)));
         }
 
