@@ -83,34 +83,39 @@ pub struct BenchArgs {
     pub sample_every: u64,
     /// Software prefetch in the vector kernels: auto (where a step's streamed arrays exceed
     /// 24 MiB), on or off. Results are the same; only the speed differs.
-    #[arg(long, value_enum, default_value_t = Prefetch::Auto)]
-    pub prefetch: Prefetch,
+    #[arg(long, value_enum, default_value_t = Switch::Auto)]
+    pub prefetch: Switch,
+    /// Compact streams in the vector kernels: auto (as for --prefetch), on or off. On, the
+    /// bars' ends are rebuilt from the nodes' kinds (2 bytes per node) and their entries read
+    /// from a 1-byte copy, where the lattice allows it. Results are the same.
+    #[arg(long, value_enum, default_value_t = Switch::Auto)]
+    pub compact: Switch,
 }
 
-/// `ldem bench --prefetch`.
+/// `ldem bench --prefetch` and `--compact`.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Prefetch {
+pub enum Switch {
     Auto,
     On,
     Off,
 }
 
-impl Prefetch {
-    /// As `Solver::set_prefetch` takes it.
+impl Switch {
+    /// As `Solver::set_prefetch` and `Solver::set_compact` take it.
     fn choice(self) -> Option<bool> {
         match self {
-            Prefetch::Auto => None,
-            Prefetch::On => Some(true),
-            Prefetch::Off => Some(false),
+            Switch::Auto => None,
+            Switch::On => Some(true),
+            Switch::Off => Some(false),
         }
     }
 
     /// As the command line spells it.
     fn name(self) -> &'static str {
         match self {
-            Prefetch::Auto => "auto",
-            Prefetch::On => "on",
-            Prefetch::Off => "off",
+            Switch::Auto => "auto",
+            Switch::On => "on",
+            Switch::Off => "off",
         }
     }
 }
@@ -708,21 +713,24 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     println!("ldem,threads,run,loop_seconds,bar_steps_per_second,peak_rss_bytes,bytes_per_bar");
     let mut medians = Vec::new();
     let mut budget = 0.0;
-    let mut prefetched = false;
+    let (mut prefetched, mut compacted) = (false, false);
     for &t in &a.threads {
         let mut rates = Vec::new();
         for run in 1..=a.repeat.max(1) {
             let (m, rss) = ldem_run::bench::measure(
                 &case,
                 kernel,
-                a.prefetch.choice(),
+                ldem_run::bench::Sweep {
+                    prefetch: a.prefetch.choice(),
+                    compact: a.compact.choice(),
+                },
                 t,
                 run,
                 a.steps,
                 a.sample_every,
                 |_| peak_rss_bytes().unwrap_or(0),
             )?;
-            prefetched = m.prefetch;
+            (prefetched, compacted) = (m.prefetch, m.compact);
             rates.push(m.rate());
             budget = m.bytes_per_bar_step();
             println!(
@@ -735,11 +743,13 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
         rates.sort_by(f64::total_cmp);
         medians.push((t, rates[rates.len() / 2]));
     }
+    let on_off = |b: bool| if b { "on" } else { "off" };
     println!(
         "ldem prefetch: {} ({})",
         a.prefetch.name(),
-        if prefetched { "on" } else { "off" }
+        on_off(prefetched)
     );
+    println!("ldem compact: {} ({})", a.compact.name(), on_off(compacted));
     println!("ldem,threads,median_bar_steps_per_second");
     for &(t, m) in &medians {
         println!("ldem,{t},{m:.0}");

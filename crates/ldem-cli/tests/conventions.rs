@@ -238,6 +238,27 @@ fn short_flags_run_a_small_case() {
         .args(["bench", "--prefetch", "sometimes"])
         .assert()
         .code(2);
+    // Nor the compact streams; asked for, a vector kernel reads them (the box has a few
+    // kinds), and the byte budget of the roofline is theirs: 2 bytes per bar and 118 per node
+    // in place of 13 and 116, fewer per bar-step.
+    assert!(bench.contains("ldem compact: auto (off)"), "{bench}");
+    let budget = |out: &str| -> f64 {
+        let l = out.lines().rfind(|l| l.starts_with("roofline,")).unwrap();
+        l.split(',').nth(2).unwrap().parse().unwrap()
+    };
+    let on = bench_with(&["--triad-repeat", "1", "--compact", "on"]);
+    let off = bench_with(&["--triad-repeat", "1", "--compact", "off"]);
+    assert!(off.contains("ldem compact: off (off)"), "{off}");
+    if on.contains("ldem kernel: auto (scalar)") {
+        assert!(on.contains("ldem compact: on (off)"), "{on}");
+    } else {
+        assert!(on.contains("ldem compact: on (on)"), "{on}");
+        assert!(budget(&on) < budget(&off) - 5.0, "{on}\n{off}");
+    }
+    ldem()
+        .args(["bench", "--compact", "always"])
+        .assert()
+        .code(2);
 }
 
 #[test]

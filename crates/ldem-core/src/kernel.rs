@@ -8,6 +8,7 @@
 //! forces it is advanced by the central-difference update. Only IEEE-exact operations in a fixed
 //! order: no fused multiply-add, no reassociation.
 
+use crate::kinds::{KIND_BARS, NodeKinds};
 use crate::law::{self, BarParams, BarState};
 use crate::model::Model;
 use crate::solver::{BarEvent, BarEventKind, Constraint, ForceSum, NODE_BLOCK, NONE, RangeOut};
@@ -253,6 +254,30 @@ pub(crate) struct Ctx<'a> {
     pub(crate) bar_base: usize,
     /// Sweep with software prefetch ([`prefetch_wanted`]).
     pub(crate) prefetch: bool,
+    /// Read the compact streams: the chunks' ends rebuilt from the nodes' kinds, the bars'
+    /// entries from their 1-byte copy ([`crate::kinds`]); `None`: from the model.
+    pub(crate) kinds: Option<&'a NodeKinds>,
+}
+
+/// A bar's entry in the table of constants as a kernel reads it: `Model::class`, or its
+/// 1-byte copy ([`NodeKinds::class`]).
+pub(crate) trait Entry: Copy {
+    /// The entry's index.
+    fn at(self) -> usize;
+}
+
+impl Entry for u32 {
+    #[inline(always)]
+    fn at(self) -> usize {
+        self as usize
+    }
+}
+
+impl Entry for u8 {
+    #[inline(always)]
+    fn at(self) -> usize {
+        self as usize
+    }
 }
 
 /// Bytes a step streams per bar and per node: the bar arrays `ends`, `class` and `own_state`
@@ -714,8 +739,8 @@ fn advance_node(
 #[cfg(target_arch = "x86_64")]
 mod simd {
     use super::{
-        BarEvent, CHUNK, Ctx, LANES, NODE_GROUP, PREFETCH_CHUNKS, PREFETCH_NODES, Piece,
-        advanced_after, eval_slow, lane_total, note_own_state,
+        BarEvent, CHUNK, Ctx, Entry, KIND_BARS, LANES, NODE_GROUP, NodeKinds, PREFETCH_CHUNKS,
+        PREFETCH_NODES, Piece, advanced_after, eval_slow, lane_total, note_own_state,
     };
     use crate::solver::{ForceSum, NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
@@ -776,9 +801,9 @@ mod simd {
     /// `(table[c[0]], .., table[c[3]])` for the classes `c` of four bars.
     #[inline]
     #[target_feature(enable = "avx2")]
-    fn gather4(table: &[f64], c: &[u32]) -> __m256d {
-        let c: &[u32; B4] = c.try_into().unwrap();
-        debug_assert!(c.iter().all(|&k| (k as usize) < table.len()));
+    fn gather4<C: Entry>(table: &[f64], c: &[C]) -> __m256d {
+        let c: &[C; B4] = c.try_into().unwrap();
+        debug_assert!(c.iter().all(|&k| k.at() < table.len()));
         // SAFETY: `c` is 16 readable bytes; every class indexes the table (a model's classes
         // are entries of its table, `Model::classes`), so the four loads are in bounds.
         // Four scalar loads rather than `vgatherdpd`: the same values, and much faster on
@@ -787,10 +812,10 @@ mod simd {
         unsafe {
             let t = table.as_ptr();
             _mm256_set_pd(
-                *t.add(c[3] as usize),
-                *t.add(c[2] as usize),
-                *t.add(c[1] as usize),
-                *t.add(c[0] as usize),
+                *t.add(c[3].at()),
+                *t.add(c[2].at()),
+                *t.add(c[1].at()),
+                *t.add(c[0].at()),
             )
         }
     }
@@ -806,14 +831,14 @@ mod simd {
     /// the pairs `(l0, EA)` of their entries: one 16-byte load per bar.
     #[inline]
     #[target_feature(enable = "avx2")]
-    fn gather_l0_ea(pairs: &[[f64; 2]], c: &[u32]) -> (__m256d, __m256d) {
-        let c: &[u32; B4] = c.try_into().unwrap();
-        debug_assert!(c.iter().all(|&k| (k as usize) < pairs.len()));
+    fn gather_l0_ea<C: Entry>(pairs: &[[f64; 2]], c: &[C]) -> (__m256d, __m256d) {
+        let c: &[C; B4] = c.try_into().unwrap();
+        debug_assert!(c.iter().all(|&k| k.at() < pairs.len()));
         // SAFETY: `c` is 16 readable bytes; every class indexes the table (a model's classes
         // are entries of its table, `Model::classes`), so the four loads are in bounds.
         unsafe {
             let t = pairs.as_ptr();
-            let q = |k: usize| _mm_loadu_pd(t.add(c[k] as usize).cast());
+            let q = |k: usize| _mm_loadu_pd(t.add(c[k].at()).cast());
             // (l0_0 ea_0 l0_2 ea_2) and (l0_1 ea_1 l0_3 ea_3).
             let a = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(q(0)), q(2));
             let b = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(q(1)), q(3));
@@ -1210,19 +1235,20 @@ mod simd {
     #[inline]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
-    fn forces<const SAMPLE: bool>(
+    fn forces<const SAMPLE: bool, C: Entry>(
         ctx: &Ctx,
         p: &mut Piece,
         out: &mut RangeOut,
-        b_lo: usize,
-        b0: usize,
-        n: usize,
+        (b_lo, b0): (usize, usize),
+        ends: &[[u32; 2]],
+        cls: &[C],
         energy: &mut LaneEnergy,
     ) -> usize {
         let m = ctx.m;
+        let n = ends.len();
+        assert!(cls.len() == n && n > 0);
         let nv = n / B4 * B4;
         let g0 = b_lo + b0;
-        let ends = &m.ends[g0..g0 + n];
         // Every second end is in the range, and below the last node, when the last bar's first
         // end is more than the model's reach below the range's end and the last node
         // (`j <= i + reach`, `i` increasing).
@@ -1235,15 +1261,15 @@ mod simd {
         let mut sum = EndSum::new(p, ends[0][0] as usize);
         if nv > 0 {
             if in_range {
-                batches::<SAMPLE, true>(ctx, p, out, g0, b0, nv, energy, &mut sum);
+                batches::<SAMPLE, true, C>(ctx, p, out, (g0, b0), ends, cls, energy, &mut sum);
             } else {
-                batches::<SAMPLE, false>(ctx, p, out, g0, b0, nv, energy, &mut sum);
+                batches::<SAMPLE, false, C>(ctx, p, out, (g0, b0), ends, cls, energy, &mut sum);
             }
         }
         for k in nv..n {
             let (g, r) = (g0 + k, b0 + k);
-            let [i, j] = m.ends[g];
-            let c = m.class[g] as usize;
+            let [i, j] = ends[k];
+            let c = cls[k].at();
             let (fv, force, eps) = bar_scalar(
                 ctx.x[i as usize],
                 ctx.x[j as usize],
@@ -1287,17 +1313,18 @@ mod simd {
     #[inline]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
-    fn batches<const SAMPLE: bool, const IN_RANGE: bool>(
+    fn batches<const SAMPLE: bool, const IN_RANGE: bool, C: Entry>(
         ctx: &Ctx,
         p: &mut Piece,
         out: &mut RangeOut,
-        g0: usize,
-        b0: usize,
-        nv: usize,
+        (g0, b0): (usize, usize),
+        ends: &[[u32; 2]],
+        cls: &[C],
         energy: &mut LaneEnergy,
         sum: &mut EndSum,
     ) {
         let m = ctx.m;
+        let nv = ends.len() / B4 * B4;
         let flat = ctx.x.as_flattened();
         let zero = _mm256_setzero_pd();
         let half = _mm256_set1_pd(0.5);
@@ -1318,8 +1345,8 @@ mod simd {
         let frc = &mut frc[..nv];
         let rof = &mut rof[..nv];
         let ring_mask = _mm256_set1_epi32(p.f.offset_mask().unwrap_or(0) as i32);
-        let ends = &m.ends[g0..g0 + nv];
-        let cls = &m.class[g0..g0 + nv];
+        let ends = &ends[..nv];
+        let cls = &cls[..nv];
         // A1. Nodes `n <= lim` have 4 elements from `3 n` on in `flat` (`3 n + 4 <=
         // flat.len()`).
         let nodes = flat.len() / 3;
@@ -1712,12 +1739,20 @@ mod simd {
             b0 + (PREFETCH_CHUNKS + 1) * CHUNK,
         );
         let m = ctx.m;
-        prefetch_lines(&m.ends[b_lo..b_lo + nbars], a, e);
-        prefetch_lines(&m.class[b_lo..b_lo + nbars], a, e);
+        match ctx.kinds {
+            None => {
+                prefetch_lines(&m.ends[b_lo..b_lo + nbars], a, e);
+                prefetch_lines(&m.class[b_lo..b_lo + nbars], a, e);
+            }
+            Some(k) => prefetch_lines(&k.class[b_lo..b_lo + nbars], a, e),
+        }
         prefetch_lines(p.own, a, e);
         let tx = (last + ctx.reach + PREFETCH_NODES).min(ctx.x.len());
         if tx > pf.0 {
             prefetch_lines(ctx.x, pf.0, tx);
+            if let Some(k) = ctx.kinds {
+                prefetch_lines(&k.kind, pf.0, tx);
+            }
             pf.0 = tx;
         }
         let tn = (next + PREFETCH_NODES).min(p.hi);
@@ -1750,43 +1785,165 @@ mod simd {
         }
     }
 
+    /// [`forces`] as a pointer, for the entries of type `C`.
+    type Forces<C> = unsafe fn(
+        &Ctx,
+        &mut Piece,
+        &mut RangeOut,
+        (usize, usize),
+        &[[u32; 2]],
+        &[C],
+        &mut LaneEnergy,
+    ) -> usize;
+
+    /// A range's bars' ends rebuilt from its nodes' kinds ([`crate::kinds`]), a chunk at a
+    /// time: `ends[..have]` are the next bars', from the first bar of node `node` on.
+    struct Rebuilt<'a> {
+        kinds: &'a NodeKinds,
+        /// A chunk and what one node's eight-bar copy writes beyond it.
+        ends: [[u32; 2]; CHUNK + KIND_BARS],
+        have: usize,
+        node: usize,
+    }
+
+    impl<'a> Rebuilt<'a> {
+        /// Before the first bar of node `lo`.
+        fn new(kinds: &'a NodeKinds, lo: usize) -> Self {
+            Rebuilt {
+                kinds,
+                ends: [[0; 2]; CHUNK + KIND_BARS],
+                have: 0,
+                node: lo,
+            }
+        }
+
+        /// The ends of the next `n` bars (`n <= CHUNK`, and at most the bars left): whole
+        /// nodes' bars are added until there are `n`, each node's with two vector additions of
+        /// its index to its kind's offsets.
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn next(&mut self, n: usize) -> &[[u32; 2]] {
+            assert!(n <= CHUNK);
+            let k = self.kinds;
+            let (kind, offsets, lens) = (&k.kind[..], &k.offsets[..], &k.len[..]);
+            let (mut have, mut node) = (self.have, self.node);
+            let buf = self.ends.as_mut_ptr();
+            let one = _mm256_set1_epi32(1);
+            let mut i = _mm256_set1_epi32(node as i32);
+            while have < n {
+                // `kind[node] < offsets.len() = lens.len()` (`NodeKinds::new`).
+                let kd = kind[node] as usize;
+                debug_assert!(kd < offsets.len() && kd < lens.len());
+                // SAFETY: `kd` indexes `offsets` and `lens` (just above); `have < n <= CHUNK`,
+                // so the 64 bytes from entry `have` are in `ends` (`CHUNK + KIND_BARS` long);
+                // the template is 64 readable bytes.
+                unsafe {
+                    let t = offsets.as_ptr().add(kd).cast::<__m256i>();
+                    let d = buf.add(have).cast::<__m256i>();
+                    _mm256_storeu_si256(d, _mm256_add_epi32(_mm256_loadu_si256(t), i));
+                    _mm256_storeu_si256(
+                        d.add(1),
+                        _mm256_add_epi32(_mm256_loadu_si256(t.add(1)), i),
+                    );
+                    have += *lens.get_unchecked(kd) as usize;
+                }
+                node += 1;
+                i = _mm256_add_epi32(i, one);
+            }
+            (self.have, self.node) = (have, node);
+            &self.ends[..n]
+        }
+
+        /// The first `n` bars are done: the rest (fewer than a node's) move to the front.
+        #[inline]
+        fn done(&mut self, n: usize) {
+            self.ends.copy_within(n..n + KIND_BARS, 0);
+            self.have -= n;
+        }
+    }
+
+    /// The chunks of a range's bars, their forces ([`forces`]) and then the nodes they
+    /// complete ([`advance_range`]); the ends and entries from the model, or (`ctx.kinds`)
+    /// rebuilt from the compact streams.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn sweep<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut) {
+        let (lo, hi) = (p.lo, p.hi);
+        let b_lo = ctx.bar_start[lo] as usize;
+        let nbars = ctx.bar_start[hi] as usize - b_lo;
+        let mut energy = LaneEnergy::new(ctx, lo, hi);
+        let mut rebuilt = ctx.kinds.map(|k| Box::new(Rebuilt::new(k, lo)));
+        // Every node before `next_node` has been advanced.
+        let mut next_node = lo;
+        let mut b0 = 0;
+        // Prefetched up to: the positions, and the other node arrays.
+        let mut pf = (lo, lo);
+        // `forces` through pointers that the compiler cannot see through, so that it is not
+        // inlined here: inlined (into a loop with two kinds of streams to read), its code and
+        // registers were laid out worse, and a step took 5 % longer at 226 k bars and 15 % in
+        // a run at 1.3 M (`docs/performance.md`, "Compact streams").
+        let from_model: Forces<u32> = std::hint::black_box(forces::<SAMPLE, u32>);
+        let from_kinds: Forces<u8> = std::hint::black_box(forces::<SAMPLE, u8>);
+        while b0 < nbars {
+            let n = CHUNK.min(nbars - b0);
+            let g = b_lo + b0;
+            let ends = match &mut rebuilt {
+                None => &ctx.m.ends[g..g + n],
+                Some(r) => r.next(n),
+            };
+            let last = ends[n - 1][0] as usize;
+            p.f.check(next_node, (last + ctx.reach).min(hi - 1));
+            if ctx.prefetch {
+                prefetch_ahead(ctx, p, b_lo, nbars, b0, last, next_node, &mut pf);
+            }
+            // SAFETY: the CPU supports AVX2 (this function runs: its caller's contract).
+            let cur = unsafe {
+                match ctx.kinds {
+                    None => from_model(
+                        ctx,
+                        p,
+                        out,
+                        (b_lo, b0),
+                        ends,
+                        &ctx.m.class[g..g + n],
+                        &mut energy,
+                    ),
+                    Some(k) => from_kinds(
+                        ctx,
+                        p,
+                        out,
+                        (b_lo, b0),
+                        ends,
+                        &k.class[g..g + n],
+                        &mut energy,
+                    ),
+                }
+            };
+            if let Some(r) = &mut rebuilt {
+                r.done(n);
+            }
+            b0 += n;
+            // The nodes before `cur` are complete (`cur` may have bars in the next chunk):
+            // they advance in whole groups of four; after the last chunk, all of them.
+            let done = if b0 < nbars {
+                advanced_after(next_node, cur)
+            } else {
+                hi
+            };
+            advance_range(ctx, p, out, next_node, done);
+            next_node = done;
+        }
+        advance_range(ctx, p, out, next_node, hi);
+        if SAMPLE {
+            energy.store(&mut out.energy);
+        }
+    }
+
     macro_rules! kernel {
         ($name:ident, $features:literal) => {
             #[target_feature(enable = $features)]
             pub(crate) fn $name<const SAMPLE: bool>(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut) {
-                let (lo, hi) = (p.lo, p.hi);
-                let b_lo = ctx.bar_start[lo] as usize;
-                let nbars = ctx.bar_start[hi] as usize - b_lo;
-                let mut energy = LaneEnergy::new(ctx, lo, hi);
-                // Every node before `next_node` has been advanced.
-                let mut next_node = lo;
-                let mut b0 = 0;
-                // Prefetched up to: the positions, and the other node arrays.
-                let mut pf = (lo, lo);
-                while b0 < nbars {
-                    let n = CHUNK.min(nbars - b0);
-                    let last = ctx.m.ends[b_lo + b0 + n - 1][0] as usize;
-                    p.f.check(next_node, (last + ctx.reach).min(hi - 1));
-                    if ctx.prefetch {
-                        prefetch_ahead(ctx, p, b_lo, nbars, b0, last, next_node, &mut pf);
-                    }
-                    let cur = forces::<SAMPLE>(ctx, p, out, b_lo, b0, n, &mut energy);
-                    b0 += n;
-                    // The nodes before `cur` are complete (`cur` may have bars in the next
-                    // chunk): they advance in whole groups of four; after the last chunk,
-                    // all of them.
-                    let done = if b0 < nbars {
-                        advanced_after(next_node, cur)
-                    } else {
-                        hi
-                    };
-                    advance_range(ctx, p, out, next_node, done);
-                    next_node = done;
-                }
-                advance_range(ctx, p, out, next_node, hi);
-                if SAMPLE {
-                    energy.store(&mut out.energy);
-                }
+                sweep::<SAMPLE>(ctx, p, out)
             }
         };
     }

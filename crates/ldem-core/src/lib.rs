@@ -48,6 +48,7 @@ pub mod body;
 pub mod calibrate;
 pub mod experiment;
 mod kernel;
+mod kinds;
 pub mod lattice;
 pub mod law;
 pub mod material;

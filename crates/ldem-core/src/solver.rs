@@ -36,6 +36,7 @@
 //! the break events: no second pass over the bars.
 
 use crate::kernel::{Kernel, KernelError};
+use crate::kinds::NodeKinds;
 use crate::law::{self, BarState};
 use crate::model::Model;
 use rayon::prelude::*;
@@ -324,6 +325,11 @@ pub struct Solver {
     kernel: Kernel,
     /// Whether the vector kernels prefetch (`None`: by the lattice's size).
     prefetch: Option<bool>,
+    /// Whether the vector kernels read the compact streams (`None`: by the lattice's size).
+    compact: Option<bool>,
+    /// The nodes' kinds and the bars' 1-byte entries ([`crate::kinds`]), made by the first
+    /// step that reads them: `None` before, `Some(None)` for a lattice they cannot hold.
+    kinds: Option<Option<NodeKinds>>,
     /// The damaged bars (`BarState::is_damaged`), in increasing order: kept up to date from
     /// the peak events of every step.
     damaged: Vec<u32>,
@@ -546,6 +552,8 @@ impl Solver {
             outs: Vec::new(),
             kernel: Kernel::Auto,
             prefetch: None,
+            compact: None,
+            kinds: None,
             own: (0, nn),
             halo_bars: 0,
             bar_base: 0,
@@ -707,6 +715,38 @@ impl Solver {
         self.prefetch.unwrap_or_else(|| {
             crate::kernel::prefetch_wanted(self.model.bar_count(), self.model.node_count())
         })
+    }
+    /// Whether the vector kernels read the compact streams: per node the 2-byte index of its
+    /// kind, per bar a 1-byte entry, in place of the bars' 8-byte ends and 4-byte entries
+    /// (`docs/performance.md`, "Compact streams"). `None` (the default) where a step's arrays
+    /// come from memory (as for [`Solver::set_prefetch`]); `Some` to choose. A lattice the
+    /// kinds cannot hold (more than 256 table entries, as with random fields or perturbed
+    /// coordinates; a node with more than 8 bars) is swept from the bars' own arrays
+    /// whatever the choice. The results do not depend on it.
+    pub fn set_compact(&mut self, compact: Option<bool>) {
+        self.compact = compact;
+    }
+    /// Whether the vector kernels read the compact streams ([`Solver::set_compact`]), where
+    /// the lattice allows them; the scalar kernel never does.
+    pub fn compacts(&self) -> bool {
+        self.compact_wanted() && matches!(self.kinds, Some(Some(_)))
+    }
+    /// Whether the step's kernel is to read the compact streams, the lattice allowing.
+    fn compact_wanted(&self) -> bool {
+        self.kernel.resolve() != Kernel::Scalar
+            && self.compact.unwrap_or_else(|| {
+                crate::kernel::prefetch_wanted(self.model.bar_count(), self.model.node_count())
+            })
+    }
+    /// Makes the kinds if a step is to read them and they are not made yet.
+    fn prepare_kinds(&mut self) {
+        if self.compact_wanted() && self.kinds.is_none() {
+            self.kinds = Some(NodeKinds::new(
+                &self.model.ends,
+                &self.model.class,
+                &self.bar_start,
+            ));
+        }
     }
     /// The kernel chosen for [`Solver::step`] (`Auto` unless [`Solver::set_kernel`] was
     /// called); [`Kernel::resolve`] tells which one runs.
@@ -900,6 +940,7 @@ impl Solver {
     /// `x_next`, the ranges' outputs in `self.outs`), then a part's halo bars' states.
     fn pass(&mut self, sample: bool, early: &mut dyn FnMut(&EarlyNodes<'_>)) {
         self.partition_for(rayon::current_num_threads());
+        self.prepare_kinds();
         let t = self.time();
         let (s0, s1) = (self.loading.ramp.s(t), self.loading.ramp.s(t + self.dt));
         for (list, snap) in self
@@ -1093,6 +1134,11 @@ impl Solver {
             reach: self.reach,
             bar_base: self.bar_base,
             prefetch: self.prefetches(),
+            kinds: if self.compacts() {
+                self.kinds.as_ref().and_then(|k| k.as_ref())
+            } else {
+                None
+            },
         };
         let bar_start = &self.bar_start;
         let (own_lo, hb) = (self.own.0, self.halo_bars);

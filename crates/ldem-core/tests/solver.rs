@@ -606,3 +606,146 @@ fn sampled_sums_of_the_fused_pass_equal_a_plain_second_pass_on_every_kernel_and_
         assert!(last.elastic > 0.0);
     }
 }
+
+#[test]
+fn compact_streams_on_1_2_3_threads_equal_plain_on_a_homogeneous_multi_block_box() {
+    // A homogeneous 24 x 8 x 8 box (four node blocks, so 2 and 3 threads split it, with
+    // crossing bars) pulled past its peak: every vector kernel, on 1 to 3 threads, reading
+    // the bars' ends from the nodes' kinds and their entries from the 1-byte copy, and
+    // reading them from the model, gives the plain step's bits.
+    let m = material_1();
+    let make = || {
+        build(
+            [24, 8, 8],
+            0.02,
+            &m,
+            &BarFields::default(),
+            50.0,
+            Lateral::Free,
+            0.9,
+        )
+    };
+    let mut plain = make();
+    let nn = plain.solver.model().node_count();
+    assert!(nn > 3 * NODE_BLOCK, "{nn} nodes");
+    let pools: Vec<rayon::ThreadPool> = (1..=3)
+        .map(|t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+        })
+        .collect();
+    let mut runs: Vec<(Kernel, usize, Solver, usize)> = Vec::new();
+    for k in Kernel::supported() {
+        if k.resolve() == Kernel::Scalar {
+            continue;
+        }
+        for t in 0..pools.len() {
+            for compact in [false, true] {
+                let mut s = make().solver;
+                s.set_kernel(k).unwrap();
+                s.set_compact(Some(compact));
+                runs.push((k, t, s, 0));
+            }
+        }
+    }
+    assert!(!runs.is_empty() || !Kernel::Avx2.is_supported());
+    let steps = 1500;
+    for n in 0..steps {
+        plain.solver.step_plain();
+        for (_, t, s, damaged) in runs.iter_mut() {
+            *damaged += pools[*t].install(|| s.step(n % 50 == 0)).newly_damaged;
+        }
+    }
+    assert!(
+        plain.solver.broken().iter().any(|&x| x),
+        "some bar must break"
+    );
+    let mut differ = Vec::new();
+    for (k, t, s, damaged) in &runs {
+        assert!(*damaged > 0, "{k}: the run must reach the softening branch");
+        // The box has few kinds and entries: a step asked for the compact streams reads them.
+        let c = if s.compacts() { ", compact" } else { "" };
+        if let Some(d) = state_difference(s, &plain.solver) {
+            differ.push(format!("{k}, {} threads{c}: {d}", t + 1));
+        }
+    }
+    assert_eq!(
+        runs.iter().filter(|r| r.2.compacts()).count() * 2,
+        runs.len(),
+        "half the runs read the compact streams"
+    );
+    assert!(
+        differ.is_empty(),
+        "unlike the plain step:\n{}",
+        differ.join("\n")
+    );
+}
+
+#[test]
+fn compact_streams_equal_plain_on_a_notched_body() {
+    // A 24 x 6 x 8 box with a notch two modules deep across its middle, pulled past its
+    // peak: the nodes at the notch's faces have kinds of their own. Every vector kernel on 1
+    // and 2 threads, from the compact streams, gives the plain step's bits.
+    use ldem_core::body::{Axis, Body, Notch, Shape};
+    use ldem_core::experiment::Experiment;
+    let m = material_1();
+    let l = 0.02;
+    let notch = Notch {
+        normal: Axis::X,
+        position: 12.5 * l,
+        from_axis: Axis::Z,
+        from_high: false,
+        depth: 2.0 * l,
+        width: l,
+        extent: None,
+    };
+    let body = Body::shaped([24, 6, 8], l, &Shape::Box, &[notch], &[]).unwrap();
+    assert!(body.present_count() < 24 * 6 * 8);
+    let lattice = body.generate();
+    let test = Experiment::tension(&lattice, Some(&body), 50.0, 0.0, Lateral::Free).unwrap();
+    let model = Model::new(&lattice, &m, &BarFields::default());
+    let dt = 0.9 * 2.0 / timestep::gershgorin(&model);
+    let make = || Solver::new(model.clone(), test.loading.clone(), dt).unwrap();
+    let mut plain = make();
+    let pools: Vec<rayon::ThreadPool> = (1..=2)
+        .map(|t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+        })
+        .collect();
+    let mut runs: Vec<(Kernel, usize, Solver, usize)> = Vec::new();
+    for k in Kernel::supported() {
+        if k.resolve() == Kernel::Scalar {
+            continue;
+        }
+        for t in 0..pools.len() {
+            let mut s = make();
+            s.set_kernel(k).unwrap();
+            s.set_compact(Some(true));
+            runs.push((k, t, s, 0));
+        }
+    }
+    for n in 0..1500 {
+        plain.step_plain();
+        for (_, t, s, damaged) in runs.iter_mut() {
+            *damaged += pools[*t].install(|| s.step(n % 50 == 0)).newly_damaged;
+        }
+    }
+    let mut differ = Vec::new();
+    for (k, t, s, damaged) in &runs {
+        assert!(*damaged > 0, "{k}: the run must reach the softening branch");
+        assert!(s.compacts(), "{k}: the notched body has kinds");
+        if let Some(d) = state_difference(s, &plain) {
+            differ.push(format!("{k}, {} threads: {d}", t + 1));
+        }
+    }
+    assert!(
+        differ.is_empty(),
+        "unlike the plain step:\n{}",
+        differ.join("\n")
+    );
+}

@@ -48,6 +48,16 @@ pub struct Measurement {
     pub loop_seconds: f64,
     /// Whether the vector kernels prefetched (`Solver::prefetches`).
     pub prefetch: bool,
+    /// Whether the vector kernels read the compact streams (`Solver::compacts`).
+    pub compact: bool,
+}
+
+/// How the vector kernels sweep the bars: with software prefetch (`Solver::set_prefetch`)
+/// and from the compact streams (`Solver::set_compact`); `None`: by the lattice's size.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Sweep {
+    pub prefetch: Option<bool>,
+    pub compact: Option<bool>,
 }
 
 impl Measurement {
@@ -56,21 +66,20 @@ impl Measurement {
         self.bars as f64 * self.steps as f64 / self.loop_seconds
     }
 
-    /// Bytes per bar-step of the lattice ([`bytes_per_bar_step`]).
+    /// Bytes per bar-step of the lattice ([`bytes_per_bar_step`]), as the kernel swept it.
     pub fn bytes_per_bar_step(&self) -> f64 {
-        bytes_per_bar_step(self.bars, self.nodes, self.classes)
+        bytes_per_bar_step(self.bars, self.nodes, self.classes, self.compact)
     }
 }
 
 /// Times `steps` steps (energies every `sample_every`) of `case` with `kernel` on a pool of
-/// `threads` threads, the vector kernels prefetching as `prefetch` says (`None`: by the
-/// lattice's size, `Solver::set_prefetch`); `after` sees the measurement while the solver
+/// `threads` threads, the vector kernels sweeping as `sweep` says; `after` sees the measurement while the solver
 /// still holds its memory (for the process's peak resident size).
 #[allow(clippy::too_many_arguments)]
 pub fn measure<T: Send>(
     case: &Case,
     kernel: Kernel,
-    prefetch: Option<bool>,
+    sweep: Sweep,
     threads: usize,
     repetition: usize,
     steps: u64,
@@ -90,7 +99,12 @@ pub fn measure<T: Send>(
             .map_err(|e| Error::Case(e.to_string()))?;
         s.set_kernel(kernel)
             .map_err(|e| Error::Usage(format!("--kernel {}: {e}", kernel.name())))?;
-        s.set_prefetch(prefetch);
+        s.set_prefetch(sweep.prefetch);
+        s.set_compact(sweep.compact);
+        // The first step makes what the sweep needs (the kinds of the compact streams), as a
+        // run's first step does: not timed.
+        let first = s.step(false);
+        std::hint::black_box(first);
         let t0 = Instant::now();
         for n in 0..steps {
             std::hint::black_box(s.step(n.is_multiple_of(sample_every.max(1))));
@@ -104,6 +118,7 @@ pub fn measure<T: Send>(
             steps,
             loop_seconds: t0.elapsed().as_secs_f64(),
             prefetch: s.prefetches(),
+            compact: s.compacts(),
         };
         let t = after(&m);
         Ok((m, t))
@@ -189,12 +204,34 @@ pub const STEP_STREAMS: [Stream; 15] = [
     stream("mass", Per::Node, 8, 1, 0),
 ];
 
-/// Bytes one step moves per bar or per node ([`STEP_STREAMS`] summed).
-pub const fn step_bytes(per: Per) -> usize {
+/// [`STEP_STREAMS`] when the vector kernels read the compact streams
+/// (`Solver::set_compact`): in place of the bars' `ends` and `class`, each node's `kind`
+/// (`u16`) and each bar's entry in one byte (`class_u8`); the kinds' templates (64 bytes
+/// each, a few hundred on a box) stay in cache.
+pub const COMPACT_STEP_STREAMS: [Stream; 15] = {
+    let mut s = STEP_STREAMS;
+    s[0] = stream("kind", Per::Node, 2, 1, 0);
+    s[1] = stream("class_u8", Per::Bar, 1, 1, 0);
+    s
+};
+
+/// The arrays a step streams: [`COMPACT_STEP_STREAMS`] when the kernel reads the compact
+/// streams, else [`STEP_STREAMS`].
+pub const fn step_streams(compact: bool) -> &'static [Stream; 15] {
+    if compact {
+        &COMPACT_STEP_STREAMS
+    } else {
+        &STEP_STREAMS
+    }
+}
+
+/// Bytes one step moves per bar, per node or per entry ([`step_streams`] summed).
+pub const fn step_bytes(per: Per, compact: bool) -> usize {
+    let streams = step_streams(compact);
     let mut sum = 0;
     let mut k = 0;
-    while k < STEP_STREAMS.len() {
-        let s = &STEP_STREAMS[k];
+    while k < streams.len() {
+        let s = &streams[k];
         if matches!(
             (s.per, per),
             (Per::Bar, Per::Bar) | (Per::Node, Per::Node) | (Per::Entry, Per::Entry)
@@ -207,13 +244,13 @@ pub const fn step_bytes(per: Per) -> usize {
 }
 
 /// Bytes per bar and step of a lattice of `bars` bars, `nodes` nodes and `classes` entries of
-/// distinct bar constants: the bar arrays' bytes, and the node arrays' and the entries' bytes
-/// shared among the bars.
-pub fn bytes_per_bar_step(bars: usize, nodes: usize, classes: usize) -> f64 {
+/// distinct bar constants, swept from the compact streams or not: the bar arrays' bytes, and
+/// the node arrays' and the entries' bytes shared among the bars.
+pub fn bytes_per_bar_step(bars: usize, nodes: usize, classes: usize, compact: bool) -> f64 {
     let b = bars.max(1) as f64;
-    step_bytes(Per::Bar) as f64
-        + step_bytes(Per::Node) as f64 * nodes as f64 / b
-        + step_bytes(Per::Entry) as f64 * classes as f64 / b
+    step_bytes(Per::Bar, compact) as f64
+        + step_bytes(Per::Node, compact) as f64 * nodes as f64 / b
+        + step_bytes(Per::Entry, compact) as f64 * classes as f64 / b
 }
 
 /// A STREAM-like triad measurement.
@@ -352,40 +389,56 @@ mod tests {
             "dt_over_m" => size_of_val(&0.0f64),
             "node_constraint" => size_of_val(&0u32),
             "mass" => size_of_val(&m.mass[0]),
+            // The compact streams' (`ldem_core::kinds`): a node's kind, a bar's entry.
+            "kind" => size_of::<u16>(),
+            "class_u8" => size_of::<u8>(),
             other => panic!("no array {other}"),
         };
-        let mut sum = [0usize; 3];
-        for a in &STEP_STREAMS {
-            assert_eq!(a.element, size(a.array), "{}", a.array);
-            assert!(a.reads + a.writes <= 3, "{}", a.array);
-            let k = match a.per {
-                Per::Bar => 0,
-                Per::Node => 1,
-                Per::Entry => 2,
-            };
-            sum[k] += size(a.array) * (a.reads + a.writes);
-        }
+        let sums = |streams: &[Stream]| {
+            let mut sum = [0usize; 3];
+            for a in streams {
+                assert_eq!(a.element, size(a.array), "{}", a.array);
+                assert!(a.reads + a.writes <= 3, "{}", a.array);
+                let k = match a.per {
+                    Per::Bar => 0,
+                    Per::Node => 1,
+                    Per::Entry => 2,
+                };
+                sum[k] += size(a.array) * (a.reads + a.writes);
+            }
+            sum
+        };
+        let sum = sums(&STEP_STREAMS);
         // The budget docs/performance.md tabulates, and the one the kernels' prefetch goes by.
         assert_eq!(sum, [13, 116, 24]);
         assert_eq!((sum[0], sum[1]), ldem_core::STREAM_BYTES);
-        assert_eq!(
-            sum,
-            [
-                step_bytes(Per::Bar),
-                step_bytes(Per::Node),
-                step_bytes(Per::Entry)
-            ]
-        );
+        // The compact streams: 2 bytes per bar (the 1-byte entry and the flag) and a node's
+        // 2-byte kind more.
+        assert_eq!(sums(&COMPACT_STEP_STREAMS), [2, 118, 24]);
+        for compact in [false, true] {
+            assert_eq!(
+                sums(step_streams(compact)),
+                [
+                    step_bytes(Per::Bar, compact),
+                    step_bytes(Per::Node, compact),
+                    step_bytes(Per::Entry, compact)
+                ]
+            );
+        }
         let nc = m.table().len();
         // A homogeneous box: a few entries, shared by many bars.
         assert!(nc < nb / 10, "{nc} entries for {nb} bars");
         let want = 13.0 + (116.0 * nn as f64 + 24.0 * nc as f64) / nb as f64;
-        assert!((bytes_per_bar_step(nb, nn, nc) - want).abs() < 1e-12 * want);
+        assert!((bytes_per_bar_step(nb, nn, nc, false) - want).abs() < 1e-12 * want);
+        let want = 2.0 + (118.0 * nn as f64 + 24.0 * nc as f64) / nb as f64;
+        assert!((bytes_per_bar_step(nb, nn, nc, true) - want).abs() < 1e-12 * want);
         // Every array the step touches is listed once.
-        let mut names: Vec<&str> = STEP_STREAMS.iter().map(|a| a.array).collect();
-        names.sort_unstable();
-        names.dedup();
-        assert_eq!(names.len(), STEP_STREAMS.len());
+        for streams in [&STEP_STREAMS, &COMPACT_STEP_STREAMS] {
+            let mut names: Vec<&str> = streams.iter().map(|a| a.array).collect();
+            names.sort_unstable();
+            names.dedup();
+            assert_eq!(names.len(), streams.len());
+        }
     }
 
     #[test]

@@ -1,0 +1,218 @@
+//! Node kinds: the bars' ends described per node by templates that the nodes share, and the
+//! bars' entries in one byte.
+//!
+//! The bars are sorted by their first end, so the bars of node `i` as first end are
+//! `bar_start[i]..bar_start[i + 1]`, in increasing order of their second ends `j`. On a
+//! lattice of modules most nodes have the same list of offsets `j - i` as many others (the
+//! interior corner nodes of a box one list, the centre nodes another, the faces, edges and
+//! corners of the body a few more): such a list is a *kind*. A node holds the 2-byte index of
+//! its kind, and the vector kernels rebuild each chunk's ends from the kinds into a buffer in
+//! the L1 cache rather than read 8 bytes per bar from memory; with at most 256 entries in the
+//! table of constants, they read each bar's entry from a 1-byte copy of `Model::class`
+//! rather than the 4-byte one. A step then streams 2 bytes per node and 2 per bar (the entry
+//! and the flag `own_state`) in place of 13 per bar (`docs/performance.md`, "Compact
+//! streams"). The ends and entries are those of the model, bit for bit, so no result changes.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// The most bars of one node (as first end) a kind holds: 7 on the Nayfeh-Hefzy lattice
+/// (three edges and four diagonals from a corner node, fewer at the body's faces; a centre
+/// node's four diagonals to the corners above it). A node with more leaves the lattice without
+/// kinds.
+pub(crate) const KIND_BARS: usize = 8;
+
+/// The kinds of a lattice's nodes ([`NodeKinds::new`]).
+#[derive(Clone, Debug)]
+pub(crate) struct NodeKinds {
+    /// Per node, its kind.
+    pub(crate) kind: Vec<u16>,
+    /// Per kind, its bars' `[0, j - i]` in their order, then `[0, 0]` up to [`KIND_BARS`]:
+    /// a bar's ends are its node `i` added to both.
+    pub(crate) offsets: Vec<[[u32; 2]; KIND_BARS]>,
+    /// Per kind, its bar count.
+    pub(crate) len: Vec<u8>,
+    /// `Model::class` in one byte per bar (a table of at most 256 entries).
+    pub(crate) class: Vec<u8>,
+}
+
+impl NodeKinds {
+    /// The kinds of the nodes of bars `ends` (sorted by their first end, every second end
+    /// above its first) with entries `class`, the bars of node `i` being
+    /// `bar_start[i]..bar_start[i + 1]`; `None` when an entry is above 255, a node has more
+    /// than [`KIND_BARS`] bars, or the nodes have more than 65,536 kinds (a kind is a `u16`).
+    pub(crate) fn new(ends: &[[u32; 2]], class: &[u32], bar_start: &[u32]) -> Option<NodeKinds> {
+        let class = class
+            .iter()
+            .map(|&c| u8::try_from(c).ok())
+            .collect::<Option<Vec<u8>>>()?;
+        let nn = bar_start.len().saturating_sub(1);
+        let mut index: HashMap<([[u32; 2]; KIND_BARS], u8), u16, BuildHasherDefault<Fx>> =
+            HashMap::default();
+        let mut kind = Vec::with_capacity(nn);
+        let mut offsets = Vec::new();
+        let mut len = Vec::new();
+        for i in 0..nn {
+            let (a, b) = (bar_start[i] as usize, bar_start[i + 1] as usize);
+            if b - a > KIND_BARS {
+                return None;
+            }
+            let mut t = [[0u32; 2]; KIND_BARS];
+            for (t, e) in t.iter_mut().zip(&ends[a..b]) {
+                *t = [0, e[1] - e[0]];
+            }
+            let key = (t, (b - a) as u8);
+            let k = match index.get(&key) {
+                Some(&k) => k,
+                None => {
+                    let k = u16::try_from(index.len()).ok()?;
+                    index.insert(key, k);
+                    offsets.push(t);
+                    len.push(key.1);
+                    k
+                }
+            };
+            kind.push(k);
+        }
+        Some(NodeKinds {
+            kind,
+            offsets,
+            len,
+            class,
+        })
+    }
+
+    /// How many kinds there are.
+    #[cfg(test)]
+    pub(crate) fn count(&self) -> usize {
+        self.len.len()
+    }
+
+    /// The ends of the bars of nodes `from..to`, in order (the plain form of the vector
+    /// kernels' rebuilding).
+    #[cfg(test)]
+    pub(crate) fn ends(&self, from: usize, to: usize) -> Vec<[u32; 2]> {
+        let mut ends = Vec::new();
+        for i in from..to {
+            let k = self.kind[i] as usize;
+            let i = i as u32;
+            ends.extend(
+                self.offsets[k][..self.len[k] as usize]
+                    .iter()
+                    .map(|&[_, d]| [i, i + d]),
+            );
+        }
+        ends
+    }
+}
+
+/// A multiply-rotate hash for the kinds' index: the lattice's nodes are hashed once, and a
+/// keyed hash (the standard one) took most of the kinds' making.
+#[derive(Default)]
+struct Fx(u64);
+
+impl Fx {
+    fn add(&mut self, w: u64) {
+        self.0 = (self.0.rotate_left(5) ^ w).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+}
+
+impl Hasher for Fx {
+    fn write(&mut self, bytes: &[u8]) {
+        for c in bytes.chunks(8) {
+            let mut w = [0u8; 8];
+            w[..c.len()].copy_from_slice(c);
+            self.add(u64::from_le_bytes(w));
+        }
+    }
+    fn write_u8(&mut self, n: u8) {
+        self.add(n.into());
+    }
+    fn write_u32(&mut self, n: u32) {
+        self.add(n.into());
+    }
+    fn write_usize(&mut self, n: usize) {
+        self.add(n as u64);
+    }
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lattice::BoxSpec;
+    use crate::material::{FractureArea, Material, PeakStrain};
+    use crate::model::{BarFields, Model};
+
+    fn material() -> Material {
+        Material {
+            young_modulus: 2e11,
+            density: 1e3,
+            poisson_ratio: 0.25,
+            fracture_energy: 1e2,
+            failure_factor: 5.0,
+            damping: 10.0,
+            peak_strain: PeakStrain::Classic,
+            fracture_area: FractureArea::Balanced,
+        }
+    }
+
+    fn bar_start(ends: &[[u32; 2]], nn: usize) -> Vec<u32> {
+        let mut s = vec![0u32; nn + 1];
+        for e in ends {
+            s[e[0] as usize + 1] += 1;
+        }
+        for i in 0..nn {
+            s[i + 1] += s[i];
+        }
+        s
+    }
+
+    /// The kinds give back the model's ends and entries, bit for bit, over any node range.
+    #[test]
+    fn kinds_rebuild_every_bar() {
+        let lattice = BoxSpec {
+            modules: [6, 4, 5],
+            module_size: 0.01,
+        }
+        .generate();
+        let model = Model::new(&lattice, &material(), &BarFields::default());
+        let nn = model.node_count();
+        let starts = bar_start(&model.ends, nn);
+        let kinds = NodeKinds::new(&model.ends, &model.class, &starts).expect("a box has kinds");
+        // A box's nodes have far fewer kinds than nodes (the interior corners share one, the
+        // centres another): a wrong key (one kind per node) would fail this.
+        assert!(
+            kinds.count() * 4 < nn,
+            "{} kinds of {nn} nodes",
+            kinds.count()
+        );
+        assert_eq!(kinds.ends(0, nn), model.ends);
+        let (a, b) = (nn / 3, 2 * nn / 3);
+        assert_eq!(
+            kinds.ends(a, b),
+            model.ends[starts[a] as usize..starts[b] as usize]
+        );
+        let class: Vec<u32> = kinds.class.iter().map(|&c| c as u32).collect();
+        assert_eq!(class, model.class);
+    }
+
+    /// No kinds where they cannot hold the lattice: an entry above 255, a node with more than
+    /// `KIND_BARS` bars.
+    #[test]
+    fn kinds_refuse_what_they_cannot_hold() {
+        let ends: Vec<[u32; 2]> = (1..=9).map(|j| [0, j]).collect();
+        let starts = bar_start(&ends, 10);
+        assert!(NodeKinds::new(&ends, &[0; 9], &starts).is_none());
+        let ends: Vec<[u32; 2]> = (0..9).map(|i| [i, i + 1]).collect();
+        let starts = bar_start(&ends, 10);
+        let kinds = NodeKinds::new(&ends, &[0; 9], &starts).expect("one bar per node");
+        // The chain's nodes have two kinds: one bar to the next node, and none (the last).
+        assert_eq!(kinds.count(), 2);
+        let mut class = [0u32; 9];
+        class[4] = 256;
+        assert!(NodeKinds::new(&ends, &class, &starts).is_none());
+    }
+}
