@@ -62,6 +62,14 @@ impl NodeKinds {
                 *t = [0, e[1] - e[0]];
             }
             let key = (t, (b - a) as u8);
+            // Most nodes have their row neighbour's kind: compared first, without a hash.
+            if let Some(&k) = kind.last()
+                && offsets[k as usize] == t
+                && len[k as usize] == key.1
+            {
+                kind.push(k);
+                continue;
+            }
             let k = match index.get(&key) {
                 Some(&k) => k,
                 None => {
