@@ -55,6 +55,7 @@ pub mod material;
 pub mod model;
 pub mod part;
 pub mod solver;
+mod team;
 pub mod tension;
 pub mod timestep;
 

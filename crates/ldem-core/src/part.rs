@@ -474,6 +474,17 @@ impl Assembly {
     /// The report of the step from `t_n` from the parts' steps in part order: the report of
     /// the whole lattice ([`Solver::step`] is this combine of a whole lattice's one part).
     pub fn combine(&mut self, parts: &[PartStep], sample: bool) -> StepReport {
+        self.combine_on(parts, sample, None)
+    }
+
+    /// [`Assembly::combine`], the fracture energy's chunks summed on `team` (on rayon's
+    /// threads without one); the same sums, chunk by chunk in order.
+    pub(crate) fn combine_on(
+        &mut self,
+        parts: &[PartStep],
+        sample: bool,
+        team: Option<&crate::team::Team>,
+    ) -> StepReport {
         let t = self.time();
         let mut kinetic2 = 0.0;
         let mut events = Vec::new();
@@ -498,16 +509,32 @@ impl Assembly {
                 .iter()
                 .flat_map(|p| p.fracture.iter().copied())
                 .collect();
-            let chunk_sums: Vec<f64> = terms
-                .par_chunks(DAMAGED_CHUNK)
-                .map(|c| {
-                    let mut s = 0.0;
-                    for &v in c {
-                        s += v;
-                    }
-                    s
-                })
-                .collect();
+            let chunk_sum = |c: &[f64]| {
+                let mut s = 0.0;
+                for &v in c {
+                    s += v;
+                }
+                s
+            };
+            let chunk_sums: Vec<f64> = match team {
+                None => terms.par_chunks(DAMAGED_CHUNK).map(chunk_sum).collect(),
+                Some(team) => {
+                    let chunks: Vec<&[f64]> = terms.chunks(DAMAGED_CHUNK).collect();
+                    let sums: Vec<std::sync::atomic::AtomicU64> = chunks
+                        .iter()
+                        .map(|_| std::sync::atomic::AtomicU64::new(0))
+                        .collect();
+                    team.run(chunks.len(), &|t| {
+                        sums[t].store(
+                            chunk_sum(chunks[t]).to_bits(),
+                            std::sync::atomic::Ordering::Relaxed,
+                        )
+                    });
+                    sums.iter()
+                        .map(|s| f64::from_bits(s.load(std::sync::atomic::Ordering::Relaxed)))
+                        .collect()
+                }
+            };
             for c in chunk_sums {
                 sums.fracture += c;
             }

@@ -39,7 +39,6 @@ use crate::kernel::{Kernel, KernelError};
 use crate::kinds::NodeKinds;
 use crate::law::{self, BarState};
 use crate::model::Model;
-use rayon::prelude::*;
 
 pub(crate) const NONE: u32 = u32::MAX;
 const MAX_BARS: usize = 1 << 31;
@@ -310,6 +309,9 @@ pub struct Solver {
     partition: Vec<(usize, usize)>,
     /// The thread count `partition` was made for (`None`: to be made).
     partition_threads: Option<usize>,
+    /// The threads that run a step's ranges (`crate::team`), made with the partition for
+    /// two threads or more.
+    team: Option<crate::team::Team>,
     /// Node ranges a step advances first ([`Solver::set_early_nodes`]: a part's boundary
     /// nodes, whose new positions its neighbours need), whole blocks from the own nodes'
     /// start; and per range of `partition`, whether it is one of them.
@@ -545,6 +547,7 @@ impl Solver {
             loading,
             partition: Vec::new(),
             partition_threads: None,
+            team: None,
             early: Vec::new(),
             early_range: Vec::new(),
             crossing_bars: Vec::new(),
@@ -834,6 +837,13 @@ impl Solver {
             return;
         }
         self.partition_threads = Some(threads);
+        // No more threads than the CPUs: a spinning thread without a CPU of its own holds
+        // up the others (the notched beam on 3 threads and 2 CPUs took 1.9 times as long).
+        let cpus = std::thread::available_parallelism().map_or(threads, |n| n.get());
+        let team_threads = threads.min(cpus);
+        if self.team.as_ref().map_or(1, |t| t.threads()) != team_threads {
+            self.team = (team_threads > 1).then(|| crate::team::Team::new(team_threads));
+        }
         let (own_lo, own_hi) = self.own;
         // The own nodes in segments: the early ranges and the nodes between them, each split
         // between the threads by bars (one segment without early ranges).
@@ -933,7 +943,8 @@ impl Solver {
     ) -> StepReport {
         // A whole lattice is one part: its report is its one contribution combined.
         let part = self.step_part_with(sample, early);
-        self.assembly.combine(&[part], sample)
+        self.assembly
+            .combine_on(&[part], sample, self.team.as_ref())
     }
 
     /// The fused pass of a step from `t_n` (the forces at `x_n`, the new positions in
@@ -1020,15 +1031,30 @@ impl Solver {
         }
         self.note_events(&events);
         if sample {
+            // Each damaged bar's dissipated energy, in chunks on the team (its own term
+            // whichever thread computes it).
             let m = &self.model;
-            out.fracture = self
-                .damaged
-                .par_iter()
-                .map(|&b| {
-                    let b = b as usize;
-                    law::dissipated(&m.params(b), &self.bar_state(b), m.l0(b))
-                })
-                .collect();
+            let mut fracture = vec![0.0; self.damaged.len()];
+            {
+                let cells: Vec<std::sync::Mutex<&mut [f64]>> = fracture
+                    .chunks_mut(DAMAGED_CHUNK)
+                    .map(std::sync::Mutex::new)
+                    .collect();
+                let (damaged, this) = (&self.damaged, &*self);
+                let task = |t: usize| {
+                    let mut g = cells[t].lock().unwrap_or_else(|e| e.into_inner());
+                    let bars = &damaged[t * DAMAGED_CHUNK..];
+                    for (v, &b) in g.iter_mut().zip(bars) {
+                        let b = b as usize;
+                        *v = law::dissipated(&m.params(b), &this.bar_state(b), m.l0(b));
+                    }
+                };
+                match &self.team {
+                    Some(team) => team.run(cells.len(), &task),
+                    None => (0..cells.len()).for_each(task),
+                }
+            }
+            out.fracture = fracture;
         }
         out.damaged = self.damaged.len() as u64;
         out.broken = self.broken as u64;
@@ -1244,17 +1270,33 @@ impl Solver {
             .map(|(k, (p, o))| (k, p, o))
             .collect();
         let split = self.early_range.iter().filter(|&&e| e).count();
+        let team = self.team.as_ref();
+        // The ranges of `w` on the team (or on this thread alone), each taken by one thread.
+        let on_team = |w: &mut [(usize, crate::kernel::Piece<'_>, &mut RangeOut)]| {
+            let cells: Vec<
+                std::sync::Mutex<&mut (usize, crate::kernel::Piece<'_>, &mut RangeOut)>,
+            > = w.iter_mut().map(std::sync::Mutex::new).collect();
+            let task = |t: usize| {
+                let mut g = cells[t].lock().unwrap_or_else(|e| e.into_inner());
+                let (k, p, o) = &mut **g;
+                run(*k, p, o)
+            };
+            match team {
+                Some(team) => team.run(cells.len(), &task),
+                None => (0..cells.len()).for_each(task),
+            }
+        };
         if split == 0 {
-            work.par_iter_mut().for_each(|(k, p, o)| run(*k, p, o));
+            on_team(&mut work);
         } else {
             // Stable: the early ranges first, each group in node order.
             work.sort_by_key(|(k, _, _)| !self.early_range[*k]);
             let (first, rest) = work.split_at_mut(split);
-            first.par_iter_mut().for_each(|(k, p, o)| run(*k, p, o));
+            on_team(first);
             early(&EarlyNodes {
                 ranges: first.iter().map(|(_, p, _)| (p.lo, &*p.xn)).collect(),
             });
-            rest.par_iter_mut().for_each(|(k, p, o)| run(*k, p, o));
+            on_team(rest);
         }
         drop(work);
         self.outs = outs;
