@@ -151,32 +151,9 @@ impl Hasher for Fx {
 mod tests {
     use super::*;
     use crate::lattice::BoxSpec;
-    use crate::material::{FractureArea, Material, PeakStrain};
+    use crate::material::paper_material_1;
     use crate::model::{BarFields, Model};
-
-    fn material() -> Material {
-        Material {
-            young_modulus: 2e11,
-            density: 1e3,
-            poisson_ratio: 0.25,
-            fracture_energy: 1e2,
-            failure_factor: 5.0,
-            damping: 10.0,
-            peak_strain: PeakStrain::Classic,
-            fracture_area: FractureArea::Balanced,
-        }
-    }
-
-    fn bar_start(ends: &[[u32; 2]], nn: usize) -> Vec<u32> {
-        let mut s = vec![0u32; nn + 1];
-        for e in ends {
-            s[e[0] as usize + 1] += 1;
-        }
-        for i in 0..nn {
-            s[i + 1] += s[i];
-        }
-        s
-    }
+    use crate::solver::bar_start;
 
     /// The kinds give back the model's ends and entries, bit for bit, over any node range.
     #[test]
@@ -186,7 +163,7 @@ mod tests {
             module_size: 0.01,
         }
         .generate();
-        let model = Model::new(&lattice, &material(), &BarFields::default());
+        let model = Model::new(&lattice, &paper_material_1(), &BarFields::default());
         let nn = model.node_count();
         let starts = bar_start(&model.ends, nn);
         let kinds = NodeKinds::new(&model.ends, &model.class, &starts).expect("a box has kinds");

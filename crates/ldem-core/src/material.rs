@@ -148,22 +148,24 @@ impl Material {
     }
 }
 
+/// The paper's material 1 (its Table 4, first row) with nu = 0.25, for the crate's tests.
+#[cfg(test)]
+pub(crate) fn paper_material_1() -> Material {
+    Material {
+        young_modulus: 2e11,
+        density: 1e3,
+        poisson_ratio: 0.25,
+        fracture_energy: 1e2,
+        failure_factor: 5.0,
+        damping: 10.0,
+        peak_strain: PeakStrain::Classic,
+        fracture_area: FractureArea::Balanced,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn paper_material_1() -> Material {
-        Material {
-            young_modulus: 2e11,
-            density: 1e3,
-            poisson_ratio: 0.25,
-            fracture_energy: 1e2,
-            failure_factor: 5.0,
-            damping: 10.0,
-            peak_strain: PeakStrain::Classic,
-            fracture_area: FractureArea::Balanced,
-        }
-    }
 
     #[test]
     fn constants_at_quarter_poisson() {

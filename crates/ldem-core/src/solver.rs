@@ -452,6 +452,19 @@ impl RangeOut {
     }
 }
 
+/// Per node of `nn`, the first of the bars `ends` (sorted by their first end) whose first end it
+/// is, and the bar count last: node `i`'s bars are `bar_start[i]..bar_start[i + 1]`.
+pub(crate) fn bar_start(ends: &[[u32; 2]], nn: usize) -> Vec<u32> {
+    let mut s = vec![0u32; nn + 1];
+    for e in ends {
+        s[e[0] as usize + 1] += 1;
+    }
+    for i in 0..nn {
+        s[i + 1] += s[i];
+    }
+    s
+}
+
 impl Solver {
     /// A solver at rest in the reference configuration. The bars must be sorted by their
     /// (first, second) end with first < second, as [`Model::sort_bars`] leaves them.
@@ -499,13 +512,7 @@ impl Solver {
                 }
             }
         }
-        let mut bar_start = vec![0u32; nn + 1];
-        for e in &model.ends {
-            bar_start[e[0] as usize + 1] += 1;
-        }
-        for i in 0..nn {
-            bar_start[i + 1] += bar_start[i];
-        }
+        let bar_start = bar_start(&model.ends, nn);
         let dt_over_m = model
             .mass
             .iter()

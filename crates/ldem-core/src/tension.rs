@@ -18,22 +18,13 @@ pub type TensionSetup = Experiment;
 mod tests {
     use super::*;
     use crate::lattice::BoxSpec;
-    use crate::material::{FractureArea, Material, PeakStrain};
+    use crate::material::Material;
     use crate::model::{BarFields, Model};
     use crate::solver::{Solver, StepReport};
 
     /// The paper's material 1 (its Table 4, first row) with nu = 0.25.
     fn material() -> Material {
-        Material {
-            young_modulus: 2e11,
-            density: 1e3,
-            poisson_ratio: 0.25,
-            fracture_energy: 1e2,
-            failure_factor: 5.0,
-            damping: 10.0,
-            peak_strain: PeakStrain::Classic,
-            fracture_area: FractureArea::Balanced,
-        }
+        crate::material::paper_material_1()
     }
 
     /// A small prism with its tension setup and a solver at 0.9 of the Gershgorin limit.

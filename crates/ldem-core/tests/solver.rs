@@ -161,14 +161,7 @@ fn every_kernel_on_1_2_3_threads_equals_plain_on_a_varied_multi_block_lattice() 
     assert_eq!(model.unstable_bars().0, 0);
     let make = || Solver::new(model.clone(), setup.loading.clone(), dt).unwrap();
     let mut plain = make();
-    let pools: Vec<rayon::ThreadPool> = (1..=3)
-        .map(|t| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(t)
-                .build()
-                .unwrap()
-        })
-        .collect();
+    let pools = thread_pools(3);
     // Each kernel and thread count with and without prefetch (the lattice is small enough
     // that a step would not prefetch by itself).
     let mut runs: Vec<(Kernel, usize, Solver)> = Vec::new();
@@ -515,14 +508,7 @@ fn sampled_sums_of_the_fused_pass_equal_a_plain_second_pass_on_every_kernel_and_
                 .collect(),
         ),
     };
-    let pools: Vec<rayon::ThreadPool> = (1..=3)
-        .map(|t| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(t)
-                .build()
-                .unwrap()
-        })
-        .collect();
+    let pools = thread_pools(3);
     let laws = [
         ldem_core::law::Softening::Linear,
         ldem_core::law::Softening::Bilinear {
@@ -628,14 +614,7 @@ fn compact_streams_on_1_2_3_threads_equal_plain_on_a_homogeneous_multi_block_box
     let mut plain = make();
     let nn = plain.solver.model().node_count();
     assert!(nn > 3 * NODE_BLOCK, "{nn} nodes");
-    let pools: Vec<rayon::ThreadPool> = (1..=3)
-        .map(|t| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(t)
-                .build()
-                .unwrap()
-        })
-        .collect();
+    let pools = thread_pools(3);
     let mut runs: Vec<(Kernel, usize, Solver, usize)> = Vec::new();
     for k in Kernel::supported() {
         if k.resolve() == Kernel::Scalar {
@@ -709,14 +688,7 @@ fn compact_streams_equal_plain_on_a_notched_body() {
     let dt = 0.9 * 2.0 / timestep::gershgorin(&model);
     let make = || Solver::new(model.clone(), test.loading.clone(), dt).unwrap();
     let mut plain = make();
-    let pools: Vec<rayon::ThreadPool> = (1..=2)
-        .map(|t| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(t)
-                .build()
-                .unwrap()
-        })
-        .collect();
+    let pools = thread_pools(2);
     let mut runs: Vec<(Kernel, usize, Solver, usize)> = Vec::new();
     for k in Kernel::supported() {
         if k.resolve() == Kernel::Scalar {

@@ -24,6 +24,18 @@ pub fn material_1() -> Material {
     }
 }
 
+/// Rayon pools of 1 to `max` threads, in that order.
+pub fn thread_pools(max: usize) -> Vec<rayon::ThreadPool> {
+    (1..=max)
+        .map(|t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+        })
+        .collect()
+}
+
 pub struct Run {
     pub solver: Solver,
     pub setup: TensionSetup,
