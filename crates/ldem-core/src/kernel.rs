@@ -1872,7 +1872,7 @@ mod simd {
         let b_lo = ctx.bar_start[lo] as usize;
         let nbars = ctx.bar_start[hi] as usize - b_lo;
         let mut energy = LaneEnergy::new(ctx, lo, hi);
-        let mut rebuilt = ctx.kinds.map(|k| Box::new(Rebuilt::new(k, lo)));
+        let mut rebuilt = ctx.kinds.map(|k| Rebuilt::new(k, lo));
         // Every node before `next_node` has been advanced.
         let mut next_node = lo;
         let mut b0 = 0;

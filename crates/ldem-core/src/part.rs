@@ -518,21 +518,11 @@ impl Assembly {
             };
             let chunk_sums: Vec<f64> = match team {
                 None => terms.par_chunks(DAMAGED_CHUNK).map(chunk_sum).collect(),
-                Some(team) => {
+                Some(_) => {
                     let chunks: Vec<&[f64]> = terms.chunks(DAMAGED_CHUNK).collect();
-                    let sums: Vec<std::sync::atomic::AtomicU64> = chunks
-                        .iter()
-                        .map(|_| std::sync::atomic::AtomicU64::new(0))
-                        .collect();
-                    team.run(chunks.len(), &|t| {
-                        sums[t].store(
-                            chunk_sum(chunks[t]).to_bits(),
-                            std::sync::atomic::Ordering::Relaxed,
-                        )
-                    });
-                    sums.iter()
-                        .map(|s| f64::from_bits(s.load(std::sync::atomic::Ordering::Relaxed)))
-                        .collect()
+                    let mut sums = vec![0.0; chunks.len()];
+                    crate::team::for_each_mut(team, &mut sums, |t, s| *s = chunk_sum(chunks[t]));
+                    sums
                 }
             };
             for c in chunk_sums {

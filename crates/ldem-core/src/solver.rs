@@ -722,9 +722,13 @@ impl Solver {
     }
     /// Whether the vector kernels prefetch ([`Solver::set_prefetch`]).
     pub fn prefetches(&self) -> bool {
-        self.prefetch.unwrap_or_else(|| {
-            crate::kernel::prefetch_wanted(self.model.bar_count(), self.model.node_count())
-        })
+        self.prefetch.unwrap_or_else(|| self.streams_from_memory())
+    }
+    /// Whether a step's streamed arrays exceed what the cache keeps from one step to the next
+    /// ([`crate::kernel::prefetch_wanted`]): the default of both the prefetch and the compact
+    /// streams.
+    fn streams_from_memory(&self) -> bool {
+        crate::kernel::prefetch_wanted(self.model.bar_count(), self.model.node_count())
     }
     /// Whether the vector kernels read the compact streams: per node the 2-byte index of its
     /// kind, per bar a 1-byte entry, in place of the bars' 8-byte ends and 4-byte entries
@@ -744,9 +748,7 @@ impl Solver {
     /// Whether the step's kernel is to read the compact streams, the lattice allowing.
     fn compact_wanted(&self) -> bool {
         self.kernel.resolve() != Kernel::Scalar
-            && self.compact.unwrap_or_else(|| {
-                crate::kernel::prefetch_wanted(self.model.bar_count(), self.model.node_count())
-            })
+            && self.compact.unwrap_or_else(|| self.streams_from_memory())
     }
     /// Makes the kinds if a step is to read them and they are not made yet.
     fn prepare_kinds(&mut self) {
@@ -1042,25 +1044,16 @@ impl Solver {
             // whichever thread computes it).
             let m = &self.model;
             let mut fracture = vec![0.0; self.damaged.len()];
-            {
-                let cells: Vec<std::sync::Mutex<&mut [f64]>> = fracture
-                    .chunks_mut(DAMAGED_CHUNK)
-                    .map(std::sync::Mutex::new)
-                    .collect();
-                let (damaged, this) = (&self.damaged, &*self);
-                let task = |t: usize| {
-                    let mut g = cells[t].lock().unwrap_or_else(|e| e.into_inner());
-                    let bars = &damaged[t * DAMAGED_CHUNK..];
-                    for (v, &b) in g.iter_mut().zip(bars) {
-                        let b = b as usize;
-                        *v = law::dissipated(&m.params(b), &this.bar_state(b), m.l0(b));
-                    }
-                };
-                match &self.team {
-                    Some(team) => team.run(cells.len(), &task),
-                    None => (0..cells.len()).for_each(task),
+            let mut chunks: Vec<&mut [f64]> = fracture.chunks_mut(DAMAGED_CHUNK).collect();
+            let this = &*self;
+            crate::team::for_each_mut(self.team.as_ref(), &mut chunks, |t, chunk| {
+                let bars = &this.damaged[t * DAMAGED_CHUNK..];
+                for (v, &b) in chunk.iter_mut().zip(bars) {
+                    let b = b as usize;
+                    *v = law::dissipated(&m.params(b), &this.bar_state(b), m.l0(b));
                 }
-            }
+            });
+            drop(chunks);
             out.fracture = fracture;
         }
         out.damaged = self.damaged.len() as u64;
@@ -1280,18 +1273,7 @@ impl Solver {
         let team = self.team.as_ref();
         // The ranges of `w` on the team (or on this thread alone), each taken by one thread.
         let on_team = |w: &mut [(usize, crate::kernel::Piece<'_>, &mut RangeOut)]| {
-            let cells: Vec<
-                std::sync::Mutex<&mut (usize, crate::kernel::Piece<'_>, &mut RangeOut)>,
-            > = w.iter_mut().map(std::sync::Mutex::new).collect();
-            let task = |t: usize| {
-                let mut g = cells[t].lock().unwrap_or_else(|e| e.into_inner());
-                let (k, p, o) = &mut **g;
-                run(*k, p, o)
-            };
-            match team {
-                Some(team) => team.run(cells.len(), &task),
-                None => (0..cells.len()).for_each(task),
-            }
+            crate::team::for_each_mut(team, w, |_, (k, p, o)| run(*k, p, o))
         };
         if split == 0 {
             on_team(&mut work);

@@ -135,6 +135,26 @@ impl Team {
     }
 }
 
+/// `f(k, &mut items[k])` for every item, on `team` (each item taken by one thread) or, without
+/// one, on this thread in order.
+pub(crate) fn for_each_mut<T: Send>(
+    team: Option<&Team>,
+    items: &mut [T],
+    f: impl Fn(usize, &mut T) + Sync,
+) {
+    match team {
+        None => items.iter_mut().enumerate().for_each(|(k, t)| f(k, t)),
+        Some(team) => {
+            // Each item behind a lock that only its one task takes: the tasks share `cells`.
+            let cells: Vec<Mutex<&mut T>> = items.iter_mut().map(Mutex::new).collect();
+            team.run(cells.len(), &|k| {
+                let mut g = cells[k].lock().unwrap_or_else(|e| e.into_inner());
+                f(k, &mut **g)
+            });
+        }
+    }
+}
+
 impl Drop for Team {
     fn drop(&mut self) {
         let s = &*self.shared;
