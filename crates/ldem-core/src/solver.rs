@@ -39,6 +39,7 @@ use crate::kernel::{Kernel, KernelError};
 use crate::kinds::NodeKinds;
 use crate::law::{self, BarState};
 use crate::model::Model;
+use rayon::prelude::*;
 
 pub(crate) const NONE: u32 = u32::MAX;
 const MAX_BARS: usize = 1 << 31;
@@ -452,6 +453,20 @@ impl RangeOut {
     }
 }
 
+/// `v` with every page of it written, on the threads of the pool: a zeroed allocation is
+/// mapped to the zero page until written, so that the first step, which reads the velocities
+/// and the bars' flags and then writes the velocities, took a fault for each page twice, one
+/// thread at a time (at 12 M bars, its pass took 81 ms against 16 ms for the next ones).
+fn touched<T: Copy + Send>(mut v: Vec<T>) -> Vec<T> {
+    let per_page = (4096 / size_of::<T>().max(1)).max(1);
+    v.par_chunks_mut(per_page).for_each(|page| {
+        // SAFETY: `page[0]` is an element of `v`, written with its own value: a write that
+        // the compiler must keep (a plain one of the value just read could be dropped).
+        unsafe { std::ptr::write_volatile(&mut page[0], page[0]) };
+    });
+    v
+}
+
 /// Per node of `nn`, the first of the bars `ends` (sorted by their first end) whose first end it
 /// is, and the bar count last: node `i`'s bars are `bar_start[i]..bar_start[i + 1]`.
 pub(crate) fn bar_start(ends: &[[u32; 2]], nn: usize) -> Vec<u32> {
@@ -523,16 +538,16 @@ impl Solver {
             broken: 0,
             x: model.positions.clone(),
             x_next: model.positions.clone(),
-            v: vec![[0.0; 3]; nn],
+            v: touched(vec![[0.0; 3]; nn]),
             rings: Vec::new(),
             constraint_ids: (0..loading.constraints.len() as u32).collect(),
             assembly: crate::part::Assembly::new(loading.clone(), dt, model.damping),
             dt_over_m,
             node_constraint,
             bar_start,
-            secant: (0..nb).map(|b| model.ea(b)).collect(),
-            eps_max: (0..nb).map(|b| model.eps_p(b)).collect(),
-            own_state: vec![0; nb],
+            secant: (0..nb).into_par_iter().map(|b| model.ea(b)).collect(),
+            eps_max: (0..nb).into_par_iter().map(|b| model.eps_p(b)).collect(),
+            own_state: touched(vec![0; nb]),
             // NaN if any entry's is (then no strain is below it and every bar is compared
             // with its own, as the law does).
             eps_p_min: model.table().eps_p.iter().fold(f64::INFINITY, |a, &b| {
