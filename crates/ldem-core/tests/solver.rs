@@ -721,3 +721,85 @@ fn compact_streams_equal_plain_on_a_notched_body() {
         differ.join("\n")
     );
 }
+
+#[test]
+fn every_kernel_equals_plain_from_an_asymmetric_state_on_1_2_3_threads() {
+    // A pulled box is symmetric, and mirror-image bars bring equal terms to a node's sum, so
+    // that many sums come out the same whichever order they are taken in: a kernel that took
+    // some terms out of bar order could pass the tests above. From positions moved off the
+    // reference by up to 1e-3 L at random, no two terms are alike. A homogeneous 24 x 8 x 8
+    // box (four node blocks: ranges and crossing bars on 2 and 3 threads), pulled past its
+    // peak: every kernel on 1 to 3 threads, reading the model's arrays or the compact streams,
+    // gives the plain step's bits, and on sampled steps the same elastic energy.
+    let m = material_1();
+    let l = 0.02;
+    let make = || {
+        let mut r = build(
+            [24, 8, 8],
+            l,
+            &m,
+            &BarFields::default(),
+            50.0,
+            Lateral::Free,
+            0.9,
+        );
+        let x: Vec<[f64; 3]> = (r.solver.positions().iter().enumerate())
+            .map(|(i, p)| {
+                let mut p = *p;
+                for a in 0..3 {
+                    p[a] += 1e-3 * l * (uniform(21, (3 * i + a) as u64) - 0.5) * 2.0;
+                }
+                p
+            })
+            .collect();
+        r.solver.set_positions(x);
+        r.solver
+    };
+    let mut plain = make();
+    let pools = thread_pools(3);
+    let mut runs: Vec<(Kernel, usize, bool, Solver, usize)> = Vec::new();
+    for k in Kernel::supported() {
+        for t in 0..pools.len() {
+            for compact in [false, true] {
+                if compact && k.resolve() == Kernel::Scalar {
+                    continue;
+                }
+                let mut s = make();
+                s.set_kernel(k).unwrap();
+                s.set_compact(Some(compact));
+                runs.push((k, t, compact, s, 0));
+            }
+        }
+    }
+    for n in 0..1500 {
+        let sample = n % 7 == 0;
+        plain.step_plain();
+        let mut first = None;
+        for (k, t, _, s, damaged) in runs.iter_mut() {
+            let r = pools[*t].install(|| s.step(sample));
+            *damaged += r.newly_damaged;
+            let e = r.bars.map(|b| b.elastic.to_bits());
+            let f = *first.get_or_insert(e);
+            assert_eq!(
+                e,
+                f,
+                "step {n}, {k} on {} threads: the elastic energy",
+                *t + 1
+            );
+        }
+    }
+    assert!(plain.broken().iter().any(|&x| x), "some bar must break");
+    let mut differ = Vec::new();
+    for (k, t, compact, s, damaged) in &runs {
+        assert!(*damaged > 0, "{k}: the run must reach the softening branch");
+        assert_eq!(s.compacts(), *compact, "{k}: the box has kinds");
+        if let Some(d) = state_difference(s, &plain) {
+            differ.push(format!("{k}, {} threads, compact {compact}: {d}", t + 1));
+        }
+    }
+    assert!(
+        differ.is_empty(),
+        "unlike the plain step:\n{}",
+        differ.join("\n")
+    );
+}
