@@ -13,8 +13,9 @@
 //! and the flag `own_state`) in place of 13 per bar (`docs/performance.md`, "Compact
 //! streams"). The ends and entries are those of the model, bit for bit, so no result changes.
 
+use crate::model::BitsHasher;
 use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
+use std::hash::BuildHasherDefault;
 
 /// The most bars of one node (as first end) a kind holds: 7 on the Nayfeh-Hefzy lattice
 /// (three edges and four diagonals from a corner node, fewer at the body's faces; a centre
@@ -47,7 +48,7 @@ impl NodeKinds {
             .map(|&c| u8::try_from(c).ok())
             .collect::<Option<Vec<u8>>>()?;
         let nn = bar_start.len().saturating_sub(1);
-        let mut index: HashMap<([[u32; 2]; KIND_BARS], u8), u16, BuildHasherDefault<Fx>> =
+        let mut index: HashMap<([[u32; 2]; KIND_BARS], u8), u16, BuildHasherDefault<BitsHasher>> =
             HashMap::default();
         let mut kind = Vec::with_capacity(nn);
         let mut offsets = Vec::new();
@@ -111,39 +112,6 @@ impl NodeKinds {
             );
         }
         ends
-    }
-}
-
-/// A multiply-rotate hash for the kinds' index: the lattice's nodes are hashed once, and a
-/// keyed hash (the standard one) took most of the kinds' making.
-#[derive(Default)]
-struct Fx(u64);
-
-impl Fx {
-    fn add(&mut self, w: u64) {
-        self.0 = (self.0.rotate_left(5) ^ w).wrapping_mul(0x517c_c1b7_2722_0a95);
-    }
-}
-
-impl Hasher for Fx {
-    fn write(&mut self, bytes: &[u8]) {
-        for c in bytes.chunks(8) {
-            let mut w = [0u8; 8];
-            w[..c.len()].copy_from_slice(c);
-            self.add(u64::from_le_bytes(w));
-        }
-    }
-    fn write_u8(&mut self, n: u8) {
-        self.add(n.into());
-    }
-    fn write_u32(&mut self, n: u32) {
-        self.add(n.into());
-    }
-    fn write_usize(&mut self, n: usize) {
-        self.add(n as u64);
-    }
-    fn finish(&self) -> u64 {
-        self.0
     }
 }
 

@@ -148,9 +148,9 @@ impl Material {
     }
 }
 
-/// The paper's material 1 (its Table 4, first row) with nu = 0.25, for the crate's tests.
-#[cfg(test)]
-pub(crate) fn paper_material_1() -> Material {
+/// The paper's material 1 (its Table 4, first row) with nu = 0.25, the classic peak strain and
+/// the balanced fracture areas: the material of the tests.
+pub fn paper_material_1() -> Material {
     Material {
         young_modulus: 2e11,
         density: 1e3,

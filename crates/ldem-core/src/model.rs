@@ -111,21 +111,27 @@ impl BarTable {
     }
 }
 
-/// A multiplicative hash of the bits of a key (FxHash's step): the keys are few, fixed-size
-/// and not adversarial, and the default SipHash would cost more than the model's arithmetic.
+/// A multiplicative hash of the bits of a key (FxHash's step), a word at a time: the keys
+/// (the model's constants, the kinds' offsets) are fixed-size and not adversarial, and the
+/// default SipHash would cost more than the model's arithmetic and most of the kinds' making.
 #[derive(Default, Clone, Copy)]
-struct BitsHasher(u64);
+pub(crate) struct BitsHasher(u64);
 
 impl std::hash::Hasher for BitsHasher {
     fn finish(&self) -> u64 {
         self.0
     }
     fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.write_u64(u64::from(b));
+        for c in bytes.chunks(8) {
+            let mut w = [0u8; 8];
+            w[..c.len()].copy_from_slice(c);
+            self.write_u64(u64::from_le_bytes(w));
         }
     }
     fn write_u8(&mut self, v: u8) {
+        self.write_u64(u64::from(v));
+    }
+    fn write_u32(&mut self, v: u32) {
         self.write_u64(u64::from(v));
     }
     fn write_usize(&mut self, v: usize) {

@@ -39,6 +39,36 @@ fn state_difference(a: &Solver, b: &Solver) -> Option<String> {
     })
 }
 
+/// Asserts that every solver of `runs` (each with a label for the message) is in the state of
+/// `plain`, listing all those that are not.
+fn assert_like_plain<'a>(plain: &Solver, runs: impl IntoIterator<Item = (String, &'a Solver)>) {
+    let differ: Vec<String> = (runs.into_iter())
+        .filter_map(|(label, s)| state_difference(s, plain).map(|d| format!("{label}: {d}")))
+        .collect();
+    assert!(
+        differ.is_empty(),
+        "unlike the plain step:\n{}",
+        differ.join("\n")
+    );
+}
+
+/// The module size of [`pulled_box`] \[m\].
+const PULLED_BOX_MODULE: f64 = 0.02;
+
+/// A homogeneous 24 x 8 x 8 box of material `m` (four node blocks, so 2 and 3 threads split
+/// it, with crossing bars), pulled fast enough to break bars within 1500 steps.
+fn pulled_box(m: &ldem_core::material::Material) -> Run {
+    build(
+        [24, 8, 8],
+        PULLED_BOX_MODULE,
+        m,
+        &BarFields::default(),
+        50.0,
+        Lateral::Free,
+        0.9,
+    )
+}
+
 #[test]
 fn kernel_names_parse_and_unsupported_kernels_are_refused() {
     for k in Kernel::ALL {
@@ -133,17 +163,12 @@ fn every_kernel_equals_plain_kernel_bit_for_bit() {
         plain.solver.broken().iter().any(|&x| x),
         "some bar must have broken"
     );
-    let mut differ = Vec::new();
-    for (k, r, damaged) in &runs {
+    for (k, _, damaged) in &runs {
         assert!(*damaged > 0, "{k}: the run must reach the softening branch");
-        if let Some(d) = state_difference(&r.solver, &plain.solver) {
-            differ.push(format!("{k}: {d}"));
-        }
     }
-    assert!(
-        differ.is_empty(),
-        "kernels unlike the plain step:\n{}",
-        differ.join("\n")
+    assert_like_plain(
+        &plain.solver,
+        runs.iter().map(|(k, r, _)| (k.to_string(), &r.solver)),
     );
 }
 
@@ -184,19 +209,12 @@ fn every_kernel_on_1_2_3_threads_equals_plain_on_a_varied_multi_block_lattice() 
             pools[*t].install(|| s.step(n % 50 == 0));
         }
         if (n + 1) % 100 == 0 || n + 1 == steps {
-            let differ: Vec<String> = runs
-                .iter()
-                .filter_map(|(k, t, s)| {
-                    state_difference(s, &plain).map(|d| {
-                        let pf = if s.prefetches() { ", prefetch" } else { "" };
-                        format!("{k}, {} threads{pf}: {d}", t + 1)
-                    })
-                })
-                .collect();
-            assert!(
-                differ.is_empty(),
-                "unlike the plain step:\n{}",
-                differ.join("\n")
+            assert_like_plain(
+                &plain,
+                runs.iter().map(|(k, t, s)| {
+                    let pf = if s.prefetches() { ", prefetch" } else { "" };
+                    (format!("{k}, {} threads{pf}", t + 1), s)
+                }),
             );
         }
     }
@@ -600,17 +618,7 @@ fn compact_streams_on_1_2_3_threads_equal_plain_on_a_homogeneous_multi_block_box
     // the bars' ends from the nodes' kinds and their entries from the 1-byte copy, and
     // reading them from the model, gives the plain step's bits.
     let m = material_1();
-    let make = || {
-        build(
-            [24, 8, 8],
-            0.02,
-            &m,
-            &BarFields::default(),
-            50.0,
-            Lateral::Free,
-            0.9,
-        )
-    };
+    let make = || pulled_box(&m);
     let mut plain = make();
     let nn = plain.solver.model().node_count();
     assert!(nn > 3 * NODE_BLOCK, "{nn} nodes");
@@ -641,24 +649,21 @@ fn compact_streams_on_1_2_3_threads_equal_plain_on_a_homogeneous_multi_block_box
         plain.solver.broken().iter().any(|&x| x),
         "some bar must break"
     );
-    let mut differ = Vec::new();
-    for (k, t, s, damaged) in &runs {
+    for (k, _, _, damaged) in &runs {
         assert!(*damaged > 0, "{k}: the run must reach the softening branch");
-        // The box has few kinds and entries: a step asked for the compact streams reads them.
-        let c = if s.compacts() { ", compact" } else { "" };
-        if let Some(d) = state_difference(s, &plain.solver) {
-            differ.push(format!("{k}, {} threads{c}: {d}", t + 1));
-        }
     }
+    // The box has few kinds and entries: a step asked for the compact streams reads them.
     assert_eq!(
         runs.iter().filter(|r| r.2.compacts()).count() * 2,
         runs.len(),
         "half the runs read the compact streams"
     );
-    assert!(
-        differ.is_empty(),
-        "unlike the plain step:\n{}",
-        differ.join("\n")
+    assert_like_plain(
+        &plain.solver,
+        runs.iter().map(|(k, t, s, _)| {
+            let c = if s.compacts() { ", compact" } else { "" };
+            (format!("{k}, {} threads{c}", t + 1), s)
+        }),
     );
 }
 
@@ -707,18 +712,14 @@ fn compact_streams_equal_plain_on_a_notched_body() {
             *damaged += pools[*t].install(|| s.step(n % 50 == 0)).newly_damaged;
         }
     }
-    let mut differ = Vec::new();
-    for (k, t, s, damaged) in &runs {
+    for (k, _, s, damaged) in &runs {
         assert!(*damaged > 0, "{k}: the run must reach the softening branch");
         assert!(s.compacts(), "{k}: the notched body has kinds");
-        if let Some(d) = state_difference(s, &plain) {
-            differ.push(format!("{k}, {} threads: {d}", t + 1));
-        }
     }
-    assert!(
-        differ.is_empty(),
-        "unlike the plain step:\n{}",
-        differ.join("\n")
+    assert_like_plain(
+        &plain,
+        runs.iter()
+            .map(|(k, t, s, _)| (format!("{k}, {} threads", t + 1), s)),
     );
 }
 
@@ -732,17 +733,9 @@ fn every_kernel_equals_plain_from_an_asymmetric_state_on_1_2_3_threads() {
     // peak: every kernel on 1 to 3 threads, reading the model's arrays or the compact streams,
     // gives the plain step's bits, and on sampled steps the same elastic energy.
     let m = material_1();
-    let l = 0.02;
     let make = || {
-        let mut r = build(
-            [24, 8, 8],
-            l,
-            &m,
-            &BarFields::default(),
-            50.0,
-            Lateral::Free,
-            0.9,
-        );
+        let mut r = pulled_box(&m);
+        let l = PULLED_BOX_MODULE;
         let x: Vec<[f64; 3]> = (r.solver.positions().iter().enumerate())
             .map(|(i, p)| {
                 let mut p = *p;
@@ -789,17 +782,13 @@ fn every_kernel_equals_plain_from_an_asymmetric_state_on_1_2_3_threads() {
         }
     }
     assert!(plain.broken().iter().any(|&x| x), "some bar must break");
-    let mut differ = Vec::new();
-    for (k, t, compact, s, damaged) in &runs {
+    for (k, _, compact, s, damaged) in &runs {
         assert!(*damaged > 0, "{k}: the run must reach the softening branch");
         assert_eq!(s.compacts(), *compact, "{k}: the box has kinds");
-        if let Some(d) = state_difference(s, &plain) {
-            differ.push(format!("{k}, {} threads, compact {compact}: {d}", t + 1));
-        }
     }
-    assert!(
-        differ.is_empty(),
-        "unlike the plain step:\n{}",
-        differ.join("\n")
+    assert_like_plain(
+        &plain,
+        runs.iter()
+            .map(|(k, t, compact, s, _)| (format!("{k}, {} threads, compact {compact}", t + 1), s)),
     );
 }

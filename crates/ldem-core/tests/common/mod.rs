@@ -2,7 +2,7 @@
 #![allow(dead_code, clippy::needless_range_loop)]
 
 use ldem_core::lattice::{BoxSpec, Lattice};
-use ldem_core::material::{FractureArea, Material, PeakStrain};
+use ldem_core::material::Material;
 use ldem_core::model::{BarFields, Model};
 use ldem_core::solver::Solver;
 use ldem_core::tension::{
@@ -10,19 +10,7 @@ use ldem_core::tension::{
 };
 use ldem_core::timestep;
 
-/// The paper's material 1 (its Table 4, first row) with nu = 0.25.
-pub fn material_1() -> Material {
-    Material {
-        young_modulus: 2e11,
-        density: 1e3,
-        poisson_ratio: 0.25,
-        fracture_energy: 1e2,
-        failure_factor: 5.0,
-        damping: 10.0,
-        peak_strain: PeakStrain::Classic,
-        fracture_area: FractureArea::Balanced,
-    }
-}
+pub use ldem_core::material::paper_material_1 as material_1;
 
 /// Rayon pools of 1 to `max` threads, in that order.
 pub fn thread_pools(max: usize) -> Vec<rayon::ThreadPool> {
