@@ -500,6 +500,34 @@ pub(crate) fn range_kernel_dispatch<const SAMPLE: bool>(
     }
 }
 
+/// The state before a step of a bar of a list (a range's crossing bars) that holds a state
+/// of its own (`Piece::own`): its position in the list, its secant and its largest strain.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct HeldState {
+    pub(crate) at: u32,
+    pub(crate) secant: f64,
+    pub(crate) eps_max: f64,
+}
+
+/// The forces of the bars `list` (bars of earlier ranges that reach into `p`'s range, in bar
+/// order) subtracted from their second ends' sums where those ends are in the range, each
+/// bar's law evaluated on a copy of its state before the step (its own range updates the
+/// state): `held`'s for the bars listed there (in list order), its entry's undamaged `EA`
+/// and `eps_p` for every other. The plain step's operations for each bar. `true` where a
+/// vector kernel did it; `false`: the caller evaluates them with the scalar law.
+pub(crate) fn crossing(ctx: &Ctx, p: &mut Piece, list: &[u32], held: &[HeldState]) -> bool {
+    match ctx.kernel.resolve() {
+        #[cfg(target_arch = "x86_64")]
+        k @ (Kernel::Avx2 | Kernel::Avx512) if !list.is_empty() => {
+            assert!(k.is_supported(), "the {k} kernel on this CPU");
+            // SAFETY: the CPU supports AVX2 (AVX-512 implies it), checked just above.
+            unsafe { simd::crossing(ctx, p, list, held) };
+            true
+        }
+        _ => false,
+    }
+}
+
 /// Evaluates the bars of a range in batches, adding their forces to both ends in bar order,
 /// and advances every node as soon as its last bar is in; `SAMPLE`: sums each bar's elastic
 /// energy per node block ([`BlockEnergy`]).
@@ -1565,6 +1593,156 @@ mod simd {
             } else {
                 for (&[i, j], nf) in e4.iter().zip(nf) {
                     sum.add_neg::<IN_RANGE>(p, i as usize, j as usize, nf);
+                }
+            }
+        }
+    }
+
+    /// [`super::crossing`] in four lanes: the bars in chunks of up to [`CHUNK`], each chunk
+    /// in three loops over its batches of four as a range's chunk ([`batches`]): the
+    /// difference vectors and lengths, then the strains and the law on the copies of the
+    /// states, then `-t d` and the sums into the second ends in list order. A lane on its
+    /// law's softening branch (`eps >= eps_max`, or NaN) takes the scalar law on its copy.
+    /// Every lane's operations are the plain step's for its bar, in the same order.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn crossing(ctx: &Ctx, p: &mut Piece, list: &[u32], held: &[super::HeldState]) {
+        let m = ctx.m;
+        assert!(
+            held.windows(2).all(|w| w[0].at < w[1].at)
+                && held.last().is_none_or(|h| (h.at as usize) < list.len()),
+            "held states in list order, within the list"
+        );
+        // The next held state.
+        let mut next = 0;
+        let flat = ctx.x.as_flattened();
+        let zero = _mm256_setzero_pd();
+        let sign = _mm256_set1_pd(-0.0);
+        // The law's events belong to the range that owns the bars.
+        let mut unused = Vec::new();
+        let mut dvs = [MaybeUninit::<__m256d>::uninit(); CHUNK];
+        let mut len = [MaybeUninit::<__m256d>::uninit(); CHUNK / B4];
+        let mut frc = [MaybeUninit::<__m256d>::uninit(); CHUNK / B4];
+        for (ci, lc) in list.chunks(CHUNK).enumerate() {
+            let n = lc.len();
+            let base = ci * CHUNK;
+            let nq = n.div_ceil(B4);
+            // The last batch's missing lanes repeat the chunk's last bar; B skips them.
+            let bar = |k: usize| lc[k.min(n - 1)] as usize;
+            for q in 0..nq {
+                let mut dv = [zero; B4];
+                for (r, d) in dv.iter_mut().enumerate() {
+                    let [i, j] = m.ends[bar(q * B4 + r)];
+                    *d = _mm256_sub_pd(load_pos(flat, j as usize), load_pos(flat, i as usize));
+                }
+                let t0 = _mm256_unpacklo_pd(dv[0], dv[1]);
+                let t1 = _mm256_unpackhi_pd(dv[0], dv[1]);
+                let t2 = _mm256_unpacklo_pd(dv[2], dv[3]);
+                let t3 = _mm256_unpackhi_pd(dv[2], dv[3]);
+                let dx = _mm256_permute2f128_pd::<0x20>(t0, t2);
+                let dz = _mm256_permute2f128_pd::<0x31>(t0, t2);
+                let dy = _mm256_permute2f128_pd::<0x20>(t1, t3);
+                // (dx dx + dy dy) + dz dz, as `Solver::eval_bar`.
+                let l2 = _mm256_add_pd(
+                    _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                    _mm256_mul_pd(dz, dz),
+                );
+                for (u, d) in dvs[q * B4..q * B4 + B4].iter_mut().zip(dv) {
+                    u.write(d);
+                }
+                len[q].write(_mm256_sqrt_pd(l2));
+            }
+            for q in 0..nq {
+                // SAFETY: the loop above wrote `len[q]` for every `q < nq`.
+                let l = unsafe { len[q].assume_init() };
+                let ks: [usize; B4] = std::array::from_fn(|r| (q * B4 + r).min(n - 1));
+                let cs = ks.map(|k| m.class[lc[k] as usize] as usize);
+                // `(l0, EA)` of the four bars' entries and their `(secant, eps_max)` copies,
+                // each pair one 16-byte value, unpacked into lanes.
+                let pairs = |v: [__m128d; B4]| {
+                    let a = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(v[0]), v[2]);
+                    let b = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(v[1]), v[3]);
+                    (_mm256_unpacklo_pd(a, b), _mm256_unpackhi_pd(a, b))
+                };
+                let (l0v, eav) = pairs(cs.map(|c| {
+                    let [l0, ea] = m.table.l0_ea[c];
+                    _mm_set_pd(ea, l0)
+                }));
+                // An undamaged bar's secant and largest strain are its entry's `EA` and
+                // `eps_p`; the held ones replace them lane by lane.
+                let tep = &m.table.eps_p;
+                let (mut sev, mut emv) = (
+                    eav,
+                    _mm256_set_pd(tep[cs[3]], tep[cs[2]], tep[cs[1]], tep[cs[0]]),
+                );
+                if held
+                    .get(next)
+                    .is_some_and(|h| (h.at as usize) < base + q * B4 + B4)
+                {
+                    let (mut se, mut em) = (lanes(sev), lanes(emv));
+                    while let Some(h) = held.get(next) {
+                        let r = (h.at as usize).wrapping_sub(base + q * B4);
+                        if r >= B4 {
+                            break;
+                        }
+                        (se[r], em[r]) = (h.secant, h.eps_max);
+                        next += 1;
+                    }
+                    // The repeated lanes of a last batch take its last bar's state.
+                    for r in n - q * B4..B4 {
+                        (se[r], em[r]) = (se[n - 1 - q * B4], em[n - 1 - q * B4]);
+                    }
+                    (sev, emv) = (load4(&se), load4(&em));
+                }
+                let eps = _mm256_div_pd(_mm256_sub_pd(l, l0v), l0v);
+                // `eps < eps_max`: `(eps < 0 ? EA : secant) eps`; else (NaN too) the law.
+                let kk = _mm256_blendv_pd(sev, eav, _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero));
+                let mut force = _mm256_mul_pd(kk, eps);
+                let slow = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, emv));
+                if slow != 0 {
+                    let (mut fa, ev) = (lanes(force), lanes(eps));
+                    let (ea, mut se, mut em) = (lanes(eav), lanes(sev), lanes(emv));
+                    for r in 0..B4 {
+                        if slow & (1 << r) != 0 {
+                            let (b, c) = (lc[ks[r]] as usize, cs[r]);
+                            fa[r] = super::eval_slow(
+                                ea[r],
+                                &mut se[r],
+                                &mut em[r],
+                                m.table.eps_p[c],
+                                m.table.eps_r[c],
+                                ev[r],
+                                b,
+                                &mut unused,
+                                m.softening,
+                            );
+                        }
+                    }
+                    force = load4(&fa);
+                }
+                frc[q].write(force);
+            }
+            for q in 0..nq {
+                // SAFETY: the loops above wrote `len[q]`, `frc[q]` and `dvs[4 q..4 q + 4]`.
+                let (l, f) = unsafe { (len[q].assume_init(), frc[q].assume_init()) };
+                let nt = _mm256_xor_pd(_mm256_div_pd(f, l), sign);
+                let nts = [
+                    _mm256_permute4x64_pd::<0x00>(nt),
+                    _mm256_permute4x64_pd::<0x55>(nt),
+                    _mm256_permute4x64_pd::<0xAA>(nt),
+                    _mm256_permute4x64_pd::<0xFF>(nt),
+                ];
+                for (r, t) in nts.into_iter().enumerate() {
+                    let k = q * B4 + r;
+                    if k >= n {
+                        break;
+                    }
+                    let j = m.ends[lc[k] as usize][1] as usize;
+                    if j.wrapping_sub(p.lo) < p.hi - p.lo {
+                        // SAFETY: as above, `dvs[k]` was written.
+                        let d = unsafe { dvs[k].assume_init() };
+                        // `(-t) d = -(t d)`, and `(-(t d)) + s_j` is `s_j - t d`.
+                        EndSum::take(p.f.get_mut(j), _mm256_mul_pd(t, d));
+                    }
                 }
             }
         }

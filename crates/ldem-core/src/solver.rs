@@ -320,8 +320,10 @@ pub struct Solver {
     early_range: Vec<bool>,
     /// Per range, the bars whose second end lies in a later range.
     crossing_bars: Vec<Vec<u32>>,
-    /// Their (secant, largest strain) before the current step.
-    crossing_state: Vec<Vec<(f64, f64)>>,
+    /// Per list of `crossing_bars`, the (position in the list, secant, largest strain) before
+    /// the current step of its bars that hold a state of their own (`own_state`), in list
+    /// order; every other bar's state is its entry's undamaged `EA` and `eps_p`, bit for bit.
+    crossing_state: Vec<Vec<crate::kernel::HeldState>>,
     /// Per range, the output of the last fused pass (kept to reuse its buffers).
     outs: Vec<RangeOut>,
     /// The kernel of [`Solver::step`].
@@ -984,10 +986,14 @@ impl Solver {
             .zip(self.crossing_state.iter_mut())
         {
             snap.clear();
-            snap.extend(
-                list.iter()
-                    .map(|&b| (self.secant[b as usize], self.eps_max[b as usize])),
-            );
+            snap.extend(list.iter().enumerate().filter_map(|(k, &b)| {
+                let b = b as usize;
+                (self.own_state[b] != 0).then(|| crate::kernel::HeldState {
+                    at: k as u32,
+                    secant: self.secant[b],
+                    eps_max: self.eps_max[b],
+                })
+            }));
         }
         if sample {
             self.fused_pass::<true>(s0, s1, early);
@@ -1241,36 +1247,54 @@ impl Solver {
             let mut unused = Vec::new();
             // A part's halo bars first (the lowest bar indices), from their states
             // before the step (`follow_halo_bars` updates them after the pass); then the
-            // earlier ranges' crossing bars, from the copies of their states.
+            // earlier ranges' crossing bars, from the copies of their states, list by list
+            // (a vector kernel takes a list four bars at a time, the same operations lane
+            // by lane: `kernel::crossing`).
             let halo = (halo_state.0.iter().zip(halo_state.1))
                 .enumerate()
                 .map(|(b, (&se, &em))| (b, (se, em)));
-            let crossing =
-                (crossing_bars[..k].iter().zip(&crossing_state[..k])).flat_map(|(list, snap)| {
-                    list.iter().map(|&b| b as usize).zip(snap.iter().copied())
-                });
-            for (b, (se0, em0)) in halo.chain(crossing) {
-                let [i, j] = m.ends[b];
-                let j = j as usize;
-                if (piece.lo..piece.hi).contains(&j) {
-                    let (mut se, mut em) = (se0, em0);
-                    let fb = Self::eval_bar(
-                        ctx.x[i as usize],
-                        ctx.x[j],
-                        m.l0(b),
-                        m.ea(b),
-                        &mut se,
-                        &mut em,
-                        m.eps_p(b),
-                        m.eps_r(b),
-                        b,
-                        &mut unused,
-                        m.softening,
+            let mut scalar =
+                |piece: &mut crate::kernel::Piece<'_>,
+                 bars: &mut dyn Iterator<Item = (usize, (f64, f64))>| {
+                    for (b, (se0, em0)) in bars {
+                        let [i, j] = m.ends[b];
+                        let j = j as usize;
+                        if (piece.lo..piece.hi).contains(&j) {
+                            let (mut se, mut em) = (se0, em0);
+                            let fb = Self::eval_bar(
+                                ctx.x[i as usize],
+                                ctx.x[j],
+                                m.l0(b),
+                                m.ea(b),
+                                &mut se,
+                                &mut em,
+                                m.eps_p(b),
+                                m.eps_r(b),
+                                b,
+                                &mut unused,
+                                m.softening,
+                            );
+                            let fj = piece.f.get_mut(j);
+                            fj[0] -= fb[0];
+                            fj[1] -= fb[1];
+                            fj[2] -= fb[2];
+                        }
+                    }
+                };
+            scalar(piece, &mut halo.into_iter());
+            for (list, held) in crossing_bars[..k].iter().zip(&crossing_state[..k]) {
+                if !crate::kernel::crossing(ctx, piece, list, held) {
+                    let mut held = held.iter().peekable();
+                    scalar(
+                        piece,
+                        &mut list.iter().enumerate().map(|(k, &b)| {
+                            let b = b as usize;
+                            match held.next_if(|h| h.at as usize == k) {
+                                Some(h) => (b, (h.secant, h.eps_max)),
+                                None => (b, (m.ea(b), m.eps_p(b))),
+                            }
+                        }),
                     );
-                    let fj = piece.f.get_mut(j);
-                    fj[0] -= fb[0];
-                    fj[1] -= fb[1];
-                    fj[2] -= fb[2];
                 }
             }
             crate::kernel::range_kernel_dispatch::<SAMPLE>(ctx, piece, out)
