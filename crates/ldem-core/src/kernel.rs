@@ -500,6 +500,16 @@ pub(crate) fn range_kernel_dispatch<const SAMPLE: bool>(
     }
 }
 
+/// A range's bars whose second end lies in a later range, in bar order: their indices in the
+/// model, and copies of their ends and entries side by side (read by the later range, which
+/// evaluates them for their second ends: [`crossing`]).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct CrossingBars {
+    pub(crate) bars: Vec<u32>,
+    pub(crate) ends: Vec<[u32; 2]>,
+    pub(crate) class: Vec<u32>,
+}
+
 /// The state before a step of a bar of a list (a range's crossing bars) that holds a state
 /// of its own (`Piece::own`): its position in the list, its secant and its largest strain.
 #[derive(Clone, Copy, Debug)]
@@ -515,10 +525,10 @@ pub(crate) struct HeldState {
 /// state): `held`'s for the bars listed there (in list order), its entry's undamaged `EA`
 /// and `eps_p` for every other. The plain step's operations for each bar. `true` where a
 /// vector kernel did it; `false`: the caller evaluates them with the scalar law.
-pub(crate) fn crossing(ctx: &Ctx, p: &mut Piece, list: &[u32], held: &[HeldState]) -> bool {
+pub(crate) fn crossing(ctx: &Ctx, p: &mut Piece, list: &CrossingBars, held: &[HeldState]) -> bool {
     match ctx.kernel.resolve() {
         #[cfg(target_arch = "x86_64")]
-        k @ (Kernel::Avx2 | Kernel::Avx512) if !list.is_empty() => {
+        k @ (Kernel::Avx2 | Kernel::Avx512) if !list.bars.is_empty() => {
             assert!(k.is_supported(), "the {k} kernel on this CPU");
             // SAFETY: the CPU supports AVX2 (AVX-512 implies it), checked just above.
             unsafe { simd::crossing(ctx, p, list, held) };
@@ -1605,11 +1615,18 @@ mod simd {
     /// law's softening branch (`eps >= eps_max`, or NaN) takes the scalar law on its copy.
     /// Every lane's operations are the plain step's for its bar, in the same order.
     #[target_feature(enable = "avx2")]
-    pub(super) fn crossing(ctx: &Ctx, p: &mut Piece, list: &[u32], held: &[super::HeldState]) {
+    pub(super) fn crossing(
+        ctx: &Ctx,
+        p: &mut Piece,
+        list: &super::CrossingBars,
+        held: &[super::HeldState],
+    ) {
         let m = ctx.m;
+        let super::CrossingBars { bars, ends, class } = list;
+        assert!(ends.len() == bars.len() && class.len() == bars.len());
         assert!(
             held.windows(2).all(|w| w[0].at < w[1].at)
-                && held.last().is_none_or(|h| (h.at as usize) < list.len()),
+                && held.last().is_none_or(|h| (h.at as usize) < bars.len()),
             "held states in list order, within the list"
         );
         // The next held state.
@@ -1622,16 +1639,19 @@ mod simd {
         let mut dvs = [MaybeUninit::<__m256d>::uninit(); CHUNK];
         let mut len = [MaybeUninit::<__m256d>::uninit(); CHUNK / B4];
         let mut frc = [MaybeUninit::<__m256d>::uninit(); CHUNK / B4];
-        for (ci, lc) in list.chunks(CHUNK).enumerate() {
+        let chunks = bars
+            .chunks(CHUNK)
+            .zip(ends.chunks(CHUNK).zip(class.chunks(CHUNK)));
+        for (ci, (lc, (le, lk))) in chunks.enumerate() {
             let n = lc.len();
             let base = ci * CHUNK;
             let nq = n.div_ceil(B4);
             // The last batch's missing lanes repeat the chunk's last bar; B skips them.
-            let bar = |k: usize| lc[k.min(n - 1)] as usize;
+            let bar = |k: usize| k.min(n - 1);
             for q in 0..nq {
                 let mut dv = [zero; B4];
                 for (r, d) in dv.iter_mut().enumerate() {
-                    let [i, j] = m.ends[bar(q * B4 + r)];
+                    let [i, j] = le[bar(q * B4 + r)];
                     *d = _mm256_sub_pd(load_pos(flat, j as usize), load_pos(flat, i as usize));
                 }
                 let t0 = _mm256_unpacklo_pd(dv[0], dv[1]);
@@ -1655,7 +1675,7 @@ mod simd {
                 // SAFETY: the loop above wrote `len[q]` for every `q < nq`.
                 let l = unsafe { len[q].assume_init() };
                 let ks: [usize; B4] = std::array::from_fn(|r| (q * B4 + r).min(n - 1));
-                let cs = ks.map(|k| m.class[lc[k] as usize] as usize);
+                let cs = ks.map(|k| lk[k] as usize);
                 // `(l0, EA)` of the four bars' entries and their `(secant, eps_max)` copies,
                 // each pair one 16-byte value, unpacked into lanes.
                 let pairs = |v: [__m128d; B4]| {
@@ -1736,7 +1756,7 @@ mod simd {
                     if k >= n {
                         break;
                     }
-                    let j = m.ends[lc[k] as usize][1] as usize;
+                    let j = le[k][1] as usize;
                     if j.wrapping_sub(p.lo) < p.hi - p.lo {
                         // SAFETY: as above, `dvs[k]` was written.
                         let d = unsafe { dvs[k].assume_init() };

@@ -277,6 +277,29 @@ pub struct PartStep {
 }
 
 impl PartStep {
+    /// Empties every list and zeroes the counts, keeping the lists' buffers.
+    pub fn clear(&mut self) {
+        let PartStep {
+            kinetic,
+            elastic,
+            events,
+            states,
+            places,
+            held,
+            fracture,
+            damaged,
+            broken,
+        } = self;
+        kinetic.clear();
+        elastic.clear();
+        events.clear();
+        states.clear();
+        places.clear();
+        held.clear();
+        fracture.clear();
+        (*damaged, *broken) = (0, 0);
+    }
+
     /// The step as bytes (little-endian; floats by their bits), for a transport.
     pub fn encode(&self) -> Vec<u8> {
         let mut b = Vec::with_capacity(

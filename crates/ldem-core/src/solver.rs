@@ -319,13 +319,15 @@ pub struct Solver {
     early: Vec<(usize, usize)>,
     early_range: Vec<bool>,
     /// Per range, the bars whose second end lies in a later range.
-    crossing_bars: Vec<Vec<u32>>,
+    crossing_bars: Vec<crate::kernel::CrossingBars>,
     /// Per list of `crossing_bars`, the (position in the list, secant, largest strain) before
     /// the current step of its bars that hold a state of their own (`own_state`), in list
     /// order; every other bar's state is its entry's undamaged `EA` and `eps_p`, bit for bit.
     crossing_state: Vec<Vec<crate::kernel::HeldState>>,
     /// Per range, the output of the last fused pass (kept to reuse its buffers).
     outs: Vec<RangeOut>,
+    /// The last step's contribution, combined (kept to reuse its buffers).
+    spare_part: crate::part::PartStep,
     /// The kernel of [`Solver::step`].
     kernel: Kernel,
     /// Whether the vector kernels prefetch (`None`: by the lattice's size).
@@ -576,6 +578,7 @@ impl Solver {
             early_range: Vec::new(),
             crossing_bars: Vec::new(),
             crossing_state: Vec::new(),
+            spare_part: Default::default(),
             outs: Vec::new(),
             kernel: Kernel::Auto,
             prefetch: None,
@@ -896,9 +899,15 @@ impl Solver {
         self.crossing_bars = out
             .iter()
             .map(|&(lo, hi)| {
-                (self.bar_start[lo]..self.bar_start[hi])
+                let bars: Vec<u32> = (self.bar_start[lo]..self.bar_start[hi])
                     .filter(|&b| self.model.ends[b as usize][1] as usize >= hi)
-                    .collect()
+                    .collect();
+                let m = &self.model;
+                crate::kernel::CrossingBars {
+                    ends: bars.iter().map(|&b| m.ends[b as usize]).collect(),
+                    class: bars.iter().map(|&b| m.class[b as usize]).collect(),
+                    bars,
+                }
             })
             .collect();
         self.crossing_state = vec![Vec::new(); out.len()];
@@ -969,8 +978,12 @@ impl Solver {
     ) -> StepReport {
         // A whole lattice is one part: its report is its one contribution combined.
         let part = self.step_part_with(sample, early);
-        self.assembly
-            .combine_on(&[part], sample, self.team.as_ref())
+        let report =
+            self.assembly
+                .combine_on(std::slice::from_ref(&part), sample, self.team.as_ref());
+        // Its buffers serve the next step.
+        self.spare_part = part;
+        report
     }
 
     /// The fused pass of a step from `t_n` (the forces at `x_n`, the new positions in
@@ -986,7 +999,7 @@ impl Solver {
             .zip(self.crossing_state.iter_mut())
         {
             snap.clear();
-            snap.extend(list.iter().enumerate().filter_map(|(k, &b)| {
+            snap.extend(list.bars.iter().enumerate().filter_map(|(k, &b)| {
                 let b = b as usize;
                 (self.own_state[b] != 0).then(|| crate::kernel::HeldState {
                     at: k as u32,
@@ -1045,8 +1058,15 @@ impl Solver {
         early: &mut dyn FnMut(&EarlyNodes<'_>),
     ) -> crate::part::PartStep {
         self.pass(sample, early);
-        let mut out = crate::part::PartStep::default();
-        let mut events = Vec::new();
+        // The buffers of the last step's contribution, emptied (a whole lattice's step gives
+        // them back once combined).
+        let mut out = std::mem::take(&mut self.spare_part);
+        out.clear();
+        let mut events = std::mem::take(&mut out.events);
+        out.held
+            .reserve(self.outs.iter().map(|o| o.held.len()).sum());
+        out.kinetic
+            .reserve(self.outs.iter().map(|o| o.kinetic.len()).sum());
         for o in &mut self.outs {
             events.append(&mut o.events);
             out.held.extend(
@@ -1079,17 +1099,15 @@ impl Solver {
         }
         out.damaged = self.damaged.len() as u64;
         out.broken = self.broken as u64;
-        out.states = events
-            .iter()
-            .map(|e| (self.secant[e.bar as usize], self.eps_max[e.bar as usize]))
-            .collect();
-        out.events = events
-            .into_iter()
-            .map(|e| BarEvent {
-                bar: (e.bar as usize).wrapping_add(self.bar_base) as u32,
-                kind: e.kind,
-            })
-            .collect();
+        out.states.extend(
+            events
+                .iter()
+                .map(|e| (self.secant[e.bar as usize], self.eps_max[e.bar as usize])),
+        );
+        for e in &mut events {
+            e.bar = (e.bar as usize).wrapping_add(self.bar_base) as u32;
+        }
+        out.events = events;
         std::mem::swap(&mut self.x, &mut self.x_next);
         self.step += 1;
         out
@@ -1287,7 +1305,7 @@ impl Solver {
                     let mut held = held.iter().peekable();
                     scalar(
                         piece,
-                        &mut list.iter().enumerate().map(|(k, &b)| {
+                        &mut list.bars.iter().enumerate().map(|(k, &b)| {
                             let b = b as usize;
                             match held.next_if(|h| h.at as usize == k) {
                                 Some(h) => (b, (h.secant, h.eps_max)),

@@ -208,6 +208,13 @@ fn a_part_step_reads_back_as_it_was_written_and_damaged_bytes_are_refused() {
         PartStep::decode(&longer),
         Err(PartError::Damaged(_))
     ));
+    // Cleared (a solver reuses its buffers from step to step): every list empty, the counts
+    // zero, as a new one.
+    let mut cleared = back;
+    let capacity = cleared.held.capacity();
+    cleared.clear();
+    assert_eq!(cleared, PartStep::default());
+    assert_eq!(cleared.held.capacity(), capacity);
 }
 
 /// Records a run's rows and events.
