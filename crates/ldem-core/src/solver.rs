@@ -289,6 +289,8 @@ pub struct Solver {
     /// The whole lattice's index of each constraint of the loading (`0, 1, ..` for a whole
     /// lattice; a part's own in the whole's loading).
     constraint_ids: Vec<u32>,
+    /// Whether `constraint_ids[k] == k` for every `k`.
+    constraint_ids_are_own: bool,
     /// The whole lattice's reactions, work and damping from the step's contributions.
     assembly: crate::part::Assembly,
     dt_over_m: Vec<f64>,
@@ -545,6 +547,7 @@ impl Solver {
             v: touched(vec![[0.0; 3]; nn]),
             rings: Vec::new(),
             constraint_ids: (0..loading.constraints.len() as u32).collect(),
+            constraint_ids_are_own: true,
             assembly: crate::part::Assembly::new(loading.clone(), dt, model.damping),
             dt_over_m,
             node_constraint,
@@ -615,6 +618,10 @@ impl Solver {
             )));
         }
         let mut s = Solver::new(model, loading, dt)?;
+        s.constraint_ids_are_own = constraint_ids
+            .iter()
+            .enumerate()
+            .all(|(k, &c)| c as usize == k);
         s.constraint_ids = constraint_ids;
         let nn = s.model.node_count();
         if own.0 > own.1 || own.1 > nn {
@@ -1069,11 +1076,14 @@ impl Solver {
             .reserve(self.outs.iter().map(|o| o.kinetic.len()).sum());
         for o in &mut self.outs {
             events.append(&mut o.events);
-            out.held.extend(
-                o.held
-                    .iter()
-                    .map(|&(k, f)| (self.constraint_ids[k as usize], f)),
-            );
+            // (A whole lattice's constraints are the loading's, in order: the lists as they are.)
+            let from = out.held.len();
+            out.held.extend_from_slice(&o.held);
+            if !self.constraint_ids_are_own {
+                for (k, _) in &mut out.held[from..] {
+                    *k = self.constraint_ids[*k as usize];
+                }
+            }
             out.kinetic.extend_from_slice(&o.kinetic);
             if sample {
                 out.elastic.extend_from_slice(&o.energy);
