@@ -14,6 +14,7 @@
 //! streams"). The ends and entries are those of the model, bit for bit, so no result changes.
 
 use crate::model::BitsHasher;
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::hash::BuildHasherDefault;
 
@@ -43,51 +44,72 @@ impl NodeKinds {
     /// `bar_start[i]..bar_start[i + 1]`; `None` when an entry is above 255, a node has more
     /// than [`KIND_BARS`] bars, or the nodes have more than 65,536 kinds (a kind is a `u16`).
     pub(crate) fn new(ends: &[[u32; 2]], class: &[u32], bar_start: &[u32]) -> Option<NodeKinds> {
-        let class = class
-            .iter()
-            .map(|&c| u8::try_from(c).ok())
-            .collect::<Option<Vec<u8>>>()?;
+        Self::in_slabs(ends, class, bar_start, 1 << 16)
+    }
+
+    /// [`NodeKinds::new`] with the nodes in slabs of `slab` (any length gives the same kinds,
+    /// numbered the same).
+    fn in_slabs(
+        ends: &[[u32; 2]],
+        class: &[u32],
+        bar_start: &[u32],
+        slab: usize,
+    ) -> Option<NodeKinds> {
+        // In parallel (most of the time of both is the first writes to new pages): the entries
+        // in a byte each, and the nodes' kinds slab by slab, each slab numbering its own
+        // kinds in the order they first appear; the slabs' kinds are then numbered in slab
+        // order, which is their order of first appearance over all the nodes, as one pass in
+        // node order would number them.
+        let slab = slab.max(1);
+        let mut class8 = vec![0u8; class.len()];
+        class8
+            .par_chunks_mut(slab)
+            .zip(class.par_chunks(slab))
+            .try_for_each(|(o, c)| {
+                for (o, &c) in o.iter_mut().zip(c) {
+                    *o = u8::try_from(c).ok()?;
+                }
+                Some(())
+            })?;
         let nn = bar_start.len().saturating_sub(1);
-        let mut index: HashMap<([[u32; 2]; KIND_BARS], u8), u16, BuildHasherDefault<BitsHasher>> =
-            HashMap::default();
-        let mut kind = Vec::with_capacity(nn);
+        let mut kind = vec![0u16; nn];
+        let slabs: Vec<Slab> = kind
+            .par_chunks_mut(slab)
+            .enumerate()
+            .map(|(s, out)| Slab::new(ends, bar_start, s * slab, out))
+            .collect::<Option<Vec<Slab>>>()?;
+        let mut index: HashMap<Key, u16, BuildHasherDefault<BitsHasher>> = HashMap::default();
         let mut offsets = Vec::new();
         let mut len = Vec::new();
-        for i in 0..nn {
-            let (a, b) = (bar_start[i] as usize, bar_start[i + 1] as usize);
-            if b - a > KIND_BARS {
-                return None;
+        // Per slab, its kinds' numbers among all.
+        let mut global: Vec<Vec<u16>> = Vec::with_capacity(slabs.len());
+        for slab in &slabs {
+            let mut g = Vec::with_capacity(slab.keys.len());
+            for key in &slab.keys {
+                let k = match index.get(key) {
+                    Some(&k) => k,
+                    None => {
+                        let k = u16::try_from(index.len()).ok()?;
+                        index.insert(*key, k);
+                        offsets.push(key.0);
+                        len.push(key.1);
+                        k
+                    }
+                };
+                g.push(k);
             }
-            let mut t = [[0u32; 2]; KIND_BARS];
-            for (t, e) in t.iter_mut().zip(&ends[a..b]) {
-                *t = [0, e[1] - e[0]];
-            }
-            let key = (t, (b - a) as u8);
-            // Most nodes have their row neighbour's kind: compared first, without a hash.
-            if let Some(&k) = kind.last()
-                && offsets[k as usize] == t
-                && len[k as usize] == key.1
-            {
-                kind.push(k);
-                continue;
-            }
-            let k = match index.get(&key) {
-                Some(&k) => k,
-                None => {
-                    let k = u16::try_from(index.len()).ok()?;
-                    index.insert(key, k);
-                    offsets.push(t);
-                    len.push(key.1);
-                    k
-                }
-            };
-            kind.push(k);
+            global.push(g);
         }
+        kind.par_chunks_mut(slab).zip(&global).for_each(|(out, g)| {
+            for k in out {
+                *k = g[*k as usize];
+            }
+        });
         Some(NodeKinds {
             kind,
             offsets,
             len,
-            class,
+            class: class8,
         })
     }
 
@@ -112,6 +134,56 @@ impl NodeKinds {
             );
         }
         ends
+    }
+}
+
+/// A kind's key: its bars' `[0, j - i]` (then `[0, 0]`) and its bar count.
+type Key = ([[u32; 2]; KIND_BARS], u8);
+
+/// The kinds of a slab of nodes, numbered in the order they first appear in it.
+struct Slab {
+    keys: Vec<Key>,
+}
+
+impl Slab {
+    /// The kinds of nodes `from..from + out.len()`, each node's number among the slab's into
+    /// `out`; `None` when a node has more than [`KIND_BARS`] bars or the slab more than
+    /// 65,536 kinds.
+    fn new(ends: &[[u32; 2]], bar_start: &[u32], from: usize, out: &mut [u16]) -> Option<Slab> {
+        let mut index: HashMap<Key, u16, BuildHasherDefault<BitsHasher>> = HashMap::default();
+        let mut keys: Vec<Key> = Vec::new();
+        let mut last: Option<u16> = None;
+        for (n, o) in out.iter_mut().enumerate() {
+            let i = from + n;
+            let (a, b) = (bar_start[i] as usize, bar_start[i + 1] as usize);
+            if b - a > KIND_BARS {
+                return None;
+            }
+            let mut t = [[0u32; 2]; KIND_BARS];
+            for (t, e) in t.iter_mut().zip(&ends[a..b]) {
+                *t = [0, e[1] - e[0]];
+            }
+            let key = (t, (b - a) as u8);
+            // Most nodes have their row neighbour's kind: compared first, without a hash.
+            if let Some(k) = last
+                && keys[k as usize] == key
+            {
+                *o = k;
+                continue;
+            }
+            let k = match index.get(&key) {
+                Some(&k) => k,
+                None => {
+                    let k = u16::try_from(keys.len()).ok()?;
+                    index.insert(key, k);
+                    keys.push(key);
+                    k
+                }
+            };
+            *o = k;
+            last = Some(k);
+        }
+        Some(Slab { keys })
     }
 }
 
@@ -150,6 +222,15 @@ mod tests {
         );
         let class: Vec<u32> = kinds.class.iter().map(|&c| c as u32).collect();
         assert_eq!(class, model.class);
+        // Made in slabs of any length (7 nodes, and the whole lattice as one), the kinds and
+        // their numbers are the same.
+        let whole = NodeKinds::in_slabs(&model.ends, &model.class, &starts, usize::MAX).unwrap();
+        let small = NodeKinds::in_slabs(&model.ends, &model.class, &starts, 7).unwrap();
+        assert_eq!(
+            (&small.kind, &small.offsets, &small.len, &small.class),
+            (&whole.kind, &whole.offsets, &whole.len, &whole.class)
+        );
+        assert_eq!(kinds.kind, whole.kind);
     }
 
     /// No kinds where they cannot hold the lattice: an entry above 255, a node with more than

@@ -906,7 +906,9 @@ impl Solver {
         self.crossing_bars = out
             .iter()
             .map(|&(lo, hi)| {
-                let bars: Vec<u32> = (self.bar_start[lo]..self.bar_start[hi])
+                // Only a bar whose first end is within the reach of `hi` can reach past it.
+                let from = hi.saturating_sub(self.reach).max(lo);
+                let bars: Vec<u32> = (self.bar_start[from]..self.bar_start[hi])
                     .filter(|&b| self.model.ends[b as usize][1] as usize >= hi)
                     .collect();
                 let m = &self.model;
@@ -918,8 +920,9 @@ impl Solver {
             })
             .collect();
         self.crossing_state = vec![Vec::new(); out.len()];
+        // The ranges' windows in parallel (each a pass over the range's bars).
         self.rings = out
-            .iter()
+            .par_iter()
             .map(|&(lo, hi)| {
                 let ends =
                     &self.model.ends[self.bar_start[lo] as usize..self.bar_start[hi] as usize];
