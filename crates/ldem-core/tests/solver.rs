@@ -792,3 +792,85 @@ fn every_kernel_equals_plain_from_an_asymmetric_state_on_1_2_3_threads() {
             .map(|(k, t, compact, s, _)| (format!("{k}, {} threads, compact {compact}", t + 1), s)),
     );
 }
+
+#[test]
+fn crossing_bars_with_states_of_their_own_in_every_chunk_equal_plain_on_2_and_3_threads() {
+    // On 2 and 3 threads every range after the first evaluates the bars that reach into it
+    // from the range before (the vector kernels in chunks of 512 bars, four lanes at a time,
+    // a damaged bar's state from its copy, an undamaged one's from the table). A 12 x 16 x 16
+    // box has 545 nodes per plane and seven node blocks: about 1,900 bars cross each range
+    // boundary, four chunks of them. Every seventh bar is given a damaged state (its law run
+    // from the undamaged state to a strain between eps_p and eps_r), and the nodes are moved
+    // at random by up to 2e-4 L, so that in every chunk crossing bars are damaged and not, on
+    // the fast path and on the softening branch. Every kernel, compact or not, gives the plain
+    // step's bits.
+    let m = material_1();
+    let make = || {
+        let mut r = build(
+            [12, 16, 16],
+            PULLED_BOX_MODULE,
+            &m,
+            &BarFields::default(),
+            50.0,
+            Lateral::Free,
+            0.9,
+        );
+        let s = &mut r.solver;
+        let mut damaged = 0;
+        for b in (0..s.model().bar_count()).step_by(7) {
+            let p = s.model().params(b);
+            let mut st = s.bar_state(b);
+            let eps = p.eps_p + (p.eps_r - p.eps_p) * uniform(31, b as u64);
+            ldem_core::law::force(&p, &mut st, eps);
+            damaged += usize::from(st.is_damaged(&p));
+            s.set_bar_state(b, st);
+        }
+        assert!(
+            damaged * 8 > s.model().bar_count(),
+            "{damaged} damaged bars"
+        );
+        let l = PULLED_BOX_MODULE;
+        let x: Vec<[f64; 3]> = (s.positions().iter().enumerate())
+            .map(|(i, p)| {
+                let mut p = *p;
+                for a in 0..3 {
+                    p[a] += 2e-4 * l * (uniform(32, (3 * i + a) as u64) - 0.5) * 2.0;
+                }
+                p
+            })
+            .collect();
+        s.set_positions(x);
+        r.solver
+    };
+    let mut plain = make();
+    assert!(
+        plain.model().node_count() > 6 * NODE_BLOCK,
+        "seven node blocks"
+    );
+    let pools = thread_pools(3);
+    let mut runs: Vec<(String, Solver, usize)> = Vec::new();
+    for k in Kernel::supported() {
+        for t in [1, 2] {
+            for compact in [false, true] {
+                if compact && k.resolve() == Kernel::Scalar {
+                    continue;
+                }
+                let mut s = make();
+                s.set_kernel(k).unwrap();
+                s.set_compact(Some(compact));
+                runs.push((format!("{k}, {} threads, compact {compact}", t + 1), s, t));
+            }
+        }
+    }
+    for n in 0..30 {
+        plain.step_plain();
+        for (_, s, t) in runs.iter_mut() {
+            pools[*t].install(|| s.step(n % 3 == 0));
+        }
+    }
+    assert!(
+        plain.broken().iter().any(|&x| x),
+        "some bar must reach the end of its softening branch"
+    );
+    assert_like_plain(&plain, runs.iter().map(|(label, s, _)| (label.clone(), s)));
+}
