@@ -78,28 +78,12 @@ impl NodeKinds {
             .enumerate()
             .map(|(s, out)| Slab::new(ends, bar_start, s * slab, out))
             .collect::<Option<Vec<Slab>>>()?;
-        let mut index: HashMap<Key, u16, BuildHasherDefault<BitsHasher>> = HashMap::default();
-        let mut offsets = Vec::new();
-        let mut len = Vec::new();
+        let mut all = Kinds::default();
         // Per slab, its kinds' numbers among all.
-        let mut global: Vec<Vec<u16>> = Vec::with_capacity(slabs.len());
-        for slab in &slabs {
-            let mut g = Vec::with_capacity(slab.keys.len());
-            for key in &slab.keys {
-                let k = match index.get(key) {
-                    Some(&k) => k,
-                    None => {
-                        let k = u16::try_from(index.len()).ok()?;
-                        index.insert(*key, k);
-                        offsets.push(key.0);
-                        len.push(key.1);
-                        k
-                    }
-                };
-                g.push(k);
-            }
-            global.push(g);
-        }
+        let global: Vec<Vec<u16>> = slabs
+            .iter()
+            .map(|slab| slab.keys.iter().map(|&key| all.number(key)).collect())
+            .collect::<Option<_>>()?;
         kind.par_chunks_mut(slab).zip(&global).for_each(|(out, g)| {
             for k in out {
                 *k = g[*k as usize];
@@ -107,8 +91,8 @@ impl NodeKinds {
         });
         Some(NodeKinds {
             kind,
-            offsets,
-            len,
+            offsets: all.keys.iter().map(|k| k.0).collect(),
+            len: all.keys.iter().map(|k| k.1).collect(),
             class: class8,
         })
     }
@@ -140,6 +124,27 @@ impl NodeKinds {
 /// A kind's key: its bars' `[0, j - i]` (then `[0, 0]`) and its bar count.
 type Key = ([[u32; 2]; KIND_BARS], u8);
 
+/// Kinds numbered in the order they are first met.
+#[derive(Default)]
+struct Kinds {
+    index: HashMap<Key, u16, BuildHasherDefault<BitsHasher>>,
+    /// Per number, its kind.
+    keys: Vec<Key>,
+}
+
+impl Kinds {
+    /// The number of `key`, a new one if it is new; `None` past 65,536 kinds.
+    fn number(&mut self, key: Key) -> Option<u16> {
+        if let Some(&k) = self.index.get(&key) {
+            return Some(k);
+        }
+        let k = u16::try_from(self.keys.len()).ok()?;
+        self.index.insert(key, k);
+        self.keys.push(key);
+        Some(k)
+    }
+}
+
 /// The kinds of a slab of nodes, numbered in the order they first appear in it.
 struct Slab {
     keys: Vec<Key>,
@@ -150,8 +155,7 @@ impl Slab {
     /// `out`; `None` when a node has more than [`KIND_BARS`] bars or the slab more than
     /// 65,536 kinds.
     fn new(ends: &[[u32; 2]], bar_start: &[u32], from: usize, out: &mut [u16]) -> Option<Slab> {
-        let mut index: HashMap<Key, u16, BuildHasherDefault<BitsHasher>> = HashMap::default();
-        let mut keys: Vec<Key> = Vec::new();
+        let mut kinds = Kinds::default();
         let mut last: Option<u16> = None;
         for (n, o) in out.iter_mut().enumerate() {
             let i = from + n;
@@ -166,24 +170,16 @@ impl Slab {
             let key = (t, (b - a) as u8);
             // Most nodes have their row neighbour's kind: compared first, without a hash.
             if let Some(k) = last
-                && keys[k as usize] == key
+                && kinds.keys[k as usize] == key
             {
                 *o = k;
                 continue;
             }
-            let k = match index.get(&key) {
-                Some(&k) => k,
-                None => {
-                    let k = u16::try_from(keys.len()).ok()?;
-                    index.insert(key, k);
-                    keys.push(key);
-                    k
-                }
-            };
+            let k = kinds.number(key)?;
             *o = k;
             last = Some(k);
         }
-        Some(Slab { keys })
+        Some(Slab { keys: kinds.keys })
     }
 }
 

@@ -52,6 +52,27 @@ fn assert_like_plain<'a>(plain: &Solver, runs: impl IntoIterator<Item = (String,
     );
 }
 
+/// Every kernel the CPU runs, on each thread pool of `pools` (an index into
+/// `thread_pools`), reading the model's arrays and (the vector kernels) the compact streams:
+/// `(kernel, pool, compact)`.
+fn kernel_variants(pools: std::ops::Range<usize>) -> impl Iterator<Item = (Kernel, usize, bool)> {
+    Kernel::supported().into_iter().flat_map(move |k| {
+        pools.clone().flat_map(move |t| {
+            [false, true]
+                .into_iter()
+                .filter(move |&compact| !(compact && k.resolve() == Kernel::Scalar))
+                .map(move |compact| (k, t, compact))
+        })
+    })
+}
+
+/// `s` set to step with kernel `k`, compact streams or not.
+fn kernel_solver(mut s: Solver, k: Kernel, compact: bool) -> Solver {
+    s.set_kernel(k).unwrap();
+    s.set_compact(Some(compact));
+    s
+}
+
 /// The module size of [`pulled_box`] \[m\].
 const PULLED_BOX_MODULE: f64 = 0.02;
 
@@ -750,20 +771,9 @@ fn every_kernel_equals_plain_from_an_asymmetric_state_on_1_2_3_threads() {
     };
     let mut plain = make();
     let pools = thread_pools(3);
-    let mut runs: Vec<(Kernel, usize, bool, Solver, usize)> = Vec::new();
-    for k in Kernel::supported() {
-        for t in 0..pools.len() {
-            for compact in [false, true] {
-                if compact && k.resolve() == Kernel::Scalar {
-                    continue;
-                }
-                let mut s = make();
-                s.set_kernel(k).unwrap();
-                s.set_compact(Some(compact));
-                runs.push((k, t, compact, s, 0));
-            }
-        }
-    }
+    let mut runs: Vec<(Kernel, usize, bool, Solver, usize)> = (kernel_variants(0..pools.len()))
+        .map(|(k, t, compact)| (k, t, compact, kernel_solver(make(), k, compact), 0))
+        .collect();
     for n in 0..1500 {
         let sample = n % 7 == 0;
         plain.step_plain();
@@ -848,20 +858,12 @@ fn crossing_bars_with_states_of_their_own_in_every_chunk_equal_plain_on_2_and_3_
         "seven node blocks"
     );
     let pools = thread_pools(3);
-    let mut runs: Vec<(String, Solver, usize)> = Vec::new();
-    for k in Kernel::supported() {
-        for t in [1, 2] {
-            for compact in [false, true] {
-                if compact && k.resolve() == Kernel::Scalar {
-                    continue;
-                }
-                let mut s = make();
-                s.set_kernel(k).unwrap();
-                s.set_compact(Some(compact));
-                runs.push((format!("{k}, {} threads, compact {compact}", t + 1), s, t));
-            }
-        }
-    }
+    let mut runs: Vec<(String, Solver, usize)> = (kernel_variants(1..3))
+        .map(|(k, t, compact)| {
+            let label = format!("{k}, {} threads, compact {compact}", t + 1);
+            (label, kernel_solver(make(), k, compact), t)
+        })
+        .collect();
     for n in 0..30 {
         plain.step_plain();
         for (_, s, t) in runs.iter_mut() {
