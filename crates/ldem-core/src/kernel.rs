@@ -858,6 +858,25 @@ mod simd {
         }
     }
 
+    /// The squared lengths of four bars from their difference vectors `(x, y, z, *)`, one
+    /// lane per bar: `(dx dx + dy dy) + dz dz`, as the plain step sums them.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn squared_lengths(dv: [__m256d; B4]) -> __m256d {
+        // Transpose: t0 = (x0 x1 z0 z1), t1 = (y0 y1 * *), t2 and t3 likewise.
+        let t0 = _mm256_unpacklo_pd(dv[0], dv[1]);
+        let t1 = _mm256_unpackhi_pd(dv[0], dv[1]);
+        let t2 = _mm256_unpacklo_pd(dv[2], dv[3]);
+        let t3 = _mm256_unpackhi_pd(dv[2], dv[3]);
+        let dx = _mm256_permute2f128_pd::<0x20>(t0, t2);
+        let dz = _mm256_permute2f128_pd::<0x31>(t0, t2);
+        let dy = _mm256_permute2f128_pd::<0x20>(t1, t3);
+        _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+            _mm256_mul_pd(dz, dz),
+        )
+    }
+
     /// The 8 bytes of a bar's two ends, as they lie in memory.
     #[inline(always)]
     fn ends_bytes(e: &[u32; 2]) -> [u8; 8] {
@@ -1452,19 +1471,7 @@ mod simd {
                     *d = _mm256_sub_pd(load_pos(flat, j as usize), load_pos(flat, i as usize));
                 }
             }
-            // Transpose: t0 = (x0 x1 z0 z1), t1 = (y0 y1 * *), t2 and t3 likewise.
-            let t0 = _mm256_unpacklo_pd(dv[0], dv[1]);
-            let t1 = _mm256_unpackhi_pd(dv[0], dv[1]);
-            let t2 = _mm256_unpacklo_pd(dv[2], dv[3]);
-            let t3 = _mm256_unpackhi_pd(dv[2], dv[3]);
-            let dx = _mm256_permute2f128_pd::<0x20>(t0, t2);
-            let dz = _mm256_permute2f128_pd::<0x31>(t0, t2);
-            let dy = _mm256_permute2f128_pd::<0x20>(t1, t3);
-            // (dx dx + dy dy) + dz dz, as the scalar sum.
-            let l2 = _mm256_add_pd(
-                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                _mm256_mul_pd(dz, dz),
-            );
+            let l2 = squared_lengths(dv);
             for (u, d) in dvu.iter_mut().zip(dv) {
                 u.write(d);
             }
@@ -1654,18 +1661,7 @@ mod simd {
                     let [i, j] = le[bar(q * B4 + r)];
                     *d = _mm256_sub_pd(load_pos(flat, j as usize), load_pos(flat, i as usize));
                 }
-                let t0 = _mm256_unpacklo_pd(dv[0], dv[1]);
-                let t1 = _mm256_unpackhi_pd(dv[0], dv[1]);
-                let t2 = _mm256_unpacklo_pd(dv[2], dv[3]);
-                let t3 = _mm256_unpackhi_pd(dv[2], dv[3]);
-                let dx = _mm256_permute2f128_pd::<0x20>(t0, t2);
-                let dz = _mm256_permute2f128_pd::<0x31>(t0, t2);
-                let dy = _mm256_permute2f128_pd::<0x20>(t1, t3);
-                // (dx dx + dy dy) + dz dz, as `Solver::eval_bar`.
-                let l2 = _mm256_add_pd(
-                    _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                    _mm256_mul_pd(dz, dz),
-                );
+                let l2 = squared_lengths(dv);
                 for (u, d) in dvs[q * B4..q * B4 + B4].iter_mut().zip(dv) {
                     u.write(d);
                 }
