@@ -1491,69 +1491,109 @@ mod simd {
         // one batch to the next, a store and a load per batch), written back where four bars
         // reach into the next block and after the loop.
         let (mut lanes_el, mut block_end) = (energy.elastic, energy.end);
-        let a2 = cls
-            .chunks_exact(B4)
-            .zip(len.chunks_exact(B4))
-            .zip(frc.chunks_exact_mut(B4));
-        for (q, ((cls, lq), tq)) in a2.enumerate() {
-            let k = q * B4;
-            let (g, r) = (g0 + k, b0 + k);
-            let l = load4(lq);
-            let (l0, ea) = gather_l0_ea(&m.table.l0_ea, cls);
-            let eps = _mm256_div_pd(_mm256_sub_pd(l, l0), l0);
-            // Fast path `eps < eps_max`: (eps < 0 ? EA : secant) * eps; every other lane (NaN
-            // too, as in the law) takes the softening branch. Four bars in their undamaged
-            // state (`own` all 0): eps_max is their entry's eps_p and the secant its EA, bit
-            // for bit, so neither is read.
-            // SAFETY: `r + 4 <= b0 + nv <= own.len()` (asserted before the loop).
-            let own = unsafe { p.own.as_ptr().add(r).cast::<[u8; B4]>().read_unaligned() };
-            let (kk, slow) = if u32::from_ne_bytes(own) == 0 {
-                // Every lane below the table's smallest eps_p is below its own eps_max: the
-                // fast path in every lane, with neither a gather nor a second comparison
-                // (`eps < eps_p_min` is false for NaN, which takes the comparison below).
-                let below = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(eps, eps_p_min));
-                if below == 0b1111 {
-                    (ea, 0)
+        // One batch of A2: batch `$q`, its entries `$cls`, lengths `$lq` and forces `$tq`;
+        // `$check`: whether its bars may reach past the current block's end.
+        macro_rules! a2_batch {
+            ($q:expr, $cls:expr, $lq:expr, $tq:expr, $check:expr) => {{
+                let (cls, lq, tq) = ($cls, $lq, $tq);
+                let k = $q * B4;
+                let (g, r) = (g0 + k, b0 + k);
+                let l = load4(lq);
+                let (l0, ea) = gather_l0_ea(&m.table.l0_ea, cls);
+                let eps = _mm256_div_pd(_mm256_sub_pd(l, l0), l0);
+                // Fast path `eps < eps_max`: (eps < 0 ? EA : secant) * eps; every other lane (NaN
+                // too, as in the law) takes the softening branch. Four bars in their undamaged
+                // state (`own` all 0): eps_max is their entry's eps_p and the secant its EA, bit
+                // for bit, so neither is read.
+                // SAFETY: `r + 4 <= b0 + nv <= own.len()` (asserted before the loop).
+                let own = unsafe { p.own.as_ptr().add(r).cast::<[u8; B4]>().read_unaligned() };
+                let (kk, slow) = if u32::from_ne_bytes(own) == 0 {
+                    // Every lane below the table's smallest eps_p is below its own eps_max: the
+                    // fast path in every lane, with neither a gather nor a second comparison
+                    // (`eps < eps_p_min` is false for NaN, which takes the comparison below).
+                    let below = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(eps, eps_p_min));
+                    if below == 0b1111 {
+                        (ea, 0)
+                    } else {
+                        let em = gather4(tep, cls);
+                        (
+                            ea,
+                            _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em)),
+                        )
+                    }
                 } else {
-                    let em = gather4(tep, cls);
+                    // SAFETY: `r + 4 <= b0 + nv`, within `se` and `em` (asserted before the
+                    // loop): 32 readable bytes each.
+                    let (se, em) = unsafe {
+                        (
+                            _mm256_loadu_pd(p.se.as_ptr().add(r)),
+                            _mm256_loadu_pd(p.em.as_ptr().add(r)),
+                        )
+                    };
                     (
-                        ea,
+                        _mm256_blendv_pd(se, ea, _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero)),
                         _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em)),
                     )
-                }
-            } else {
-                // SAFETY: `r + 4 <= b0 + nv`, within `se` and `em` (asserted before the
-                // loop): 32 readable bytes each.
-                let (se, em) = unsafe {
-                    (
-                        _mm256_loadu_pd(p.se.as_ptr().add(r)),
-                        _mm256_loadu_pd(p.em.as_ptr().add(r)),
-                    )
                 };
-                (
-                    _mm256_blendv_pd(se, ea, _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero)),
-                    _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em)),
-                )
-            };
-            let mut force = _mm256_mul_pd(kk, eps);
-            if slow != 0 {
-                force = soften_lanes(ctx, p, out, g, r, slow, eps, force);
-            }
-            if SAMPLE {
-                // law::elastic: 0.5 f eps l0, from the left.
-                let e = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(half, force), eps), l0);
-                // Within the block, into the lanes; else lane by lane across the blocks.
-                if g + B4 <= block_end {
-                    lanes_el = _mm256_add_pd(lanes_el, e);
-                } else {
-                    energy.elastic = lanes_el;
-                    energy.across(ctx, g, e, &mut out.energy);
-                    (lanes_el, block_end) = (energy.elastic, energy.end);
+                let mut force = _mm256_mul_pd(kk, eps);
+                if slow != 0 {
+                    force = soften_lanes(ctx, p, out, g, r, slow, eps, force);
                 }
+                if SAMPLE {
+                    // law::elastic: 0.5 f eps l0, from the left.
+                    let e = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(half, force), eps), l0);
+                    // Within the block, into the lanes; else lane by lane across the blocks.
+                    if !$check || g + B4 <= block_end {
+                        lanes_el = _mm256_add_pd(lanes_el, e);
+                    } else {
+                        energy.elastic = lanes_el;
+                        energy.across(ctx, g, e, &mut out.energy);
+                        (lanes_el, block_end) = (energy.elastic, energy.end);
+                    }
+                }
+                let tq: &mut [MaybeUninit<f64>; B4] = tq.try_into().unwrap();
+                // SAFETY: `tq` is 32 writable bytes.
+                unsafe { _mm256_storeu_pd(tq.as_mut_ptr().cast(), force) };
+            }};
+        }
+        // The batches in runs that lie wholly within the current node block (`SAMPLE`: added
+        // to the lanes without testing the block's end; a block of 1,024 nodes holds some
+        // thousands of bars, a chunk at most 512, so nearly every chunk is one run), each run
+        // followed by the batch that reaches past the block's end, tested as before. The same
+        // additions in the same order.
+        let nb = nv / B4;
+        if !SAMPLE {
+            let a2 = cls
+                .chunks_exact(B4)
+                .zip(len.chunks_exact(B4))
+                .zip(frc.chunks_exact_mut(B4));
+            for (q, ((c4, l4), f4)) in a2.enumerate() {
+                a2_batch!(q, c4, l4, f4, false);
             }
-            let tq: &mut [MaybeUninit<f64>; B4] = tq.try_into().unwrap();
-            // SAFETY: `tq` is 32 writable bytes.
-            unsafe { _mm256_storeu_pd(tq.as_mut_ptr().cast(), force) };
+        }
+        let mut q = if SAMPLE { 0 } else { nb };
+        while q < nb {
+            let stop = (q + block_end.saturating_sub(g0 + q * B4) / B4).min(nb);
+            let run = cls[q * B4..stop * B4]
+                .chunks_exact(B4)
+                .zip(len[q * B4..stop * B4].chunks_exact(B4))
+                .zip(frc[q * B4..stop * B4].chunks_exact_mut(B4));
+            for (t, ((c4, l4), f4)) in run.enumerate() {
+                a2_batch!(q + t, c4, l4, f4, false);
+            }
+            if stop < nb {
+                let k = stop * B4;
+                a2_batch!(
+                    stop,
+                    &cls[k..k + B4],
+                    &len[k..k + B4],
+                    &mut frc[k..k + B4],
+                    true
+                );
+                q = stop + 1;
+            } else {
+                q = stop;
+            }
         }
         if SAMPLE {
             energy.elastic = lanes_el;
