@@ -2268,6 +2268,20 @@ mod tests {
     }
 
     #[test]
+    fn a_ring_has_a_power_of_two_sums_each_within_one_cache_line() {
+        for slots in [0, 1, 2, 3, 1000, 4096] {
+            let mut lines = crate::solver::SumLine::ring(slots);
+            let sums = crate::solver::SumLine::sums_mut(&mut lines);
+            assert!(sums.len() >= slots.max(2) && sums.len().is_power_of_two());
+            // 32-byte sums at multiples of 32 bytes: none crosses a 64-byte line.
+            for s in sums.iter() {
+                assert_eq!(s.as_ptr() as usize % 32, 0, "{slots} slots");
+            }
+            assert!(sums.iter().all(|s| *s == [0.0; 4]));
+        }
+    }
+
+    #[test]
     #[should_panic(expected = "ring of 6 sums")]
     fn a_ring_is_a_power_of_two_long() {
         let mut sums = vec![[0.0; 4]; 6];

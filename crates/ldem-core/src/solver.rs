@@ -49,6 +49,35 @@ const MAX_BARS: usize = 1 << 31;
 /// each; it is never read as a force (it may hold anything, NaN included).
 pub type ForceSum = [f64; 4];
 
+/// Two force sums in one 64-byte cache line: a ring's storage, so that no sum straddles two
+/// lines whatever the allocator returns (a `Vec<ForceSum>` is only 8-byte aligned, and half
+/// the sums of a ring 16 bytes off a line each crossed one: `docs/performance.md`, "The
+/// rings' alignment").
+#[derive(Clone, Copy)]
+#[repr(C, align(64))]
+pub(crate) struct SumLine([ForceSum; 2]);
+
+const _: () = assert!(size_of::<SumLine>() == 2 * size_of::<ForceSum>());
+
+impl SumLine {
+    const ZERO: SumLine = SumLine([[0.0; 4]; 2]);
+
+    /// Lines for at least `slots` sums, a power of two of them (at least 2).
+    pub(crate) fn ring(slots: usize) -> Vec<SumLine> {
+        vec![SumLine::ZERO; slots.max(2).next_power_of_two() / 2]
+    }
+
+    /// The sums of `lines`, two per line in order.
+    pub(crate) fn sums_mut(lines: &mut [SumLine]) -> &mut [ForceSum] {
+        // SAFETY: `SumLine` is `repr(C)` with one field, `[ForceSum; 2]`, and no padding (the
+        // assertion above): `lines` is `2 lines.len()` sums laid out one after another, borrowed
+        // mutably for the returned slice's lifetime.
+        unsafe {
+            std::slice::from_raw_parts_mut(lines.as_mut_ptr().cast::<ForceSum>(), 2 * lines.len())
+        }
+    }
+}
+
 /// The scalar history `s(t)` of prescribed displacements: unit final velocity, reached by a
 /// linear velocity ramp over `ramp_time` (`s = t^2 / (2 t_r)` for `t < t_r`,
 /// `s = t - t_r / 2` after), `s = 0` for `t <= 0`.
@@ -285,7 +314,7 @@ pub struct Solver {
     /// Per range of [`Solver::partition`], the ring of its pending nodes' force sums during
     /// a step ([`crate::kernel::Ring`]; zero between steps), padded to four lanes
     /// ([`ForceSum`]).
-    rings: Vec<Vec<ForceSum>>,
+    rings: Vec<Vec<SumLine>>,
     /// The whole lattice's index of each constraint of the loading (`0, 1, ..` for a whole
     /// lattice; a part's own in the whole's loading).
     constraint_ids: Vec<u32>,
@@ -926,8 +955,7 @@ impl Solver {
             .map(|&(lo, hi)| {
                 let ends =
                     &self.model.ends[self.bar_start[lo] as usize..self.bar_start[hi] as usize];
-                let need = crate::kernel::ring_window(ends, lo, hi, self.reach);
-                vec![[0.0; 4]; need.max(1).next_power_of_two()]
+                SumLine::ring(crate::kernel::ring_window(ends, lo, hi, self.reach))
             })
             .collect();
         self.partition = out;
@@ -1253,7 +1281,9 @@ impl Solver {
                     hi,
                     xn: a,
                     v: b,
-                    f: crate::kernel::Ring::new(rings.next().expect("a ring per range")),
+                    f: crate::kernel::Ring::new(SumLine::sums_mut(
+                        rings.next().expect("a ring per range"),
+                    )),
                     se: d,
                     em: e,
                     own: o,
