@@ -15,6 +15,7 @@
 //! ```
 
 pub mod ae;
+pub mod alloc;
 pub mod bench;
 pub mod catalogue;
 pub mod check;
