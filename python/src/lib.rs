@@ -13,11 +13,6 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-/// The system allocator, with huge pages advised for the lattice's and the solver's arrays
-/// (`ldem_run::alloc`), as in the `ldem` command.
-#[global_allocator]
-static ALLOCATOR: ldem_run::alloc::LargePages = ldem_run::alloc::LargePages;
-
 /// An exception of `ldem._errors` built from a message (and, for a case error, its key).
 fn ldem_exception(py: Python<'_>, class: &str, message: String, key: Option<&str>) -> PyErr {
     let made = py

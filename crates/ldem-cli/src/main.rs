@@ -78,11 +78,6 @@ fn command() -> clap::Command {
     with_codes(Cli::command())
 }
 
-/// The system allocator, with huge pages advised for the lattice's and the solver's arrays
-/// (`ldem_run::alloc`).
-#[global_allocator]
-static ALLOCATOR: ldem_run::alloc::LargePages = ldem_run::alloc::LargePages;
-
 fn main() {
     // Writing into a closed pipe (`ldem check | head`) ends the program quietly, as for any
     // Unix tool, instead of failing on the next print.

@@ -61,7 +61,10 @@ impl NodeKinds {
         // order, which is their order of first appearance over all the nodes, as one pass in
         // node order would number them.
         let slab = slab.max(1);
+        // Both streamed by every step: advised huge pages before their first writes
+        // (`crate::pages`).
         let mut class8 = vec![0u8; class.len()];
+        crate::pages::advise(&class8);
         class8
             .par_chunks_mut(slab)
             .zip(class.par_chunks(slab))
@@ -73,6 +76,7 @@ impl NodeKinds {
             })?;
         let nn = bar_start.len().saturating_sub(1);
         let mut kind = vec![0u16; nn];
+        crate::pages::advise(&kind);
         let slabs: Vec<Slab> = kind
             .par_chunks_mut(slab)
             .enumerate()

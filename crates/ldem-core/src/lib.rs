@@ -53,6 +53,7 @@ pub mod lattice;
 pub mod law;
 pub mod material;
 pub mod model;
+mod pages;
 pub mod part;
 pub mod solver;
 mod team;

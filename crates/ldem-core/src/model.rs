@@ -349,11 +349,14 @@ impl Model {
         }
         Model {
             positions: lattice.positions.clone(),
-            mass: lattice
-                .mass_factor
-                .iter()
-                .map(|f| f * material.density * l * l * l)
-                .collect(),
+            // Streamed by every step: in an advised allocation (`crate::pages`).
+            mass: crate::pages::collected(
+                lattice.mass_factor.len(),
+                lattice
+                    .mass_factor
+                    .iter()
+                    .map(|f| f * material.density * l * l * l),
+            ),
             ends: lattice.ends.clone(),
             class,
             table,

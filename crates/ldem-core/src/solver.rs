@@ -492,7 +492,9 @@ impl RangeOut {
 /// mapped to the zero page until written, so that the first step, which reads the velocities
 /// and the bars' flags and then writes the velocities, took a fault for each page twice, one
 /// thread at a time (at 12 M bars, its pass took 81 ms against 16 ms for the next ones).
+/// Its allocation is advised huge pages first (`crate::pages`), which it is faulted in with.
 fn touched<T: Copy + Send>(mut v: Vec<T>) -> Vec<T> {
+    crate::pages::advise(&v);
     let per_page = (4096 / size_of::<T>().max(1)).max(1);
     v.par_chunks_mut(per_page).for_each(|page| {
         // SAFETY: `page[0]` is an element of `v`, written with its own value: a write that
@@ -540,7 +542,7 @@ impl Solver {
                 )));
             }
         }
-        let mut node_constraint = vec![NONE; nn];
+        let mut node_constraint = crate::pages::collected(nn, std::iter::repeat_n(NONE, nn));
         for (k, c) in loading.constraints.iter().enumerate() {
             let i = c.node as usize;
             if i >= nn {
@@ -563,16 +565,19 @@ impl Solver {
             }
         }
         let bar_start = bar_start(&model.ends, nn);
-        let dt_over_m = model
-            .mass
-            .iter()
-            .map(|&m| if m > 0.0 { dt / m } else { 0.0 })
-            .collect();
+        // The arrays a step streams in advised allocations (`crate::pages`).
+        let dt_over_m = crate::pages::collected(
+            nn,
+            model
+                .mass
+                .iter()
+                .map(|&m| if m > 0.0 { dt / m } else { 0.0 }),
+        );
         let mut solver = Solver {
             damaged: Vec::new(),
             broken: 0,
-            x: model.positions.clone(),
-            x_next: model.positions.clone(),
+            x: crate::pages::collected(nn, model.positions.iter().copied()),
+            x_next: crate::pages::collected(nn, model.positions.iter().copied()),
             v: touched(vec![[0.0; 3]; nn]),
             rings: Vec::new(),
             constraint_ids: (0..loading.constraints.len() as u32).collect(),
@@ -696,9 +701,9 @@ impl Solver {
     /// than by stepping).
     fn recount(&mut self) {
         let m = &self.model;
-        self.own_state = (0..self.secant.len())
-            .map(|b| u8::from(!self.has_undamaged_state(b)))
-            .collect();
+        let nb = self.secant.len();
+        self.own_state =
+            crate::pages::collected(nb, (0..nb).map(|b| u8::from(!self.has_undamaged_state(b))));
         // A part's halo bars are counted by the parts that own them.
         let own = self.halo_bars..self.secant.len();
         self.damaged = own

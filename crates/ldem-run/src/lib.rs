@@ -15,7 +15,6 @@
 //! ```
 
 pub mod ae;
-pub mod alloc;
 pub mod bench;
 pub mod catalogue;
 pub mod check;
