@@ -1376,8 +1376,14 @@ impl Solver {
             .collect();
         let split = self.early_range.iter().filter(|&&e| e).count();
         let team = self.team.as_ref();
-        // The ranges of `w` on the team (or on this thread alone), each taken by one thread.
+        // The ranges of `w` on the team (or on this thread alone), each taken by one thread,
+        // the last first: the calling thread, which takes the first task while the team's
+        // workers wake, takes the last range, and with it the most work (every range but the
+        // first also evaluates the bars that reach into it from the one before), and a worker
+        // the first range, which has none. A worker's range was the slower of the two in the
+        // same work: `docs/performance.md`, "Where a two-thread step's time goes".
         let on_team = |w: &mut [(usize, crate::kernel::Piece<'_>, &mut RangeOut)]| {
+            w.reverse();
             crate::team::for_each_mut(team, w, |_, (k, p, o)| run(*k, p, o))
         };
         if split == 0 {
