@@ -1560,7 +1560,7 @@ mod simd {
         // to the lanes without testing the block's end; a block of 1,024 nodes holds some
         // thousands of bars, a chunk at most 512, so nearly every chunk is one run), each run
         // followed by the batch that reaches past the block's end, tested as before. The same
-        // additions in the same order.
+        // additions in the same order. A step that is not sampled takes them all in one loop.
         let nb = nv / B4;
         if !SAMPLE {
             let a2 = cls
