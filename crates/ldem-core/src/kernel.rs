@@ -1562,37 +1562,36 @@ mod simd {
         // followed by the batch that reaches past the block's end, tested as before. The same
         // additions in the same order. A step that is not sampled takes them all in one loop.
         let nb = nv / B4;
-        if !SAMPLE {
+        if SAMPLE {
+            let mut q = 0;
+            while q < nb {
+                let stop = (q + block_end.saturating_sub(g0 + q * B4) / B4).min(nb);
+                let run = cls[q * B4..stop * B4]
+                    .chunks_exact(B4)
+                    .zip(len[q * B4..stop * B4].chunks_exact(B4))
+                    .zip(frc[q * B4..stop * B4].chunks_exact_mut(B4));
+                for (t, ((c4, l4), f4)) in run.enumerate() {
+                    a2_batch!(q + t, c4, l4, f4, false);
+                }
+                if stop < nb {
+                    let k = stop * B4;
+                    a2_batch!(
+                        stop,
+                        &cls[k..k + B4],
+                        &len[k..k + B4],
+                        &mut frc[k..k + B4],
+                        true
+                    );
+                }
+                q = stop + 1;
+            }
+        } else {
             let a2 = cls
                 .chunks_exact(B4)
                 .zip(len.chunks_exact(B4))
                 .zip(frc.chunks_exact_mut(B4));
             for (q, ((c4, l4), f4)) in a2.enumerate() {
                 a2_batch!(q, c4, l4, f4, false);
-            }
-        }
-        let mut q = if SAMPLE { 0 } else { nb };
-        while q < nb {
-            let stop = (q + block_end.saturating_sub(g0 + q * B4) / B4).min(nb);
-            let run = cls[q * B4..stop * B4]
-                .chunks_exact(B4)
-                .zip(len[q * B4..stop * B4].chunks_exact(B4))
-                .zip(frc[q * B4..stop * B4].chunks_exact_mut(B4));
-            for (t, ((c4, l4), f4)) in run.enumerate() {
-                a2_batch!(q + t, c4, l4, f4, false);
-            }
-            if stop < nb {
-                let k = stop * B4;
-                a2_batch!(
-                    stop,
-                    &cls[k..k + B4],
-                    &len[k..k + B4],
-                    &mut frc[k..k + B4],
-                    true
-                );
-                q = stop + 1;
-            } else {
-                q = stop;
             }
         }
         if SAMPLE {
@@ -1710,7 +1709,7 @@ mod simd {
             for q in 0..nq {
                 // SAFETY: the loop above wrote `len[q]` for every `q < nq`.
                 let l = unsafe { len[q].assume_init() };
-                let ks: [usize; B4] = std::array::from_fn(|r| (q * B4 + r).min(n - 1));
+                let ks: [usize; B4] = std::array::from_fn(|r| bar(q * B4 + r));
                 let cs = ks.map(|k| lk[k] as usize);
                 // `(l0, EA)` of the four bars' entries and their `(secant, eps_max)` copies,
                 // each pair one 16-byte value, unpacked into lanes.

@@ -77,16 +77,16 @@ impl NodeKinds {
         let nn = bar_start.len().saturating_sub(1);
         let mut kind = vec![0u16; nn];
         crate::pages::advise(&kind);
-        let slabs: Vec<Slab> = kind
+        let slabs: Vec<Vec<Key>> = kind
             .par_chunks_mut(slab)
             .enumerate()
-            .map(|(s, out)| Slab::new(ends, bar_start, s * slab, out))
-            .collect::<Option<Vec<Slab>>>()?;
+            .map(|(s, out)| slab_kinds(ends, bar_start, s * slab, out))
+            .collect::<Option<_>>()?;
         let mut all = Kinds::default();
         // Per slab, its kinds' numbers among all.
         let global: Vec<Vec<u16>> = slabs
             .iter()
-            .map(|slab| slab.keys.iter().map(|&key| all.number(key)).collect())
+            .map(|keys| keys.iter().map(|&key| all.number(key)).collect())
             .collect::<Option<_>>()?;
         kind.par_chunks_mut(slab).zip(&global).for_each(|(out, g)| {
             for k in out {
@@ -149,42 +149,40 @@ impl Kinds {
     }
 }
 
-/// The kinds of a slab of nodes, numbered in the order they first appear in it.
-struct Slab {
-    keys: Vec<Key>,
-}
-
-impl Slab {
-    /// The kinds of nodes `from..from + out.len()`, each node's number among the slab's into
-    /// `out`; `None` when a node has more than [`KIND_BARS`] bars or the slab more than
-    /// 65,536 kinds.
-    fn new(ends: &[[u32; 2]], bar_start: &[u32], from: usize, out: &mut [u16]) -> Option<Slab> {
-        let mut kinds = Kinds::default();
-        let mut last: Option<u16> = None;
-        for (n, o) in out.iter_mut().enumerate() {
-            let i = from + n;
-            let (a, b) = (bar_start[i] as usize, bar_start[i + 1] as usize);
-            if b - a > KIND_BARS {
-                return None;
-            }
-            let mut t = [[0u32; 2]; KIND_BARS];
-            for (t, e) in t.iter_mut().zip(&ends[a..b]) {
-                *t = [0, e[1] - e[0]];
-            }
-            let key = (t, (b - a) as u8);
-            // Most nodes have their row neighbour's kind: compared first, without a hash.
-            if let Some(k) = last
-                && kinds.keys[k as usize] == key
-            {
-                *o = k;
-                continue;
-            }
-            let k = kinds.number(key)?;
-            *o = k;
-            last = Some(k);
+/// The kinds of a slab of nodes, `from..from + out.len()`, in the order they first appear in
+/// it, each node's number among them into `out`; `None` when a node has more than
+/// [`KIND_BARS`] bars or the slab more than 65,536 kinds.
+fn slab_kinds(
+    ends: &[[u32; 2]],
+    bar_start: &[u32],
+    from: usize,
+    out: &mut [u16],
+) -> Option<Vec<Key>> {
+    let mut kinds = Kinds::default();
+    let mut last: Option<u16> = None;
+    for (n, o) in out.iter_mut().enumerate() {
+        let i = from + n;
+        let (a, b) = (bar_start[i] as usize, bar_start[i + 1] as usize);
+        if b - a > KIND_BARS {
+            return None;
         }
-        Some(Slab { keys: kinds.keys })
+        let mut t = [[0u32; 2]; KIND_BARS];
+        for (t, e) in t.iter_mut().zip(&ends[a..b]) {
+            *t = [0, e[1] - e[0]];
+        }
+        let key = (t, (b - a) as u8);
+        // Most nodes have their row neighbour's kind: compared first, without a hash.
+        if let Some(k) = last
+            && kinds.keys[k as usize] == key
+        {
+            *o = k;
+            continue;
+        }
+        let k = kinds.number(key)?;
+        *o = k;
+        last = Some(k);
     }
+    Some(kinds.keys)
 }
 
 #[cfg(test)]
