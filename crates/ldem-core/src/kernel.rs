@@ -8,7 +8,7 @@
 //! forces it is advanced by the central-difference update. Only IEEE-exact operations in a fixed
 //! order: no fused multiply-add, no reassociation.
 
-use crate::kinds::{KIND_BARS, NodeKinds};
+use crate::kinds::{KIND_BARS, NodeClasses, NodeKinds};
 use crate::law::{self, BarParams, BarState};
 use crate::model::Model;
 use crate::solver::{BarEvent, BarEventKind, Constraint, ForceSum, NODE_BLOCK, NONE, RangeOut};
@@ -257,6 +257,9 @@ pub(crate) struct Ctx<'a> {
     /// Read the compact streams: the chunks' ends rebuilt from the nodes' kinds, the bars'
     /// entries from their 1-byte copy ([`crate::kinds`]); `None`: from the model.
     pub(crate) kinds: Option<&'a NodeKinds>,
+    /// With the compact streams (`Some` where `kinds` is): the nodes' `dt / m`, masses and
+    /// constraints from their classes; `None`: from the solver's arrays.
+    pub(crate) nodes: Option<&'a NodeClasses>,
 }
 
 /// A bar's entry in the table of constants as a kernel reads it: `Model::class`, or its
@@ -777,9 +780,11 @@ fn advance_node(
 #[cfg(target_arch = "x86_64")]
 mod simd {
     use super::{
-        BarEvent, CHUNK, Ctx, Entry, KIND_BARS, LANES, NODE_GROUP, NodeKinds, PREFETCH_CHUNKS,
-        PREFETCH_NODES, Piece, advanced_after, eval_slow, lane_total, note_own_state,
+        BarEvent, CHUNK, Ctx, Entry, KIND_BARS, LANES, NODE_GROUP, NodeClasses, NodeKinds,
+        PREFETCH_CHUNKS, PREFETCH_NODES, Piece, advanced_after, eval_slow, lane_total,
+        note_own_state,
     };
+    use crate::kinds::CONSTRAINED;
     use crate::solver::{ForceSum, NODE_BLOCK, NONE, RangeOut};
     use std::arch::x86_64::*;
     use std::mem::MaybeUninit;
@@ -884,11 +889,12 @@ mod simd {
         unsafe { std::mem::transmute::<[u32; 2], [u8; 8]>(*e) }
     }
 
-    /// `((l0[c0], .., l0[c3]), (ea[c0], .., ea[c3]))` for the classes `c` of four bars, from
-    /// the pairs `(l0, EA)` of their entries: one 16-byte load per bar.
+    /// `((a[c0], .., a[c3]), (b[c0], .., b[c3]))` for the entries `c` of four bars or nodes,
+    /// from the pairs `(a, b)` of a table (a bar entry's `(l0, EA)`, a node class's
+    /// `(dt / m, m)`): one 16-byte load per entry.
     #[inline]
     #[target_feature(enable = "avx2")]
-    fn gather_l0_ea<C: Entry>(pairs: &[[f64; 2]], c: &[C]) -> (__m256d, __m256d) {
+    fn gather_pairs<C: Entry>(pairs: &[[f64; 2]], c: &[C]) -> (__m256d, __m256d) {
         let c: &[C; B4] = c.try_into().unwrap();
         debug_assert!(c.iter().all(|&k| k.at() < pairs.len()));
         // SAFETY: `c` is 16 readable bytes; every class indexes the table (a model's classes
@@ -918,10 +924,28 @@ mod simd {
         }
     }
 
-    /// Advances nodes `from..to`, whose forces are complete in `p.f`: [`advance`] with the
-    /// same operations lane by lane.
+    /// Advances nodes `from..to`, whose forces are complete in `p.f`: [`advance_range`] with
+    /// the nodes' classes where the step reads them (`ctx.nodes`), else without.
+    #[inline]
     #[target_feature(enable = "avx2")]
-    fn advance_range(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut, from: usize, to: usize) {
+    fn advance_nodes(ctx: &Ctx, p: &mut Piece, out: &mut RangeOut, from: usize, to: usize) {
+        match ctx.nodes {
+            Some(_) => advance_range::<true>(ctx, p, out, from, to),
+            None => advance_range::<false>(ctx, p, out, from, to),
+        }
+    }
+
+    /// Advances nodes `from..to`, whose forces are complete in `p.f`: [`advance`] with the
+    /// same operations lane by lane; with `CLASSES`, the `dt / m`, masses and constraints of
+    /// groups of four from the nodes' classes (`ctx.nodes`).
+    #[target_feature(enable = "avx2")]
+    fn advance_range<const CLASSES: bool>(
+        ctx: &Ctx,
+        p: &mut Piece,
+        out: &mut RangeOut,
+        from: usize,
+        to: usize,
+    ) {
         let n = ctx.x.len();
         // Every node of `from..to` has its entry in each node array: checked once here, so
         // that the loops below (and `four_free`) index without a check per node.
@@ -935,6 +959,10 @@ mod simd {
                 && p.v.len() >= p.hi - p.lo
                 && p.xn.len() >= p.hi - p.lo
         );
+        // The nodes' classes, where the compact streams hold them: the same `dt / m` and masses
+        // from one byte per node.
+        let nodes = if CLASSES { ctx.nodes } else { None };
+        assert!(nodes.is_none_or(|nc| nc.class.len() == n));
         let lc = UpdateConsts::new(ctx);
         let mut i = from;
         while i < to {
@@ -944,18 +972,35 @@ mod simd {
             let mut kin = out.kinetic[block];
             while i < end {
                 let k = i - p.lo;
-                // SAFETY: `i + 4 <= end <= to <= n = node_constraint.len()` (asserted above).
+                // SAFETY: `i + 4 <= end <= to <= n`, the length of `node_constraint` and of
+                // the classes (asserted above).
                 if i + NODE_GROUP <= end
                     && unsafe {
-                        ctx.node_constraint
-                            .as_ptr()
-                            .add(i)
-                            .cast::<[u32; NODE_GROUP]>()
-                            .read_unaligned()
-                    } == [NONE; NODE_GROUP]
+                        match nodes {
+                            Some(nc) => {
+                                nc.class
+                                    .as_ptr()
+                                    .add(i)
+                                    .cast::<[u8; NODE_GROUP]>()
+                                    .read_unaligned()
+                                    .iter()
+                                    .fold(0, |a, &c| a | c)
+                                    & CONSTRAINED
+                                    == 0
+                            }
+                            None => {
+                                ctx.node_constraint
+                                    .as_ptr()
+                                    .add(i)
+                                    .cast::<[u32; NODE_GROUP]>()
+                                    .read_unaligned()
+                                    == [NONE; NODE_GROUP]
+                            }
+                        }
+                    }
                 {
                     // SAFETY: `i + 4 <= to`, and the arrays' lengths asserted above.
-                    kin = unsafe { four_free(ctx, &lc, p, i, k, kin) };
+                    kin = unsafe { four_free(ctx, &lc, p, i, k, kin, nodes) };
                     i += NODE_GROUP;
                     continue;
                 }
@@ -1043,8 +1088,9 @@ mod simd {
     /// node order.
     ///
     /// # Safety
-    /// Nodes `i..i + 4` must be in `ctx.x`, `ctx.dt_over_m` and `ctx.m.mass`, and `k..k + 4`
-    /// in `p.v` and `p.xn` (`advance_range` checks it once for all its nodes).
+    /// Nodes `i..i + 4` must be in `ctx.x`, `ctx.dt_over_m`, `ctx.m.mass` and the classes
+    /// `nodes`, and `k..k + 4` in `p.v` and `p.xn` (`advance_range` checks it once for all
+    /// its nodes); with `nodes`, none of the four may be constrained.
     #[inline]
     #[target_feature(enable = "avx2")]
     unsafe fn four_free(
@@ -1054,7 +1100,13 @@ mod simd {
         i: usize,
         k: usize,
         kin: f64,
+        nodes: Option<&NodeClasses>,
     ) -> f64 {
+        // `dt / m` and the masses of the four, one lane each, from their classes' pairs (the
+        // same bits as the solver's arrays, which are read below where there are no classes).
+        // SAFETY: in bounds (the caller's contract).
+        let pairs =
+            nodes.map(|nc| gather_pairs(&nc.table, unsafe { nc.class.get_unchecked(i..i + B4) }));
         // SAFETY: in bounds (the caller's contract); each slice is 4 long.
         let (x, h, m, v, xn) = unsafe {
             (
@@ -1066,8 +1118,6 @@ mod simd {
             )
         };
         let x: &[[f64; 3]; B4] = x.try_into().unwrap();
-        let h: &[f64; B4] = h.try_into().unwrap();
-        let m: &[f64; B4] = m.try_into().unwrap();
         let v: &mut [[f64; 3]; B4] = v.try_into().unwrap();
         let xn: &mut [[f64; 3]; B4] = xn.try_into().unwrap();
         let (x, v, xn) = (
@@ -1093,7 +1143,10 @@ mod simd {
                 _mm256_permute4x64_pd::<0x02>(f[2]),
             ),
         ];
-        let hv = load4(h);
+        let hv = match pairs {
+            Some((h, _)) => h,
+            None => load4(h),
+        };
         // (h0 h0 h0 h1), (h1 h1 h2 h2), (h2 h3 h3 h3).
         let hs = [
             _mm256_permute4x64_pd::<0x40>(hv),
@@ -1136,10 +1189,11 @@ mod simd {
             ),
             _mm256_permute4x64_pd::<0xC0>(sq[2]),
         );
-        let me = lanes(_mm256_mul_pd(
-            load4(m),
-            _mm256_add_pd(_mm256_add_pd(ax, ay), az),
-        ));
+        let mv = match pairs {
+            Some((_, m)) => m,
+            None => load4(m),
+        };
+        let me = lanes(_mm256_mul_pd(mv, _mm256_add_pd(_mm256_add_pd(ax, ay), az)));
         (((kin + me[0]) + me[1]) + me[2]) + me[3]
     }
 
@@ -1499,7 +1553,7 @@ mod simd {
                 let k = $q * B4;
                 let (g, r) = (g0 + k, b0 + k);
                 let l = load4(lq);
-                let (l0, ea) = gather_l0_ea(&m.table.l0_ea, cls);
+                let (l0, ea) = gather_pairs(&m.table.l0_ea, cls);
                 let eps = _mm256_div_pd(_mm256_sub_pd(l, l0), l0);
                 // Fast path `eps < eps_max`: (eps < 0 ? EA : secant) * eps; every other lane (NaN
                 // too, as in the law) takes the softening branch. Four bars in their undamaged
@@ -1993,9 +2047,14 @@ mod simd {
             let (from, to) = (pf.1 - p.lo, tn - p.lo);
             prefetch_lines(p.v, from, to);
             prefetch_lines(p.xn, from, to);
-            prefetch_lines(ctx.dt_over_m, pf.1, tn);
-            prefetch_lines(ctx.node_constraint, pf.1, tn);
-            prefetch_lines(&m.mass, pf.1, tn);
+            match ctx.nodes {
+                Some(nc) => prefetch_lines(&nc.class, pf.1, tn),
+                None => {
+                    prefetch_lines(ctx.dt_over_m, pf.1, tn);
+                    prefetch_lines(ctx.node_constraint, pf.1, tn);
+                    prefetch_lines(&m.mass, pf.1, tn);
+                }
+            }
             pf.1 = tn;
         }
     }
@@ -2163,10 +2222,10 @@ mod simd {
             } else {
                 hi
             };
-            advance_range(ctx, p, out, next_node, done);
+            advance_nodes(ctx, p, out, next_node, done);
             next_node = done;
         }
-        advance_range(ctx, p, out, next_node, hi);
+        advance_nodes(ctx, p, out, next_node, hi);
         if SAMPLE {
             energy.store(&mut out.energy);
         }

@@ -125,6 +125,121 @@ impl NodeKinds {
     }
 }
 
+/// The flag of a constrained node in [`NodeClasses::class`].
+pub(crate) const CONSTRAINED: u8 = 0x80;
+
+/// The most classes of [`NodeClasses`]: the class is the low 7 bits of a node's byte.
+const NODE_CLASSES: usize = CONSTRAINED as usize;
+
+/// The node update's constants, `dt / m` and `m`, in one byte per node: a lattice's nodes
+/// have a few distinct masses (the interior corners and centres, the faces, edges and
+/// corners of the body), so each node holds the index of its pair in a table and whether it
+/// is constrained. The vector kernels' node update then streams 1 byte per node in place of
+/// `dt / m`, the mass and the constraint's index (8 + 8 + 4 bytes; `docs/performance.md`,
+/// "Compact streams"). The pairs are the solver's, bit for bit, so no result changes.
+#[derive(Clone, Debug)]
+pub(crate) struct NodeClasses {
+    /// Per node, the index of its `(dt / m, m)` in `table`, [`CONSTRAINED`] added for a
+    /// constrained node.
+    pub(crate) class: Vec<u8>,
+    /// Per class, `(dt / m, m)`.
+    pub(crate) table: Vec<[f64; 2]>,
+}
+
+impl NodeClasses {
+    /// The classes of nodes with `dt / m` `dt_over_m` and masses `mass`, a node `i` being
+    /// constrained where `constrained(i)`; `None` when the nodes have more than 128 distinct
+    /// pairs.
+    pub(crate) fn new(
+        dt_over_m: &[f64],
+        mass: &[f64],
+        constrained: &(impl Fn(usize) -> bool + Sync),
+    ) -> Option<NodeClasses> {
+        Self::in_slabs(dt_over_m, mass, constrained, 1 << 16)
+    }
+
+    /// [`NodeClasses::new`] with the nodes in slabs of `slab` (any length gives the same
+    /// classes, numbered the same: in the order they first appear, as for the kinds).
+    fn in_slabs(
+        dt_over_m: &[f64],
+        mass: &[f64],
+        constrained: &(impl Fn(usize) -> bool + Sync),
+        slab: usize,
+    ) -> Option<NodeClasses> {
+        assert_eq!(dt_over_m.len(), mass.len(), "one dt / m per node");
+        let slab = slab.max(1);
+        let mut class = vec![0u8; mass.len()];
+        // Streamed by every step: advised huge pages before its first writes (`crate::pages`).
+        crate::pages::advise(&class);
+        let slabs: Vec<Vec<[u64; 2]>> = class
+            .par_chunks_mut(slab)
+            .enumerate()
+            .map(|(s, out)| {
+                let mut keys: Vec<[u64; 2]> = Vec::new();
+                let mut last = usize::MAX;
+                for (n, o) in out.iter_mut().enumerate() {
+                    let i = s * slab + n;
+                    let key = [dt_over_m[i].to_bits(), mass[i].to_bits()];
+                    // Most nodes have their row neighbour's pair: compared first.
+                    let k = if keys.get(last) == Some(&key) {
+                        last
+                    } else if let Some(k) = keys.iter().position(|&q| q == key) {
+                        k
+                    } else {
+                        if keys.len() == NODE_CLASSES {
+                            return None;
+                        }
+                        keys.push(key);
+                        keys.len() - 1
+                    };
+                    last = k;
+                    *o = k as u8;
+                }
+                Some(keys)
+            })
+            .collect::<Option<_>>()?;
+        // Per slab, its classes' numbers among all, in slab order.
+        let mut all: Vec<[u64; 2]> = Vec::new();
+        let mut global = Vec::with_capacity(slabs.len());
+        for keys in &slabs {
+            let mut g = Vec::with_capacity(keys.len());
+            for key in keys {
+                let k = match all.iter().position(|q| q == key) {
+                    Some(k) => k,
+                    None if all.len() < NODE_CLASSES => {
+                        all.push(*key);
+                        all.len() - 1
+                    }
+                    None => return None,
+                };
+                g.push(k as u8);
+            }
+            global.push(g);
+        }
+        class
+            .par_chunks_mut(slab)
+            .zip(&global)
+            .enumerate()
+            .for_each(|(s, (out, g))| {
+                for (n, c) in out.iter_mut().enumerate() {
+                    *c = g[*c as usize]
+                        | if constrained(s * slab + n) {
+                            CONSTRAINED
+                        } else {
+                            0
+                        };
+                }
+            });
+        Some(NodeClasses {
+            class,
+            table: all
+                .iter()
+                .map(|&[h, m]| [f64::from_bits(h), f64::from_bits(m)])
+                .collect(),
+        })
+    }
+}
+
 /// A kind's key: its bars' `[0, j - i]` (then `[0, 0]`) and its bar count.
 type Key = ([[u32; 2]; KIND_BARS], u8);
 
@@ -229,6 +344,64 @@ mod tests {
             (&whole.kind, &whole.offsets, &whole.len, &whole.class)
         );
         assert_eq!(kinds.kind, whole.kind);
+    }
+
+    /// The classes give back every node's `dt / m` and mass bit for bit and its constraint
+    /// flag, numbered the same whatever the slabs.
+    #[test]
+    fn node_classes_rebuild_every_node() {
+        let lattice = BoxSpec {
+            modules: [6, 4, 5],
+            module_size: 0.01,
+        }
+        .generate();
+        let model = Model::new(&lattice, &paper_material_1(), &BarFields::default());
+        let nn = model.node_count();
+        let dt = 1.3e-7;
+        let h: Vec<f64> = model.mass.iter().map(|&m| dt / m).collect();
+        // Every fifth node constrained.
+        let constrained = |i: usize| i % 5 == 2;
+        let nc = NodeClasses::new(&h, &model.mass, &constrained).expect("a box has few masses");
+        // A box's nodes have a few masses (interior corners and centres, faces, edges,
+        // corners): a wrong key (one class per node) would fail this.
+        assert!(nc.table.len() <= 16, "{} classes", nc.table.len());
+        assert!(nc.table.len() >= 4, "{} classes", nc.table.len());
+        assert_eq!(nc.class.len(), nn);
+        for i in 0..nn {
+            let c = nc.class[i];
+            assert_eq!(c & CONSTRAINED != 0, constrained(i), "node {i}");
+            let [hc, mc] = nc.table[(c & !CONSTRAINED) as usize];
+            assert_eq!(
+                (hc.to_bits(), mc.to_bits()),
+                (h[i].to_bits(), model.mass[i].to_bits()),
+                "node {i}"
+            );
+        }
+        for slab in [1, 7, 100, usize::MAX] {
+            let other = NodeClasses::in_slabs(&h, &model.mass, &constrained, slab).unwrap();
+            assert_eq!(other.class, nc.class, "slabs of {slab}");
+            let bits = |t: &[[f64; 2]]| -> Vec<[u64; 2]> {
+                t.iter().map(|p| p.map(f64::to_bits)).collect()
+            };
+            assert_eq!(bits(&other.table), bits(&nc.table), "slabs of {slab}");
+        }
+    }
+
+    /// No classes for more than 128 distinct pairs: 128 are held, 129 are not, in one slab or
+    /// in many.
+    #[test]
+    fn node_classes_refuse_more_than_128_pairs() {
+        for n in [128usize, 129] {
+            let mass: Vec<f64> = (0..2 * n).map(|i| 1.0 + (i % n) as f64).collect();
+            let h: Vec<f64> = mass.iter().map(|m| 0.5 / m).collect();
+            for slab in [3, usize::MAX] {
+                let nc = NodeClasses::in_slabs(&h, &mass, &|_| false, slab);
+                assert_eq!(nc.is_some(), n <= 128, "{n} pairs, slabs of {slab}");
+                if let Some(nc) = nc {
+                    assert_eq!(nc.table.len(), n);
+                }
+            }
+        }
     }
 
     /// No kinds where they cannot hold the lattice: an entry above 255, a node with more than

@@ -36,7 +36,7 @@
 //! the break events: no second pass over the bars.
 
 use crate::kernel::{Kernel, KernelError};
-use crate::kinds::NodeKinds;
+use crate::kinds::{NodeClasses, NodeKinds};
 use crate::law::{self, BarState};
 use crate::model::Model;
 use rayon::prelude::*;
@@ -365,9 +365,10 @@ pub struct Solver {
     prefetch: Option<bool>,
     /// Whether the vector kernels read the compact streams (`None`: by the lattice's size).
     compact: Option<bool>,
-    /// The nodes' kinds and the bars' 1-byte entries ([`crate::kinds`]), made by the first
-    /// step that reads them: `None` before, `Some(None)` for a lattice they cannot hold.
-    kinds: Option<Option<NodeKinds>>,
+    /// The nodes' kinds, the bars' 1-byte entries and the nodes' classes ([`crate::kinds`]),
+    /// made by the first step that reads them: `None` before, `Some(None)` for a lattice they
+    /// cannot hold.
+    kinds: Option<Option<(NodeKinds, NodeClasses)>>,
     /// The damaged bars (`BarState::is_damaged`), in increasing order: kept up to date from
     /// the peak events of every step.
     damaged: Vec<u32>,
@@ -814,11 +815,17 @@ impl Solver {
     /// Makes the kinds if a step is to read them and they are not made yet.
     fn prepare_kinds(&mut self) {
         if self.compact_wanted() && self.kinds.is_none() {
-            self.kinds = Some(NodeKinds::new(
-                &self.model.ends,
-                &self.model.class,
-                &self.bar_start,
-            ));
+            let constraint = &self.node_constraint;
+            self.kinds = Some(
+                NodeKinds::new(&self.model.ends, &self.model.class, &self.bar_start).and_then(
+                    |kinds| {
+                        let classes = NodeClasses::new(&self.dt_over_m, &self.model.mass, &|i| {
+                            constraint[i] != NONE
+                        })?;
+                        Some((kinds, classes))
+                    },
+                ),
+            );
         }
     }
     /// The kernel chosen for [`Solver::step`] (`Auto` unless [`Solver::set_kernel`] was
@@ -1228,6 +1235,11 @@ impl Solver {
         let crossing_state = &self.crossing_state;
         let parts = self.partition.clone();
         let c = 0.5 * self.model.damping * self.dt;
+        let compact = if self.compacts() {
+            self.kinds.as_ref().and_then(|k| k.as_ref())
+        } else {
+            None
+        };
         let ctx = crate::kernel::Ctx {
             kernel: self.kernel,
             ca: 1.0 - c,
@@ -1245,11 +1257,8 @@ impl Solver {
             reach: self.reach,
             bar_base: self.bar_base,
             prefetch: self.prefetches(),
-            kinds: if self.compacts() {
-                self.kinds.as_ref().and_then(|k| k.as_ref())
-            } else {
-                None
-            },
+            kinds: compact.map(|k| &k.0),
+            nodes: compact.map(|k| &k.1),
         };
         let bar_start = &self.bar_start;
         let (own_lo, hb) = (self.own.0, self.halo_bars);

@@ -77,14 +77,16 @@ fn kernel_solver(mut s: Solver, k: Kernel, compact: bool) -> Solver {
 const PULLED_BOX_MODULE: f64 = 0.02;
 
 /// A homogeneous 24 x 8 x 8 box of material `m` (four node blocks, so 2 and 3 threads split
-/// it, with crossing bars), pulled fast enough to break bars within 1500 steps.
+/// it, with crossing bars), pulled fast enough to break bars within 1500 steps and slowly
+/// enough that its ends' bars do not break before the body moves (at 50 / s they broke within
+/// two steps, and the free nodes stayed at rest).
 fn pulled_box(m: &ldem_core::material::Material) -> Run {
     build(
         [24, 8, 8],
         PULLED_BOX_MODULE,
         m,
         &BarFields::default(),
-        50.0,
+        5.0,
         Lateral::Free,
         0.9,
     )
@@ -636,8 +638,10 @@ fn sampled_sums_of_the_fused_pass_equal_a_plain_second_pass_on_every_kernel_and_
 fn compact_streams_on_1_2_3_threads_equal_plain_on_a_homogeneous_multi_block_box() {
     // A homogeneous 24 x 8 x 8 box (four node blocks, so 2 and 3 threads split it, with
     // crossing bars) pulled past its peak: every vector kernel, on 1 to 3 threads, reading
-    // the bars' ends from the nodes' kinds and their entries from the 1-byte copy, and
-    // reading them from the model, gives the plain step's bits.
+    // the bars' ends from the nodes' kinds, their entries from the 1-byte copy and the nodes'
+    // `dt / m`, masses and constraints from their classes, and reading them from the model
+    // and the solver's arrays, gives the plain step's bits and every step the same kinetic
+    // energy and reactions.
     let m = material_1();
     let make = || pulled_box(&m);
     let mut plain = make();
@@ -660,12 +664,30 @@ fn compact_streams_on_1_2_3_threads_equal_plain_on_a_homogeneous_multi_block_box
     }
     assert!(!runs.is_empty() || !Kernel::Avx2.is_supported());
     let steps = 1500;
+    let mut largest_kinetic = 0.0f64;
     for n in 0..steps {
-        plain.solver.step_plain();
-        for (_, t, s, damaged) in runs.iter_mut() {
-            *damaged += pools[*t].install(|| s.step(n % 50 == 0)).newly_damaged;
+        largest_kinetic = largest_kinetic.max(plain.solver.step_plain());
+        let mut first = None;
+        for (k, t, s, damaged) in runs.iter_mut() {
+            let r = pools[*t].install(|| s.step(n % 50 == 0));
+            *damaged += r.newly_damaged;
+            let e = (
+                r.kinetic.to_bits(),
+                r.reactions
+                    .iter()
+                    .map(|f| f.map(f64::to_bits))
+                    .collect::<Vec<_>>(),
+            );
+            let f = first.get_or_insert_with(|| e.clone());
+            assert_eq!(
+                &e,
+                f,
+                "step {n}, {k} on {} threads: the kinetic energy and the reactions",
+                *t + 1
+            );
         }
     }
+    assert!(largest_kinetic > 0.0, "the free nodes must move");
     assert!(
         plain.solver.broken().iter().any(|&x| x),
         "some bar must break"
@@ -751,8 +773,10 @@ fn every_kernel_equals_plain_from_an_asymmetric_state_on_1_2_3_threads() {
     // some terms out of bar order could pass the tests above. From positions moved off the
     // reference by up to 1e-3 L at random, no two terms are alike. A homogeneous 24 x 8 x 8
     // box (four node blocks: ranges and crossing bars on 2 and 3 threads), pulled past its
-    // peak: every kernel on 1 to 3 threads, reading the model's arrays or the compact streams,
-    // gives the plain step's bits, and on sampled steps the same elastic energy.
+    // peak: every kernel on 1 to 3 threads, reading the model's arrays or the compact streams
+    // (with the nodes' `dt / m`, masses and constraints from their classes), gives the plain
+    // step's bits, every step the same kinetic energy and reactions (and the plain step's
+    // kinetic energy to round-off), and on sampled steps the same elastic energy.
     let m = material_1();
     let make = || {
         let mut r = pulled_box(&m);
@@ -774,23 +798,45 @@ fn every_kernel_equals_plain_from_an_asymmetric_state_on_1_2_3_threads() {
     let mut runs: Vec<(Kernel, usize, bool, Solver, usize)> = (kernel_variants(0..pools.len()))
         .map(|(k, t, compact)| (k, t, compact, kernel_solver(make(), k, compact), 0))
         .collect();
+    let (mut worst_kinetic, mut largest_kinetic) = (0.0f64, 0.0f64);
     for n in 0..1500 {
         let sample = n % 7 == 0;
-        plain.step_plain();
+        // `sum m v_mean^2`, node by node in one chain.
+        let kinetic = 0.5 * plain.step_plain();
         let mut first = None;
         for (k, t, _, s, damaged) in runs.iter_mut() {
             let r = pools[*t].install(|| s.step(sample));
             *damaged += r.newly_damaged;
-            let e = r.bars.map(|b| b.elastic.to_bits());
-            let f = *first.get_or_insert(e);
+            let e = (
+                r.bars.map(|b| b.elastic.to_bits()),
+                r.kinetic.to_bits(),
+                r.reactions
+                    .iter()
+                    .map(|f| f.map(f64::to_bits))
+                    .collect::<Vec<_>>(),
+            );
+            let f = first.get_or_insert_with(|| e.clone());
             assert_eq!(
-                e,
+                &e,
                 f,
-                "step {n}, {k} on {} threads: the elastic energy",
+                "step {n}, {k} on {} threads: the elastic and kinetic energies and the reactions",
                 *t + 1
             );
+            // The fused pass sums the kinetic terms by node blocks, in a fixed order: the
+            // plain chain's to round-off (at most 1e-13 relative seen; 1e-11 allowed).
+            let rel = (r.kinetic - kinetic).abs() / kinetic.abs().max(f64::MIN_POSITIVE);
+            assert!(
+                rel <= 1e-11,
+                "step {n}, {k} on {} threads: kinetic energy {} against the plain step's {kinetic}",
+                *t + 1,
+                r.kinetic
+            );
+            worst_kinetic = worst_kinetic.max(rel);
         }
+        largest_kinetic = largest_kinetic.max(kinetic);
     }
+    eprintln!("kinetic energy, worst relative difference from the plain step's: {worst_kinetic:e}");
+    assert!(largest_kinetic > 0.0, "the free nodes must move");
     assert!(plain.broken().iter().any(|&x| x), "some bar must break");
     for (k, _, compact, s, damaged) in &runs {
         assert!(*damaged > 0, "{k}: the run must reach the softening branch");

@@ -206,18 +206,38 @@ pub const STEP_STREAMS: [Stream; 15] = [
 
 /// [`STEP_STREAMS`] when the vector kernels read the compact streams
 /// (`Solver::set_compact`): in place of the bars' `ends` and `class`, each node's `kind`
-/// (`u16`) and each bar's entry in one byte (`class_u8`); the kinds' templates (64 bytes
-/// each, a few hundred on a box) stay in cache.
-pub const COMPACT_STEP_STREAMS: [Stream; 15] = {
-    let mut s = STEP_STREAMS;
-    s[0] = stream("kind", Per::Node, 2, 1, 0);
-    s[1] = stream("class_u8", Per::Bar, 1, 1, 0);
-    s
+/// (`u16`) and each bar's entry in one byte (`class_u8`); in place of `dt_over_m`, the
+/// constraints and the masses, each node's class in one byte (`node_class`: the index of
+/// its `dt / m` and mass in a table, and whether it is constrained). The kinds' templates (64
+/// bytes each, a few hundred on a box) and the classes' pairs (16 bytes each, a few on a box)
+/// stay in cache. A node that the node update does not take in a group of four free nodes
+/// (a constrained node, or one of the last few of a node block) still reads its own
+/// `dt_over_m`, constraint and mass: a few per cent of the nodes, not counted.
+pub const COMPACT_STEP_STREAMS: [Stream; 16] = {
+    let s = STEP_STREAMS;
+    [
+        stream("kind", Per::Node, 2, 1, 0),
+        stream("class_u8", Per::Bar, 1, 1, 0),
+        s[2],
+        s[3],
+        s[4],
+        s[5],
+        s[6],
+        s[7],
+        s[8],
+        s[9],
+        s[10],
+        s[11],
+        stream("dt_over_m", Per::Node, 8, 0, 0),
+        stream("node_constraint", Per::Node, 4, 0, 0),
+        stream("mass", Per::Node, 8, 0, 0),
+        stream("node_class", Per::Node, 1, 1, 0),
+    ]
 };
 
 /// The arrays a step streams: [`COMPACT_STEP_STREAMS`] when the kernel reads the compact
 /// streams, else [`STEP_STREAMS`].
-pub const fn step_streams(compact: bool) -> &'static [Stream; 15] {
+pub const fn step_streams(compact: bool) -> &'static [Stream] {
     if compact {
         &COMPACT_STEP_STREAMS
     } else {
@@ -392,6 +412,8 @@ mod tests {
             // The compact streams' (`ldem_core::kinds`): a node's kind, a bar's entry.
             "kind" => size_of::<u16>(),
             "class_u8" => size_of::<u8>(),
+            // A node's class (`ldem_core::kinds::NodeClasses`).
+            "node_class" => size_of::<u8>(),
             other => panic!("no array {other}"),
         };
         let sums = |streams: &[Stream]| {
@@ -412,9 +434,9 @@ mod tests {
         // The budget docs/performance.md tabulates, and the one the kernels' prefetch goes by.
         assert_eq!(sum, [13, 116, 24]);
         assert_eq!((sum[0], sum[1]), ldem_core::STREAM_BYTES);
-        // The compact streams: 2 bytes per bar (the 1-byte entry and the flag) and a node's
-        // 2-byte kind more.
-        assert_eq!(sums(&COMPACT_STEP_STREAMS), [2, 118, 24]);
+        // The compact streams: 2 bytes per bar (the 1-byte entry and the flag), and per node
+        // its 2-byte kind and 1-byte class in place of `dt / m`, the constraint and the mass.
+        assert_eq!(sums(&COMPACT_STEP_STREAMS), [2, 99, 24]);
         for compact in [false, true] {
             assert_eq!(
                 sums(step_streams(compact)),
@@ -430,10 +452,10 @@ mod tests {
         assert!(nc < nb / 10, "{nc} entries for {nb} bars");
         let want = 13.0 + (116.0 * nn as f64 + 24.0 * nc as f64) / nb as f64;
         assert!((bytes_per_bar_step(nb, nn, nc, false) - want).abs() < 1e-12 * want);
-        let want = 2.0 + (118.0 * nn as f64 + 24.0 * nc as f64) / nb as f64;
+        let want = 2.0 + (99.0 * nn as f64 + 24.0 * nc as f64) / nb as f64;
         assert!((bytes_per_bar_step(nb, nn, nc, true) - want).abs() < 1e-12 * want);
         // Every array the step touches is listed once.
-        for streams in [&STEP_STREAMS, &COMPACT_STEP_STREAMS] {
+        for streams in [&STEP_STREAMS[..], &COMPACT_STEP_STREAMS[..]] {
             let mut names: Vec<&str> = streams.iter().map(|a| a.array).collect();
             names.sort_unstable();
             names.dedup();
