@@ -812,6 +812,18 @@ impl Solver {
         self.kernel.resolve() != Kernel::Scalar
             && self.compact.unwrap_or_else(|| self.streams_from_memory())
     }
+    /// Makes what the first step on the current thread pool would make if it were not made
+    /// yet: the split of the nodes into one range per thread (and the team of threads that
+    /// steps them), and, where the step reads the compact streams, the nodes' kinds and
+    /// classes. A run calls it before it times its steps, as `ldem bench` steps once before
+    /// it times; no result depends on it (a step makes them where they are missing, and only
+    /// the work's split depends on the thread count). At 12 M bars on two threads they take
+    /// about 20 ms.
+    pub fn prepare_steps(&mut self) {
+        self.partition_for(rayon::current_num_threads());
+        self.prepare_kinds();
+    }
+
     /// Makes the kinds if a step is to read them and they are not made yet.
     fn prepare_kinds(&mut self) {
         if self.compact_wanted() && self.kinds.is_none() {

@@ -520,6 +520,8 @@ fn run_parts_in_pool<T: Transport>(
         gathers,
     };
     d.transport().stepping_starts();
+    // As a whole run's (`run::run_prepared`): made before the steps are timed.
+    d.solver.prepare_steps();
     let start = Instant::now();
     let result = experiment::run_monitored(&mut d, &setup, &stop, sampling, &mut state, &mut lp);
     let wall_seconds = start.elapsed().as_secs_f64();

@@ -678,6 +678,9 @@ fn run_in_pool(
         rows,
         stop: options.stop.clone(),
     };
+    // The thread ranges and the compact streams' kinds, made before the steps are timed (as
+    // `ldem bench` steps once before it times).
+    solver.prepare_steps();
     let start = Instant::now();
     let result =
         experiment::run_monitored(&mut solver, &setup, &stop, sampling, &mut state, &mut lp);
