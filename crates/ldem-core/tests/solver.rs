@@ -154,7 +154,8 @@ fn kernel_names_parse_and_unsupported_kernels_are_refused() {
 fn every_kernel_equals_plain_kernel_bit_for_bit() {
     // Run past the peak so every branch of the law is exercised, then compare every state
     // array: every kernel the CPU runs (Auto, the default, included) does the same operations
-    // in the same order per bar and per node as the plain step.
+    // in the same order per bar and per node as the plain step. (At 50 / s the bars at the
+    // ends broke within two steps and the free nodes never moved: 5 / s loads the body.)
     let m = material_1();
     let make = || {
         build(
@@ -162,7 +163,7 @@ fn every_kernel_equals_plain_kernel_bit_for_bit() {
             0.02,
             &m,
             &BarFields::default(),
-            50.0,
+            5.0,
             Lateral::Free,
             0.9,
         )
@@ -176,12 +177,14 @@ fn every_kernel_equals_plain_kernel_bit_for_bit() {
             (k, r, 0)
         })
         .collect();
+    let mut largest_kinetic = 0.0f64;
     for n in 0..1500 {
-        plain.solver.step_plain();
+        largest_kinetic = largest_kinetic.max(plain.solver.step_plain());
         for (_, r, damaged) in runs.iter_mut() {
             *damaged += r.solver.step(n % 100 == 0).newly_damaged;
         }
     }
+    assert!(largest_kinetic > 0.0, "the free nodes must move");
     assert!(
         plain.solver.broken().iter().any(|&x| x),
         "some bar must have broken"
