@@ -86,8 +86,9 @@ pub struct BenchArgs {
     #[arg(long, value_enum, default_value_t = Switch::Auto)]
     pub prefetch: Switch,
     /// Compact streams in the vector kernels: auto (as for --prefetch), on or off. On, the
-    /// bars' ends are rebuilt from the nodes' kinds (2 bytes per node) and their entries read
-    /// from a 1-byte copy, where the lattice allows it. Results are the same.
+    /// bars' ends are rebuilt from the nodes' kinds (2 bytes per node), their entries read
+    /// from a 1-byte copy and the nodes' dt/m, masses and constraints from a 1-byte class,
+    /// where the lattice allows it. Results are the same.
     #[arg(long, value_enum, default_value_t = Switch::Auto)]
     pub compact: Switch,
 }
