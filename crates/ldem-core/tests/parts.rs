@@ -33,6 +33,22 @@ fn in_parts(
     steps: usize,
     every: usize,
 ) -> Vec<(Vec<StepReport>, Distributed<Channels>)> {
+    in_parts_compact(model, setup, dt, ranges, threads, steps, every, None)
+}
+
+/// [`in_parts`], each part's solver reading the compact streams as `compact` asks
+/// (`Solver::set_compact`).
+#[allow(clippy::too_many_arguments)]
+fn in_parts_compact(
+    model: &Model,
+    setup: &TensionSetup,
+    dt: f64,
+    ranges: &[(usize, usize)],
+    threads: usize,
+    steps: usize,
+    every: usize,
+    compact: Option<bool>,
+) -> Vec<(Vec<StepReport>, Distributed<Channels>)> {
     let handles: Vec<_> = part::channels(ranges.len())
         .into_iter()
         .enumerate()
@@ -45,6 +61,7 @@ fn in_parts(
                     .unwrap();
                 pool.install(|| {
                     let mut d = Distributed::new(&model, &loading, dt, &ranges, k, ch).unwrap();
+                    d.solver.set_compact(compact);
                     let reports = (0..steps)
                         .map(|n| Stepping::step(&mut d, n % every == 0 || n + 1 == steps))
                         .collect();
@@ -101,6 +118,51 @@ fn a_lattice_in_parts_steps_as_the_whole_bit_for_bit() {
             for b in p.bar_lo..p.bar_hi {
                 let l = p.halo_bars + b - p.bar_lo;
                 assert_eq!(s.bar_state(l), whole.bar_state(b), "bar {b}");
+            }
+        }
+    }
+}
+
+#[test]
+fn a_homogeneous_lattice_in_parts_on_the_compact_streams_steps_as_the_whole_bit_for_bit() {
+    // Every part's solver reading the compact streams (the bars' ends from the nodes' kinds,
+    // their entries in one byte, the nodes' dt / m, masses and constraints from their classes,
+    // over the part's own and halo nodes), the whole lattice not: the same reports, bit for
+    // bit, through softening and breaking. A homogeneous 24 x 8 x 8 box (random fields give
+    // every bar an entry of its own, which the compact streams cannot hold).
+    let m = material_1();
+    let lattice = ldem_core::lattice::BoxSpec {
+        modules: [24, 8, 8],
+        module_size: 0.02,
+    }
+    .generate();
+    let setup = TensionSetup::new(&lattice, 4.0, 0.0, ldem_core::tension::Lateral::Free);
+    let model = Model::new(&lattice, &m, &BarFields::default());
+    let dt = 0.9 * 2.0 / timestep::gershgorin(&model);
+    let (steps, every) = (1200, 50);
+    let mut whole = Solver::new(model.clone(), setup.loading.clone(), dt).unwrap();
+    whole.set_compact(Some(false));
+    let want: Vec<StepReport> = (0..steps)
+        .map(|n| whole.step(n % every == 0 || n + 1 == steps))
+        .collect();
+    let last = want.last().unwrap().bars.unwrap();
+    assert!(last.damaged > 100 && last.broken > 10, "{last:?}");
+    assert!(
+        want.iter().any(|r| r.kinetic > 0.0),
+        "the free nodes must move"
+    );
+    for p in [2, 3] {
+        let ranges = part::split(&model, p).unwrap();
+        let got = in_parts_compact(&model, &setup, dt, &ranges, 2, steps, every, Some(true));
+        for (k, (reports, d)) in got.iter().enumerate() {
+            // Where the CPU runs a vector kernel, every part read the compact streams.
+            assert_eq!(
+                d.solver.compacts(),
+                ldem_core::Kernel::Avx2.is_supported(),
+                "part {k} of {p}"
+            );
+            for (n, (a, b)) in reports.iter().zip(&want).enumerate() {
+                assert_eq!(bits(a), bits(b), "{p} parts, part {k}, step {n}");
             }
         }
     }
