@@ -308,15 +308,20 @@ mod tests {
     use crate::model::{BarFields, Model};
     use crate::solver::bar_start;
 
-    /// The kinds give back the model's ends and entries, bit for bit, over any node range.
-    #[test]
-    fn kinds_rebuild_every_bar() {
+    /// A homogeneous 6 x 4 x 5 box of material 1.
+    fn small_box() -> Model {
         let lattice = BoxSpec {
             modules: [6, 4, 5],
             module_size: 0.01,
         }
         .generate();
-        let model = Model::new(&lattice, &paper_material_1(), &BarFields::default());
+        Model::new(&lattice, &paper_material_1(), &BarFields::default())
+    }
+
+    /// The kinds give back the model's ends and entries, bit for bit, over any node range.
+    #[test]
+    fn kinds_rebuild_every_bar() {
+        let model = small_box();
         let nn = model.node_count();
         let starts = bar_start(&model.ends, nn);
         let kinds = NodeKinds::new(&model.ends, &model.class, &starts).expect("a box has kinds");
@@ -350,12 +355,7 @@ mod tests {
     /// flag, numbered the same whatever the slabs.
     #[test]
     fn node_classes_rebuild_every_node() {
-        let lattice = BoxSpec {
-            modules: [6, 4, 5],
-            module_size: 0.01,
-        }
-        .generate();
-        let model = Model::new(&lattice, &paper_material_1(), &BarFields::default());
+        let model = small_box();
         let nn = model.node_count();
         let dt = 1.3e-7;
         let h: Vec<f64> = model.mass.iter().map(|&m| dt / m).collect();

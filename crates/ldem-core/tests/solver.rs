@@ -52,6 +52,14 @@ fn assert_like_plain<'a>(plain: &Solver, runs: impl IntoIterator<Item = (String,
     );
 }
 
+/// A step report's kinetic energy and reactions, as bits.
+fn kinetic_and_reactions(r: &ldem_core::solver::StepReport) -> (u64, Vec<[u64; 3]>) {
+    (
+        r.kinetic.to_bits(),
+        r.reactions.iter().map(|f| f.map(f64::to_bits)).collect(),
+    )
+}
+
 /// Every kernel the CPU runs, on each thread pool of `pools` (an index into
 /// `thread_pools`), reading the model's arrays and (the vector kernels) the compact streams:
 /// `(kernel, pool, compact)`.
@@ -674,13 +682,7 @@ fn compact_streams_on_1_2_3_threads_equal_plain_on_a_homogeneous_multi_block_box
         for (k, t, s, damaged) in runs.iter_mut() {
             let r = pools[*t].install(|| s.step(n % 50 == 0));
             *damaged += r.newly_damaged;
-            let e = (
-                r.kinetic.to_bits(),
-                r.reactions
-                    .iter()
-                    .map(|f| f.map(f64::to_bits))
-                    .collect::<Vec<_>>(),
-            );
+            let e = kinetic_and_reactions(&r);
             let f = first.get_or_insert_with(|| e.clone());
             assert_eq!(
                 &e,
@@ -812,11 +814,7 @@ fn every_kernel_equals_plain_from_an_asymmetric_state_on_1_2_3_threads() {
             *damaged += r.newly_damaged;
             let e = (
                 r.bars.map(|b| b.elastic.to_bits()),
-                r.kinetic.to_bits(),
-                r.reactions
-                    .iter()
-                    .map(|f| f.map(f64::to_bits))
-                    .collect::<Vec<_>>(),
+                kinetic_and_reactions(&r),
             );
             let f = first.get_or_insert_with(|| e.clone());
             assert_eq!(
