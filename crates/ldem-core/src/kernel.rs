@@ -12,6 +12,7 @@ use crate::kinds::{KIND_BARS, NodeClasses, NodeKinds};
 use crate::law::{self, BarParams, BarState};
 use crate::model::Model;
 use crate::solver::{BarEvent, BarEventKind, Constraint, ForceSum, NODE_BLOCK, NONE, RangeOut};
+use std::sync::atomic::{AtomicU8, Ordering};
 
 /// Which implementation of the fused kernel a [`crate::solver::Solver`] runs. All of them give
 /// the same bits (the same IEEE operations in the same order); they differ in speed only.
@@ -449,6 +450,26 @@ pub(crate) struct Piece<'a> {
     /// `EA` and `eps_p` (the vector kernels then take those from the table and do not read
     /// `se` and `em`), 1 once they may differ (`Solver::own_state`).
     pub(crate) own: &'a mut [u8],
+    /// The model's index of the range's first bar (`own[0]`).
+    pub(crate) bar_lo: usize,
+    /// The model's bars in groups of [`OWN_GROUP`] by index: 0 while every bar of the group
+    /// has its flag `own` at 0, 1 once one may not (`Solver::own_groups`; shared by the
+    /// ranges, whose groups may overlap at their ends). The vector kernels do not read the
+    /// flags of a chunk whose groups are all 0.
+    pub(crate) groups: &'a [AtomicU8],
+}
+
+/// Bars per group of [`Piece::groups`]: a chunk's ([`CHUNK`]) bars lie in at most two.
+pub(crate) const OWN_GROUP: usize = 512;
+
+/// Whether every bar of the model's indices `a..b` is known to hold its undamaged state (its
+/// flag `own` 0): their groups are all 0.
+#[inline(always)]
+pub(crate) fn groups_undamaged(groups: &[AtomicU8], a: usize, b: usize) -> bool {
+    b <= a
+        || groups[a / OWN_GROUP..=(b - 1) / OWN_GROUP]
+            .iter()
+            .all(|g| g.load(Ordering::Relaxed) == 0)
 }
 
 /// Whether a bar's secant `se` and largest strain `em` are, bit for bit, the undamaged state
@@ -464,6 +485,7 @@ pub(crate) fn is_undamaged_state(se: f64, em: f64, ea: f64, eps_p: f64) -> bool 
 pub(crate) fn note_own_state(p: &mut Piece, r: usize, ea: f64, eps_p: f64) {
     if !is_undamaged_state(p.se[r], p.em[r], ea, eps_p) {
         p.own[r] = 1;
+        p.groups[(p.bar_lo + r) / OWN_GROUP].store(1, Ordering::Relaxed);
     }
 }
 
@@ -781,8 +803,8 @@ fn advance_node(
 mod simd {
     use super::{
         BarEvent, CHUNK, Ctx, Entry, KIND_BARS, LANES, NODE_GROUP, NodeClasses, NodeKinds,
-        PREFETCH_CHUNKS, PREFETCH_NODES, Piece, advanced_after, eval_slow, lane_total,
-        note_own_state,
+        PREFETCH_CHUNKS, PREFETCH_NODES, Piece, advanced_after, eval_slow, groups_undamaged,
+        lane_total, note_own_state,
     };
     use crate::kinds::CONSTRAINED;
     use crate::solver::{ForceSum, NODE_BLOCK, NONE, RangeOut};
@@ -1539,6 +1561,9 @@ mod simd {
         // address stays in a register across the loop's stores.
         let tep = &m.table.eps_p[..];
         let eps_p_min = _mm256_set1_pd(ctx.eps_p_min);
+        // No bar of the chunk holds a state of its own (its groups say so): their flags are
+        // not read. (A bar takes one only in its own evaluation, after its flag was read.)
+        let undamaged = groups_undamaged(p.groups, g0, g0 + nv);
         assert!(b0 + nv <= p.own.len() && b0 + nv <= p.se.len() && b0 + nv <= p.em.len());
         // `SAMPLE`: the energy lanes of the current node block and where the block ends, held
         // in registers across the loop (in `energy`, they made a chain through memory from
@@ -1546,9 +1571,11 @@ mod simd {
         // reach into the next block and after the loop.
         let (mut lanes_el, mut block_end) = (energy.elastic, energy.end);
         // One batch of A2: batch `$q`, its entries `$cls`, lengths `$lq` and forces `$tq`;
-        // `$check`: whether its bars may reach past the current block's end.
+        // `$check`: whether its bars may reach past the current block's end; `$undamaged`:
+        // whether the chunk's bars are known to hold no state of their own (their flags then
+        // not read).
         macro_rules! a2_batch {
-            ($q:expr, $cls:expr, $lq:expr, $tq:expr, $check:expr) => {{
+            ($q:expr, $cls:expr, $lq:expr, $tq:expr, $check:expr, $undamaged:expr) => {{
                 let (cls, lq, tq) = ($cls, $lq, $tq);
                 let k = $q * B4;
                 let (g, r) = (g0 + k, b0 + k);
@@ -1560,7 +1587,11 @@ mod simd {
                 // state (`own` all 0): eps_max is their entry's eps_p and the secant its EA, bit
                 // for bit, so neither is read.
                 // SAFETY: `r + 4 <= b0 + nv <= own.len()` (asserted before the loop).
-                let own = unsafe { p.own.as_ptr().add(r).cast::<[u8; B4]>().read_unaligned() };
+                let own = if $undamaged {
+                    [0; B4]
+                } else {
+                    unsafe { p.own.as_ptr().add(r).cast::<[u8; B4]>().read_unaligned() }
+                };
                 let (kk, slow) = if u32::from_ne_bytes(own) == 0 {
                     // Every lane below the table's smallest eps_p is below its own eps_max: the
                     // fast path in every lane, with neither a gather nor a second comparison
@@ -1625,7 +1656,7 @@ mod simd {
                     .zip(len[q * B4..stop * B4].chunks_exact(B4))
                     .zip(frc[q * B4..stop * B4].chunks_exact_mut(B4));
                 for (t, ((c4, l4), f4)) in run.enumerate() {
-                    a2_batch!(q + t, c4, l4, f4, false);
+                    a2_batch!(q + t, c4, l4, f4, false, undamaged);
                 }
                 if stop < nb {
                     let k = stop * B4;
@@ -1634,7 +1665,8 @@ mod simd {
                         &cls[k..k + B4],
                         &len[k..k + B4],
                         &mut frc[k..k + B4],
-                        true
+                        true,
+                        undamaged
                     );
                 }
                 q = stop + 1;
@@ -1644,8 +1676,16 @@ mod simd {
                 .chunks_exact(B4)
                 .zip(len.chunks_exact(B4))
                 .zip(frc.chunks_exact_mut(B4));
-            for (q, ((c4, l4), f4)) in a2.enumerate() {
-                a2_batch!(q, c4, l4, f4, false);
+            // A loop of its own for a chunk of undamaged bars, without the flags' loads and
+            // tests.
+            if undamaged {
+                for (q, ((c4, l4), f4)) in a2.enumerate() {
+                    a2_batch!(q, c4, l4, f4, false, true);
+                }
+            } else {
+                for (q, ((c4, l4), f4)) in a2.enumerate() {
+                    a2_batch!(q, c4, l4, f4, false, false);
+                }
             }
         }
         if SAMPLE {
@@ -2033,7 +2073,9 @@ mod simd {
             }
             Some(k) => prefetch_lines(&k.class[b_lo..b_lo + nbars], a, e),
         }
-        prefetch_lines(p.own, a, e);
+        if !groups_undamaged(p.groups, b_lo + a, (b_lo + e).min(b_lo + nbars)) {
+            prefetch_lines(p.own, a, e);
+        }
         let tx = (last + ctx.reach + PREFETCH_NODES).min(ctx.x.len());
         if tx > pf.0 {
             prefetch_lines(ctx.x, pf.0, tx);

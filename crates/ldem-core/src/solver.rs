@@ -40,6 +40,7 @@ use crate::kinds::{NodeClasses, NodeKinds};
 use crate::law::{self, BarState};
 use crate::model::Model;
 use rayon::prelude::*;
+use std::sync::atomic::AtomicU8;
 
 pub(crate) const NONE: u32 = u32::MAX;
 const MAX_BARS: usize = 1 << 31;
@@ -332,6 +333,11 @@ pub struct Solver {
     /// `eps_p` of its entry, 1 once they may differ (a bar that entered its law's softening
     /// branch): a step reads a bar's own state only where it is 1.
     own_state: Vec<u8>,
+    /// Per group of `kernel::OWN_GROUP` bars (by index), 0 while every bar of the group has
+    /// its `own_state` at 0, 1 once one may not: the vector kernels do not read the flags of
+    /// a chunk of bars whose groups are 0. Set with the flags (by the kernels' softening
+    /// branch, [`Solver::set_bar_state`]), made again with them when states are restored.
+    own_groups: Vec<AtomicU8>,
     /// The smallest `eps_p` of the model's table (infinite for a model without bars): the
     /// vector kernels compare four undamaged bars' strains with it before gathering their own.
     eps_p_min: f64,
@@ -590,6 +596,9 @@ impl Solver {
             secant: (0..nb).into_par_iter().map(|b| model.ea(b)).collect(),
             eps_max: (0..nb).into_par_iter().map(|b| model.eps_p(b)).collect(),
             own_state: touched(vec![0; nb]),
+            own_groups: (0..nb.div_ceil(crate::kernel::OWN_GROUP))
+                .map(|_| AtomicU8::new(0))
+                .collect(),
             // NaN if any entry's is (then no strain is below it and every bar is compared
             // with its own, as the law does).
             eps_p_min: model.table().eps_p.iter().fold(f64::INFINITY, |a, &b| {
@@ -705,6 +714,11 @@ impl Solver {
         let nb = self.secant.len();
         self.own_state =
             crate::pages::collected(nb, (0..nb).map(|b| u8::from(!self.has_undamaged_state(b))));
+        self.own_groups = self
+            .own_state
+            .chunks(crate::kernel::OWN_GROUP)
+            .map(|g| AtomicU8::new(u8::from(g.iter().any(|&o| o != 0))))
+            .collect();
         // A part's halo bars are counted by the parts that own them.
         let own = self.halo_bars..self.secant.len();
         self.damaged = own
@@ -1289,9 +1303,12 @@ impl Solver {
             let mut se = own_se;
             let mut em = own_em;
             let mut own = &mut self.own_state[hb..];
+            // The model's index of the next range's first bar.
+            let mut bar_lo = hb;
             for &(lo, hi) in &parts {
                 let nn = hi - lo;
                 let nb = (bar_start[hi] - bar_start[lo]) as usize;
+                debug_assert_eq!(bar_lo, bar_start[lo] as usize);
                 let (a, r) = std::mem::take(&mut xn).split_at_mut(nn);
                 xn = r;
                 let (b, r) = std::mem::take(&mut v).split_at_mut(nn);
@@ -1313,7 +1330,10 @@ impl Solver {
                     se: d,
                     em: e,
                     own: o,
+                    bar_lo,
+                    groups: &self.own_groups,
                 });
+                bar_lo += nb;
             }
         }
         let ctx = &ctx;
@@ -1613,6 +1633,9 @@ impl Solver {
         self.secant[b] = s.secant;
         self.eps_max[b] = s.eps_max;
         self.own_state[b] = u8::from(!self.has_undamaged_state(b));
+        if self.own_state[b] != 0 {
+            *self.own_groups[b / crate::kernel::OWN_GROUP].get_mut() = 1;
+        }
         let now = (s.is_damaged(&p), s.is_broken(&p));
         if now.0 != was.0 {
             let k = self.damaged.partition_point(|&d| (d as usize) < b);
