@@ -1615,9 +1615,14 @@ mod simd {
                             _mm256_loadu_pd(p.em.as_ptr().add(r)),
                         )
                     };
+                    let mut slow = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em));
+                    if slow != 0 {
+                        // A broken bar stretched further keeps its state and takes `+0 eps`.
+                        slow &= !broken_lanes(&m.table.eps_r, cls, se, em, eps);
+                    }
                     (
                         _mm256_blendv_pd(se, ea, _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero)),
-                        _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em)),
+                        slow,
                     )
                 };
                 let mut force = _mm256_mul_pd(kk, eps);
@@ -1999,6 +2004,37 @@ mod simd {
         }
     }
 
+    /// The lanes (a mask as `_mm256_movemask_pd` gives it) of four bars, with entries `c`,
+    /// secants `se` and largest strains `em`, that are broken and stretched at least as far
+    /// as their largest strain: a broken bar's state as the law leaves it (`em` exactly the
+    /// entry's `eps_r`, the secant `+0`) and `em <= eps < inf`. The law's softening branch
+    /// gives such a bar the force `+0` and leaves its state as it is, with no event
+    /// (`law::soften`, `eval_slow`); the fast path's `secant eps = +0 eps` is `+0` too (`eps`
+    /// positive and finite), so these lanes need not take the branch. (In a run past the peak
+    /// most batches that reach the branch hold a broken bar and nothing else for it: every
+    /// broken bar in tension took it again at every step.)
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    pub(super) fn broken_lanes<C: Entry>(
+        eps_r: &[f64],
+        c: &[C],
+        se: __m256d,
+        em: __m256d,
+        eps: __m256d,
+    ) -> i32 {
+        let at_r = _mm256_cmp_pd::<_CMP_EQ_OQ>(em, gather4(eps_r, c));
+        // The bits of `+0`, not `-0` (which compares equal to it).
+        let plus_zero = _mm256_castsi256_pd(_mm256_cmpeq_epi64(
+            _mm256_castpd_si256(se),
+            _mm256_setzero_si256(),
+        ));
+        let stretched = _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_GE_OQ>(eps, em),
+            _mm256_cmp_pd::<_CMP_LT_OQ>(eps, _mm256_set1_pd(f64::INFINITY)),
+        );
+        _mm256_movemask_pd(_mm256_and_pd(_mm256_and_pd(at_r, plus_zero), stretched))
+    }
+
     /// The softening branch for the lanes of `slow` (bars `g..g + 4` of the model, `r..r + 4`
     /// of the range); the other lanes keep their `force`.
     #[cold]
@@ -2289,6 +2325,75 @@ mod simd {
 #[cfg(test)]
 mod tests {
     use super::{CHUNK, NODE_GROUP, Ring, ring_window_in_chunks};
+
+    /// The vector kernels' shortcut for broken bars (`simd::broken_lanes`) lets a lane skip the
+    /// law's softening branch only where that branch would return `+0` (the bits of the fast
+    /// path's `secant eps`) and leave the bar's state and events as they are: checked lane by
+    /// lane against `eval_slow` on broken and unbroken states, `-0` secants, infinite and NaN
+    /// strains, and strains below the largest.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_broken_lanes_shortcut_skips_only_what_the_law_leaves_unchanged() {
+        use std::arch::x86_64::*;
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let (ea, eps_p, eps_r) = (2.0e6, 1.0e-4, 5.0e-4);
+        let table = [eps_r, 2.0 * eps_r];
+        // (entry, secant, largest strain, strain, whether the shortcut may take it)
+        let cases: [(u32, f64, f64, f64, bool); 12] = [
+            (0, 0.0, eps_r, 6.0e-4, true),
+            (0, 0.0, eps_r, eps_r, true),
+            (1, 0.0, 2.0 * eps_r, 1.0, true),
+            (0, -0.0, eps_r, 6.0e-4, false),
+            (0, 0.0, eps_r, f64::INFINITY, false),
+            (0, 0.0, eps_r, f64::NAN, false),
+            (0, 0.0, eps_r, 4.0e-4, false),
+            (0, 0.0, 3.0e-4, 4.0e-4, false),
+            (0, 1.0e3, eps_r, 6.0e-4, false),
+            (1, 0.0, eps_r, 6.0e-4, false),
+            (0, 0.0, 6.0e-4, 7.0e-4, false),
+            (0, ea, eps_p, 2.0e-4, false),
+        ];
+        for four in cases.chunks(4) {
+            let c: Vec<u32> = four.iter().map(|k| k.0).collect();
+            let v = |f: fn(&(u32, f64, f64, f64, bool)) -> f64| {
+                let a: Vec<f64> = four.iter().map(f).collect();
+                // SAFETY: `a` holds 4 values.
+                unsafe { _mm256_loadu_pd(a.as_ptr()) }
+            };
+            let (se, em, eps) = (v(|k| k.1), v(|k| k.2), v(|k| k.3));
+            // SAFETY: AVX2 is supported (checked above).
+            let mask = unsafe { super::simd::broken_lanes(&table, &c, se, em, eps) };
+            for (q, &(e, se0, em0, eps0, may)) in four.iter().enumerate() {
+                let taken = mask & (1 << q) != 0;
+                assert_eq!(taken, may, "lane {q} of {four:?}");
+                let (mut se1, mut em1) = (se0, em0);
+                let mut events = Vec::new();
+                let f = super::eval_slow(
+                    ea,
+                    &mut se1,
+                    &mut em1,
+                    eps_p,
+                    table[e as usize],
+                    eps0,
+                    0,
+                    &mut events,
+                    crate::law::Softening::Linear,
+                );
+                if taken {
+                    // What the fast path gives and keeps instead (eps > 0: kk is the secant).
+                    assert_eq!(f.to_bits(), (se0 * eps0).to_bits(), "{four:?}");
+                    assert_eq!(f.to_bits(), 0.0f64.to_bits());
+                    assert_eq!(
+                        (se1.to_bits(), em1.to_bits()),
+                        (se0.to_bits(), em0.to_bits())
+                    );
+                    assert!(events.is_empty());
+                }
+            }
+        }
+    }
 
     /// A chain of 100 nodes, bars `(i, i + 1)` and `(i, i + 2)` in order (reach 2; 197 bars,
     /// bars `2 i` and `2 i + 1` from node `i`).
