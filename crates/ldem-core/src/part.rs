@@ -528,10 +528,14 @@ impl Assembly {
         }
         if sample {
             // `Solver::fracture_energy`: chunks of the damaged bars in bar order.
-            let terms: Vec<f64> = parts
-                .iter()
-                .flat_map(|p| p.fracture.iter().copied())
-                .collect();
+            // (One part's terms as they are: no copy of 8 bytes per damaged bar each step.)
+            let terms: std::borrow::Cow<'_, [f64]> = match parts {
+                [one] => std::borrow::Cow::Borrowed(&one.fracture),
+                _ => parts
+                    .iter()
+                    .flat_map(|p| p.fracture.iter().copied())
+                    .collect(),
+            };
             let chunk_sum = |c: &[f64]| {
                 let mut s = 0.0;
                 for &v in c {

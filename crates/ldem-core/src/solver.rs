@@ -1163,7 +1163,10 @@ impl Solver {
             // Each damaged bar's dissipated energy, in chunks on the team (its own term
             // whichever thread computes it).
             let m = &self.model;
-            let mut fracture = vec![0.0; self.damaged.len()];
+            // The buffer of the last sampled step's terms, emptied (kept, so that a step does
+            // not map, fault in and unmap a fresh one: 8 bytes per damaged bar).
+            let mut fracture = std::mem::take(&mut out.fracture);
+            fracture.resize(self.damaged.len(), 0.0);
             let mut chunks: Vec<&mut [f64]> = fracture.chunks_mut(DAMAGED_CHUNK).collect();
             let this = &*self;
             crate::team::for_each_mut(self.team.as_ref(), &mut chunks, |t, chunk| {
