@@ -4,7 +4,7 @@
 
 use ldem_case::{Case, Error, load_case, prepare, resolve_seed};
 use ldem_io::RunDir;
-use ldem_run::{Observer, RunInfo, RunOptions, RunResult, Step};
+use ldem_run::{BarEvents, Observer, RunInfo, RunOptions, RunResult, Step};
 use pyo3::exceptions::{PyKeyError, PyKeyboardInterrupt, PyOSError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
@@ -435,6 +435,14 @@ impl Observer for Watch<'_> {
         if let Some(d) = &mut self.dir {
             d.decimate(every);
         }
+    }
+    fn bar_events(&mut self, events: &BarEvents<'_>) {
+        if let Some(d) = &mut self.dir {
+            d.bar_events(events);
+        }
+    }
+    fn wants_bar_events(&self) -> bool {
+        self.dir.as_ref().is_some_and(|d| d.wants_bar_events())
     }
 }
 

@@ -118,6 +118,24 @@ def test_out_writes_the_commands_run_directory(tmp_path: Path, cli_run: Path) ->
     ldem.run(small_case(), out=out, force=True)
 
 
+def test_out_writes_the_commands_events(tmp_path: Path, ldem_bin: Path) -> None:
+    # With output.events, the run directory's events.csv (every bar's peak and break) is the
+    # command's, byte for byte.
+    from conftest import ldem_cmd, sets
+
+    cli = tmp_path / "cli"
+    r = ldem_cmd(ldem_bin, "run", "--quiet", "--threads", "1", "--out", str(cli),
+                 *sets(SMALL + ["output.events=true"]))
+    assert r.returncode == 0, r.stderr
+    case = small_case()
+    case.set("output.events", True)
+    out = tmp_path / "py"
+    ldem.run(case, threads=1, out=out)
+    events = (cli / "events.csv").read_bytes()
+    assert events.count(b"\n") > 10, "the small case must break bars"
+    assert (out / "events.csv").read_bytes() == events
+
+
 def test_to_pandas(py_run: ldem.Run) -> None:
     try:
         import pandas  # noqa: F401

@@ -321,6 +321,10 @@ impl Progress {
 }
 
 impl Observer for Progress {
+    fn wants_bar_events(&self) -> bool {
+        false
+    }
+
     fn started(&mut self, info: &RunInfo) {
         let planned = info.planned_steps;
         self.planned_steps = planned;

@@ -347,6 +347,9 @@ struct RealizationDir {
 }
 
 impl Observer for RealizationDir {
+    fn wants_bar_events(&self) -> bool {
+        false
+    }
     fn started(&mut self, info: &RunInfo) {
         self.dir.started(info)
     }

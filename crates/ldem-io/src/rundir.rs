@@ -578,6 +578,10 @@ fn write_piece_into(dir: &Path, piece: &ldem_run::Piece<'_>) -> Result<String, S
 }
 
 impl Observer for PartDir {
+    fn wants_bar_events(&self) -> bool {
+        false
+    }
+
     fn write_piece(&mut self, piece: &ldem_run::Piece<'_>) -> Option<Result<String, String>> {
         Some(write_piece_into(&self.dir, piece))
     }
@@ -734,6 +738,10 @@ impl Observer for RunDir {
             }
         }
         self.error.is_none()
+    }
+
+    fn wants_bar_events(&self) -> bool {
+        self.events.is_some()
     }
 
     fn bar_events(&mut self, events: &BarEvents<'_>) {

@@ -131,6 +131,12 @@ pub trait Observer {
     fn decimate(&mut self, _every: u64) {}
     /// Bars reached their peak or broke during a step.
     fn bar_events(&mut self, _events: &BarEvents<'_>) {}
+    /// Whether [`Observer::bar_events`] uses the events: a whole run works out their places
+    /// ([`BarEvents::places`], a law evaluation per event) and calls it only when some
+    /// observer says so. `true` unless an observer says otherwise.
+    fn wants_bar_events(&self) -> bool {
+        true
+    }
     /// A run in parts, part 0's observer, before [`Observer::step`] at step `steps`: whether
     /// it checkpoints then. If so every part saves its share ([`Observer::save_part`]) and
     /// the step gets the files ([`Step::saved`]).
@@ -195,7 +201,11 @@ pub struct BarEvents<'a> {
 }
 
 /// No observer.
-impl Observer for () {}
+impl Observer for () {
+    fn wants_bar_events(&self) -> bool {
+        false
+    }
+}
 
 impl<O: Observer + ?Sized> Observer for &mut O {
     fn started(&mut self, info: &RunInfo) {
@@ -215,6 +225,9 @@ impl<O: Observer + ?Sized> Observer for &mut O {
     }
     fn bar_events(&mut self, events: &BarEvents<'_>) {
         (**self).bar_events(events)
+    }
+    fn wants_bar_events(&self) -> bool {
+        (**self).wants_bar_events()
     }
     fn checkpoint_due(&mut self, steps: u64, stopping: bool, state: &RunState) -> bool {
         (**self).checkpoint_due(steps, stopping, state)
@@ -272,6 +285,9 @@ impl<A: Observer, B: Observer> Observer for (A, B) {
     fn bar_events(&mut self, events: &BarEvents<'_>) {
         self.0.bar_events(events);
         self.1.bar_events(events);
+    }
+    fn wants_bar_events(&self) -> bool {
+        self.0.wants_bar_events() || self.1.wants_bar_events()
     }
     fn checkpoint_due(&mut self, steps: u64, stopping: bool, state: &RunState) -> bool {
         let a = self.0.checkpoint_due(steps, stopping, state);
@@ -597,6 +613,9 @@ impl<O: Observer> Monitor for Loop<'_, O> {
     }
 
     fn bar_events(&mut self, step: u64, time: f64, events: &[BarEvent], solver: &Solver) {
+        if !self.observer.wants_bar_events() {
+            return;
+        }
         let places: Vec<EventPlace> = events
             .iter()
             .map(|e| solver.event_place(e.bar as usize, e.kind))
