@@ -1561,6 +1561,8 @@ mod simd {
         // address stays in a register across the loop's stores.
         let tep = &m.table.eps_p[..];
         let eps_p_min = _mm256_set1_pd(ctx.eps_p_min);
+        // The law's linear softening, which `softening_lanes` evaluates in lanes.
+        let linear = matches!(m.softening, crate::law::Softening::Linear);
         // No bar of the chunk holds a state of its own (its groups say so): their flags are
         // not read. (A bar takes one only in its own evaluation, after its flag was read.)
         let undamaged = groups_undamaged(p.groups, g0, g0 + nv);
@@ -1592,18 +1594,21 @@ mod simd {
                 } else {
                     unsafe { p.own.as_ptr().add(r).cast::<[u8; B4]>().read_unaligned() }
                 };
-                let (kk, slow) = if u32::from_ne_bytes(own) == 0 {
+                // `soft`: the lanes that stay on the linear softening line (below), their
+                // forces, new secants and states' vectors.
+                let (kk, slow, soft) = if u32::from_ne_bytes(own) == 0 {
                     // Every lane below the table's smallest eps_p is below its own eps_max: the
                     // fast path in every lane, with neither a gather nor a second comparison
                     // (`eps < eps_p_min` is false for NaN, which takes the comparison below).
                     let below = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(eps, eps_p_min));
                     if below == 0b1111 {
-                        (ea, 0)
+                        (ea, 0, None)
                     } else {
                         let em = gather4(tep, cls);
                         (
                             ea,
                             _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em)),
+                            None,
                         )
                     }
                 } else {
@@ -1616,16 +1621,44 @@ mod simd {
                         )
                     };
                     let mut slow = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em));
+                    let mut soft = None;
                     if slow != 0 {
                         // A broken bar stretched further keeps its state and takes `+0 eps`.
                         slow &= !broken_lanes(&m.table.eps_r, cls, se, em, eps);
+                        // A damaged bar stretched further along the linear softening line,
+                        // without breaking, in its lane.
+                        if slow != 0 && linear {
+                            let (lanes, f, sec) =
+                                softening_lanes(ea, tep, &m.table.eps_r, cls, em, eps);
+                            let mask = _mm256_movemask_pd(lanes);
+                            if mask != 0 {
+                                slow &= !mask;
+                                soft = Some((lanes, f, sec, se, em));
+                            }
+                        }
                     }
                     (
                         _mm256_blendv_pd(se, ea, _mm256_cmp_pd::<_CMP_LT_OQ>(eps, zero)),
                         slow,
+                        soft,
                     )
                 };
                 let mut force = _mm256_mul_pd(kk, eps);
+                if let Some((lanes, f, sec, se, em)) = soft {
+                    force = _mm256_blendv_pd(force, f, lanes);
+                    // SAFETY: `r + 4 <= b0 + nv`, within `se` and `em` (asserted before the
+                    // loop): 32 writable bytes each. The other lanes keep what they held.
+                    unsafe {
+                        _mm256_storeu_pd(
+                            p.se.as_mut_ptr().add(r),
+                            _mm256_blendv_pd(se, sec, lanes),
+                        );
+                        _mm256_storeu_pd(
+                            p.em.as_mut_ptr().add(r),
+                            _mm256_blendv_pd(em, eps, lanes),
+                        );
+                    }
+                }
                 if slow != 0 {
                     force = soften_lanes(ctx, p, out, g, r, slow, eps, force);
                 }
@@ -2035,6 +2068,41 @@ mod simd {
         _mm256_movemask_pd(_mm256_and_pd(_mm256_and_pd(at_r, plus_zero), stretched))
     }
 
+    /// The lanes (all ones where it holds) of four bars with entries `c`, `EA` `ea` and largest
+    /// strains `em`, at strains `eps`, that are damaged and not broken (`eps_p < em < eps_r`)
+    /// and stay so while stretched further (`em <= eps < eps_r`, so not NaN), with the law's
+    /// linear softening: for them `law::soften` gives the force `f = EA eps_p (eps_r - eps) /
+    /// (eps_r - eps_p)`, the secant `f / eps` and `eps_max = eps`, and `eval_slow` no event
+    /// (the bar was damaged already and does not break). Returns the lanes and, in every
+    /// lane, those operations in that order: the force and the secant.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    pub(super) fn softening_lanes<C: Entry>(
+        ea: __m256d,
+        eps_p: &[f64],
+        eps_r: &[f64],
+        c: &[C],
+        em: __m256d,
+        eps: __m256d,
+    ) -> (__m256d, __m256d, __m256d) {
+        let (ep, er) = (gather4(eps_p, c), gather4(eps_r, c));
+        let lanes = _mm256_and_pd(
+            _mm256_and_pd(
+                _mm256_cmp_pd::<_CMP_GT_OQ>(em, ep),
+                _mm256_cmp_pd::<_CMP_LT_OQ>(em, er),
+            ),
+            _mm256_and_pd(
+                _mm256_cmp_pd::<_CMP_GE_OQ>(eps, em),
+                _mm256_cmp_pd::<_CMP_LT_OQ>(eps, er),
+            ),
+        );
+        let f = _mm256_div_pd(
+            _mm256_mul_pd(_mm256_mul_pd(ea, ep), _mm256_sub_pd(er, eps)),
+            _mm256_sub_pd(er, ep),
+        );
+        (lanes, f, _mm256_div_pd(f, eps))
+    }
+
     /// The softening branch for the lanes of `slow` (bars `g..g + 4` of the model, `r..r + 4`
     /// of the range); the other lanes keep their `force`.
     #[cold]
@@ -2325,6 +2393,81 @@ mod simd {
 #[cfg(test)]
 mod tests {
     use super::{CHUNK, NODE_GROUP, Ring, ring_window_in_chunks};
+
+    /// The vector kernels' linear softening in lanes (`simd::softening_lanes`) takes only bars
+    /// that `eval_slow` moves along the softening line without an event, and gives each the
+    /// force, secant and largest strain of `eval_slow`, bit for bit.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_softening_lanes_give_the_laws_bits_where_they_apply() {
+        use std::arch::x86_64::*;
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let (eps_p, eps_r) = ([1.0e-4, 1.3e-4], [5.0e-4, 9.1e-4]);
+        let ea = [2.0e6, 3.7e6];
+        // (entry, largest strain, strain, whether the lanes take it)
+        type Case = (u32, f64, f64, bool);
+        let cases: [Case; 12] = [
+            (0, 2.0e-4, 2.5e-4, true),
+            (0, 2.0e-4, 2.0e-4, true),
+            (1, 3.3e-4, 8.9e-4, true),
+            (1, 1.31e-4, 1.7e-4, true),
+            (0, 1.0e-4, 2.0e-4, false),
+            (0, 2.0e-4, 5.0e-4, false),
+            (0, 2.0e-4, 6.0e-4, false),
+            (0, 5.0e-4, 6.0e-4, false),
+            (0, 2.0e-4, 1.5e-4, false),
+            (0, 2.0e-4, f64::NAN, false),
+            (0, 2.0e-4, f64::INFINITY, false),
+            (1, 2.0e-4, -1.0e-4, false),
+        ];
+        for four in cases.chunks(4) {
+            let c: Vec<u32> = four.iter().map(|k| k.0).collect();
+            let v = |f: &dyn Fn(&Case) -> f64| {
+                let a: Vec<f64> = four.iter().map(f).collect();
+                // SAFETY: `a` holds 4 values.
+                unsafe { _mm256_loadu_pd(a.as_ptr()) }
+            };
+            let (eav, em, eps) = (v(&|k| ea[k.0 as usize]), v(&|k| k.1), v(&|k| k.2));
+            let lane = |x: __m256d| {
+                let mut a = [0.0; 4];
+                // SAFETY: `a` is 32 writable bytes.
+                unsafe { _mm256_storeu_pd(a.as_mut_ptr(), x) };
+                a
+            };
+            // SAFETY: AVX2 is supported (checked above).
+            let (lanes, f, sec) =
+                unsafe { super::simd::softening_lanes(eav, &eps_p, &eps_r, &c, em, eps) };
+            let (taken, f, sec) = (lane(lanes), lane(f), lane(sec));
+            for (q, &(e, em0, eps0, may)) in four.iter().enumerate() {
+                assert_eq!(taken[q].to_bits() != 0, may, "lane {q} of {four:?}");
+                if !may {
+                    continue;
+                }
+                let e = e as usize;
+                // A damaged bar: its secant is what the softening line gave it at `em0`.
+                let mut se1 = ea[e] * eps_p[e] * (eps_r[e] - em0) / (eps_r[e] - eps_p[e]) / em0;
+                let mut em1 = em0;
+                let mut events = Vec::new();
+                let f0 = super::eval_slow(
+                    ea[e],
+                    &mut se1,
+                    &mut em1,
+                    eps_p[e],
+                    eps_r[e],
+                    eps0,
+                    0,
+                    &mut events,
+                    crate::law::Softening::Linear,
+                );
+                assert_eq!(f[q].to_bits(), f0.to_bits(), "{four:?}");
+                assert_eq!(sec[q].to_bits(), se1.to_bits());
+                assert_eq!(eps0.to_bits(), em1.to_bits());
+                assert!(events.is_empty());
+            }
+        }
+    }
 
     /// The vector kernels' shortcut for broken bars (`simd::broken_lanes`) lets a lane skip the
     /// law's softening branch only where that branch would return `+0` (the bits of the fast
