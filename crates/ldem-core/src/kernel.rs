@@ -1623,13 +1623,14 @@ mod simd {
                     let mut slow = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em));
                     let mut soft = None;
                     if slow != 0 {
+                        // The entries' `eps_r`, for both tests below.
+                        let er = gather4(&m.table.eps_r, cls);
                         // A broken bar stretched further keeps its state and takes `+0 eps`.
-                        slow &= !broken_lanes(&m.table.eps_r, cls, se, em, eps);
+                        slow &= !broken_lanes(er, se, em, eps);
                         // A damaged bar stretched further along the linear softening line,
                         // without breaking, in its lane.
                         if slow != 0 && linear {
-                            let (lanes, f, sec) =
-                                softening_lanes(ea, tep, &m.table.eps_r, cls, em, eps);
+                            let (lanes, f, sec) = softening_lanes(ea, tep, er, cls, em, eps);
                             let mask = _mm256_movemask_pd(lanes);
                             if mask != 0 {
                                 slow &= !mask;
@@ -2037,8 +2038,8 @@ mod simd {
         }
     }
 
-    /// The lanes (a mask as `_mm256_movemask_pd` gives it) of four bars, with entries `c`,
-    /// secants `se` and largest strains `em`, that are broken and stretched at least as far
+    /// The lanes (a mask as `_mm256_movemask_pd` gives it) of four bars, with their entries'
+    /// `eps_r` `er`, secants `se` and largest strains `em`, that are broken and stretched at least as far
     /// as their largest strain: a broken bar's state as the law leaves it (`em` exactly the
     /// entry's `eps_r`, the secant `+0`) and `em <= eps < inf`. The law's softening branch
     /// gives such a bar the force `+0` and leaves its state as it is, with no event
@@ -2048,14 +2049,8 @@ mod simd {
     /// broken bar in tension took it again at every step.)
     #[inline]
     #[target_feature(enable = "avx2")]
-    pub(super) fn broken_lanes<C: Entry>(
-        eps_r: &[f64],
-        c: &[C],
-        se: __m256d,
-        em: __m256d,
-        eps: __m256d,
-    ) -> i32 {
-        let at_r = _mm256_cmp_pd::<_CMP_EQ_OQ>(em, gather4(eps_r, c));
+    pub(super) fn broken_lanes(er: __m256d, se: __m256d, em: __m256d, eps: __m256d) -> i32 {
+        let at_r = _mm256_cmp_pd::<_CMP_EQ_OQ>(em, er);
         // The bits of `+0`, not `-0` (which compares equal to it).
         let plus_zero = _mm256_castsi256_pd(_mm256_cmpeq_epi64(
             _mm256_castpd_si256(se),
@@ -2068,8 +2063,8 @@ mod simd {
         _mm256_movemask_pd(_mm256_and_pd(_mm256_and_pd(at_r, plus_zero), stretched))
     }
 
-    /// The lanes (all ones where it holds) of four bars with entries `c`, `EA` `ea` and largest
-    /// strains `em`, at strains `eps`, that are damaged and not broken (`eps_p < em < eps_r`)
+    /// The lanes (all ones where it holds) of four bars with entries `c`, `EA` `ea`, `eps_r`
+    /// `er` and largest strains `em`, at strains `eps`, that are damaged and not broken (`eps_p < em < eps_r`)
     /// and stay so while stretched further (`em <= eps < eps_r`, so not NaN), with the law's
     /// linear softening: for them `law::soften` gives the force `f = EA eps_p (eps_r - eps) /
     /// (eps_r - eps_p)`, the secant `f / eps` and `eps_max = eps`, and `eval_slow` no event
@@ -2080,12 +2075,12 @@ mod simd {
     pub(super) fn softening_lanes<C: Entry>(
         ea: __m256d,
         eps_p: &[f64],
-        eps_r: &[f64],
+        er: __m256d,
         c: &[C],
         em: __m256d,
         eps: __m256d,
     ) -> (__m256d, __m256d, __m256d) {
-        let (ep, er) = (gather4(eps_p, c), gather4(eps_r, c));
+        let ep = gather4(eps_p, c);
         let lanes = _mm256_and_pd(
             _mm256_and_pd(
                 _mm256_cmp_pd::<_CMP_GT_OQ>(em, ep),
@@ -2430,6 +2425,7 @@ mod tests {
                 unsafe { _mm256_loadu_pd(a.as_ptr()) }
             };
             let (eav, em, eps) = (v(&|k| ea[k.0 as usize]), v(&|k| k.1), v(&|k| k.2));
+            let er = v(&|k| eps_r[k.0 as usize]);
             let lane = |x: __m256d| {
                 let mut a = [0.0; 4];
                 // SAFETY: `a` is 32 writable bytes.
@@ -2438,7 +2434,7 @@ mod tests {
             };
             // SAFETY: AVX2 is supported (checked above).
             let (lanes, f, sec) =
-                unsafe { super::simd::softening_lanes(eav, &eps_p, &eps_r, &c, em, eps) };
+                unsafe { super::simd::softening_lanes(eav, &eps_p, er, &c, em, eps) };
             let (taken, f, sec) = (lane(lanes), lane(f), lane(sec));
             for (q, &(e, em0, eps0, may)) in four.iter().enumerate() {
                 assert_eq!(taken[q].to_bits() != 0, may, "lane {q} of {four:?}");
@@ -2506,8 +2502,10 @@ mod tests {
                 unsafe { _mm256_loadu_pd(a.as_ptr()) }
             };
             let (se, em, eps) = (v(|k| k.1), v(|k| k.2), v(|k| k.3));
-            // SAFETY: AVX2 is supported (checked above).
-            let mask = unsafe { super::simd::broken_lanes(&table, &c, se, em, eps) };
+            let er: Vec<f64> = c.iter().map(|&e| table[e as usize]).collect();
+            // SAFETY: AVX2 is supported (checked above); `er` holds 4 values.
+            let mask =
+                unsafe { super::simd::broken_lanes(_mm256_loadu_pd(er.as_ptr()), se, em, eps) };
             for (q, &(e, se0, em0, eps0, may)) in four.iter().enumerate() {
                 let taken = mask & (1 << q) != 0;
                 assert_eq!(taken, may, "lane {q} of {four:?}");

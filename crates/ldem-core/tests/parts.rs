@@ -23,23 +23,10 @@ fn bits(r: &StepReport) -> String {
 }
 
 /// Steps `model` in the parts `ranges` on threads (each part's steps on `threads` worker
-/// threads), sampling every `every` steps: every part's reports, and the parts' solvers.
-fn in_parts(
-    model: &Model,
-    setup: &TensionSetup,
-    dt: f64,
-    ranges: &[(usize, usize)],
-    threads: usize,
-    steps: usize,
-    every: usize,
-) -> Vec<(Vec<StepReport>, Distributed<Channels>)> {
-    in_parts_compact(model, setup, dt, ranges, threads, steps, every, None)
-}
-
-/// [`in_parts`], each part's solver reading the compact streams as `compact` asks
-/// (`Solver::set_compact`).
+/// threads, its solver reading the compact streams as `compact` asks, `Solver::set_compact`),
+/// sampling every `every` steps: every part's reports, and the parts' solvers.
 #[allow(clippy::too_many_arguments)]
-fn in_parts_compact(
+fn in_parts(
     model: &Model,
     setup: &TensionSetup,
     dt: f64,
@@ -98,7 +85,7 @@ fn a_lattice_in_parts_steps_as_the_whole_bit_for_bit() {
     ]);
     for (s, ranges) in splits.iter().enumerate() {
         let threads = 1 + s % 2;
-        let got = in_parts(&model, &setup, dt, ranges, threads, steps, every);
+        let got = in_parts(&model, &setup, dt, ranges, threads, steps, every, None);
         for (k, (reports, d)) in got.iter().enumerate() {
             for (n, (a, b)) in reports.iter().zip(&want).enumerate() {
                 assert_eq!(
@@ -153,7 +140,7 @@ fn a_homogeneous_lattice_in_parts_on_the_compact_streams_steps_as_the_whole_bit_
     );
     for p in [2, 3] {
         let ranges = part::split(&model, p).unwrap();
-        let got = in_parts_compact(&model, &setup, dt, &ranges, 2, steps, every, Some(true));
+        let got = in_parts(&model, &setup, dt, &ranges, 2, steps, every, Some(true));
         for (k, (reports, d)) in got.iter().enumerate() {
             // Where the CPU runs a vector kernel, every part read the compact streams.
             assert_eq!(
