@@ -1694,8 +1694,15 @@ mod simd {
                     .chunks_exact(B4)
                     .zip(len[q * B4..stop * B4].chunks_exact(B4))
                     .zip(frc[q * B4..stop * B4].chunks_exact_mut(B4));
-                for (t, ((c4, l4), f4)) in run.enumerate() {
-                    a2_batch!(q + t, c4, l4, f4, false, undamaged);
+                // As below, a loop of its own for a chunk of undamaged bars.
+                if undamaged {
+                    for (t, ((c4, l4), f4)) in run.enumerate() {
+                        a2_batch!(q + t, c4, l4, f4, false, true);
+                    }
+                } else {
+                    for (t, ((c4, l4), f4)) in run.enumerate() {
+                        a2_batch!(q + t, c4, l4, f4, false, false);
+                    }
                 }
                 if stop < nb {
                     let k = stop * B4;
