@@ -1560,6 +1560,9 @@ mod simd {
         // A2: strain and law. The table's `eps_p` as a slice of its own, so that its
         // address stays in a register across the loop's stores.
         let tep = &m.table.eps_p[..];
+        // And the table's `(l0, EA)` pairs likewise (their address was reloaded from the model
+        // at every batch).
+        let tpairs = &m.table.l0_ea[..];
         let eps_p_min = _mm256_set1_pd(ctx.eps_p_min);
         // The law's linear softening, which `softening_lanes` evaluates in lanes.
         let linear = matches!(m.softening, crate::law::Softening::Linear);
@@ -1582,7 +1585,7 @@ mod simd {
                 let k = $q * B4;
                 let (g, r) = (g0 + k, b0 + k);
                 let l = load4(lq);
-                let (l0, ea) = gather_pairs(&m.table.l0_ea, cls);
+                let (l0, ea) = gather_pairs(tpairs, cls);
                 let eps = _mm256_div_pd(_mm256_sub_pd(l, l0), l0);
                 // Fast path `eps < eps_max`: (eps < 0 ? EA : secant) * eps; every other lane (NaN
                 // too, as in the law) takes the softening branch. Four bars in their undamaged
@@ -1604,7 +1607,11 @@ mod simd {
                     if below == 0b1111 {
                         (ea, 0, None)
                     } else {
-                        let em = gather4(tep, cls);
+                        // The classes read again (`black_box`: the same values): reusing the
+                        // indices loaded for `(l0, EA)` kept each class in two registers, an
+                        // unscaled copy for this path beside the scaled one, a `mov` per bar
+                        // on the fast path (36.7 against 37.7 instructions per bar-step).
+                        let em = gather4(tep, std::hint::black_box(cls));
                         (
                             ea,
                             _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLT_UQ>(eps, em)),
