@@ -1767,13 +1767,15 @@ mod simd {
             ];
             let i0 = e4[0][0] as usize;
             let one_first = i0 == sum.cur && e4[B4 - 1][0] as usize == i0;
-            if one_first {
-                // The four bars' first end is the one held (the bars are sorted by it): its
-                // sum takes them in bar order, each second end (none of them `i0`) its own.
-                sum.acc = _mm256_sub_pd(
-                    _mm256_sub_pd(_mm256_sub_pd(_mm256_sub_pd(sum.acc, nf[0]), nf[1]), nf[2]),
-                    nf[3],
-                );
+            // The four bars' first end is the one held (the bars are sorted by it): its sum
+            // takes them in bar order, each second end (none of them `i0`) its own.
+            macro_rules! held {
+                ($acc:expr) => {
+                    _mm256_sub_pd(
+                        _mm256_sub_pd(_mm256_sub_pd(_mm256_sub_pd($acc, nf[0]), nf[1]), nf[2]),
+                        nf[3],
+                    )
+                };
             }
             if IN_RANGE {
                 // Each second end's slot from its offset (A1).
@@ -1783,6 +1785,11 @@ mod simd {
                         // with `IN_RANGE`).
                         unsafe { EndSum::second_at(p, o[1] as usize, nf) };
                     }
+                    // The held sum after the second ends (other slots, so the same bits in
+                    // either order): the batch then ends with other instructions than the
+                    // path below, which the compiler merged it into (a jump and a copy more
+                    // per batch).
+                    sum.acc = held!(sum.acc);
                 } else {
                     for ((&[i, _], o), nf) in e4.iter().zip(ro).zip(nf) {
                         // SAFETY: as just above.
@@ -1790,6 +1797,7 @@ mod simd {
                     }
                 }
             } else if one_first {
+                sum.acc = held!(sum.acc);
                 for (&[_, j], nf) in e4.iter().zip(nf) {
                     EndSum::second_neg::<IN_RANGE>(p, j as usize, nf);
                 }
