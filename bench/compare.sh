@@ -10,8 +10,11 @@
 #                                       instead of building target/release/ldem; TRIAD_MIB
 #                                       for ldem bench --triad-mib)
 # Prints every run, then per count: the median bar-steps/s of each, ldem's over LAMMPS's, peak
-# bytes per bar (ldem bench: the process's peak RSS; LAMMPS: summed over its MPI ranks) and
-# the fraction of the memory roofline `ldem bench` reaches (docs/performance.md).
+# bytes per bar (ldem bench: the process's peak RSS; LAMMPS: summed over its MPI ranks), the
+# fraction of the memory roofline `ldem bench` reaches (docs/performance.md), and the paired
+# ratios: the median over the rounds of each round's ldem bench (run) over the LAMMPS run of
+# the same round, minutes apart, which a machine whose load changes from round to round moves
+# less than the ratio of the medians.
 set -euo pipefail
 HERE=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 ROOT=$(cd "$HERE/.." && pwd)
@@ -64,10 +67,18 @@ rows = [l.strip().split(',') for l in open(sys.argv[1]) if l.strip()]
 def med(prog, n, col=3):
     v = [float(r[col]) for r in rows if r[0] == prog and r[1] == n and r[col]]
     return st.median(v) if v else float('nan')
+def paired(prog, n):
+    # Each round's ldem figure over the LAMMPS figure of the same round.
+    by = lambda q: {r[2]: float(r[3]) for r in rows if r[0] == q and r[1] == n and r[3]}
+    a, p = by(prog), by("lammps")
+    v = [a[r] / p[r] for r in a if r in p and p[r] > 0]
+    return st.median(v) if v else float('nan')
 print("count,bench_median,run_median,lammps_median,bench_over_lammps,run_over_lammps,"
-      "bench_bytes_per_bar,lammps_bytes_per_bar,bench_roofline_fraction")
+      "bench_bytes_per_bar,lammps_bytes_per_bar,bench_roofline_fraction,"
+      "bench_over_lammps_paired,run_over_lammps_paired")
 for n in ("1", "2"):
     b, u, p = med("bench", n), med("run", n), med("lammps", n)
     print(f"{n},{b:.4g},{u:.4g},{p:.4g},{b / p:.2f},{u / p:.2f},"
-          f"{med('bench', n, 4):.0f},{med('lammps', n, 4):.0f},{med('roofline', n):.3f}")
+          f"{med('bench', n, 4):.0f},{med('lammps', n, 4):.0f},{med('roofline', n):.3f},"
+          f"{paired('bench', n):.2f},{paired('run', n):.2f}")
 PY
