@@ -396,6 +396,8 @@ pub struct Solver {
 /// Damaged bars per chunk of the sampled fracture energy: each chunk summed in bar order (in
 /// parallel), the chunks' sums added in order.
 pub const DAMAGED_CHUNK: usize = 4096;
+/// How many damaged bars ahead the fracture terms' pass asks for a bar's entry and state.
+const FRACTURE_AHEAD: usize = 64;
 
 /// Nodes per block: the unit of the kinetic-energy sums and of the split between threads.
 pub const NODE_BLOCK: usize = 1024;
@@ -914,6 +916,25 @@ impl Solver {
         }
     }
 
+    /// Asks the caches for bar `b`'s entry index and state (`bar_state`, `Model::params`),
+    /// which a pass over scattered bars reads later; nothing is read or changed.
+    #[inline(always)]
+    fn prefetch_bar_state(&self, b: usize) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+            // SAFETY: SSE, which `_mm_prefetch` needs, is part of every x86_64 CPU; a
+            // prefetch is a hint that reads nothing, whatever the address (`wrapping_add`).
+            unsafe {
+                _mm_prefetch::<_MM_HINT_T0>(self.model.class.as_ptr().wrapping_add(b).cast());
+                _mm_prefetch::<_MM_HINT_T0>(self.secant.as_ptr().wrapping_add(b).cast());
+                _mm_prefetch::<_MM_HINT_T0>(self.eps_max.as_ptr().wrapping_add(b).cast());
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = b;
+    }
+
     /// Bar state of bar `b`.
     pub fn bar_state(&self, b: usize) -> BarState {
         BarState {
@@ -1171,7 +1192,13 @@ impl Solver {
             let this = &*self;
             crate::team::for_each_mut(self.team.as_ref(), &mut chunks, |t, chunk| {
                 let bars = &this.damaged[t * DAMAGED_CHUNK..];
-                for (v, &b) in chunk.iter_mut().zip(bars) {
+                for (k, (v, &b)) in chunk.iter_mut().zip(bars).enumerate() {
+                    // The damaged bars lie apart (about one in ten of a broken body's bars):
+                    // each term's entry and state are loads from memory, which the loads
+                    // of the bars some terms ahead overlap.
+                    if let Some(&a) = bars.get(k + FRACTURE_AHEAD) {
+                        this.prefetch_bar_state(a as usize);
+                    }
                     let b = b as usize;
                     *v = law::dissipated(&m.params(b), &this.bar_state(b), m.l0(b));
                 }
