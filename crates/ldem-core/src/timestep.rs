@@ -249,6 +249,11 @@ pub(crate) trait Spread {
     /// After the rows of the second ends: `w` of the halo bars go back to the parts that own
     /// their first end, and those of the own bars whose second end another part owns come in.
     fn backward(&mut self, w: &[AtomicU32]);
+    /// Whether this is one whole model (no other part to exchange with): its two passes of
+    /// an iteration can then be one ([`rows`] with `BOTH`).
+    fn is_whole(&self) -> bool {
+        false
+    }
 }
 
 /// One model, all its nodes: nothing to exchange.
@@ -263,6 +268,9 @@ impl Spread for Whole {
     }
     fn forward(&mut self, _: &[AtomicU32]) {}
     fn backward(&mut self, _: &[AtomicU32]) {}
+    fn is_whole(&self) -> bool {
+        true
+    }
 }
 
 /// [`bar_gershgorin`] of a model whose bars are grouped by their first end, every bar's ends
@@ -312,7 +320,22 @@ fn bar_gershgorin_grouped(
     // Per bar: the row sum of its first end (rounded up), then `(|G| u)_a` (rounded).
     let w: Vec<AtomicU32> = (0..nb).map(|_| AtomicU32::new(0)).collect();
     let (first, last) = spread.nodes();
-    let blocks = ends.blocks_in(first, last);
+    // The one-pass route's blocks (a whole lattice): at least eight times the bars' reach (the
+    // largest `j - i`, about a plane of nodes), so that few bars reach from one block into an
+    // earlier one (those wait in a list, 16 bytes each, until every block is done: about one
+    // in twenty; blocks of 2,048 nodes listed most of them at 4.5 M bars and more).
+    let whole = spread.is_whole();
+    let blocks = if whole {
+        let reach = model
+            .ends
+            .par_iter()
+            .map(|e| e[1].saturating_sub(e[0]) as usize)
+            .max()
+            .unwrap_or(0);
+        NodeEnds::blocks_of(first, last, reach.saturating_mul(8).max(2048))
+    } else {
+        ends.blocks_in(first, last)
+    };
     let mut best = f64::INFINITY;
     for it in 0..=iterations {
         let rows = Rows {
@@ -323,16 +346,44 @@ fn bar_gershgorin_grouped(
             inv_scale: 1.0 / scale,
             sqrt_k: &sqrt_k,
         };
-        blocks.par_iter().for_each(|&(first, last)| {
-            rows_dispatch::<true>(&rows, first, last);
-        });
-        spread.forward(&w);
-        // (|G| u)_a = sqrt(k_a) (both ends' sums); the bound is the largest ratio to u_a.
-        // Each bar's is computed at its second end, by one part.
-        let (ratio, top) = blocks
-            .par_iter()
-            .map(|&(first, last)| rows_dispatch::<false>(&rows, first, last))
-            .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)));
+        let (ratio, top) = if whole {
+            // One pass: each node's rows of both kinds from one gathering of its bars; a
+            // bar's `(|G| u)_a` where its second end is summed if its first end's row is
+            // already in `w` (the same block, summed before in node order), else once every
+            // block is done. The same values from the same inputs as the two passes below.
+            let (ratio, top, late) = blocks
+                .par_iter()
+                .map(|&(first, last)| {
+                    let mut late = Vec::new();
+                    let (r, t) = rows_dispatch::<false, true>(&rows, first, last, &mut late);
+                    (r, t, vec![late])
+                })
+                .reduce(
+                    || (0.0, 0.0, Vec::new()),
+                    |mut a, b| {
+                        a.2.extend(b.2);
+                        (a.0.max(b.0), a.1.max(b.1), a.2)
+                    },
+                );
+            let (r2, t2) = late
+                .par_iter()
+                .map(|late| rows.second_end_all(late))
+                .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)));
+            (ratio.max(r2), top.max(t2))
+        } else {
+            blocks.par_iter().for_each(|&(first, last)| {
+                rows_dispatch::<true, false>(&rows, first, last, &mut Vec::new());
+            });
+            spread.forward(&w);
+            // (|G| u)_a = sqrt(k_a) (both ends' sums); the bound is the largest ratio to u_a.
+            // Each bar's is computed at its second end, by one part.
+            blocks
+                .par_iter()
+                .map(|&(first, last)| {
+                    rows_dispatch::<false, false>(&rows, first, last, &mut Vec::new())
+                })
+                .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)))
+        };
         let (ratio, top) = match spread.max(vec![ratio, top])[..] {
             [r, t] => (r, t),
             _ => (ratio, top),
@@ -470,10 +521,14 @@ impl NodeEnds {
     /// The nodes `first..last` in ranges of `BLOCK` nodes: the unit of parallel work. Every
     /// value depends only on its node, so the result is the same for any number of threads.
     fn blocks_in(&self, first: usize, last: usize) -> Vec<(usize, usize)> {
-        const BLOCK: usize = 2048;
+        Self::blocks_of(first, last, 2048)
+    }
+
+    /// The nodes `first..last` in ranges of `size` nodes.
+    fn blocks_of(first: usize, last: usize, size: usize) -> Vec<(usize, usize)> {
         (first..last)
-            .step_by(BLOCK)
-            .map(|c| (c, (c + BLOCK).min(last)))
+            .step_by(size)
+            .map(|c| (c, (c + size).min(last)))
             .collect()
     }
 
@@ -533,19 +588,52 @@ const ROW_LANES: usize = 8;
 /// One pass over the nodes `first..last` ([`rows`]); the AVX2 build of the same loop where the
 /// CPU has it: each row's sum runs over the node's bars in the same order in every lane, with
 /// no fused multiply-add, so the bits are those of the plain build.
-fn rows_dispatch<const FIRST: bool>(r: &Rows, first: usize, last: usize) -> (f64, f64) {
+fn rows_dispatch<const FIRST: bool, const BOTH: bool>(
+    r: &Rows,
+    first: usize,
+    last: usize,
+    late: &mut Vec<(u32, f64)>,
+) -> (f64, f64) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { rows_avx2::<FIRST>(r, first, last) };
+        return unsafe { rows_avx2::<FIRST, BOTH>(r, first, last, late) };
     }
-    rows::<FIRST>(r, first, last)
+    rows::<FIRST, BOTH>(r, first, last, late)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn rows_avx2<const FIRST: bool>(r: &Rows, first: usize, last: usize) -> (f64, f64) {
-    rows::<FIRST>(r, first, last)
+fn rows_avx2<const FIRST: bool, const BOTH: bool>(
+    r: &Rows,
+    first: usize,
+    last: usize,
+    late: &mut Vec<(u32, f64)>,
+) -> (f64, f64) {
+    rows::<FIRST, BOTH>(r, first, last, late)
+}
+
+impl Rows<'_> {
+    /// `(|G| u)_a = sqrt(k_a) (w[a] + row)` of bar `a` from its second end's `row`, stored in
+    /// `w[a]`; returns it with its ratio to `u_a`.
+    #[inline(always)]
+    fn second_end(&self, a: usize, row: f64) -> (f64, f64) {
+        let w0 = f32::from_bits(self.w[a].load(Ordering::Relaxed)) as f64;
+        let g = self.sqrt_k[self.model.class[a] as usize] * (w0 + row);
+        self.w[a].store((g as f32).to_bits(), Ordering::Relaxed);
+        (g / self.u[a] as f64, g)
+    }
+
+    /// [`Rows::second_end`] of each `(a, row)`; the largest ratio and `(|G| u)_a`.
+    fn second_end_all(&self, late: &[(u32, f64)]) -> (f64, f64) {
+        let (mut ratio, mut top) = (0.0f64, 0.0f64);
+        for &(a, row) in late {
+            let (r, g) = self.second_end(a as usize, row);
+            ratio = ratio.max(r);
+            top = top.max(g);
+        }
+        (ratio, top)
+    }
 }
 
 /// For each node `i` of `first..last` and each bar `a` at it whose first end (`FIRST`) or
@@ -553,8 +641,16 @@ fn rows_avx2<const FIRST: bool>(r: &Rows, first: usize, last: usize) -> (f64, f6
 /// `b` in increasing order, `v_b = sqrt(k_b) u_b`. `FIRST`: stored in `w[a]` rounded up.
 /// Otherwise `(|G| u)_a = sqrt(k_a) (w[a] + row)` is stored in `w[a]` (each bar has one second
 /// end, so one node writes it) and the largest `(|G| u)_a / u_a` and `(|G| u)_a` returned.
+/// `BOTH` (one whole model): both at each node, the first ends' rows first; a bar whose first
+/// end lies before `first` (its row perhaps not yet in `w`) goes to `late` with its second
+/// end's row instead, for [`Rows::second_end_all`] once every block's pass is done.
 #[inline(always)]
-fn rows<const FIRST: bool>(r: &Rows, first: usize, last: usize) -> (f64, f64) {
+fn rows<const FIRST: bool, const BOTH: bool>(
+    r: &Rows,
+    first: usize,
+    last: usize,
+    late: &mut Vec<(u32, f64)>,
+) -> (f64, f64) {
     let Rows {
         model,
         ends,
@@ -599,33 +695,44 @@ fn rows<const FIRST: bool>(r: &Rows, first: usize, last: usize) -> (f64, f64) {
         // The rows of this pass, `ROW_LANES` at a time: each lane sums its row over the
         // node's bars in increasing order, as one row alone would (the same bits), and the
         // lanes' chains of additions overlap.
-        sel.clear();
-        sel.extend((0..bars.len()).filter(|&p| is_first[p] == FIRST));
-        for rows in sel.chunks(ROW_LANES) {
-            let mut xs = [0.0f64; ROW_LANES];
-            let mut ys = [0.0f64; ROW_LANES];
-            let mut zs = [0.0f64; ROW_LANES];
-            for (l, &p) in rows.iter().enumerate() {
-                (xs[l], ys[l], zs[l]) = (nx[p], ny[p], nz[p]);
-            }
-            let mut row = [0.0f64; ROW_LANES];
-            let columns = nx.iter().zip(&ny).zip(nz.iter().zip(&vb));
-            for ((&a, &b), (&c, &v)) in columns {
-                for l in 0..ROW_LANES {
-                    row[l] += (xs[l] * a + ys[l] * b + zs[l] * c).abs() * v;
+        // `BOTH`: the first ends' rows, then the second ends' (which may read the first
+        // ends' of a bar with both ends here).
+        let kinds: &[bool] = if BOTH {
+            &[true, false]
+        } else if FIRST {
+            &[true]
+        } else {
+            &[false]
+        };
+        for &kind in kinds {
+            sel.clear();
+            sel.extend((0..bars.len()).filter(|&p| is_first[p] == kind));
+            for rows in sel.chunks(ROW_LANES) {
+                let mut xs = [0.0f64; ROW_LANES];
+                let mut ys = [0.0f64; ROW_LANES];
+                let mut zs = [0.0f64; ROW_LANES];
+                for (l, &p) in rows.iter().enumerate() {
+                    (xs[l], ys[l], zs[l]) = (nx[p], ny[p], nz[p]);
                 }
-            }
-            for (l, &p) in rows.iter().enumerate() {
-                let row = row[l] * inv_m;
-                let a = bars[p] as usize;
-                if FIRST {
-                    w[a].store(up_f32(row).to_bits(), Ordering::Relaxed);
-                } else {
-                    let w0 = f32::from_bits(w[a].load(Ordering::Relaxed)) as f64;
-                    let g = sqrt_k[model.class[a] as usize] * (w0 + row);
-                    ratio = ratio.max(g / u[a] as f64);
-                    top = top.max(g);
-                    w[a].store((g as f32).to_bits(), Ordering::Relaxed);
+                let mut row = [0.0f64; ROW_LANES];
+                let columns = nx.iter().zip(&ny).zip(nz.iter().zip(&vb));
+                for ((&a, &b), (&c, &v)) in columns {
+                    for l in 0..ROW_LANES {
+                        row[l] += (xs[l] * a + ys[l] * b + zs[l] * c).abs() * v;
+                    }
+                }
+                for (l, &p) in rows.iter().enumerate() {
+                    let row = row[l] * inv_m;
+                    let a = bars[p] as usize;
+                    if kind {
+                        w[a].store(up_f32(row).to_bits(), Ordering::Relaxed);
+                    } else if BOTH && (model.ends[a][0] as usize) < first {
+                        late.push((a as u32, row));
+                    } else {
+                        let (ra, g) = r.second_end(a, row);
+                        ratio = ratio.max(ra);
+                        top = top.max(g);
+                    }
                 }
             }
         }
@@ -910,4 +1017,96 @@ pub fn lanczos(model: &Model, steps: usize, tolerance: f64) -> Estimate {
             .for_each(|(v, w)| *v = w / b);
     }
     est
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lattice::BoxSpec;
+    use crate::material::paper_material_1;
+    use crate::model::BarFields;
+
+    /// [`Whole`] without its one-pass route: the two passes of an iteration that a lattice in
+    /// parts takes (its exchanges are empty here).
+    struct TwoPasses(usize);
+
+    impl Spread for TwoPasses {
+        fn nodes(&self) -> (usize, usize) {
+            (0, self.0)
+        }
+        fn max(&mut self, v: Vec<f64>) -> Vec<f64> {
+            v
+        }
+        fn forward(&mut self, _: &[AtomicU32]) {}
+        fn backward(&mut self, _: &[AtomicU32]) {}
+    }
+
+    /// A box of `modules` of 0.01 m, material 1, its nodes moved by up to 0.05 L and each
+    /// bar's `E` in [0.5, 1.5] E (a hash of the index): every bar's values its own.
+    fn moved_and_uneven(modules: [usize; 3]) -> Model {
+        let hash = |i: u64| {
+            let mut z = i.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xD1B5_4A32_D192_ED03;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let l = 0.01;
+        let m = paper_material_1();
+        let mut lat = BoxSpec {
+            modules,
+            module_size: l,
+        }
+        .generate();
+        for (i, p) in lat.positions.iter_mut().enumerate() {
+            for (a, x) in p.iter_mut().enumerate() {
+                *x += 0.1 * l * (hash((3 * i + a) as u64) - 0.5);
+            }
+        }
+        let e = (0..lat.bar_count())
+            .map(|b| m.young_modulus * (0.5 + hash((1 << 40) + b as u64)))
+            .collect();
+        let fields = BarFields {
+            young_modulus: Some(e),
+            fracture_energy: None,
+        };
+        Model::new(&lat, &m, &fields)
+    }
+
+    #[test]
+    fn the_one_pass_route_has_the_bits_of_the_two_passes_on_any_number_of_threads() {
+        // 24 x 10 x 10 modules: 5,441 nodes, three blocks of the passes, and bars whose first
+        // end lies in the block before their second end's (finished after the pass).
+        let model = moved_and_uneven([24, 10, 10]);
+        assert!(model.node_count() > 2 * 2048, "{}", model.node_count());
+        assert!(grouped_by_first_end(&model));
+        let ends = NodeEnds::new(&model);
+        let g = gershgorin_on(&model, &ends);
+        let nn = model.node_count();
+        let on = |threads: usize, whole: bool| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| {
+                    let b = if whole {
+                        bar_gershgorin_grouped(&model, &ends, BAR_ITERATIONS, g, &mut Whole(nn))
+                    } else {
+                        bar_gershgorin_grouped(&model, &ends, BAR_ITERATIONS, g, &mut TwoPasses(nn))
+                    };
+                    b.to_bits()
+                })
+        };
+        let two = on(1, false);
+        for threads in 1..=3 {
+            assert_eq!(on(threads, true), two, "one pass on {threads} threads");
+            assert_eq!(on(threads, false), two, "two passes on {threads} threads");
+        }
+        // A bound, not a number that cannot be wrong: above the exact limit's neighbourhood
+        // and below Gershgorin's (relative to it, as in the tests of the bound).
+        let b = f64::from_bits(two);
+        assert!(
+            b > 0.6 * g && b < g,
+            "bar-space bound {b} against Gershgorin's {g}"
+        );
+    }
 }
