@@ -2061,8 +2061,8 @@ mod simd {
     }
 
     /// The lanes (a mask as `_mm256_movemask_pd` gives it) of four bars, with their entries'
-    /// `eps_r` `er`, secants `se` and largest strains `em`, that are broken and stretched at least as far
-    /// as their largest strain: a broken bar's state as the law leaves it (`em` exactly the
+    /// `eps_r` `er`, secants `se` and largest strains `em`, that are broken and stretched at
+    /// least as far as their largest strain: a broken bar's state as the law leaves it (`em` exactly the
     /// entry's `eps_r`, the secant `+0`) and `em <= eps < inf`. The law's softening branch
     /// gives such a bar the force `+0` and leaves its state as it is, with no event
     /// (`law::soften`, `eval_slow`); the fast path's `secant eps = +0 eps` is `+0` too (`eps`
@@ -2086,8 +2086,8 @@ mod simd {
     }
 
     /// The lanes (all ones where it holds) of four bars with entries `c`, `EA` `ea`, `eps_r`
-    /// `er` and largest strains `em`, at strains `eps`, that are damaged and not broken (`eps_p < em < eps_r`)
-    /// and stay so while stretched further (`em <= eps < eps_r`, so not NaN), with the law's
+    /// `er` and largest strains `em`, at strains `eps`, that are damaged and not broken
+    /// (`eps_p < em < eps_r`) and stay so while stretched further (`em <= eps < eps_r`, so not NaN), with the law's
     /// linear softening: for them `law::soften` gives the force `f = EA eps_p (eps_r - eps) /
     /// (eps_r - eps_p)`, the secant `f / eps` and `eps_max = eps`, and `eval_slow` no event
     /// (the bar was damaged already and does not break). Returns the lanes and, in every

@@ -226,7 +226,16 @@ fn bar_gershgorin_with(model: &Model, iterations: usize, g: Option<f64>) -> (f64
     let ends = NodeEnds::new(model);
     let g = g.unwrap_or_else(|| gershgorin_on(model, &ends));
     (
-        bar_gershgorin_grouped(model, &ends, iterations, g, &mut Whole(model.node_count())),
+        bar_gershgorin_grouped(
+            model,
+            &ends,
+            iterations,
+            g,
+            &mut Whole {
+                nodes: model.node_count(),
+                one_pass: true,
+            },
+        ),
         g,
     )
 }
@@ -249,27 +258,31 @@ pub(crate) trait Spread {
     /// After the rows of the second ends: `w` of the halo bars go back to the parts that own
     /// their first end, and those of the own bars whose second end another part owns come in.
     fn backward(&mut self, w: &[AtomicU32]);
-    /// Whether this is one whole model (no other part to exchange with): its two passes of
-    /// an iteration can then be one ([`rows`] with `BOTH`).
-    fn is_whole(&self) -> bool {
+    /// Whether an iteration's two passes may be one ([`rows`] with `BOTH`): only where
+    /// nothing is exchanged between them.
+    fn one_pass(&self) -> bool {
         false
     }
 }
 
-/// One model, all its nodes: nothing to exchange.
-struct Whole(usize);
+/// One model, all its nodes: nothing to exchange, so its iterations take one pass
+/// (`one_pass`; `false` only to compare the routes).
+struct Whole {
+    nodes: usize,
+    one_pass: bool,
+}
 
 impl Spread for Whole {
     fn nodes(&self) -> (usize, usize) {
-        (0, self.0)
+        (0, self.nodes)
     }
     fn max(&mut self, v: Vec<f64>) -> Vec<f64> {
         v
     }
     fn forward(&mut self, _: &[AtomicU32]) {}
     fn backward(&mut self, _: &[AtomicU32]) {}
-    fn is_whole(&self) -> bool {
-        true
+    fn one_pass(&self) -> bool {
+        self.one_pass
     }
 }
 
@@ -324,8 +337,8 @@ fn bar_gershgorin_grouped(
     // largest `j - i`, about a plane of nodes), so that few bars reach from one block into an
     // earlier one (those wait in a list, 16 bytes each, until every block is done: about one
     // in twenty; blocks of 2,048 nodes listed most of them at 4.5 M bars and more).
-    let whole = spread.is_whole();
-    let blocks = if whole {
+    let one_pass = spread.one_pass();
+    let blocks = if one_pass {
         let reach = model
             .ends
             .par_iter()
@@ -346,30 +359,25 @@ fn bar_gershgorin_grouped(
             inv_scale: 1.0 / scale,
             sqrt_k: &sqrt_k,
         };
-        let (ratio, top) = if whole {
+        let (ratio, top) = if one_pass {
             // One pass: each node's rows of both kinds from one gathering of its bars; a
             // bar's `(|G| u)_a` where its second end is summed if its first end's row is
             // already in `w` (the same block, summed before in node order), else once every
             // block is done. The same values from the same inputs as the two passes below.
-            let (ratio, top, late) = blocks
+            let done: Vec<_> = blocks
                 .par_iter()
                 .map(|&(first, last)| {
                     let mut late = Vec::new();
-                    let (r, t) = rows_dispatch::<false, true>(&rows, first, last, &mut late);
-                    (r, t, vec![late])
+                    let found = rows_dispatch::<false, true>(&rows, first, last, &mut late);
+                    (found, late)
                 })
-                .reduce(
-                    || (0.0, 0.0, Vec::new()),
-                    |mut a, b| {
-                        a.2.extend(b.2);
-                        (a.0.max(b.0), a.1.max(b.1), a.2)
-                    },
-                );
-            let (r2, t2) = late
-                .par_iter()
-                .map(|late| rows.second_end_all(late))
-                .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)));
-            (ratio.max(r2), top.max(t2))
+                .collect();
+            done.par_iter()
+                .map(|((r, t), late)| {
+                    let (r2, t2) = rows.second_end_all(late);
+                    (r.max(r2), t.max(t2))
+                })
+                .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)))
         } else {
             blocks.par_iter().for_each(|&(first, last)| {
                 rows_dispatch::<true, false>(&rows, first, last, &mut Vec::new());
@@ -1026,21 +1034,6 @@ mod tests {
     use crate::material::paper_material_1;
     use crate::model::BarFields;
 
-    /// [`Whole`] without its one-pass route: the two passes of an iteration that a lattice in
-    /// parts takes (its exchanges are empty here).
-    struct TwoPasses(usize);
-
-    impl Spread for TwoPasses {
-        fn nodes(&self) -> (usize, usize) {
-            (0, self.0)
-        }
-        fn max(&mut self, v: Vec<f64>) -> Vec<f64> {
-            v
-        }
-        fn forward(&mut self, _: &[AtomicU32]) {}
-        fn backward(&mut self, _: &[AtomicU32]) {}
-    }
-
     /// A box of `modules` of 0.01 m, material 1, its nodes moved by up to 0.05 L and each
     /// bar's `E` in [0.5, 1.5] E (a hash of the index): every bar's values its own.
     fn moved_and_uneven(modules: [usize; 3]) -> Model {
@@ -1081,19 +1074,17 @@ mod tests {
         assert!(grouped_by_first_end(&model));
         let ends = NodeEnds::new(&model);
         let g = gershgorin_on(&model, &ends);
-        let nn = model.node_count();
-        let on = |threads: usize, whole: bool| {
+        let on = |threads: usize, one_pass: bool| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
                 .unwrap()
                 .install(|| {
-                    let b = if whole {
-                        bar_gershgorin_grouped(&model, &ends, BAR_ITERATIONS, g, &mut Whole(nn))
-                    } else {
-                        bar_gershgorin_grouped(&model, &ends, BAR_ITERATIONS, g, &mut TwoPasses(nn))
+                    let mut spread = Whole {
+                        nodes: model.node_count(),
+                        one_pass,
                     };
-                    b.to_bits()
+                    bar_gershgorin_grouped(&model, &ends, BAR_ITERATIONS, g, &mut spread).to_bits()
                 })
         };
         let two = on(1, false);
