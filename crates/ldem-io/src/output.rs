@@ -117,6 +117,12 @@ pub fn parse_history_csv(text: &str) -> Result<(Vec<Sample>, Vec<String>), Strin
 /// any moment leaves either the old file or the new one, never a mix; when any step fails
 /// the temporary file is removed and the target is untouched.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    write_atomic_parts(path, &[bytes])
+}
+
+/// [`write_atomic`] of the file made of `parts` one after the other, written without
+/// gathering them first.
+pub fn write_atomic_parts(path: &Path, parts: &[&[u8]]) -> Result<(), Error> {
     use std::io::Write;
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
@@ -139,7 +145,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
             .create_new(true)
             .open(&tmp)
             .map_err(|e| Error::io(&tmp, e))?;
-        f.write_all(bytes).map_err(|e| Error::io(&tmp, e))?;
+        for part in parts {
+            f.write_all(part).map_err(|e| Error::io(&tmp, e))?;
+        }
         f.sync_all().map_err(|e| Error::io(&tmp, e))?;
         drop(f);
         std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
@@ -232,15 +240,46 @@ pub const VTK_BLOCK: usize = 256 * 1024;
 /// latter's (docs/performance.md).
 pub const VTK_LEVEL: u32 = 3;
 
-/// One block deflated as a zlib stream at [`VTK_LEVEL`], appended to `out`.
+/// Bytes at the start of a block deflated first, to tell whether the block is worth deflating.
+pub const VTK_SAMPLE: usize = 16 * 1024;
+
+/// A block whose first [`VTK_SAMPLE`] bytes deflate to more than this many tenths of their size
+/// is stored (zlib level 0) rather than deflated: the floating-point fields of a broken state
+/// (velocities, strains, forces) shrink by 5 to 7 % at a sixtieth of the speed of storing them
+/// (docs/performance.md, "The end of a run").
+pub const VTK_STORE_ABOVE_TENTHS: usize = 9;
+
+/// One block as a zlib stream, appended to `out`: deflated at [`VTK_LEVEL`], or stored when
+/// its first [`VTK_SAMPLE`] bytes barely shrink. The choice depends on the block's bytes alone,
+/// so the stream is the same on any number of threads.
 fn deflate_block(block: &[u8], out: &mut Vec<u8>) {
+    let level = if block.len() > 2 * VTK_SAMPLE
+        && 10
+            * zlib_stream(
+                &block[..VTK_SAMPLE],
+                VTK_LEVEL,
+                Vec::with_capacity(VTK_SAMPLE),
+            )
+            .len()
+            > VTK_STORE_ABOVE_TENTHS * VTK_SAMPLE
+    {
+        0
+    } else {
+        VTK_LEVEL
+    };
+    let taken = std::mem::take(out);
+    *out = zlib_stream(block, level, taken);
+}
+
+/// `bytes` as one zlib stream at `level`, appended to `out`.
+fn zlib_stream(bytes: &[u8], level: u32, out: Vec<u8>) -> Vec<u8> {
     use flate2::Compression;
     use flate2::write::ZlibEncoder;
     use std::io::Write;
-    let mut z = ZlibEncoder::new(out, Compression::new(VTK_LEVEL));
+    let mut z = ZlibEncoder::new(out, Compression::new(level));
     // Writing into a Vec cannot fail.
-    z.write_all(block).expect("compressing into memory");
-    z.finish().expect("compressing into memory");
+    z.write_all(bytes).expect("compressing into memory");
+    z.finish().expect("compressing into memory")
 }
 
 /// An array of a VTK file, not yet laid out: `values` numbers of one type, each given by
@@ -343,6 +382,9 @@ fn zlib_arrays_in(arrays: &[VtkArray<'_>], block: usize) -> Vec<Vec<Vec<u8>>> {
                 arrays[a].block(k, block, raw);
                 let mut z = Vec::with_capacity(raw.len() / 4 + 64);
                 deflate_block(raw, &mut z);
+                // The blocks are held until the file is written: their size, not the
+                // capacity a stream grew to (up to twice a stored block's).
+                z.shrink_to_fit();
                 z
             },
         )
@@ -377,8 +419,9 @@ pub fn zlib_blocks(bytes: &[u8]) -> Vec<u8> {
 /// deflate's worst case on data that does not compress (zlib's `deflateBound`: `n/4096 +
 /// n/16384 + 19` bytes for `n` bytes, the 19 counted as 32) and its size word, plus the array
 /// headers and the XML around them.
-/// Compression makes the file four to five times smaller than this on a broken specimen
-/// (more on an intact one); by how much depends on the state.
+/// Compression makes the file about 3 times smaller than this on a specimen broken through
+/// (the paper's case 1), 7 times on one with fewer damaged bars (its case 1a) and 20 times on
+/// an intact one; by how much depends on the state.
 pub fn vtu_bytes(nodes: usize, bars: usize) -> u64 {
     let raw = nodes as u64 * 72 + bars as u64 * 81;
     let blocks = raw.div_ceil(VTK_BLOCK as u64) + 14;
@@ -421,11 +464,18 @@ pub fn final_bars(solver: &Solver) -> (Vec<f64>, Vec<f64>) {
 /// Every value is computed where its block is compressed, in parallel (no array is gathered
 /// first); the bytes do not depend on the number of threads.
 pub fn vtu(solver: &Solver) -> Vec<u8> {
+    vtu_parts(solver).concat()
+}
+
+/// [`vtu`]'s bytes in parts (the XML, each array's header and compressed blocks, the tail),
+/// which one after the other are the file: for [`write_atomic_parts`], which writes them
+/// without gathering them into one buffer as large as the file.
+pub fn vtu_parts(solver: &Solver) -> Vec<Vec<u8>> {
     vtu_in(solver, VTK_BLOCK)
 }
 
-/// [`vtu`] with its arrays in blocks of `block` bytes.
-fn vtu_in(solver: &Solver, block: usize) -> Vec<u8> {
+/// [`vtu_parts`] with its arrays in blocks of `block` bytes.
+fn vtu_in(solver: &Solver, block: usize) -> Vec<Vec<u8>> {
     let m = solver.model();
     vtu_of(
         &Cut {
@@ -444,7 +494,7 @@ fn vtu_in(solver: &Solver, block: usize) -> Vec<u8> {
 /// then the second ends of its bars above them, which the next parts own too) and its own
 /// bars, with each node's and bar's index in the whole lattice (`node`, `bar`). Its values
 /// are those of the whole lattice's [`vtu`] at those nodes and bars, bit for bit.
-pub fn vtu_piece(piece: &ldem_run::Piece<'_>) -> Vec<u8> {
+pub fn vtu_piece(piece: &ldem_run::Piece<'_>) -> Vec<Vec<u8>> {
     let p = piece.part;
     let bars = p.halo_bars..piece.solver.model().bar_count();
     vtu_of(
@@ -459,23 +509,24 @@ pub fn vtu_piece(piece: &ldem_run::Piece<'_>) -> Vec<u8> {
     )
 }
 
-/// Writes `bytes` as piece `index` of a parallel VTK file into the folder `folder` of the run
-/// directory `dir` (made if need be), atomically: the piece's name relative to `dir`.
+/// Writes the file of `parts` (as [`vtu_parts`] gives) as piece `index` of a parallel VTK
+/// file into the folder `folder` of the run directory `dir` (made if need be), atomically:
+/// the piece's name relative to `dir`.
 pub(crate) fn write_piece(
     dir: &Path,
     folder: &str,
     index: usize,
-    bytes: &[u8],
+    parts: &[Vec<u8>],
 ) -> Result<String, Error> {
     let name = format!("{folder}/piece-{index}.vtu");
     let at = dir.join(folder);
     std::fs::create_dir_all(&at).map_err(|e| Error::io(&at, e))?;
-    write_atomic(&dir.join(&name), bytes)?;
+    write_vtu(&dir.join(&name), parts)?;
     Ok(name)
 }
 
 /// [`vtu_piece`] of a whole lattice's solver: one piece, every node and bar.
-pub fn vtu_whole_piece(solver: &Solver) -> Vec<u8> {
+pub fn vtu_whole_piece(solver: &Solver) -> Vec<Vec<u8>> {
     let m = solver.model();
     vtu_of(
         &Cut {
@@ -511,7 +562,7 @@ enum Section {
 }
 
 /// The VTU file of `cut` ([`vtu`]) with its arrays in blocks of `block` bytes.
-fn vtu_of(cut: &Cut<'_>, block: usize) -> Vec<u8> {
+fn vtu_of(cut: &Cut<'_>, block: usize) -> Vec<Vec<u8>> {
     let solver = cut.solver;
     let m = solver.model();
     let (n0, b0) = (cut.nodes.start, cut.bars.start);
@@ -638,13 +689,16 @@ fn vtu_of(cut: &Cut<'_>, block: usize) -> Vec<u8> {
     }
     xml.push_str("</Cells>\n</Piece>\n</UnstructuredGrid>\n<AppendedData encoding=\"raw\">\n_");
     const TAIL: &[u8] = b"\n</AppendedData>\n</VTKFile>\n";
-    let mut out = Vec::with_capacity(xml.len() + offset + TAIL.len());
-    out.extend_from_slice(xml.as_bytes());
-    for b in compressed.iter().flatten() {
-        out.extend_from_slice(b);
-    }
-    out.extend_from_slice(TAIL);
-    out
+    std::iter::once(xml.into_bytes())
+        .chain(compressed.into_iter().flatten())
+        .chain(std::iter::once(TAIL.to_vec()))
+        .collect()
+}
+
+/// Writes a VTU file given in parts ([`vtu_parts`]) atomically ([`write_atomic_parts`]).
+pub fn write_vtu(path: &Path, parts: &[Vec<u8>]) -> Result<(), Error> {
+    let parts: Vec<&[u8]> = parts.iter().map(Vec::as_slice).collect();
+    write_atomic_parts(path, &parts)
 }
 
 /// The parallel VTK file (`final.pvtu`) over `pieces` (their paths relative to it), each
@@ -842,6 +896,7 @@ pub fn read_vtu(bytes: &[u8]) -> Result<VtuArrays, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::io::Read;
 
     #[test]
     fn zlib_blocks_header_and_round_trip() {
@@ -890,6 +945,74 @@ mod tests {
         let last = bad.len() - 3;
         bad[last] ^= 0xff;
         assert!(inflate_blocks(&bad).is_err());
+    }
+
+    #[test]
+    fn a_block_that_barely_shrinks_is_stored_and_one_that_shrinks_is_deflated() {
+        let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        // Eight-byte values with one byte shared and seven random: deflate saves a few per
+        // cent (fewer bits for the shared byte), less than a tenth.
+        let barely: Vec<u8> = (0..VTK_BLOCK / 8)
+            .flat_map(|_| ((next() >> 8) | 0x3f00_0000_0000_0000).to_le_bytes())
+            .collect();
+        // Doubles of a field: sign, exponent and the mantissa's top byte shared, the rest
+        // random (5 of 8 bytes random: deflate saves more than a tenth, less than a half).
+        let field: Vec<u8> = (0..VTK_BLOCK / 8)
+            .flat_map(|_| (1.5 + (next() >> 24) as f64 * 2f64.powi(-41)).to_le_bytes())
+            .collect();
+        // A compressible start and a random rest: the sample speaks for the block.
+        let mixed: Vec<u8> = (0..VTK_BLOCK)
+            .map(|k| if k < VTK_SAMPLE { 0 } else { next() as u8 })
+            .collect();
+        let streams: Vec<Vec<u8>> = [&barely, &field, &mixed]
+            .iter()
+            .map(|b| {
+                let mut z = Vec::new();
+                deflate_block(b, &mut z);
+                z
+            })
+            .collect();
+        let deflated = zlib_stream(&barely, VTK_LEVEL, Vec::new()).len();
+        assert!(
+            deflated < VTK_BLOCK && deflated > VTK_BLOCK * 9 / 10,
+            "deflate would shrink the block a little: {deflated} of {VTK_BLOCK} bytes"
+        );
+        // Stored: the zlib header (2 bytes), deflate blocks of type 0 (the block's first
+        // header byte's bits 1 and 2), each the bytes themselves after 5 bytes of header
+        // (zlib-rs stores at least 16 KiB per block), and the checksum (4 bytes).
+        let r = streams[0].len();
+        assert!(
+            r > VTK_BLOCK + 6 && r <= VTK_BLOCK + 6 + 5 * (VTK_BLOCK / 16_384),
+            "the block that barely shrinks is stored: {r} bytes"
+        );
+        assert_eq!(streams[0][2] & 0b110, 0, "a stored block");
+        assert_eq!(
+            &streams[0][7..107],
+            &barely[..100],
+            "stored bytes appear as they are"
+        );
+        let (f, m) = (streams[1].len(), streams[2].len());
+        assert!(
+            f < VTK_BLOCK * 9 / 10 && f > VTK_BLOCK / 2,
+            "the field block deflated: {f} of {VTK_BLOCK} bytes"
+        );
+        assert!(
+            m < VTK_BLOCK - VTK_SAMPLE / 2,
+            "the mixed block deflated: {m}"
+        );
+        for (z, raw) in streams.iter().zip([&barely, &field, &mixed]) {
+            let mut out = Vec::new();
+            flate2::read::ZlibDecoder::new(&z[..])
+                .read_to_end(&mut out)
+                .unwrap();
+            assert_eq!(&out, raw);
+        }
     }
 
     #[test]
@@ -964,7 +1087,7 @@ mod tests {
                 .num_threads(threads)
                 .build()
                 .unwrap()
-                .install(|| (vtu(s), vtu_in(s, 4096)))
+                .install(|| (vtu(s), vtu_in(s, 4096).concat()))
         };
         let (one, small) = on(1);
         assert_eq!((&one, &small), (&on(2).0, &on(2).1), "1 and 2 threads");

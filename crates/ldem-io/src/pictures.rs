@@ -262,11 +262,14 @@ impl Frames {
         std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
         if self.pieces {
             let folder = Self::pieces_dir(step);
-            let bytes = crate::output::vtu_whole_piece(solver);
-            let piece = crate::output::write_piece(dir, &folder, 0, &bytes)?;
+            let parts = crate::output::vtu_whole_piece(solver);
+            let piece = crate::output::write_piece(dir, &folder, 0, &parts)?;
             return self.write_pieces(dir, step, step as f64 * solver.dt(), &[piece]);
         }
-        write_atomic(&dir.join(self.file(step)), &crate::output::vtu(solver))?;
+        crate::output::write_vtu(
+            &dir.join(self.file(step)),
+            &crate::output::vtu_parts(solver),
+        )?;
         self.written.push((step, step as f64 * solver.dt()));
         Ok(())
     }

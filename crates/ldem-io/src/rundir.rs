@@ -418,6 +418,7 @@ impl RunDir {
 
     fn write_end(&mut self, result: &RunResult) -> Result<(), Error> {
         let dir = self.dir.clone();
+        let dir = dir.as_path();
         if let Some(ev) = &mut self.events {
             ev.flush(true)?;
         }
@@ -426,51 +427,73 @@ impl RunDir {
             output::history_csv(&result.rows, &result.extra_columns).as_bytes(),
         )?;
         let case = &self.case;
+        let frames = &mut self.frames;
         let solver = result.solver.as_ref();
-        if case.output.vtk {
-            match (solver, &result.pieces[..]) {
-                // A run in parts: every part wrote its piece.
-                (_, pieces @ [_, ..]) => {
-                    write_atomic(&dir.join(PVTU), output::pvtu(pieces).as_bytes())?
-                }
-                (Some(s), []) if case.output.vtk_pieces => {
-                    let piece =
-                        output::write_piece(&dir, PIECES_DIR, 0, &output::vtu_whole_piece(s))?;
-                    write_atomic(&dir.join(PVTU), output::pvtu(&[piece]).as_bytes())?
-                }
-                (Some(s), []) => write_atomic(&dir.join("final.vtu"), &output::vtu(s))?,
-                (None, []) => {
-                    return Err(Error::Usage(
-                        "the final state stayed in the parts of the run and none wrote its piece: set output.vtk_pieces = true, or prepare the whole lattice at part 0".into(),
-                    ));
+        // `final.vtu`'s arrays are compressed on every thread first; writing it (and the last
+        // frame) then overlaps the pictures, which need none of it.
+        let final_vtu = match (solver, &result.pieces[..]) {
+            (Some(s), []) if case.output.vtk && !case.output.vtk_pieces => {
+                Some(output::vtu_parts(s))
+            }
+            _ => None,
+        };
+        let files = move || -> Result<(), Error> {
+            if case.output.vtk {
+                match (solver, &result.pieces[..]) {
+                    // A run in parts: every part wrote its piece.
+                    (_, pieces @ [_, ..]) => {
+                        write_atomic(&dir.join(PVTU), output::pvtu(pieces).as_bytes())?
+                    }
+                    (Some(s), []) if case.output.vtk_pieces => {
+                        let piece =
+                            output::write_piece(dir, PIECES_DIR, 0, &output::vtu_whole_piece(s))?;
+                        write_atomic(&dir.join(PVTU), output::pvtu(&[piece]).as_bytes())?
+                    }
+                    (Some(_), []) => {
+                        if let Some(parts) = final_vtu {
+                            output::write_vtu(&dir.join("final.vtu"), &parts)?
+                        }
+                    }
+                    (None, []) => {
+                        return Err(Error::Usage(
+                            "the final state stayed in the parts of the run and none wrote its piece: set output.vtk_pieces = true, or prepare the whole lattice at part 0".into(),
+                        ));
+                    }
                 }
             }
-        }
-        if let Some(frames) = &mut self.frames {
-            // The last step's frame: from the solver, or over the parts' pieces.
-            match (solver, result.responses.steps.checked_sub(1)) {
-                (Some(s), _) => frames.write(&dir, s)?,
-                (None, Some(step)) if !result.frame_pieces.is_empty() => frames.write_pieces(
-                    &dir,
-                    step,
-                    step as f64 * result.dt,
-                    &result.frame_pieces,
-                )?,
-                _ => {}
+            if let Some(frames) = frames {
+                // The last step's frame: from the solver, or over the parts' pieces.
+                match (solver, result.responses.steps.checked_sub(1)) {
+                    (Some(s), _) => frames.write(dir, s)?,
+                    (None, Some(step)) if !result.frame_pieces.is_empty() => frames.write_pieces(
+                        dir,
+                        step,
+                        step as f64 * result.dt,
+                        &result.frame_pieces,
+                    )?,
+                    _ => {}
+                }
+                frames.finish(dir)?;
             }
-            frames.finish(&dir)?;
-        }
-        if case.output.plots {
-            pictures::curves(&dir, &case.name, &result.rows, &result.extra_columns)?;
-            // The final lattice: from the solver, or from what the parts gave of it.
-            match (solver, &result.picture) {
-                (Some(s), _) => pictures::lattice(&dir, &case.name, s)?,
-                (None, Some(p)) => pictures::lattice_of_shares(&dir, &case.name, p)?,
-                (None, None) => {}
+            Ok(())
+        };
+        let pictures = || -> Result<(), Error> {
+            if case.output.plots {
+                pictures::curves(dir, &case.name, &result.rows, &result.extra_columns)?;
+                // The final lattice: from the solver, or from what the parts gave of it.
+                match (solver, &result.picture) {
+                    (Some(s), _) => pictures::lattice(dir, &case.name, s)?,
+                    (None, Some(p)) => pictures::lattice_of_shares(dir, &case.name, p)?,
+                    (None, None) => {}
+                }
             }
-        }
+            Ok(())
+        };
+        let (files, pictures) = rayon::join(files, pictures);
+        files?;
+        pictures?;
         if case.output.events {
-            crate::acoustic::write(&dir, case, case.output.plots)?;
+            crate::acoustic::write(dir, case, case.output.plots)?;
         }
         // After every other output: a summary means they are all written.
         let summary = serde_json::to_string_pretty(&result.summary()).unwrap_or_default() + "\n";
@@ -478,7 +501,7 @@ impl RunDir {
         let (steps, time) = (result.responses.steps, result.time_end);
         match result.stop_reason {
             StopReason::NumericalFailure => write_status(
-                &dir,
+                dir,
                 State::Error,
                 Some(StopReason::NumericalFailure),
                 Some(&format!(
@@ -489,14 +512,14 @@ impl RunDir {
                 time,
             ),
             StopReason::Interrupted => write_status(
-                &dir,
+                dir,
                 State::Interrupted,
                 Some(StopReason::Interrupted),
                 self.message.as_deref(),
                 steps,
                 time,
             ),
-            r => write_status(&dir, State::Finished, Some(r), None, steps, time),
+            r => write_status(dir, State::Finished, Some(r), None, steps, time),
         }
     }
 
