@@ -493,7 +493,8 @@ fn vtu_in(solver: &Solver, block: usize) -> Vec<Vec<u8>> {
 /// (`final/piece-K.vtu`): the arrays of [`vtu`] over the part's nodes `lo..end` (its own,
 /// then the second ends of its bars above them, which the next parts own too) and its own
 /// bars, with each node's and bar's index in the whole lattice (`node`, `bar`). Its values
-/// are those of the whole lattice's [`vtu`] at those nodes and bars, bit for bit.
+/// are those of the whole lattice's [`vtu`] at those nodes and bars, bit for bit. In parts, as
+/// [`vtu_parts`] gives them.
 pub fn vtu_piece(piece: &ldem_run::Piece<'_>) -> Vec<Vec<u8>> {
     let p = piece.part;
     let bars = p.halo_bars..piece.solver.model().bar_count();
@@ -525,7 +526,7 @@ pub(crate) fn write_piece(
     Ok(name)
 }
 
-/// [`vtu_piece`] of a whole lattice's solver: one piece, every node and bar.
+/// [`vtu_piece`] of a whole lattice's solver: one piece, every node and bar (in parts).
 pub fn vtu_whole_piece(solver: &Solver) -> Vec<Vec<u8>> {
     let m = solver.model();
     vtu_of(
