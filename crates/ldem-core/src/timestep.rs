@@ -234,6 +234,7 @@ fn bar_gershgorin_with(model: &Model, iterations: usize, g: Option<f64>) -> (f64
             &mut Whole {
                 nodes: model.node_count(),
                 one_pass: true,
+                vector: true,
             },
         ),
         g,
@@ -263,6 +264,11 @@ pub(crate) trait Spread {
     fn one_pass(&self) -> bool {
         false
     }
+    /// Whether the rows may take the CPU's vector build (`false` only to compare it with the
+    /// plain one: the same bits).
+    fn vector(&self) -> bool {
+        true
+    }
 }
 
 /// One model, all its nodes: nothing to exchange, so its iterations take one pass
@@ -270,6 +276,7 @@ pub(crate) trait Spread {
 struct Whole {
     nodes: usize,
     one_pass: bool,
+    vector: bool,
 }
 
 impl Spread for Whole {
@@ -283,6 +290,9 @@ impl Spread for Whole {
     fn backward(&mut self, _: &[AtomicU32]) {}
     fn one_pass(&self) -> bool {
         self.one_pass
+    }
+    fn vector(&self) -> bool {
+        self.vector
     }
 }
 
@@ -358,6 +368,7 @@ fn bar_gershgorin_grouped(
             w: &w,
             inv_scale: 1.0 / scale,
             sqrt_k: &sqrt_k,
+            vector: spread.vector(),
         };
         let (ratio, top) = if one_pass {
             // One pass: each node's rows of both kinds from one gathering of its bars; a
@@ -588,6 +599,8 @@ struct Rows<'a> {
     inv_scale: f64,
     /// `sqrt(EA / l0)` per entry of the model's table.
     sqrt_k: &'a [f64],
+    /// Whether the rows may take the CPU's vector build ([`Spread::vector`]).
+    vector: bool,
 }
 
 /// Rows of [`rows`] summed side by side.
@@ -603,11 +616,11 @@ fn rows_dispatch<const FIRST: bool, const BOTH: bool>(
     late: &mut Vec<(u32, f64)>,
 ) -> (f64, f64) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
+    if r.vector && std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
         return unsafe { rows_avx2::<FIRST, BOTH>(r, first, last, late) };
     }
-    rows::<FIRST, BOTH>(r, first, last, late)
+    rows::<FIRST, BOTH, false>(r, first, last, late)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -618,7 +631,81 @@ fn rows_avx2<const FIRST: bool, const BOTH: bool>(
     last: usize,
     late: &mut Vec<(u32, f64)>,
 ) -> (f64, f64) {
-    rows::<FIRST, BOTH>(r, first, last, late)
+    rows::<FIRST, BOTH, true>(r, first, last, late)
+}
+
+/// The [`ROW_LANES`] rows of [`rows`] over a node's columns (its bars' unit directions `nx`,
+/// `ny`, `nz` and `v_b` in `vb`): per lane and column `row += |n_a . n_b| v_b`, the rows of
+/// the lanes' bars `a` (directions `xs`, `ys`, `zs`), each over the columns in their order.
+#[inline(always)]
+fn lane_rows(
+    xs: &[f64; ROW_LANES],
+    ys: &[f64; ROW_LANES],
+    zs: &[f64; ROW_LANES],
+    columns: (&[f64], &[f64], &[f64], &[f64]),
+) -> [f64; ROW_LANES] {
+    let (nx, ny, nz, vb) = columns;
+    let mut row = [0.0f64; ROW_LANES];
+    for (((&a, &b), &c), &v) in nx.iter().zip(ny).zip(nz).zip(vb) {
+        for l in 0..ROW_LANES {
+            row[l] += (xs[l] * a + ys[l] * b + zs[l] * c).abs() * v;
+        }
+    }
+    row
+}
+
+/// [`lane_rows`] in two 256-bit vectors of four lanes; the columns as there
+/// (`row += ((x a + y b) + z c).abs() v` per lane and column): the plain loop's operations in
+/// its order (no fused multiply-add), so the same bits. The compiler had built the plain loop with four lanes in a
+/// vector and four in scalar instructions, packed into a vector per column.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn lane_rows_avx2(
+    xs: &[f64; ROW_LANES],
+    ys: &[f64; ROW_LANES],
+    zs: &[f64; ROW_LANES],
+    columns: (&[f64], &[f64], &[f64], &[f64]),
+) -> [f64; ROW_LANES] {
+    use std::arch::x86_64::*;
+    const _: () = assert!(ROW_LANES == 8, "two vectors of four lanes");
+    let (nx, ny, nz, vb) = columns;
+    // SAFETY: each array is 8 readable f64s: 4 at its start and 4 after them.
+    let load = |a: &[f64; ROW_LANES]| unsafe {
+        (
+            _mm256_loadu_pd(a.as_ptr()),
+            _mm256_loadu_pd(a.as_ptr().add(4)),
+        )
+    };
+    let (x0, x1) = load(xs);
+    let (y0, y1) = load(ys);
+    let (z0, z1) = load(zs);
+    let sign = _mm256_set1_pd(-0.0);
+    let (mut r0, mut r1) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    for (((&a, &b), &c), &v) in nx.iter().zip(ny).zip(nz).zip(vb) {
+        let (a, b, c, v) = (
+            _mm256_set1_pd(a),
+            _mm256_set1_pd(b),
+            _mm256_set1_pd(c),
+            _mm256_set1_pd(v),
+        );
+        let d0 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(x0, a), _mm256_mul_pd(y0, b)),
+            _mm256_mul_pd(z0, c),
+        );
+        let d1 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(x1, a), _mm256_mul_pd(y1, b)),
+            _mm256_mul_pd(z1, c),
+        );
+        r0 = _mm256_add_pd(r0, _mm256_mul_pd(_mm256_andnot_pd(sign, d0), v));
+        r1 = _mm256_add_pd(r1, _mm256_mul_pd(_mm256_andnot_pd(sign, d1), v));
+    }
+    let mut row = [0.0f64; ROW_LANES];
+    // SAFETY: `row` is 8 writable f64s: 4 at its start and 4 after them.
+    unsafe {
+        _mm256_storeu_pd(row.as_mut_ptr(), r0);
+        _mm256_storeu_pd(row.as_mut_ptr().add(4), r1);
+    }
+    row
 }
 
 impl Rows<'_> {
@@ -652,8 +739,9 @@ impl Rows<'_> {
 /// `BOTH` (one whole model): both at each node, the first ends' rows first; a bar whose first
 /// end lies before `first` (its row perhaps not yet in `w`) goes to `late` with its second
 /// end's row instead, for [`Rows::second_end_all`] once every block's pass is done.
+/// `VECTOR`: built inside [`rows_avx2`], whose rows' lanes take [`lane_rows_avx2`].
 #[inline(always)]
-fn rows<const FIRST: bool, const BOTH: bool>(
+fn rows<const FIRST: bool, const BOTH: bool, const VECTOR: bool>(
     r: &Rows,
     first: usize,
     last: usize,
@@ -666,6 +754,7 @@ fn rows<const FIRST: bool, const BOTH: bool>(
         w,
         inv_scale,
         sqrt_k,
+        ..
     } = *r;
     // The node's bars side by side (directions and v), so that the inner loop runs over
     // contiguous arrays.
@@ -723,11 +812,13 @@ fn rows<const FIRST: bool, const BOTH: bool>(
                     (xs[l], ys[l], zs[l]) = (nx[p], ny[p], nz[p]);
                 }
                 let mut row = [0.0f64; ROW_LANES];
-                let columns = nx.iter().zip(&ny).zip(nz.iter().zip(&vb));
-                for ((&a, &b), (&c, &v)) in columns {
-                    for l in 0..ROW_LANES {
-                        row[l] += (xs[l] * a + ys[l] * b + zs[l] * c).abs() * v;
-                    }
+                #[cfg(target_arch = "x86_64")]
+                if VECTOR {
+                    // SAFETY: `VECTOR` only in `rows_avx2`, called where the CPU has AVX2.
+                    row = unsafe { lane_rows_avx2(&xs, &ys, &zs, (&nx, &ny, &nz, &vb)) };
+                }
+                if !VECTOR || cfg!(not(target_arch = "x86_64")) {
+                    row = lane_rows(&xs, &ys, &zs, (&nx, &ny, &nz, &vb));
                 }
                 for (l, &p) in rows.iter().enumerate() {
                     let row = row[l] * inv_m;
@@ -1066,7 +1157,51 @@ mod tests {
     }
 
     #[test]
-    fn the_one_pass_route_has_the_bits_of_the_two_passes_on_any_number_of_threads() {
+    fn the_vector_rows_have_the_bits_of_the_plain_ones() {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            let mut z: u64 = 0x853c_49e6_748f_ea9b;
+            let mut next = || {
+                z ^= z << 13;
+                z ^= z >> 7;
+                z ^= z << 17;
+                (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            };
+            let mut differ = 0;
+            for columns in 0..=20 {
+                let lanes = |next: &mut dyn FnMut() -> f64| [(); ROW_LANES].map(|_| next());
+                let (xs, ys, zs) = (lanes(&mut next), lanes(&mut next), lanes(&mut next));
+                let column = |next: &mut dyn FnMut() -> f64| {
+                    (0..columns).map(|_| next()).collect::<Vec<f64>>()
+                };
+                let (nx, ny, nz) = (column(&mut next), column(&mut next), column(&mut next));
+                let vb: Vec<f64> = column(&mut next).iter().map(|v| v + 0.5).collect();
+                let plain = lane_rows(&xs, &ys, &zs, (&nx, &ny, &nz, &vb));
+                // SAFETY: the CPU has AVX2, checked above.
+                let vector = unsafe { lane_rows_avx2(&xs, &ys, &zs, (&nx, &ny, &nz, &vb)) };
+                assert_eq!(
+                    plain.map(f64::to_bits),
+                    vector.map(f64::to_bits),
+                    "{columns}"
+                );
+                // The other order of the three products (which the vector build must not
+                // take) gives other bits somewhere: the comparison can see an order.
+                let other: Vec<f64> = (0..ROW_LANES)
+                    .map(|l| {
+                        (0..columns).fold(0.0, |r, k| {
+                            r + (zs[l] * nz[k] + ys[l] * ny[k] + xs[l] * nx[k]).abs() * vb[k]
+                        })
+                    })
+                    .collect();
+                differ += (0..ROW_LANES).filter(|&l| other[l] != plain[l]).count();
+            }
+            assert!(differ > 0, "no order of the sums told apart");
+        }
+    }
+
+    #[test]
+    fn the_one_pass_route_and_the_vector_rows_have_the_bits_of_the_plain_two_passes_on_any_number_of_threads()
+     {
         // 24 x 10 x 10 modules: 5,441 nodes, three blocks of the passes, and bars whose first
         // end lies in the block before their second end's (finished after the pass).
         let model = moved_and_uneven([24, 10, 10]);
@@ -1074,7 +1209,7 @@ mod tests {
         assert!(grouped_by_first_end(&model));
         let ends = NodeEnds::new(&model);
         let g = gershgorin_on(&model, &ends);
-        let on = |threads: usize, one_pass: bool| {
+        let on = |threads: usize, one_pass: bool, vector: bool| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
@@ -1083,14 +1218,28 @@ mod tests {
                     let mut spread = Whole {
                         nodes: model.node_count(),
                         one_pass,
+                        vector,
                     };
                     bar_gershgorin_grouped(&model, &ends, BAR_ITERATIONS, g, &mut spread).to_bits()
                 })
         };
-        let two = on(1, false);
+        // The plain build's two passes, against both routes in the vector build (AVX2, where
+        // the CPU has it) and the plain one.
+        let two = on(1, false, false);
         for threads in 1..=3 {
-            assert_eq!(on(threads, true), two, "one pass on {threads} threads");
-            assert_eq!(on(threads, false), two, "two passes on {threads} threads");
+            for vector in [true, false] {
+                let build = if vector { "vector" } else { "plain" };
+                assert_eq!(
+                    on(threads, true, vector),
+                    two,
+                    "one pass, {build}, {threads} threads"
+                );
+                assert_eq!(
+                    on(threads, false, vector),
+                    two,
+                    "two passes, {build}, {threads} threads"
+                );
+            }
         }
         // A bound, not a number that cannot be wrong: above the exact limit's neighbourhood
         // and below Gershgorin's (relative to it, as in the tests of the bound).
