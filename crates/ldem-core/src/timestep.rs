@@ -656,8 +656,9 @@ fn lane_rows(
 
 /// [`lane_rows`] in two 256-bit vectors of four lanes; the columns as there
 /// (`row += ((x a + y b) + z c).abs() v` per lane and column): the plain loop's operations in
-/// its order (no fused multiply-add), so the same bits. The compiler had built the plain loop with four lanes in a
-/// vector and four in scalar instructions, packed into a vector per column.
+/// its order (no fused multiply-add), so the same bits. The compiler had built the plain loop
+/// with four lanes in a vector and four in scalar instructions, packed into a vector per
+/// column.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn lane_rows_avx2(
@@ -1200,8 +1201,7 @@ mod tests {
     }
 
     #[test]
-    fn the_one_pass_route_and_the_vector_rows_have_the_bits_of_the_plain_two_passes_on_any_number_of_threads()
-     {
+    fn one_pass_and_vector_rows_have_the_bits_of_the_plain_two_passes_on_any_thread_count() {
         // 24 x 10 x 10 modules: 5,441 nodes, three blocks of the passes, and bars whose first
         // end lies in the block before their second end's (finished after the pass).
         let model = moved_and_uneven([24, 10, 10]);
