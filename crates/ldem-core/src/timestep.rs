@@ -654,6 +654,22 @@ fn lane_rows(
     row
 }
 
+/// [`lane_rows_avx2`] where `VECTOR` (inside [`rows_avx2`]), else [`lane_rows`].
+#[inline(always)]
+fn lanes<const VECTOR: bool>(
+    xs: &[f64; ROW_LANES],
+    ys: &[f64; ROW_LANES],
+    zs: &[f64; ROW_LANES],
+    columns: (&[f64], &[f64], &[f64], &[f64]),
+) -> [f64; ROW_LANES] {
+    #[cfg(target_arch = "x86_64")]
+    if VECTOR {
+        // SAFETY: `VECTOR` only in `rows_avx2`, called where the CPU has AVX2.
+        return unsafe { lane_rows_avx2(xs, ys, zs, columns) };
+    }
+    lane_rows(xs, ys, zs, columns)
+}
+
 /// [`lane_rows`] in two 256-bit vectors of four lanes; the columns as there
 /// (`row += ((x a + y b) + z c).abs() v` per lane and column): the plain loop's operations in
 /// its order (no fused multiply-add), so the same bits. The compiler had built the plain loop
@@ -740,7 +756,7 @@ impl Rows<'_> {
 /// `BOTH` (one whole model): both at each node, the first ends' rows first; a bar whose first
 /// end lies before `first` (its row perhaps not yet in `w`) goes to `late` with its second
 /// end's row instead, for [`Rows::second_end_all`] once every block's pass is done.
-/// `VECTOR`: built inside [`rows_avx2`], whose rows' lanes take [`lane_rows_avx2`].
+/// `VECTOR`: built inside [`rows_avx2`], whose rows' lanes take [`lane_rows_avx2`] ([`lanes`]).
 #[inline(always)]
 fn rows<const FIRST: bool, const BOTH: bool, const VECTOR: bool>(
     r: &Rows,
@@ -812,15 +828,7 @@ fn rows<const FIRST: bool, const BOTH: bool, const VECTOR: bool>(
                 for (l, &p) in rows.iter().enumerate() {
                     (xs[l], ys[l], zs[l]) = (nx[p], ny[p], nz[p]);
                 }
-                let mut row = [0.0f64; ROW_LANES];
-                #[cfg(target_arch = "x86_64")]
-                if VECTOR {
-                    // SAFETY: `VECTOR` only in `rows_avx2`, called where the CPU has AVX2.
-                    row = unsafe { lane_rows_avx2(&xs, &ys, &zs, (&nx, &ny, &nz, &vb)) };
-                }
-                if !VECTOR || cfg!(not(target_arch = "x86_64")) {
-                    row = lane_rows(&xs, &ys, &zs, (&nx, &ny, &nz, &vb));
-                }
+                let row = lanes::<VECTOR>(&xs, &ys, &zs, (&nx, &ny, &nz, &vb));
                 for (l, &p) in rows.iter().enumerate() {
                     let row = row[l] * inv_m;
                     let a = bars[p] as usize;

@@ -122,7 +122,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
 
 /// [`write_atomic`] of the file made of `parts` one after the other, written without
 /// gathering them first.
-pub fn write_atomic_parts(path: &Path, parts: &[&[u8]]) -> Result<(), Error> {
+pub fn write_atomic_parts(path: &Path, parts: &[impl AsRef<[u8]>]) -> Result<(), Error> {
     use std::io::Write;
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
@@ -146,7 +146,7 @@ pub fn write_atomic_parts(path: &Path, parts: &[&[u8]]) -> Result<(), Error> {
             .open(&tmp)
             .map_err(|e| Error::io(&tmp, e))?;
         for part in parts {
-            f.write_all(part).map_err(|e| Error::io(&tmp, e))?;
+            f.write_all(part.as_ref()).map_err(|e| Error::io(&tmp, e))?;
         }
         f.sync_all().map_err(|e| Error::io(&tmp, e))?;
         drop(f);
@@ -253,33 +253,28 @@ pub const VTK_STORE_ABOVE_TENTHS: usize = 9;
 /// its first [`VTK_SAMPLE`] bytes barely shrink. The choice depends on the block's bytes alone,
 /// so the stream is the same on any number of threads.
 fn deflate_block(block: &[u8], out: &mut Vec<u8>) {
-    let level = if block.len() > 2 * VTK_SAMPLE
-        && 10
-            * zlib_stream(
-                &block[..VTK_SAMPLE],
-                VTK_LEVEL,
-                Vec::with_capacity(VTK_SAMPLE),
-            )
-            .len()
-            > VTK_STORE_ABOVE_TENTHS * VTK_SAMPLE
-    {
+    let barely_shrinks = || {
+        let mut sample = Vec::with_capacity(VTK_SAMPLE);
+        zlib_stream(&block[..VTK_SAMPLE], VTK_LEVEL, &mut sample);
+        10 * sample.len() > VTK_STORE_ABOVE_TENTHS * VTK_SAMPLE
+    };
+    let level = if block.len() > 2 * VTK_SAMPLE && barely_shrinks() {
         0
     } else {
         VTK_LEVEL
     };
-    let taken = std::mem::take(out);
-    *out = zlib_stream(block, level, taken);
+    zlib_stream(block, level, out);
 }
 
 /// `bytes` as one zlib stream at `level`, appended to `out`.
-fn zlib_stream(bytes: &[u8], level: u32, out: Vec<u8>) -> Vec<u8> {
+fn zlib_stream(bytes: &[u8], level: u32, out: &mut Vec<u8>) {
     use flate2::Compression;
     use flate2::write::ZlibEncoder;
     use std::io::Write;
     let mut z = ZlibEncoder::new(out, Compression::new(level));
     // Writing into a Vec cannot fail.
     z.write_all(bytes).expect("compressing into memory");
-    z.finish().expect("compressing into memory")
+    z.finish().expect("compressing into memory");
 }
 
 /// An array of a VTK file, not yet laid out: `values` numbers of one type, each given by
@@ -522,7 +517,7 @@ pub(crate) fn write_piece(
     let name = format!("{folder}/piece-{index}.vtu");
     let at = dir.join(folder);
     std::fs::create_dir_all(&at).map_err(|e| Error::io(&at, e))?;
-    write_vtu(&dir.join(&name), parts)?;
+    write_atomic_parts(&dir.join(&name), parts)?;
     Ok(name)
 }
 
@@ -694,12 +689,6 @@ fn vtu_of(cut: &Cut<'_>, block: usize) -> Vec<Vec<u8>> {
         .chain(compressed.into_iter().flatten())
         .chain(std::iter::once(TAIL.to_vec()))
         .collect()
-}
-
-/// Writes a VTU file given in parts ([`vtu_parts`]) atomically ([`write_atomic_parts`]).
-pub fn write_vtu(path: &Path, parts: &[Vec<u8>]) -> Result<(), Error> {
-    let parts: Vec<&[u8]> = parts.iter().map(Vec::as_slice).collect();
-    write_atomic_parts(path, &parts)
 }
 
 /// The parallel VTK file (`final.pvtu`) over `pieces` (their paths relative to it), each
@@ -979,7 +968,9 @@ mod tests {
                 z
             })
             .collect();
-        let deflated = zlib_stream(&barely, VTK_LEVEL, Vec::new()).len();
+        let mut deflated = Vec::new();
+        zlib_stream(&barely, VTK_LEVEL, &mut deflated);
+        let deflated = deflated.len();
         assert!(
             deflated < VTK_BLOCK && deflated > VTK_BLOCK * 9 / 10,
             "deflate would shrink the block a little: {deflated} of {VTK_BLOCK} bytes"

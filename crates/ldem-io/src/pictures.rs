@@ -266,7 +266,7 @@ impl Frames {
             let piece = crate::output::write_piece(dir, &folder, 0, &parts)?;
             return self.write_pieces(dir, step, step as f64 * solver.dt(), &[piece]);
         }
-        crate::output::write_vtu(
+        crate::output::write_atomic_parts(
             &dir.join(self.file(step)),
             &crate::output::vtu_parts(solver),
         )?;

@@ -451,7 +451,7 @@ impl RunDir {
                     }
                     (Some(_), []) => {
                         if let Some(parts) = final_vtu {
-                            output::write_vtu(&dir.join("final.vtu"), &parts)?
+                            output::write_atomic_parts(&dir.join("final.vtu"), &parts)?
                         }
                     }
                     (None, []) => {
