@@ -12,7 +12,6 @@
 use crate::lattice::{Family, Lattice};
 use crate::material::Material;
 use rayon::prelude::*;
-use std::collections::HashMap;
 
 /// The constants of one bar.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -66,6 +65,24 @@ pub struct BarTable {
 }
 
 impl BarTable {
+    /// An empty table with room for `n` entries.
+    fn with_capacity(n: usize) -> BarTable {
+        BarTable {
+            family: Vec::with_capacity(n),
+            l0_ea: Vec::with_capacity(n),
+            eps_p: Vec::with_capacity(n),
+            eps_r: Vec::with_capacity(n),
+            fracture_area: Vec::with_capacity(n),
+        }
+    }
+    /// Frees the room beyond the entries.
+    fn shrink_to_fit(&mut self) {
+        self.family.shrink_to_fit();
+        self.l0_ea.shrink_to_fit();
+        self.eps_p.shrink_to_fit();
+        self.eps_r.shrink_to_fit();
+        self.fracture_area.shrink_to_fit();
+    }
     /// Number of entries.
     pub fn len(&self) -> usize {
         self.l0_ea.len()
@@ -142,31 +159,120 @@ impl std::hash::Hasher for BitsHasher {
     }
 }
 
-type Index = HashMap<(u8, [u64; 5]), u32, std::hash::BuildHasherDefault<BitsHasher>>;
-
-/// Adds distinct constants to a table, reusing the entry of constants seen before.
+/// The table entries by their constants' bits ([`BarConstants::key`]): open addressing with
+/// linear probing over `u64` slots, each an entry's index + 1 in its low 32 bits and its key's
+/// hash's low 32 bits above (0: an empty slot), at most half full. 8 bytes a slot (16 per
+/// entry at most), where a map from the 48-byte keys to the indices took 57 a slot and twice
+/// as many slots while it grew: with random fields, where every bar has an entry of its own,
+/// that map was the largest array of the case's preparation (`docs/performance.md`, "What a
+/// run holds"). An entry is found by its key's bits as the map found it: the same table.
 struct Interner {
-    index: Index,
+    slots: Vec<u64>,
+    len: usize,
+}
+
+/// The hash of a key: [`BitsHasher`]'s steps over its words, then a finalizer (MurmurHash3's
+/// `fmix64`) so that both the slot (the top bits) and the tag (the low 32) depend on every bit.
+fn key_hash(key: &(u8, [u64; 5])) -> u64 {
+    use std::hash::Hasher;
+    let mut h = BitsHasher::default();
+    h.write_u8(key.0);
+    for &w in &key.1 {
+        h.write_u64(w);
+    }
+    let mut x = h.finish();
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+    x ^ (x >> 33)
 }
 
 impl Interner {
-    fn new() -> Interner {
+    /// Room for `n` entries without growing.
+    fn with_capacity(n: usize) -> Interner {
         Interner {
-            index: Index::default(),
+            slots: vec![0; (2 * n).next_power_of_two().max(16)],
+            len: 0,
         }
     }
+
+    fn new() -> Interner {
+        Interner::with_capacity(0)
+    }
+
+    /// The entries of `table`, each equal key at its first entry.
     fn of(table: &BarTable) -> Interner {
-        let mut index = Index::default();
+        let mut interner = Interner::with_capacity(table.len());
         for c in 0..table.len() {
-            index.entry(table.get(c).key()).or_insert(c as u32);
+            let key = table.get(c).key();
+            if let Err(slot) = interner.find(table, &key, key_hash(&key)) {
+                interner.put(slot, key_hash(&key), c as u32);
+            }
         }
-        Interner { index }
+        interner
     }
+
+    /// The slot of `key`'s entry (`Ok`, the entry's index) or of the empty slot where it
+    /// belongs (`Err`).
+    fn find(&self, table: &BarTable, key: &(u8, [u64; 5]), hash: u64) -> Result<u32, usize> {
+        let mask = self.slots.len() - 1;
+        let tag = hash & 0xffff_ffff;
+        let mut at = (hash >> 32) as usize & mask;
+        loop {
+            let s = self.slots[at];
+            if s == 0 {
+                return Err(at);
+            }
+            let c = (s & 0xffff_ffff) as u32 - 1;
+            if s >> 32 == tag && table.get(c as usize).key() == *key {
+                return Ok(c);
+            }
+            at = (at + 1) & mask;
+        }
+    }
+
+    fn put(&mut self, slot: usize, hash: u64, c: u32) {
+        debug_assert!(c < u32::MAX);
+        self.slots[slot] = (hash << 32) | (u64::from(c) + 1);
+        self.len += 1;
+    }
+
+    /// Doubles the slots when the next entry would fill more than half of them; the entries'
+    /// hashes from the table.
+    fn reserve_one(&mut self, table: &BarTable) {
+        if 2 * (self.len + 1) <= self.slots.len() {
+            return;
+        }
+        let grown = vec![0; 2 * self.slots.len()];
+        let old = std::mem::replace(&mut self.slots, grown);
+        let mask = self.slots.len() - 1;
+        for s in old.into_iter().filter(|&s| s != 0) {
+            let c = (s & 0xffff_ffff) as usize - 1;
+            let hash = key_hash(&table.get(c).key());
+            let mut at = (hash >> 32) as usize & mask;
+            while self.slots[at] != 0 {
+                at = (at + 1) & mask;
+            }
+            self.slots[at] = s;
+        }
+    }
+
     fn class(&mut self, table: &mut BarTable, k: BarConstants) -> u32 {
-        *self.index.entry(k.key()).or_insert_with(|| {
-            table.push(k);
-            (table.len() - 1) as u32
-        })
+        let key = k.key();
+        let hash = key_hash(&key);
+        match self.find(table, &key, hash) {
+            Ok(c) => c,
+            Err(_) => {
+                self.reserve_one(table);
+                // The slot again: growing moved the slots.
+                let slot = self.find(table, &key, hash).unwrap_err();
+                let c = table.len() as u32;
+                table.push(k);
+                self.put(slot, hash, c);
+                c
+            }
+        }
     }
 }
 
@@ -310,7 +416,12 @@ impl Model {
         // Chunks of bars interned in parallel, each into a table of its own; the chunks'
         // tables then merged in chunk order. An entry's place is that of its first bar in bar
         // order, as one pass over the bars would give: the same model on any thread count.
-        const CHUNK: usize = 1 << 16;
+        // A chunk of 2^18 bars: where each has an entry of its own (random fields), the chunk's
+        // arrays are 2 to 4 MiB, each allocated and freed as pages of its own (the command's
+        // `M_MMAP_THRESHOLD` of 1 MiB), so that the memory of a merged chunk's table returns
+        // to the system while the others are merged (with 2^16, chunks of 0.5 to 1 MiB stayed
+        // in the allocator's arenas: every chunk's table and the merged one at once).
+        const CHUNK: usize = 1 << 18;
         let parts: Vec<(BarTable, Vec<u32>)> = (0..nb.div_ceil(CHUNK))
             .into_par_iter()
             .map(|k| {
@@ -338,8 +449,12 @@ impl Model {
                 (table, class)
             })
             .collect();
-        let mut table = BarTable::default();
-        let mut interner = Interner::new();
+        // Room for every chunk's entries (at most their sum are distinct): neither the table
+        // nor the index grows (a growing table held its old and new arrays at once, the
+        // preparation's peak with random fields, where every bar has an entry of its own).
+        let entries = parts.iter().map(|p| p.0.len()).sum();
+        let mut table = BarTable::with_capacity(entries);
+        let mut interner = Interner::with_capacity(entries);
         let mut class = Vec::with_capacity(nb);
         for (local, cls) in parts {
             let to: Vec<u32> = (0..local.len())
@@ -347,6 +462,7 @@ impl Model {
                 .collect();
             class.extend(cls.iter().map(|&e| to[e as usize]));
         }
+        table.shrink_to_fit();
         Model {
             positions: lattice.positions.clone(),
             // Streamed by every step: in an advised allocation (`crate::pages`).
@@ -673,6 +789,85 @@ mod tests {
         assert!(model.classes().iter().all(|&c| (c as usize) < n0));
         for (b, k) in before.iter().enumerate() {
             assert_eq!(bits(&model.constants(b)), bits(k), "bar {b}");
+        }
+    }
+    /// The table and classes one pass over the bars in bar order gives (a map from the
+    /// constants' bits to the first entry made for them): the order [`Model::new`] promises.
+    fn one_pass(want: &[BarConstants]) -> (Vec<(u8, [u64; 5])>, Vec<u32>) {
+        let mut index = std::collections::HashMap::new();
+        let mut table = Vec::new();
+        let class = want
+            .iter()
+            .map(|k| {
+                *index.entry(k.key()).or_insert_with(|| {
+                    table.push(k.key());
+                    (table.len() - 1) as u32
+                })
+            })
+            .collect();
+        (table, class)
+    }
+
+    #[test]
+    fn chunks_merged_give_the_one_pass_table_with_values_shared_across_chunks() {
+        // 48 x 24 x 24 modules: 388,656 bars, two chunks of interning. E takes 1,500
+        // values in turn, so that every chunk holds entries that the one before already made.
+        let lattice = BoxSpec {
+            modules: [48, 24, 24],
+            module_size: 0.01,
+        }
+        .generate();
+        let nb = lattice.bar_count();
+        assert!(nb > 1 << 18, "{nb} bars: more than one chunk");
+        let m = material();
+        let fields = BarFields {
+            young_modulus: Some((0..nb).map(|b| 30e9 * (1.0 + 1e-4 * (b % 1500) as f64)).collect()),
+            fracture_energy: None,
+        };
+        for fields in [BarFields::default(), fields] {
+            let model = Model::new(&lattice, &m, &fields);
+            let want = per_bar(&lattice, &m, &fields);
+            let (table, class) = one_pass(&want);
+            assert_eq!(model.table().len(), table.len());
+            for (c, k) in table.iter().enumerate() {
+                assert_eq!(bits(&model.table().get(c)), *k, "entry {c}");
+            }
+            assert_eq!(model.classes(), &class[..]);
+        }
+    }
+
+    #[test]
+    fn the_interner_finds_every_entry_again_as_it_grows() {
+        // 3,000 distinct constants, each offered three times in a scrambled order, into an
+        // interner that starts with 16 slots (it doubles 9 times): each gets one entry, in
+        // the order first offered, and every later offer finds it.
+        let k = |v: u64| BarConstants {
+            family: Family::CornerNormal,
+            l0: 0.01,
+            ea: 1.0 + v as f64,
+            eps_p: 1e-4,
+            eps_r: 1e-3,
+            fracture_area: 1e-4,
+        };
+        let offers: Vec<u64> = (0..9000u64).map(|t| (t * 7919) % 3000).collect();
+        let mut table = BarTable::default();
+        let mut interner = Interner::new();
+        let got: Vec<u32> = offers
+            .iter()
+            .map(|&v| interner.class(&mut table, k(v)))
+            .collect();
+        let want: Vec<BarConstants> = offers.iter().map(|&v| k(v)).collect();
+        let (keys, class) = one_pass(&want);
+        assert_eq!(got, class);
+        assert_eq!(table.len(), 3000);
+        for (c, key) in keys.iter().enumerate() {
+            assert_eq!(bits(&table.get(c)), *key, "entry {c}");
+        }
+        assert!(2 * interner.len <= interner.slots.len());
+        // Built again from the table: the same entries found.
+        let again = Interner::of(&table);
+        for (c, key) in keys.iter().enumerate() {
+            assert_eq!(again.find(&table, key, key_hash(key)), Ok(c as u32));
         }
     }
 }
