@@ -197,10 +197,6 @@ impl Interner {
         }
     }
 
-    fn new() -> Interner {
-        Interner::with_capacity(0)
-    }
-
     /// The entries of `table`, each equal key at its first entry.
     fn of(table: &BarTable) -> Interner {
         let mut interner = Interner::with_capacity(table.len());
@@ -260,7 +256,27 @@ impl Interner {
 
     fn class(&mut self, table: &mut BarTable, k: BarConstants) -> u32 {
         let key = k.key();
-        let hash = key_hash(&key);
+        self.class_hashed(table, k, key_hash(&key))
+    }
+
+    /// Asks the CPU for the slot where the search for a key of hash `hash` starts (a hint
+    /// only: it changes nothing).
+    #[inline]
+    fn prefetch(&self, hash: u64) {
+        let at = (hash >> 32) as usize & (self.slots.len() - 1);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a prefetch reads no value and cannot fault; the address is in `slots`.
+        unsafe {
+            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+            _mm_prefetch::<_MM_HINT_T0>(self.slots.as_ptr().add(at).cast());
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = at;
+    }
+
+    /// [`Interner::class`] of constants `k` whose key's hash is `hash`.
+    fn class_hashed(&mut self, table: &mut BarTable, k: BarConstants, hash: u64) -> u32 {
+        let key = k.key();
         match self.find(table, &key, hash) {
             Ok(c) => c,
             Err(_) => {
@@ -422,31 +438,55 @@ impl Model {
         // to the system while the others are merged (with 2^16, chunks of 0.5 to 1 MiB stayed
         // in the allocator's arenas: every chunk's table and the merged one at once).
         const CHUNK: usize = 1 << 18;
-        let parts: Vec<(BarTable, Vec<u32>)> = (0..nb.div_ceil(CHUNK))
+        let parts: Vec<(BarTable, Vec<u32>, Vec<u64>)> = (0..nb.div_ceil(CHUNK))
             .into_par_iter()
             .map(|k| {
-                let mut table = BarTable::default();
-                let mut interner = Interner::new();
+                let n = nb.min((k + 1) * CHUNK) - k * CHUNK;
+                // Room for every bar of the chunk: neither grows (growing, the index was made
+                // again from the table's entries at every doubling); the table is shrunk to its
+                // entries after.
+                let mut table = BarTable::with_capacity(n);
+                let mut interner = Interner::with_capacity(n);
                 // The entry of each family's last bar: a bar with the same inputs has the
                 // same constants, so the same entry (most bars of a family share them),
                 // without computing and hashing them again.
-                let mut last: [Option<(BarInputs, u32)>; 3] = [None; 3];
-                let class = (k * CHUNK..nb.min((k + 1) * CHUNK))
-                    .map(|b| {
+                let mut last: [Option<BarInputs>; 3] = [None; 3];
+                let mut entry = [0u32; 3];
+                // The bars in batches of `AHEAD`: first each bar's inputs, and for those not
+                // like their family's last, the constants and their hash, whose slot in the
+                // index is asked for; then the batch's entries in bar order, the same as bar by
+                // bar (a search of an index larger than the cache waited on its first slot).
+                const AHEAD: usize = 16;
+                let mut batch: Vec<(usize, Option<(BarConstants, u64)>)> = Vec::new();
+                let mut class = Vec::with_capacity(n);
+                for from in (k * CHUNK..k * CHUNK + n).step_by(AHEAD) {
+                    batch.clear();
+                    for b in from..(from + AHEAD).min(k * CHUNK + n) {
                         let inputs = BarInputs::of(lattice, material, fields, b);
-                        let memo = &mut last[inputs.family as usize];
-                        match memo {
-                            Some((seen, e)) if seen.same(&inputs) => *e,
-                            _ => {
-                                let e = interner
-                                    .class(&mut table, constants_of(&c, l, material, inputs));
-                                *memo = Some((inputs, e));
-                                e
-                            }
+                        let f = inputs.family as usize;
+                        if last[f].is_some_and(|seen| seen.same(&inputs)) {
+                            batch.push((f, None));
+                        } else {
+                            let kc = constants_of(&c, l, material, inputs);
+                            let h = key_hash(&kc.key());
+                            interner.prefetch(h);
+                            last[f] = Some(inputs);
+                            batch.push((f, Some((kc, h))));
                         }
-                    })
+                    }
+                    for &(f, made) in &batch {
+                        if let Some((kc, h)) = made {
+                            entry[f] = interner.class_hashed(&mut table, kc, h);
+                        }
+                        class.push(entry[f]);
+                    }
+                }
+                table.shrink_to_fit();
+                // The entries' hashes for the merge below, here on every thread.
+                let hashes: Vec<u64> = (0..table.len())
+                    .map(|e| key_hash(&table.get(e).key()))
                     .collect();
-                (table, class)
+                (table, class, hashes)
             })
             .collect();
         // Room for every chunk's entries (at most their sum are distinct): neither the table
@@ -456,9 +496,18 @@ impl Model {
         let mut table = BarTable::with_capacity(entries);
         let mut interner = Interner::with_capacity(entries);
         let mut class = Vec::with_capacity(nb);
-        for (local, cls) in parts {
+        // The index is large where every bar has an entry (128 MiB at 8 M entries) and each
+        // search starts at a random slot: the slots of the entries `AHEAD` on are asked for
+        // while an entry is searched, so that the searches' reads from memory overlap.
+        const AHEAD: usize = 16;
+        for (local, cls, hashes) in parts {
             let to: Vec<u32> = (0..local.len())
-                .map(|e| interner.class(&mut table, local.get(e)))
+                .map(|e| {
+                    if let Some(&h) = hashes.get(e + AHEAD) {
+                        interner.prefetch(h);
+                    }
+                    interner.class_hashed(&mut table, local.get(e), hashes[e])
+                })
                 .collect();
             class.extend(cls.iter().map(|&e| to[e as usize]));
         }
@@ -821,7 +870,11 @@ mod tests {
         assert!(nb > 1 << 18, "{nb} bars: more than one chunk");
         let m = material();
         let fields = BarFields {
-            young_modulus: Some((0..nb).map(|b| 30e9 * (1.0 + 1e-4 * (b % 1500) as f64)).collect()),
+            young_modulus: Some(
+                (0..nb)
+                    .map(|b| 30e9 * (1.0 + 1e-4 * (b % 1500) as f64))
+                    .collect(),
+            ),
             fracture_energy: None,
         };
         for fields in [BarFields::default(), fields] {
@@ -851,7 +904,7 @@ mod tests {
         };
         let offers: Vec<u64> = (0..9000u64).map(|t| (t * 7919) % 3000).collect();
         let mut table = BarTable::default();
-        let mut interner = Interner::new();
+        let mut interner = Interner::with_capacity(0);
         let got: Vec<u32> = offers
             .iter()
             .map(|&v| interner.class(&mut table, k(v)))

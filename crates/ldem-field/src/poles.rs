@@ -115,7 +115,10 @@ impl PolesField {
     /// Values at `points`, after checking they are finite and inside the box.
     pub fn sample(&self, points: &[[f64; 3]]) -> Result<Vec<f64>, FieldError> {
         validate_points(points, &self.bounds, &self.spacing)?;
-        Ok(points.iter().map(|&p| self.evaluate(p)).collect())
+        // In parallel: each value depends on its point alone, and the values come back in
+        // the points' order (the same values on any number of threads).
+        use rayon::prelude::*;
+        Ok(points.par_iter().map(|&p| self.evaluate(p)).collect())
     }
 }
 

@@ -18,7 +18,7 @@ pub struct FieldStats {
     pub min: f64,
     /// Largest value.
     pub max: f64,
-    sorted: Vec<f64>,
+    values: Vec<f64>,
 }
 
 impl FieldStats {
@@ -38,27 +38,29 @@ impl FieldStats {
         } else {
             0.0
         };
-        let mut sorted = values.to_vec();
-        sorted.sort_by(f64::total_cmp);
+        // The extremes and the counts below without sorting (a sort of a field of 12 M values
+        // took a second and a half of the case's preparation); the values are finite.
+        let min = values.iter().copied().fold(f64::INFINITY, f64::min);
+        let max = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         Ok(Self {
             count: values.len(),
             mean,
             std_dev,
             cv: std_dev / mean,
-            min: sorted[0],
-            max: sorted[sorted.len() - 1],
-            sorted,
+            min,
+            max,
+            values: values.to_vec(),
         })
     }
 
     /// Number of values strictly below `q`.
     pub fn count_below(&self, q: f64) -> usize {
-        self.sorted.partition_point(|&v| v < q)
+        self.values.iter().filter(|&&v| v < q).count()
     }
 
     /// Number of values strictly above `q`.
     pub fn count_above(&self, q: f64) -> usize {
-        self.sorted.len() - self.sorted.partition_point(|&v| v <= q)
+        self.values.iter().filter(|&&v| v > q).count()
     }
 }
 
