@@ -161,18 +161,20 @@ impl std::hash::Hasher for BitsHasher {
 
 /// The table entries by their constants' bits ([`BarConstants::key`]): open addressing with
 /// linear probing over `u64` slots, each an entry's index + 1 in its low 32 bits and its key's
-/// hash's low 32 bits above (0: an empty slot), at most half full. 8 bytes a slot (16 per
-/// entry at most), where a map from the 48-byte keys to the indices took 57 a slot and twice
-/// as many slots while it grew: with random fields, where every bar has an entry of its own,
-/// that map was the largest array of the case's preparation (`docs/performance.md`, "What a
-/// run holds"). An entry is found by its key's bits as the map found it: the same table.
+/// hash's low 32 bits above (0: an empty slot), at most half full. 8 bytes a slot (16 to 32
+/// per entry), where a map from the 48-byte keys to the indices took 57 a slot and twice as
+/// many slots while it grew: with random fields, where every bar has an entry of its own, that
+/// map was the largest array of the case's preparation (`docs/performance.md`, "Random
+/// fields: the preparation"). An entry is found by its key's bits as the map found it: the
+/// same table.
 struct Interner {
     slots: Vec<u64>,
     len: usize,
 }
 
 /// The hash of a key: [`BitsHasher`]'s steps over its words, then a finalizer (MurmurHash3's
-/// `fmix64`) so that both the slot (the top bits) and the tag (the low 32) depend on every bit.
+/// `fmix64`) so that both the slot (from bit 32 up) and the tag (the low 32 bits) depend on
+/// every bit of the key.
 fn key_hash(key: &(u8, [u64; 5])) -> u64 {
     use std::hash::Hasher;
     let mut h = BitsHasher::default();
