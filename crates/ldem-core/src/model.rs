@@ -204,8 +204,9 @@ impl Interner {
         let mut interner = Interner::with_capacity(table.len());
         for c in 0..table.len() {
             let key = table.get(c).key();
-            if let Err(slot) = interner.find(table, &key, key_hash(&key)) {
-                interner.put(slot, key_hash(&key), c as u32);
+            let hash = key_hash(&key);
+            if let Err(slot) = interner.find(table, &key, hash) {
+                interner.put(slot, hash, c as u32);
             }
         }
         interner
@@ -244,21 +245,17 @@ impl Interner {
         }
         let grown = vec![0; 2 * self.slots.len()];
         let old = std::mem::replace(&mut self.slots, grown);
-        let mask = self.slots.len() - 1;
         for s in old.into_iter().filter(|&s| s != 0) {
             let c = (s & 0xffff_ffff) as usize - 1;
-            let hash = key_hash(&table.get(c).key());
-            let mut at = (hash >> 32) as usize & mask;
-            while self.slots[at] != 0 {
-                at = (at + 1) & mask;
-            }
+            let key = table.get(c).key();
+            // Every key is new to the grown slots: the search ends on an empty one.
+            let at = self.find(table, &key, key_hash(&key)).unwrap_err();
             self.slots[at] = s;
         }
     }
 
     fn class(&mut self, table: &mut BarTable, k: BarConstants) -> u32 {
-        let key = k.key();
-        self.class_hashed(table, k, key_hash(&key))
+        self.class_hashed(table, k, key_hash(&k.key()))
     }
 
     /// Asks the CPU for the slot where the search for a key of hash `hash` starts (a hint
