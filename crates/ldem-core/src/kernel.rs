@@ -256,7 +256,8 @@ pub(crate) struct Ctx<'a> {
     /// Sweep with software prefetch ([`prefetch_wanted`]).
     pub(crate) prefetch: bool,
     /// Read the compact streams: the chunks' ends rebuilt from the nodes' kinds, the bars'
-    /// entries from their 1-byte copy ([`crate::kinds`]); `None`: from the model.
+    /// entries from their 1-byte copy where the kinds hold one, else from the model
+    /// ([`crate::kinds`]); `None`: both from the model.
     pub(crate) kinds: Option<&'a NodeKinds>,
     /// With the compact streams (`Some` where `kinds` is): the nodes' `dt / m`, masses and
     /// constraints from their classes; `None`: from the solver's arrays.
@@ -314,6 +315,11 @@ pub(crate) const PREFETCH_CHUNKS: usize = 4;
 /// Nodes ahead of the node update (and of the second ends' front, for the positions) whose
 /// arrays a chunk prefetches ([`prefetch_wanted`]).
 pub(crate) const PREFETCH_NODES: usize = 256;
+
+/// Entries of the table of bar constants above which a prefetching kernel
+/// ([`prefetch_wanted`]) prefetches a chunk's entries too: 2^16 entries are 1.5 MiB of `(l0,
+/// EA)` pairs and `eps_p`, more than a core's second-level cache.
+pub(crate) const PREFETCH_TABLE_ABOVE: usize = 1 << 16;
 
 /// Bars per chunk of the vector kernels: the force sums' ring is sized for it
 /// ([`ring_window`]). 512 rather than 64: each chunk's three loops and node update then run
@@ -803,8 +809,8 @@ fn advance_node(
 mod simd {
     use super::{
         BarEvent, CHUNK, Ctx, Entry, KIND_BARS, LANES, NODE_GROUP, NodeClasses, NodeKinds,
-        PREFETCH_CHUNKS, PREFETCH_NODES, Piece, advanced_after, eval_slow, groups_undamaged,
-        lane_total, note_own_state,
+        PREFETCH_CHUNKS, PREFETCH_NODES, PREFETCH_TABLE_ABOVE, Piece, advanced_after, eval_slow,
+        groups_undamaged, lane_total, note_own_state,
     };
     use crate::kinds::CONSTRAINED;
     use crate::solver::{ForceSum, NODE_BLOCK, NONE, RangeOut};
@@ -2187,12 +2193,27 @@ mod simd {
             b0 + (PREFETCH_CHUNKS + 1) * CHUNK,
         );
         let m = ctx.m;
-        match ctx.kinds {
-            None => {
-                prefetch_lines(&m.ends[b_lo..b_lo + nbars], a, e);
-                prefetch_lines(&m.class[b_lo..b_lo + nbars], a, e);
+        if ctx.kinds.is_none() {
+            prefetch_lines(&m.ends[b_lo..b_lo + nbars], a, e);
+        }
+        match ctx.kinds.and_then(|k| k.class.as_deref()) {
+            None => prefetch_lines(&m.class[b_lo..b_lo + nbars], a, e),
+            Some(class) => prefetch_lines(&class[b_lo..b_lo + nbars], a, e),
+        }
+        if m.table.len() > PREFETCH_TABLE_ABOVE {
+            // A table of about one entry per bar (random fields, moved nodes), its entries
+            // in the bars' order: the entries of the chunk one short of the bars' prefetch
+            // (whose classes that prefetch asked for a chunk earlier), where they lie
+            // within a few chunks' span of each other.
+            let cls = &m.class[b_lo..b_lo + nbars];
+            let (a, e) = (a - CHUNK, (e - CHUNK).min(nbars));
+            if a < e {
+                let (c0, c1) = (cls[a] as usize, cls[e - 1] as usize);
+                if c0 <= c1 && c1 - c0 <= 4 * CHUNK {
+                    prefetch_lines(&m.table.l0_ea, c0, c1 + 1);
+                    prefetch_lines(&m.table.eps_p, c0, c1 + 1);
+                }
             }
-            Some(k) => prefetch_lines(&k.class[b_lo..b_lo + nbars], a, e),
         }
         if !groups_undamaged(p.groups, b_lo + a, (b_lo + e).min(b_lo + nbars)) {
             prefetch_lines(p.own, a, e);
@@ -2353,7 +2374,7 @@ mod simd {
             }
             // SAFETY: the CPU supports AVX2 (this function runs: its caller's contract).
             let cur = unsafe {
-                match ctx.kinds {
+                match ctx.kinds.and_then(|k| k.class.as_deref()) {
                     None => from_model(
                         ctx,
                         p,
@@ -2363,15 +2384,9 @@ mod simd {
                         &ctx.m.class[g..g + n],
                         &mut energy,
                     ),
-                    Some(k) => from_kinds(
-                        ctx,
-                        p,
-                        out,
-                        (b_lo, b0),
-                        ends,
-                        &k.class[g..g + n],
-                        &mut energy,
-                    ),
+                    Some(class) => {
+                        from_kinds(ctx, p, out, (b_lo, b0), ends, &class[g..g + n], &mut energy)
+                    }
                 }
             };
             if let Some(r) = &mut rebuilt {

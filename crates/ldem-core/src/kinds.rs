@@ -11,7 +11,9 @@
 //! table of constants, they read each bar's entry from a 1-byte copy of `Model::class`
 //! rather than the 4-byte one. A step then streams 2 bytes per node and 2 per bar (the entry
 //! and the flag `own_state`) in place of 13 per bar (`docs/performance.md`, "Compact
-//! streams"). The ends and entries are those of the model, bit for bit, so no result changes.
+//! streams"). With more entries (random fields, moved nodes: about one per bar) the ends
+//! are still rebuilt and the entries read from `Model::class`: 5 bytes per bar in place of
+//! 13. The ends and entries are those of the model, bit for bit, so no result changes.
 
 use crate::model::BitsHasher;
 use rayon::prelude::*;
@@ -34,15 +36,17 @@ pub(crate) struct NodeKinds {
     pub(crate) offsets: Vec<[[u32; 2]; KIND_BARS]>,
     /// Per kind, its bar count.
     pub(crate) len: Vec<u8>,
-    /// `Model::class` in one byte per bar (a table of at most 256 entries).
-    pub(crate) class: Vec<u8>,
+    /// `Model::class` in one byte per bar where the table has at most 256 entries; `None`
+    /// where it has more (the kernels then read `Model::class`).
+    pub(crate) class: Option<Vec<u8>>,
 }
 
 impl NodeKinds {
     /// The kinds of the nodes of bars `ends` (sorted by their first end, every second end
     /// above its first) with entries `class`, the bars of node `i` being
-    /// `bar_start[i]..bar_start[i + 1]`; `None` when an entry is above 255, a node has more
-    /// than [`KIND_BARS`] bars, or the nodes have more than 65,536 kinds (a kind is a `u16`).
+    /// `bar_start[i]..bar_start[i + 1]`, and the entries' 1-byte copy where no entry is above
+    /// 255; `None` when a node has more than [`KIND_BARS`] bars, or the nodes have more than
+    /// 65,536 kinds (a kind is a `u16`).
     pub(crate) fn new(ends: &[[u32; 2]], class: &[u32], bar_start: &[u32]) -> Option<NodeKinds> {
         Self::in_slabs(ends, class, bar_start, 1 << 16)
     }
@@ -63,17 +67,22 @@ impl NodeKinds {
         let slab = slab.max(1);
         // Both streamed by every step: advised huge pages before their first writes
         // (`crate::pages`).
-        let mut class8 = vec![0u8; class.len()];
-        crate::pages::advise(&class8);
-        class8
-            .par_chunks_mut(slab)
-            .zip(class.par_chunks(slab))
-            .try_for_each(|(o, c)| {
-                for (o, &c) in o.iter_mut().zip(c) {
-                    *o = u8::try_from(c).ok()?;
-                }
-                Some(())
-            })?;
+        let class8 = if class.par_iter().all(|&c| c <= u32::from(u8::MAX)) {
+            let mut class8 = vec![0u8; class.len()];
+            crate::pages::advise(&class8);
+            class8
+                .par_chunks_mut(slab)
+                .zip(class.par_chunks(slab))
+                .for_each(|(o, c)| {
+                    for (o, &c) in o.iter_mut().zip(c) {
+                        // At most 255 (tested above).
+                        *o = c as u8;
+                    }
+                });
+            Some(class8)
+        } else {
+            None
+        };
         let nn = bar_start.len().saturating_sub(1);
         let mut kind = vec![0u16; nn];
         crate::pages::advise(&kind);
@@ -338,7 +347,13 @@ mod tests {
             kinds.ends(a, b),
             model.ends[starts[a] as usize..starts[b] as usize]
         );
-        let class: Vec<u32> = kinds.class.iter().map(|&c| c as u32).collect();
+        let class: Vec<u32> = kinds
+            .class
+            .as_ref()
+            .expect("a homogeneous box has few entries")
+            .iter()
+            .map(|&c| c as u32)
+            .collect();
         assert_eq!(class, model.class);
         // Made in slabs of any length (7 nodes, and the whole lattice as one), the kinds and
         // their numbers are the same.
@@ -349,6 +364,48 @@ mod tests {
             (&whole.kind, &whole.offsets, &whole.len, &whole.class)
         );
         assert_eq!(kinds.kind, whole.kind);
+    }
+
+    /// A table of more than 256 entries (a modulus per bar) leaves the kinds, which rebuild
+    /// every bar's ends as before, without the 1-byte entries.
+    #[test]
+    fn kinds_of_a_lattice_with_an_entry_per_bar_rebuild_its_ends() {
+        let lattice = BoxSpec {
+            modules: [6, 4, 5],
+            module_size: 0.01,
+        }
+        .generate();
+        let m = paper_material_1();
+        let nb = lattice.bar_count();
+        let fields = BarFields {
+            young_modulus: Some(
+                (0..nb)
+                    .map(|b| m.young_modulus * (1.0 + 1e-3 * b as f64))
+                    .collect(),
+            ),
+            fracture_energy: None,
+        };
+        let model = Model::new(&lattice, &m, &fields);
+        assert!(model.table.len() > 256, "{} entries", model.table.len());
+        let nn = model.node_count();
+        let starts = bar_start(&model.ends, nn);
+        let kinds = NodeKinds::new(&model.ends, &model.class, &starts).expect("a box has kinds");
+        assert!(kinds.class.is_none(), "no 1-byte copy of {nb} entries");
+        assert_eq!(kinds.ends(0, nn), model.ends);
+        assert_eq!(
+            kinds.kind,
+            small_box_kinds(),
+            "the kinds of the homogeneous box"
+        );
+    }
+
+    /// The kinds of [`small_box`]'s nodes.
+    fn small_box_kinds() -> Vec<u16> {
+        let model = small_box();
+        let starts = bar_start(&model.ends, model.node_count());
+        NodeKinds::new(&model.ends, &model.class, &starts)
+            .unwrap()
+            .kind
     }
 
     /// The classes give back every node's `dt / m` and mass bit for bit and its constraint
@@ -404,8 +461,8 @@ mod tests {
         }
     }
 
-    /// No kinds where they cannot hold the lattice: an entry above 255, a node with more than
-    /// `KIND_BARS` bars.
+    /// No kinds where they cannot hold the lattice (a node with more than `KIND_BARS` bars),
+    /// and no 1-byte entries where an entry is above 255.
     #[test]
     fn kinds_refuse_what_they_cannot_hold() {
         let ends: Vec<[u32; 2]> = (1..=9).map(|j| [0, j]).collect();
@@ -416,8 +473,15 @@ mod tests {
         let kinds = NodeKinds::new(&ends, &[0; 9], &starts).expect("one bar per node");
         // The chain's nodes have two kinds: one bar to the next node, and none (the last).
         assert_eq!(kinds.count(), 2);
+        assert!(kinds.class.is_some());
+        // An entry above 255: the same kinds, no 1-byte entries.
         let mut class = [0u32; 9];
         class[4] = 256;
-        assert!(NodeKinds::new(&ends, &class, &starts).is_none());
+        let wide = NodeKinds::new(&ends, &class, &starts).expect("the same kinds");
+        assert!(wide.class.is_none());
+        assert_eq!(wide.kind, kinds.kind);
+        class[4] = 255;
+        let c = NodeKinds::new(&ends, &class, &starts).unwrap().class;
+        assert_eq!(c.as_deref(), Some(&[0, 0, 0, 0, 255, 0, 0, 0, 0][..]));
     }
 }

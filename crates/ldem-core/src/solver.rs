@@ -371,9 +371,9 @@ pub struct Solver {
     prefetch: Option<bool>,
     /// Whether the vector kernels read the compact streams (`None`: by the lattice's size).
     compact: Option<bool>,
-    /// The nodes' kinds, the bars' 1-byte entries and the nodes' classes ([`crate::kinds`]),
-    /// made by the first step that reads them: `None` before, `Some(None)` for a lattice they
-    /// cannot hold.
+    /// The nodes' kinds, the bars' 1-byte entries (where the table has at most 256) and the
+    /// nodes' classes ([`crate::kinds`]), made by the first step that reads them: `None`
+    /// before, `Some(None)` for a lattice they cannot hold.
     kinds: Option<Option<(NodeKinds, NodeClasses)>>,
     /// The damaged bars (`BarState::is_damaged`), in increasing order: kept up to date from
     /// the peak events of every step.
@@ -811,10 +811,12 @@ impl Solver {
     /// Whether the vector kernels read the compact streams: per node the 2-byte index of its
     /// kind, per bar a 1-byte entry, in place of the bars' 8-byte ends and 4-byte entries
     /// (`docs/performance.md`, "Compact streams"). `None` (the default) where a step's arrays
-    /// come from memory (as for [`Solver::set_prefetch`]); `Some` to choose. A lattice the
-    /// kinds cannot hold (more than 256 table entries, as with random fields or perturbed
-    /// coordinates; a node with more than 8 bars) is swept from the bars' own arrays
-    /// whatever the choice. The results do not depend on it.
+    /// come from memory (as for [`Solver::set_prefetch`]); `Some` to choose. With more than
+    /// 256 table entries (random fields, perturbed coordinates) the ends are rebuilt and the
+    /// entries read from `Model::class` (5 bytes per bar in place of 13). A lattice the kinds
+    /// cannot hold (a node with more than 8 bars, more than 65,536 kinds, more than 128
+    /// distinct node masses and `dt / m`) is swept from the bars' own arrays whatever the
+    /// choice. The results do not depend on it.
     pub fn set_compact(&mut self, compact: Option<bool>) {
         self.compact = compact;
     }
@@ -822,6 +824,12 @@ impl Solver {
     /// the lattice allows them; the scalar kernel never does.
     pub fn compacts(&self) -> bool {
         self.compact_wanted() && matches!(self.kinds, Some(Some(_)))
+    }
+    /// Whether the compact streams hold the bars' entries in one byte each (a table of at
+    /// most 256 entries; [`Solver::set_compact`]): `false` where the step does not read the
+    /// compact streams.
+    pub fn compact_entries(&self) -> bool {
+        self.compacts() && matches!(&self.kinds, Some(Some((k, _))) if k.class.is_some())
     }
     /// Whether the step's kernel is to read the compact streams, the lattice allowing.
     fn compact_wanted(&self) -> bool {

@@ -222,16 +222,30 @@ fn every_kernel_on_1_2_3_threads_equals_plain_on_a_varied_multi_block_lattice() 
     let mut plain = make();
     let pools = thread_pools(3);
     // Each kernel and thread count with and without prefetch (the lattice is small enough
-    // that a step would not prefetch by itself).
+    // that a step would not prefetch by itself), and the vector kernels with and without the
+    // compact streams (the ends rebuilt from the nodes' kinds, the entries, one per bar or
+    // nearly, from the model).
     let mut runs: Vec<(Kernel, usize, Solver)> = Vec::new();
     for k in Kernel::supported() {
         for t in 0..pools.len() {
-            for prefetch in [false, true] {
+            for (prefetch, compact) in [(false, false), (true, false), (false, true), (true, true)]
+            {
+                if compact && k.resolve() == Kernel::Scalar {
+                    continue;
+                }
                 let mut s = make();
                 s.set_kernel(k).unwrap();
                 assert!(!s.prefetches(), "{nb} bars prefetch by default");
                 s.set_prefetch(Some(prefetch));
+                s.set_compact(Some(compact));
+                s.prepare_steps();
                 assert_eq!(s.prefetches(), prefetch);
+                assert_eq!(s.compacts(), compact, "{k}: the varied lattice has kinds");
+                assert!(
+                    !s.compact_entries(),
+                    "{} entries in one byte",
+                    model.table().len()
+                );
                 runs.push((k, t, s));
             }
         }
@@ -247,7 +261,8 @@ fn every_kernel_on_1_2_3_threads_equals_plain_on_a_varied_multi_block_lattice() 
                 &plain,
                 runs.iter().map(|(k, t, s)| {
                     let pf = if s.prefetches() { ", prefetch" } else { "" };
-                    (format!("{k}, {} threads{pf}", t + 1), s)
+                    let c = if s.compacts() { ", compact" } else { "" };
+                    (format!("{k}, {} threads{pf}{c}", t + 1), s)
                 }),
             );
         }
