@@ -317,8 +317,8 @@ pub(crate) const PREFETCH_CHUNKS: usize = 4;
 pub(crate) const PREFETCH_NODES: usize = 256;
 
 /// Entries of the table of bar constants above which a prefetching kernel
-/// ([`prefetch_wanted`]) prefetches a chunk's entries too: 2^16 entries are 1.5 MiB of `(l0,
-/// EA)` pairs and `eps_p`, more than a core's second-level cache.
+/// ([`prefetch_wanted`]) prefetches a chunk's `(l0, EA)` pairs too: 2^16 entries are 1 MiB
+/// of pairs, a core's second-level cache.
 pub(crate) const PREFETCH_TABLE_ABOVE: usize = 1 << 16;
 
 /// Bars per chunk of the vector kernels: the force sums' ring is sized for it
@@ -2202,16 +2202,17 @@ mod simd {
         }
         if m.table.len() > PREFETCH_TABLE_ABOVE {
             // A table of about one entry per bar (random fields, moved nodes), its entries
-            // in the bars' order: the entries of the chunk one short of the bars' prefetch
-            // (whose classes that prefetch asked for a chunk earlier), where they lie
-            // within a few chunks' span of each other.
+            // in the bars' order: the `(l0, EA)` pairs of the chunk one short of the bars'
+            // prefetch (whose classes that prefetch asked for a chunk earlier), where they
+            // lie within a few chunks' span of each other. Not `eps_p`, which only bars near
+            // their peak read: its lines too made the elastic steps slower
+            // (`docs/performance.md`, "Random fields in the compact streams").
             let cls = &m.class[b_lo..b_lo + nbars];
             let (a, e) = (a - CHUNK, (e - CHUNK).min(nbars));
             if a < e {
                 let (c0, c1) = (cls[a] as usize, cls[e - 1] as usize);
                 if c0 <= c1 && c1 - c0 <= 4 * CHUNK {
                     prefetch_lines(&m.table.l0_ea, c0, c1 + 1);
-                    prefetch_lines(&m.table.eps_p, c0, c1 + 1);
                 }
             }
         }
