@@ -74,13 +74,33 @@ fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
 /// Groups ruptures into events (see the module's documentation); the events in time order.
 /// An event whose last rupture is more than `window` before the current one can take no
 /// more ruptures and is not looked at again.
+///
+/// The ruptures are found through a grid of cells a little wider than `radius`: every
+/// rupture within `radius` of another lies in its cell or one of the 26 around it, so a
+/// rupture's candidates are the ruptures of those cells whose event is still open, and it
+/// joins the latest of those events that holds one within `radius`. That is the event the
+/// plain search over every open event's every rupture finds, so the events are the same, bit
+/// for bit; the plain search took time in the number of open ruptures for each rupture (a
+/// macroscopic crack is one event of thousands of ruptures), the grid in the ruptures near it.
+/// Where the grid cannot hold the catalogue (a radius that is not finite and positive, or
+/// positions more than 10^12 radii apart or not finite) the plain search runs.
 pub fn group(ruptures: &[Rupture], g: Grouping) -> Vec<Event> {
     let mut sorted: Vec<&Rupture> = ruptures.iter().collect();
     sorted.sort_by(|a, b| a.time.total_cmp(&b.time).then(a.bar.cmp(&b.bar)));
+    let members = match Cells::new(&sorted, g.radius) {
+        Some(cells) => members_by_cells(&sorted, g, cells),
+        None => members_plain(&sorted, g),
+    };
+    events_of(&members)
+}
+
+/// The events' ruptures by the plain search: for each rupture in time order, the latest open
+/// event with a rupture within `radius` of it, among every open event's every rupture.
+fn members_plain<'a>(sorted: &[&'a Rupture], g: Grouping) -> Vec<Vec<&'a Rupture>> {
     let mut members: Vec<Vec<&Rupture>> = Vec::new();
     // The events still open, oldest first.
     let mut open: Vec<usize> = Vec::new();
-    for r in sorted {
+    for &r in sorted {
         open.retain(|&k| {
             let last = members[k].last().map_or(f64::NEG_INFINITY, |x| x.time);
             r.time - last <= g.window
@@ -98,6 +118,97 @@ pub fn group(ruptures: &[Rupture], g: Grouping) -> Vec<Event> {
             }
         }
     }
+    members
+}
+
+/// A grid of cubic cells over the ruptures' positions ([`group`]).
+struct Cells {
+    /// The cells' side: `radius` widened by a part in 10^9, so that two points within
+    /// `radius` of each other have cell indices at most 1 apart along each axis in spite of
+    /// the divisions' rounding.
+    side: f64,
+    /// Per occupied cell, its ruptures: each one's event (its index) and position.
+    map: std::collections::HashMap<[i64; 3], Vec<(u32, [f64; 3])>>,
+}
+
+impl Cells {
+    /// The empty grid for these ruptures; `None` where it cannot hold them ([`group`]).
+    fn new(sorted: &[&Rupture], radius: f64) -> Option<Cells> {
+        if !(radius.is_finite() && radius > 0.0) || sorted.len() > u32::MAX as usize {
+            return None;
+        }
+        let side = radius * (1.0 + 1e-9);
+        let fits = sorted.iter().all(|r| {
+            r.position
+                .iter()
+                .all(|&x| x.is_finite() && (x / side).abs() < 1e12)
+        });
+        fits.then(|| Cells {
+            side,
+            map: std::collections::HashMap::new(),
+        })
+    }
+
+    /// The cell of position `p`.
+    fn of(&self, p: [f64; 3]) -> [i64; 3] {
+        // |p / side| < 1e12 (`Cells::new`): the floor is an exact i64.
+        p.map(|x| (x / self.side).floor() as i64)
+    }
+}
+
+/// [`members_plain`] through the grid `cells` ([`group`]).
+fn members_by_cells<'a>(
+    sorted: &[&'a Rupture],
+    g: Grouping,
+    mut cells: Cells,
+) -> Vec<Vec<&'a Rupture>> {
+    let mut members: Vec<Vec<&Rupture>> = Vec::new();
+    // Per event, the time of its last rupture.
+    let mut last: Vec<f64> = Vec::new();
+    for &r in sorted {
+        let c = cells.of(r.position);
+        // The latest event, open at `r` (its last rupture at most `window` before: the plain
+        // search's test, which once false stays false, the times coming in order), with a
+        // rupture within `radius` of `r`.
+        let mut best: Option<usize> = None;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let Some(list) = cells.map.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
+                        continue;
+                    };
+                    for &(k, x) in list {
+                        let k = k as usize;
+                        if best.is_some_and(|b| k <= b) {
+                            continue;
+                        }
+                        if r.time - last[k] <= g.window && distance(x, r.position) <= g.radius {
+                            best = Some(k);
+                        }
+                    }
+                }
+            }
+        }
+        let k = match best {
+            Some(k) => {
+                members[k].push(r);
+                last[k] = r.time;
+                k
+            }
+            None => {
+                members.push(vec![r]);
+                last.push(r.time);
+                members.len() - 1
+            }
+        };
+        // `k < members.len() <= sorted.len() <= u32::MAX` (`Cells::new`).
+        cells.map.entry(c).or_default().push((k as u32, r.position));
+    }
+    members
+}
+
+/// The events of the ruptures `members` of each, in time order.
+fn events_of(members: &[Vec<&Rupture>]) -> Vec<Event> {
     let mut events: Vec<Event> = members
         .iter()
         .map(|m| {
@@ -489,6 +600,80 @@ mod tests {
             position: [x, 0.0, 0.0],
             energy,
         }
+    }
+
+    /// The grid's events are the plain search's, bit for bit: catalogues of clustered and of
+    /// scattered ruptures in 3D, with ties in time, zero energies, and radii from a fraction
+    /// of the spacing to many times it (one macroscopic event), on both sides of cell edges.
+    #[test]
+    fn the_grid_groups_as_the_plain_search() {
+        let mut rng = rand_chacha::ChaCha20Rng::seed_from_u64(21);
+        let mut checked = 0;
+        for case in 0..12 {
+            let n = 200 + 300 * (case % 4);
+            // Ruptures on a lattice of spacing 0.01 (as bar midpoints), near a few crack
+            // planes, at steps of 1e-7 s (many ruptures per step: ties in time).
+            let r: Vec<Rupture> = (0..n)
+                .map(|k| {
+                    let plane = rng.random_range(0..3) as f64 * 0.1;
+                    let p = [
+                        plane + 0.01 * rng.random_range(0..3) as f64,
+                        0.01 * rng.random_range(0..8) as f64,
+                        0.01 * rng.random_range(0..8) as f64,
+                    ];
+                    Rupture {
+                        time: 1e-7 * rng.random_range(0..(n / 5)) as f64,
+                        bar: k as u32,
+                        position: p,
+                        energy: if case % 3 == 0 {
+                            0.0
+                        } else {
+                            rng.random::<f64>()
+                        },
+                    }
+                })
+                .collect();
+            for (radius, window) in [(0.005, 3e-7), (0.01, 2e-7), (0.02, 5e-7), (0.3, 1e-6)] {
+                let g = Grouping { window, radius };
+                let mut sorted: Vec<&Rupture> = r.iter().collect();
+                sorted.sort_by(|a, b| a.time.total_cmp(&b.time).then(a.bar.cmp(&b.bar)));
+                let plain = events_of(&members_plain(&sorted, g));
+                let grid = group(&r, g);
+                assert_eq!(grid, plain, "case {case}, radius {radius}");
+                // Neither all alone nor all one event, between the spacing and the largest
+                // radius (below the spacing, ruptures join only where they coincide).
+                if (0.01..0.3).contains(&radius) {
+                    assert!(grid.len() > 1 && grid.len() < n, "{} events", grid.len());
+                }
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 48);
+        // Radii the grid cannot take: the plain search, the same events.
+        let r = [
+            rupture(0.0, 0, 0.0, 1.0),
+            rupture(0.0, 1, 5.0, 1.0),
+            rupture(1e-7, 2, 1e300, 1.0),
+        ];
+        for radius in [f64::INFINITY, 0.0, 1.0] {
+            let g = Grouping {
+                window: 1.0,
+                radius,
+            };
+            let sorted: Vec<&Rupture> = r.iter().collect();
+            assert_eq!(group(&r, g), events_of(&members_plain(&sorted, g)));
+        }
+        assert_eq!(
+            group(
+                &r,
+                Grouping {
+                    window: 1.0,
+                    radius: f64::INFINITY
+                }
+            )
+            .len(),
+            1
+        );
     }
 
     #[test]
