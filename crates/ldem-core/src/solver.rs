@@ -943,6 +943,26 @@ impl Solver {
         let _ = b;
     }
 
+    /// Asks the caches for the table's `(l0, EA)`, `eps_p` and `eps_r` of bar `b`'s entry
+    /// (`Model::params`, `Model::l0`); reads the bar's class, changes nothing.
+    #[inline(always)]
+    fn prefetch_entry(&self, b: usize) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+            let t = &self.model.table;
+            let c = self.model.class[b] as usize;
+            // SAFETY: as in `prefetch_bar_state`: a hint that reads nothing.
+            unsafe {
+                _mm_prefetch::<_MM_HINT_T0>(t.l0_ea.as_ptr().wrapping_add(c).cast());
+                _mm_prefetch::<_MM_HINT_T0>(t.eps_p.as_ptr().wrapping_add(c).cast());
+                _mm_prefetch::<_MM_HINT_T0>(t.eps_r.as_ptr().wrapping_add(c).cast());
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = b;
+    }
+
     /// Bar state of bar `b`.
     pub fn bar_state(&self, b: usize) -> BarState {
         BarState {
@@ -1198,6 +1218,10 @@ impl Solver {
             fracture.resize(self.damaged.len(), 0.0);
             let mut chunks: Vec<&mut [f64]> = fracture.chunks_mut(DAMAGED_CHUNK).collect();
             let this = &*self;
+            // A table of about one entry per bar (random fields, moved nodes) lies in
+            // memory too: each term's entry is asked for half as far ahead, its index
+            // read from the class that the bar's own prefetch asked for before.
+            let entries_apart = m.table.len() > crate::kernel::PREFETCH_TABLE_ABOVE;
             crate::team::for_each_mut(self.team.as_ref(), &mut chunks, |t, chunk| {
                 let bars = &this.damaged[t * DAMAGED_CHUNK..];
                 for (k, (v, &b)) in chunk.iter_mut().zip(bars).enumerate() {
@@ -1206,6 +1230,9 @@ impl Solver {
                     // of the bars some terms ahead overlap.
                     if let Some(&a) = bars.get(k + FRACTURE_AHEAD) {
                         this.prefetch_bar_state(a as usize);
+                    }
+                    if entries_apart && let Some(&a) = bars.get(k + FRACTURE_AHEAD / 2) {
+                        this.prefetch_entry(a as usize);
                     }
                     let b = b as usize;
                     *v = law::dissipated(&m.params(b), &this.bar_state(b), m.l0(b));
