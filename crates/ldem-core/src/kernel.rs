@@ -316,10 +316,18 @@ pub(crate) const PREFETCH_CHUNKS: usize = 4;
 /// arrays a chunk prefetches ([`prefetch_wanted`]).
 pub(crate) const PREFETCH_NODES: usize = 256;
 
-/// Entries of the table of bar constants above which a prefetching kernel
-/// ([`prefetch_wanted`]) prefetches a chunk's `(l0, EA)` pairs too: 2^16 entries are 1 MiB
-/// of pairs, a core's second-level cache.
-pub(crate) const PREFETCH_TABLE_ABOVE: usize = 1 << 16;
+/// Entries of the table of bar constants above which its entries are read from memory
+/// ([`entries_apart`]): 2^16 entries are 1 MiB of `(l0, EA)` pairs, a core's second-level
+/// cache.
+const PREFETCH_TABLE_ABOVE: usize = 1 << 16;
+
+/// Whether the table of model `m` is large enough (about one entry per bar: random fields,
+/// moved nodes) that its entries come from memory: a prefetching kernel ([`prefetch_wanted`])
+/// then prefetches a chunk's `(l0, EA)` pairs too, and a sampled step's fracture terms the
+/// damaged bars' entries.
+pub(crate) fn entries_apart(m: &Model) -> bool {
+    m.table.len() > PREFETCH_TABLE_ABOVE
+}
 
 /// Bars per chunk of the vector kernels: the force sums' ring is sized for it
 /// ([`ring_window`]). 512 rather than 64: each chunk's three loops and node update then run
@@ -809,7 +817,7 @@ fn advance_node(
 mod simd {
     use super::{
         BarEvent, CHUNK, Ctx, Entry, KIND_BARS, LANES, NODE_GROUP, NodeClasses, NodeKinds,
-        PREFETCH_CHUNKS, PREFETCH_NODES, PREFETCH_TABLE_ABOVE, Piece, advanced_after, eval_slow,
+        PREFETCH_CHUNKS, PREFETCH_NODES, Piece, advanced_after, entries_apart, eval_slow,
         groups_undamaged, lane_total, note_own_state,
     };
     use crate::kinds::CONSTRAINED;
@@ -2200,7 +2208,7 @@ mod simd {
             None => prefetch_lines(&m.class[b_lo..b_lo + nbars], a, e),
             Some(class) => prefetch_lines(&class[b_lo..b_lo + nbars], a, e),
         }
-        if m.table.len() > PREFETCH_TABLE_ABOVE {
+        if entries_apart(m) {
             // A table of about one entry per bar (random fields, moved nodes), its entries
             // in the bars' order: the `(l0, EA)` pairs of the chunk one short of the bars'
             // prefetch (whose classes that prefetch asked for a chunk earlier), where they

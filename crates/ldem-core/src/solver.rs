@@ -1221,7 +1221,7 @@ impl Solver {
             // A table of about one entry per bar (random fields, moved nodes) lies in
             // memory too: each term's entry is asked for half as far ahead, its index
             // read from the class that the bar's own prefetch asked for before.
-            let entries_apart = m.table.len() > crate::kernel::PREFETCH_TABLE_ABOVE;
+            let entries_apart = crate::kernel::entries_apart(m);
             crate::team::for_each_mut(self.team.as_ref(), &mut chunks, |t, chunk| {
                 let bars = &this.damaged[t * DAMAGED_CHUNK..];
                 for (k, (v, &b)) in chunk.iter_mut().zip(bars).enumerate() {

@@ -85,13 +85,19 @@ fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
 /// Where the grid cannot hold the catalogue (a radius that is not finite and positive, or
 /// positions more than 10^12 radii apart or not finite) the plain search runs.
 pub fn group(ruptures: &[Rupture], g: Grouping) -> Vec<Event> {
-    let mut sorted: Vec<&Rupture> = ruptures.iter().collect();
-    sorted.sort_by(|a, b| a.time.total_cmp(&b.time).then(a.bar.cmp(&b.bar)));
+    let sorted = time_order(ruptures);
     let members = match Cells::new(&sorted, g.radius) {
         Some(cells) => members_by_cells(&sorted, g, cells),
         None => members_plain(&sorted, g),
     };
     events_of(&members)
+}
+
+/// The ruptures in time order, ties by bar index.
+fn time_order(ruptures: &[Rupture]) -> Vec<&Rupture> {
+    let mut sorted: Vec<&Rupture> = ruptures.iter().collect();
+    sorted.sort_by(|a, b| a.time.total_cmp(&b.time).then(a.bar.cmp(&b.bar)));
+    sorted
 }
 
 /// The events' ruptures by the plain search: for each rupture in time order, the latest open
@@ -635,9 +641,7 @@ mod tests {
                 .collect();
             for (radius, window) in [(0.005, 3e-7), (0.01, 2e-7), (0.02, 5e-7), (0.3, 1e-6)] {
                 let g = Grouping { window, radius };
-                let mut sorted: Vec<&Rupture> = r.iter().collect();
-                sorted.sort_by(|a, b| a.time.total_cmp(&b.time).then(a.bar.cmp(&b.bar)));
-                let plain = events_of(&members_plain(&sorted, g));
+                let plain = events_of(&members_plain(&time_order(&r), g));
                 let grid = group(&r, g);
                 assert_eq!(grid, plain, "case {case}, radius {radius}");
                 // Neither all alone nor all one event, between the spacing and the largest
@@ -660,8 +664,7 @@ mod tests {
                 window: 1.0,
                 radius,
             };
-            let sorted: Vec<&Rupture> = r.iter().collect();
-            assert_eq!(group(&r, g), events_of(&members_plain(&sorted, g)));
+            assert_eq!(group(&r, g), events_of(&members_plain(&time_order(&r), g)));
         }
         assert_eq!(
             group(
@@ -790,10 +793,8 @@ mod tests {
             window: 2e-6,
             radius: 0.05,
         };
-        let mut sorted: Vec<&Rupture> = r.iter().collect();
-        sorted.sort_by(|a, b| a.time.total_cmp(&b.time).then(a.bar.cmp(&b.bar)));
         let mut members: Vec<Vec<&Rupture>> = Vec::new();
-        for x in sorted {
+        for x in time_order(&r) {
             let joins = members.iter().rposition(|m| {
                 x.time - m.last().unwrap().time <= g.window
                     && m.iter()
