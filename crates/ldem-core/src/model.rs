@@ -190,11 +190,24 @@ fn key_hash(key: &(u8, [u64; 5])) -> u64 {
     x ^ (x >> 33)
 }
 
+/// `n` zero slots, written: each page of a large allocation is then faulted in once, by the
+/// write. `vec![0; n]` takes pages that the system maps to its shared zero page until they
+/// are written; a search reads a slot before an entry is put there, so each page was faulted
+/// in twice, and the second fault (copying the zero page) flushes the page's translation on
+/// every core running the process (an interrupt to each): 9 % of the samples of a random-field
+/// case's preparation at 12 M bars, where other threads prepare beside it
+/// (`docs/performance.md`, "Random fields: the preparation").
+fn written_zeros(n: usize) -> Vec<u64> {
+    let mut slots = Vec::with_capacity(n);
+    slots.resize(n, 0);
+    slots
+}
+
 impl Interner {
     /// Room for `n` entries without growing.
     fn with_capacity(n: usize) -> Interner {
         Interner {
-            slots: vec![0; (2 * n).next_power_of_two().max(16)],
+            slots: written_zeros((2 * n).next_power_of_two().max(16)),
             len: 0,
         }
     }
@@ -243,7 +256,7 @@ impl Interner {
         if 2 * (self.len + 1) <= self.slots.len() {
             return;
         }
-        let grown = vec![0; 2 * self.slots.len()];
+        let grown = written_zeros(2 * self.slots.len());
         let old = std::mem::replace(&mut self.slots, grown);
         for s in old.into_iter().filter(|&s| s != 0) {
             let c = (s & 0xffff_ffff) as usize - 1;
