@@ -197,6 +197,10 @@ fn key_hash(key: &(u8, [u64; 5])) -> u64 {
 /// every core running the process (an interrupt to each): 9 % of the samples of a random-field
 /// case's preparation at 12 M bars, where other threads prepare beside it
 /// (`docs/performance.md`, "Random fields: the preparation").
+#[allow(
+    clippy::slow_vector_initialization,
+    reason = "the point: written zeros, not the zero pages of `vec![0; n]`"
+)]
 fn written_zeros(n: usize) -> Vec<u64> {
     let mut slots = Vec::with_capacity(n);
     slots.resize(n, 0);

@@ -235,6 +235,7 @@ fn bar_gershgorin_with(model: &Model, iterations: usize, g: Option<f64>) -> (f64
                 nodes: model.node_count(),
                 one_pass: true,
                 vector: true,
+                direct: true,
             },
         ),
         g,
@@ -269,6 +270,11 @@ pub(crate) trait Spread {
     fn vector(&self) -> bool {
         true
     }
+    /// Whether a node's bars may be gathered into the fixed arrays of [`rows`]'s direct route
+    /// (`false` only to compare it with the general one: the same bits).
+    fn direct(&self) -> bool {
+        true
+    }
 }
 
 /// One model, all its nodes: nothing to exchange, so its iterations take one pass
@@ -277,6 +283,7 @@ struct Whole {
     nodes: usize,
     one_pass: bool,
     vector: bool,
+    direct: bool,
 }
 
 impl Spread for Whole {
@@ -293,6 +300,9 @@ impl Spread for Whole {
     }
     fn vector(&self) -> bool {
         self.vector
+    }
+    fn direct(&self) -> bool {
+        self.direct
     }
 }
 
@@ -369,6 +379,7 @@ fn bar_gershgorin_grouped(
             inv_scale: 1.0 / scale,
             sqrt_k: &sqrt_k,
             vector: spread.vector(),
+            direct: spread.direct(),
         };
         let (ratio, top) = if one_pass {
             // One pass: each node's rows of both kinds from one gathering of its bars; a
@@ -601,6 +612,8 @@ struct Rows<'a> {
     sqrt_k: &'a [f64],
     /// Whether the rows may take the CPU's vector build ([`Spread::vector`]).
     vector: bool,
+    /// Whether a node's bars may be gathered directly ([`Spread::direct`]).
+    direct: bool,
 }
 
 /// Rows of [`rows`] summed side by side.
@@ -757,6 +770,15 @@ impl Rows<'_> {
 /// end lies before `first` (its row perhaps not yet in `w`) goes to `late` with its second
 /// end's row instead, for [`Rows::second_end_all`] once every block's pass is done.
 /// `VECTOR`: built inside [`rows_avx2`], whose rows' lanes take [`lane_rows_avx2`] ([`lanes`]).
+///
+/// A node of at most [`DIRECT_BARS`] bars, those whose second end it is all below those whose
+/// first end it is (every node but one with a bar from itself to itself), takes the direct
+/// route: its bars' columns written straight into fixed arrays, those of the bars whose second
+/// end it is first (the bars' order), each row's lanes read from them in place. Otherwise the
+/// general route gathers the node's bars into lists ([`NodeEnds::node_bars`]) and each row's
+/// lanes from them. Both compute the same values in the same order (the same bits; the
+/// general route took about 2,700 instructions per node and pass on a box, most of them
+/// moving the lists, `docs/performance.md`, "Preparing a case").
 #[inline(always)]
 fn rows<const FIRST: bool, const BOTH: bool, const VECTOR: bool>(
     r: &Rows,
@@ -764,88 +786,249 @@ fn rows<const FIRST: bool, const BOTH: bool, const VECTOR: bool>(
     last: usize,
     late: &mut Vec<(u32, f64)>,
 ) -> (f64, f64) {
+    let mut out = RowsOut {
+        ratio: 0.0,
+        top: 0.0,
+        late,
+    };
+    let mut general = General::default();
+    // Written once and reused: a lane past a node's bars reads what an earlier node left (any
+    // finite value; its row is not used).
+    let mut direct = Direct {
+        x: [0.0; DIRECT_COLUMNS],
+        y: [0.0; DIRECT_COLUMNS],
+        z: [0.0; DIRECT_COLUMNS],
+        v: [0.0; DIRECT_COLUMNS],
+        bar: [0; DIRECT_COLUMNS],
+        from: [0; DIRECT_COLUMNS],
+    };
+    for i in first..last {
+        if !(r.direct && direct_node::<FIRST, BOTH, VECTOR>(r, i, first, &mut direct, &mut out)) {
+            general_node::<FIRST, BOTH, VECTOR>(r, i, first, &mut general, &mut out);
+        }
+    }
+    (out.ratio, out.top)
+}
+
+/// What [`rows`] finds: the largest ratio and `(|G| u)_a`, and the bars left for later.
+struct RowsOut<'l> {
+    ratio: f64,
+    top: f64,
+    late: &'l mut Vec<(u32, f64)>,
+}
+
+/// The most bars of a node on [`rows`]'s direct route (14 on the Nayfeh-Hefzy lattice).
+const DIRECT_BARS: usize = 24;
+/// Its arrays' length: room for a last group of [`ROW_LANES`] lanes read in place.
+const DIRECT_COLUMNS: usize = DIRECT_BARS + ROW_LANES;
+
+/// A node's columns on [`rows`]'s direct route: unit directions, `v_b`, the bar and its
+/// first end.
+struct Direct {
+    x: [f64; DIRECT_COLUMNS],
+    y: [f64; DIRECT_COLUMNS],
+    z: [f64; DIRECT_COLUMNS],
+    v: [f64; DIRECT_COLUMNS],
+    bar: [u32; DIRECT_COLUMNS],
+    from: [u32; DIRECT_COLUMNS],
+}
+
+/// The general route's lists, reused from node to node.
+#[derive(Default)]
+struct General {
+    nx: Vec<f64>,
+    ny: Vec<f64>,
+    nz: Vec<f64>,
+    vb: Vec<f64>,
+    bars: Vec<u32>,
+    is_first: Vec<bool>,
+    sel: Vec<usize>,
+}
+
+/// The row of bar `a` at node `i` (`row`, before `1 / m_i`): kept in `w[a]` where `i` is its
+/// first end (`first_end`), else its `(|G| u)_a` made (or, `BOTH`, left in `late` where its
+/// first end `from` lies before the block's first node `first`).
+#[inline(always)]
+fn take_row<const BOTH: bool>(
+    r: &Rows,
+    out: &mut RowsOut,
+    first_end: bool,
+    (a, from, first): (usize, usize, usize),
+    row: f64,
+) {
+    if first_end {
+        r.w[a].store(up_f32(row).to_bits(), Ordering::Relaxed);
+    } else if BOTH && from < first {
+        out.late.push((a as u32, row));
+    } else {
+        let (ra, g) = r.second_end(a, row);
+        out.ratio = out.ratio.max(ra);
+        out.top = out.top.max(g);
+    }
+}
+
+/// [`rows`] of node `i` on the direct route; `false` (nothing done) where the node does not
+/// take it.
+#[inline(always)]
+fn direct_node<const FIRST: bool, const BOTH: bool, const VECTOR: bool>(
+    r: &Rows,
+    i: usize,
+    first: usize,
+    d: &mut Direct,
+    out: &mut RowsOut,
+) -> bool {
     let Rows {
         model,
         ends,
         u,
-        w,
         inv_scale,
         sqrt_k,
         ..
     } = *r;
-    // The node's bars side by side (directions and v), so that the inner loop runs over
-    // contiguous arrays.
-    let (mut nx, mut ny, mut nz, mut vb) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (mut bars, mut is_first, mut sel) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut ratio, mut top) = (0.0f64, 0.0f64);
-    for i in first..last {
-        ends.node_bars(i, &mut bars, &mut is_first);
-        let nbars = bars.len();
-        nx.resize(nbars, 0.0);
-        ny.resize(nbars, 0.0);
-        nz.resize(nbars, 0.0);
-        vb.resize(nbars, 0.0);
-        let each = bars
-            .iter()
-            .zip(nx.iter_mut())
-            .zip(ny.iter_mut().zip(nz.iter_mut()))
-            .zip(vb.iter_mut());
-        for (((&b, x), (y, z)), v) in each {
-            let [e0, e1] = model.ends[b as usize];
-            let (p0, p1) = (model.positions[e0 as usize], model.positions[e1 as usize]);
-            (*x, *y, *z) = (p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]);
-            *v = u[b as usize] as f64 * sqrt_k[model.class[b as usize] as usize];
-        }
-        // The unit directions with one division each (any rounding of n is far below the
-        // bound's 1e-12 margin), in a loop of their own so that the square roots and
-        // divisions of several bars overlap (each exactly rounded: the same bits).
-        for ((x, y), z) in nx.iter_mut().zip(ny.iter_mut()).zip(nz.iter_mut()) {
-            let inv = 1.0 / (*x * *x + *y * *y + *z * *z).sqrt();
-            *x *= inv;
-            *y *= inv;
-            *z *= inv;
-        }
-        let inv_m = inv_scale / model.mass[i];
-        // The rows of this pass, `ROW_LANES` at a time: each lane sums its row over the
-        // node's bars in increasing order, as one row alone would (the same bits), and the
-        // lanes' chains of additions overlap.
-        // `BOTH`: the first ends' rows, then the second ends' (which may read the first
-        // ends' of a bar with both ends here).
-        let kinds: &[bool] = if BOTH {
-            &[true, false]
-        } else if FIRST {
-            &[true]
-        } else {
-            &[false]
-        };
-        for &kind in kinds {
-            sel.clear();
-            sel.extend((0..bars.len()).filter(|&p| is_first[p] == kind));
-            for rows in sel.chunks(ROW_LANES) {
-                let mut xs = [0.0f64; ROW_LANES];
-                let mut ys = [0.0f64; ROW_LANES];
-                let mut zs = [0.0f64; ROW_LANES];
-                for (l, &p) in rows.iter().enumerate() {
-                    (xs[l], ys[l], zs[l]) = (nx[p], ny[p], nz[p]);
-                }
-                let row = lanes::<VECTOR>(&xs, &ys, &zs, (&nx, &ny, &nz, &vb));
-                for (l, &p) in rows.iter().enumerate() {
-                    let row = row[l] * inv_m;
-                    let a = bars[p] as usize;
-                    if kind {
-                        w[a].store(up_f32(row).to_bits(), Ordering::Relaxed);
-                    } else if BOTH && (model.ends[a][0] as usize) < first {
-                        late.push((a as u32, row));
-                    } else {
-                        let (ra, g) = r.second_end(a, row);
-                        ratio = ratio.max(ra);
-                        top = top.max(g);
-                    }
-                }
+    let own = ends.first[i] as usize..ends.first[i + 1] as usize;
+    let sec = &ends.second_bars[ends.second[i] as usize..ends.second[i + 1] as usize];
+    let (ns, n) = (sec.len(), sec.len() + own.len());
+    if n > DIRECT_BARS || sec.last().is_some_and(|&b| b as usize >= own.start) {
+        return false;
+    }
+    let pi = model.positions[i];
+    // The bars whose second end is `i` (`p_i - p_from`), then those whose first end it is
+    // (`p_to - p_i`): the differences `p1 - p0` of the general route.
+    for (k, &b) in sec.iter().enumerate() {
+        let e0 = model.ends[b as usize][0];
+        let p0 = model.positions[e0 as usize];
+        (d.x[k], d.y[k], d.z[k]) = (pi[0] - p0[0], pi[1] - p0[1], pi[2] - p0[2]);
+        d.v[k] = u[b as usize] as f64 * sqrt_k[model.class[b as usize] as usize];
+        (d.bar[k], d.from[k]) = (b, e0);
+    }
+    for (k, b) in (ns..n).zip(own) {
+        let p1 = model.positions[model.ends[b][1] as usize];
+        (d.x[k], d.y[k], d.z[k]) = (p1[0] - pi[0], p1[1] - pi[1], p1[2] - pi[2]);
+        d.v[k] = u[b] as f64 * sqrt_k[model.class[b] as usize];
+        (d.bar[k], d.from[k]) = (b as u32, i as u32);
+    }
+    // The unit directions as on the general route.
+    for ((x, y), z) in d.x[..n].iter_mut().zip(&mut d.y[..n]).zip(&mut d.z[..n]) {
+        let inv = 1.0 / (*x * *x + *y * *y + *z * *z).sqrt();
+        *x *= inv;
+        *y *= inv;
+        *z *= inv;
+    }
+    let inv_m = inv_scale / model.mass[i];
+    // The first ends' rows (columns `ns..n`), then the second ends' (`0..ns`), as the
+    // general route takes them.
+    let kinds: &[(bool, usize, usize)] = if BOTH {
+        &[(true, ns, n), (false, 0, ns)]
+    } else if FIRST {
+        &[(true, ns, n)]
+    } else {
+        &[(false, 0, ns)]
+    };
+    for &(kind, from, to) in kinds {
+        for at in (from..to).step_by(ROW_LANES) {
+            let columns = (&d.x[..n], &d.y[..n], &d.z[..n], &d.v[..n]);
+            let (xs, ys, zs) = (lane_at(&d.x, at), lane_at(&d.y, at), lane_at(&d.z, at));
+            let row = lanes::<VECTOR>(xs, ys, zs, columns);
+            for (l, k) in (at..to.min(at + ROW_LANES)).enumerate() {
+                let place = (d.bar[k] as usize, d.from[k] as usize, first);
+                take_row::<BOTH>(r, out, kind, place, row[l] * inv_m);
             }
         }
     }
-    (ratio, top)
+    true
+}
+
+/// The [`ROW_LANES`] values of `a` from `at` (`at < DIRECT_BARS`, so within its length).
+#[inline(always)]
+fn lane_at(a: &[f64; DIRECT_COLUMNS], at: usize) -> &[f64; ROW_LANES] {
+    a[at..at + ROW_LANES].try_into().expect("ROW_LANES values")
+}
+
+/// [`rows`] of node `i` on the general route: its bars gathered into lists.
+#[inline(always)]
+fn general_node<const FIRST: bool, const BOTH: bool, const VECTOR: bool>(
+    r: &Rows,
+    i: usize,
+    first: usize,
+    g: &mut General,
+    out: &mut RowsOut,
+) {
+    let Rows {
+        model,
+        ends,
+        u,
+        inv_scale,
+        sqrt_k,
+        ..
+    } = *r;
+    let General {
+        nx,
+        ny,
+        nz,
+        vb,
+        bars,
+        is_first,
+        sel,
+    } = g;
+    // The node's bars side by side (directions and v), so that the inner loop runs over
+    // contiguous arrays.
+    ends.node_bars(i, bars, is_first);
+    let nbars = bars.len();
+    nx.resize(nbars, 0.0);
+    ny.resize(nbars, 0.0);
+    nz.resize(nbars, 0.0);
+    vb.resize(nbars, 0.0);
+    let each = bars
+        .iter()
+        .zip(nx.iter_mut())
+        .zip(ny.iter_mut().zip(nz.iter_mut()))
+        .zip(vb.iter_mut());
+    for (((&b, x), (y, z)), v) in each {
+        let [e0, e1] = model.ends[b as usize];
+        let (p0, p1) = (model.positions[e0 as usize], model.positions[e1 as usize]);
+        (*x, *y, *z) = (p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]);
+        *v = u[b as usize] as f64 * sqrt_k[model.class[b as usize] as usize];
+    }
+    // The unit directions with one division each (any rounding of n is far below the
+    // bound's 1e-12 margin), in a loop of their own so that the square roots and
+    // divisions of several bars overlap (each exactly rounded: the same bits).
+    for ((x, y), z) in nx.iter_mut().zip(ny.iter_mut()).zip(nz.iter_mut()) {
+        let inv = 1.0 / (*x * *x + *y * *y + *z * *z).sqrt();
+        *x *= inv;
+        *y *= inv;
+        *z *= inv;
+    }
+    let inv_m = inv_scale / model.mass[i];
+    // The rows of this pass, `ROW_LANES` at a time: each lane sums its row over the
+    // node's bars in increasing order, as one row alone would (the same bits), and the
+    // lanes' chains of additions overlap.
+    // `BOTH`: the first ends' rows, then the second ends' (which may read the first
+    // ends' of a bar with both ends here).
+    let kinds: &[bool] = if BOTH {
+        &[true, false]
+    } else if FIRST {
+        &[true]
+    } else {
+        &[false]
+    };
+    for &kind in kinds {
+        sel.clear();
+        sel.extend((0..bars.len()).filter(|&p| is_first[p] == kind));
+        for rows in sel.chunks(ROW_LANES) {
+            let mut xs = [0.0f64; ROW_LANES];
+            let mut ys = [0.0f64; ROW_LANES];
+            let mut zs = [0.0f64; ROW_LANES];
+            for (l, &p) in rows.iter().enumerate() {
+                (xs[l], ys[l], zs[l]) = (nx[p], ny[p], nz[p]);
+            }
+            let row = lanes::<VECTOR>(&xs, &ys, &zs, (nx, ny, nz, vb));
+            for (l, &p) in rows.iter().enumerate() {
+                let a = bars[p] as usize;
+                let place = (a, model.ends[a][0] as usize, first);
+                take_row::<BOTH>(r, out, kind, place, row[l] * inv_m);
+            }
+        }
+    }
 }
 
 /// `y = M^-1/2 K M^-1/2 x` for the undamaged reference stiffness.
@@ -1217,7 +1400,7 @@ mod tests {
         assert!(grouped_by_first_end(&model));
         let ends = NodeEnds::new(&model);
         let g = gershgorin_on(&model, &ends);
-        let on = |threads: usize, one_pass: bool, vector: bool| {
+        let on = |threads: usize, one_pass: bool, vector: bool, direct: bool| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
@@ -1227,26 +1410,31 @@ mod tests {
                         nodes: model.node_count(),
                         one_pass,
                         vector,
+                        direct,
                     };
                     bar_gershgorin_grouped(&model, &ends, BAR_ITERATIONS, g, &mut spread).to_bits()
                 })
         };
-        // The plain build's two passes, against both routes in the vector build (AVX2, where
-        // the CPU has it) and the plain one.
-        let two = on(1, false, false);
+        // The plain build's two passes on the general route, against both passes in the
+        // vector build (AVX2, where the CPU has it) and the plain one, on the direct route
+        // and the general one.
+        let two = on(1, false, false, false);
         for threads in 1..=3 {
             for vector in [true, false] {
-                let build = if vector { "vector" } else { "plain" };
-                assert_eq!(
-                    on(threads, true, vector),
-                    two,
-                    "one pass, {build}, {threads} threads"
-                );
-                assert_eq!(
-                    on(threads, false, vector),
-                    two,
-                    "two passes, {build}, {threads} threads"
-                );
+                for direct in [true, false] {
+                    let build = if vector { "vector" } else { "plain" };
+                    let route = if direct { "direct" } else { "general" };
+                    assert_eq!(
+                        on(threads, true, vector, direct),
+                        two,
+                        "one pass, {build}, {route}, {threads} threads"
+                    );
+                    assert_eq!(
+                        on(threads, false, vector, direct),
+                        two,
+                        "two passes, {build}, {route}, {threads} threads"
+                    );
+                }
             }
         }
         // A bound, not a number that cannot be wrong: above the exact limit's neighbourhood
