@@ -531,13 +531,9 @@ impl Model {
         Model {
             positions: lattice.positions.clone(),
             // Streamed by every step: in an advised allocation (`crate::pages`).
-            mass: crate::pages::collected(
-                lattice.mass_factor.len(),
-                lattice
-                    .mass_factor
-                    .iter()
-                    .map(|f| f * material.density * l * l * l),
-            ),
+            mass: crate::pages::collected_with(lattice.mass_factor.len(), |i| {
+                lattice.mass_factor[i] * material.density * l * l * l
+            }),
             ends: lattice.ends.clone(),
             class,
             table,

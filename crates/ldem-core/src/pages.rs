@@ -52,6 +52,28 @@ pub(crate) fn collected<T>(n: usize, it: impl IntoIterator<Item = T>) -> Vec<T> 
     v
 }
 
+/// `f(0), f(1), ..., f(n - 1)` in an advised allocation of `n`, written in parallel: the
+/// first writes to new pages (the system zeroing each, most of the time of so simple a fill)
+/// then take every thread. The same values in the same places as [`collected`].
+pub(crate) fn collected_with<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    use rayon::prelude::*;
+    let mut v = Vec::with_capacity(n);
+    advise(&v);
+    // Pieces of at least 64 KiB, so that a piece is many pages.
+    let piece = (65536 / size_of::<T>().max(1)).max(1);
+    v.spare_capacity_mut()[..n]
+        .par_chunks_mut(piece)
+        .enumerate()
+        .for_each(|(c, out)| {
+            for (k, e) in out.iter_mut().enumerate() {
+                e.write(f(c * piece + k));
+            }
+        });
+    // SAFETY: the first `n` elements of the capacity were all written just above.
+    unsafe { v.set_len(n) };
+    v
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -65,5 +87,20 @@ mod tests {
         }
         // No more than `n`, from a longer iterator.
         assert_eq!(collected(2, [1, 2, 3]), vec![1, 2]);
+    }
+
+    #[test]
+    fn arrays_collected_in_parallel_hold_the_values_of_one_pass() {
+        // Lengths below, at and past a piece (65536 bytes: 8192 u64s) and of several pieces.
+        for n in [0, 1, 8191, 8192, 8193, LARGE / 8 + 5] {
+            let v = collected_with(n, |k| (k as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+            assert_eq!(
+                v,
+                collected(
+                    n,
+                    (0..n as u64).map(|k| k.wrapping_mul(0x9e37_79b9_7f4a_7c15))
+                )
+            );
+        }
     }
 }

@@ -575,18 +575,15 @@ impl Solver {
         }
         let bar_start = bar_start(&model.ends, nn);
         // The arrays a step streams in advised allocations (`crate::pages`).
-        let dt_over_m = crate::pages::collected(
-            nn,
-            model
-                .mass
-                .iter()
-                .map(|&m| if m > 0.0 { dt / m } else { 0.0 }),
-        );
+        let dt_over_m = crate::pages::collected_with(nn, |i| {
+            let m = model.mass[i];
+            if m > 0.0 { dt / m } else { 0.0 }
+        });
         let mut solver = Solver {
             damaged: Vec::new(),
             broken: 0,
-            x: crate::pages::collected(nn, model.positions.iter().copied()),
-            x_next: crate::pages::collected(nn, model.positions.iter().copied()),
+            x: crate::pages::collected_with(nn, |i| model.positions[i]),
+            x_next: crate::pages::collected_with(nn, |i| model.positions[i]),
             v: touched(vec![[0.0; 3]; nn]),
             rings: Vec::new(),
             constraint_ids: (0..loading.constraints.len() as u32).collect(),
@@ -715,7 +712,7 @@ impl Solver {
         let m = &self.model;
         let nb = self.secant.len();
         self.own_state =
-            crate::pages::collected(nb, (0..nb).map(|b| u8::from(!self.has_undamaged_state(b))));
+            crate::pages::collected_with(nb, |b| u8::from(!self.has_undamaged_state(b)));
         self.own_groups = self
             .own_state
             .chunks(crate::kernel::OWN_GROUP)
