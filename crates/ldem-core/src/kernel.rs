@@ -2204,7 +2204,10 @@ mod simd {
         if ctx.kinds.is_none() {
             prefetch_lines(&m.ends[b_lo..b_lo + nbars], a, e);
         }
+        let own = ctx.kinds.is_some_and(|k| k.own);
         match ctx.kinds.and_then(|k| k.class.as_deref()) {
+            // Each bar's entry its own index: no entries to read.
+            None if own => {}
             None => prefetch_lines(&m.class[b_lo..b_lo + nbars], a, e),
             Some(class) => prefetch_lines(&class[b_lo..b_lo + nbars], a, e),
         }
@@ -2218,7 +2221,11 @@ mod simd {
             let cls = &m.class[b_lo..b_lo + nbars];
             let (a, e) = (a - CHUNK, (e - CHUNK).min(nbars));
             if a < e {
-                let (c0, c1) = (cls[a] as usize, cls[e - 1] as usize);
+                let (c0, c1) = if own {
+                    (b_lo + a, b_lo + e - 1)
+                } else {
+                    (cls[a] as usize, cls[e - 1] as usize)
+                };
                 if c0 <= c1 && c1 - c0 <= 4 * CHUNK {
                     prefetch_lines(&m.table.l0_ea, c0, c1 + 1);
                 }
@@ -2369,6 +2376,10 @@ mod simd {
         // a run at 1.3 M (`docs/performance.md`, "Compact streams").
         let from_model: Forces<u32> = std::hint::black_box(forces::<SAMPLE, u32>);
         let from_kinds: Forces<u8> = std::hint::black_box(forces::<SAMPLE, u8>);
+        // Where every bar's entry is its own index ([`NodeKinds::own`]): a chunk's entries,
+        // written here rather than read from `Model::class`.
+        let own = ctx.kinds.is_some_and(|k| k.own && k.class.is_none());
+        let mut own_entries = [0u32; CHUNK];
         while b0 < nbars {
             let n = CHUNK.min(nbars - b0);
             let g = b_lo + b0;
@@ -2384,6 +2395,14 @@ mod simd {
             // SAFETY: the CPU supports AVX2 (this function runs: its caller's contract).
             let cur = unsafe {
                 match ctx.kinds.and_then(|k| k.class.as_deref()) {
+                    None if own => {
+                        let entries = &mut own_entries[..n];
+                        for (k, c) in entries.iter_mut().enumerate() {
+                            // Below `u32::MAX`: `Model::class` holds every bar's index.
+                            *c = (g + k) as u32;
+                        }
+                        from_model(ctx, p, out, (b_lo, b0), ends, entries, &mut energy)
+                    }
                     None => from_model(
                         ctx,
                         p,

@@ -37,8 +37,15 @@ pub(crate) struct NodeKinds {
     /// Per kind, its bar count.
     pub(crate) len: Vec<u8>,
     /// `Model::class` in one byte per bar where the table has at most 256 entries; `None`
-    /// where it has more (the kernels then read `Model::class`).
+    /// where it has more (the kernels then read `Model::class`, or, where [`NodeKinds::own`],
+    /// nothing).
     pub(crate) class: Option<Vec<u8>>,
+    /// Where `class` is `None`: whether every bar's entry is its own index (`Model::class[b]
+    /// == b`, as with random fields or moved nodes, where no two bars have the same constants
+    /// and the table lists them in bar order). The kernels then give each chunk its bars'
+    /// indices as their entries, written into a buffer in the L1 cache, rather than read 4
+    /// bytes per bar from memory: the same entries.
+    pub(crate) own: bool,
 }
 
 impl NodeKinds {
@@ -83,6 +90,7 @@ impl NodeKinds {
         } else {
             None
         };
+        let own = class8.is_none() && class.par_iter().enumerate().all(|(b, &c)| c as usize == b);
         let nn = bar_start.len().saturating_sub(1);
         let mut kind = vec![0u16; nn];
         crate::pages::advise(&kind);
@@ -107,6 +115,7 @@ impl NodeKinds {
             offsets: all.keys.iter().map(|k| k.0).collect(),
             len: all.keys.iter().map(|k| k.1).collect(),
             class: class8,
+            own,
         })
     }
 
@@ -391,7 +400,13 @@ mod tests {
         let starts = bar_start(&model.ends, nn);
         let kinds = NodeKinds::new(&model.ends, &model.class, &starts).expect("a box has kinds");
         assert!(kinds.class.is_none(), "no 1-byte copy of {nb} entries");
+        assert!(kinds.own, "every bar's entry its own");
         assert_eq!(kinds.ends(0, nn), model.ends);
+        // Two bars sharing an entry: not their own.
+        let mut shared = model.class.clone();
+        shared[nb - 1] = shared[nb - 2];
+        let kinds = NodeKinds::new(&model.ends, &shared, &starts).expect("a box has kinds");
+        assert!(kinds.class.is_none() && !kinds.own);
         assert_eq!(
             kinds.kind,
             small_box_kinds(),

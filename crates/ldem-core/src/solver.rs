@@ -828,6 +828,12 @@ impl Solver {
     pub fn compact_entries(&self) -> bool {
         self.compacts() && matches!(&self.kinds, Some(Some((k, _))) if k.class.is_some())
     }
+    /// Whether the compact streams take every bar's entry as its own index, reading no
+    /// entries (a table with an entry per bar in bar order, as with random fields or moved
+    /// nodes); `false` where the step does not read the compact streams.
+    pub fn own_entries(&self) -> bool {
+        self.compacts() && matches!(&self.kinds, Some(Some((k, _))) if k.class.is_none() && k.own)
+    }
     /// Whether the step's kernel is to read the compact streams, the lattice allowing.
     fn compact_wanted(&self) -> bool {
         self.kernel.resolve() != Kernel::Scalar

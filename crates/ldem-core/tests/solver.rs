@@ -246,6 +246,7 @@ fn every_kernel_on_1_2_3_threads_equals_plain_on_a_varied_multi_block_lattice() 
                     "{} entries in one byte",
                     model.table().len()
                 );
+                assert_eq!(s.own_entries(), compact, "an entry per bar, in bar order");
                 runs.push((k, t, s));
             }
         }
@@ -286,6 +287,55 @@ fn every_kernel_on_1_2_3_threads_equals_plain_on_a_varied_multi_block_lattice() 
         );
         assert!(d > 0 && k > 0, "node {cut}: {d} damaged, {k} broken");
     }
+}
+
+#[test]
+fn every_kernel_equals_plain_where_bars_share_the_entries_of_a_large_table() {
+    // The varied lattice's E and Gf on 12 levels each, its nodes unmoved: bars share the
+    // entries of a table of more than 256 (not in one byte, and not each bar its own), which
+    // the compact streams read from `Model::class`.
+    let (model, setup, dt) = varied_with(false, Some(12.0));
+    assert!(model.table().len() > 256, "{} entries", model.table().len());
+    assert!(model.table().len() < model.bar_count() / 4);
+    let make = || Solver::new(model.clone(), setup.loading.clone(), dt).unwrap();
+    let mut plain = make();
+    let pools = thread_pools(3);
+    let mut runs: Vec<(Kernel, usize, Solver)> = Vec::new();
+    for k in Kernel::supported() {
+        if k.resolve() == Kernel::Scalar {
+            continue;
+        }
+        for t in 0..pools.len() {
+            for compact in [false, true] {
+                let mut s = make();
+                s.set_kernel(k).unwrap();
+                s.set_prefetch(Some(true));
+                s.set_compact(Some(compact));
+                s.prepare_steps();
+                assert_eq!(s.compacts(), compact);
+                assert!(!s.compact_entries() && !s.own_entries());
+                runs.push((k, t, s));
+            }
+        }
+    }
+    let steps = 900;
+    for n in 0..steps {
+        plain.step_plain();
+        for (_, t, s) in runs.iter_mut() {
+            pools[*t].install(|| s.step(n % 50 == 0));
+        }
+    }
+    assert!(
+        plain.broken().iter().any(|&b| b),
+        "some bar must have broken"
+    );
+    assert_like_plain(
+        &plain,
+        runs.iter().map(|(k, t, s)| {
+            let c = if s.compacts() { ", compact" } else { "" };
+            (format!("{k}, {} threads{c}", t + 1), s)
+        }),
+    );
 }
 
 #[test]

@@ -150,6 +150,16 @@ pub fn uniform(seed: u64, i: u64) -> f64 {
 /// blocks), coordinates moved by up to 5 % of L, E and Gf varying per bar, pulled fast enough
 /// to damage and break bars across every block boundary within the steps run.
 pub fn varied() -> (Model, TensionSetup, f64) {
+    varied_with(true, None)
+}
+
+/// [`varied`] with the coordinates moved or not, and E and Gf each on `levels` values (`None`:
+/// any): without moves and on a few levels, bars share entries of a table of more than 256.
+pub fn varied_with(moved: bool, levels: Option<f64>) -> (Model, TensionSetup, f64) {
+    let on = |x: f64| match levels {
+        Some(n) => (x * n).floor() / n,
+        None => x,
+    };
     let m = material_1();
     let l = 0.02;
     let mut lattice = BoxSpec {
@@ -158,21 +168,23 @@ pub fn varied() -> (Model, TensionSetup, f64) {
     }
     .generate();
     let setup = TensionSetup::new(&lattice, 4.0, 0.0, Lateral::Free);
-    for (i, p) in lattice.positions.iter_mut().enumerate() {
-        for a in 0..3 {
-            p[a] += 0.05 * l * (uniform(1, (3 * i + a) as u64) - 0.5) * 2.0;
+    if moved {
+        for (i, p) in lattice.positions.iter_mut().enumerate() {
+            for a in 0..3 {
+                p[a] += 0.05 * l * (uniform(1, (3 * i + a) as u64) - 0.5) * 2.0;
+            }
         }
     }
     let nb = lattice.bar_count();
     let fields = BarFields {
         young_modulus: Some(
             (0..nb)
-                .map(|b| m.young_modulus * (1.0 + 0.6 * (uniform(2, b as u64) - 0.5)))
+                .map(|b| m.young_modulus * (1.0 + 0.6 * (on(uniform(2, b as u64)) - 0.5)))
                 .collect(),
         ),
         fracture_energy: Some(
             (0..nb)
-                .map(|b| m.fracture_energy * (1.0 + 0.8 * (uniform(3, b as u64) - 0.5)))
+                .map(|b| m.fracture_energy * (1.0 + 0.8 * (on(uniform(3, b as u64)) - 0.5)))
                 .collect(),
         ),
     };
