@@ -845,9 +845,9 @@ struct General {
     sel: Vec<usize>,
 }
 
-/// The row of bar `a` at node `i` (`row`, before `1 / m_i`): kept in `w[a]` where `i` is its
-/// first end (`first_end`), else its `(|G| u)_a` made (or, `BOTH`, left in `late` where its
-/// first end `from` lies before the block's first node `first`).
+/// The row of bar `a` at node `i` (`row`, divided by `m_i` already): kept in `w[a]` where `i`
+/// is its first end (`first_end`), else its `(|G| u)_a` made (or, `BOTH`, left in `late`
+/// where its first end `from` lies before the block's first node `first`).
 #[inline(always)]
 fn take_row<const BOTH: bool>(
     r: &Rows,
