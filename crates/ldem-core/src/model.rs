@@ -12,6 +12,7 @@
 use crate::lattice::{Family, Lattice};
 use crate::material::Material;
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 
 /// The constants of one bar.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -438,10 +439,154 @@ fn constants_of(
     }
 }
 
+/// A chunk's table of [`Model::new`] with its bars' classes and its entries' hashes.
+type Chunk = (BarTable, Vec<u32>, Vec<u64>);
+
+/// Entries above which [`merge_chunks`] first looks for repeated hashes: a deterministic
+/// case's chunks hold a few dozen entries each, a random field's one per bar.
+const MERGE_CHECK_ABOVE: usize = 1 << 16;
+
+/// The whole table and every bar's class from the chunks' tables, in chunk order: an entry's
+/// place is that of its first bar in bar order, as one pass over the bars would give.
+///
+/// Where the chunks hold more than `check_above` entries in all and no two of their hashes
+/// are equal (sorted on every thread), no two entries are (equal keys have equal hashes;
+/// within a chunk the entries are distinct already): every entry is new, and the table is the
+/// chunks' tables one after the other, each chunk's classes moved by the entries before it,
+/// copied in parallel. Otherwise (a repeated hash: a repeated entry, or two keys with the same
+/// 64-bit hash) the entries are interned in one pass ([`merge_in_order`]). The same table and
+/// classes either way.
+fn merge_chunks(mut parts: Vec<Chunk>, nb: usize, check_above: usize) -> (BarTable, Vec<u32>) {
+    let entries: usize = parts.iter().map(|p| p.0.len()).sum();
+    if entries <= check_above || parts.len() < 2 {
+        return merge_in_order(parts, nb);
+    }
+    let mut hashes: Vec<u64> = parts
+        .par_iter()
+        .flat_map_iter(|p| p.2.iter().copied())
+        .collect();
+    hashes.par_sort_unstable();
+    let distinct = hashes.par_windows(2).all(|w| w[0] != w[1]);
+    drop(hashes);
+    if !distinct {
+        return merge_in_order(parts, nb);
+    }
+    // Joined, the chunks' hashes are not needed, and each array of their tables is freed once
+    // the whole table's is made: the chunks' tables and the whole one are never all held at
+    // once (0.2 GB more at 12 M bars where they were).
+    parts.par_iter_mut().for_each(|p| p.2 = Vec::new());
+    let mut off = vec![0usize; parts.len() + 1];
+    let mut bars = vec![0usize; parts.len() + 1];
+    for (k, p) in parts.iter().enumerate() {
+        off[k + 1] = off[k] + p.0.len();
+        bars[k + 1] = bars[k] + p.1.len();
+    }
+    debug_assert_eq!(bars[parts.len()], nb);
+    macro_rules! joined {
+        ($field:ident) => {{
+            let whole = by_chunk(&off, |k, out| {
+                written(out, parts[k].0.$field.iter().copied())
+            });
+            parts.par_iter_mut().for_each(|p| p.0.$field = Vec::new());
+            whole
+        }};
+    }
+    let table = BarTable {
+        family: joined!(family),
+        l0_ea: joined!(l0_ea),
+        eps_p: joined!(eps_p),
+        eps_r: joined!(eps_r),
+        fracture_area: joined!(fracture_area),
+    };
+    let class = by_chunk(&bars, |k, out| {
+        // Below `u32::MAX`: every entry's index is a class.
+        written(out, parts[k].1.iter().map(|&e| e + off[k] as u32))
+    });
+    (table, class)
+}
+
+/// [`merge_chunks`] in one pass: each chunk's entries interned in order into the whole
+/// table, each chunk's table freed once merged.
+fn merge_in_order(parts: Vec<Chunk>, nb: usize) -> (BarTable, Vec<u32>) {
+    // Room for every chunk's entries (at most their sum are distinct): neither the table
+    // nor the index grows (a growing table held its old and new arrays at once, the
+    // preparation's peak with random fields, where every bar has an entry of its own).
+    let entries = parts.iter().map(|p| p.0.len()).sum();
+    let mut table = BarTable::with_capacity(entries);
+    let mut interner = Interner::with_capacity(entries);
+    let mut class = Vec::with_capacity(nb);
+    // The index is large where every bar has an entry (128 MiB at 8 M entries) and each
+    // search starts at a random slot: the slots of the entries `AHEAD` on are asked for
+    // while an entry is searched, so that the searches' reads from memory overlap.
+    const AHEAD: usize = 16;
+    for (local, cls, hashes) in parts {
+        let to: Vec<u32> = (0..local.len())
+            .map(|e| {
+                if let Some(&h) = hashes.get(e + AHEAD) {
+                    interner.prefetch(h);
+                }
+                interner.class_hashed(&mut table, local.get(e), hashes[e])
+            })
+            .collect();
+        class.extend(cls.iter().map(|&e| to[e as usize]));
+    }
+    table.shrink_to_fit();
+    (table, class)
+}
+
+/// An array of `start[last]` values, its part `start[k]..start[k + 1]` written by `fill(k,
+/// part)` from its start, which returns how many it wrote (all of them, or this panics), the
+/// parts in parallel.
+fn by_chunk<T: Send>(
+    start: &[usize],
+    fill: impl Fn(usize, &mut [MaybeUninit<T>]) -> usize + Sync,
+) -> Vec<T> {
+    let n = start.last().copied().unwrap_or(0);
+    let mut v = Vec::with_capacity(n);
+    let mut pieces = Vec::with_capacity(start.len().saturating_sub(1));
+    let mut rest = &mut v.spare_capacity_mut()[..n];
+    for w in start.windows(2) {
+        let (piece, tail) = rest.split_at_mut(w[1] - w[0]);
+        pieces.push(piece);
+        rest = tail;
+    }
+    pieces.into_par_iter().enumerate().for_each(|(k, piece)| {
+        let len = piece.len();
+        let written = fill(k, piece);
+        assert_eq!(written, len, "part {k}: values written");
+    });
+    // SAFETY: every part of `..n` was given to `fill`, which wrote each of its values (the
+    // count checked above; a panic there leaves `v` empty).
+    unsafe { v.set_len(n) };
+    v
+}
+
+/// Writes the values of `it` into `out` from its start, as many as both hold; returns how
+/// many.
+fn written<T>(out: &mut [MaybeUninit<T>], it: impl Iterator<Item = T>) -> usize {
+    let mut n = 0;
+    for (o, x) in out.iter_mut().zip(it) {
+        o.write(x);
+        n += 1;
+    }
+    n
+}
+
 impl Model {
     /// Applies a material (and optional per-bar fields) to a lattice (`docs/model.md` §2 to §4):
     /// every bar's [`bar_constants`], stored once per distinct value.
     pub fn new(lattice: &Lattice, material: &Material, fields: &BarFields) -> Model {
+        Model::new_merged(lattice, material, fields, MERGE_CHECK_ABOVE)
+    }
+
+    /// [`Model::new`], its chunks' tables joined without interning where they hold more than
+    /// `check_above` entries and no repeated hash ([`merge_chunks`]).
+    fn new_merged(
+        lattice: &Lattice,
+        material: &Material,
+        fields: &BarFields,
+        check_above: usize,
+    ) -> Model {
         let l = lattice.module_size;
         let nb = lattice.bar_count();
         let c = material.constants();
@@ -505,29 +650,7 @@ impl Model {
                 (table, class, hashes)
             })
             .collect();
-        // Room for every chunk's entries (at most their sum are distinct): neither the table
-        // nor the index grows (a growing table held its old and new arrays at once, the
-        // preparation's peak with random fields, where every bar has an entry of its own).
-        let entries = parts.iter().map(|p| p.0.len()).sum();
-        let mut table = BarTable::with_capacity(entries);
-        let mut interner = Interner::with_capacity(entries);
-        let mut class = Vec::with_capacity(nb);
-        // The index is large where every bar has an entry (128 MiB at 8 M entries) and each
-        // search starts at a random slot: the slots of the entries `AHEAD` on are asked for
-        // while an entry is searched, so that the searches' reads from memory overlap.
-        const AHEAD: usize = 16;
-        for (local, cls, hashes) in parts {
-            let to: Vec<u32> = (0..local.len())
-                .map(|e| {
-                    if let Some(&h) = hashes.get(e + AHEAD) {
-                        interner.prefetch(h);
-                    }
-                    interner.class_hashed(&mut table, local.get(e), hashes[e])
-                })
-                .collect();
-            class.extend(cls.iter().map(|&e| to[e as usize]));
-        }
-        table.shrink_to_fit();
+        let (table, class) = merge_chunks(parts, nb, check_above);
         Model {
             positions: lattice.positions.clone(),
             // Streamed by every step: in an advised allocation (`crate::pages`).
@@ -889,15 +1012,33 @@ mod tests {
             ),
             fracture_energy: None,
         };
-        for fields in [BarFields::default(), fields] {
-            let model = Model::new(&lattice, &m, &fields);
+        // And every bar's own: E different for each, so that the chunks' tables are joined
+        // without interning.
+        let own = BarFields {
+            young_modulus: Some((0..nb).map(|b| 30e9 * (1.0 + 1e-7 * b as f64)).collect()),
+            fracture_energy: None,
+        };
+        let pools: Vec<_> = [1, 3]
+            .map(|t| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .unwrap()
+            })
+            .into();
+        for fields in [BarFields::default(), fields, own] {
             let want = per_bar(&lattice, &m, &fields);
             let (table, class) = one_pass(&want);
-            assert_eq!(model.table().len(), table.len());
-            for (c, k) in table.iter().enumerate() {
-                assert_eq!(bits(&model.table().get(c)), *k, "entry {c}");
+            // With and without the check for repeated hashes (these tables hold fewer
+            // entries than it takes by itself, but the last), on 1 and 3 threads.
+            for (pool, check_above) in pools.iter().flat_map(|p| [(p, usize::MAX), (p, 0)]) {
+                let model = pool.install(|| Model::new_merged(&lattice, &m, &fields, check_above));
+                assert_eq!(model.table().len(), table.len());
+                for (c, k) in table.iter().enumerate() {
+                    assert_eq!(bits(&model.table().get(c)), *k, "entry {c}");
+                }
+                assert_eq!(model.classes(), &class[..]);
             }
-            assert_eq!(model.classes(), &class[..]);
         }
     }
 
