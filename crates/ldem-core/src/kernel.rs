@@ -2378,7 +2378,7 @@ mod simd {
         let from_kinds: Forces<u8> = std::hint::black_box(forces::<SAMPLE, u8>);
         // Where every bar's entry is its own index ([`NodeKinds::own`]): a chunk's entries,
         // written here rather than read from `Model::class`.
-        let own = ctx.kinds.is_some_and(|k| k.own && k.class.is_none());
+        let own = ctx.kinds.is_some_and(|k| k.own);
         let mut own_entries = [0u32; CHUNK];
         while b0 < nbars {
             let n = CHUNK.min(nbars - b0);

@@ -739,6 +739,12 @@ fn lane_rows_avx2(
 }
 
 impl Rows<'_> {
+    /// `v_b = sqrt(k_b) u_b` of bar `b`.
+    #[inline(always)]
+    fn v(&self, b: usize) -> f64 {
+        self.u[b] as f64 * self.sqrt_k[self.model.class[b] as usize]
+    }
+
     /// `(|G| u)_a = sqrt(k_a) (w[a] + row)` of bar `a` from its second end's `row`, stored in
     /// `w[a]`; returns it with its ratio to `u_a`.
     #[inline(always)]
@@ -867,6 +873,20 @@ fn take_row<const BOTH: bool>(
     }
 }
 
+/// The difference vectors `(x, y, z)` made unit directions, with one division each (any
+/// rounding of n is far below the bound's 1e-12 margin), in a loop of their own so that the
+/// square roots and divisions of several bars overlap (each exactly rounded: the same bits on
+/// both routes of [`rows`]).
+#[inline(always)]
+fn unit_directions(xs: &mut [f64], ys: &mut [f64], zs: &mut [f64]) {
+    for ((x, y), z) in xs.iter_mut().zip(ys.iter_mut()).zip(zs.iter_mut()) {
+        let inv = 1.0 / (*x * *x + *y * *y + *z * *z).sqrt();
+        *x *= inv;
+        *y *= inv;
+        *z *= inv;
+    }
+}
+
 /// [`rows`] of node `i` on the direct route; `false` (nothing done) where the node does not
 /// take it.
 #[inline(always)]
@@ -880,9 +900,7 @@ fn direct_node<const FIRST: bool, const BOTH: bool, const VECTOR: bool>(
     let Rows {
         model,
         ends,
-        u,
         inv_scale,
-        sqrt_k,
         ..
     } = *r;
     let own = ends.first[i] as usize..ends.first[i + 1] as usize;
@@ -898,22 +916,16 @@ fn direct_node<const FIRST: bool, const BOTH: bool, const VECTOR: bool>(
         let e0 = model.ends[b as usize][0];
         let p0 = model.positions[e0 as usize];
         (d.x[k], d.y[k], d.z[k]) = (pi[0] - p0[0], pi[1] - p0[1], pi[2] - p0[2]);
-        d.v[k] = u[b as usize] as f64 * sqrt_k[model.class[b as usize] as usize];
+        d.v[k] = r.v(b as usize);
         (d.bar[k], d.from[k]) = (b, e0);
     }
     for (k, b) in (ns..n).zip(own) {
         let p1 = model.positions[model.ends[b][1] as usize];
         (d.x[k], d.y[k], d.z[k]) = (p1[0] - pi[0], p1[1] - pi[1], p1[2] - pi[2]);
-        d.v[k] = u[b] as f64 * sqrt_k[model.class[b] as usize];
+        d.v[k] = r.v(b);
         (d.bar[k], d.from[k]) = (b as u32, i as u32);
     }
-    // The unit directions as on the general route.
-    for ((x, y), z) in d.x[..n].iter_mut().zip(&mut d.y[..n]).zip(&mut d.z[..n]) {
-        let inv = 1.0 / (*x * *x + *y * *y + *z * *z).sqrt();
-        *x *= inv;
-        *y *= inv;
-        *z *= inv;
-    }
+    unit_directions(&mut d.x[..n], &mut d.y[..n], &mut d.z[..n]);
     let inv_m = inv_scale / model.mass[i];
     // The first ends' rows (columns `ns..n`), then the second ends' (`0..ns`), as the
     // general route takes them.
@@ -956,9 +968,7 @@ fn general_node<const FIRST: bool, const BOTH: bool, const VECTOR: bool>(
     let Rows {
         model,
         ends,
-        u,
         inv_scale,
-        sqrt_k,
         ..
     } = *r;
     let General {
@@ -987,17 +997,9 @@ fn general_node<const FIRST: bool, const BOTH: bool, const VECTOR: bool>(
         let [e0, e1] = model.ends[b as usize];
         let (p0, p1) = (model.positions[e0 as usize], model.positions[e1 as usize]);
         (*x, *y, *z) = (p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]);
-        *v = u[b as usize] as f64 * sqrt_k[model.class[b as usize] as usize];
+        *v = r.v(b as usize);
     }
-    // The unit directions with one division each (any rounding of n is far below the
-    // bound's 1e-12 margin), in a loop of their own so that the square roots and
-    // divisions of several bars overlap (each exactly rounded: the same bits).
-    for ((x, y), z) in nx.iter_mut().zip(ny.iter_mut()).zip(nz.iter_mut()) {
-        let inv = 1.0 / (*x * *x + *y * *y + *z * *z).sqrt();
-        *x *= inv;
-        *y *= inv;
-        *z *= inv;
-    }
+    unit_directions(nx, ny, nz);
     let inv_m = inv_scale / model.mass[i];
     // The rows of this pass, `ROW_LANES` at a time: each lane sums its row over the
     // node's bars in increasing order, as one row alone would (the same bits), and the
